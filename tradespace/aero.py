@@ -1,0 +1,915 @@
+r"""Newtonian aerodynamics of the N-arm morphing aeroshell, and fixed drag polars.
+
+The aeroshell (paper §III.A, DESIGN.md §2.1) is N flat triangular panels spanned
+by N arms of length L hinged at the apex; arm j sits at azimuth
+φ_j = 2π(j−1)/N (from +y toward +z) and is deflected u_j from the +x axis, which
+points downstream. Each windward panel carries the Newtonian pressure
+C_p = C_p,max cos²η, cos η = V̂·n̂ (eq. (2)); the panel forces are summed, divided
+by the frontal area S = Σ A_j^ref (eq. (6)) and rotated to wind axes by eq. (7).
+A hemispherical nose of radius r_n adds drag along V̂.
+
+Pressure rule
+-------------
+The paper's eqs. (3)–(5) print the integrand as C_p (V̂·n̂)² n̂ — an extra factor
+(V̂·n̂)² = cos²η on top of the C_p = C_p,max cos²η of eq. (2). Standard Newtonian
+theory (Anderson, ch. 3), and every closed form it is checked against (flat plate,
+cone, sphere, disc), has C_p alone, so C_p alone is what we implement by default
+(``pressure_rule="newtonian"``). The literal reading, C_p,max cos⁴η, is available
+as ``pressure_rule="paper_literal"`` for comparison with the paper's numbers.
+
+Sign conventions
+----------------
+n̂_j = −(p_j × p_{j+1})/|p_j × p_{j+1}| is the outward (upstream-facing) normal;
+pressure pushes the surface inward, so the force over the dynamic pressure is
+F/q = −Σ_j C_p,j A_j n̂_j [m²]. (C_A, C_T, C_N) = (F_x, F_y, F_z)/S: C_A > 0 is a
+force downstream (drag-like), C_N > 0 is toward +z, which is where positive α
+puts the lift (the flow then moves toward +z and hits the −z side of the shell).
+
+Everything here is written in component arithmetic through
+:mod:`tradespace._backend`, so the same function accepts floats, numpy arrays
+(vectorised over samples) and CasADi SX/MX scalars.
+
+References
+----------
+.. [1] Brown, A. and Chou, G., "Design and Trajectory Optimization of a
+   Shape-Morphing Aeroshell for Skip-Entry Orbital Inclination Change",
+   §III.A, eqs. (1)–(7).
+.. [2] Anderson, J. D., *Hypersonic and High-Temperature Gas Dynamics*, 2nd ed.,
+   AIAA, 2006, ch. 3 (Newtonian and modified Newtonian theory; the Newtonian
+   sphere/hemisphere).
+.. [3] Betts, J. T., *Practical Methods for Optimal Control and Estimation Using
+   Nonlinear Programming*, 2nd ed., SIAM, 2010, Example 6.1 (Space Shuttle
+   maximum crossrange) and the aeroassisted plane change problem (the drag
+   polars and planets at the bottom of this module).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from . import _backend as B
+from .constants import CP_MAX_NEWTONIAN, DEG, Planet
+from .validation import InputError, check_choice, check_finite, check_int, check_range
+from .vehicle import AeroCoefficients
+
+__all__ = [
+    "PRESSURE_RULES",
+    "WIND_AXES",
+    "Panel",
+    "PressureRule",
+    "ShellCoefficients",
+    "MorphingAeroshell",
+    "DragPolar",
+    "ShuttlePolar",
+    "PlaneChangePolar",
+    "arm_azimuths",
+    "arm_tips",
+    "panel_geometry",
+    "aeroshell_panels",
+    "frontal_area",
+    "freestream_direction",
+    "pressure_coefficient",
+    "newtonian_panel_force",
+    "body_to_wind",
+    "hemisphere_drag_area",
+    "aeroshell_coefficients",
+    "side_arm_indices",
+    "max_lift_to_drag_deflections",
+    "check_deflections",
+    "BETTS_SHUTTLE_PLANET",
+    "BETTS_PLANE_CHANGE_PLANET",
+]
+
+#: Paper defaults (Table 2) [m].
+ARM_LENGTH_M = 4.52
+NOSE_RADIUS_M = 0.5
+
+#: Limits on arm deflections accepted by the model (not the OCP box): (0°, 90°].
+#: At 0 an arm lies on the axis and its panels have no frontal area; beyond 90° the
+#: shell folds forward and the "upstream-facing" normal and |n_x| = −n_x no longer hold.
+DEFLECTION_MIN_RAD = 0.0
+DEFLECTION_MAX_RAD = 0.5 * math.pi
+#: Default OCP control box (paper problem (28)) [rad].
+ARM_BOUNDS_RAD = (18.0 * DEG, 70.0 * DEG)
+ALPHA_BOUNDS_RAD = (-10.0 * DEG, 10.0 * DEG)
+#: Largest arm count a MorphingAeroshell accepts (tests use 256 for the cone limit).
+MAX_ARMS = 512
+
+
+# --------------------------------------------------------------------------------------
+# Geometry
+# --------------------------------------------------------------------------------------
+
+
+def arm_azimuths(n_arms: int) -> tuple[float, ...]:
+    """Arm azimuths φ_j = 2π(j−1)/N [rad], j = 1..N, measured from +y toward +z."""
+    return tuple(2.0 * math.pi * j / n_arms for j in range(n_arms))
+
+
+def arm_tips(u, arm_length=ARM_LENGTH_M):
+    r"""Arm tip positions p_j = L (cos u_j, sin u_j cos φ_j, sin u_j sin φ_j) [m].
+
+    Parameters
+    ----------
+    u : sequence of N scalars
+        Arm deflections from the +x axis [rad] (floats, numpy arrays or CasADi).
+    arm_length : scalar
+        Arm length L [m].
+
+    Returns
+    -------
+    tuple of N 3-tuples
+        Tip of arm j = 1..N, body axes [m] (DESIGN.md §2.1).
+    """
+    phis = arm_azimuths(len(u))
+    tips = []
+    for uj, phi in zip(u, phis, strict=True):
+        s = arm_length * B.sin(uj)
+        tips.append((arm_length * B.cos(uj), s * math.cos(phi), s * math.sin(phi)))
+    return tuple(tips)
+
+
+class Panel(NamedTuple):
+    """One flat triangular panel (0, p_j, p_{j+1}).
+
+    area : wetted area A_j [m²]; normal : outward unit normal n̂_j (3-tuple) [-];
+    ref_area : frontal area A_j^ref = A_j |n̂_j,x| [m²] (paper eq. (6)).
+    """
+
+    area: object
+    normal: tuple
+    ref_area: object
+
+
+def panel_geometry(p, q) -> Panel:
+    r"""Area, outward normal and frontal area of the triangle (0, p, q).
+
+    A = |p × q|/2 [m²], n̂ = −(p × q)/|p × q| [-], A^ref = A |n̂_x| [m²] (paper §III.A:
+    "wetted surface area ... from the cross product of its defining arm vectors,
+    projected reference area ... via the dot product with the x unit vector").
+
+    |n̂_x| is written as −n̂_x, which is smooth and exact in the model's domain: for
+    arms p_j, p_{j+1} of an N-arm shell (N ≥ 3) with deflections in (0°, 180°),
+    (p × q)_x = L² sin u_j sin u_{j+1} sin(2π/N) > 0, so n̂_x < 0 (the panel faces
+    upstream) and A^ref = (p × q)_x / 2.
+    """
+    c = B.cross(p, q)
+    two_a = B.norm(c)
+    normal = (-c[0] / two_a, -c[1] / two_a, -c[2] / two_a)
+    area = 0.5 * two_a
+    return Panel(area, normal, -area * normal[0])
+
+
+def aeroshell_panels(u, arm_length=ARM_LENGTH_M) -> tuple[Panel, ...]:
+    """The N panels j = (0, p_j, p_{j+1 mod N}) of the shell with deflections u [rad]."""
+    tips = arm_tips(u, arm_length)
+    n = len(tips)
+    return tuple(panel_geometry(tips[j], tips[(j + 1) % n]) for j in range(n))
+
+
+def frontal_area(u, arm_length=ARM_LENGTH_M):
+    """Reference area S = Σ_j A_j^ref [m²] (paper eq. (6)); the nose is not included."""
+    s = 0.0
+    for p in aeroshell_panels(u, arm_length):
+        s = s + p.ref_area
+    return s
+
+
+def freestream_direction(alpha, beta=0.0):
+    """Unit freestream vector V̂ = (cos α cos β, sin β, sin α cos β) (paper eq. (1)).
+
+    alpha, beta : angle of attack and sideslip [rad].
+    """
+    cb = B.cos(beta)
+    return (B.cos(alpha) * cb, B.sin(beta) + 0.0 * alpha, B.sin(alpha) * cb)
+
+
+# --------------------------------------------------------------------------------------
+# Pressure and forces
+# --------------------------------------------------------------------------------------
+
+
+class PressureRule(NamedTuple):
+    """A windward-panel pressure law C_p(cos η, C_p,max) and where it comes from."""
+
+    cp: Callable
+    source: str
+
+
+def _cp_newtonian(cos_eta, cp_max):
+    return cp_max * cos_eta * cos_eta
+
+
+def _cp_paper_literal(cos_eta, cp_max):
+    c2 = cos_eta * cos_eta
+    return cp_max * c2 * c2
+
+
+#: Pressure laws selectable by ``pressure_rule``; each value cites its source.
+PRESSURE_RULES: dict[str, PressureRule] = {
+    "newtonian": PressureRule(
+        _cp_newtonian,
+        "C_p = C_p,max cos²η: Newtonian (sine-squared) law, Anderson, Hypersonic and "
+        "High-Temperature Gas Dynamics, ch. 3; Brown & Chou eq. (2). Default.",
+    ),
+    "paper_literal": PressureRule(
+        _cp_paper_literal,
+        "C_p (V̂·n̂)² = C_p,max cos⁴η: Brown & Chou eqs. (3)-(5) as printed (extra "
+        "(V̂·n̂)² factor in the integrand). For comparison only.",
+    ),
+}
+
+
+def pressure_coefficient(cos_eta, cp_max=CP_MAX_NEWTONIAN, rule="newtonian"):
+    r"""Panel pressure coefficient, zero on shadowed panels (paper eq. (2)).
+
+    Parameters
+    ----------
+    cos_eta : scalar
+        cos η = V̂·n̂ with n̂ the outward normal [-]; the panel is windward when
+        cos η < 0.
+    cp_max : scalar
+        Stagnation pressure coefficient C_p,max [-] (2 Newtonian, 1.839 modified).
+    rule : str
+        Key of :data:`PRESSURE_RULES`.
+
+    Notes
+    -----
+    The shadow switch is ``B.where(cos η < 0, C_p, 0)``: exact, and smooth (hence
+    fine for IPOPT) wherever no panel crosses grazing incidence, which holds inside
+    the paper's control box (DESIGN.md §2.1; checked in tests).
+    """
+    law = PRESSURE_RULES[check_choice("pressure_rule", rule, PRESSURE_RULES)].cp
+    return B.where(cos_eta < 0.0, law(cos_eta, cp_max), 0.0 * cos_eta)
+
+
+def newtonian_panel_force(area, normal, vhat, cp_max=CP_MAX_NEWTONIAN, rule="newtonian"):
+    r"""Force of the Newtonian pressure on one flat panel, over the dynamic pressure.
+
+    F/q = −C_p A n̂ [m²] with C_p from :func:`pressure_coefficient` (paper eqs. (2)–(5)
+    for a flat panel, where the surface integral is C_p A).
+
+    Parameters
+    ----------
+    area : scalar
+        Wetted area A [m²].
+    normal : 3-tuple
+        Outward unit normal n̂ [-] (pointing into the flow on a windward panel).
+    vhat : 3-tuple
+        Unit freestream direction V̂ [-] (eq. (1)).
+    cp_max : scalar
+        C_p,max [-].
+    rule : str
+        ``"newtonian"`` (default, C_p,max cos²η) or ``"paper_literal"``
+        (C_p,max cos⁴η); see :data:`PRESSURE_RULES`.
+
+    Returns
+    -------
+    3-tuple
+        (F_x, F_y, F_z)/q in body axes [m²].
+    """
+    cp = pressure_coefficient(B.dot(vhat, normal), cp_max, rule)
+    k = -cp * area
+    return (k * normal[0], k * normal[1], k * normal[2])
+
+
+def _wind_rows_paper(alpha, beta):
+    ca, sa, cb, sb = B.cos(alpha), B.sin(alpha), B.cos(beta), B.sin(beta)
+    return (
+        (ca * cb, sb, sa * cb),
+        (ca * sb, cb, -sa * sb),
+        (-sa, 0.0, ca),
+    )
+
+
+def _wind_rows_orthonormal(alpha, beta):
+    ca, sa, cb, sb = B.cos(alpha), B.sin(alpha), B.cos(beta), B.sin(beta)
+    return (
+        (ca * cb, sb, sa * cb),
+        (-ca * sb, cb, -sa * sb),
+        (-sa, 0.0, ca),
+    )
+
+
+#: Body-to-wind rotations selectable by ``wind_axes`` in :func:`body_to_wind`.
+WIND_AXES: dict[str, tuple[Callable, str]] = {
+    "paper_eq7": (
+        _wind_rows_paper,
+        "Brown & Chou eq. (7) exactly as printed. Default. At β = 0 it is a rotation; "
+        "for β ≠ 0 its second row (cos α sin β, cos β, −sin α sin β) is not orthogonal "
+        "to the first.",
+    ),
+    "orthonormal": (
+        _wind_rows_orthonormal,
+        "Standard body-to-wind rotation R_y/R_z (e.g. Etkin, Dynamics of Atmospheric "
+        "Flight, §4.3): as eq. (7) but with −cos α sin β in the side-force row. "
+        "Identical to eq. (7) at β = 0.",
+    ),
+}
+
+
+def body_to_wind(CA, CT, CN, alpha, beta=0.0, wind_axes="paper_eq7"):
+    r"""Wind-axis (C_D, C_Y, C_L) from body-axis (C_A, C_T, C_N) (paper eq. (7)).
+
+    [C_D, C_Y, C_L]ᵀ = [[cα cβ, sβ, sα cβ], [cα sβ, cβ, −sα sβ], [−sα, 0, cα]]
+    [C_A, C_T, C_N]ᵀ, α and β in [rad]. ``wind_axes="orthonormal"`` selects the
+    standard rotation instead (differs only for β ≠ 0; see :data:`WIND_AXES`).
+    """
+    rows = WIND_AXES[check_choice("wind_axes", wind_axes, WIND_AXES)][0](alpha, beta)
+    return tuple(r[0] * CA + r[1] * CT + r[2] * CN for r in rows)
+
+
+def hemisphere_drag_area(nose_radius, cp_max=CP_MAX_NEWTONIAN):
+    r"""Newtonian drag area of a hemisphere facing the flow, C_D·A = (C_p,max/2) π r_n² [m²].
+
+    Integrating C_p,max cos²θ over the hemisphere and projecting on the flow gives
+    C_D = C_p,max/2 on the frontal area π r_n² (C_D = 1 at C_p,max = 2; 0.9197 with the
+    modified-Newtonian 1.839); Anderson, ch. 3 (Newtonian sphere). DESIGN.md §2.1.
+
+    nose_radius : r_n [m]; cp_max : C_p,max [-].
+    """
+    return 0.5 * cp_max * math.pi * nose_radius * nose_radius
+
+
+class ShellCoefficients(NamedTuple):
+    """All aerodynamic coefficients of the aeroshell, on the reference area S.
+
+    CA, CT, CN : body-axis axial (+x), tangential (+y), normal (+z) force
+        coefficients [-], shell plus the nose force projected along V̂.
+    CD, CY, CL : wind-axis drag, side force and lift [-] (paper eq. (7)), shell plus
+        nose drag.
+    S : reference (frontal) area of the faceted shell [m²] (eq. (6)); excludes the nose.
+    CD_nose : nose drag increment ΔC_D = (C_p,max/2) π r_n² / S [-] (0 without nose).
+    """
+
+    CA: object
+    CT: object
+    CN: object
+    CD: object
+    CY: object
+    CL: object
+    S: object
+    CD_nose: object
+
+
+def aeroshell_coefficients(
+    u,
+    alpha,
+    beta=0.0,
+    *,
+    arm_length=ARM_LENGTH_M,
+    nose_radius=NOSE_RADIUS_M,
+    cp_max=CP_MAX_NEWTONIAN,
+    pressure_rule="newtonian",
+    nose=True,
+    wind_axes="paper_eq7",
+) -> ShellCoefficients:
+    r"""Newtonian coefficients of the N-arm morphing aeroshell (paper eqs. (1)–(7)).
+
+    Parameters
+    ----------
+    u : sequence of N scalars
+        Arm deflections u_1..u_N from +x [rad], each in (0, π/2].
+    alpha, beta : scalar
+        Angle of attack and sideslip [rad].
+    arm_length : scalar
+        Arm length L [m].
+    nose_radius : scalar
+        Hemispherical nose radius r_n [m].
+    cp_max : scalar
+        C_p,max [-].
+    pressure_rule : str
+        Key of :data:`PRESSURE_RULES` (default the standard Newtonian C_p alone).
+    nose : bool
+        Include the nose drag increment.
+    wind_axes : str
+        Key of :data:`WIND_AXES` (default eq. (7) as printed).
+
+    Returns
+    -------
+    ShellCoefficients
+        Body and wind coefficients on S, S [m²] and ΔC_D of the nose.
+
+    Notes
+    -----
+    Shell: F/q = −Σ_j C_p,j A_j n̂_j (eqs. (2)–(5)), (C_A, C_T, C_N) = F/(q S)
+    (eq. (6): the area-weighted sum of per-panel coefficients is exactly this).
+
+    Nose: a hemisphere of radius r_n at the apex adds drag only, along V̂:
+    ΔC_D = (C_p,max/2) π r_n²/S. It is added to C_D directly (so C_L and C_Y never
+    see it, even under eq. (7) with β ≠ 0), and to the body coefficients as
+    ΔC_D·V̂, so (C_A, C_T, C_N) is the total body force for loads. With β = 0 (the
+    default) or ``wind_axes="orthonormal"`` the two are related exactly by eq. (7).
+    """
+    vhat = freestream_direction(alpha, beta)
+    fx = fy = fz = 0.0
+    s_ref = 0.0
+    for p in aeroshell_panels(u, arm_length):
+        f = newtonian_panel_force(p.area, p.normal, vhat, cp_max, pressure_rule)
+        fx, fy, fz = fx + f[0], fy + f[1], fz + f[2]
+        s_ref = s_ref + p.ref_area
+    CA, CT, CN = fx / s_ref, fy / s_ref, fz / s_ref
+    CD, CY, CL = body_to_wind(CA, CT, CN, alpha, beta, wind_axes)
+    if nose:
+        dcd = hemisphere_drag_area(nose_radius, cp_max) / s_ref
+    else:
+        dcd = 0.0 * s_ref
+    return ShellCoefficients(
+        CA + dcd * vhat[0],
+        CT + dcd * vhat[1],
+        CN + dcd * vhat[2],
+        CD + dcd,
+        CY,
+        CL,
+        s_ref,
+        dcd,
+    )
+
+
+# --------------------------------------------------------------------------------------
+# Shapes and input checks
+# --------------------------------------------------------------------------------------
+
+
+def side_arm_indices(n_arms: int) -> tuple[int, ...]:
+    """0-based indices of the arms nearest ±y (azimuth 0 and π), the "side arms".
+
+    Even N: arms 0 and N/2 (exactly on ±y). Odd N: arm 0 on +y and the two arms
+    tied nearest −y, (N−1)/2 and (N+1)/2.
+    """
+    n = check_int("n_arms", n_arms, 3, MAX_ARMS)
+    if n % 2 == 0:
+        return (0, n // 2)
+    return (0, (n - 1) // 2, (n + 1) // 2)
+
+
+def max_lift_to_drag_deflections(n_arms: int, bounds=ARM_BOUNDS_RAD) -> tuple[float, ...]:
+    """The max-L/D arm set: side arms (:func:`side_arm_indices`) at the upper bound,
+    all others at the lower bound [rad].
+
+    For N = 8 and the paper's box this is the optimum of L/D over the box (paper
+    §IV: "side arms at 70° and top/bottom arms at 18°", checked in tests). Opening
+    the ±y arms flattens the shell into a wing-like plate spread along y, and closing
+    the others makes that plate thin in z; the paper's "approaching the flat-plate
+    limit". For other N it is the natural analogue, not a proven optimum.
+    """
+    lo, hi = bounds
+    side = set(side_arm_indices(n_arms))
+    return tuple(hi if j in side else lo for j in range(n_arms))
+
+
+def check_deflections(u, n_arms: int | None = None) -> tuple:
+    """Validate numeric arm deflections [rad]: the right count, finite, each in (0°, 90°].
+
+    90° itself is allowed (to 1e-12 rad, for degree-to-radian round-off). Returns the
+    deflections as a tuple. Raises InputError naming the offending
+    element (``u[i]``, 0-based, with its arm number) and the allowed range.
+    """
+    try:
+        vals = tuple(u)
+    except TypeError:
+        raise InputError("u", u, "must be a sequence of arm deflections [rad]") from None
+    if n_arms is not None and len(vals) != n_arms:
+        raise InputError(
+            "u", vals, f"must have exactly n_arms = {n_arms} deflections, got {len(vals)}"
+        )
+    if n_arms is None and len(vals) < 3:
+        raise InputError("u", vals, f"must have at least 3 deflections, got {len(vals)}")
+    allowed = "must be finite and in (0°, 90°], i.e. (0, π/2] rad"
+    for i, v in enumerate(vals):
+        field = f"u[{i}] (arm {i + 1})"
+        try:
+            a = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(field, v, allowed) from None
+        if not np.all(np.isfinite(a)) or np.any(a <= DEFLECTION_MIN_RAD) or np.any(
+            a > DEFLECTION_MAX_RAD + 1e-12
+        ):
+            raise InputError(field, v, allowed)
+    return vals
+
+
+# --------------------------------------------------------------------------------------
+# Vehicles
+# --------------------------------------------------------------------------------------
+
+
+def _positive(field: str, value, unit: str) -> float:
+    """check_positive with the whole allowed range (and unit) in every message."""
+    allowed = f"must be finite and > 0 [{unit}]"
+    try:
+        v = check_finite(field, value)
+    except InputError:
+        raise InputError(field, value, allowed) from None
+    if v <= 0.0:
+        raise InputError(field, value, allowed)
+    return v
+
+
+def _nonnegative(field: str, value, unit: str) -> float:
+    allowed = f"must be finite and >= 0 [{unit}]"
+    try:
+        v = check_finite(field, value)
+    except InputError:
+        raise InputError(field, value, allowed) from None
+    if v < 0.0:
+        raise InputError(field, value, allowed)
+    return v
+
+
+def _bounds(field: str, value, lo: float, hi: float, unit: str, *, lo_open=False):
+    """A (low, high) pair with lo (<) <= low < high <= hi."""
+    try:
+        low, high = value
+    except (TypeError, ValueError):
+        raise InputError(field, value, "must be a (low, high) pair") from None
+    low = check_range(f"{field}[0]", low, lo, hi, lo_open=lo_open, unit=unit)
+    high = check_range(f"{field}[1]", high, lo, hi, lo_open=lo_open, unit=unit)
+    if not low < high:
+        raise InputError(field, value, "must have low < high")
+    return (low, high)
+
+
+def _components(controls, n: int, who: str):
+    """Controls as a tuple of n scalars (accepts tuples, lists, numpy and CasADi vectors)."""
+    if B.is_casadi(controls):
+        count = controls.numel()
+        comps = tuple(controls[i] for i in range(count))
+    else:
+        comps = tuple(controls)
+        count = len(comps)
+    if count != n:
+        raise InputError(f"{who} controls", f"<{count} values>", f"must have {n} values")
+    return comps
+
+
+@dataclass(frozen=True)
+class MorphingAeroshell:
+    r"""The paper's N-arm shape-morphing aeroshell as a :class:`~tradespace.vehicle.Vehicle`.
+
+    Controls are (u_1, ..., u_N, α) [rad]; :meth:`coefficients` evaluates
+    :func:`aeroshell_coefficients`. Defaults are the paper's Table 2.
+
+    Parameters
+    ----------
+    n_arms : int
+        Number of arms N, 3 ≤ N ≤ 512.
+    arm_length_m : float
+        Arm length L [m], > 0.
+    nose_radius_m : float
+        Hemispherical nose radius r_n [m], ≥ 0 (also the heating radius).
+    mass_kg : float
+        Vehicle mass [kg], > 0.
+    cp_max : float
+        C_p,max [-], > 0.
+    pressure_rule : str
+        Key of :data:`PRESSURE_RULES`.
+    nose : bool
+        Include the nose drag.
+    beta_rad : float
+        Fixed sideslip β [rad], |β| ≤ π/2 (paper: 0).
+    arm_bounds_rad, alpha_bounds_rad : (float, float)
+        The OCP control box (paper problem (28)): 18°–70° and ±10° by default. These
+        are optimizer bounds, not limits of the aerodynamic model (which accepts
+        deflections in (0°, 90°], see :func:`check_deflections`).
+    """
+
+    n_arms: int = 8
+    arm_length_m: float = ARM_LENGTH_M
+    nose_radius_m: float = NOSE_RADIUS_M
+    mass_kg: float = 1250.0
+    cp_max: float = CP_MAX_NEWTONIAN
+    pressure_rule: str = "newtonian"
+    nose: bool = True
+    beta_rad: float = 0.0
+    arm_bounds_rad: tuple[float, float] = ARM_BOUNDS_RAD
+    alpha_bounds_rad: tuple[float, float] = ALPHA_BOUNDS_RAD
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        set_(self, "n_arms", check_int("n_arms", self.n_arms, 3, MAX_ARMS))
+        set_(self, "arm_length_m", _positive("arm_length_m", self.arm_length_m, "m"))
+        set_(self, "nose_radius_m", _nonnegative("nose_radius_m", self.nose_radius_m, "m"))
+        set_(self, "mass_kg", _positive("mass_kg", self.mass_kg, "kg"))
+        set_(self, "cp_max", _positive("cp_max", self.cp_max, "-"))
+        check_choice("pressure_rule", self.pressure_rule, PRESSURE_RULES)
+        if not isinstance(self.nose, bool | np.bool_):
+            raise InputError("nose", self.nose, "must be True or False")
+        set_(self, "nose", bool(self.nose))
+        set_(
+            self,
+            "beta_rad",
+            check_range("beta_rad", self.beta_rad, -0.5 * math.pi, 0.5 * math.pi, unit="rad"),
+        )
+        set_(
+            self,
+            "arm_bounds_rad",
+            _bounds(
+                "arm_bounds_rad", self.arm_bounds_rad, DEFLECTION_MIN_RAD,
+                DEFLECTION_MAX_RAD, "rad", lo_open=True,
+            ),
+        )
+        set_(
+            self,
+            "alpha_bounds_rad",
+            _bounds("alpha_bounds_rad", self.alpha_bounds_rad, -0.5 * math.pi, 0.5 * math.pi, "rad"),
+        )
+
+    # --- Vehicle protocol ------------------------------------------------------------
+    @property
+    def name(self) -> str:
+        return f"{self.n_arms}-arm morphing aeroshell (L = {self.arm_length_m:g} m)"
+
+    @property
+    def control_names(self) -> tuple[str, ...]:
+        return tuple(f"u{j + 1}" for j in range(self.n_arms)) + ("alpha",)
+
+    @property
+    def control_bounds(self) -> tuple[tuple[float, float], ...]:
+        return (self.arm_bounds_rad,) * self.n_arms + (self.alpha_bounds_rad,)
+
+    @property
+    def control_scale(self) -> tuple[float, ...]:
+        arm = max(abs(b) for b in self.arm_bounds_rad)
+        alpha = max(abs(b) for b in self.alpha_bounds_rad)
+        return (arm,) * self.n_arms + (alpha,)
+
+    def shell_coefficients(self, controls) -> ShellCoefficients:
+        """All coefficients (body, wind, S, nose ΔC_D) for controls (u_1..u_N, α) [rad]."""
+        c = _components(controls, self.n_arms + 1, "MorphingAeroshell")
+        return aeroshell_coefficients(
+            c[:-1],
+            c[-1],
+            self.beta_rad,
+            arm_length=self.arm_length_m,
+            nose_radius=self.nose_radius_m,
+            cp_max=self.cp_max,
+            pressure_rule=self.pressure_rule,
+            nose=self.nose,
+        )
+
+    def coefficients(self, controls) -> AeroCoefficients:
+        """(C_D, C_Y, C_L, S [m²]) for controls (u_1..u_N, α) [rad] (paper eq. (7))."""
+        c = self.shell_coefficients(controls)
+        return AeroCoefficients(c.CD, c.CY, c.CL, c.S)
+
+    def default_controls(self) -> tuple[float, ...]:
+        """The max-L/D shape: side arms at the upper arm bound, the others at the lower
+        bound, α at its upper bound (:func:`max_lift_to_drag_deflections`).
+
+        With the default box (18°–70°, ±10°) and N = 8 this is the L/D optimum over the
+        box, L/D ≈ 1.62 at α = +10° with the nose (tests/test_aero.py); the paper's
+        constrained runs hold α near 9°, where L/D is within 3% of it.
+        """
+        return max_lift_to_drag_deflections(self.n_arms, self.arm_bounds_rad) + (
+            self.alpha_bounds_rad[1],
+        )
+
+    def check_deflections(self, u) -> tuple:
+        """:func:`check_deflections` with this shell's arm count."""
+        return check_deflections(u, self.n_arms)
+
+
+class DragPolar:
+    r"""Base of fixed lift/drag polars with one control x: C_L(x), C_D(x), C_Y = 0.
+
+    Subclasses are frozen dataclasses with fields ``mass_kg``, ``reference_area_m2``,
+    ``nose_radius_m`` and ``control_bounds_1`` (the one control's (low, high)), and
+    implement :meth:`lift_drag` and the class attributes ``CONTROL_NAME``,
+    ``CONTROL_SCALE`` and ``NAME``.
+    """
+
+    CONTROL_NAME = "x"
+    CONTROL_SCALE = 1.0
+    NAME = "drag polar"
+
+    def _validate_common(self):
+        set_ = object.__setattr__
+        set_(self, "mass_kg", _positive("mass_kg", self.mass_kg, "kg"))
+        set_(
+            self,
+            "reference_area_m2",
+            _positive("reference_area_m2", self.reference_area_m2, "m^2"),
+        )
+        set_(self, "nose_radius_m", _nonnegative("nose_radius_m", self.nose_radius_m, "m"))
+
+    def lift_drag(self, x):
+        """(C_L, C_D) at control x."""
+        raise NotImplementedError
+
+    @property
+    def name(self) -> str:
+        return self.NAME
+
+    @property
+    def control_names(self) -> tuple[str, ...]:
+        return (self.CONTROL_NAME,)
+
+    @property
+    def control_bounds(self) -> tuple[tuple[float, float], ...]:
+        return (tuple(self.control_bounds_1),)
+
+    @property
+    def control_scale(self) -> tuple[float, ...]:
+        return (self.CONTROL_SCALE,)
+
+    def coefficients(self, controls) -> AeroCoefficients:
+        """(C_D, C_Y = 0, C_L, S [m²]) for the one-element control tuple."""
+        (x,) = _components(controls, 1, type(self).__name__)
+        cl, cd = self.lift_drag(x)
+        return AeroCoefficients(cd, 0.0 * x, cl, self.reference_area_m2)
+
+    def lift_to_drag(self, x):
+        cl, cd = self.lift_drag(x)
+        return cl / cd
+
+
+# --- units (exact definitions) --------------------------------------------------------
+FT_M = 0.3048
+SLUG_KG = 14.593902937
+LBF_N = 4.4482216152605
+SLUG_FT3_KG_M3 = SLUG_KG / FT_M**3
+#: Standard gravity in ft/s², used by Betts to turn weight [lb] into mass [slug].
+G0_FT_S2 = 32.174
+
+# --- Betts Example 6.1 (Space Shuttle max crossrange), ft-slug-s (benchmarks.md §B) ---
+SHUTTLE_WEIGHT_LB = 203000.0
+SHUTTLE_MASS_SLUG = SHUTTLE_WEIGHT_LB / G0_FT_S2
+SHUTTLE_S_FT2 = 2690.0
+SHUTTLE_MU_FT3_S2 = 0.14076539e17
+SHUTTLE_RE_FT = 20902900.0
+SHUTTLE_RHO0_SLUG_FT3 = 0.002378
+SHUTTLE_HR_FT = 23800.0
+
+# --- Betts aeroassisted plane change (benchmarks.md §C) -------------------------------
+PLANE_CHANGE_MASS_SLUG = 331.5
+PLANE_CHANGE_S_FT2 = 125.84
+PLANE_CHANGE_MU_FT3_S2 = 1.40895e16
+PLANE_CHANGE_RE_FT = 2.092643e7
+PLANE_CHANGE_RHO_100K_SLUG_FT3 = 3.3195e-5  # density at h = 1e5 ft
+PLANE_CHANGE_H_FT = 24138.8
+#: ρ(h) = 3.3195e-5 exp(−(h − 1e5)/24138.8) = ρ_SL exp(−h/H) with this ρ_SL [slug/ft³].
+PLANE_CHANGE_RHO_SL_SLUG_FT3 = PLANE_CHANGE_RHO_100K_SLUG_FT3 * math.exp(1e5 / PLANE_CHANGE_H_FT)
+
+#: Nominal nose radius for the Betts vehicles: 1 ft, the reference-sphere radius of the
+#: Chapman-type heat-rate correlations in Betts' heating limits. Betts' problems do not
+#: use it; it only enters our own Sutton-Graves metrics [m].
+BETTS_NOSE_RADIUS_M = 1.0 * FT_M
+
+
+@dataclass(frozen=True)
+class ShuttlePolar(DragPolar):
+    r"""Space Shuttle hypersonic polar of Betts Example 6.1, in SI (benchmarks.md §B).
+
+    C_L = a0 + a1 α̂, C_D = b0 + b1 α̂ + b2 α̂², α̂ = α in degrees; control α [rad].
+
+    Parameters
+    ----------
+    a0, a1, b0, b1, b2 : float
+        Betts' coefficients (per degree) [-].
+    mass_kg : float
+        203000 lb / 32.174 ft/s² = 6309.44 slug = 92 079 kg.
+    reference_area_m2 : float
+        2690 ft² = 249.91 m².
+    nose_radius_m : float
+        Nominal 1 ft (:data:`BETTS_NOSE_RADIUS_M`); not part of Betts' problem.
+    control_bounds_1 : (float, float)
+        α bounds [rad], Betts: ±90°.
+    """
+
+    a0: float = -0.20704
+    a1: float = 0.029244
+    b0: float = 0.07854
+    b1: float = -0.61592e-2
+    b2: float = 0.621408e-3
+    mass_kg: float = SHUTTLE_MASS_SLUG * SLUG_KG
+    reference_area_m2: float = SHUTTLE_S_FT2 * FT_M**2
+    nose_radius_m: float = BETTS_NOSE_RADIUS_M
+    control_bounds_1: tuple[float, float] = (-90.0 * DEG, 90.0 * DEG)
+
+    CONTROL_NAME = "alpha"
+    CONTROL_SCALE = 0.3  # [rad], about the max-L/D α of 17.4°
+    NAME = "Space Shuttle polar (Betts Ex. 6.1)"
+
+    def __post_init__(self):
+        self._validate_common()
+        for f in ("a0", "a1", "b0", "b1", "b2"):
+            object.__setattr__(self, f, check_finite(f, getattr(self, f)))
+        object.__setattr__(
+            self,
+            "control_bounds_1",
+            _bounds("control_bounds_1", self.control_bounds_1, -0.5 * math.pi, 0.5 * math.pi, "rad"),
+        )
+
+    def lift_drag(self, alpha):
+        """(C_L, C_D) at α [rad] (Betts' polar in α̂ = α [deg])."""
+        a = alpha / DEG
+        return self.a0 + self.a1 * a, self.b0 + (self.b1 + self.b2 * a) * a
+
+    def alpha_max_lift_to_drag(self) -> float:
+        """α [rad] of maximum L/D: the root of a1 b2 α̂² + 2 a0 b2 α̂ − (a1 b0 − a0 b1) = 0."""
+        qa = self.a1 * self.b2
+        qb = 2.0 * self.a0 * self.b2
+        qc = -(self.a1 * self.b0 - self.a0 * self.b1)
+        a_hat = (-qb + math.sqrt(qb * qb - 4.0 * qa * qc)) / (2.0 * qa)
+        return a_hat * DEG
+
+    def default_controls(self) -> tuple[float, ...]:
+        """α at maximum L/D (17.39°, L/D = 1.892)."""
+        return (self.alpha_max_lift_to_drag(),)
+
+
+@dataclass(frozen=True)
+class PlaneChangePolar(DragPolar):
+    r"""Betts' aeroassisted plane change vehicle, in SI (benchmarks.md §C).
+
+    C_D = C_D0 (1 + λ²), C_L = λ √(C_D0/k), control λ (normalised lift) [-] ∈ [0, 2];
+    (L/D)max = 1/(2√(k C_D0)) = 2.3623 at λ = 1.
+
+    Parameters
+    ----------
+    cd0 : float
+        Zero-lift drag coefficient C_D0 [-], 0.032.
+    k : float
+        Induced-drag factor [-], 1.4 (C_D = C_D0 + k C_L²).
+    mass_kg : float
+        331.5 slug = 4837.9 kg.
+    reference_area_m2 : float
+        125.84 ft² = 11.691 m².
+    nose_radius_m : float
+        Nominal 1 ft (:data:`BETTS_NOSE_RADIUS_M`): Betts' heat-rate limit
+        17600 √(ρ/ρ_s)(v/v_s)^3.15 is Chapman's formula for a 1 ft sphere.
+    control_bounds_1 : (float, float)
+        λ bounds [-], Betts: [0, 2].
+    """
+
+    cd0: float = 0.032
+    k: float = 1.4
+    mass_kg: float = PLANE_CHANGE_MASS_SLUG * SLUG_KG
+    reference_area_m2: float = PLANE_CHANGE_S_FT2 * FT_M**2
+    nose_radius_m: float = BETTS_NOSE_RADIUS_M
+    control_bounds_1: tuple[float, float] = (0.0, 2.0)
+
+    CONTROL_NAME = "lift"
+    CONTROL_SCALE = 1.0
+    NAME = "aeroassisted plane change polar (Betts)"
+
+    def __post_init__(self):
+        self._validate_common()
+        object.__setattr__(self, "cd0", _positive("cd0", self.cd0, "-"))
+        object.__setattr__(self, "k", _positive("k", self.k, "-"))
+        object.__setattr__(
+            self,
+            "control_bounds_1",
+            _bounds("control_bounds_1", self.control_bounds_1, -10.0, 10.0, "-"),
+        )
+
+    def lift_drag(self, lam):
+        """(C_L, C_D) at normalised lift λ [-]."""
+        return lam * math.sqrt(self.cd0 / self.k), self.cd0 * (1.0 + lam * lam)
+
+    def max_lift_to_drag(self) -> float:
+        """(L/D)max = 1/(2√(k C_D0)), at λ = 1."""
+        return 0.5 / math.sqrt(self.k * self.cd0)
+
+    def default_controls(self) -> tuple[float, ...]:
+        """λ = 1 (maximum L/D)."""
+        return (1.0,)
+
+
+# --------------------------------------------------------------------------------------
+# Betts planets (non-rotating, inverse-square gravity μ/r²)
+# --------------------------------------------------------------------------------------
+
+
+def _betts_planet(mu_ft3_s2, re_ft, rho_sl_slug_ft3, h_ft, name) -> Planet:
+    mu = mu_ft3_s2 * FT_M**3
+    radius = re_ft * FT_M
+    return Planet(
+        radius=radius,
+        mu=mu,
+        omega=0.0,
+        rho_sl=rho_sl_slug_ft3 * SLUG_FT3_KG_M3,
+        g_sl=mu / radius**2,  # so that g_sl (R/r)² = μ/r², Betts' gravity
+        scale_height=h_ft * FT_M,
+        name=name,
+    )
+
+
+#: Betts Example 6.1 Earth: μ = 0.14076539e17 ft³/s², Re = 20902900 ft,
+#: ρ = 0.002378 exp(−h/23800 ft) slug/ft³, ω = 0.
+BETTS_SHUTTLE_PLANET = _betts_planet(
+    SHUTTLE_MU_FT3_S2, SHUTTLE_RE_FT, SHUTTLE_RHO0_SLUG_FT3, SHUTTLE_HR_FT,
+    "Earth (Betts Ex. 6.1, shuttle crossrange)",
+)
+#: Betts plane-change Earth: μ = 1.40895e16 ft³/s², Re = 2.092643e7 ft,
+#: ρ = 3.3195e-5 exp(−(h − 1e5)/24138.8) slug/ft³, ω = 0.
+BETTS_PLANE_CHANGE_PLANET = _betts_planet(
+    PLANE_CHANGE_MU_FT3_S2, PLANE_CHANGE_RE_FT, PLANE_CHANGE_RHO_SL_SLUG_FT3,
+    PLANE_CHANGE_H_FT, "Earth (Betts aeroassisted plane change)",
+)

@@ -1,0 +1,279 @@
+"""The paper's skip-entry problem (28) and its solve modes.
+
+Problem (28) (Brown & Chou §III.D), stated with :class:`~tradespace.ocp.spec.OCPSpec`:
+
+    min  ΔV_deorbit² + ΔV_recirc²                    (eq. 27 at entry and exit)
+    s.t. ẋ = f(x, u)                                 (eqs. 8-16)
+         r(t0) ≥ R + 130 km, θ(t0) = φ(t0) = ψ(t0) = 0, −90° ≤ γ(t0) ≤ 0
+         r(tf) ≥ R + 130 km, 0 ≤ γ(tf) ≤ 90°, target on ψ(tf) or on Δi
+         18° ≤ u_j ≤ 70°, |α| ≤ 10°, |σ| ≤ 90°        (Table 2)
+
+Solve modes (combinable):
+
+- target ``heading``: ψ(tf) fixed (the paper's sequence over ψ_f ∈ [0, 25°]);
+- target ``delta_i``: Δi(tf) = target, imposed smoothly as cos i_f = cos Δi
+  (exact because i_0 = 0: the entry is on the equator heading east, so r_0, v_0
+  and ω lie in the equatorial plane). Solved directly from a dynamically
+  feasible guess, and if that fails by continuation from a heading-target solve;
+- ``mid_band_km``: altitude at the middle node in a band (case study 2, 50-60 km);
+- control ``mode="max_ld"``: arms, α and σ held in bands around the max-L/D shape
+  (side arms 70°, others 18°), α ≈ 9°, σ ≈ 90° — the paper's reported runs; band
+  half-widths are parameters. ``mode="free"`` uses the whole Table 2 box.
+
+Beyond (28), guards that a physical trajectory never touches are added and
+reported if active: altitude ≥ 0, |γ| ≤ 80°, |φ| ≤ 80°, 100 ≤ V ≤ 12 km/s,
+interface altitude ≤ 300 km, 10 s ≤ tf ≤ 5000 s.
+
+Vehicle mass and geometry (arm length, nose radius) are NLP parameters, so one
+built solver serves a sweep over them; the arm count changes the NLP size and so
+needs its own solver (cached).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import _backend as B
+from ..constants import DEG, EARTH, INTERFACE_ALT_M, K_SUTTON_GRAVES_PAPER, Planet
+from ..dynamics import density, eom
+from ..orbit import cos_inclination, dv_to_circular_squared, state_to_eci
+from ..vehicle import AeroCoefficients
+from .spec import Bounds, Constraint, OCPSpec
+
+#: vehicle fields that become NLP parameters when the vehicle has them
+PARAMETRIC_FIELDS = ("mass_kg", "arm_length_m", "nose_radius_m")
+
+STATE_SCALE = (1.0e5, 0.5, 0.5, 7.0e3, 0.1, 0.5)  # alt/100 km, rad, rad, 7 km/s, 0.1 rad, 0.5 rad
+
+DV_SCALE = 1.0e3  # cost in (km/s)^2
+
+
+def symbolic_vehicle(vehicle, values: dict):
+    """A shallow copy of ``vehicle`` whose parametric fields hold the given values.
+
+    Used to put CasADi symbols (NLP parameters) in place of mass and geometry; the
+    vehicle's ``coefficients`` reads its fields at call time. Validation is
+    deliberately bypassed here: numeric values are validated where they are given.
+    """
+    v = copy.copy(vehicle)
+    for k, val in values.items():
+        object.__setattr__(v, k, val)
+    return v
+
+
+def vehicle_params(vehicle) -> dict:
+    """Numeric values of the vehicle's parametric fields."""
+    return {f: float(getattr(vehicle, f)) for f in PARAMETRIC_FIELDS if hasattr(vehicle, f)}
+
+
+class _Precomputed:
+    """Vehicle stand-in whose coefficients were evaluated once for the interval."""
+
+    def __init__(self, coefs, mass):
+        self._c = AeroCoefficients(*coefs)
+        self.mass_kg = mass
+
+    def coefficients(self, controls):
+        return self._c
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Optional design limits, imposed as path constraints at every node (None = off)."""
+
+    heat_rate_w_cm2: float | None = None
+    dynamic_pressure_kpa: float | None = None
+    load_factor_g: float | None = None
+
+    def active(self) -> tuple[str, ...]:
+        return tuple(k for k in ("heat_rate_w_cm2", "dynamic_pressure_kpa", "load_factor_g")
+                     if getattr(self, k) is not None)
+
+
+def skip_entry_spec(
+    vehicle, planet: Planet = EARTH, limits: tuple[str, ...] = (),
+    k_heating: float = K_SUTTON_GRAVES_PAPER,
+) -> OCPSpec:
+    """Problem (28) for ``vehicle`` (any :class:`~tradespace.vehicle.Vehicle`).
+
+    ``limits`` names which optional path constraints exist in the NLP (their values
+    are bounds given at solve time): any of ``Limits`` field names.
+    """
+    pnames = vehicle_params(vehicle)
+    nctl = len(vehicle.control_names)
+
+    def veh(p):
+        return symbolic_vehicle(vehicle, {k: p[k] for k in pnames})
+
+    def precompute(u, p):
+        return tuple(veh(p).coefficients(u[:nctl]))
+
+    def dynamics(x, u, p, pre):
+        return eom(x, None, u[nctl], _Precomputed(pre, veh(p).mass_kg), planet)
+
+    def objective(x0, xf, tf, p):
+        r0, v0 = state_to_eci(x0, 0.0, planet)
+        rf, vf = state_to_eci(xf, tf, planet)
+        return (dv_to_circular_squared(r0, v0, planet)
+                + dv_to_circular_squared(rf, vf, planet)) / DV_SCALE**2
+
+    def cos_i_f(x0, xf, tf, p):
+        rf, vf = state_to_eci(xf, tf, planet)
+        return cos_inclination(rf, vf)
+
+    path = []
+    if "heat_rate_w_cm2" in limits:
+        def heat(x, u, p):
+            rn = p["nose_radius_m"] if "nose_radius_m" in p else vehicle.nose_radius_m
+            rho = density(x[0] - planet.radius, planet)
+            return k_heating * B.sqrt(rho / rn) * x[3] ** 3 / 1e4
+        path.append(Constraint("heat_rate_w_cm2", heat, scale=100.0, unit="W/cm^2"))
+    if "dynamic_pressure_kpa" in limits:
+        def qdyn(x, u, p):
+            return 0.5 * density(x[0] - planet.radius, planet) * x[3] ** 2 / 1e3
+        path.append(Constraint("dynamic_pressure_kpa", qdyn, scale=10.0, unit="kPa"))
+    if "load_factor_g" in limits:
+        def gload(x, u, p):
+            v = veh(p)
+            c = v.coefficients(u[:nctl])
+            q = 0.5 * density(x[0] - planet.radius, planet) * x[3] ** 2
+            return q * c.S * B.sqrt(c.CD**2 + c.CL**2 + c.CY**2) / (v.mass_kg * planet.g_sl)
+        path.append(Constraint("load_factor_g", gload, scale=1.0, unit="g"))
+
+    return OCPSpec(
+        name=f"skip-entry/{type(vehicle).__name__}/{nctl}",
+        state_names=("r", "theta", "phi", "v", "gamma", "psi"),
+        control_names=tuple(vehicle.control_names) + ("bank",),
+        state_scale=STATE_SCALE,
+        state_offset=(planet.radius, 0.0, 0.0, 0.0, 0.0, 0.0),
+        control_scale=tuple(vehicle.control_scale) + (1.0,),
+        dynamics=dynamics,
+        precompute=precompute,
+        objective=objective,
+        params=pnames,
+        end_constraints=(Constraint("cos_i_f", cos_i_f),),
+        path_constraints=tuple(path),
+        tf_scale=500.0,
+    )
+
+
+# ------------------------------------------------------------------------------------
+# bounds of one solve
+
+
+@dataclass(frozen=True)
+class ControlBands:
+    """Half-widths of the max-L/D bands (paper §III.F.3: arms near the max-L/D
+    shape, α close to 9°, bank near 90°). Each band is intersected with the box."""
+
+    arm_deg: float = 5.0
+    alpha_center_deg: float = 9.0
+    alpha_deg: float = 1.0
+    bank_center_deg: float = 90.0
+    bank_deg: float = 30.0
+
+
+@dataclass(frozen=True)
+class SkipBoxes:
+    """Problem (28) bounds (Table 2) and the guards, in physical units."""
+
+    interface_alt_m: float = INTERFACE_ALT_M
+    interface_alt_max_m: float = 300e3
+    gamma0_deg: tuple[float, float] = (-90.0, 0.0)
+    gammaf_deg: tuple[float, float] = (0.0, 90.0)
+    heading_f_deg: tuple[float, float] = (0.0, 25.0)  # (28); Δi-target mode widens to 90°
+    bank_deg: tuple[float, float] = (-90.0, 90.0)
+    tf_s: tuple[float, float] = (10.0, 5000.0)
+    min_alt_m: float = 0.0
+    speed_mps: tuple[float, float] = (100.0, 12000.0)
+
+
+@dataclass(frozen=True)
+class Target:
+    """What the skip must achieve: ``kind`` is "delta_i" or "heading", value in degrees."""
+
+    kind: str
+    value_deg: float
+
+    def __post_init__(self):
+        if self.kind not in ("delta_i", "heading"):
+            raise ValueError(f"target kind = {self.kind!r} is not allowed: use 'delta_i' or 'heading'")
+        if not (math.isfinite(self.value_deg) and 0.0 < self.value_deg <= 90.0):
+            raise ValueError(
+                f"target {self.kind} = {self.value_deg!r} deg is not allowed: must be in (0, 90] deg")
+
+
+def max_ld_arm_centers_deg(n_arms: int, lo=18.0, hi=70.0) -> np.ndarray:
+    """Arm deflections of the max-L/D shape: arms nearest ±y (azimuth 0 or π) at the
+    upper bound, all others at the lower bound (paper §IV)."""
+    phi = 2 * np.pi * np.arange(n_arms) / n_arms
+    side = np.abs(np.sin(phi)) < np.sin(np.pi / n_arms) - 1e-12
+    return np.where(side, hi, lo)
+
+
+def make_bounds(
+    vehicle, n_intervals: int, target: Target, mode: str = "free",
+    mid_band_km: tuple[float, float] | None = None, bands: ControlBands = ControlBands(),
+    boxes: SkipBoxes = SkipBoxes(), planet: Planet = EARTH, limits: Limits = Limits(),
+) -> Bounds:
+    """Numeric bounds for one solve of problem (28) with the given mode."""
+    N = n_intervals
+    R = planet.radius
+    nctl = len(vehicle.control_names)
+    inf = np.inf
+    path_lb = np.array([R + boxes.min_alt_m, -inf, -80 * DEG, boxes.speed_mps[0], -80 * DEG, -np.pi])
+    path_ub = np.array([R + 2e6, inf, 80 * DEG, boxes.speed_mps[1], 80 * DEG, np.pi])
+    x_lb = np.tile(path_lb, (N + 1, 1))
+    x_ub = np.tile(path_ub, (N + 1, 1))
+    # entry
+    x_lb[0] = [R + boxes.interface_alt_m, 0, 0, boxes.speed_mps[0], boxes.gamma0_deg[0] * DEG, 0]
+    x_ub[0] = [R + boxes.interface_alt_max_m, 0, 0, boxes.speed_mps[1], boxes.gamma0_deg[1] * DEG, 0]
+    # exit
+    x_lb[N, 0] = R + boxes.interface_alt_m
+    x_ub[N, 0] = R + boxes.interface_alt_max_m
+    x_lb[N, 4], x_ub[N, 4] = boxes.gammaf_deg[0] * DEG, boxes.gammaf_deg[1] * DEG
+    end = {}
+    if target.kind == "heading":
+        x_lb[N, 5] = x_ub[N, 5] = target.value_deg * DEG
+    else:
+        x_lb[N, 5], x_ub[N, 5] = boxes.heading_f_deg[0] * DEG, 90 * DEG
+        c = math.cos(target.value_deg * DEG)
+        end["cos_i_f"] = (c, c)
+    if mid_band_km is not None:
+        lo, hi = mid_band_km
+        x_lb[N // 2, 0] = R + lo * 1e3
+        x_ub[N // 2, 0] = R + hi * 1e3
+
+    # controls
+    lo = np.array([b[0] for b in vehicle.control_bounds] + [boxes.bank_deg[0] * DEG])
+    hi = np.array([b[1] for b in vehicle.control_bounds] + [boxes.bank_deg[1] * DEG])
+    if mode == "max_ld":
+        if not hasattr(vehicle, "n_arms"):
+            raise ValueError("mode = 'max_ld' is only defined for the morphing aeroshell")
+        n = vehicle.n_arms
+        lo_a, hi_a = lo[0] / DEG, hi[0] / DEG
+        c = max_ld_arm_centers_deg(n, lo_a, hi_a)
+        lo[:n] = np.maximum(lo[:n], (c - bands.arm_deg) * DEG)
+        hi[:n] = np.minimum(hi[:n], (c + bands.arm_deg) * DEG)
+        ia = n  # alpha
+        lo[ia] = max(lo[ia], (bands.alpha_center_deg - bands.alpha_deg) * DEG)
+        hi[ia] = min(hi[ia], (bands.alpha_center_deg + bands.alpha_deg) * DEG)
+        lo[-1] = max(lo[-1], (bands.bank_center_deg - bands.bank_deg) * DEG)
+        hi[-1] = min(hi[-1], (bands.bank_center_deg + bands.bank_deg) * DEG)
+    elif mode != "free":
+        raise ValueError(f"mode = {mode!r} is not allowed: use 'free' or 'max_ld'")
+    if np.any(lo > hi):
+        raise ValueError("control bands are empty after intersecting with the box")
+    path = {k: (-np.inf, getattr(limits, k)) for k in limits.active()}
+    return Bounds(x_lb=x_lb, x_ub=x_ub, u_lb=np.tile(lo, (N, 1)), u_ub=np.tile(hi, (N, 1)),
+                  tf=boxes.tf_s, end=end, path=path)
+
+
+__all__ = [
+    "ControlBands", "Limits", "SkipBoxes", "Target", "make_bounds", "max_ld_arm_centers_deg",
+    "skip_entry_spec", "symbolic_vehicle", "vehicle_params",
+]

@@ -1,0 +1,327 @@
+"""Direct multiple shooting of an :class:`~tradespace.ocp.spec.OCPSpec` for IPOPT.
+
+Transcription
+-------------
+- Time is normalised, t = τ t_f with τ ∈ [0, 1] and N equal intervals; t_f is a
+  decision variable (scaled by ``spec.tf_scale``).
+- Controls are piecewise constant, one vector per interval.
+- Each interval is integrated by ``substeps`` classical RK4 steps of the *scaled*
+  dynamics; the shooting gaps x_{k+1} − F(x_k, u_k) are equality constraints.
+- States and controls are scaled by the spec's nominal values, the cost is O(1),
+  and IPOPT's own gradient-based scaling is switched off (``nlp_scaling_method
+  none``), as recommended once a problem is scaled by hand.
+- The interval map is one SX function applied over all intervals with
+  ``Function.map`` and the whole NLP is expanded to SX (``expand=True``) so IPOPT
+  gets exact sparse Hessians cheaply.
+- Everything numeric that varies between solves of a sweep (boundary values,
+  targets, bands, control boxes, final-time window) is a bound, and quantities
+  entering the dynamics (mass, geometry) are NLP parameters: one built solver
+  serves the whole sweep (see :func:`build`, which caches).
+
+Optionally a small control-smoothing term ε Σ_k |Δu_k / u_scale|² is added to the
+cost. Controls on intervals flown in near-vacuum have almost no effect on the
+trajectory; without the term the reduced Hessian is singular along them and IPOPT
+wanders. The default ε is chosen so that its contribution to the cost is below the
+solver tolerance on a converged point (measured in the benchmarks).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .spec import Bounds, OCPSpec
+
+IPOPT_DEFAULTS = {
+    "ipopt.tol": 1e-8,
+    "ipopt.acceptable_tol": 1e-5,
+    "ipopt.acceptable_iter": 10,
+    "ipopt.max_iter": 400,
+    "ipopt.print_level": 0,
+    "ipopt.sb": "yes",
+    "ipopt.nlp_scaling_method": "none",
+    "ipopt.mu_strategy": "adaptive",
+    "ipopt.linear_solver": "mumps",
+    "print_time": False,
+}
+
+WARM_OPTIONS = {
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.warm_start_bound_push": 1e-6,
+    "ipopt.warm_start_bound_frac": 1e-6,
+    "ipopt.warm_start_slack_bound_push": 1e-6,
+    "ipopt.warm_start_slack_bound_frac": 1e-6,
+    "ipopt.warm_start_mult_bound_push": 1e-6,
+    "ipopt.mu_init": 1e-5,
+}
+
+
+@dataclass
+class RawResult:
+    """What one NLP solve returned, unscaled, plus the solver record."""
+
+    X: np.ndarray  # (N+1, nx) node states, physical units
+    U: np.ndarray  # (N, nu) interval controls
+    tf: float
+    objective: float
+    success: bool
+    status: str
+    iterations: int
+    solve_s: float
+    w: np.ndarray  # raw decision vector (scaled), for warm starts
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    max_gap: float  # largest scaled shooting gap at the returned point
+    end_values: dict = field(default_factory=dict)  # end-constraint values
+    path_values: dict = field(default_factory=dict)  # path-constraint values (N+1,)
+
+
+class MultipleShooting:
+    """A built NLP for one spec and one discretisation; solve it many times."""
+
+    def __init__(
+        self,
+        spec: OCPSpec,
+        n_intervals: int = 50,
+        substeps: int = 4,
+        smoothing: float = 1e-6,
+        ipopt_options: dict | None = None,
+        warm_ipopt_options: dict | None = None,
+        symbolic: str = "sx",
+    ):
+        t0 = time.perf_counter()
+        self.spec = spec
+        self.N = int(n_intervals)
+        self.M = int(substeps)
+        self.smoothing = float(smoothing)
+        nx, nu, N = spec.nx, spec.nu, self.N
+        self.nx, self.nu = nx, nu
+        xs = np.asarray(spec.state_scale, float)
+        xo = np.asarray(spec.state_offset, float)
+        us = np.asarray(spec.control_scale, float)
+        self._xs, self._xo, self._us = xs, xo, us
+        names = list(spec.params)
+        self._pnames = names
+
+        # --- one interval, scaled: F(xs, us, dtau*tf, p) -> xs_next ------------------
+        Xs = ca.SX.sym("x", nx)
+        Us = ca.SX.sym("u", nu)
+        DT = ca.SX.sym("dt")  # physical interval duration [s]
+        P = ca.SX.sym("p", len(names))
+        pdict = {n: P[i] for i, n in enumerate(names)}
+
+        u_phys = [Us[i] * us[i] for i in range(nu)]
+        pre = spec.precompute(u_phys, pdict) if spec.precompute is not None else None
+
+        def f_scaled(z):
+            x = [z[i] * xs[i] + xo[i] for i in range(nx)]
+            dx = spec.dynamics(x, u_phys, pdict, pre)
+            return ca.vertcat(*[dx[i] / xs[i] for i in range(nx)])
+
+        h = DT / self.M
+        z = Xs
+        for _ in range(self.M):
+            k1 = f_scaled(z)
+            k2 = f_scaled(z + h / 2 * k1)
+            k3 = f_scaled(z + h / 2 * k2)
+            k4 = f_scaled(z + h * k3)
+            z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self.F = ca.Function("F", [Xs, Us, DT, P], [z], ["x", "u", "dt", "p"], ["xf"])
+
+        # path constraints at a node, physical units in, scaled out
+        if spec.path_constraints:
+            x = [Xs[i] * xs[i] + xo[i] for i in range(nx)]
+            u = [Us[i] * us[i] for i in range(nu)]
+            pc = ca.vertcat(*[c.fun(x, u, pdict) / c.scale for c in spec.path_constraints])
+            self.Fpath = ca.Function("path", [Xs, Us, P], [pc])
+        else:
+            self.Fpath = None
+
+        # --- decision vector ----------------------------------------------------------
+        if symbolic not in ("sx", "mx", "mx-expand"):
+            raise ValueError(f"symbolic = {symbolic!r} is not allowed: use 'sx', 'mx' or 'mx-expand'")
+        self.symbolic = symbolic
+        Sym = ca.SX if symbolic == "sx" else ca.MX
+        W = Sym.sym("w", nx * (N + 1) + nu * N + 1)
+        if symbolic != "sx":
+            P = ca.MX.sym("p", len(names))
+            pdict = {n: P[i] for i, n in enumerate(names)}
+        self.nw = W.numel()
+        Xk = ca.reshape(W[: nx * (N + 1)], nx, N + 1)
+        Uk = ca.reshape(W[nx * (N + 1) : nx * (N + 1) + nu * N], nu, N)
+        tf_s = W[-1]
+        tf = tf_s * spec.tf_scale
+        dt = tf / N
+
+        Fmap = self.F.map(N)
+        xnext = Fmap(Xk[:, :N], Uk, ca.repmat(dt, 1, N), ca.repmat(P, 1, N))
+        g = [ca.vec(xnext - Xk[:, 1:])]
+        self._n_gap = nx * N
+
+        def unscale(col):
+            return [col[i] * xs[i] + xo[i] for i in range(nx)]
+
+        x0 = unscale(Xk[:, 0])
+        xf = unscale(Xk[:, N])
+        end = [c.fun(x0, xf, tf, pdict) / c.scale for c in spec.end_constraints]
+        if end:
+            g.append(ca.vertcat(*end))
+        self._n_end = len(end)
+        if self.Fpath is not None:
+            Uext = ca.horzcat(Uk, Uk[:, N - 1])
+            pv = self.Fpath.map(N + 1)(Xk, Uext, ca.repmat(P, 1, N + 1))
+            g.append(ca.vec(pv.T))  # grouped by constraint, node-major inside
+        self._n_path = len(spec.path_constraints) * (N + 1)
+        G = ca.vertcat(*g)
+
+        J = spec.objective(x0, xf, tf, pdict)
+        if self.smoothing > 0 and N > 1:
+            dU = Uk[:, 1:] - Uk[:, :-1]
+            J = J + self.smoothing * ca.sumsqr(dU)
+
+        nlp = {"x": W, "p": P, "f": J, "g": G}
+        opts = dict(IPOPT_DEFAULTS)
+        if symbolic == "mx-expand":
+            opts["expand"] = True
+        opts.update(ipopt_options or {})
+        self._opts = opts
+        self._nlp = nlp
+        self.solver = ca.nlpsol("solver", "ipopt", nlp, opts)
+        self._warm_opts = dict(opts)
+        self._warm_opts.update(WARM_OPTIONS)
+        self._warm_opts.update(warm_ipopt_options or {})
+        self._warm_solver = None  # built on first use: warm starts with multipliers
+        self._fG = ca.Function("G", [W, P], [G])
+        self.build_s = time.perf_counter() - t0
+
+    @property
+    def warm_solver(self):
+        """IPOPT set up for a primal-dual warm start (built on first use)."""
+        if self._warm_solver is None:
+            t0 = time.perf_counter()
+            self._warm_solver = ca.nlpsol("solver_warm", "ipopt", self._nlp, self._warm_opts)
+            self.build_s += time.perf_counter() - t0
+        return self._warm_solver
+
+    # --- packing ---------------------------------------------------------------------
+    def pack(self, X, U, tf) -> np.ndarray:
+        """Physical node states (N+1, nx), controls (N, nu) and t_f → scaled w."""
+        X = np.asarray(X, float)
+        U = np.asarray(U, float)
+        Xs = (X - self._xo) / self._xs
+        Us = U / self._us
+        return np.concatenate([Xs.ravel(), Us.ravel(), [tf / self.spec.tf_scale]])
+
+    def unpack(self, w):
+        w = np.asarray(w, float).ravel()
+        nx, nu, N = self.nx, self.nu, self.N
+        X = w[: nx * (N + 1)].reshape(N + 1, nx) * self._xs + self._xo
+        U = w[nx * (N + 1) : nx * (N + 1) + nu * N].reshape(N, nu) * self._us
+        return X, U, float(w[-1] * self.spec.tf_scale)
+
+    def _bounds(self, b: Bounds):
+        N = self.N
+        x_lb = np.broadcast_to(np.asarray(b.x_lb, float), (N + 1, self.nx))
+        x_ub = np.broadcast_to(np.asarray(b.x_ub, float), (N + 1, self.nx))
+        u_lb = np.broadcast_to(np.asarray(b.u_lb, float), (N, self.nu))
+        u_ub = np.broadcast_to(np.asarray(b.u_ub, float), (N, self.nu))
+        lbw = self.pack(x_lb, u_lb, b.tf[0])
+        ubw = self.pack(x_ub, u_ub, b.tf[1])
+        # infinite offsets stay infinite after scaling
+        lbg = [np.zeros(self._n_gap)]
+        ubg = [np.zeros(self._n_gap)]
+        unknown = set(b.end) - {c.name for c in self.spec.end_constraints}
+        unknown |= set(b.path) - {c.name for c in self.spec.path_constraints}
+        if unknown:
+            raise KeyError(f"bounds given for unknown constraints {sorted(unknown)}")
+        for c in self.spec.end_constraints:
+            lo, hi = b.end.get(c.name, (-np.inf, np.inf))
+            lbg.append([lo / c.scale])
+            ubg.append([hi / c.scale])
+        for c in self.spec.path_constraints:
+            lo, hi = b.path.get(c.name, (-np.inf, np.inf))
+            lbg.append(np.full(N + 1, lo / c.scale))
+            ubg.append(np.full(N + 1, hi / c.scale))
+        return lbw, ubw, np.concatenate(lbg), np.concatenate(ubg)
+
+    def constraint_values(self, w, p):
+        """Evaluate the constraint vector at a raw decision vector (scaled)."""
+        return np.asarray(self._fG(w, p)).ravel()
+
+    def solve(
+        self,
+        bounds: Bounds,
+        guess_w: np.ndarray,
+        params: dict | None = None,
+        lam_x: np.ndarray | None = None,
+        lam_g: np.ndarray | None = None,
+        options: dict | None = None,
+    ) -> RawResult:
+        """Solve from a scaled initial point; with duals given, warm-start IPOPT with them."""
+        lbw, ubw, lbg, ubg = self._bounds(bounds)
+        p = self.spec.param_vector(params)
+        w0 = np.clip(np.asarray(guess_w, float), lbw, ubw)
+        args = {"x0": w0, "lbx": lbw, "ubx": ubw, "lbg": lbg, "ubg": ubg, "p": p}
+        warm = lam_x is not None and lam_g is not None
+        solver = self.warm_solver if warm else self.solver
+        if warm:
+            args["lam_x0"] = lam_x
+            args["lam_g0"] = lam_g
+        if options:
+            # per-call options (e.g. a wall-time limit) need a solver of their own;
+            # built on demand and cached by option set.
+            solver = self._solver_with(options, warm)
+        t0 = time.perf_counter()
+        sol = solver(**args)
+        solve_s = time.perf_counter() - t0
+        st = solver.stats()
+        w = np.asarray(sol["x"]).ravel()
+        gv = np.asarray(sol["g"]).ravel()
+        X, U, tf = self.unpack(w)
+        end_values = {}
+        off = self._n_gap
+        for c in self.spec.end_constraints:
+            end_values[c.name] = float(gv[off]) * c.scale
+            off += 1
+        path_values = {}
+        for c in self.spec.path_constraints:
+            path_values[c.name] = gv[off : off + self.N + 1] * c.scale
+            off += self.N + 1
+        return RawResult(
+            X=X,
+            U=U,
+            tf=tf,
+            objective=float(sol["f"]),
+            success=bool(st.get("success", False)),
+            status=str(st.get("return_status", "unknown")),
+            iterations=int(st.get("iter_count", -1)),
+            solve_s=solve_s,
+            w=w,
+            lam_x=np.asarray(sol["lam_x"]).ravel(),
+            lam_g=np.asarray(sol["lam_g"]).ravel(),
+            max_gap=float(np.max(np.abs(gv[: self._n_gap]))) if self._n_gap else 0.0,
+            end_values=end_values,
+            path_values=path_values,
+        )
+
+    def _solver_with(self, options: dict, warm: bool):
+        key = (tuple(sorted(options.items())), warm)
+        cache = self.__dict__.setdefault("_extra_solvers", {})
+        if key not in cache:
+            opts = dict(self._opts)
+            if warm:
+                opts.update(WARM_OPTIONS)
+            opts.update(options)
+            cache[key] = ca.nlpsol("solver_opt", "ipopt", self._nlp, opts)
+        return cache[key]
+
+    def integrate_interval(self, x, u, dt, params: dict | None = None) -> np.ndarray:
+        """The transcription's own RK4 map for one interval (physical units)."""
+        p = self.spec.param_vector(params)
+        xs = (np.asarray(x, float) - self._xo) / self._xs
+        us = np.asarray(u, float) / self._us
+        z = np.asarray(self.F(xs, us, dt, p)).ravel()
+        return z * self._xs + self._xo
