@@ -205,14 +205,14 @@ _TRAJ_TAIL: tuple[Column, ...] = (
     _c("heat_w_cm2", F64, "W/cm^2", "Sutton–Graves stagnation-point heat rate.", "trajectory"),
     _c("g_load", F64, "g", "Aerodynamic load factor |L, D, Y| / (m g_SL).", "trajectory"),
 )
-_ARM_DESCRIPTION = ("Deflection u_j of arm j from the shell axis on the interval starting at "
-                    "the node (null at the last node, and for j > n_arms).")
+_ARM_DESCRIPTION = ("Deflection u_{j} of arm {j} from the shell axis on the interval starting "
+                    "at the node (null at the last node, and for arms beyond the job's "
+                    "n_arms).")
 
 
 def arm_column(j: int) -> Column:
     """The column of arm ``j`` (1-based) deflection."""
-    return _c(f"arm{j}_deg", F64, "deg", _ARM_DESCRIPTION.replace("arm j", f"arm {j}"),
-              "trajectory")
+    return _c(f"arm{j}_deg", F64, "deg", _ARM_DESCRIPTION.format(j=j), "trajectory")
 
 
 def trajectory_columns(n_arm_columns: int) -> tuple[Column, ...]:
@@ -342,7 +342,7 @@ def database_markdown() -> str:
         "",
     ]
     out += _md_table(_TRAJ_HEAD + arms) + [
-        f"| … `armN_deg` | double | deg | {_md_escape(_ARM_DESCRIPTION)} |"
+        f"| … `armN_deg` | double | deg | {_md_escape(_ARM_DESCRIPTION.format(j='N'))} |"
     ] + _md_table(_TRAJ_TAIL)[2:] + [""]
     return "\n".join(out)
 

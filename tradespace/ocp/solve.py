@@ -48,7 +48,7 @@ def _vehicle_key(vehicle) -> tuple:
 
 
 def get_transcription(
-    vehicle, planet: Planet = EARTH, n_intervals: int = 50, substeps: int = 4,
+    vehicle, planet: Planet = EARTH, n_intervals: int = 50, substeps: int = 1,
     limits: tuple[str, ...] = (), smoothing: float = 1e-6, ipopt_options: dict | None = None,
     cache: dict | None = None,
 ) -> MultipleShooting:
@@ -98,11 +98,16 @@ def entry_speed(planet: Planet, alt_m: float) -> float:
 
 def simulate_guesses(
     vehicle, planet: Planet, bounds, n_intervals: int, *, gammas_deg=None, banks_deg=None,
-    shape=None, dt=2.0, t_max=3000.0, alt0_m=None,
+    shape=None, dt=2.0, t_max=3000.0, alt0_m=None, speed_offsets=(0.0, 250.0, 500.0),
 ) -> list[Guess]:
     """Fly constant-control skips from the entry interface for a grid of entry
-    flight-path angles and bank angles (vectorised RK4), keep those that exit the
-    atmosphere, and resample each onto the N-interval grid.
+    flight-path angles, bank angles and entry speeds (vectorised RK4), keep those
+    that exit the atmosphere, and resample each onto the N-interval grid.
+
+    Entry speeds are the circular speed at the interface plus ``speed_offsets``:
+    problem (28) leaves the entry speed free and its optimum is often
+    super-circular (the de-orbit burn adds speed that the skip turns into a plane
+    change), and with the bank held near 90° only such entries skip out.
 
     The shape and α are the middle of the control bounds' box (for ``max_ld`` that is
     the max-L/D shape), unless ``shape`` gives the aerodynamic controls.
@@ -122,8 +127,9 @@ def simulate_guesses(
         g_lo = max(bounds.x_lb[0][4] / DEG, -6.0)
         g_hi = min(bounds.x_ub[0][4] / DEG, -0.2)
         gammas_deg = np.linspace(g_hi, g_lo, 12)
-    G, S = np.meshgrid(np.asarray(gammas_deg, float), np.asarray(banks_deg, float))
-    G, S = G.ravel() * DEG, S.ravel() * DEG
+    G, S, DVo = np.meshgrid(np.asarray(gammas_deg, float), np.asarray(banks_deg, float),
+                            np.asarray(speed_offsets, float))
+    G, S, DVo = G.ravel() * DEG, S.ravel() * DEG, DVo.ravel()
     n = G.size
     alt0 = bounds.x_lb[0][0] - planet.radius if alt0_m is None else alt0_m
     r_if = bounds.x_lb[-1][0]
@@ -133,7 +139,7 @@ def simulate_guesses(
         float(vehicle.mass_kg),
     )
     x = np.array([np.full(n, planet.radius + alt0), np.zeros(n), np.zeros(n),
-                  np.full(n, entry_speed(planet, alt0)), G, np.zeros(n)])
+                  entry_speed(planet, alt0) + DVo, G, np.zeros(n)])
     hist = [x.copy()]
 
     def f(x):
@@ -171,7 +177,7 @@ def simulate_guesses(
         Uj = np.tile(np.concatenate([aero_ctl, [S[j]]]), (n_intervals, 1))
         d = interface_dv(tuple(Xj[0]), 0.0, tuple(Xj[-1]), tf, planet)
         out.append(Guess(Xj, Uj, float(tf), float(d.delta_i) / DEG, float(Xj[-1, 5]) / DEG,
-                         float(d.dv_total), f"sim(gamma0={G[j] / DEG:.2f},bank={S[j] / DEG:.0f})"))
+                         float(d.dv_total), f"sim(gamma0={G[j] / DEG:.2f},bank={S[j] / DEG:.0f},dv0={DVo[j]:.0f})"))
     return out
 
 
@@ -408,7 +414,7 @@ def _post_process(raw: RawResult, target, mode, vehicle, planet, ms: MultipleSho
 @dataclass
 class SolveOptions:
     n_intervals: int = 50
-    substeps: int = 4
+    substeps: int = 1
     multistart: int = 1  # number of simulated guesses to try on a cold solve
     max_iter: int = 400
     max_wall_s: float | None = None
@@ -417,6 +423,7 @@ class SolveOptions:
     reintegrate: bool = True
     parking_alt_m: float = PARKING_ALT_M
     target_tol_deg: float = 1e-4  # accepted |Δi − target| on a "success"
+    seed_free_from_max_ld: bool = True  # free mode: start from the max-L/D-banded optimum
 
 
 class SkipEntrySolver:
@@ -484,6 +491,18 @@ class SkipEntrySolver:
             raw = run(self.ms.pack(ws.X, ws.U, ws.tf), "warm", lam)
             if raw is None or not raw.success:
                 warm = None  # fall through to a cold start
+        if warm is None and mode == "free" and hasattr(vehicle, "n_arms") and o.seed_free_from_max_ld:
+            # shape-family start: the max-L/D-banded problem converges reliably; its
+            # optimum is feasible for the free box and seeds the free solve, so the
+            # free optimum found is never worse than the banded one.
+            seed = self.solve(target, vehicle=vehicle, mode="max_ld", mid_band_km=mid_band_km,
+                              bands=bands, boxes=boxes, multistart=multistart)
+            attempts.extend(("max_ld-seed/" + a[0], *a[1:]) for a in seed.attempts)
+            if seed.success:
+                lam = (seed.warm.lam_x, seed.warm.lam_g) if o.warm_duals else None
+                raw = run(self.ms.pack(seed.X, seed.U, seed.tf), "free<-max_ld", lam)
+                if raw is not None and raw.success:
+                    warm = seed.warm  # done: skip the simulated cold starts
         if warm is None:
             guesses = simulate_guesses(vehicle, self.planet, b, o.n_intervals)
             picked = pick_guesses(guesses, target, multistart or o.multistart)

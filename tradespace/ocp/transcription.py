@@ -46,6 +46,9 @@ IPOPT_DEFAULTS = {
     "ipopt.mu_strategy": "adaptive",
     "ipopt.linear_solver": "mumps",
     "print_time": False,
+    # trial points of the line search may leave the domain (e.g. V -> 0); IPOPT
+    # backtracks from them, so CasADi's evaluation warnings are noise here
+    "show_eval_warnings": False,
 }
 
 WARM_OPTIONS = {
@@ -86,7 +89,7 @@ class MultipleShooting:
         self,
         spec: OCPSpec,
         n_intervals: int = 50,
-        substeps: int = 4,
+        substeps: int = 1,
         smoothing: float = 1e-6,
         ipopt_options: dict | None = None,
         warm_ipopt_options: dict | None = None,

@@ -1,0 +1,268 @@
+"""The CLI end to end: CliRunner for every command, a real subprocess killed with
+SIGKILL (and interrupted with SIGINT) mid-sweep and resumed, lazy command plugins,
+and (once it exists) the real solver on a tiny study."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import duckdb
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from tradespace import cli
+from tradespace.cli import app
+from tradespace.runner import closed_form_solve
+from tradespace.study import load_study
+
+TESTS = Path(__file__).resolve().parent
+ROOT = TESTS.parent
+CLOSED_FORM = "tradespace.runner:closed_form_solve"
+runner = CliRunner()
+
+
+def write_study(tmp_path: Path, grid: str, name: str = "mini", extra: str = "") -> Path:
+    f = tmp_path / f"{name}.toml"
+    f.write_text(f'name = "{name}"\n[solver]\nn_intervals = 10\nmax_wall_s = 5\n{extra}'
+                 f"[grid]\n{grid}\n")
+    return f
+
+
+def invoke(*args: str):
+    return runner.invoke(app, [str(a) for a in args], catch_exceptions=False)
+
+
+def slow_solve(params, warm=None, *, cache=None):
+    """The closed-form stand-in, taking a realistic-ish 0.1 s per job."""
+    time.sleep(0.1)
+    return closed_form_solve(params, warm, cache=cache)
+
+
+def hello_cmd(name: str = "world"):
+    """Say hello (a plugin command for the lazy-loading test)."""
+    print(f"hello {name}")
+
+
+# ---------------------------------------------------------------- help
+
+@pytest.mark.parametrize("cmd", [[], ["run"], ["status"], ["show"], ["query"]])
+def test_help_everywhere(cmd):
+    res = invoke(*cmd, "--help")
+    assert res.exit_code == 0 and "Usage" in res.output
+    if cmd == ["run"]:
+        for opt in ("--store", "--jobs", "--executor", "--retry-failed", "--dry-run"):
+            assert opt in res.output
+        assert "--solver" not in res.output   # hidden: for tests and plugins
+
+
+def test_console_script_entry_point():
+    exe = Path(sys.executable).with_name("tradespace")
+    res = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0 and "query" in res.stdout
+
+
+# ---------------------------------------------------------------- commands
+
+def test_dry_run_prints_grid_and_sample(tmp_path):
+    res = invoke("run", ROOT / "studies" / "geometry_trade.toml", "--store", tmp_path,
+                 "--dry-run")
+    assert res.exit_code == 0
+    assert "geometry_trade" in res.output and "288 jobs" in res.output
+    assert "would run 288 jobs" in res.output
+    first = load_study(ROOT / "studies" / "geometry_trade.toml").jobs[0]
+    assert first.key in res.output
+    assert not (tmp_path / "geometry_trade").exists()
+
+
+def test_run_status_show_query(tmp_path):
+    f = write_study(tmp_path, "delta_i_target_deg = [2, 4, 6]\nmass_kg = [900, 1250]")
+    store = tmp_path / "store"
+    res = invoke("run", f, "--store", store, "--executor", "serial", "--solver", CLOSED_FORM,
+                 "--no-progress")
+    assert res.exit_code == 0, res.output
+    assert "6 jobs (6 ok, 0 failed; 5 warm-started" in res.output
+
+    res = invoke("status", f, "--store", store)
+    assert res.exit_code == 0 and "6 ok, 0 failed, 0 pending" in res.output
+    st = json.loads(invoke("status", f, "--store", store, "--json").output)
+    assert (st["ok"], st["failed"], st["pending"]) == (6, 0, 0)
+
+    runs = pd.read_parquet(store / "mini" / "runs")
+    key = runs.key.iloc[0]
+    res = invoke("show", key[:8], "--store", store)
+    assert res.exit_code == 0 and key in res.output and "dv_total_mps" in res.output
+    assert "m/s" in res.output and "trajectory: 11 nodes" in res.output
+    rec = json.loads(invoke("show", key, "--store", store, "--json").output)
+    assert rec["key"] == key and rec["status"] == "ok"
+    res = invoke("show", key, "--store", store, "--trajectory")
+    assert "alt_m" in res.output and "arm9_deg" not in res.output
+    res = runner.invoke(app, ["show", "ffffffffffff", "--store", str(store)])
+    assert res.exit_code == 1 and "no run with key" in res.output
+
+    res = invoke("query", f, "--store", store, "--where", "mass_kg = 900 AND status = 'ok'",
+                 "--columns", "key,delta_i_target_deg", "--columns", "dv_total_mps",
+                 "--sort", "delta_i_target_deg DESC")
+    assert res.exit_code == 0, res.output
+    lines = res.output.strip().splitlines()
+    assert lines[0].split() == ["key", "delta_i_target_deg", "dv_total_mps"]
+    assert [ln.split()[1] for ln in lines[1:]] == ["6.0", "4.0", "2.0"]
+    res = invoke("query", f, "--store", store)   # default columns include the axes
+    assert "mass_kg" in res.output.splitlines()[0] and "savings_pct" in res.output
+    out = tmp_path / "q.csv"
+    res = invoke("query", f, "--store", store, "--csv", out)
+    assert res.exit_code == 0 and "wrote 6 rows" in res.output
+    csv = pd.read_csv(out)
+    assert len(csv) == 6 and "peak_heat_w_cm2" in csv.columns
+    res = runner.invoke(app, ["query", str(f), "--store", str(store), "--columns", "dv"])
+    assert res.exit_code == 2 and "unknown column 'dv'" in res.output
+    res = runner.invoke(app, ["query", str(f), "--store", str(store), "--where", "nope > 1"])
+    assert res.exit_code == 2 and "invalid query" in res.output
+
+
+def test_invalid_study_gives_its_error(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text('name = "bad"\n[vehicle]\nn_arms = 30\n[mission]\ndelta_i_target_deg = 5\n')
+    for cmd in ("run", "status", "query"):
+        res = runner.invoke(app, [cmd, str(f), "--store", str(tmp_path)])
+        assert res.exit_code == 2
+        assert f"{f}: vehicle.n_arms = 30 is not allowed: must be an integer in [3, 24]" \
+            in res.output
+    res = runner.invoke(app, ["run", str(tmp_path / "missing.toml")])
+    assert res.exit_code == 2
+
+
+def test_lazy_plugin_commands(monkeypatch):
+    monkeypatch.setitem(cli.LAZY_COMMANDS, "hello", "test_cli:hello_cmd")
+    monkeypatch.setitem(cli.LAZY_COMMANDS, "ghost", "no_such_module_xyz:cmd")
+    res = invoke("--help")
+    assert "hello" in res.output and "ghost" not in res.output
+    res = invoke("hello", "--name", "aeroshell")
+    assert res.exit_code == 0 and "hello aeroshell" in res.output
+    monkeypatch.setitem(cli.LAZY_COMMANDS, "broken", "test_cli:no_such_function")
+    res = runner.invoke(app, ["broken"])
+    assert res.exit_code == 1 and "cannot be loaded" in res.output
+
+
+# ---------------------------------------------------------------- real processes
+
+def _cli(*args, **kw):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(TESTS), str(ROOT)]))
+    return subprocess.Popen([sys.executable, "-m", "tradespace.cli", *map(str, args)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env, **kw)
+
+
+def _rows_on_disk(store: Path, name: str) -> int:
+    d = store / name / "runs"
+    return sum(pq_rows(p) for p in d.glob("*.parquet")) if d.is_dir() else 0
+
+
+def pq_rows(p: Path) -> int:
+    import pyarrow.parquet as pq
+    try:
+        return pq.ParquetFile(p).metadata.num_rows
+    except (FileNotFoundError, OSError):
+        return 0
+
+
+def _wait_rows(store, name, n, proc, timeout=60):
+    t_end = time.monotonic() + timeout
+    while _rows_on_disk(store, name) < n:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < t_end, "sweep did not progress"
+        time.sleep(0.02)
+
+
+def test_kill_and_resume_for_real(tmp_path):
+    """kill -9 mid-sweep, then Ctrl-C mid-sweep, then resume: exactly one row per key,
+    every result finished before a kill kept unchanged, no orphan trajectory."""
+    f = write_study(tmp_path, "delta_i_target_deg = {start = 1, stop = 40, step = 1}",
+                    name="killme")
+    store = tmp_path / "store"
+    args = ("run", f, "--store", store, "--jobs", "2", "--solver", "test_cli:slow_solve",
+            "--no-progress")
+
+    proc = _cli(*args)
+    _wait_rows(store, "killme", 6, proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+    before = pd.read_parquet(store / "killme" / "runs")
+    assert before.key.is_unique and len(before) >= 6
+
+    proc = _cli(*args)
+    _wait_rows(store, "killme", len(before) + 6, proc)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted: run again to resume" in out
+    middle = pd.read_parquet(store / "killme" / "runs")
+    assert middle.key.is_unique and len(middle) > len(before)
+
+    proc = _cli(*args)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    after = pd.read_parquet(store / "killme" / "runs")
+    study = load_study(f)
+    assert len(after) == 40 and after.key.is_unique and set(after.key) == set(study.by_key)
+    assert (after.status == "ok").all()
+    kept = after.set_index("key").finished_at
+    for df in (before, middle):   # nothing finished was lost or re-run
+        assert (kept.loc[df.key].values == df.set_index("key").finished_at.values).all()
+    con = duckdb.connect()
+    n, n_keys = con.execute(f"SELECT count(*), count(DISTINCT key) FROM read_parquet("
+                            f"'{store}/killme/runs/*.parquet')").fetchone()
+    assert n == n_keys == 40
+    traj = pd.read_parquet(store / "killme" / "trajectories")
+    assert set(traj.key) == set(after.key) and traj.groupby("key").size().eq(11).all()
+    assert "skipped (already stored)" in out
+
+
+def test_subprocess_end_to_end_local_pool(tmp_path):
+    f = write_study(tmp_path, "delta_i_target_deg = [3, 6, 9, 12]\nnose_radius_m = [0.3, 0.5]")
+    store = tmp_path / "store"
+    proc = _cli("run", f, "--store", store, "--jobs", "2", "--solver", CLOSED_FORM)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert "8 jobs (8 ok, 0 failed" in out and "on 2 local worker(s)" in out
+    assert "ETA" in err   # the progress line
+    proc = _cli("status", f, "--store", store)
+    out, _ = proc.communicate(timeout=60)
+    assert "8 ok, 0 failed, 0 pending" in out
+
+
+# ---------------------------------------------------------------- the real solver
+
+def _importable(name: str) -> bool:
+    try:
+        return importlib.util.find_spec(name) is not None
+    except ImportError:
+        return False
+
+
+@pytest.mark.skipif(not _importable("tradespace.jobsolve"),
+                    reason="the solver module tradespace.jobsolve does not exist yet")
+def test_real_solver_tiny_study(tmp_path):
+    f = write_study(tmp_path, "delta_i_target_deg = [5, 6]", name="real",
+                    extra="max_iter = 500\n")
+    f.write_text(f.read_text().replace("n_intervals = 10", "n_intervals = 20")
+                 .replace("max_wall_s = 5", "max_wall_s = 60"))
+    store = tmp_path / "store"
+    res = invoke("run", f, "--store", store, "--executor", "serial", "--no-progress")
+    assert res.exit_code == 0, res.output
+    runs = pd.read_parquet(store / "real" / "runs").set_index("delta_i_target_deg")
+    assert len(runs) == 2
+    ok = runs[runs.status == "ok"]
+    assert (ok.dv_total_mps > 0).all() and (ok.iterations > 0).all()
+    if runs.loc[5.0, "status"] == "ok":
+        assert runs.loc[6.0, "warm_start_from"] == runs.loc[5.0, "key"]
+    traj = pd.read_parquet(store / "real" / "trajectories")
+    assert traj[traj.key.isin(ok.key)].groupby("key").size().eq(21).all()

@@ -1,0 +1,129 @@
+"""Skip-entry optimal control, problem (28): fast real solves of the paper's vehicle.
+
+Bounds used below and why:
+- Δi on target to 1e-6° : the Δi-target mode imposes cos i_f = cos Δi as an
+  equality solved to IPOPT's tolerance (1e-8 in scaled units).
+- re-integration defect < 1e-4 (scaled state units: 100 km, 7 km/s, 0.1 rad...):
+  one RK4 step per ~10 s interval has a local error O(dt^5 f^(5)); measured ~2e-6.
+  1e-4 is 10 m of altitude or 0.7 m/s of speed, far below anything the reports show.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from tradespace.aero import MorphingAeroshell
+from tradespace.constants import DEG, EARTH
+from tradespace.ocp import ControlBands, SkipEntrySolver, SolveOptions, Target
+from tradespace.ocp.skip import make_bounds
+from tradespace.orbit import interface_dv, plane_change_dv
+
+BANDS = ControlBands(arm_deg=2.0, alpha_deg=1.0)
+
+
+@pytest.fixture(scope="module")
+def solver():
+    return SkipEntrySolver(MorphingAeroshell())
+
+
+@pytest.fixture(scope="module")
+def sol10(solver):
+    return solver.solve(Target("delta_i", 10.0), mode="max_ld", bands=BANDS)
+
+
+def test_delta_i_target_reached_and_dynamics_obeyed(sol10):
+    s = sol10
+    assert s.success, s.message
+    assert s.delta_i_deg == pytest.approx(10.0, abs=1e-6)
+    # re-integration by DOP853 (independent of the NLP's RK4): see module docstring
+    assert s.reint.max_defect < 1e-4
+    assert abs(s.reint.end_error[0]) < 10.0  # m of altitude after the whole skip
+    assert abs(s.reint.end_error[3]) < 1.0  # m/s
+    # boundary conditions of (28)
+    R = EARTH.radius
+    assert s.X[0, 0] - R >= 130e3 - 0.01 and s.X[-1, 0] - R >= 130e3 - 0.01  # IPOPT bound tol
+    assert s.X[0, 1] == pytest.approx(0) and s.X[0, 2] == pytest.approx(0)
+    assert s.X[0, 5] == pytest.approx(0)
+    assert -90 * DEG - 1e-9 <= s.X[0, 4] <= 1e-9 and s.X[-1, 4] >= -1e-9
+    # max-L/D bands: side arms 68-70, others 18-20, alpha 8-10, bank 60-90 deg
+    U = s.U / DEG
+    assert np.all(U[:, [0, 4]] >= 68 - 1e-6) and np.all(U[:, [1, 2, 3, 5, 6, 7]] <= 20 + 1e-6)
+    assert np.all((U[:, 8] >= 8 - 1e-6) & (U[:, 8] <= 10 + 1e-6))
+    assert np.all((U[:, 9] >= 60 - 1e-6) & (U[:, 9] <= 90 + 1e-6))
+
+
+def test_budget_is_the_orbit_module_budget(sol10):
+    """The NLP's smooth cost equals eqs. (25)-(27) evaluated independently."""
+    s = sol10
+    d = interface_dv(tuple(s.X[0]), 0.0, tuple(s.X[-1]), s.tf, EARTH)
+    assert s.dv_total_mps == pytest.approx(float(d.dv_total), rel=1e-12)
+    assert s.objective == pytest.approx(
+        (float(d.dv_deorbit) ** 2 + float(d.dv_recirc) ** 2) / 1e6, rel=1e-6, abs=1e-9)
+    pc = float(plane_change_dv(10 * DEG, 130e3, EARTH))
+    assert s.savings_pct == pytest.approx(100 * (1 - s.dv_total_mps / pc), rel=1e-12)
+    # a skip that saves nothing would not be worth solving: the paper's claim
+    assert s.dv_total_mps < pc
+
+
+def test_heading_and_delta_i_targets_agree(solver, sol10):
+    """The paper's way (a heading target, Δi computed after) and ours (Δi imposed)
+    agree: the heading that gives Δi = 10° is found by secant iteration on heading
+    solves, and its cost matches the Δi-target optimum. The Δi-target problem is
+    the heading problem with the heading freed, so its cost can only be lower."""
+    h0, h1 = sol10.heading_f_deg - 0.3, sol10.heading_f_deg + 0.3
+    s0 = solver.solve(Target("heading", h0), mode="max_ld", bands=BANDS, warm=sol10)
+    s1 = solver.solve(Target("heading", h1), mode="max_ld", bands=BANDS, warm=sol10)
+    for _ in range(6):
+        assert s0.success and s1.success
+        h2 = h1 + (10.0 - s1.delta_i_deg) * (h1 - h0) / (s1.delta_i_deg - s0.delta_i_deg)
+        s0, s1, h0, h1 = s1, solver.solve(Target("heading", h2), mode="max_ld", bands=BANDS,
+                                          warm=s1), h1, h2
+        if abs(s1.delta_i_deg - 10.0) < 1e-4:
+            break
+    assert s1.delta_i_deg == pytest.approx(10.0, abs=1e-4)
+    assert sol10.objective <= s1.objective + 1e-6
+    # measured: 1053.4 vs 1037.1 m/s (1.6%): fixing the heading fixes where the exit
+    # conic's node falls, which the Δi target leaves free. Agreement within 2.5%.
+    assert s1.dv_total_mps == pytest.approx(sol10.dv_total_mps, rel=0.025)
+
+
+def test_warm_start_from_neighbour(solver, sol10):
+    w = solver.solve(Target("delta_i", 11.0), mode="max_ld", bands=BANDS, warm=sol10)
+    assert w.success and w.attempts[0][0] == "warm"
+    assert w.delta_i_deg == pytest.approx(11.0, abs=1e-6)
+    # a larger plane change costs more
+    assert w.dv_total_mps > sol10.dv_total_mps
+
+
+def test_midpoint_band_respected(solver, sol10):
+    band = (70.0, 75.0)  # below the unconstrained middle node (~83 km): the band is active
+    s = solver.solve(Target("delta_i", 10.0), mode="max_ld", bands=BANDS, mid_band_km=band,
+                     warm=sol10)
+    assert s.success, s.message
+    mid = (s.X[s.U.shape[0] // 2, 0] - EARTH.radius) / 1e3
+    assert band[0] - 1e-6 <= mid <= band[1] + 1e-6
+    assert s.reint.max_defect < 1e-4
+    # forcing the vehicle off its optimum cannot lower the cost
+    assert s.objective >= sol10.objective - 1e-9
+
+
+def test_unreachable_target_fails_without_raising():
+    """A 1500 kg shell banded at max L/D cannot turn 85° in one skip from 130 km."""
+    s = SkipEntrySolver(MorphingAeroshell(), options=SolveOptions(max_iter=60))
+    sol = s.solve(Target("delta_i", 85.0), mode="max_ld", bands=BANDS)
+    assert not sol.success
+    assert sol.status != "Solve_Succeeded" or abs(sol.delta_i_deg - 85.0) > 1e-3
+    assert "not reached" in sol.message
+    assert sol.X.shape == (51, 6)  # the best iterate is kept
+
+
+def test_bad_mode_and_target_are_clear_errors():
+    v = MorphingAeroshell()
+    with pytest.raises(ValueError, match="mode"):
+        make_bounds(v, 10, Target("delta_i", 5.0), mode="fastest")
+    with pytest.raises(ValueError, match=r"\(0, 90\]"):
+        Target("delta_i", -3.0)
+    with pytest.raises(ValueError, match="kind"):
+        Target("inclination", 3.0)
+    assert math.isfinite(float(plane_change_dv(0.1, 130e3)))

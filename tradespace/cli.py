@@ -1,0 +1,309 @@
+"""The ``tradespace`` command line (typer). Commands only parse arguments and call
+library functions (:mod:`tradespace.study`, :mod:`tradespace.runner`,
+:mod:`tradespace.store`).
+
+Commands defined in other modules are loaded lazily, only when invoked or listed:
+add ``"name": "module:attribute"`` to :data:`LAZY_COMMANDS` (or call
+:func:`register_lazy_command`, or declare an entry point in the group
+``tradespace.commands``). The attribute may be a plain function (typer turns its
+signature into options), a ``typer.Typer`` or a click command.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import enum
+import importlib
+import importlib.util
+import json
+import signal
+import sys
+from pathlib import Path
+from typing import Optional
+
+import click
+import typer
+from typer.core import TyperGroup
+
+from .runner import EXECUTORS, SOLVER_ENV
+
+#: Commands living in other modules: name → "module:attribute". A command is listed
+#: only if its module exists.
+LAZY_COMMANDS: dict[str, str] = {
+    "validate": "tradespace.validate:validate_cmd",
+    "report": "tradespace.report:report_cmd",
+}
+ENTRY_POINT_GROUP = "tradespace.commands"
+
+
+def register_lazy_command(name: str, target: str) -> None:
+    """Make ``tradespace NAME`` run ``target`` ("module:attribute"), imported on use."""
+    LAZY_COMMANDS[name] = target
+
+
+def _lazy_targets() -> dict[str, str]:
+    targets = dict(LAZY_COMMANDS)
+    with contextlib.suppress(Exception):
+        from importlib.metadata import entry_points
+        for ep in entry_points(group=ENTRY_POINT_GROUP):
+            targets.setdefault(ep.name, ep.value)
+    return targets
+
+
+def _module_exists(target: str) -> bool:
+    try:
+        return importlib.util.find_spec(target.partition(":")[0]) is not None
+    except (ImportError, ValueError):
+        return False
+
+
+def _load_command(name: str, target: str) -> click.Command:
+    mod_name, _, attr = target.partition(":")
+    try:
+        obj = getattr(importlib.import_module(mod_name), attr)
+    except Exception as exc:
+        message = f"command {name!r} ({target}) cannot be loaded: {type(exc).__name__}: {exc}"
+
+        @click.command(name=name, help=f"(unavailable) {message}")
+        def unavailable():
+            typer.echo(f"error: {message}", err=True)
+            raise typer.Exit(1)
+        return unavailable
+    if isinstance(obj, click.Command):
+        return obj
+    if isinstance(obj, typer.Typer):
+        cmd = typer.main.get_command(obj)
+    else:
+        sub = typer.Typer()
+        sub.command(name=name)(obj)
+        cmd = typer.main.get_command(sub)
+    cmd.name = name
+    return cmd
+
+
+class LazyGroup(TyperGroup):
+    """A typer group that also lists and loads :data:`LAZY_COMMANDS`."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        names = list(super().list_commands(ctx))
+        names += [n for n, t in _lazy_targets().items() if n not in names and _module_exists(t)]
+        return names
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        cmd = super().get_command(ctx, cmd_name)
+        if cmd is None:
+            target = _lazy_targets().get(cmd_name)
+            if target is not None and _module_exists(target):
+                cmd = _load_command(cmd_name, target)
+        return cmd
+
+
+app = typer.Typer(
+    name="tradespace",
+    cls=LazyGroup,
+    help="Trade studies of shape-morphing aeroshells for skip-entry plane change: run "
+         "sweeps of optimal-control solves into a Parquet results store and query them.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_show_locals=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+#: ``--executor`` choices: the runner's executor registry.
+ExecutorName = enum.Enum("ExecutorName", {k: k for k in sorted(EXECUTORS)}, type=str)
+
+STUDY_ARG = typer.Argument(..., metavar="STUDY.toml", help="Study file (TOML).",
+                           dir_okay=False)
+STORE_OPT = typer.Option(Path("data"), "--store", "-s", metavar="DIR",
+                         help="Results store directory; the study lives in DIR/NAME/.")
+
+
+def _fail(message: str, code: int = 1):
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(code)
+
+
+@contextlib.contextmanager
+def _errors():
+    """Turn library errors into a one-line message and an exit code (2: bad input)."""
+    from .runner import RunnerError
+    from .store import QueryError, StoreError
+    from .study import StudyError
+
+    try:
+        yield
+    except StudyError as exc:
+        _fail(str(exc), 2)
+    except QueryError as exc:
+        _fail(str(exc), 2)
+    except (StoreError, RunnerError) as exc:
+        _fail(str(exc), 1)
+
+
+def _load(path: Path):
+    from .study import load_study
+
+    return load_study(path)
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+@app.command("run")
+def run_cmd(
+    study_file: Path = STUDY_ARG,
+    store: Path = STORE_OPT,
+    jobs: Optional[int] = typer.Option(  # noqa: UP045 - typer needs Optional here on 3.10
+        None, "--jobs", "-j", min=1,
+        help="Worker processes of the local executor (default: all cores)."),
+    executor: ExecutorName = typer.Option(
+        "local", "--executor", "-e",
+        help="serial: in this process; local: a pool of worker processes."),
+    retry_failed: bool = typer.Option(
+        False, "--retry-failed", help="Also re-run jobs whose stored result failed."),
+    dry_run: bool = typer.Option(
+        False, "--dry-run", help="Print the grid size and a sample of jobs; run nothing."),
+    progress: bool = typer.Option(True, "--progress/--no-progress",
+                                  help="Show a progress bar on stderr."),
+    solver: Optional[str] = typer.Option(  # noqa: UP045
+        None, "--solver", hidden=True, envvar=SOLVER_ENV,
+        help="Solve function as module:function (for testing and plugins)."),
+    kill_margin: Optional[float] = typer.Option(  # noqa: UP045
+        None, "--kill-margin", hidden=True, min=0.0,
+        help="Seconds beyond a job's max_wall_s before its worker is killed."),
+):
+    """Run a study's jobs that are not in the store yet (resumable: re-run to continue).
+
+    Each result is stored as soon as it is done; Ctrl-C or kill loses nothing finished.
+    """
+    from .runner import plan_text, run_study
+
+    with _errors():
+        study = _load(study_file)
+        if dry_run:
+            typer.echo(plan_text(study, store, retry_failed=retry_failed))
+            return
+        previous = None
+        with contextlib.suppress(ValueError):  # not in the main thread
+            previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+        try:
+            summary = run_study(study, store, executor=executor.value, n_workers=jobs,
+                                retry_failed=retry_failed, solver=solver,
+                                progress="auto" if progress else False,
+                                kill_margin_s=kill_margin)
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
+    typer.echo(summary.format())
+    if summary.interrupted:
+        raise typer.Exit(130)
+
+
+@app.command("status")
+def status_cmd(
+    study_file: Path = STUDY_ARG,
+    store: Path = STORE_OPT,
+    as_json: bool = typer.Option(False, "--json", help="Print the status as JSON."),
+):
+    """Done / failed / pending jobs of a study, with the reasons of the failures."""
+    from .runner import study_status
+
+    with _errors():
+        st = study_status(_load(study_file), store)
+    typer.echo(json.dumps(st.to_dict(), indent=2) if as_json else st.format())
+
+
+@app.command("show")
+def show_cmd(
+    key: str = typer.Argument(..., help="Job key (a unique prefix is enough)."),
+    store: Path = STORE_OPT,
+    as_json: bool = typer.Option(False, "--json", help="Print the runs row as JSON."),
+    trajectory: bool = typer.Option(False, "--trajectory", "-t",
+                                    help="Also print the trajectory nodes."),
+):
+    """One run's parameters, results and solver record."""
+    from .store import Store, format_run
+
+    with _errors():
+        st = Store(store)
+        found = st.find(key)
+        if not found:
+            _fail(f"no run with key {key!r} in {store}")
+        if len({row["key"] for _, row in found}) > 1:
+            keys = ", ".join(sorted({row["key"] for _, row in found})[:10])
+            _fail(f"key prefix {key!r} is ambiguous: {keys}")
+        for study, row in found:
+            traj = st.read_trajectory(study, row["key"])
+            if as_json:
+                rec = {k: (v.isoformat() if hasattr(v, "isoformat") else v)
+                       for k, v in row.to_dict().items()}
+                typer.echo(json.dumps(rec, indent=2, default=str, allow_nan=True))
+            else:
+                typer.echo(format_run(study, row, len(traj)))
+            if trajectory and not traj.empty:
+                typer.echo(traj.dropna(axis=1, how="all").to_string(index=False))
+
+
+_DEFAULT_COLUMNS = ("key", "status", "dv_total_mps", "savings_pct", "savings_parking_pct",
+                    "peak_heat_w_cm2", "max_g", "iterations", "solve_s", "warm_start_from")
+
+
+@app.command("query")
+def query_cmd(
+    study_file: Path = STUDY_ARG,
+    store: Path = STORE_OPT,
+    where: Optional[str] = typer.Option(  # noqa: UP045
+        None, "--where", "-w", metavar="SQL",
+        help="DuckDB filter, e.g. \"status = 'ok' AND savings_pct > 30\"."),
+    columns: Optional[list[str]] = typer.Option(  # noqa: UP045
+        None, "--columns", "-c",
+        help="Columns to show, comma-separated or repeated; 'all' for every column "
+             "(default: key, status, the grid axes and the main results; CSV: all)."),
+    sort: Optional[str] = typer.Option(  # noqa: UP045
+        None, "--sort", metavar="SQL", help="ORDER BY expression, e.g. 'dv_total_mps DESC'."),
+    limit: Optional[int] = typer.Option(  # noqa: UP045
+        None, "--limit", "-n", min=0, help="At most this many rows (terminal default 50)."),
+    csv: Optional[Path] = typer.Option(  # noqa: UP045
+        None, "--csv", metavar="FILE", help="Write the rows to a CSV file."),
+    all_rows: bool = typer.Option(
+        False, "--all", help="Include stored rows whose keys are not in the study's grid."),
+):
+    """Query a study's runs (DuckDB SQL filters); print them or write CSV."""
+    import pandas as pd
+
+    from .store import Store, query_runs
+
+    with _errors():
+        study = _load(study_file)
+        cols = [c.strip() for item in (columns or []) for c in item.split(",") if c.strip()]
+        if cols == ["all"]:
+            cols = []
+        elif not cols and csv is None:
+            axes = [a for a in study.axes if a != "mid_alt_band_km"]
+            if "mid_alt_band_km" in study.axes:
+                axes += ["mid_alt_min_km", "mid_alt_max_km"]
+            cols = list(dict.fromkeys([_DEFAULT_COLUMNS[0], _DEFAULT_COLUMNS[1], *axes,
+                                       *_DEFAULT_COLUMNS[2:]]))
+        display_limit = limit if limit is not None or csv is not None else 50
+        df = query_runs(Store(store), study.name, where=where, columns=cols or None,
+                        keys=None if all_rows else list(study.by_key), order_by=sort,
+                        limit=limit)
+    if csv is not None:
+        df.to_csv(csv, index=False)
+        typer.echo(f"wrote {len(df)} rows to {csv}")
+        return
+    shown = df if display_limit is None else df.head(display_limit)
+    with pd.option_context("display.max_columns", None, "display.width", 200,
+                           "display.max_colwidth", 40):
+        typer.echo(shown.to_string(index=False) if len(shown) else "(no rows)")
+    if len(df) > len(shown):
+        typer.echo(f"… {len(df) - len(shown)} more rows (use --limit or --csv)")
+
+
+def main() -> None:  # pragma: no cover
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(app())

@@ -1,0 +1,680 @@
+"""The embedded results store: Parquet part files, atomic writes, one row per key.
+
+Layout of a store directory (``--store DIR``, default ``data/``)::
+
+    DIR/NAME/runs/*.parquet          one row per job key (schema: tradespace.schema)
+    DIR/NAME/trajectories/*.parquet  one row per (key, node)
+    DIR/NAME/history/*.parquet       failed runs rows replaced by --retry-failed
+    DIR/NAME/.lock                   held (flock) by the one process writing the study
+
+Both tables are plain directories of Parquet files, so ``pandas.read_parquet(DIR/NAME/runs)``
+and DuckDB's ``read_parquet('DIR/NAME/runs/*.parquet')`` read them without this package.
+
+How the guarantees are kept
+---------------------------
+* **Atomic files.** Every file is written under a temporary name starting with ``.``
+  (ignored by pyarrow, pandas and the ``*.parquet`` glob), flushed and fsync'ed, then
+  renamed into place with :func:`os.replace` and the directory fsync'ed. A reader never
+  sees a partial file; a crash leaves at most a temporary file, removed at the next open.
+* **Commit marker.** A job's trajectory part is written before its runs row; the runs row
+  commits the job. A trajectory whose key has no runs row is an orphan (the job was killed
+  between the two writes); :meth:`StudyWriter.repair` removes orphans when a study is
+  opened for writing, so a re-run of the job cannot duplicate its nodes.
+* **One row per key.** The runner never writes a key twice in one run, and skips keys that
+  already have a row. ``--retry-failed`` first *moves* the failed rows it will re-run to
+  ``history/`` (one crash-safe compaction), so a retried key never has two rows.
+* **Crash-safe compaction.** Part files (``…-p-….parquet``, one per job) are merged into
+  compacted files (``…-c-….parquet``) at the start and end of a run and every
+  ``compact_every`` jobs. A compacted file lists in its Parquet metadata the files it
+  replaces; it is renamed into place *before* those are deleted, and any replaced file a
+  crash left behind is deleted at the next open (and ignored by this module's readers).
+  Compaction also unifies the schema of all files (e.g. when a study gains arm columns),
+  since pandas reads a directory with the first file's schema.
+* **Single writer.** Opening a study for writing takes an exclusive ``flock`` on
+  ``DIR/NAME/.lock``; the OS releases it when the process dies, even by ``kill -9``.
+
+Readers in this module (:meth:`Store.read_runs`, …) additionally ignore replaced files,
+drop orphan trajectories and de-duplicate by key (the later ``finished_at`` wins), so they
+give one row per key even while a run is writing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import difflib
+import json
+import os
+import secrets
+import time
+from collections.abc import Iterable, Sequence
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from .schema import (
+    MAX_ARMS,
+    RUNS_COLUMNS,
+    n_arm_columns_of,
+    runs_schema,
+    trajectory_schema,
+)
+
+try:  # POSIX advisory locks; on other platforms the lock is a no-op
+    import fcntl
+except ImportError:  # pragma: no cover
+    fcntl = None
+
+RUNS, TRAJECTORIES, HISTORY = "runs", "trajectories", "history"
+DEFAULT_STORE = Path("data")
+_REPLACES = b"tradespace.replaces"
+#: Compression of compacted files; per-job parts use snappy (zstd's per-column set-up
+#: costs ~3 ms on a one-row file with 70 columns).
+_COMPRESSION = "zstd"
+_PART_COMPRESSION = "snappy"
+
+
+class StoreError(RuntimeError):
+    """A problem with the store that stops a command (not a solver failure)."""
+
+
+class StoreLocked(StoreError):
+    """Another process is writing this study."""
+
+
+# ---------------------------------------------------------------- file primitives
+
+def _fsync_dir(directory: Path) -> None:
+    fd = os.open(directory, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def part_name(kind: str) -> str:
+    """A new file name: time-ordered, unique, ``kind`` "p" (part) or "c" (compacted)."""
+    return f"{time.time_ns():020d}-{kind}-{os.getpid()}-{secrets.token_hex(4)}.parquet"
+
+
+def write_parquet_atomic(table: pa.Table, directory: Path, name: str, *,
+                         durable: bool = True, row_group_size: int | None = None,
+                         compression: str = _COMPRESSION) -> Path:
+    """Write ``table`` to ``directory/name`` atomically (temp file, fsync, rename)."""
+    directory = Path(directory)
+    final = directory / name
+    tmp = directory / f".{name}.{secrets.token_hex(3)}.tmp"
+    try:
+        with open(tmp, "wb") as f:
+            pq.write_table(table, f, compression=compression, row_group_size=row_group_size)
+            f.flush()
+            if durable:
+                os.fsync(f.fileno())
+        os.replace(tmp, final)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    if durable:
+        _fsync_dir(directory)
+    return final
+
+
+@lru_cache(maxsize=4096)
+def _replaced_by(path: str) -> tuple[str, ...]:
+    """Names of the files a compacted file replaces (from its Parquet metadata)."""
+    meta = pq.read_schema(path).metadata or {}
+    raw = meta.get(_REPLACES)
+    return tuple(json.loads(raw)) if raw else ()
+
+
+def _is_data_file(p: Path) -> bool:
+    return p.name.endswith(".parquet") and not p.name.startswith((".", "_"))
+
+
+def _listing(directory: Path) -> tuple[list[Path], list[Path]]:
+    """(live files in time order, files replaced by a compacted file that still exist)."""
+    if not directory.is_dir():
+        return [], []
+    files = sorted(p for p in directory.iterdir() if _is_data_file(p))
+    replaced = set()
+    for p in files:
+        if "-c-" in p.name:
+            with contextlib.suppress(FileNotFoundError):
+                replaced.update(_replaced_by(str(p)))
+    live = [p for p in files if p.name not in replaced]
+    return live, [p for p in files if p.name in replaced]
+
+
+def align(table: pa.Table, schema: pa.Schema) -> pa.Table:
+    """``table`` with exactly ``schema``'s columns (missing ones null, types cast)."""
+    cols = []
+    for f in schema:
+        if f.name in table.column_names:
+            col = table.column(f.name)
+            if col.type != f.type:
+                col = col.cast(f.type)
+        else:
+            col = pa.nulls(table.num_rows, f.type)
+        cols.append(col)
+    return pa.Table.from_arrays(cols, schema=schema)
+
+
+def _read_files(files: Sequence[Path], schema: pa.Schema, columns=None, filters=None
+                ) -> list[pa.Table]:
+    out = []
+    for p in files:
+        t = pq.read_table(p, filters=filters)
+        t = align(t, schema)
+        out.append(t.select(columns) if columns else t)
+    return out
+
+
+def _retrying(fn, attempts: int = 5):
+    """Call ``fn``; retry if a file vanished (a concurrent compaction)."""
+    for i in range(attempts):
+        try:
+            return fn()
+        except FileNotFoundError:
+            if i == attempts - 1:
+                raise
+            time.sleep(0.05 * (i + 1))
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+# ---------------------------------------------------------------- tables from records
+
+def rows_to_table(rows: Sequence[dict], schema: pa.Schema | None = None) -> pa.Table:
+    """Runs rows (dicts keyed by column name) → Arrow table; NaN stored as null."""
+    schema = schema or runs_schema()
+    arrays = []
+    for f in schema:
+        vals = [r.get(f.name) for r in rows]
+        if pa.types.is_floating(f.type):
+            vals = [None if v is None else float(v) for v in vals]
+            arrays.append(pa.array(np.array(vals, dtype=float) if vals else [], type=f.type,
+                                   from_pandas=True))
+        else:
+            arrays.append(pa.array(vals, type=f.type))
+    return pa.Table.from_arrays(arrays, schema=schema)
+
+
+def trajectory_table(key: str, trajectory: dict, schema: pa.Schema) -> pa.Table:
+    """A solver trajectory (column → 1-D array over nodes) → Arrow table for ``key``.
+
+    Columns the schema lacks are dropped; schema columns the trajectory lacks are null;
+    NaN is stored as null. Raises ValueError if the arrays differ in length or an arm
+    column does not fit the schema.
+    """
+    lengths = {k: len(np.atleast_1d(v)) for k, v in trajectory.items()}
+    if not lengths:
+        raise ValueError("empty trajectory")
+    n = next(iter(lengths.values()))
+    if any(m != n for m in lengths.values()):
+        raise ValueError(f"trajectory arrays differ in length: {lengths}")
+    for k in trajectory:
+        if k.startswith("arm") and k.endswith("_deg") and k not in schema.names:
+            raise ValueError(f"trajectory column {k} exceeds the store's "
+                             f"{n_arm_columns_of(schema)} arm columns")
+    arrays = []
+    for f in schema:
+        if f.name == "key":
+            arrays.append(pa.array([key] * n, type=f.type))
+        elif f.name == "node" and "node" not in trajectory:
+            arrays.append(pa.array(np.arange(n), type=f.type))
+        elif f.name in trajectory:
+            v = np.asarray(trajectory[f.name])
+            if pa.types.is_floating(f.type):
+                arrays.append(pa.array(v.astype(float), type=f.type, from_pandas=True))
+            else:
+                arrays.append(pa.array(v.astype(np.int64), type=f.type))
+        else:
+            arrays.append(pa.nulls(n, f.type))
+    return pa.Table.from_arrays(arrays, schema=schema)
+
+
+def _dedupe_runs(table: pa.Table) -> pa.Table:
+    """One row per key: the latest ``finished_at`` wins (ties: the later file/row)."""
+    n = table.num_rows
+    if n == 0 or pc.count_distinct(table.column("key")).as_py() == n:
+        return table
+    fin = table.column("finished_at").cast(pa.int64()).fill_null(np.iinfo(np.int64).min)
+    df = pd.DataFrame({"key": table.column("key").to_numpy(zero_copy_only=False),
+                       "fin": fin.to_numpy(), "i": np.arange(n)})
+    keep = df.sort_values(["fin", "i"]).drop_duplicates("key", keep="last")["i"].sort_values()
+    return table.take(pa.array(keep.to_numpy()))
+
+
+def _dedupe_by_last_file(tables: list[pa.Table]) -> pa.Table:
+    """Concatenate; for a key present in several tables keep only the last table's rows."""
+    kept, seen = [], pa.array([], type=pa.string())
+    for t in reversed(tables):
+        if t.num_rows == 0:
+            continue
+        if len(seen):
+            t = t.filter(pc.invert(pc.is_in(t.column("key"), value_set=seen)))
+        kept.append(t)
+        if t.num_rows:
+            seen = pa.concat_arrays([seen, pc.unique(t.column("key")).cast(pa.string())])
+    return pa.concat_tables(reversed(kept)) if kept else None
+
+
+def _keys_of(files: Sequence[Path]) -> pa.Array:
+    """The key column of some files, as one flat string array."""
+    chunks = [c.cast(pa.string()) for p in files
+              for c in pq.read_table(p, columns=["key"]).column("key").chunks]
+    return pa.concat_arrays(chunks) if chunks else pa.array([], type=pa.string())
+
+
+def _concat(tables: list[pa.Table], schema: pa.Schema) -> pa.Table:
+    return pa.concat_tables(tables) if tables else schema.empty_table()
+
+
+# ---------------------------------------------------------------- store
+
+class Store:
+    """A directory of studies (``--store DIR``)."""
+
+    def __init__(self, root: str | os.PathLike = DEFAULT_STORE, *, durable: bool = True):
+        self.root = Path(root)
+        self.durable = durable
+
+    def __repr__(self) -> str:
+        return f"Store({str(self.root)!r})"
+
+    def study_dir(self, study: str) -> Path:
+        return self.root / study
+
+    def table_dir(self, study: str, table: str) -> Path:
+        return self.root / study / table
+
+    def studies(self) -> list[str]:
+        """Names of the studies that have a runs table."""
+        if not self.root.is_dir():
+            return []
+        return sorted(p.name for p in self.root.iterdir() if (p / RUNS).is_dir())
+
+    def live_files(self, study: str, table: str) -> list[Path]:
+        return _listing(self.table_dir(study, table))[0]
+
+    # -- reading
+    def read_runs_table(self, study: str, columns: Sequence[str] | None = None) -> pa.Table:
+        """The runs table of a study as Arrow, one row per key (empty if none)."""
+        schema = runs_schema()
+
+        def read():
+            files = self.live_files(study, RUNS)
+            return _dedupe_runs(_concat(_read_files(files, schema), schema))
+
+        table = _retrying(read)
+        return table.select(list(columns)) if columns else table
+
+    def read_runs(self, study: str, columns: Sequence[str] | None = None) -> pd.DataFrame:
+        """The runs table of a study as a DataFrame, one row per key."""
+        return self.read_runs_table(study, columns).to_pandas()
+
+    def status_by_key(self, study: str) -> dict[str, str]:
+        """key → status ("ok" or "failed") of every stored run."""
+        t = self.read_runs_table(study, ["key", "status"])
+        return dict(zip(t.column("key").to_pylist(), t.column("status").to_pylist()))
+
+    def trajectory_schema(self, study: str) -> pa.Schema:
+        """The widest trajectories schema among the study's files (8 arms if none)."""
+        width = 0
+        for p in self.live_files(study, TRAJECTORIES):
+            with contextlib.suppress(FileNotFoundError):
+                width = max(width, n_arm_columns_of(pq.read_schema(p)))
+        return trajectory_schema(width or 8)
+
+    def read_trajectories(self, study: str, keys: Iterable[str] | None = None) -> pd.DataFrame:
+        """Trajectory nodes of committed runs (orphans dropped), sorted by key and node."""
+        keys = None if keys is None else list(keys)
+        committed = pa.array(self.read_runs_table(study, ["key"]).column("key").to_pylist(),
+                             type=pa.string())
+        if keys is not None:
+            committed = pc.filter(committed, pc.is_in(committed, value_set=pa.array(
+                keys, type=pa.string())))
+        schema = self.trajectory_schema(study)
+
+        def read():
+            filters = None if keys is None else [("key", "in", keys)] if keys else None
+            if keys == []:
+                return schema.empty_table()
+            tables = _read_files(self.live_files(study, TRAJECTORIES), schema, filters=filters)
+            t = _dedupe_by_last_file(tables)
+            return schema.empty_table() if t is None else t
+
+        t = _retrying(read)
+        t = t.filter(pc.is_in(t.column("key"), value_set=committed))
+        return t.sort_by([("key", "ascending"), ("node", "ascending")]).to_pandas()
+
+    def read_trajectory(self, study: str, key: str) -> pd.DataFrame:
+        """The nodes of one run (empty if it has none)."""
+        return self.read_trajectories(study, [key]).reset_index(drop=True)
+
+    def find(self, key_prefix: str) -> list[tuple[str, pd.Series]]:
+        """Runs whose key starts with ``key_prefix``, in every study: [(study, row)]."""
+        out = []
+        for study in self.studies():
+            t = self.read_runs_table(study)
+            mask = pc.starts_with(t.column("key"), key_prefix)
+            for _, row in t.filter(mask).to_pandas().iterrows():
+                out.append((study, row))
+        return out
+
+    # -- writing
+    def open(self, study: str, *, n_arm_columns: int = 8, compact_every: int = 64
+             ) -> StudyWriter:
+        """Open a study for writing: lock it and repair it (see :class:`StudyWriter`)."""
+        return StudyWriter(self, study, n_arm_columns=n_arm_columns,
+                           compact_every=compact_every)
+
+
+class StudyWriter:
+    """The single writer of one study; use as a context manager.
+
+    Opening takes the study's lock and runs :meth:`repair`; closing compacts and
+    releases the lock. :meth:`write` records one finished job durably.
+    """
+
+    def __init__(self, store: Store, study: str, *, n_arm_columns: int = 8,
+                 compact_every: int = 64):
+        self.store, self.study = store, study
+        self.durable = store.durable
+        self.compact_every = max(1, int(compact_every))
+        self.dir = store.study_dir(study)
+        self.runs_dir = self.dir / RUNS
+        self.traj_dir = self.dir / TRAJECTORIES
+        self.history_dir = self.dir / HISTORY
+        for d in (self.runs_dir, self.traj_dir, self.history_dir):
+            d.mkdir(parents=True, exist_ok=True)
+        self._lock_file = self._acquire_lock()
+        try:
+            existing = n_arm_columns_of(store.trajectory_schema(study)) \
+                if store.live_files(study, TRAJECTORIES) else 0
+            width = max(int(n_arm_columns), existing)
+            if not 1 <= width <= MAX_ARMS:
+                raise StoreError(f"n_arm_columns = {width} must be in [1, {MAX_ARMS}]")
+            self.runs_schema = runs_schema()
+            self.traj_schema = trajectory_schema(width)
+            self._parts = 0
+            self.last_repair = self.repair()
+        except BaseException:
+            self._release_lock()
+            raise
+
+    # -- lock
+    def _acquire_lock(self):
+        path = self.dir / ".lock"
+        f = open(path, "a+")  # noqa: SIM115 - held for the writer's lifetime
+        if fcntl is not None:
+            try:
+                fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                f.seek(0)
+                holder = f.read().strip() or "?"
+                f.close()
+                raise StoreLocked(f"study {self.study!r} in {self.store.root} is being "
+                                  f"written by another process (pid {holder}); wait for it "
+                                  f"to finish or stop it") from None
+        f.seek(0)
+        f.truncate()
+        f.write(f"{os.getpid()}\n")
+        f.flush()
+        return f
+
+    def _release_lock(self):
+        f, self._lock_file = getattr(self, "_lock_file", None), None
+        if f is not None:
+            with contextlib.suppress(OSError):
+                if fcntl is not None:
+                    fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+                f.close()
+
+    def __enter__(self) -> StudyWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self, *, compact: bool = True) -> None:
+        """Compact (if anything was written) and release the lock."""
+        if self._lock_file is None:
+            return
+        try:
+            if compact:
+                self.compact(full=True)
+        finally:
+            self._release_lock()
+
+    # -- repair and compaction
+    def repair(self) -> dict:
+        """Make the files consistent after any crash; returns what was done.
+
+        Removes temporary files and files already replaced by a compacted one, removes
+        orphan trajectories (no runs row), de-duplicates runs rows and merges part files,
+        and rewrites files whose schema differs from the current one.
+        """
+        report = {"temp_files": 0, "replaced_files": 0, "orphan_trajectories": 0,
+                  "compacted": []}
+        for d in (self.runs_dir, self.traj_dir, self.history_dir):
+            for p in d.iterdir():
+                if p.name.startswith(".") and p.name.endswith(".tmp"):
+                    p.unlink(missing_ok=True)
+                    report["temp_files"] += 1
+            _, replaced = _listing(d)
+            for p in replaced:
+                p.unlink(missing_ok=True)
+                report["replaced_files"] += 1
+        if self._needs_compaction(self.runs_dir, self.runs_schema):
+            self._compact_runs()
+            report["compacted"].append(RUNS)
+        committed = self._committed_keys()
+        traj_keys = pc.unique(_keys_of(self.store.live_files(self.study, TRAJECTORIES)))
+        orphans = pc.invert(pc.is_in(traj_keys, value_set=committed))
+        report["orphan_trajectories"] = pc.sum(orphans.cast(pa.int64())).as_py() or 0
+        if report["orphan_trajectories"] or self._needs_compaction(self.traj_dir,
+                                                                   self.traj_schema):
+            self._compact_trajectories(keep_keys=committed)
+            report["compacted"].append(TRAJECTORIES)
+        if self.durable:
+            for d in (self.runs_dir, self.traj_dir, self.history_dir):
+                _fsync_dir(d)
+        return report
+
+    def _needs_compaction(self, directory: Path, schema: pa.Schema) -> bool:
+        live, _ = _listing(directory)
+        if any("-p-" in p.name for p in live) or len(live) > 1:
+            return True
+        return any(not pq.read_schema(p).remove_metadata().equals(schema.remove_metadata())
+                   for p in live)
+
+    def _committed_keys(self) -> pa.Array:
+        return _keys_of(self.store.live_files(self.study, RUNS))
+
+    def _compact(self, directory: Path, schema: pa.Schema, files: list[Path], build,
+                 row_group_size: int | None = None) -> Path:
+        tables = _read_files(files, schema)
+        table = build(tables)
+        meta = dict(schema.metadata or {})
+        meta[_REPLACES] = json.dumps([p.name for p in files]).encode()
+        table = table.replace_schema_metadata(meta)
+        out = write_parquet_atomic(table, directory, part_name("c"), durable=self.durable,
+                                   row_group_size=row_group_size)
+        for p in files:
+            p.unlink(missing_ok=True)
+        if self.durable:
+            _fsync_dir(directory)
+        return out
+
+    def _compact_runs(self, drop_keys: pa.Array | None = None, parts_only: bool = False):
+        files = self.store.live_files(self.study, RUNS)
+        if parts_only:
+            files = [p for p in files if "-p-" in p.name]
+        if not files:
+            return
+
+        def build(tables):
+            t = _dedupe_runs(_concat(tables, self.runs_schema))
+            if drop_keys is not None:
+                t = t.filter(pc.invert(pc.is_in(t.column("key"), value_set=drop_keys)))
+            return t
+
+        self._compact(self.runs_dir, self.runs_schema, files, build)
+
+    def _compact_trajectories(self, keep_keys: pa.Array | None = None,
+                              parts_only: bool = False):
+        files = self.store.live_files(self.study, TRAJECTORIES)
+        if parts_only:
+            files = [p for p in files if "-p-" in p.name]
+        if not files:
+            return
+
+        def build(tables):
+            t = _dedupe_by_last_file(tables)
+            if t is None:
+                return self.traj_schema.empty_table()
+            if keep_keys is not None:
+                t = t.filter(pc.is_in(t.column("key"), value_set=keep_keys))
+            return t.sort_by([("key", "ascending"), ("node", "ascending")])
+
+        self._compact(self.traj_dir, self.traj_schema, files, build, row_group_size=65536)
+
+    def compact(self, full: bool = True) -> None:
+        """Merge part files: all files into one (``full``) or only the per-job parts."""
+        if full:
+            if self._needs_compaction(self.runs_dir, self.runs_schema):
+                self._compact_runs()
+            if self._needs_compaction(self.traj_dir, self.traj_schema):
+                self._compact_trajectories(keep_keys=self._committed_keys())
+            for d, schema in ((self.runs_dir, self.runs_schema),
+                              (self.traj_dir, self.traj_schema)):
+                if not _listing(d)[0]:  # so that readers see the columns of an empty table
+                    write_parquet_atomic(schema.empty_table(), d, part_name("c"),
+                                         durable=self.durable)
+        else:
+            self._compact_trajectories(parts_only=True)
+            self._compact_runs(parts_only=True)
+            if len(self.store.live_files(self.study, RUNS)) > 8:
+                self.compact(full=True)
+        self._parts = 0
+
+    def maybe_compact(self) -> bool:
+        """Merge the per-job parts once ``compact_every`` of them have accumulated."""
+        if self._parts >= self.compact_every:
+            self.compact(full=False)
+            return True
+        return False
+
+    # -- records
+    def status_by_key(self) -> dict[str, str]:
+        return self.store.status_by_key(self.study)
+
+    def supersede(self, keys: Iterable[str]) -> int:
+        """Move the runs rows of ``keys`` to ``history/`` and drop their trajectories.
+
+        Used by ``--retry-failed`` before re-running them, so that a key never has two
+        rows. Crash-safe: history is written first, then one compaction drops the rows.
+        """
+        keys = pa.array(sorted(set(keys)), type=pa.string())
+        if len(keys) == 0:
+            return 0
+        runs = self.store.read_runs_table(self.study)
+        old = runs.filter(pc.is_in(runs.column("key"), value_set=keys))
+        if old.num_rows == 0:
+            return 0
+        write_parquet_atomic(old, self.history_dir, part_name("p"), durable=self.durable)
+        self._compact_runs(drop_keys=keys)
+        self._compact_trajectories(keep_keys=self._committed_keys())
+        return old.num_rows
+
+    def write(self, row: dict, trajectory: dict | None = None) -> None:
+        """Record one finished job: its trajectory (if any), then its runs row."""
+        key = row["key"]
+        if trajectory is not None:
+            t = trajectory_table(key, trajectory, self.traj_schema)
+            write_parquet_atomic(t, self.traj_dir, part_name("p"), durable=self.durable,
+                                 compression=_PART_COMPRESSION)
+        row = dict(row, has_trajectory=trajectory is not None)
+        write_parquet_atomic(rows_to_table([row], self.runs_schema), self.runs_dir,
+                             part_name("p"), durable=self.durable,
+                             compression=_PART_COMPRESSION)
+        self._parts += 1
+
+
+# ---------------------------------------------------------------- queries and display
+
+class QueryError(StoreError):
+    """A bad column name or SQL filter."""
+
+
+def query_runs(store: Store, study: str, *, where: str | None = None,
+               columns: Sequence[str] | None = None, keys: Iterable[str] | None = None,
+               order_by: str | None = None, limit: int | None = None) -> pd.DataFrame:
+    """Runs of a study filtered with DuckDB SQL.
+
+    where : a SQL boolean expression over runs columns, e.g.
+        ``"status = 'ok' AND savings_pct > 30"``.
+    columns : columns to return (default all); unknown names raise :class:`QueryError`.
+    keys : restrict to these keys (e.g. the study's current grid).
+    order_by : a SQL ORDER BY expression, e.g. ``"dv_total_mps DESC"``.
+    """
+    import duckdb
+
+    table = store.read_runs_table(study)
+    if keys is not None:
+        table = table.filter(pc.is_in(table.column("key"),
+                                      value_set=pa.array(list(keys), type=pa.string())))
+    names = table.column_names
+    cols = list(columns) if columns else names
+    for c in cols:
+        if c not in names:
+            hint = difflib.get_close_matches(c, names, n=1)
+            raise QueryError(f"unknown column {c!r}" + (f"; did you mean {hint[0]!r}?"
+                                                        if hint else ""))
+    sql = "SELECT " + ", ".join(f'"{c}"' for c in cols) + " FROM runs"
+    if where:
+        sql += f" WHERE {where}"
+    if order_by:
+        sql += f" ORDER BY {order_by}"
+    if limit is not None:
+        sql += f" LIMIT {int(limit)}"
+    con = duckdb.connect()
+    try:
+        con.register("runs", table)
+        return con.execute(sql).df()
+    except duckdb.Error as exc:
+        raise QueryError(f"invalid query ({sql}): {exc}") from None
+    finally:
+        con.close()
+
+
+def format_run(study: str, row: pd.Series | dict, trajectory_nodes: int | None = None) -> str:
+    """One run's parameters, solver record and results, grouped, with units."""
+    row = dict(row)
+    lines = [f"run {row.get('key')}  (study {study})"]
+    titles = {"parameter": "parameters", "effort": "effort limits", "solver": "solver record",
+              "result": "results", "provenance": "provenance"}
+    for group, title in titles.items():
+        lines.append(f"  {title}:")
+        for c in RUNS_COLUMNS:
+            if c.group != group or c.name in ("params_json",):
+                continue
+            v = row.get(c.name)
+            if v is None or (isinstance(v, float) and np.isnan(v)):
+                if c.name in ("extra_json", "retry_reason"):
+                    continue
+                txt = "—"
+            elif isinstance(v, float):
+                txt = f"{v:.6g}"
+            else:
+                txt = str(v)
+            unit = f" {c.unit}" if c.unit and txt != "—" else ""
+            lines.append(f"    {c.name:<28} {txt}{unit}")
+    if trajectory_nodes is not None:
+        lines.append(f"  trajectory: {trajectory_nodes} nodes")
+    return "\n".join(lines)
