@@ -225,7 +225,7 @@ def test_serial_run_stores_every_job_once(tmp_path):
     np.testing.assert_allclose(runs.dv_plane_change_mps, expected, rtol=1e-12)
     warm = runs[runs.warm_start_from.notna()]
     assert len(warm) == 19 and runs.iterations[runs.warm_start_from.isna()].tolist() == [30]
-    for key, seed in zip(warm.key, warm.warm_start_from):
+    for key, seed in zip(warm.key, warm.warm_start_from, strict=True):
         assert seed in s.neighbours()[key]
     traj = pd.read_parquet(tmp_path / "t" / "trajectories")
     assert traj.groupby("key").size().eq(11).all() and len(traj) == 220
@@ -265,7 +265,7 @@ def test_local_pool_records_failures_and_finishes_the_rest(tmp_path):
         pid, n = (kv.split("=")[1] for kv in msg.split())
         per_pid.setdefault(pid, []).append(int(n))
     assert any(max(ns) > 1 for ns in per_pid.values())
-    for seed, key in zip(ok.warm_start_from, ok.key):
+    for seed, key in zip(ok.warm_start_from, ok.key, strict=True):
         assert pd.isna(seed) or seed in s.warm_neighbours[key]
     status = study_status(s, tmp_path)
     assert (status.ok, status.failed, status.pending) == (6, 4, 0)

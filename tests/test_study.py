@@ -238,7 +238,7 @@ def test_neighbour_graph_properties(sizes):
     axes = ["delta_i_target_deg", "arm_length_m", "nose_radius_m", "mass_kg"][:len(sizes)]
     vals = {"delta_i_target_deg": [1, 2, 3, 4], "arm_length_m": [1, 2, 3, 4],
             "nose_radius_m": [0.1, 0.2, 0.3, 0.4], "mass_kg": [100, 200, 300, 400]}
-    text = BASE + "[grid]\n" + "".join(f"{a} = {vals[a][:n]}\n" for a, n in zip(axes, sizes))
+    text = BASE + "[grid]\n" + "".join(f"{a} = {vals[a][:n]}\n" for a, n in zip(axes, sizes, strict=False))
     s = _study(text)
     g = s.neighbours()
     by_key = s.by_key
@@ -249,7 +249,7 @@ def test_neighbour_graph_properties(sizes):
     for k, nbrs in g.items():
         for n in nbrs:
             assert k in g[n]                      # symmetric
-            diff = [abs(a - b) for a, b in zip(by_key[k].coords, by_key[n].coords)]
+            diff = [abs(a - b) for a, b in zip(by_key[k].coords, by_key[n].coords, strict=True)]
             assert sorted(diff)[-1] == 1 and sum(diff) == 1  # one step along one axis
 
 

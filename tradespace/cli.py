@@ -19,7 +19,6 @@ import json
 import signal
 import sys
 from pathlib import Path
-from typing import Optional
 
 import click
 import typer
@@ -114,6 +113,9 @@ ExecutorName = enum.Enum("ExecutorName", {k: k for k in sorted(EXECUTORS)}, type
 
 STUDY_ARG = typer.Argument(..., metavar="STUDY.toml", help="Study file (TOML).",
                            dir_okay=False)
+EXECUTOR_OPT = typer.Option(
+    "local", "--executor", "-e",
+    help="serial: in this process; local: a pool of worker processes.")
 STORE_OPT = typer.Option(Path("data"), "--store", "-s", metavar="DIR",
                          help="Results store directory; the study lives in DIR/NAME/.")
 
@@ -154,22 +156,20 @@ def _raise_interrupt(signum, frame):
 def run_cmd(
     study_file: Path = STUDY_ARG,
     store: Path = STORE_OPT,
-    jobs: Optional[int] = typer.Option(  # noqa: UP045 - typer needs Optional here on 3.10
+    jobs: int | None = typer.Option(
         None, "--jobs", "-j", min=1,
         help="Worker processes of the local executor (default: all cores)."),
-    executor: ExecutorName = typer.Option(
-        "local", "--executor", "-e",
-        help="serial: in this process; local: a pool of worker processes."),
+    executor: ExecutorName = EXECUTOR_OPT,
     retry_failed: bool = typer.Option(
         False, "--retry-failed", help="Also re-run jobs whose stored result failed."),
     dry_run: bool = typer.Option(
         False, "--dry-run", help="Print the grid size and a sample of jobs; run nothing."),
     progress: bool = typer.Option(True, "--progress/--no-progress",
                                   help="Show a progress bar on stderr."),
-    solver: Optional[str] = typer.Option(  # noqa: UP045
+    solver: str | None = typer.Option(
         None, "--solver", hidden=True, envvar=SOLVER_ENV,
         help="Solve function as module:function (for testing and plugins)."),
-    kill_margin: Optional[float] = typer.Option(  # noqa: UP045
+    kill_margin: float | None = typer.Option(
         None, "--kill-margin", hidden=True, min=0.0,
         help="Seconds beyond a job's max_wall_s before its worker is killed."),
 ):
@@ -245,6 +245,12 @@ def show_cmd(
                 typer.echo(traj.dropna(axis=1, how="all").to_string(index=False))
 
 
+COLUMNS_OPT = typer.Option(
+    None, "--columns", "-c",
+    help="Columns to show, comma-separated or repeated; 'all' for every column "
+         "(default: key, status, the grid axes and the main results; CSV: all).")
+CSV_OPT = typer.Option(None, "--csv", metavar="FILE", help="Write the rows to a CSV file.")
+
 _DEFAULT_COLUMNS = ("key", "status", "dv_total_mps", "savings_pct", "savings_parking_pct",
                     "peak_heat_w_cm2", "max_g", "iterations", "solve_s", "warm_start_from")
 
@@ -253,19 +259,15 @@ _DEFAULT_COLUMNS = ("key", "status", "dv_total_mps", "savings_pct", "savings_par
 def query_cmd(
     study_file: Path = STUDY_ARG,
     store: Path = STORE_OPT,
-    where: Optional[str] = typer.Option(  # noqa: UP045
+    where: str | None = typer.Option(
         None, "--where", "-w", metavar="SQL",
         help="DuckDB filter, e.g. \"status = 'ok' AND savings_pct > 30\"."),
-    columns: Optional[list[str]] = typer.Option(  # noqa: UP045
-        None, "--columns", "-c",
-        help="Columns to show, comma-separated or repeated; 'all' for every column "
-             "(default: key, status, the grid axes and the main results; CSV: all)."),
-    sort: Optional[str] = typer.Option(  # noqa: UP045
+    columns: list[str] | None = COLUMNS_OPT,
+    sort: str | None = typer.Option(
         None, "--sort", metavar="SQL", help="ORDER BY expression, e.g. 'dv_total_mps DESC'."),
-    limit: Optional[int] = typer.Option(  # noqa: UP045
+    limit: int | None = typer.Option(
         None, "--limit", "-n", min=0, help="At most this many rows (terminal default 50)."),
-    csv: Optional[Path] = typer.Option(  # noqa: UP045
-        None, "--csv", metavar="FILE", help="Write the rows to a CSV file."),
+    csv: Path | None = CSV_OPT,
     all_rows: bool = typer.Option(
         False, "--all", help="Include stored rows whose keys are not in the study's grid."),
 ):

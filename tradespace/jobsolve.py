@@ -59,6 +59,9 @@ def options_from_params(params: dict) -> SolveOptions:
         max_iter=int(_get(params, "max_iter", 400)),
         max_wall_s=_get(params, "max_wall_s"),
         parking_alt_m=float(_get(params, "parking_alt_km", 500.0)) * 1e3,
+        # primal-dual warm starts from a neighbour: 7 vs 24 IPOPT iterations on a
+        # case-1 point (benchmarks/bench_ocp.py)
+        warm_duals=True,
     )
 
 
@@ -110,9 +113,6 @@ def solution_to_job_result(sol: SkipSolution) -> dict:
     finite = np.all(np.isfinite(sol.X))
     traj = sol.trajectory() if finite else None
     warm = sol.warm.to_dict() if (sol.success and sol.warm is not None) else None
-    if warm is not None:
-        warm.pop("lam_x", None)
-        warm.pop("lam_g", None)
     return {"run": run, "trajectory": traj, "warm": warm}
 
 

@@ -55,7 +55,6 @@ from typing import Any
 import numpy as np
 
 from .study import (
-    WARM_INCOMPATIBLE_AXES,
     Study,
     canonical_json,
     job_axis_values,
@@ -191,7 +190,7 @@ class Executor(ABC):
     def __exit__(self, exc_type, *exc) -> None:
         self.close(cancel=exc_type is not None)
 
-    def start(self) -> None:
+    def start(self) -> None:  # noqa: B027 - optional hook
         """Acquire resources (start workers)."""
 
     @abstractmethod
@@ -210,7 +209,7 @@ class Executor(ABC):
     def wait(self, timeout: float | None = None) -> list[Outcome]:
         """Outcomes of finished tasks; blocks up to ``timeout`` s for at least one."""
 
-    def close(self, cancel: bool = False) -> None:
+    def close(self, cancel: bool = False) -> None:  # noqa: B027 - optional hook
         """Release resources; with ``cancel``, abandon running tasks."""
 
 
@@ -564,7 +563,7 @@ class Scheduler:
     @staticmethod
     def _positions(study: Study) -> np.ndarray:
         cols = []
-        for a, values in study.axes.items():
+        for values in study.axes.values():
             n = len(values)
             if n == 1:
                 scaled = [0.0]
@@ -737,13 +736,20 @@ class RichProgress(Progress):
 
     def start(self, total: int, done: int, failed: int) -> None:
         from rich.console import Console
-        from rich.progress import (BarColumn, MofNCompleteColumn, Progress as RP,
-                                   TextColumn, TimeElapsedColumn, TimeRemainingColumn)
-        self._p = RP(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                     TextColumn("ok {task.fields[ok]} failed {task.fields[failed]} "
-                                "running {task.fields[running]}"),
-                     TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
-                     console=Console(stderr=True), transient=False)
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+        from rich.progress import Progress as RichBar
+        self._p = RichBar(
+            TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+            TextColumn("ok {task.fields[ok]} failed {task.fields[failed]} "
+                       "running {task.fields[running]}"),
+            TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+            console=Console(stderr=True), transient=False)
         self._p.start()
         self._t = self._p.add_task("jobs", total=total, completed=done + failed,
                                    ok=done, failed=failed, running=0)

@@ -320,7 +320,8 @@ class Store:
     def status_by_key(self, study: str) -> dict[str, str]:
         """key → status ("ok" or "failed") of every stored run."""
         t = self.read_runs_table(study, ["key", "status"])
-        return dict(zip(t.column("key").to_pylist(), t.column("status").to_pylist()))
+        return dict(zip(t.column("key").to_pylist(), t.column("status").to_pylist(),
+                        strict=True))
 
     def trajectory_schema(self, study: str) -> pa.Schema:
         """The widest trajectories schema among the study's files (8 arms if none)."""

@@ -41,11 +41,16 @@ import itertools
 import json
 import math
 import re
-import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10: the backport
+    import tomli as tomllib
 
 from .validation import InputError, check_choice, check_int, check_range
 
@@ -315,7 +320,7 @@ def expand_grid(study: Study) -> tuple[Job, ...]:
     ranges = [range(len(study.axes[a])) for a in names]
     for index, coords in enumerate(itertools.product(*ranges)):
         values = dict(study.fixed)
-        values.update({a: study.axes[a][i] for a, i in zip(names, coords)})
+        values.update({a: study.axes[a][i] for a, i in zip(names, coords, strict=True)})
         params = job_params(values)
         jobs.append(Job(job_key(params, study.model_version), index, coords, params, names))
     keys = [j.key for j in jobs]
