@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STORE ?= data
 JOBS ?= 2
 
-.PHONY: install test test-slow lint paper figures trade bench validate clean
+.PHONY: install test test-slow lint paper trade bench validate clean
 
 install: $(BIN)/tradespace
 
@@ -26,6 +26,24 @@ lint: install
 
 validate: install
 	$(BIN)/tradespace validate
+
+# The paper's case studies: sweeps into $(STORE)/ (resumable), then their summary tables.
+paper: install
+	$(BIN)/tradespace run studies/paper_case1.toml --store $(STORE) --jobs $(JOBS)
+	$(BIN)/tradespace run studies/paper_case2.toml --store $(STORE) --jobs $(JOBS)
+	$(BIN)/tradespace query studies/paper_case1.toml --store $(STORE) \
+	  --columns delta_i_target_deg,status,dv_total_mps,savings_pct,max_q_kpa,max_g,peak_heat_w_cm2,heat_load_kj_cm2,duration_s
+	$(BIN)/tradespace query studies/paper_case2.toml --store $(STORE) \
+	  --columns delta_i_target_deg,status,dv_total_mps,savings_parking_pct,max_q_kpa,max_g,peak_heat_w_cm2,heat_load_kj_cm2,duration_s
+
+# The design trade (a few hundred solves).
+trade: install
+	$(BIN)/tradespace run studies/geometry_trade.toml --store $(STORE) --jobs $(JOBS)
+	$(BIN)/tradespace status studies/geometry_trade.toml --store $(STORE)
+
+bench: install
+	$(BIN)/python benchmarks/bench_ocp.py
+	$(BIN)/python benchmarks/bench_pipeline.py
 
 clean:
 	rm -rf build *.egg-info .pytest_cache

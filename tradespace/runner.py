@@ -975,15 +975,17 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
                     if exe.running() == 0 and exe.capacity() > 0:
                         raise RunnerError("scheduler stalled with work left: "
                                           f"{dict(sched.counts())}")  # pragma: no cover
-                    for out in exe.wait(timeout=0.5):
-                        state.handle(out)
                     reporter.update(summary.already_ok + summary.ok,
                                     summary.already_failed + summary.failed, exe.running())
+                    for out in exe.wait(timeout=0.5):
+                        state.handle(out)
                 state.release(sched.drain())
         except KeyboardInterrupt:
             summary.interrupted = True
             state.release(sched.drain())
         finally:
+            reporter.update(summary.already_ok + summary.ok,
+                            summary.already_failed + summary.failed, 0)
             reporter.stop()
             summary.pending = summary.n_jobs - (summary.already_ok + summary.already_failed
                                                 + summary.ok + summary.failed)

@@ -53,8 +53,7 @@ References
 from __future__ import annotations
 
 import math
-import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -197,29 +196,73 @@ def shuttle_heat_rate(x, u, planet: Planet = BETTS_SHUTTLE_PLANET):
     return qa * qr
 
 
+#: Where the heat-rate limit is imposed on each interval (Betts enforces it along a
+#: continuous control; here the control is piecewise constant):
+HEAT_AT = {
+    "midpoint": "at the interval midpoint, state x_k + (h/2) f(x_k, u_k) with the "
+                "interval's control: the mean of q over the interval is then the limit "
+                "to O(h²), and the optimum converges as 1/N² (default)",
+    "node": "at the node x_k with the interval's control (the transcription's own "
+            "path constraint): q drifts within each interval, and the optimum "
+            "converges only as 1/N",
+}
+
+
 def shuttle_spec(heating: bool = False, vehicle: ShuttlePolar | None = None,
-                 planet: Planet = BETTS_SHUTTLE_PLANET) -> OCPSpec:
-    """Betts Example 6.1 as an OCPSpec (heat-rate path constraint if ``heating``)."""
+                 planet: Planet = BETTS_SHUTTLE_PLANET, n_intervals: int | None = None,
+                 heat_at: str = "midpoint") -> OCPSpec:
+    """Betts Example 6.1 as an OCPSpec (heat-rate path constraint if ``heating``).
+
+    With ``heating`` and ``heat_at="midpoint"`` (see :data:`HEAT_AT`) the spec carries
+    a 7th state T ≡ t_f (Ṫ = 0, end constraint T(t_f) = t_f) so the path constraint
+    knows the interval length h = T/N; ``n_intervals`` must then be given.
+    """
     vehicle = vehicle or ShuttlePolar()
-    precompute, dynamics = _polar_dynamics(vehicle, planet)
+    precompute, dynamics6 = _polar_dynamics(vehicle, planet)
+    if heat_at not in HEAT_AT:
+        raise ValueError(f"heat_at = {heat_at!r} is not allowed: use one of {sorted(HEAT_AT)}")
+    carry_tf = heating and heat_at == "midpoint"
+    if carry_tf and not n_intervals:
+        raise ValueError("heat_at = 'midpoint' needs n_intervals")
 
     def objective(x0, xf, tf, p):
         return -xf[2] / 0.5
 
     path = ()
+    end = ()
+    names, scale = STATE_NAMES, SHUTTLE_STATE_SCALE
+    dynamics = dynamics6
+    if carry_tf:
+        names, scale = STATE_NAMES + ("tf",), SHUTTLE_STATE_SCALE + (2000.0,)
+
+        def dynamics(x, u, p, pre):
+            return tuple(dynamics6(x[:6], u, p, pre)) + (0.0 * x[6],)
+
+        def heat(x, u, p):
+            h2 = x[6] / (2 * n_intervals)
+            dx = eom(x[:6], u[:1], u[1], vehicle, planet)
+            xm = [x[i] + h2 * dx[i] for i in range(6)]
+            return shuttle_heat_rate(xm, u, planet)
+
+        end = (Constraint("tf_state", lambda x0, xf, tf, p: xf[6] - tf, scale=2000.0, unit="s"),)
+    else:
+        def heat(x, u, p):
+            return shuttle_heat_rate(x, u, planet)
+
     if heating:
-        path = (Constraint("heat_rate_btu_ft2_s", lambda x, u, p: shuttle_heat_rate(x, u, planet),
-                           scale=SHUTTLE_Q_MAX_BTU, unit="BTU/ft^2/s"),)
+        path = (Constraint("heat_rate_btu_ft2_s", heat, scale=SHUTTLE_Q_MAX_BTU,
+                           unit="BTU/ft^2/s"),)
     return OCPSpec(
         name="betts/shuttle" + ("-heating" if heating else ""),
-        state_names=STATE_NAMES,
+        state_names=names,
         control_names=("alpha", "bank"),
-        state_scale=SHUTTLE_STATE_SCALE,
-        state_offset=(planet.radius, 0.0, 0.0, 0.0, 0.0, 0.0),
+        state_scale=scale,
+        state_offset=(planet.radius,) + (0.0,) * (len(names) - 1),
         control_scale=(0.3, 1.0),
         dynamics=dynamics,
         precompute=precompute,
         objective=objective,
+        end_constraints=end,
         path_constraints=path,
         tf_scale=2000.0,
     )
@@ -357,21 +400,32 @@ def plane_change_bounds(n_intervals: int, planet: Planet = BETTS_PLANE_CHANGE_PL
 
 
 def plane_change_guess(n_intervals: int, planet: Planet = BETTS_PLANE_CHANGE_PLANET):
-    """A dip to ~75 km and back (altitude a half-sine), speed falling linearly to
-    ~22 kft/s, latitude and heading rising to ~10°/~15°, λ = 1, σ = 90°."""
+    """Piecewise-linear "glide, dip, climb" guess, t_f = 1000 s.
+
+    A skip that must turn the plane by 18° at the least speed loss glides shallowly
+    to the dense layer, makes the turn in a short, deep dip there (where lift per
+    unit drag loss is cheapest in time) and climbs out. So: altitude falls linearly
+    to 50 km at 70 % of the time and climbs back; speed is held, then drops by
+    ~1.1 km/s across the dip; γ dips to −1.5° and turns to +3°; the heading and most
+    of the latitude are gained across the dip; λ = 1 (max L/D), σ = 120°.
+    (Shape set from the physics above; the dip time and depth were tuned once on
+    the N = 100 solve: 29 IPOPT iterations against 68 from a half-sine dip.)
+    Returns (X (N+1, 6), U (N, 2), tf).
+    """
     N = n_intervals
     x0, _ = plane_change_boundary(planet)
-    tf = 1000.0
+    tf, sd = 1000.0, 0.7
     s = np.linspace(0.0, 1.0, N + 1)
-    X = np.tile(x0, (N + 1, 1))
     h0 = x0[0] - planet.radius
-    X[:, 0] = planet.radius + h0 - (h0 - 75e3) * np.sin(np.pi * s)
-    X[:, 1] = s * tf * 7.0e3 / planet.radius
-    X[:, 2] = s * 10 * DEG
-    X[:, 3] = x0[3] + s * (22000 * FT_M - x0[3])
-    X[:, 4] = x0[4] * np.cos(np.pi * s)
-    X[:, 5] = s * 15 * DEG
-    U = np.tile([1.0, 90 * DEG], (N, 1))
+    X = np.tile(x0, (N + 1, 1))
+    X[:, 0] = planet.radius + np.interp(s, [0, sd, 1], [h0, 50e3, h0])
+    X[:, 1] = s * tf * x0[3] / planet.radius
+    X[:, 2] = np.interp(s, [0, sd, 1], [0.0, 1.5 * DEG, 5.0 * DEG])
+    X[:, 3] = np.interp(s, [0, sd - 0.1, sd + 0.1, 1], [x0[3], x0[3], 6820.0, 6720.0])
+    X[:, 4] = np.interp(s, [0, sd - 0.1, sd, sd + 0.1, 1],
+                        [x0[4], x0[4], -1.5 * DEG, 3.0 * DEG, 0.0])
+    X[:, 5] = np.interp(s, [0, sd - 0.1, sd + 0.1, 1], [0.0, 0.0, 17.5 * DEG, 17.5 * DEG])
+    U = np.tile([1.0, 120 * DEG], (N, 1))
     return X, U, tf
 
 
@@ -398,21 +452,36 @@ class BettsProblem:
 _CACHE: dict = {}
 
 
+def _append_tf_state(bounds: Bounds, X: np.ndarray, tf: float):
+    """Bounds and guess for a spec that carries T ≡ t_f as a 7th state."""
+    n = X.shape[0]
+    lo, hi = bounds.tf
+    x_lb = np.column_stack([np.asarray(bounds.x_lb, float), np.full(n, lo)])
+    x_ub = np.column_stack([np.asarray(bounds.x_ub, float), np.full(n, hi)])
+    end = dict(bounds.end, tf_state=(0.0, 0.0))
+    b = Bounds(x_lb, x_ub, bounds.u_lb, bounds.u_ub, bounds.tf, end=end, path=dict(bounds.path))
+    return b, np.column_stack([X, np.full(n, tf)])
+
+
 def build_betts(case: str, n_intervals: int | None = None, substeps: int | None = None,
                 smoothing: float = 1e-6, ipopt_options: dict | None = None,
-                cache: bool = True) -> BettsProblem:
-    """Build (or fetch from the cache) the NLP of a Betts case."""
+                heat_at: str = "midpoint", cache: bool = True) -> BettsProblem:
+    """Build (or fetch from the cache) the NLP of a Betts case.
+
+    ``n_intervals`` / ``substeps`` default to :data:`DEFAULTS`; ``heat_at`` (shuttle
+    heating case only) is a key of :data:`HEAT_AT`.
+    """
     c = _check_case(case)
     d = DEFAULTS[case]
     N = int(n_intervals or d["n_intervals"])
     M = int(substeps or d["substeps"])
-    key = (case, N, M, smoothing, tuple(sorted((ipopt_options or {}).items())))
+    key = (case, N, M, smoothing, heat_at, tuple(sorted((ipopt_options or {}).items())))
     if cache and key in _CACHE:
         return _CACHE[key]
     if case.startswith("shuttle"):
         heating = case.endswith("heating")
         vehicle, planet = ShuttlePolar(), BETTS_SHUTTLE_PLANET
-        spec = shuttle_spec(heating, vehicle, planet)
+        spec = shuttle_spec(heating, vehicle, planet, n_intervals=N, heat_at=heat_at)
         bounds = shuttle_bounds(N, heating, planet)
         X, U, tf = shuttle_guess(N, heating, planet)
     else:
@@ -420,6 +489,8 @@ def build_betts(case: str, n_intervals: int | None = None, substeps: int | None 
         spec = plane_change_spec(vehicle, planet)
         bounds = plane_change_bounds(N, planet)
         X, U, tf = plane_change_guess(N, planet)
+    if spec.nx == 7:
+        bounds, X = _append_tf_state(bounds, X, tf)
     ms = MultipleShooting(spec, N, M, smoothing=smoothing, ipopt_options=ipopt_options)
     prob = BettsProblem(c, ms, bounds, ms.pack(X, U, tf), vehicle, planet)
     if cache:
@@ -452,16 +523,22 @@ class BettsResult:
     tolerance: float
     tol_kind: str
     passed: bool
-    path_max: float | None = None  # largest heat rate at the nodes [BTU/ft²/s], if limited
+    path_max: float | None = None  # largest constrained heat rate in the NLP [BTU/ft²/s]
+    path_max_dense: float | None = None  # largest heat rate along the re-integration
     path_limit: float | None = None
     raw: RawResult | None = field(default=None, repr=False)
     reint: Reintegration | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
-        d = asdict(self) if False else {k: getattr(self, k) for k in self.__dataclass_fields__}
-        d.pop("raw")
-        d.pop("reint")
-        return d
+        return {k: getattr(self, k) for k in self.__dataclass_fields__
+                if k not in ("raw", "reint")}
+
+
+def _heat_rate(case: str, x, u, planet: Planet):
+    """Betts' heat rate of ``case`` [BTU/ft²/s] (x, u may be arrays over samples)."""
+    if case.startswith("shuttle"):
+        return shuttle_heat_rate(x, u, planet)
+    return plane_change_heat_rate(x, planet)
 
 
 def _metric(case: BettsCase, X: np.ndarray) -> float:
@@ -479,21 +556,23 @@ def solve_betts(case: str, n_intervals: int | None = None, substeps: int | None 
     """
     c = _check_case(case)
     prob = problem or build_betts(case, n_intervals, substeps, **build_kw)
-    t0 = time.perf_counter()
     raw = prob.ms.solve(prob.bounds, prob.guess_w)
-    _ = time.perf_counter() - t0
     ours = _metric(c, raw.X)
     err = ours - c.published
     ri = None
     max_defect, end_error = math.nan, [math.nan] * 6
+    X6 = raw.X[:, :6]
     if reint and np.all(np.isfinite(raw.X)):
-        ri = reintegrate(raw.X, raw.U, raw.tf, prob.vehicle, prob.planet, prob.ms.spec.state_scale)
+        ri = reintegrate(X6, raw.U, raw.tf, prob.vehicle, prob.planet,
+                         prob.ms.spec.state_scale[:6])
         max_defect, end_error = ri.max_defect, ri.end_error.tolist()
-    path_max = path_limit = None
+    path_max = path_dense = path_limit = None
     if prob.ms.spec.path_constraints:
         name = prob.ms.spec.path_constraints[0].name
         path_max = float(np.max(raw.path_values[name]))
         path_limit = float(prob.bounds.path[name][1])
+        if ri is not None:
+            path_dense = float(np.max(_heat_rate(case, ri.x.T, raw.U[ri.u_index].T, prob.planet)))
     return BettsResult(
         case=case, metric=c.metric, unit=c.unit, ours=ours, published=c.published,
         abs_error=err, rel_error=abs(err) / abs(c.published), tf=raw.tf,
@@ -501,7 +580,8 @@ def solve_betts(case: str, n_intervals: int | None = None, substeps: int | None 
         iterations=raw.iterations, status=raw.status, success=raw.success,
         max_defect=max_defect, end_error=end_error, n_intervals=prob.ms.N,
         substeps=prob.ms.M, tolerance=c.tolerance, tol_kind=c.tol_kind,
-        passed=bool(raw.success and c.passed(ours)), path_max=path_max, path_limit=path_limit,
+        passed=bool(raw.success and c.passed(ours)), path_max=path_max,
+        path_max_dense=path_dense, path_limit=path_limit,
         raw=raw, reint=ri,
     )
 

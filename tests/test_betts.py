@@ -1,0 +1,217 @@
+"""Validation against the Betts benchmarks (../shared/reference/benchmarks.md §B-C).
+
+Tolerances are the issue's targets: shuttle θ_f within 0.02°, plane change v_f
+within 0.05 %. Our optimum sits *below* the published one because our controls are
+piecewise constant (Betts': continuous) and the gap falls as 1/N² (the study is in
+benchmarks/bench_betts.py); at the default N = 100 it is 0.0005° / 0.009° / 0.01 %.
+
+Re-integration bounds. The NLP integrates each 10-20 s interval with one RK4 step;
+DOP853 at rtol 1e-10 re-flies the same controls. We require
+- worst per-interval defect ≤ 2e-3 in the NLP's scaled state units (altitude / 50 km,
+  γ / 0.1 rad, ...): the RK4 truncation error at h ≈ 20 s measured 4-8e-4; a
+  larger value would mean the dynamics the NLP optimised are not ours;
+- the continuous re-integration from x_0 reproduces the compared metric to within
+  5 % of its tolerance (0.001° of θ_f, 0.55 ft/s of v_f), i.e. the error of the
+  transcription's integrator cannot change a pass into a fail.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from tradespace.aero import (
+    BETTS_PLANE_CHANGE_PLANET,
+    BETTS_SHUTTLE_PLANET,
+    FT_M,
+    SLUG_FT3_KG_M3,
+    PlaneChangePolar,
+    ShuttlePolar,
+)
+from tradespace.constants import DEG
+from tradespace.dynamics import eom
+from tradespace.ocp import betts
+from tradespace.validate import UnknownCaseError, run_validation, validate_cmd
+
+expected = {  # Betts 2010, Example 6.1 (shuttle) / Table 10.3 (aeroassisted plane change)
+    "shuttle_crossrange": {"theta_f_deg": 34.1412, "tf_s": 2008.59},
+    "shuttle_crossrange_heating": {"theta_f_deg": 30.6255, "tf_s": 2198.67},
+    "plane_change": {"v_f_ft_s": 22043.5079, "tf_s": 1005.8778},
+}
+TOL_THETA_DEG = 0.02  # issue 3
+TOL_V_REL = 5e-4  # issue 3
+MAX_DEFECT_SCALED = 2e-3
+
+
+# --------------------------------------------------------------------------------------
+# Betts' equations, written independently in his units (ft, slug, s; ψ_B from north)
+
+
+def betts_shuttle_eom_ft(h, lon, lat, v, gam, psi_b, alpha_deg, beta):
+    """Betts (2010) eqs. (6.1)-(6.6) with the Example 6.1 polar and atmosphere."""
+    mu, re = 0.14076539e17, 20902900.0
+    rho = 0.002378 * math.exp(-h / 23800.0)
+    m = 203000.0 / 32.174
+    cl = -0.20704 + 0.029244 * alpha_deg
+    cd = 0.07854 - 0.61592e-2 * alpha_deg + 0.621408e-3 * alpha_deg**2
+    q = 0.5 * rho * v * v * 2690.0
+    L, D = q * cl, q * cd
+    r = re + h
+    g = mu / r**2
+    return np.array([
+        v * math.sin(gam),
+        v / r * math.cos(gam) * math.sin(psi_b) / math.cos(lat),
+        v / r * math.cos(gam) * math.cos(psi_b),
+        -D / m - g * math.sin(gam),
+        L / (m * v) * math.cos(beta) + math.cos(gam) * (v / r - g / v),
+        L * math.sin(beta) / (m * v * math.cos(gam))
+        + v / (r * math.cos(lat)) * math.cos(gam) * math.sin(psi_b) * math.sin(lat),
+    ])
+
+
+def betts_plane_change_eom_ft(h, lon, lat, v, gam, psi_b, lam, beta):
+    """The same point-mass equations with the plane-change polar and atmosphere."""
+    mu, re = 1.40895e16, 2.092643e7
+    rho = 3.3195e-5 * math.exp(-(h - 1e5) / 24138.8)
+    m = 331.5
+    cd0, k = 0.032, 1.4
+    cl, cd = lam * math.sqrt(cd0 / k), cd0 * (1 + lam * lam)
+    q = 0.5 * rho * v * v * 125.84
+    L, D = q * cl, q * cd
+    r = re + h
+    g = mu / r**2
+    return np.array([
+        v * math.sin(gam),
+        v / r * math.cos(gam) * math.sin(psi_b) / math.cos(lat),
+        v / r * math.cos(gam) * math.cos(psi_b),
+        -D / m - g * math.sin(gam),
+        L / (m * v) * math.cos(beta) + math.cos(gam) * (v / r - g / v),
+        L * math.sin(beta) / (m * v * math.cos(gam))
+        + v / (r * math.cos(lat)) * math.cos(gam) * math.sin(psi_b) * math.sin(lat),
+    ])
+
+
+@pytest.mark.parametrize(
+    "vehicle, planet, betts_eom, re_ft, control",
+    [
+        (ShuttlePolar(), BETTS_SHUTTLE_PLANET, betts_shuttle_eom_ft, 20902900.0,
+         lambda rng: rng.uniform(-10, 45)),  # α [deg]
+        (PlaneChangePolar(), BETTS_PLANE_CHANGE_PLANET, betts_plane_change_eom_ft, 2.092643e7,
+         lambda rng: rng.uniform(0, 2)),  # λ [-]
+    ],
+    ids=["shuttle", "plane_change"],
+)
+def test_our_eom_reproduces_betts(vehicle, planet, betts_eom, re_ft, control):
+    """ψ = 90° − ψ_B, σ = −β, SI ↔ ft-slug: the derivatives agree to round-off."""
+    rng = np.random.default_rng(6)
+    for _ in range(20):
+        h = rng.uniform(80000, 365000)
+        lon, lat = rng.uniform(-1, 1), rng.uniform(-1, 1)
+        v = rng.uniform(2500, 26000)
+        gam, psi_b = rng.uniform(-0.3, 0.3), rng.uniform(-3, 3)
+        c, beta = control(rng), rng.uniform(-3, 3)
+        ref = betts_eom(h, lon, lat, v, gam, psi_b, c, beta)
+        c_ours = c * DEG if isinstance(vehicle, ShuttlePolar) else c
+        x = ((re_ft + h) * FT_M, lon, lat, v * FT_M, gam, math.pi / 2 - psi_b)
+        ours = np.array(eom(x, (c_ours,), -beta, vehicle, planet), float)
+        mapped = np.array([ours[0] / FT_M, ours[1], ours[2], ours[3] / FT_M, ours[4], -ours[5]])
+        np.testing.assert_allclose(mapped, ref, rtol=1e-10, atol=1e-14)
+
+
+def test_heat_rates_match_betts_formulas():
+    # shuttle: q_a(α̂) q_r, written here in ft-slug units
+    h, v, a = 200000.0, 20000.0, 30.0
+    rho = 0.002378 * math.exp(-h / 23800.0)
+    qa = 1.0672181 - 0.19213774e-1 * a + 0.21286289e-3 * a**2 - 0.10117249e-5 * a**3
+    ref = qa * 17700.0 * math.sqrt(rho) * (1e-4 * v) ** 3.07
+    x = ((20902900.0 + h) * FT_M, 0, 0, v * FT_M, 0, 0)
+    assert float(betts.shuttle_heat_rate(x, (a * DEG, 0.0))) == pytest.approx(ref, rel=1e-12)
+    # plane change: 17600 at ρ = ρ_s and v = v_s
+    p = BETTS_PLANE_CHANGE_PLANET
+    x = (p.radius, 0, 0, math.sqrt(p.mu / p.radius), 0, 0)
+    assert float(betts.plane_change_heat_rate(x, p)) == pytest.approx(17600.0, rel=1e-12)
+    rho_s = 3.3195e-5 * math.exp(1e5 / 24138.8)
+    assert p.rho_sl / SLUG_FT3_KG_M3 == pytest.approx(rho_s, rel=1e-12)
+
+
+def test_bounds_follow_the_conventions():
+    b = betts.shuttle_bounds(10)
+    np.testing.assert_allclose(np.asarray(b.u_lb)[0] / DEG, [-90, -1])  # β ≤ 1° → σ ≥ −1°
+    np.testing.assert_allclose(np.asarray(b.u_ub)[0] / DEG, [90, 89])  # β ≥ −89° → σ ≤ 89°
+    assert np.asarray(b.x_lb)[0, 5] == np.asarray(b.x_ub)[0, 5] == 0.0  # ψ_B = 90° (east)
+    p = betts.plane_change_bounds(10)
+    np.testing.assert_allclose(np.asarray(p.u_ub)[0], [2.0, math.pi])
+    assert p.end["cos_incl_f"] == pytest.approx((math.cos(18 * DEG),) * 2)
+
+
+def test_unknown_case_is_a_clear_error():
+    with pytest.raises(UnknownCaseError, match="valid cases: shuttle_crossrange"):
+        run_validation(["shuttle"])
+    runner = CliRunner()
+    import typer
+
+    app = typer.Typer()
+    app.command()(validate_cmd)
+    res = runner.invoke(app, ["--case", "nope"])
+    assert res.exit_code == 2
+    assert "plane_change" in res.output
+
+
+# --------------------------------------------------------------------------------------
+# the optimizer runs
+
+
+def _check(row: dict, name: str):
+    assert row["case"] == name
+    assert row["status"] == "Solve_Succeeded", row["status"]
+    exp = expected[name]
+    if "theta_f_deg" in exp:
+        assert row["unit"] == "deg"
+        assert abs(row["ours"] - exp["theta_f_deg"]) <= TOL_THETA_DEG
+        # re-integrated latitude at t_f against the NLP's (end_error is in rad)
+        assert abs(row["end_error"][2]) / DEG <= 0.05 * TOL_THETA_DEG
+    else:
+        assert row["unit"] == "ft/s"
+        assert abs(row["ours"] / exp["v_f_ft_s"] - 1) <= TOL_V_REL
+        assert abs(row["end_error"][3]) / FT_M <= 0.05 * TOL_V_REL * exp["v_f_ft_s"]
+    assert row["passed"] is True
+    assert row["max_defect"] <= MAX_DEFECT_SCALED
+    # free final time: a loose check (t_f is flat near the optimum)
+    assert row["tf"] == pytest.approx(exp["tf_s"], rel=5e-3)
+
+
+def test_shuttle_crossrange_via_cli_json():
+    """The fastest case, through the command as the lead registers it (JSON on stdout)."""
+    import typer
+
+    app = typer.Typer()
+    app.command()(validate_cmd)
+    res = CliRunner().invoke(app, ["--case", "shuttle_crossrange", "--json"])
+    assert res.exit_code == 0, res.output
+    rows = json.loads(res.stdout)
+    assert len(rows) == 1
+    for key in ("case", "metric", "ours", "published", "rel_error", "solve_s"):
+        assert key in rows[0]
+    _check(rows[0], "shuttle_crossrange")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["shuttle_crossrange_heating", "plane_change"])
+def test_betts_case(name):
+    (row,) = run_validation([name])
+    _check(row, name)
+    assert row["path_max"] <= row["path_limit"] * (1 + 1e-6)
+
+
+@pytest.mark.slow
+def test_heating_limit_midpoint_converges_faster_than_node():
+    """Imposing q ≤ 70 at interval midpoints (default) beats imposing it at the nodes:
+    at N = 100 the node form misses the target (measured −0.029°), the midpoint form
+    is −0.009°."""
+    node = betts.solve_betts("shuttle_crossrange_heating", heat_at="node", reint=False)
+    mid = betts.solve_betts("shuttle_crossrange_heating", reint=False)
+    assert abs(mid.abs_error) < 0.5 * abs(node.abs_error)
