@@ -50,7 +50,7 @@ def main(argv=None):
             "|---|---|---|---|---|---|"]
     for di, pv in PAPER_T3.items():
         r = runs.loc[di]
-        cells = [f"{getattr(r, c):.3g} / {p:g}" for c, p in zip(T3, pv)]
+        cells = [f"{getattr(r, c):.3g} / {p:g}" for c, p in zip(T3, pv, strict=True)]
         out.append(f"| {di:g} | " + " | ".join(cells) + " |")
     print("\n".join(out))
 

@@ -223,7 +223,6 @@ def make_bounds(
     """Numeric bounds for one solve of problem (28) with the given mode."""
     N = n_intervals
     R = planet.radius
-    nctl = len(vehicle.control_names)
     inf = np.inf
     path_lb = np.array([R + boxes.min_alt_m, -inf, -80 * DEG, boxes.speed_mps[0], -80 * DEG, -np.pi])
     path_ub = np.array([R + 2e6, inf, 80 * DEG, boxes.speed_mps[1], 80 * DEG, np.pi])
