@@ -68,6 +68,7 @@ from ..aero import (
 )
 from ..constants import DEG, Planet
 from ..dynamics import density, eom
+from ..vehicle import AeroCoefficients
 from .reintegrate import Reintegration, reintegrate
 from .spec import Bounds, Constraint, OCPSpec
 from .transcription import MultipleShooting, RawResult
@@ -114,9 +115,14 @@ CASES: dict[str, BettsCase] = {
         "Betts 2010, Table 10.3 (aeroassisted plane change, q <= 800 BTU/ft^2/s)"),
 }
 
-#: Default discretisation per case (intervals N, RK4 substeps per interval): chosen
-#: from the N / substeps study in benchmarks/bench_betts.py as the fastest setting
-#: that meets the target with margin.
+#: Default discretisation per case (intervals N, RK4 substeps per interval), from the
+#: study in benchmarks/bench_betts.py (``--study``). N = 100, one RK4 step per
+#: interval is the cheapest setting that meets every target with at least 2x margin
+#: and a re-integration defect below 1e-3 (scaled): the errors are −0.0005°,
+#: −0.009°, −0.010 %. Doubling the substeps costs more than doubling N and buys less
+#: (the control parameterisation, not the integrator, limits the accuracy). The
+#: unconstrained shuttle would still pass at N = 50 (−0.002°, ~2.5x faster) but its
+#: 40 s RK4 step gives a defect of 1.3e-2.
 DEFAULTS: dict[str, dict[str, int]] = {
     "shuttle_crossrange": {"n_intervals": 100, "substeps": 1},
     "shuttle_crossrange_heating": {"n_intervals": 100, "substeps": 1},
@@ -142,8 +148,6 @@ class _Precomputed:
     """Vehicle stand-in whose coefficients were evaluated once for the interval."""
 
     def __init__(self, coefs, mass):
-        from ..vehicle import AeroCoefficients
-
         self._c = AeroCoefficients(*coefs)
         self.mass_kg = mass
 
