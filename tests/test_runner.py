@@ -379,3 +379,71 @@ def test_store_locked_by_another_run(tmp_path):
     s = study("delta_i_target_deg = [1]\n")
     with Store(tmp_path).open("t"), pytest.raises(StoreLocked):
         run_study(s, tmp_path, executor="serial", solver=closed_form_solve)
+
+
+def odd_output_solve(params, warm=None, *, cache=None):
+    """Extra result fields, a ragged trajectory for Δi 2, a bad status for Δi 3."""
+    out = closed_form_solve(params, warm)
+    out["run"]["dv_new_metric_mps"] = 12.5
+    if di(params) == 2:
+        out["trajectory"]["alt_m"] = out["trajectory"]["alt_m"][:-1]
+    if di(params) == 3:
+        out["run"]["status"] = "converged"
+    return out
+
+
+def test_unusual_solver_output_is_recorded_not_fatal(tmp_path):
+    s = study("delta_i_target_deg = [1, 2, 3]\n")
+    run_study(s, tmp_path, executor="serial", solver=odd_output_solve)
+    runs = pd.read_parquet(tmp_path / "t" / "runs").set_index("delta_i_target_deg")
+    assert json_loads(runs.loc[1.0, "extra_json"]) == {"dv_new_metric_mps": 12.5}
+    assert runs.loc[2.0, "status"] == "ok" and not runs.loc[2.0, "has_trajectory"]
+    assert "trajectory not stored" in runs.loc[2.0, "message"]
+    assert runs.loc[3.0, "status"] == "failed"
+    assert runs.loc[3.0, "solver_status"] == "invalid_output"
+    traj = pd.read_parquet(tmp_path / "t" / "trajectories")
+    assert set(traj.key) == {runs.loc[1.0, "key"], runs.loc[3.0, "key"]}
+
+
+def json_loads(text):
+    import json
+
+    return json.loads(text)
+
+
+def cache_probe_solve(params, warm=None, *, cache=None):
+    import threading
+
+    cache["n"] = cache.get("n", 0) + 1
+    out = closed_form_solve(params, warm)
+    out["run"]["message"] = f"{threading.current_thread().name}|{id(cache)}|{cache['n']}"
+    return out
+
+
+def test_thread_executor_helper_keeps_one_cache_per_thread():
+    import threading
+
+    from tradespace.runner import execute_in_thread
+
+    s = study("delta_i_target_deg = [1, 2, 3, 4]\n")
+    outs = []
+
+    def work(jobs):
+        for j in jobs:
+            outs.append(execute_in_thread(Task(j.index, j.key, j.params),
+                                          "test_runner:cache_probe_solve"))
+
+    threads = [threading.Thread(target=work, args=(s.jobs[i::2],)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(outs) == 4 and all(o.ok for o in outs)
+    seen = [o.result["run"]["message"].split("|") for o in outs]
+    by_thread: dict[str, set] = {}
+    for tid, cid, n in seen:
+        by_thread.setdefault(tid, set()).add((cid, n))
+    assert len(by_thread) == 2
+    caches = [{c for c, _ in v} for v in by_thread.values()]
+    assert all(len(c) == 1 for c in caches) and caches[0] != caches[1]   # one cache each
+    assert all(sorted(n for _, n in v) == ["1", "2"] for v in by_thread.values())

@@ -236,9 +236,8 @@ def show_cmd(
         for study, row in found:
             traj = st.read_trajectory(study, row["key"])
             if as_json:
-                rec = {k: (v.isoformat() if hasattr(v, "isoformat") else v)
-                       for k, v in row.to_dict().items()}
-                typer.echo(json.dumps(rec, indent=2, default=str, allow_nan=True))
+                rec = {k: _plain(v) for k, v in row.to_dict().items()}
+                typer.echo(json.dumps(dict(rec, study=study), indent=2, default=str))
             else:
                 typer.echo(format_run(study, row, len(traj)))
             if trajectory and not traj.empty:
@@ -250,6 +249,17 @@ COLUMNS_OPT = typer.Option(
     help="Columns to show, comma-separated or repeated; 'all' for every column "
          "(default: key, status, the grid axes and the main results; CSV: all).")
 CSV_OPT = typer.Option(None, "--csv", metavar="FILE", help="Write the rows to a CSV file.")
+
+def _plain(v):
+    """A JSON-ready value: timestamps as ISO text, numpy scalars as Python, NaN as null."""
+    if hasattr(v, "isoformat"):
+        return v.isoformat()
+    if hasattr(v, "item"):
+        v = v.item()
+    if isinstance(v, float) and v != v:
+        return None
+    return v
+
 
 _DEFAULT_COLUMNS = ("key", "status", "dv_total_mps", "savings_pct", "savings_parking_pct",
                     "peak_heat_w_cm2", "max_g", "iterations", "solve_s", "warm_start_from")

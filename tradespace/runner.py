@@ -172,6 +172,23 @@ def execute_task(task: Task, solve: SolveFn, warm_loader: Callable | None,
                    _worker_label(), task.warm_from, warm is not None)
 
 
+_THREAD = threading.local()
+
+
+def execute_in_thread(task: Task, solver: str | SolveFn | None = None) -> Outcome:
+    """Run a task with the calling thread's own solver and cache.
+
+    For executors whose workers run tasks on thread pools (e.g. Dask): each thread
+    resolves the solver once and keeps its own cache, so no CasADi object is ever
+    shared between threads or processes.
+    """
+    fns = getattr(_THREAD, "fns", None)
+    if fns is None or _THREAD.spec != solver:
+        _THREAD.fns, _THREAD.spec, _THREAD.cache = resolve_solver(solver), solver, {}
+    solve, loader = _THREAD.fns
+    return execute_task(task, solve, loader, _THREAD.cache)
+
+
 # ---------------------------------------------------------------- executors
 
 class Executor(ABC):
@@ -320,6 +337,26 @@ def _worker_main(conn, solver, parent_pid: int) -> None:
             conn.send(("outcome", out))
 
 
+#: Thread-pool variables of BLAS / OpenMP libraries (IPOPT's linear solver, numpy).
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+              "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _thread_limits(n: int):
+    """Give spawned workers ``n`` library threads each (unless the user set them), so
+    that N workers do not oversubscribe the cores: measured here, two workers with
+    default threads ran paper_case1 in 24 s, with one thread each in 13 s."""
+    added = [v for v in THREAD_ENV if v not in os.environ]
+    for v in added:
+        os.environ[v] = str(n)
+    try:
+        yield
+    finally:
+        for v in added:
+            os.environ.pop(v, None)
+
+
 @dataclass
 class _Worker:
     proc: Any
@@ -364,7 +401,8 @@ class LocalExecutor(Executor):
         parent, child = self._ctx.Pipe(duplex=True)
         proc = self._ctx.Process(target=_worker_main, args=(child, self.solver, os.getpid()),
                                  daemon=True, name="tradespace-worker")
-        proc.start()
+        with _thread_limits(max(1, default_workers() // self.n_workers)):
+            proc.start()
         child.close()
         w = _Worker(proc, parent)
         self._workers.append(w)

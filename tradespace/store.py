@@ -13,9 +13,13 @@ and DuckDB's ``read_parquet('DIR/NAME/runs/*.parquet')`` read them without this 
 How the guarantees are kept
 ---------------------------
 * **Atomic files.** Every file is written under a temporary name starting with ``.``
-  (ignored by pyarrow, pandas and the ``*.parquet`` glob), flushed and fsync'ed, then
-  renamed into place with :func:`os.replace` and the directory fsync'ed. A reader never
-  sees a partial file; a crash leaves at most a temporary file, removed at the next open.
+  (ignored by pyarrow, pandas and the ``*.parquet`` glob), flushed and fdatasync'ed, then
+  renamed into place with :func:`os.replace`. A reader never sees a partial file; a crash
+  leaves at most a temporary file, removed at the next open. A killed process (even
+  ``kill -9``) loses nothing it had written. The directories are fsync'ed after every
+  compaction (before the merged files are deleted) and when a run ends, but not after
+  each job's rename (that costs ~4 ms per directory here): after a power cut or OS crash
+  the last jobs' files may be missing, never partial, and those jobs simply re-run.
 * **Commit marker.** A job's trajectory part is written before its runs row; the runs row
   commits the job. A trajectory whose key has no runs row is an orphan (the job was killed
   between the two writes); :meth:`StudyWriter.repair` removes orphans when a study is
@@ -101,10 +105,19 @@ def part_name(kind: str) -> str:
     return f"{time.time_ns():020d}-{kind}-{os.getpid()}-{secrets.token_hex(4)}.parquet"
 
 
+_sync_file = getattr(os, "fdatasync", os.fsync)
+
+
 def write_parquet_atomic(table: pa.Table, directory: Path, name: str, *,
-                         durable: bool = True, row_group_size: int | None = None,
+                         durable: bool = True, sync_dir: bool = True,
+                         row_group_size: int | None = None,
                          compression: str = _COMPRESSION) -> Path:
-    """Write ``table`` to ``directory/name`` atomically (temp file, fsync, rename)."""
+    """Write ``table`` to ``directory/name`` atomically: temp file, flush, fdatasync
+    (``durable``), rename, and fsync of the directory (``durable`` and ``sync_dir``).
+
+    Without the directory fsync a power cut may forget the rename (the file then simply
+    is not there: no partial file is ever visible); a killed process loses nothing.
+    """
     directory = Path(directory)
     final = directory / name
     tmp = directory / f".{name}.{secrets.token_hex(3)}.tmp"
@@ -113,13 +126,13 @@ def write_parquet_atomic(table: pa.Table, directory: Path, name: str, *,
             pq.write_table(table, f, compression=compression, row_group_size=row_group_size)
             f.flush()
             if durable:
-                os.fsync(f.fileno())
+                _sync_file(f.fileno())
         os.replace(tmp, final)
     except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise
-    if durable:
+    if durable and sync_dir:
         _fsync_dir(directory)
     return final
 
@@ -449,6 +462,9 @@ class StudyWriter:
         try:
             if compact:
                 self.compact(full=True)
+            if self.durable:
+                for d in (self.runs_dir, self.traj_dir, self.history_dir):
+                    _fsync_dir(d)
         finally:
             self._release_lock()
 
@@ -599,10 +615,10 @@ class StudyWriter:
         if trajectory is not None:
             t = trajectory_table(key, trajectory, self.traj_schema)
             write_parquet_atomic(t, self.traj_dir, part_name("p"), durable=self.durable,
-                                 compression=_PART_COMPRESSION)
+                                 sync_dir=False, compression=_PART_COMPRESSION)
         row = dict(row, has_trajectory=trajectory is not None)
         write_parquet_atomic(rows_to_table([row], self.runs_schema), self.runs_dir,
-                             part_name("p"), durable=self.durable,
+                             part_name("p"), durable=self.durable, sync_dir=False,
                              compression=_PART_COMPRESSION)
         self._parts += 1
 

@@ -27,9 +27,14 @@ Mapping to our conventions
 - The plane-change end condition cos φ_f cos ψ_f = cos 18° is an end constraint
   (``cos_incl_f``): for a non-rotating planet and an equatorial, east-bound start
   it is exactly cos Δi.
-- Heat-rate limits are path constraints at every node (each node with the control of
-  the interval it starts; the last node with the last interval's control), written
-  in Betts' ft-slug-s units from our SI states.
+- Heat-rate limits are path constraints, written in Betts' ft-slug-s units from our
+  SI states. The plane-change limit is imposed at every node (it is not active at
+  the optimum: 772 of 800 BTU/ft²/s). The shuttle limit is imposed by default at
+  each interval's midpoint (:data:`HEAT_AT`): with piecewise-constant α the heat
+  rate drifts within an interval, and a node-only limit makes the optimum converge
+  as 1/N instead of 1/N² (−0.029° against −0.009° at N = 100). Between the
+  constrained points the re-integrated heat rate can exceed the limit slightly
+  (70.9 at N = 100; reported as ``path_max_dense``).
 
 Fixed boundary values are bounds on the first / last node. Objectives are scaled
 to O(1): −φ_f / 0.5 rad (shuttle), −V_f / 7 km/s (plane change).
