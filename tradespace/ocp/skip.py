@@ -88,21 +88,73 @@ class Limits:
     heat_rate_w_cm2: float | None = None
     dynamic_pressure_kpa: float | None = None
     load_factor_g: float | None = None
+    #: total stagnation heat load ∫q̇ dt (trapezoid rule on the nodes) [kJ/cm²]
+    heat_load_kj_cm2: float | None = None
+
+    PATH = ("heat_rate_w_cm2", "dynamic_pressure_kpa", "load_factor_g")
+    INTEGRAL = ("heat_load_kj_cm2",)
+
+    def __post_init__(self):
+        for k in self.PATH + self.INTEGRAL:
+            v = getattr(self, k)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ValueError(f"limit {k} = {v!r} is not allowed: must be a finite number > 0")
 
     def active(self) -> tuple[str, ...]:
-        return tuple(k for k in ("heat_rate_w_cm2", "dynamic_pressure_kpa", "load_factor_g")
-                     if getattr(self, k) is not None)
+        return tuple(k for k in self.PATH + self.INTEGRAL if getattr(self, k) is not None)
+
+
+OBJECTIVES = ("interface", "mission")
+
+
+def mission_cost_squared(x0, xf, tf, planet: Planet, parking_alt_m: float):
+    """Sum of squares of the three mission-budget burns, smooth, for the NLP [m²/s²].
+
+    The burns of :func:`tradespace.orbit.mission_dv_eci` in the branch that a skip
+    from a lower parking orbit takes: de-orbit where the entry conic crosses r_p;
+    at the exit interface a burn (keeping the flight-path angle) that puts the
+    apoapsis at r_p; circularisation there. Closed forms (Vallado §6.3):
+        ΔV_d² = (h₀/r_p − √(μ/r_p))² + v_r²,  v_r² = 2(ε₀ + μ/r_p) − (h₀/r_p)²
+        v'² = 2μ(1/r₁ − 1/r_p) / (1 − (h₁/(v₁ r_p))²),  ΔV_raise = v' − v₁
+        ΔV_c = √(μ/r_p) − h₁ v'/(v₁ r_p)
+    v_r² is passed through a smooth max(·, 0) (width 1 m²/s²) so the cost stays
+    defined when the entry conic does not reach r_p; the stored budget is always
+    recomputed exactly after the solve.
+    """
+    mu = planet.mu
+    rp = planet.radius + parking_alt_m
+    r0, v0 = state_to_eci(x0, 0.0, planet)
+    r1, v1 = state_to_eci(xf, tf, planet)
+    vc = B.sqrt(mu / rp)
+    h0 = B.norm(B.cross(r0, v0))
+    eps0 = 0.5 * B.dot(v0, v0) - mu / B.norm(r0)
+    vr2 = 2.0 * (eps0 + mu / rp) - (h0 / rp) ** 2
+    vr2 = 0.5 * (vr2 + B.sqrt(vr2 * vr2 + 1.0))
+    dvd2 = (h0 / rp - vc) ** 2 + vr2
+    h1 = B.norm(B.cross(r1, v1))
+    v1n = B.norm(v1)
+    rn1 = B.norm(r1)
+    vnew = B.sqrt(2.0 * mu * (1.0 / rn1 - 1.0 / rp) / (1.0 - (h1 / (v1n * rp)) ** 2))
+    dvr = vnew - v1n
+    dvc = vc - h1 * vnew / (v1n * rp)
+    return dvd2 + dvr * dvr + dvc * dvc
 
 
 def skip_entry_spec(
     vehicle, planet: Planet = EARTH, limits: tuple[str, ...] = (),
-    k_heating: float = K_SUTTON_GRAVES_PAPER,
+    k_heating: float = K_SUTTON_GRAVES_PAPER, objective: str = "interface",
+    parking_alt_m: float = 500e3,
 ) -> OCPSpec:
     """Problem (28) for ``vehicle`` (any :class:`~tradespace.vehicle.Vehicle`).
 
-    ``limits`` names which optional path constraints exist in the NLP (their values
+    ``limits`` names which optional limit constraints exist in the NLP (their values
     are bounds given at solve time): any of ``Limits`` field names.
+    ``objective``: "interface" is (28)'s ΔV_deorbit² + ΔV_recirc² at the 130 km
+    interface; "mission" the squares of the mission budget's burns from and back to
+    the circular parking orbit at ``parking_alt_m`` (:func:`mission_cost_squared`).
     """
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective = {objective!r} is not allowed: use one of {OBJECTIVES}")
     pnames = vehicle_params(vehicle)
     nctl = len(vehicle.control_names)
 
@@ -115,23 +167,30 @@ def skip_entry_spec(
     def dynamics(x, u, p, pre):
         return eom(x, None, u[nctl], _Precomputed(pre, veh(p).mass_kg), planet)
 
-    def objective(x0, xf, tf, p):
+    def objective_interface(x0, xf, tf, p):
         r0, v0 = state_to_eci(x0, 0.0, planet)
         rf, vf = state_to_eci(xf, tf, planet)
         return (dv_to_circular_squared(r0, v0, planet)
                 + dv_to_circular_squared(rf, vf, planet)) / DV_SCALE**2
 
+    def objective_mission(x0, xf, tf, p):
+        return mission_cost_squared(x0, xf, tf, planet, parking_alt_m) / DV_SCALE**2
+
     def cos_i_f(x0, xf, tf, p):
         rf, vf = state_to_eci(xf, tf, planet)
         return cos_inclination(rf, vf)
 
-    path = []
+    def heat(x, u, p):
+        rn = p["nose_radius_m"] if "nose_radius_m" in p else vehicle.nose_radius_m
+        rho = density(x[0] - planet.radius, planet)
+        return k_heating * B.sqrt(rho / rn) * x[3] ** 3 / 1e4  # W/cm^2
+
+    path, integral = [], []
     if "heat_rate_w_cm2" in limits:
-        def heat(x, u, p):
-            rn = p["nose_radius_m"] if "nose_radius_m" in p else vehicle.nose_radius_m
-            rho = density(x[0] - planet.radius, planet)
-            return k_heating * B.sqrt(rho / rn) * x[3] ** 3 / 1e4
         path.append(Constraint("heat_rate_w_cm2", heat, scale=100.0, unit="W/cm^2"))
+    if "heat_load_kj_cm2" in limits:
+        integral.append(Constraint("heat_load_kj_cm2", lambda x, u, p: heat(x, u, p) / 1e3,
+                                   scale=10.0, unit="kJ/cm^2"))
     if "dynamic_pressure_kpa" in limits:
         def qdyn(x, u, p):
             return 0.5 * density(x[0] - planet.radius, planet) * x[3] ** 2 / 1e3
@@ -153,10 +212,11 @@ def skip_entry_spec(
         control_scale=tuple(vehicle.control_scale) + (1.0,),
         dynamics=dynamics,
         precompute=precompute,
-        objective=objective,
+        objective=objective_mission if objective == "mission" else objective_interface,
         params=pnames,
         end_constraints=(Constraint("cos_i_f", cos_i_f),),
         path_constraints=tuple(path),
+        integral_constraints=tuple(integral),
         tf_scale=500.0,
     )
 
@@ -267,9 +327,10 @@ def make_bounds(
         raise ValueError(f"mode = {mode!r} is not allowed: use 'free' or 'max_ld'")
     if np.any(lo > hi):
         raise ValueError("control bands are empty after intersecting with the box")
-    path = {k: (-np.inf, getattr(limits, k)) for k in limits.active()}
+    path = {k: (-np.inf, getattr(limits, k)) for k in limits.active() if k in Limits.PATH}
+    integral = {k: (-np.inf, getattr(limits, k)) for k in limits.active() if k in Limits.INTEGRAL}
     return Bounds(x_lb=x_lb, x_ub=x_ub, u_lb=np.tile(lo, (N, 1)), u_ub=np.tile(hi, (N, 1)),
-                  tf=boxes.tf_s, end=end, path=path)
+                  tf=boxes.tf_s, end=end, path=path, integral=integral)
 
 
 __all__ = [

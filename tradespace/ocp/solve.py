@@ -50,16 +50,18 @@ def _vehicle_key(vehicle) -> tuple:
 def get_transcription(
     vehicle, planet: Planet = EARTH, n_intervals: int = 50, substeps: int = 1,
     limits: tuple[str, ...] = (), smoothing: float = 1e-6, ipopt_options: dict | None = None,
-    cache: dict | None = None,
+    cache: dict | None = None, objective: str = "interface", parking_alt_m: float = PARKING_ALT_M,
 ) -> MultipleShooting:
     """A built (and cached) multiple-shooting NLP for this vehicle family."""
     cache = _SOLVER_CACHE if cache is None else cache
     key = (
         _vehicle_key(vehicle), planet, n_intervals, substeps, tuple(sorted(limits)), smoothing,
-        tuple(sorted((ipopt_options or {}).items())),
+        tuple(sorted((ipopt_options or {}).items())), objective,
+        parking_alt_m if objective == "mission" else None,
     )
     if key not in cache:
-        spec = skip_entry_spec(vehicle, planet, tuple(sorted(limits)))
+        spec = skip_entry_spec(vehicle, planet, tuple(sorted(limits)), objective=objective,
+                               parking_alt_m=parking_alt_m)
         cache[key] = MultipleShooting(spec, n_intervals, substeps, smoothing, ipopt_options)
     return cache[key]
 
@@ -424,6 +426,7 @@ class SolveOptions:
     parking_alt_m: float = PARKING_ALT_M
     target_tol_deg: float = 1e-4  # accepted |Δi − target| on a "success"
     seed_free_from_max_ld: bool = True  # free mode: start from the max-L/D-banded optimum
+    objective: str = "interface"  # or "mission" (skip.mission_cost_squared)
 
 
 class SkipEntrySolver:
@@ -440,7 +443,7 @@ class SkipEntrySolver:
         if o.max_wall_s is not None:
             ipopt["ipopt.max_wall_time"] = float(o.max_wall_s)
         self.ms = get_transcription(vehicle, planet, o.n_intervals, o.substeps, limits.active(),
-                                    o.smoothing, ipopt, cache)
+                                    o.smoothing, ipopt, cache, o.objective, o.parking_alt_m)
 
     def bounds(self, target, mode, mid_band_km, bands, boxes, vehicle):
         return make_bounds(vehicle, self.options.n_intervals, target, mode, mid_band_km, bands,

@@ -72,6 +72,8 @@ class OCPSpec:
     params: dict[str, float] = field(default_factory=dict)
     end_constraints: tuple[Constraint, ...] = ()
     path_constraints: tuple[Constraint, ...] = ()
+    #: ∫ fun(x, u, p) dt over the trajectory, by the trapezoid rule on the nodes
+    integral_constraints: tuple[Constraint, ...] = ()
     tf_scale: float = 1000.0
 
     @property
@@ -99,7 +101,7 @@ class Bounds:
         final and midpoint conditions are bounds on the right rows).
     u_lb, u_ub : arrays (N, nu), per interval.
     tf : (lo, hi) final-time bounds [s].
-    end : {constraint name: (lo, hi)}; path : {constraint name: (lo, hi)}.
+    end, path, integral : {constraint name: (lo, hi)}.
     Constraints of the spec not named here are unbounded (−inf, inf).
     """
 
@@ -110,3 +112,4 @@ class Bounds:
     tf: tuple[float, float]
     end: dict[str, tuple[float, float]] = field(default_factory=dict)
     path: dict[str, tuple[float, float]] = field(default_factory=dict)
+    integral: dict[str, tuple[float, float]] = field(default_factory=dict)

@@ -142,6 +142,13 @@ class MultipleShooting:
             self.Fpath = ca.Function("path", [Xs, Us, P], [pc])
         else:
             self.Fpath = None
+        if spec.integral_constraints:
+            x = [Xs[i] * xs[i] + xo[i] for i in range(nx)]
+            u = [Us[i] * us[i] for i in range(nu)]
+            ic = ca.vertcat(*[c.fun(x, u, pdict) / c.scale for c in spec.integral_constraints])
+            self.Fint = ca.Function("integrand", [Xs, Us, P], [ic])
+        else:
+            self.Fint = None
 
         # --- decision vector ----------------------------------------------------------
         if symbolic not in ("sx", "mx", "mx-expand"):
@@ -178,6 +185,13 @@ class MultipleShooting:
             pv = self.Fpath.map(N + 1)(Xk, Uext, ca.repmat(P, 1, N + 1))
             g.append(ca.vec(pv.T))  # grouped by constraint, node-major inside
         self._n_path = len(spec.path_constraints) * (N + 1)
+        if self.Fint is not None:
+            Uext = ca.horzcat(Uk, Uk[:, N - 1])
+            iv = self.Fint.map(N + 1)(Xk, Uext, ca.repmat(P, 1, N + 1))
+            wts = np.ones(N + 1)
+            wts[0] = wts[-1] = 0.5
+            g.append(ca.mtimes(iv, ca.DM(wts)) * dt)  # trapezoid rule over the nodes
+        self._n_int = len(spec.integral_constraints)
         G = ca.vertcat(*g)
 
         J = spec.objective(x0, xf, tf, pdict)
@@ -238,6 +252,7 @@ class MultipleShooting:
         ubg = [np.zeros(self._n_gap)]
         unknown = set(b.end) - {c.name for c in self.spec.end_constraints}
         unknown |= set(b.path) - {c.name for c in self.spec.path_constraints}
+        unknown |= set(b.integral) - {c.name for c in self.spec.integral_constraints}
         if unknown:
             raise KeyError(f"bounds given for unknown constraints {sorted(unknown)}")
         for c in self.spec.end_constraints:
@@ -248,6 +263,10 @@ class MultipleShooting:
             lo, hi = b.path.get(c.name, (-np.inf, np.inf))
             lbg.append(np.full(N + 1, lo / c.scale))
             ubg.append(np.full(N + 1, hi / c.scale))
+        for c in self.spec.integral_constraints:
+            lo, hi = b.integral.get(c.name, (-np.inf, np.inf))
+            lbg.append([lo / c.scale])
+            ubg.append([hi / c.scale])
         return lbw, ubw, np.concatenate(lbg), np.concatenate(ubg)
 
     def constraint_values(self, w, p):
@@ -293,6 +312,9 @@ class MultipleShooting:
         for c in self.spec.path_constraints:
             path_values[c.name] = gv[off : off + self.N + 1] * c.scale
             off += self.N + 1
+        for c in self.spec.integral_constraints:
+            end_values[c.name] = float(gv[off]) * c.scale
+            off += 1
         return RawResult(
             X=X,
             U=U,
