@@ -100,7 +100,7 @@ def entry_speed(planet: Planet, alt_m: float) -> float:
 
 def simulate_guesses(
     vehicle, planet: Planet, bounds, n_intervals: int, *, gammas_deg=None, banks_deg=None,
-    shape=None, dt=2.0, t_max=3000.0, alt0_m=None, speed_offsets=(0.0, 250.0, 500.0),
+    shape=None, dt=5.0, t_max=3000.0, alt0_m=None, speed_offsets=(0.0, 250.0, 500.0),
 ) -> list[Guess]:
     """Fly constant-control skips from the entry interface for a grid of entry
     flight-path angles, bank angles and entry speeds (vectorised RK4), keep those
