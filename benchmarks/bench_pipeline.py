@@ -74,7 +74,7 @@ def bench_store_overhead(n_jobs: int, solve_s: float) -> dict:
     SOLVE_S["value"] = solve_s
     study = loads_study(
         'name = "bench"\n[solver]\nn_intervals = 50\n[grid]\n'
-        f"delta_i_target_deg = {{start = 1, stop = {n_jobs}, step = 1}}\n", "bench.toml")
+        f"delta_i_target_deg = {{start = 0.1, stop = 60, num = {n_jobs}}}\n", "bench.toml")
     solve_walls: list[float] = []
     original_execute = R.execute_task
 

@@ -7,6 +7,13 @@ add ``"name": "module:attribute"`` to :data:`LAZY_COMMANDS` (or call
 :func:`register_lazy_command`, or declare an entry point in the group
 ``tradespace.commands``). The attribute may be a plain function (typer turns its
 signature into options), a ``typer.Typer`` or a click command.
+
+``run`` has two hidden options, for tests and solver plugins: ``--solver
+module:function`` (also the environment variable ``TRADESPACE_SOLVER``) replaces
+``tradespace.jobsolve:solve_job`` by any function with its signature, e.g.
+``tradespace.runner:closed_form_solve`` to try the pipeline without CasADi; and
+``--kill-margin SECONDS`` sets how far beyond a job's ``max_wall_s`` its worker is
+killed.
 """
 
 from __future__ import annotations
@@ -73,7 +80,7 @@ def _load_command(name: str, target: str) -> click.Command:
     if isinstance(obj, typer.Typer):
         cmd = typer.main.get_command(obj)
     else:
-        sub = typer.Typer()
+        sub = typer.Typer(add_completion=False)
         sub.command(name=name)(obj)
         cmd = typer.main.get_command(sub)
     cmd.name = name

@@ -58,6 +58,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
+import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 from .schema import (
@@ -177,14 +178,22 @@ def align(table: pa.Table, schema: pa.Schema) -> pa.Table:
     return pa.Table.from_arrays(cols, schema=schema)
 
 
-def _read_files(files: Sequence[Path], schema: pa.Schema, columns=None, filters=None
-                ) -> list[pa.Table]:
-    out = []
-    for p in files:
-        t = pq.read_table(p, filters=filters)
-        t = align(t, schema)
-        out.append(t.select(columns) if columns else t)
-    return out
+def read_table(files: Sequence[Path], schema: pa.Schema, filter=None) -> pa.Table:
+    """The rows of ``files`` (in file order) with exactly ``schema``'s columns.
+
+    One multi-threaded dataset scan; a file missing a column gives nulls. Falls back to
+    reading file by file (casting types) if the files' types do not match the schema.
+    """
+    if not files:
+        return schema.empty_table()
+    try:
+        t = ds.dataset([str(p) for p in files], schema=schema, format="parquet").to_table(
+            filter=filter)
+        return t.replace_schema_metadata(schema.metadata)
+    except (pa.ArrowInvalid, pa.ArrowTypeError, pa.ArrowNotImplementedError):
+        tables = [align(pq.read_table(p), schema) for p in files]
+        t = pa.concat_tables(tables)
+        return t if filter is None else t.filter(filter)
 
 
 def _retrying(fn, attempts: int = 5):
@@ -262,18 +271,15 @@ def _dedupe_runs(table: pa.Table) -> pa.Table:
     return table.take(pa.array(keep.to_numpy()))
 
 
-def _dedupe_by_last_file(tables: list[pa.Table]) -> pa.Table:
-    """Concatenate; for a key present in several tables keep only the last table's rows."""
-    kept, seen = [], pa.array([], type=pa.string())
-    for t in reversed(tables):
-        if t.num_rows == 0:
-            continue
-        if len(seen):
-            t = t.filter(pc.invert(pc.is_in(t.column("key"), value_set=seen)))
-        kept.append(t)
-        if t.num_rows:
-            seen = pa.concat_arrays([seen, pc.unique(t.column("key")).cast(pa.string())])
-    return pa.concat_tables(reversed(kept)) if kept else None
+def _dedupe_nodes(table: pa.Table) -> pa.Table:
+    """One row per (key, node): the last one (file order) wins."""
+    n = table.num_rows
+    if n == 0:
+        return table
+    df = pd.DataFrame({"key": table.column("key").to_numpy(zero_copy_only=False),
+                       "node": table.column("node").to_numpy(zero_copy_only=False)})
+    dup = df.duplicated(["key", "node"], keep="last").to_numpy()
+    return table.filter(pa.array(~dup)) if dup.any() else table
 
 
 def _keys_of(files: Sequence[Path]) -> pa.Array:
@@ -281,10 +287,6 @@ def _keys_of(files: Sequence[Path]) -> pa.Array:
     chunks = [c.cast(pa.string()) for p in files
               for c in pq.read_table(p, columns=["key"]).column("key").chunks]
     return pa.concat_arrays(chunks) if chunks else pa.array([], type=pa.string())
-
-
-def _concat(tables: list[pa.Table], schema: pa.Schema) -> pa.Table:
-    return pa.concat_tables(tables) if tables else schema.empty_table()
 
 
 # ---------------------------------------------------------------- store
@@ -321,7 +323,7 @@ class Store:
 
         def read():
             files = self.live_files(study, RUNS)
-            return _dedupe_runs(_concat(_read_files(files, schema), schema))
+            return _dedupe_runs(read_table(files, schema))
 
         table = _retrying(read)
         return table.select(list(columns)) if columns else table
@@ -355,12 +357,11 @@ class Store:
         schema = self.trajectory_schema(study)
 
         def read():
-            filters = None if keys is None else [("key", "in", keys)] if keys else None
             if keys == []:
                 return schema.empty_table()
-            tables = _read_files(self.live_files(study, TRAJECTORIES), schema, filters=filters)
-            t = _dedupe_by_last_file(tables)
-            return schema.empty_table() if t is None else t
+            flt = None if keys is None else pc.field("key").isin(keys)
+            return _dedupe_nodes(read_table(self.live_files(study, TRAJECTORIES), schema,
+                                            filter=flt))
 
         t = _retrying(read)
         t = t.filter(pc.is_in(t.column("key"), value_set=committed))
@@ -416,6 +417,8 @@ class StudyWriter:
             self.runs_schema = runs_schema()
             self.traj_schema = trajectory_schema(width)
             self._parts = 0
+            #: tables of the part files this writer wrote and has not compacted yet
+            self._written: dict[str, dict[str, pa.Table]] = {RUNS: {}, TRAJECTORIES: {}}
             self.last_repair = self.repair()
         except BaseException:
             self._release_lock()
@@ -513,17 +516,37 @@ class StudyWriter:
     def _committed_keys(self) -> pa.Array:
         return _keys_of(self.store.live_files(self.study, RUNS))
 
+    def _read(self, directory: Path, schema: pa.Schema, files: list[Path]) -> pa.Table:
+        """The rows of ``files``: parts this writer wrote come from memory (reading back
+        a one-row, 60-column Parquet file costs ~1.5 ms), the others from disk."""
+        cache = self._written.get(directory.name, {})
+        if not any(p.name in cache for p in files):
+            return read_table(files, schema)
+        tables, disk = [], []
+        for p in files:
+            if p.name in cache:
+                if disk:
+                    tables.append(read_table(disk, schema))
+                    disk = []
+                tables.append(cache[p.name])
+            else:
+                disk.append(p)
+        if disk:
+            tables.append(read_table(disk, schema))
+        return pa.concat_tables(tables).replace_schema_metadata(schema.metadata)
+
     def _compact(self, directory: Path, schema: pa.Schema, files: list[Path], build,
                  row_group_size: int | None = None) -> Path:
-        tables = _read_files(files, schema)
-        table = build(tables)
+        table = build(self._read(directory, schema, files))
         meta = dict(schema.metadata or {})
         meta[_REPLACES] = json.dumps([p.name for p in files]).encode()
         table = table.replace_schema_metadata(meta)
         out = write_parquet_atomic(table, directory, part_name("c"), durable=self.durable,
                                    row_group_size=row_group_size)
+        cache = self._written.get(directory.name, {})
         for p in files:
             p.unlink(missing_ok=True)
+            cache.pop(p.name, None)
         if self.durable:
             _fsync_dir(directory)
         return out
@@ -535,8 +558,8 @@ class StudyWriter:
         if not files:
             return
 
-        def build(tables):
-            t = _dedupe_runs(_concat(tables, self.runs_schema))
+        def build(t):
+            t = _dedupe_runs(t)
             if drop_keys is not None:
                 t = t.filter(pc.invert(pc.is_in(t.column("key"), value_set=drop_keys)))
             return t
@@ -551,10 +574,8 @@ class StudyWriter:
         if not files:
             return
 
-        def build(tables):
-            t = _dedupe_by_last_file(tables)
-            if t is None:
-                return self.traj_schema.empty_table()
+        def build(t):
+            t = _dedupe_nodes(t)
             if keep_keys is not None:
                 t = t.filter(pc.is_in(t.column("key"), value_set=keep_keys))
             return t.sort_by([("key", "ascending"), ("node", "ascending")])
@@ -614,12 +635,14 @@ class StudyWriter:
         key = row["key"]
         if trajectory is not None:
             t = trajectory_table(key, trajectory, self.traj_schema)
-            write_parquet_atomic(t, self.traj_dir, part_name("p"), durable=self.durable,
-                                 sync_dir=False, compression=_PART_COMPRESSION)
+            p = write_parquet_atomic(t, self.traj_dir, part_name("p"), durable=self.durable,
+                                     sync_dir=False, compression=_PART_COMPRESSION)
+            self._written[TRAJECTORIES][p.name] = t
         row = dict(row, has_trajectory=trajectory is not None)
-        write_parquet_atomic(rows_to_table([row], self.runs_schema), self.runs_dir,
-                             part_name("p"), durable=self.durable, sync_dir=False,
-                             compression=_PART_COMPRESSION)
+        t = rows_to_table([row], self.runs_schema)
+        p = write_parquet_atomic(t, self.runs_dir, part_name("p"), durable=self.durable,
+                                 sync_dir=False, compression=_PART_COMPRESSION)
+        self._written[RUNS][p.name] = t
         self._parts += 1
 
 

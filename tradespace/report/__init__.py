@@ -1,0 +1,78 @@
+"""Reports of a study, drawn from its Parquet store: the paper's Fig. 2–4 analogues,
+controls and loads, Table 3 (Markdown, CSV, LaTeX), Pareto fronts of design trades, the
+comparison with the paper's published values, and an ``index.md`` / self-contained
+``index.html`` under ``reports/NAME/``.
+
+    tradespace report studies/paper_case1.toml [--store data] [--out reports/paper_case1]
+    tradespace report studies/paper_case1.toml --sensitivity   # also re-solve variants
+
+Only ``--sensitivity`` solves anything (it writes ``sensitivity.csv``); the report
+itself reads the store and that file.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import typer
+
+from .build import ReportResult, build_report
+from .data import ReportError, StudyData, load_study_data
+from .pareto import non_dominated
+
+__all__ = ["ReportError", "ReportResult", "StudyData", "build_report", "load_study_data",
+           "non_dominated", "report_cmd"]
+
+
+def report_cmd(
+    study_file: Path = typer.Argument(..., metavar="STUDY.toml", help="Study file (TOML).",
+                                      dir_okay=False),
+    store: Path = typer.Option(Path("data"), "--store", "-s", metavar="DIR",
+                               help="Results store directory; the study lives in DIR/NAME/."),
+    out: Path | None = typer.Option(None, "--out", "-o", metavar="DIR",
+                                    help="Report directory (default: reports/NAME)."),
+    sensitivity: bool = typer.Option(
+        False, "--sensitivity",
+        help="First re-solve the paper's points of the study under model variants (nose "
+             "off, C_p,max, pressure rule, bands, intervals; ~1 min) and write "
+             "OUT/sensitivity.csv, which the report's comparison reads."),
+):
+    """Figures, tables, Pareto fronts and the paper comparison of a study, from the store.
+
+    Writes OUT/index.md, OUT/index.html (self-contained), OUT/figures/*.png|pdf and
+    OUT/tables/*.csv|md|tex. Exits with 1 and a message if the store holds no
+    successful run of the study.
+    """
+    from ..store import StoreError
+    from ..study import StudyError, load_study
+
+    t0 = time.perf_counter()
+    try:
+        study = load_study(study_file)
+    except StudyError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from None
+    except OSError as exc:
+        typer.echo(f"error: cannot read {study_file}: {exc.strerror or exc}", err=True)
+        raise typer.Exit(2) from None
+    out_dir = out if out is not None else Path("reports") / study.name
+    try:
+        if sensitivity:
+            from .sensitivity import measure_sensitivity
+
+            data = load_study_data(study, store)
+            typer.echo(f"re-solving {study.name}'s paper points under model variants …",
+                       err=True)
+            measure_sensitivity(data, out_dir, log=lambda m: typer.echo(m, err=True))
+        result = build_report(study, store, out_dir)
+    except ReportError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(1) from None
+    except StoreError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(1) from None
+    typer.echo(f"wrote {out_dir}/index.md and index.html: {len(result.figures)} figures, "
+               f"{len(result.tables)} tables"
+               + (", paper comparison with measured sensitivities" if result.sensitivity
+                  else "") + f" ({time.perf_counter() - t0:.1f} s)")

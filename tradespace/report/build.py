@@ -1,0 +1,463 @@
+"""Assemble a study's report from the store: figures, tables, the paper comparison and
+the index (``index.md``, ``index.html``) under ``reports/NAME/``."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..constants import EARTH
+from ..store import Store
+from ..study import Study
+from . import figures as F
+from . import tables as T
+from .data import AXIS_LABELS, StudyData, fmt_value, load_study_data
+from .document import Bullets, Figure, Heading, Para, Table, to_html, to_markdown
+from .paper import PAPER_SOURCE, paper_point_for
+from .pareto import PARETO_COSTS, non_dominated, pareto_table
+from .sensitivity import AERO_FILE, SENSITIVITY_FILE
+from .style import save, style
+
+FIG_DIR, TAB_DIR = "figures", "tables"
+
+
+@dataclass
+class ReportResult:
+    out: Path
+    figures: list[str] = field(default_factory=list)
+    tables: list[str] = field(default_factory=list)
+    sensitivity: bool = False
+
+    def files(self) -> list[Path]:
+        return sorted(p for p in self.out.rglob("*") if p.is_file())
+
+
+class _Builder:
+    def __init__(self, data: StudyData, out: Path):
+        self.data, self.out = data, out
+        self.blocks: list = []
+        self.result = ReportResult(out)
+        (out / FIG_DIR).mkdir(parents=True, exist_ok=True)
+        (out / TAB_DIR).mkdir(parents=True, exist_ok=True)
+
+    def add(self, *blocks):
+        self.blocks.extend(blocks)
+
+    def figure(self, fig, name: str, caption: str):
+        png, pdf = save(fig, self.out / FIG_DIR, name)
+        self.result.figures.append(name)
+        self.add(Figure(name, caption, f"{FIG_DIR}/{png}", f"{FIG_DIR}/{pdf}"))
+
+    def table(self, frame, cols, name, caption, display=None):
+        files = T.write_table(frame, cols, self.out / TAB_DIR, name, caption)
+        self.result.tables.append(name)
+        self.add(Table(display if display is not None else T.display(frame, cols), caption,
+                       files))
+
+
+def _pct(x) -> str:
+    return T.fmt(x, 1)
+
+
+def _header(b: _Builder):
+    d = b.data
+    s = d.study
+    b.add(Heading(1, f"Report: {s.name}"))
+    if s.description:
+        b.add(Para(s.description))
+    fin = pd.to_datetime(d.runs.finished_at.dropna())
+    versions = sorted(set(d.ok.code_version.dropna()))
+    lines = [
+        f"Study file `{s.source}`; results read from the store `{d.store.root}/{s.name}` "
+        f"(Parquet; nothing is re-solved to draw this report).",
+        f"Grid of {d.n_jobs} jobs: **{len(d.ok)} ok**, {d.n_failed} failed, "
+        f"{d.n_pending} not run yet"
+        + (f"; {d.n_outside_grid} stored rows of other keys (e.g. an older model version) "
+           "are ignored" if d.n_outside_grid else "") + ".",
+    ]
+    if len(fin):
+        lines.append(f"Results recorded {fin.min():%Y-%m-%d %H:%M} – {fin.max():%Y-%m-%d %H:%M} "
+                     f"UTC, model version {s.model_version}, code "
+                     + ", ".join(f"`{v}`" for v in versions[:3])
+                     + (" …" if len(versions) > 3 else "") + ".")
+    fixed = {k: v for k, v in s.fixed.items() if k in (
+        "mode", "n_arms", "arm_length_m", "nose_radius_m", "mass_kg", "mid_alt_band_km",
+        "parking_alt_km", "n_intervals") and v is not None}
+    if fixed:
+        lines.append("Fixed parameters: " + ", ".join(
+            f"{AXIS_LABELS.get(k, k)} = {fmt_value(v)}" for k, v in fixed.items()) + ".")
+    if d.design_axes:
+        lines.append(f"Design axes: {', '.join(AXIS_LABELS.get(a, a) for a in d.design_axes)}"
+                     f" ({len(d.designs)} designs). Single-design figures show "
+                     f"{d.reference_design} ({d.design_label(d.reference_design)}).")
+    b.add(Bullets(lines))
+
+
+def _dv_section(b: _Builder):
+    d = b.data
+    r = d.reference
+    b.add(Heading(2, "ΔV vs Δi (the paper's Fig. 2)"))
+    with style():
+        b.figure(F.fig_dv(d), "dv_vs_di",
+                 "Skip-entry ΔV (interface budget: de-orbit burn at the 130 km entry state "
+                 "plus re-circularisation at the 130 km exit state, the paper's eqs. 26–27), "
+                 "its two parts, the mission budget from and back to the parking orbit, and "
+                 "the pure propulsive plane change 2V sin(Δi/2) at 130 km and at the parking "
+                 "altitude; below, the savings in %.")
+    i_best = int(np.nanargmax(r.savings_parking_pct.to_numpy()))
+    text = (f"Savings against a pure plane change at {r.parking_alt_km.iloc[0]:g} km range "
+            f"from {_pct(r.savings_parking_pct.min())} % to "
+            f"{_pct(r.savings_parking_pct.max())} % (best at "
+            f"{d.case_label(r.case.iloc[i_best])}); against 130 km from "
+            f"{_pct(r.savings_pct.min())} % to {_pct(r.savings_pct.max())} %.")
+    sm = r.savings_mission_pct
+    if sm.notna().any():
+        pos = r[sm > 0]
+        text += (" The mission budget (which also pays for the transfer from the parking "
+                 "orbit down to the entry state and back up) "
+                 + (f"beats the parking-orbit plane change only from {d.case_label(pos.case.min())}"
+                    f" (best {_pct(sm.max())} %)." if len(pos) else
+                    f"never beats the parking-orbit plane change here (best {_pct(sm.max())} %)."))
+        if sm.isna().any():
+            text += (" The mission budget is missing (null in the store) at "
+                     + ", ".join(d.case_label(c) for c in r.case[sm.isna()]) + ".")
+    b.add(Para(text))
+    b.table(r, T.dv_columns(d.target), "dv",
+            "ΔV budget per Δi" + (f" ({d.reference_design})" if d.has_designs else ""))
+
+
+def _trajectory_sections(b: _Builder):
+    d = b.data
+    labels = ", ".join(d.case_label(c) for c in d.cases)
+    b.add(Heading(2, "Trajectories (the paper's Fig. 3)"))
+    with style():
+        b.figure(F.fig_trajectories(d), "trajectories",
+                 f"Altitude, ground track, speed and flight-path angle at the {len(d.cases)}"
+                 f" plotted cases ({labels}); stored multiple-shooting nodes.")
+    b.add(Heading(2, "Heating (the paper's Fig. 4)"))
+    with style():
+        b.figure(F.fig_heating(d), "heating",
+                 "Stagnation-point convective heat rate q̇ = k √(ρ/r_n) V³ (Sutton–Graves, "
+                 "k = 1.83e-4 as in the paper's eq. 29) along each trajectory; the legend's "
+                 "peak and heat load are the stored Table 3 values (from the dense "
+                 "re-integration, so the peak can exceed the highest node).")
+    b.add(Heading(2, "Loads"))
+    with style():
+        b.figure(F.fig_loads(d), "loads",
+                 "Dynamic pressure and aerodynamic load factor n = √(L² + D² + Y²)/(m g₀), "
+                 "g₀ = 9.798 m/s², along each trajectory.")
+    b.add(Heading(2, "Controls"))
+    with style():
+        b.figure(F.fig_controls(d), "controls",
+                 "Arm deflections, angle of attack and bank angle, piecewise constant on "
+                 "each shooting interval; arms at the same deflection draw on top of each "
+                 "other (in max-L/D mode the two side arms sit near 70° and the others near "
+                 "18°).")
+
+
+def _table3_section(b: _Builder):
+    d = b.data
+    b.add(Heading(2, "Table 3: loads, heating and duration"))
+    cap = ("Max dynamic pressure, max load factor, peak convective heat rate, integrated "
+           "heat load and skip duration per Δi"
+           + (f" ({d.reference_design}: {d.design_label(d.reference_design)})"
+              if d.has_designs else ""))
+    b.table(d.reference, T.table3_columns(d.target), "table3", cap)
+
+
+def _pareto_section(b: _Builder):
+    d = b.data
+    if not d.has_designs:
+        return
+    b.add(Heading(2, "Pareto fronts of the design trade"))
+    designs = d.designs.copy()
+    dtab = designs.reset_index()
+    dcols = (T.Col("design", "design", "Design", None),) + tuple(
+        T.Col(a, AXIS_LABELS.get(a, a), AXIS_LABELS.get(a, a).replace("_", r"\_"), None)
+        for a in d.design_axes)
+    dtab_disp = pd.DataFrame({c.md: [fmt_value(v) for v in dtab[c.name]] for c in dcols})
+    front = pareto_table(d.ok, designs)
+    front.to_csv(b.out / TAB_DIR / "pareto.csv", index=False)
+    designs_csv = b.out / TAB_DIR / "designs.csv"
+    dtab.to_csv(designs_csv, index=False)
+    summary = d.ok.merge(dtab, on="design", how="left", suffixes=("", "_design"))
+    keep = ["design", *d.design_axes, "case", "key", "dv_total_mps", "savings_parking_pct",
+            "max_q_kpa", "max_g", "peak_heat_w_cm2", "heat_load_kj_cm2", "duration_s"]
+    summary[[c for c in keep if c in summary]].to_csv(b.out / TAB_DIR / "all_designs.csv",
+                                                      index=False)
+    b.add(Para(
+        f"At each {('Δi' if d.target == 'delta_i_target_deg' else 'target')}, every design "
+        "is a point (ΔV, cost) for three costs: peak heat rate, max load factor and heat "
+        "load. A design is **non-dominated** when no other design has both a lower-or-equal "
+        "ΔV and a lower-or-equal cost, one of them strictly lower; these form the front "
+        "(highlighted and labelled with the design id). Full front data: "
+        "[pareto.csv](tables/pareto.csv); every design's results: "
+        "[all_designs.csv](tables/all_designs.csv)."))
+    for case in sorted(d.ok.case.unique()):
+        g = d.ok[d.ok.case == case]
+        name = f"pareto_{d.case_label(case).split('=')[0].strip().replace('Δi', 'di')}" \
+               f"{case:g}".replace(".", "p").replace("ψ_f", "psi")
+        b.add(Heading(3, f"{d.case_label(case)} ({len(g)} designs)"))
+        with style():
+            b.figure(F.fig_pareto(d, case), name,
+                     f"ΔV against peak heat rate, max load factor and heat load at "
+                     f"{d.case_label(case)}; grey: dominated designs, orange: the "
+                     f"non-dominated front, ring: the reference design "
+                     f"{d.reference_design}.")
+        on = {}
+        for cost, _, short in PARETO_COSTS:
+            m = non_dominated(g[["dv_total_mps", cost]].to_numpy())
+            for k in g.key[m]:
+                on.setdefault(k, []).append(short)
+        rows = g[g.key.isin(on)].sort_values("dv_total_mps")
+        disp = pd.DataFrame({
+            "design": rows.design,
+            "parameters": [d.design_label(x, short=True) for x in rows.design],
+            "ΔV (m/s)": [T.fmt(v, 1) for v in rows.dv_total_mps],
+            "saving vs 500 km (%)": [T.fmt(v, 1) for v in rows.savings_parking_pct],
+            "q̇_max (W/cm²)": [T.fmt(v, 1) for v in rows.peak_heat_w_cm2],
+            "n_max (g)": [T.fmt(v, 2) for v in rows.max_g],
+            "heat load (kJ/cm²)": [T.fmt(v, 2) for v in rows.heat_load_kj_cm2],
+            "non-dominated in ΔV vs": [", ".join(on[k]) for k in rows.key],
+        })
+        b.add(Table(disp, f"Non-dominated designs at {d.case_label(case)}",
+                    {"CSV": "tables/pareto.csv"}))
+    b.add(Heading(3, "Design ids"))
+    b.add(Table(dtab_disp, "Designs of the grid and their parameters",
+                {"CSV": "tables/designs.csv"}))
+
+
+# ---------------------------------------------------------------- paper comparison
+
+def _read_optional(path: Path) -> pd.DataFrame | None:
+    if not path.is_file():
+        return None
+    try:
+        return pd.read_csv(path)
+    except (OSError, ValueError, pd.errors.ParserError):
+        return None
+
+
+def _sens_value(sens, variant, col, di):
+    g = sens[(sens.variant == variant) & np.isclose(sens.delta_i_target_deg, di)]
+    return float(g[col].iloc[0]) if len(g) and pd.notna(g[col].iloc[0]) else math.nan
+
+
+def _modelling_notes(d: StudyData, comp: pd.DataFrame, sens, aero, lf) -> list[str]:
+    notes = []
+    ref = d.reference
+    prs = [(r, p) for _, r in ref.iterrows() if (p := paper_point_for(r)) is not None]
+    c1 = [(r, p) for r, p in prs if p.case == 1]
+    c2 = [(r, p) for r, p in prs if p.case == 2]
+    if c1:
+        gap = [p.savings_pct - r.savings_parking_pct for r, p in c1]
+        alt = [r.savings_pct - r.savings_parking_pct for r, _ in c1]
+        notes.append(
+            "**Baseline altitude of the pure plane change.** The paper does not say at which "
+            "altitude case 1's \"pure plane change\" is computed (case 2 uses 500 km). Both "
+            "are stored: measuring against 130 km instead of 500 km raises our savings by "
+            f"{min(alt):.1f}–{max(alt):.1f} percentage points (pp), while our savings are "
+            f"{min(gap):.1f}–{max(gap):.1f} pp below the paper's (vs 500 km): the baseline "
+            "altitude explains only a small part of the gap.")
+    if sens is not None and c1:
+        dis = [p.delta_i_deg for _, p in c1]
+
+        def svals(v):
+            return " / ".join(T.fmt(_sens_value(sens, v, "savings_parking_pct", x), 1)
+                              for x in dis)
+        paper_s = " / ".join(f"{p.savings_pct:g}" for _, p in c1)
+        dis_s = " / ".join(f"{x:g}" for x in dis)
+        a = aero.set_index(["variant", "alpha_deg"]) if aero is not None else None
+        nose_txt = ""
+        if a is not None and ("baseline", 10.0) in a.index and ("no_nose", 10.0) in a.index:
+            ab, an = a.loc[("baseline", 10.0)], a.loc[("no_nose", 10.0)]
+            nose_txt = (f" The hemisphere nose (r_n = 0.5 m) adds ΔC_D = {ab.CD_nose:.3f} on "
+                        f"S = {ab.S_m2:.2f} m², so at α = 10° the banded max-L/D shape has "
+                        f"L/D = {ab.LD:.2f} with the nose and {an.LD:.2f} without.")
+        notes.append(
+            "**Nose drag.** Our model adds the Newtonian drag of the hemispherical nose "
+            "(DESIGN §2.1); the paper says its nose \"contributes to drag\" but does not "
+            f"give the term.{nose_txt} Re-solving without it gives savings (vs 500 km) of "
+            f"{svals('no_nose')} % at Δi = {dis_s}° against our {svals('baseline')} % and the "
+            f"paper's {paper_s} %: the largest single effect we measured, and the one that "
+            "brings our savings closest to the paper's, so the paper's results are "
+            "consistent with little or no nose drag.")
+        notes.append(
+            f"**C_p,max.** The paper's Table 2 gives C_p,max = 2 (what we use); the modified "
+            f"Newtonian value 1.839 gives savings of {svals('cp_max_1.839')} %: a small "
+            "effect (the shape's L/D barely depends on it; only the force scale does).")
+        notes.append(
+            "**Pressure rule.** Eqs. (3)–(5) print an extra factor (V̂·n̂)² inside the "
+            f"integral. Taken literally it gives savings of {svals('paper_literal')} % (the "
+            "skip costs more than a plane change), so the paper cannot have computed its "
+            "results that way; we use standard Newtonian C_p (DESIGN §2.1).")
+        if (sens.variant == "bank_5deg").any():
+            notes.append(
+                "**Control bands.** The paper holds σ \"near 90°\" without a width; we allow "
+                f"±30°. Holding σ within ±5° gives {svals('bank_5deg')} %.")
+        if (sens.variant == "n_intervals_100").any():
+            dvb = [_sens_value(sens, "baseline", "dv_total_mps", x) for x in dis]
+            dvn = [_sens_value(sens, "n_intervals_100", "dv_total_mps", x) for x in dis]
+            rel = [100 * (n / b_ - 1) for n, b_ in zip(dvn, dvb, strict=True)]
+            notes.append(
+                "**Discretisation.** 100 shooting intervals instead of the paper's 50 change "
+                f"ΔV by {min(rel):+.2f} to {max(rel):+.2f} %: the 50-interval results are "
+                "converged well below the differences discussed here.")
+        ks = sens[sens.variant == "k_sutton_graves"]
+        if len(ks):
+            notes.append(
+                "**Heating constant.** We use the paper's k = 1.83e-4 in q̇ = k √(ρ/r_n) V³; "
+                "Sutton & Graves' own constant for air, 1.7415e-4, lowers q̇ and the heat "
+                "load by exactly 4.8 %.")
+    if lf is not None and len(lf):
+        po = lf.paper_force_area_m2
+        ours = lf.ours_force_area_m2
+        a = aero.set_index(["variant", "alpha_deg"]) if aero is not None else None
+        txt = (
+            "**Load factor: which n_max is self-consistent?** n = q S C_R/(m g₀) with C_R = "
+            "√(C_L² + C_D² + C_Y²), so n_max·m·g₀/max-Q is the force area S·C_R of the "
+            "flown shape at the bottom of the dip (both peaks occur there in a banded skip). "
+            f"Ours: {ours.min():.2f}–{ours.max():.2f} m²")
+        if a is not None and ("baseline", 10.0) in a.index:
+            ab = a.loc[("baseline", 10.0)]
+            txt += (f", equal to S·C_R = {ab.S_CR_m2:.2f} m² of the banded max-L/D shape "
+                    f"at α = 10° (S = {ab.S_m2:.2f} m², C_L = {ab.CL:.3f}, "
+                    f"C_D = {ab.CD:.3f}): our n_max and max-Q agree with each other and with "
+                    "the aerodynamics.")
+        else:
+            txt += "."
+        c1f = lf[lf.case == 1]
+        if len(c1f):
+            pf = c1f.paper_force_area_m2
+            txt += (f" The paper's case-1 rows all give {pf.min():.2f}–{pf.max():.2f} m² "
+                    "(so its Table 3 was computed with one fixed force coefficient)")
+            if a is not None and ("baseline", 9.0) in a.index:
+                ab9 = a.loc[("baseline", 9.0)]
+                txt += (f", but that is C_R = {pf.mean() / ab9.S_m2:.3f} on the shell's "
+                        f"S = {ab9.S_m2:.2f} m², less than the drag coefficient alone of the "
+                        f"max-L/D shape (C_D = {ab9.CD:.3f} at α = 9°); the closest simple "
+                        f"match is the shell's drag without nose and without lift, "
+                        f"S·C_D = {ab9.S_CD_shell_m2:.2f} m²")
+            n_ours = c1f.paper_max_q_kpa * 1e3 * ours.mean() / (c1f.mass_kg * EARTH.g_sl)
+            txt += (". With our force area the paper's own max-Q values would give n_max = "
+                    + " / ".join(f"{x:.2f}" for x in n_ours) + " g instead of its "
+                    + " / ".join(f"{x:g}" for x in c1f.paper_max_g)
+                    + " g: the paper's n_max looks like it leaves out the lift (the largest "
+                    "force at max L/D), which is why ours is about twice the paper's although "
+                    "our max-Q is lower.")
+        notes.append(txt)
+    if c2:
+        r0, p0 = c2[0]
+        notes.append(
+            "**Case 2 (midpoint band).** The paper states the 50–60 km midpoint band but not "
+            "whether case 2 kept the max-L/D bands; our case 2 uses the full control box "
+            f"(mode `{r0['mode']}`). Our ΔV is "
+            + ", ".join(f"{r.dv_total_mps:.0f} m/s vs {p.dv_total_mps:.0f} m/s at Δi = "
+                        f"{p.delta_i_deg:g}° ({100 * (r.dv_total_mps / p.dv_total_mps - 1):+.0f} %)"
+                        for r, p in c2)
+            + ". The paper reports that IPOPT often stopped in poor local optima; our case-2 "
+            "loads (n_max " + " / ".join(f"{r.max_g:.1f}" for r, _ in c2) + " g vs the paper's "
+            + " / ".join(f"{p.table3['max_g']:g}" for _, p in c2)
+            + " g) show that the optimum found here pulls much harder through the band.")
+    notes.append(
+        "**Interface vs mission budget.** The paper's ΔV (and our `dv_total_mps`) is the "
+        "impulse at the 130 km interface only. Starting and ending in a circular parking "
+        "orbit costs more (`dv_mission_mps`, DESIGN §2.3); against a plane change made in "
+        "that orbit the skip pays off only at large Δi (see the ΔV figure).")
+    return notes
+
+
+def _comparison_section(b: _Builder):
+    d = b.data
+    comp = T.comparison_frame(d.reference)
+    if comp.empty:
+        return
+    b.add(Heading(2, "Comparison with the paper"))
+    b.add(Para(f"Source of the paper's values: {PAPER_SOURCE}. Ours are the stored runs of "
+               "the Table 2 vehicle at the same Δi (savings against a pure plane change at "
+               "500 km, the paper's stated baseline for case 2; case 2's paper saving is "
+               "computed from its own ΔV numbers). Difference (%) = (ours − paper)/paper."))
+    files = T.write_comparison(comp, b.out / TAB_DIR)
+    b.result.tables.append("comparison")
+    b.add(Table(T.display(comp, T.COMPARISON_COLS), "Ours vs Brown & Chou", files))
+    lf = T.load_factor_check(d.reference)
+    if len(lf):
+        b.table(lf, T.LOAD_CHECK_COLS, "load_factor_check",
+                "Self-consistency of n_max and max-Q: n_max·m·g₀/max-Q is the force area "
+                "S·C_R (m²) at the bottom of the skip")
+    sens = _read_optional(b.out / SENSITIVITY_FILE)
+    aero = _read_optional(b.out / AERO_FILE)
+    if sens is not None and not {"variant", "delta_i_target_deg"} <= set(sens.columns):
+        sens = None
+    b.add(Heading(3, "Which modelling choices differ, and how much each matters"))
+    b.add(Bullets(_modelling_notes(d, comp, sens, aero, lf)))
+    if sens is None:
+        b.add(Para(f"The measured effects are not in this report yet: run `tradespace report "
+                   f"{d.study.source} --sensitivity` (re-solves the paper's points under "
+                   f"each model variant, about a minute) to write `{SENSITIVITY_FILE}`."))
+        return
+    b.result.sensitivity = True
+    created = sens.created_at.iloc[0] if "created_at" in sens else "?"
+    b.add(Para(f"Measured by re-solving the points above under each variant "
+               f"([{SENSITIVITY_FILE}]({SENSITIVITY_FILE}), written {created} by "
+               f"`tradespace report --sensitivity`; each variant's solve starts from the "
+               f"baseline solution at the same Δi, so it finds the nearby optimum of the "
+               f"changed model)."))
+    with style():
+        b.figure(F.fig_sensitivity(sens), "sensitivity",
+                 "Savings and Table 3 metrics of the paper's points under each model "
+                 "variant, against the paper's published values (stars). The variant "
+                 "`paper_literal` is left out (off scale: see the tables).")
+    summ = T.sensitivity_summary(sens)
+    b.table(summ, T.SENS_SUMMARY_COLS, "sensitivity_summary",
+            "Effect of each modelling choice: savings at each Δi, mean change of each "
+            "Table 3 metric against the baseline, and mean |ours − paper| over the paper's "
+            "published numbers at these points")
+    long = sens.sort_values(["variant", "delta_i_target_deg"], kind="stable")
+    order = {v: i for i, v in enumerate(dict.fromkeys(sens.variant))}
+    long = long.iloc[np.argsort(long.variant.map(order).to_numpy(), kind="stable")]
+    b.table(long, T.SENS_LONG_COLS, "sensitivity_runs", "Every re-solved point")
+
+
+def _failures_section(b: _Builder):
+    d = b.data
+    failed = d.runs[d.runs.status != "ok"]
+    if failed.empty:
+        return
+    b.add(Heading(2, "Failed runs"))
+    labels = [d.study.by_key[k].label() for k in failed.key]
+    disp = pd.DataFrame({"key": failed.key, "job": labels,
+                         "solver status": failed.solver_status.fillna(""),
+                         "message": failed.message.fillna("").str.slice(0, 120)})
+    b.add(Table(disp, f"{len(failed)} failed jobs (not in the figures and tables above)"))
+
+
+def build_report(study: Study, store: Store | str = "data", out: Path | str | None = None,
+                 ) -> ReportResult:
+    """Write the report of ``study`` from ``store`` to ``out`` (default reports/NAME).
+
+    Raises :class:`tradespace.report.data.ReportError` if the store holds no successful
+    run of the study.
+    """
+    data = load_study_data(study, store)
+    out = Path(out) if out is not None else Path("reports") / study.name
+    b = _Builder(data, out)
+    _header(b)
+    _dv_section(b)
+    _trajectory_sections(b)
+    _table3_section(b)
+    _pareto_section(b)
+    _comparison_section(b)
+    _failures_section(b)
+    b.add(Heading(2, "Files"))
+    b.add(Para("Figures are in `figures/` as PNG and PDF; tables in `tables/` as CSV (full "
+               "precision, equal to the store), Markdown and LaTeX (booktabs). Regenerate "
+               f"with `tradespace report {study.source}` (reads the store only)."))
+    (out / "index.md").write_text(to_markdown(b.blocks), encoding="utf-8")
+    (out / "index.html").write_text(to_html(b.blocks, out, f"Report: {study.name}"),
+                                    encoding="utf-8")
+    return b.result

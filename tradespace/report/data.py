@@ -1,0 +1,208 @@
+"""A study's stored results, arranged for the report: the grid's runs rows, designs
+(combinations of the non-target grid axes), the reference design, the cases whose
+trajectories are plotted, and their trajectory nodes. Reads only the store
+(:class:`tradespace.store.Store`, which de-duplicates rows by key)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from ..store import Store
+from ..study import Study, job_axis_values
+from .paper import PAPER_VEHICLE
+
+TARGET_AXES = ("delta_i_target_deg", "heading_target_deg")
+
+#: Display names of grid axes (units in parentheses).
+AXIS_LABELS = {
+    "n_arms": "N arms",
+    "arm_length_m": "L (m)",
+    "nose_radius_m": "r_n (m)",
+    "mass_kg": "m (kg)",
+    "mode": "mode",
+    "mid_alt_band_km": "mid band (km)",
+    "parking_alt_km": "parking alt. (km)",
+    "n_intervals": "intervals",
+    "multistart": "multistart",
+    "arm_band_deg": "arm band (deg)",
+    "alpha_band_deg": "α band (deg)",
+    "bank_band_deg": "σ band (deg)",
+    "objective": "objective",
+}
+_SHORT = {"n_arms": "N", "arm_length_m": "L", "nose_radius_m": "r_n", "mass_kg": "m"}
+
+#: The Δi values of the paper's figures 3–4 (trajectory plots), preferred when present.
+PAPER_TRAJECTORY_DI = (5.0, 10.0, 15.0, 18.0)
+MAX_CASES = 6
+
+
+class ReportError(RuntimeError):
+    """The report cannot be made (e.g. no successful runs); the message says why."""
+
+
+def fmt_value(v) -> str:
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, tuple):
+        return "–".join(fmt_value(x) for x in v)
+    if v is None:
+        return "none"
+    return str(v)
+
+
+@dataclass
+class StudyData:
+    study: Study
+    store: Store
+    runs: pd.DataFrame            # grid rows in the store (all statuses), grid order
+    ok: pd.DataFrame              # successful rows, with `design`, `case`, `case_label`
+    n_jobs: int
+    n_failed: int
+    n_pending: int
+    n_outside_grid: int
+    target: str                   # "delta_i_target_deg" or "heading_target_deg"
+    design_axes: tuple[str, ...]
+    designs: pd.DataFrame         # design id → axis values (display strings + raw)
+    reference_design: str
+    cases: list[float]            # target values whose trajectories are plotted
+    trajectories: dict[str, pd.DataFrame] = field(default_factory=dict)  # key → nodes
+
+    @property
+    def has_designs(self) -> bool:
+        return len(self.designs) > 1
+
+    @property
+    def reference(self) -> pd.DataFrame:
+        """Successful rows of the reference design, by increasing target."""
+        r = self.ok[self.ok.design == self.reference_design]
+        return r.sort_values("case").reset_index(drop=True)
+
+    def case_rows(self) -> pd.DataFrame:
+        r = self.reference
+        return r[r.case.isin(self.cases)].sort_values("case").reset_index(drop=True)
+
+    def design_label(self, design: str, short: bool = False) -> str:
+        row = self.designs.loc[design]
+        parts = []
+        for a in self.design_axes:
+            v = fmt_value(row[a])
+            if short and a in _SHORT:
+                parts.append(f"{_SHORT[a]}={v}")
+            else:
+                name = AXIS_LABELS.get(a, a)
+                unit = name[name.find("(") + 1:-1] if "(" in name else ""
+                base = name.split(" (")[0]
+                parts.append(f"{base} = {v}{(' ' + unit) if unit else ''}")
+        return ", ".join(parts) if parts else "the study's vehicle"
+
+    def case_label(self, value: float) -> str:
+        if self.target == "delta_i_target_deg":
+            return f"Δi = {value:g}°"
+        return f"ψ_f = {value:g}°"
+
+
+def _failure_summary(runs: pd.DataFrame, limit: int = 3) -> str:
+    failed = runs[runs.status != "ok"]
+    if failed.empty:
+        return ""
+    counts = (failed.solver_status.fillna("?") + ": " + failed.message.fillna("")
+              .str.slice(0, 80)).value_counts()
+    lines = [f"  {n} × {reason}" for reason, n in counts.head(limit).items()]
+    more = len(counts) - limit
+    return "\n".join(lines + ([f"  … and {more} other reasons"] if more > 0 else []))
+
+
+def _pick_cases(values: list[float], target: str) -> list[float]:
+    values = sorted(values)
+    if len(values) <= MAX_CASES:
+        return values
+    if target == "delta_i_target_deg":
+        preferred = [v for v in PAPER_TRAJECTORY_DI
+                     if any(math.isclose(v, x, abs_tol=1e-9) for x in values)]
+        if len(preferred) >= 2:
+            return preferred
+    idx = np.unique(np.round(np.linspace(0, len(values) - 1, 4)).astype(int))
+    return [values[i] for i in idx]
+
+
+def _reference_design(designs: pd.DataFrame, axes, ok: pd.DataFrame) -> str:
+    """The Table 2 vehicle if it is one of the designs, else the design with most
+    successful runs (the first in grid order on a tie)."""
+    counts = ok.design.value_counts()
+    candidates = [d for d in designs.index if counts.get(d, 0) > 0]
+    for d in candidates:
+        row = designs.loc[d]
+        if all(a not in PAPER_VEHICLE or math.isclose(float(row[a]), PAPER_VEHICLE[a])
+               for a in axes):
+            if any(a in PAPER_VEHICLE for a in axes):
+                return d
+    return max(candidates, key=lambda d: (counts.get(d, 0), -list(designs.index).index(d)))
+
+
+def load_study_data(study: Study, store: Store | str) -> StudyData:
+    """Read a study's runs (and the plotted trajectories) from the store.
+
+    Raises :class:`ReportError` when the store holds no successful run of the study's
+    grid (nothing stored, all failed, or only rows of another model version).
+    """
+    store = store if isinstance(store, Store) else Store(store)
+    all_runs = store.read_runs(study.name)
+    order = {k: i for i, k in enumerate(study.by_key)}
+    in_grid = all_runs.key.isin(order) if len(all_runs) else pd.Series([], dtype=bool)
+    runs = all_runs[in_grid].copy()
+    runs["_order"] = runs.key.map(order)
+    runs = runs.sort_values("_order").drop(columns="_order").reset_index(drop=True)
+    n_outside = int(len(all_runs) - len(runs))
+    n_ok = int((runs.status == "ok").sum()) if len(runs) else 0
+    if n_ok == 0:
+        where = f"{store.root}/{study.name}"
+        if len(all_runs) == 0:
+            msg = (f"no results for study {study.name!r} in {where}: the store is empty. "
+                   f"Run `tradespace run {study.source}` first.")
+        elif len(runs) == 0:
+            msg = (f"no results of study {study.name!r}'s current grid in {where} "
+                   f"({n_outside} stored rows belong to other keys, e.g. an older model "
+                   f"version). Run `tradespace run {study.source}` first.")
+        else:
+            msg = (f"study {study.name!r} has no successful runs in {where}: "
+                   f"{len(runs)} of {study.n_jobs} jobs stored, all failed:\n"
+                   + _failure_summary(runs)
+                   + f"\nRetry with `tradespace run {study.source} --retry-failed`.")
+        raise ReportError(msg)
+
+    target = ("delta_i_target_deg" if study.jobs[0].params.get("delta_i_target_deg")
+              is not None else "heading_target_deg")
+    design_axes = tuple(a for a in study.axes if a not in TARGET_AXES)
+    design_of, design_vals = {}, {}
+    for job in study.jobs:
+        vals = job_axis_values(job)
+        dv = tuple(vals[a] for a in design_axes)
+        if dv not in design_vals:
+            design_vals[dv] = f"D{len(design_vals) + 1}"
+        design_of[job.key] = design_vals[dv]
+    designs = pd.DataFrame([dict(zip(design_axes, dv, strict=True), design=d)
+                            for dv, d in design_vals.items()]).set_index("design")
+
+    ok = runs[runs.status == "ok"].copy()
+    ok["design"] = ok.key.map(design_of)
+    ok["case"] = ok[target].astype(float)
+    ok = ok.reset_index(drop=True)
+    ref = _reference_design(designs, design_axes, ok)
+    ref_cases = sorted(ok.loc[ok.design == ref, "case"].unique().tolist())
+    cases = _pick_cases(ref_cases, target)
+
+    data = StudyData(
+        study=study, store=store, runs=runs, ok=ok, n_jobs=study.n_jobs,
+        n_failed=int((runs.status != "ok").sum()), n_pending=study.n_jobs - len(runs),
+        n_outside_grid=n_outside, target=target, design_axes=design_axes, designs=designs,
+        reference_design=ref, cases=cases,
+    )
+    keys = data.case_rows().key.tolist()
+    if keys:
+        traj = store.read_trajectories(study.name, keys)
+        data.trajectories = {k: g.reset_index(drop=True) for k, g in traj.groupby("key")}
+    return data

@@ -1,0 +1,155 @@
+"""A report as a list of blocks, rendered to Markdown (``index.md``) and to one
+self-contained HTML file (``index.html``, figures embedded as base64 PNG).
+
+Blocks carry display-ready text; the inline markup understood in text is a small
+subset of Markdown: ``code``, **bold**, *italic* and [links](url).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+
+@dataclass
+class Heading:
+    level: int
+    text: str
+
+
+@dataclass
+class Para:
+    text: str
+
+
+@dataclass
+class Bullets:
+    items: list[str]
+
+
+@dataclass
+class Figure:
+    """A figure saved as ``figures/NAME.png`` and ``figures/NAME.pdf``."""
+
+    name: str
+    caption: str
+    png: str  # path relative to the report directory
+    pdf: str
+
+
+@dataclass
+class Table:
+    """A display table (strings) and the data files holding the full-precision values."""
+
+    frame: pd.DataFrame
+    caption: str = ""
+    files: dict[str, str] = field(default_factory=dict)  # label → relative path
+
+
+Block = Heading | Para | Bullets | Figure | Table
+
+
+# ---------------------------------------------------------------- Markdown
+
+def _md_cell(v) -> str:
+    return str(v).replace("|", "\\|").replace("\n", " ")
+
+
+def markdown_table(frame: pd.DataFrame) -> str:
+    cols = [str(c) for c in frame.columns]
+    lines = ["| " + " | ".join(_md_cell(c) for c in cols) + " |",
+             "|" + "|".join("---" for _ in cols) + "|"]
+    for row in frame.itertuples(index=False):
+        lines.append("| " + " | ".join(_md_cell(v) for v in row) + " |")
+    return "\n".join(lines)
+
+
+def _files_line(files: dict[str, str]) -> str:
+    return ", ".join(f"[{label}]({path})" for label, path in files.items())
+
+
+def to_markdown(blocks: list[Block]) -> str:
+    out: list[str] = []
+    for b in blocks:
+        if isinstance(b, Heading):
+            out += ["#" * b.level + " " + b.text, ""]
+        elif isinstance(b, Para):
+            out += [b.text, ""]
+        elif isinstance(b, Bullets):
+            out += [f"- {it}" for it in b.items] + [""]
+        elif isinstance(b, Figure):
+            out += [f"![{b.caption}]({b.png})", "",
+                    f"*{b.caption}* ([PNG]({b.png}), [PDF]({b.pdf}))", ""]
+        elif isinstance(b, Table):
+            if b.caption:
+                out += [f"*{b.caption}*" + (f" ({_files_line(b.files)})" if b.files else ""),
+                        ""]
+            elif b.files:
+                out += [f"({_files_line(b.files)})", ""]
+            out += [markdown_table(b.frame), ""]
+    return "\n".join(out).rstrip() + "\n"
+
+
+# ---------------------------------------------------------------- HTML
+
+_CSS = """
+body { font-family: -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; max-width: 1100px;
+       margin: 2em auto; padding: 0 1em; color: #222; line-height: 1.45; }
+h1 { border-bottom: 2px solid #444; padding-bottom: .2em; }
+h2 { border-bottom: 1px solid #bbb; padding-bottom: .15em; margin-top: 2em; }
+figure { margin: 1.2em 0; }
+figure img { max-width: 100%; border: 1px solid #ddd; }
+figcaption, .caption { font-style: italic; color: #444; margin: .3em 0; }
+table { border-collapse: collapse; margin: .6em 0 1.2em; font-size: 0.9em; }
+th, td { border: 1px solid #ccc; padding: .25em .6em; text-align: right; }
+th { background: #f0f0f0; }
+td:first-child, th:first-child { text-align: left; }
+code { background: #f4f4f4; padding: 0 .2em; }
+"""
+
+
+def _inline(text: str) -> str:
+    s = html.escape(text, quote=False)
+    s = re.sub(r"`([^`]+)`", r"<code>\1</code>", s)
+    s = re.sub(r"\*\*([^*]+)\*\*", r"<strong>\1</strong>", s)
+    s = re.sub(r"(?<![\w*])\*([^*\s][^*]*)\*(?![\w*])", r"<em>\1</em>", s)
+    s = re.sub(r"\[([^\]]+)\]\(([^)\s]+)\)", r'<a href="\2">\1</a>', s)
+    return s
+
+
+def html_table(frame: pd.DataFrame) -> str:
+    head = "".join(f"<th>{_inline(str(c))}</th>" for c in frame.columns)
+    rows = []
+    for row in frame.itertuples(index=False):
+        rows.append("<tr>" + "".join(f"<td>{_inline(str(v))}</td>" for v in row) + "</tr>")
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
+
+
+def to_html(blocks: list[Block], root: Path, title: str) -> str:
+    """HTML with every PNG read from ``root`` and embedded (base64)."""
+    out = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+           f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>"]
+    for b in blocks:
+        if isinstance(b, Heading):
+            out.append(f"<h{b.level}>{_inline(b.text)}</h{b.level}>")
+        elif isinstance(b, Para):
+            out.append(f"<p>{_inline(b.text)}</p>")
+        elif isinstance(b, Bullets):
+            out.append("<ul>" + "".join(f"<li>{_inline(i)}</li>" for i in b.items) + "</ul>")
+        elif isinstance(b, Figure):
+            data = base64.b64encode((root / b.png).read_bytes()).decode("ascii")
+            out.append(f"<figure><img alt='{html.escape(b.caption, quote=True)}' "
+                       f"src='data:image/png;base64,{data}'>"
+                       f"<figcaption>{_inline(b.caption)}</figcaption></figure>")
+        elif isinstance(b, Table):
+            cap = b.caption + (f" ({_files_line(b.files)})" if b.files else "")
+            if cap:
+                out.append(f"<p class='caption'>{_inline(cap.strip())}</p>")
+            out.append(html_table(b.frame))
+    out.append("</body></html>")
+    return "\n".join(out)

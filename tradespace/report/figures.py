@@ -1,0 +1,314 @@
+"""The report's figures, drawn from stored results only (runs rows and trajectory
+nodes); every figure is saved as PNG and PDF by :func:`tradespace.report.style.save`."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from ..aero import side_arm_indices
+from .data import StudyData
+from .paper import PAPER_POINTS, paper_point_for
+from .pareto import DV, PARETO_COSTS, non_dominated
+from .style import CASE_COLORS, COLORS, PAPER_MARKER, case_color, plt
+
+DI_LABEL = "inclination change Δi (deg)"
+TIME_LABEL = "time since entry interface (s)"
+#: lowest savings shown; a mission budget far below it is marked, not drawn to scale
+SAVINGS_FLOOR = -40.0
+
+
+def _circular_speed(rows: pd.DataFrame, dv_col: str) -> float:
+    """V of the circular orbit a stored pure plane change 2V sin(Δi/2) was computed at."""
+    s = 2.0 * np.sin(np.radians(rows.delta_i_deg) / 2.0)
+    v = rows[dv_col] / s
+    return float(np.nanmedian(v[s > 0]))
+
+
+def _paper_rows(data: StudyData) -> list[tuple[pd.Series, object]]:
+    return [(r, p) for _, r in data.reference.iterrows()
+            if (p := paper_point_for(r)) is not None]
+
+
+def fig_dv(data: StudyData):
+    r = data.reference
+    x = r.delta_i_deg.to_numpy()
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(7.6, 8.2), sharex=True,
+                                  gridspec_kw={"height_ratios": [3, 2]})
+    xmax = float(np.nanmax(x)) * 1.04
+    xs = np.linspace(0.0, xmax, 200)
+    parking = float(r.parking_alt_km.iloc[0])
+    v130 = _circular_speed(r, "dv_plane_change_mps")
+    vpark = _circular_speed(r, "dv_plane_change_parking_mps")
+    sin = 2.0 * np.sin(np.radians(xs) / 2.0)
+    ax.plot(xs, v130 * sin / 1e3, color=COLORS["pc_interface"], lw=1.4,
+            label="pure plane change at 130 km")
+    ax.plot(xs, vpark * sin / 1e3, color=COLORS["pc_parking"], lw=1.4, ls="-.",
+            label=f"pure plane change at {parking:g} km (parking orbit)")
+    if data.has_designs:
+        band = data.ok.groupby("case").agg(lo=(DV, "min"), hi=(DV, "max"),
+                                           di=("delta_i_deg", "mean"), n=(DV, "size"))
+        ax.fill_between(band.di, band.lo / 1e3, band.hi / 1e3, color="#999999", alpha=0.25,
+                        lw=0, label=f"skip-entry total, range over {len(data.designs)} designs")
+    ax.plot(x, r.dv_total_mps / 1e3, "o-", color=COLORS["total"], lw=2.0, ms=4.5,
+            label="skip entry: total (de-orbit + re-circ.)", zorder=5)
+    ax.plot(x, r.dv_deorbit_mps / 1e3, "s--", color=COLORS["deorbit"], ms=3.5,
+            label="skip entry: de-orbit part")
+    ax.plot(x, r.dv_recirc_mps / 1e3, "^--", color=COLORS["recirc"], ms=3.5,
+            label="skip entry: re-circularisation part")
+    if r.dv_mission_mps.notna().any():
+        ax.plot(x, r.dv_mission_mps / 1e3, "d:", color=COLORS["mission"], ms=3.5,
+                label=f"skip entry: mission budget ({parking:g} km → skip → {parking:g} km)")
+    pr = [(row, p) for row, p in _paper_rows(data) if p.dv_total_mps is not None]
+    if pr:
+        ax.scatter([row.delta_i_deg for row, _ in pr], [p.dv_total_mps / 1e3 for _, p in pr],
+                   label="skip-entry total, Brown & Chou (paper)", **PAPER_MARKER)
+    ax.set_ylabel("ΔV (km/s)")
+    ax.set_ylim(bottom=0)
+    ax.set_xlim(0, xmax)
+    ax.legend(loc="upper left")
+    title = f"ΔV vs Δi — {data.study.name}"
+    if data.has_designs:
+        title += f" (lines: {data.design_label(data.reference_design, short=True)})"
+    ax.set_title(title)
+
+    ax2.plot(x, r.savings_pct, "o-", color=COLORS["pc_interface"], ms=4,
+             label="vs pure plane change at 130 km")
+    ax2.plot(x, r.savings_parking_pct, "s-.", color=COLORS["pc_parking"], ms=4,
+             label=f"vs pure plane change at {parking:g} km")
+    low = False
+    if r.savings_mission_pct.notna().any():
+        sm = r.savings_mission_pct.to_numpy()
+        off = sm < SAVINGS_FLOOR
+        low = bool(off.any())
+        ax2.plot(x, np.where(off, np.nan, sm), "d:", color=COLORS["mission"], ms=4,
+                 label=f"mission budget vs plane change at {parking:g} km")
+        if low:
+            ax2.plot(x[off], np.full(off.sum(), SAVINGS_FLOOR), "v", color=COLORS["mission"],
+                     ms=5, label=f"mission budget: below {SAVINGS_FLOOR:g} % (off scale)")
+    pts = [(row.delta_i_deg, p.savings_pct if p.case == 1 else p.savings_from_dv_pct)
+           for row, p in _paper_rows(data)]
+    if pts:
+        ax2.scatter(*zip(*pts, strict=True), label="Brown & Chou (paper)", **PAPER_MARKER)
+    ax2.axhline(0.0, color="black", lw=0.8)
+    ax2.set_ylabel("ΔV saving (%)")
+    ax2.set_xlabel(DI_LABEL)
+    if low:
+        ax2.set_ylim(bottom=SAVINGS_FLOOR - 4)
+    ax2.legend(loc="upper center", bbox_to_anchor=(0.5, -0.22), ncol=2)
+    return fig
+
+
+def _traj(data: StudyData):
+    """(label, colour, runs row, nodes) of every plotted case that has a trajectory."""
+    out = []
+    for i, (_, row) in enumerate(data.case_rows().iterrows()):
+        t = data.trajectories.get(row.key)
+        if t is None or t.empty:
+            continue
+        out.append((data.case_label(row.case), case_color(i), row, t))
+    return out
+
+
+def _no_trajectories(fig, ax):
+    ax.text(0.5, 0.5, "no stored trajectories for these runs", ha="center", va="center",
+            transform=ax.transAxes)
+    return fig
+
+
+def fig_trajectories(data: StudyData):
+    cases = _traj(data)
+    fig, axs = plt.subplots(2, 2, figsize=(10.5, 7.6))
+    (a_alt, a_gt), (a_v, a_fpa) = axs
+    if not cases:
+        return _no_trajectories(fig, a_alt)
+    band = None
+    for label, c, row, t in cases:
+        a_alt.plot(t.t_s, t.alt_m / 1e3, color=c, label=label)
+        a_gt.plot(t.lon_deg, t.lat_deg, color=c, label=label)
+        a_gt.plot(t.lon_deg.iloc[0], t.lat_deg.iloc[0], "o", color=c, ms=5)
+        a_gt.plot(t.lon_deg.iloc[-1], t.lat_deg.iloc[-1], "s", color=c, ms=5)
+        a_v.plot(t.t_s, t.speed_mps / 1e3, color=c, label=label)
+        a_fpa.plot(t.t_s, t.fpa_deg, color=c, label=label)
+        lo, hi = row.get("mid_alt_min_km"), row.get("mid_alt_max_km")
+        if lo is not None and not (isinstance(lo, float) and math.isnan(lo)):
+            band = (lo, hi)
+            mid = len(t) // 2
+            a_alt.plot(t.t_s.iloc[mid], t.alt_m.iloc[mid] / 1e3, "D", color=c, ms=5)
+    a_alt.axhline(130.0, color="gray", ls=":", lw=1.0, label="entry/exit interface 130 km")
+    if band is not None:
+        a_alt.axhspan(*band, color="gray", alpha=0.18, lw=0,
+                      label=f"midpoint band {band[0]:g}–{band[1]:g} km (◆ middle node)")
+    a_alt.set_ylabel("altitude (km)")
+    a_alt.set_xlabel(TIME_LABEL)
+    a_alt.set_title("altitude")
+    a_alt.legend(loc="lower right" if band is None else "center right")
+    a_gt.set_xlabel("longitude (deg)")
+    a_gt.set_ylabel("latitude (deg)")
+    a_gt.set_title("ground track (● entry, ■ exit)")
+    a_v.set_ylabel("Earth-relative speed (km/s)")
+    a_v.set_xlabel(TIME_LABEL)
+    a_v.set_title("speed")
+    a_fpa.axhline(0.0, color="black", lw=0.7)
+    a_fpa.set_ylabel("flight-path angle γ (deg)")
+    a_fpa.set_xlabel(TIME_LABEL)
+    a_fpa.set_title("flight-path angle")
+    fig.suptitle(f"Skip trajectories — {data.study.name}"
+                 + (f" ({data.design_label(data.reference_design, short=True)})"
+                    if data.has_designs else ""))
+    return fig
+
+
+def fig_heating(data: StudyData):
+    cases = _traj(data)
+    fig, ax = plt.subplots(figsize=(7.6, 4.6))
+    if not cases:
+        return _no_trajectories(fig, ax)
+    for label, c, row, t in cases:
+        ax.plot(t.t_s, t.heat_w_cm2, color=c,
+                label=f"{label}: peak {row.peak_heat_w_cm2:.1f} W/cm², "
+                      f"heat load {row.heat_load_kj_cm2:.1f} kJ/cm²")
+    ax.set_xlabel(TIME_LABEL)
+    ax.set_ylabel("stagnation-point heat rate $\\dot q$ (W/cm²)")
+    rn = float(cases[0][2].nose_radius_m)
+    ax.set_title(f"Sutton–Graves convective heating, r_n = {rn:g} m — {data.study.name}")
+    ax.set_ylim(bottom=0)
+    ax.legend(loc="upper right")
+    return fig
+
+
+def fig_loads(data: StudyData):
+    cases = _traj(data)
+    fig, (aq, an) = plt.subplots(1, 2, figsize=(10.5, 4.3))
+    if not cases:
+        return _no_trajectories(fig, aq)
+    for label, c, row, t in cases:
+        aq.plot(t.t_s, t.q_kpa, color=c, label=f"{label} (max {row.max_q_kpa:.2f} kPa)")
+        an.plot(t.t_s, t.g_load, color=c, label=f"{label} (max {row.max_g:.2f} g)")
+    aq.set_ylabel("dynamic pressure ½ρV² (kPa)")
+    an.set_ylabel("aerodynamic load factor |L, D, Y| / (m g₀) (g)")
+    for a, title in ((aq, "dynamic pressure"), (an, "load factor")):
+        a.set_xlabel(TIME_LABEL)
+        a.set_ylim(bottom=0)
+        a.set_title(title)
+        a.legend(loc="upper right")
+    fig.suptitle(f"Loads — {data.study.name}")
+    return fig
+
+
+def _steps(t: np.ndarray, v: np.ndarray):
+    """Piecewise-constant controls: the value at node k holds on [t_k, t_k+1)."""
+    v = np.asarray(v, dtype=float)
+    vv = v.copy()
+    if len(vv) >= 2 and np.isnan(vv[-1]):
+        vv[-1] = vv[-2]
+    return t, vv
+
+
+_ARM_STYLES = ("-", "--", ":", "-.")
+
+
+def fig_controls(data: StudyData):
+    cases = _traj(data)
+    n = max(len(cases), 1)
+    fig, axs = plt.subplots(3, n, figsize=(max(3.3 * n + 1.0, 6.5), 8.0), sharey="row",
+                            squeeze=False)
+    if not cases:
+        return _no_trajectories(fig, axs[0, 0])
+    for j, (label, _, row, t) in enumerate(cases):
+        tt = t.t_s.to_numpy()
+        n_arms = int(row.n_arms)
+        cmap = plt.get_cmap("tab10" if n_arms <= 10 else "tab20")
+        side = set(side_arm_indices(n_arms)) if n_arms >= 3 else set()
+        for k in range(1, n_arms + 1):
+            col = f"arm{k}_deg"
+            if col in t:
+                axs[0, j].step(*_steps(tt, t[col]), where="post", color=cmap(k - 1),
+                               lw=1.6 - 0.08 * (k - 1), ls=_ARM_STYLES[(k - 1) % 4],
+                               label=f"arm {k}" + (" (side)" if k - 1 in side else ""))
+        axs[1, j].step(*_steps(tt, t.alpha_deg), where="post", color="black", lw=1.4)
+        axs[2, j].step(*_steps(tt, t.bank_deg), where="post", color="black", lw=1.4)
+        axs[0, j].set_title(label)
+        axs[2, j].set_xlabel(TIME_LABEL)
+    axs[0, 0].set_ylabel("arm deflection u_j (deg)")
+    axs[1, 0].set_ylabel("angle of attack α (deg)")
+    axs[2, 0].set_ylabel("bank angle σ (deg)")
+    handles, labels = axs[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside right upper", title="arm")
+    fig.suptitle(f"Controls (piecewise constant per interval) — {data.study.name}"
+                 + (f" ({data.design_label(data.reference_design, short=True)})"
+                    if data.has_designs else ""))
+    return fig
+
+
+def fig_pareto(data: StudyData, case: float):
+    g = data.ok[data.ok.case == case]
+    fig, axs = plt.subplots(1, 3, figsize=(13.5, 4.8))
+    for ax, (cost, xlabel, short) in zip(axs, PARETO_COSTS, strict=True):
+        m = non_dominated(g[[DV, cost]].to_numpy())
+        rest, front = g[~m], g[m].sort_values(cost)
+        ax.scatter(rest[cost], rest[DV], s=16, color=COLORS["dominated"],
+                   label=f"dominated ({len(rest)})", zorder=2)
+        ax.step(front[cost], front[DV], where="post", color=COLORS["front"], lw=1.0,
+                alpha=0.7, zorder=3)
+        ax.scatter(front[cost], front[DV], s=34, color=COLORS["front"], edgecolor="black",
+                   linewidth=0.5, label=f"non-dominated ({len(front)})", zorder=4)
+        ref = g[g.design == data.reference_design]
+        if len(ref):
+            ax.scatter(ref[cost], ref[DV], s=110, facecolor="none", edgecolor="black",
+                       linewidth=1.2, label=f"{data.reference_design} (reference design)",
+                       zorder=5)
+        for i, (_, r) in enumerate(front.iterrows()):
+            dy = 7 if i % 2 == 0 else -11
+            ax.annotate(r.design, (r[cost], r[DV]), textcoords="offset points",
+                        xytext=(5, dy), fontsize=7.5, color="#7a2a00")
+        ax.set_xlabel(xlabel)
+        ax.set_title(f"ΔV vs {short}")
+        ax.legend(loc="upper right", fontsize=7.5)
+    axs[0].set_ylabel("skip-entry ΔV total (m/s)")
+    fig.suptitle(f"Pareto fronts at {data.case_label(case)} — {len(g)} designs of "
+                 f"{data.study.name} (both axes minimised; labels = design ids)")
+    return fig
+
+
+#: variants left out of the sensitivity figure (off scale; they are in its tables)
+SENS_FIGURE_EXCLUDE = ("paper_literal",)
+
+
+def fig_sensitivity(sens: pd.DataFrame):
+    metrics = (("savings_parking_pct", "ΔV saving vs plane change at 500 km (%)"),
+               ("max_q_kpa", "max-Q (kPa)"), ("max_g", "n_max (g)"),
+               ("peak_heat_w_cm2", "peak heat rate $\\dot q_{max}$ (W/cm²)"),
+               ("heat_load_kj_cm2", "heat load (kJ/cm²)"), ("duration_s", "skip duration (s)"))
+    fig, axs = plt.subplots(2, 3, figsize=(13.5, 7.6))
+    variants = [v for v in dict.fromkeys(sens.variant) if v not in SENS_FIGURE_EXCLUDE]
+    colors = [c for c in CASE_COLORS if c != "#000000"]
+    paper = {p.delta_i_deg: p for p in PAPER_POINTS}
+    markers = "osd^vP<>X"
+    for ax, (col, label) in zip(axs.flat, metrics, strict=True):
+        for i, v in enumerate(variants):
+            g = sens[sens.variant == v].sort_values("delta_i_target_deg")
+            ax.plot(g.delta_i_target_deg, g[col], marker=markers[i % len(markers)],
+                    color="black" if v == "baseline" else colors[(i - 1) % len(colors)],
+                    lw=2.2 if v == "baseline" else 1.3, ms=4, label=v)
+        dis = sorted(set(sens.delta_i_target_deg))
+        pts = []
+        for di in dis:
+            p = paper.get(float(di))
+            if p is None:
+                continue
+            pv = (p.savings_pct if p.case == 1 else p.savings_from_dv_pct) \
+                if col == "savings_parking_pct" else p.table3.get(col)
+            if pv is not None:
+                pts.append((di, pv))
+        if pts:
+            ax.scatter(*zip(*pts, strict=True), label="Brown & Chou (paper)", **PAPER_MARKER)
+        ax.set_xlabel(DI_LABEL)
+        ax.set_ylabel(label)
+    handles, labels = axs.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside right upper", title="model variant")
+    fig.suptitle("Which modelling choice moves the results: re-solved paper points "
+                 "(sensitivity.csv)")
+    return fig
