@@ -62,6 +62,8 @@ def options_from_params(params: dict) -> SolveOptions:
         # primal-dual warm starts from a neighbour: 7 vs 24 IPOPT iterations on a
         # case-1 point (benchmarks/bench_ocp.py)
         warm_duals=True,
+        # one IPOPT instance per worker instead of two: halves the per-worker build
+        one_solver=True,
     )
 
 
@@ -77,7 +79,9 @@ def solve_job(params: dict, warm: dict | None = None, *, cache: dict | None = No
     try:
         vehicle = vehicle_from_params(params)
         target = target_from_params(params)
+        new = cache is None or not cache
         solver = solver_for(params, cache)
+        built_before = 0.0 if new else getattr(solver.ms, "_build_reported", solver.ms.build_s)
         lo, hi = params.get("mid_alt_min_km"), params.get("mid_alt_max_km")
         band = None if lo is None or hi is None else (float(lo), float(hi))
         bands = ControlBands(
@@ -94,7 +98,11 @@ def solve_job(params: dict, warm: dict | None = None, *, cache: dict | None = No
                    solve_s=time.perf_counter() - t0, build_s=0.0,
                    message=f"{type(exc).__name__}: {exc}")
         return {"run": run, "trajectory": None, "warm": None}
-    return solution_to_job_result(sol)
+    out = solution_to_job_result(sol)
+    # build time this job paid for (0 when the process's cached solver served it)
+    out["run"]["build_s"] = float(solver.ms.build_s - built_before)
+    solver.ms._build_reported = solver.ms.build_s
+    return out
 
 
 def solution_to_job_result(sol: SkipSolution) -> dict:

@@ -427,6 +427,9 @@ class SolveOptions:
     target_tol_deg: float = 1e-4  # accepted |Δi − target| on a "success"
     seed_free_from_max_ld: bool = True  # free mode: start from the max-L/D-banded optimum
     objective: str = "interface"  # or "mission" (skip.mission_cost_squared)
+    #: start cold solves, too, with the warm-start IPOPT set-up (zero multipliers), so a
+    #: process builds one IPOPT instance; a failure is retried with the cold set-up
+    one_solver: bool = False
 
 
 class SkipEntrySolver:
@@ -464,14 +467,16 @@ class SkipEntrySolver:
         params = vehicle_params(vehicle)
         b = self.bounds(target, mode, mid_band_km, bands, boxes, vehicle)
         t_start = time.perf_counter()
+        build0 = self.ms.build_s
         attempts = []
         best: RawResult | None = None
 
-        def run(w0, label, lam=None, tgt_bounds=b):
+        def run(w0, label, lam=None, tgt_bounds=b, use=None):
             nonlocal best
+            use = use or ("warm" if o.one_solver else "auto")
             try:
                 raw = self.ms.solve(tgt_bounds, w0, params,
-                                    *(lam if lam is not None else (None, None)))
+                                    *(lam if lam is not None else (None, None)), use=use)
             except Exception as exc:  # CasADi/IPOPT error: record, keep going
                 attempts.append((label, f"error: {exc}", math.nan, 0))
                 return None
@@ -514,6 +519,8 @@ class SkipEntrySolver:
                 picked = [self._fallback_guess(vehicle, b)]
             for g in picked:
                 raw = run(self.ms.pack(g.X, g.U, g.tf), g.label)
+                if (raw is None or not raw.success) and o.one_solver:
+                    raw = run(self.ms.pack(g.X, g.U, g.tf), g.label + "/cold-ipopt", use="cold")
                 if (raw is None or not raw.success) and target.kind == "delta_i":
                     # continuation: reach the heading near the guess, then impose Δi
                     hd = Target("heading", float(np.clip(target.value_deg, 0.5, 89.0)))
@@ -521,7 +528,8 @@ class SkipEntrySolver:
                     rh = run(self.ms.pack(g.X, g.U, g.tf), g.label + "+heading", tgt_bounds=bh)
                     if rh is not None and np.all(np.isfinite(rh.w)):
                         run(rh.w, g.label + "+heading->delta_i")
-        wall = time.perf_counter() - t_start
+        # wall time of the solve, without IPOPT set-ups built lazily during it
+        wall = time.perf_counter() - t_start - (self.ms.build_s - build0)
         if best is None:
             X = np.full((o.n_intervals + 1, 6), np.nan)
             U = np.full((o.n_intervals, self.ms.nu), np.nan)

@@ -206,13 +206,25 @@ class MultipleShooting:
         opts.update(ipopt_options or {})
         self._opts = opts
         self._nlp = nlp
-        self.solver = ca.nlpsol("solver", "ipopt", nlp, opts)
         self._warm_opts = dict(opts)
         self._warm_opts.update(WARM_OPTIONS)
         self._warm_opts.update(warm_ipopt_options or {})
-        self._warm_solver = None  # built on first use: warm starts with multipliers
+        # IPOPT instances are built on first use: one set up for a cold start, one for
+        # a primal-dual warm start. A sweep that warm-starts everything (including cold
+        # starts with zero multipliers, see solve(use=...)) builds only the second.
+        self._solver = None
+        self._warm_solver = None
         self._fG = ca.Function("G", [W, P], [G])
         self.build_s = time.perf_counter() - t0
+
+    @property
+    def solver(self):
+        """IPOPT set up for a cold start (built on first use)."""
+        if self._solver is None:
+            t0 = time.perf_counter()
+            self._solver = ca.nlpsol("solver", "ipopt", self._nlp, self._opts)
+            self.build_s += time.perf_counter() - t0
+        return self._solver
 
     @property
     def warm_solver(self):
@@ -281,12 +293,25 @@ class MultipleShooting:
         lam_x: np.ndarray | None = None,
         lam_g: np.ndarray | None = None,
         options: dict | None = None,
+        use: str = "auto",
     ) -> RawResult:
-        """Solve from a scaled initial point; with duals given, warm-start IPOPT with them."""
+        """Solve from a scaled initial point.
+
+        ``use``: "auto" takes the warm-start IPOPT set-up when multipliers are given and
+        the cold one otherwise; "warm" always takes the warm set-up (zero multipliers if
+        none are given: measured 19-22 vs 14-23 iterations from a simulated guess on
+        case-1 points, and it saves building the second IPOPT instance); "cold" the cold.
+        """
+        if use not in ("auto", "warm", "cold"):
+            raise ValueError(f"use = {use!r} is not allowed: 'auto', 'warm' or 'cold'")
         lbw, ubw, lbg, ubg = self._bounds(bounds)
         p = self.spec.param_vector(params)
         w0 = np.clip(np.asarray(guess_w, float), lbw, ubw)
         args = {"x0": w0, "lbx": lbw, "ubx": ubw, "lbg": lbg, "ubg": ubg, "p": p}
+        if use == "warm" and (lam_x is None or lam_g is None):
+            lam_x, lam_g = np.zeros(self.nw), np.zeros(len(lbg))
+        if use == "cold":
+            lam_x = lam_g = None
         warm = lam_x is not None and lam_g is not None
         solver = self.warm_solver if warm else self.solver
         if warm:
