@@ -16,7 +16,7 @@ import numpy as np
 
 from .aero import MorphingAeroshell
 from .constants import DEG
-from .ocp.skip import ControlBands, Target
+from .ocp.skip import ControlBands, Limits, Target
 from .ocp.solve import SkipEntrySolver, SkipSolution, SolveOptions, WarmStart
 
 #: result fields of the runs table this module fills (NaN when a solve failed)
@@ -64,13 +64,24 @@ def options_from_params(params: dict) -> SolveOptions:
         warm_duals=True,
         # one IPOPT instance per worker instead of two: halves the per-worker build
         one_solver=True,
+        objective=str(_get(params, "objective", "interface")),
+    )
+
+
+def limits_from_params(params: dict) -> Limits:
+    return Limits(
+        heat_rate_w_cm2=params.get("max_heat_rate_w_cm2"),
+        dynamic_pressure_kpa=params.get("max_dynamic_pressure_kpa"),
+        load_factor_g=params.get("max_load_factor_g"),
+        heat_load_kj_cm2=params.get("max_heat_load_kj_cm2"),
     )
 
 
 def solver_for(params: dict, cache: dict | None) -> SkipEntrySolver:
     """A solver for this job's vehicle family, kept in the per-process cache."""
     opts = options_from_params(params)
-    return SkipEntrySolver(vehicle_from_params(params), options=opts, cache=cache)
+    return SkipEntrySolver(vehicle_from_params(params), options=opts, cache=cache,
+                           limits=limits_from_params(params))
 
 
 def solve_job(params: dict, warm: dict | None = None, *, cache: dict | None = None) -> dict:

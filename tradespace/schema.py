@@ -99,7 +99,16 @@ RUNS_COLUMNS: tuple[Column, ...] = (
     _c("parking_alt_km", F64, "km", "Circular parking-orbit altitude of the mission budget and "
        "of the parking-orbit plane-change baseline.", "parameter"),
     _c("objective", STR, "", "Cost minimised: `interface` = ΔV_deorbit² + ΔV_recirc² at the "
-       "130 km interface (paper problem 28).", "parameter"),
+       "130 km interface (paper problem 28); `mission` = sum of squares of the mission "
+       "budget's burns from and back to the parking orbit.", "parameter"),
+    _c("max_heat_rate_w_cm2", F64, "W/cm^2", "Design limit on the Sutton–Graves stagnation "
+       "heat rate, imposed at every node (null = no limit).", "parameter"),
+    _c("max_dynamic_pressure_kpa", F64, "kPa", "Design limit on the dynamic pressure ½ρV², "
+       "at every node (null = no limit).", "parameter"),
+    _c("max_load_factor_g", F64, "g", "Design limit on the aerodynamic load factor "
+       "|L, D, Y|/(m g_SL), at every node (null = no limit).", "parameter"),
+    _c("max_heat_load_kj_cm2", F64, "kJ/cm^2", "Design limit on the total heat load ∫q̇ dt "
+       "(trapezoid rule on the nodes; null = no limit).", "parameter"),
     _c("params_json", STR, "", "All the job's parameters (including effort limits) as "
        "canonical JSON, exactly as passed to the solver.", "parameter"),
     # effort

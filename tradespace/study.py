@@ -64,7 +64,7 @@ MODEL_VERSION = "1"
 KEY_LENGTH = 16
 
 MODES = ("max_ld", "free")
-OBJECTIVES = ("interface",)
+OBJECTIVES = ("interface", "mission")
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
 
 
@@ -96,6 +96,16 @@ def _float_in(lo, hi, *, lo_open=False, hi_open=False, unit=""):
                                         unit=unit))
     check.numeric = True
     return check
+
+
+def _optional(check):
+    """Accept None (or "none") as "unset", else apply ``check``."""
+    def opt(field, value):
+        if value is None or (isinstance(value, str) and value.lower() == "none"):
+            return None
+        return check(field, value)
+    opt.numeric = getattr(check, "numeric", False)
+    return opt
 
 
 def _int_in(lo, hi):
@@ -145,6 +155,9 @@ class Param:
     check: Callable[[str, Any], Any]
     doc: str
     in_key: bool = True
+    #: False for optional parameters added after keys were first issued: while unset
+    #: (None) they are left out of the key, so adding them changed no existing key
+    key_when_unset: bool = True
 
     @property
     def numeric(self) -> bool:
@@ -175,7 +188,20 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
     Param("parking_alt_km", "mission", 500.0, _float_in(130, 40000, lo_open=True, unit="km"),
           "parking-orbit altitude, (130, 40000] km"),
     Param("objective", "mission", "interface", _choice(OBJECTIVES),
-          '"interface": minimise dv_deorbit^2 + dv_recirc^2 at 130 km'),
+          '"interface": minimise dv_deorbit^2 + dv_recirc^2 at 130 km; "mission": the '
+          "squares of the mission budget's burns from/to the parking orbit"),
+    Param("max_heat_rate_w_cm2", "mission", None, _optional(_float_in(0, 1e5, lo_open=True,
+          unit="W/cm^2")), "limit on the stagnation heat rate, (0, 1e5] W/cm^2, or unset",
+          key_when_unset=False),
+    Param("max_dynamic_pressure_kpa", "mission", None, _optional(_float_in(0, 1e4, lo_open=True,
+          unit="kPa")), "limit on the dynamic pressure, (0, 1e4] kPa, or unset",
+          key_when_unset=False),
+    Param("max_load_factor_g", "mission", None, _optional(_float_in(0, 100, lo_open=True,
+          unit="g")), "limit on the aerodynamic load factor, (0, 100] g, or unset",
+          key_when_unset=False),
+    Param("max_heat_load_kj_cm2", "mission", None, _optional(_float_in(0, 1e4, lo_open=True,
+          unit="kJ/cm^2")), "limit on the total heat load, (0, 1e4] kJ/cm^2, or unset",
+          key_when_unset=False),
     Param("n_intervals", "solver", 50, _int_in(10, 200),
           "multiple-shooting intervals, integer in [10, 200]"),
     Param("multistart", "solver", False, _bool, "try several initial guesses, keep the best"),
@@ -231,7 +257,10 @@ def canonical_json(obj) -> str:
 
 def job_key(params: dict[str, Any], model_version: str = MODEL_VERSION) -> str:
     """Stable key of a job: sha256 of the canonical problem parameters + model version."""
-    problem = {n: params[n] for n in KEY_PARAMS}
+    problem = {n: params.get(n) for n in KEY_PARAMS
+               if n in params or PARAMS.get(n) is None or PARAMS[n].key_when_unset}
+    problem = {n: v for n, v in problem.items()
+               if not (v is None and n in PARAMS and not PARAMS[n].key_when_unset)}
     text = canonical_json({"model_version": model_version, "params": problem})
     return hashlib.sha256(text.encode()).hexdigest()[:KEY_LENGTH]
 
