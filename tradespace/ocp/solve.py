@@ -380,10 +380,12 @@ def _post_process(raw: RawResult, target, mode, vehicle, planet, ms: MultipleSho
         try:
             ri = reintegrate(X, U, tf, vehicle, planet, STATE_SCALE)
             rho = density(ri.x[:, 0] - planet.radius, planet)
-            Fd = [aero_forces(tuple(ri.x[i]), tuple(U[ri.u_index[i], :-1]), vehicle, planet)
-                  for i in range(len(ri.t))]
-            forces = (np.array([float(f.L) for f in Fd]), np.array([float(f.D) for f in Fd]),
-                      np.array([float(f.Y) for f in Fd]))
+            # coefficients are constant on an interval: evaluate them once per interval
+            C = np.array([[float(c) for c in vehicle.coefficients(tuple(U[k, :-1]))]
+                          for k in range(N)])  # (N, 4): CD, CY, CL, S
+            Ck = C[ri.u_index]
+            qS = 0.5 * rho * ri.x[:, 3] ** 2 * Ck[:, 3]
+            forces = (qS * Ck[:, 2], qS * Ck[:, 0], qS * Ck[:, 1])  # L, D, Y
             m = trajectory_metrics(ri.t, rho, ri.x[:, 3], forces, vehicle.mass_kg,
                                    vehicle.nose_radius_m, planet.g_sl, k_heating)
             metrics = m._asdict()
