@@ -35,7 +35,7 @@ class Constraint:
 
 @dataclass(frozen=True)
 class OCPSpec:
-    """A free-final-time optimal-control problem with 6 states.
+    """A free-final-time optimal-control problem (any number of states).
 
     Attributes
     ----------

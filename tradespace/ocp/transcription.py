@@ -10,9 +10,12 @@ Transcription
 - States and controls are scaled by the spec's nominal values, the cost is O(1),
   and IPOPT's own gradient-based scaling is switched off (``nlp_scaling_method
   none``), as recommended once a problem is scaled by hand.
-- The interval map is one SX function applied over all intervals with
-  ``Function.map`` and the whole NLP is expanded to SX (``expand=True``) so IPOPT
-  gets exact sparse Hessians cheaply.
+- The interval map is one SX function (aerodynamic coefficients evaluated once per
+  interval through the spec's ``precompute`` hook) applied over all intervals with
+  ``Function.map``; by default (``symbolic="sx"``) the decision vector is SX, so the
+  whole NLP is one SX graph and IPOPT gets exact sparse Hessians cheaply
+  (12 ms per Hessian on a case-1 NLP, vs 25 ms for an MX graph over the mapped SX
+  function, whose build is faster: 0.3 s vs 2.2 s; ``symbolic="mx"``).
 - Everything numeric that varies between solves of a sweep (boundary values,
   targets, bands, control boxes, final-time window) is a bound, and quantities
   entering the dynamics (mass, geometry) are NLP parameters: one built solver
@@ -292,7 +295,6 @@ class MultipleShooting:
         params: dict | None = None,
         lam_x: np.ndarray | None = None,
         lam_g: np.ndarray | None = None,
-        options: dict | None = None,
         use: str = "auto",
     ) -> RawResult:
         """Solve from a scaled initial point.
@@ -317,10 +319,6 @@ class MultipleShooting:
         if warm:
             args["lam_x0"] = lam_x
             args["lam_g0"] = lam_g
-        if options:
-            # per-call options (e.g. a wall-time limit) need a solver of their own;
-            # built on demand and cached by option set.
-            solver = self._solver_with(options, warm)
         t0 = time.perf_counter()
         sol = solver(**args)
         solve_s = time.perf_counter() - t0
@@ -356,17 +354,6 @@ class MultipleShooting:
             end_values=end_values,
             path_values=path_values,
         )
-
-    def _solver_with(self, options: dict, warm: bool):
-        key = (tuple(sorted(options.items())), warm)
-        cache = self.__dict__.setdefault("_extra_solvers", {})
-        if key not in cache:
-            opts = dict(self._opts)
-            if warm:
-                opts.update(WARM_OPTIONS)
-            opts.update(options)
-            cache[key] = ca.nlpsol("solver_opt", "ipopt", self._nlp, opts)
-        return cache[key]
 
     def integrate_interval(self, x, u, dt, params: dict | None = None) -> np.ndarray:
         """The transcription's own RK4 map for one interval (physical units)."""
