@@ -8,6 +8,8 @@ check (floats) and the reports (numpy arrays, vectorised over samples).
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 
@@ -19,8 +21,15 @@ def is_casadi(*args) -> bool:
     return any(isinstance(a, _CASADI_TYPES) for a in args)
 
 
-def _unary(np_fun, ca_fun):
+def _unary(np_fun, ca_fun, math_fun=None):
     def f(x):
+        # plain floats take the math module: ~10x less overhead than numpy's ufuncs
+        # on scalars, which matters in the re-integration's right-hand side
+        if math_fun is not None and isinstance(x, float):
+            try:
+                return math_fun(x)
+            except ValueError:  # domain error: numpy's NaN semantics instead
+                return np_fun(x)
         if isinstance(x, _CASADI_TYPES):
             return ca_fun(x)
         return np_fun(x)
@@ -30,15 +39,15 @@ def _unary(np_fun, ca_fun):
     return f
 
 
-sin = _unary(np.sin, ca.sin)
-cos = _unary(np.cos, ca.cos)
-tan = _unary(np.tan, ca.tan)
-sqrt = _unary(np.sqrt, ca.sqrt)
+sin = _unary(np.sin, ca.sin, math.sin)
+cos = _unary(np.cos, ca.cos, math.cos)
+tan = _unary(np.tan, ca.tan, math.tan)
+sqrt = _unary(np.sqrt, ca.sqrt, math.sqrt)
 exp = _unary(np.exp, ca.exp)
 log = _unary(np.log, ca.log)
-arccos = _unary(np.arccos, ca.acos)
-arcsin = _unary(np.arcsin, ca.asin)
-tanh = _unary(np.tanh, ca.tanh)
+arccos = _unary(np.arccos, ca.acos, math.acos)
+arcsin = _unary(np.arcsin, ca.asin, math.asin)
+tanh = _unary(np.tanh, ca.tanh, math.tanh)
 
 
 def arctan2(y, x):
