@@ -4,8 +4,10 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STORE ?= data
 JOBS ?= 2
+REPORTS ?= reports
+REPORT := $(BIN)/tradespace report
 
-.PHONY: install test test-slow lint paper trade bench validate clean
+.PHONY: install test test-slow lint paper figures sensitivity trade bench validate clean
 
 install: $(BIN)/tradespace
 
@@ -27,19 +29,39 @@ lint: install
 validate: install
 	$(BIN)/tradespace validate
 
-# The paper's case studies: sweeps into $(STORE)/ (resumable), then their summary tables.
+# The paper's case studies: sweeps into $(STORE)/ (resumable), then their reports in
+# $(REPORTS)/paper_case1/ and $(REPORTS)/paper_case2/ (figures, Table 3, comparison).
 paper: install
 	$(BIN)/tradespace run studies/paper_case1.toml --store $(STORE) --jobs $(JOBS)
 	$(BIN)/tradespace run studies/paper_case2.toml --store $(STORE) --jobs $(JOBS)
-	$(BIN)/tradespace query studies/paper_case1.toml --store $(STORE) \
-	  --columns delta_i_target_deg,status,dv_total_mps,savings_pct,max_q_kpa,max_g,peak_heat_w_cm2,heat_load_kj_cm2,duration_s
-	$(BIN)/tradespace query studies/paper_case2.toml --store $(STORE) \
-	  --columns delta_i_target_deg,status,dv_total_mps,savings_parking_pct,max_q_kpa,max_g,peak_heat_w_cm2,heat_load_kj_cm2,duration_s
+	@$(MAKE) --no-print-directory $(REPORTS)/paper_case1/sensitivity.csv \
+	  $(REPORTS)/paper_case2/sensitivity.csv
+	$(REPORT) studies/paper_case1.toml --store $(STORE) --out $(REPORTS)/paper_case1
+	$(REPORT) studies/paper_case2.toml --store $(STORE) --out $(REPORTS)/paper_case2
 
-# The design trade (a few hundred solves).
+# Redraw every report from the stored results only (no solving).
+figures: install
+	$(REPORT) studies/paper_case1.toml --store $(STORE) --out $(REPORTS)/paper_case1
+	$(REPORT) studies/paper_case2.toml --store $(STORE) --out $(REPORTS)/paper_case2
+	@if [ -d $(STORE)/geometry_trade/runs ]; then \
+	  $(REPORT) studies/geometry_trade.toml --store $(STORE) --out $(REPORTS)/geometry_trade; \
+	else echo "geometry_trade: no results in $(STORE)/ (make trade), skipped"; fi
+
+# The measured effect of each modelling choice on the paper comparison: re-solves the
+# paper's points under model variants (~1.5 min) and rewrites sensitivity.csv. `make paper`
+# makes the file only when it is missing (it is committed with the reports).
+sensitivity: install
+	$(REPORT) studies/paper_case1.toml --store $(STORE) --out $(REPORTS)/paper_case1 --sensitivity
+	$(REPORT) studies/paper_case2.toml --store $(STORE) --out $(REPORTS)/paper_case2 --sensitivity
+
+$(REPORTS)/%/sensitivity.csv:
+	$(REPORT) studies/$*.toml --store $(STORE) --out $(REPORTS)/$* --sensitivity
+
+# The design trade (a few hundred solves) and its report (Pareto fronts).
 trade: install
 	$(BIN)/tradespace run studies/geometry_trade.toml --store $(STORE) --jobs $(JOBS)
 	$(BIN)/tradespace status studies/geometry_trade.toml --store $(STORE)
+	$(REPORT) studies/geometry_trade.toml --store $(STORE) --out $(REPORTS)/geometry_trade
 
 bench: install
 	$(BIN)/python benchmarks/bench_ocp.py

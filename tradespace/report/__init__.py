@@ -25,18 +25,24 @@ __all__ = ["ReportError", "ReportResult", "StudyData", "build_report", "load_stu
            "non_dominated", "report_cmd"]
 
 
+_STUDY_ARG = typer.Argument(..., metavar="STUDY.toml", help="Study file (TOML).",
+                            dir_okay=False)
+_STORE_OPT = typer.Option(Path("data"), "--store", "-s", metavar="DIR",
+                          help="Results store directory; the study lives in DIR/NAME/.")
+_OUT_OPT = typer.Option(None, "--out", "-o", metavar="DIR",
+                        help="Report directory (default: reports/NAME).")
+_SENS_OPT = typer.Option(
+    False, "--sensitivity",
+    help="First re-solve the paper's points of the study under model variants (nose off, "
+         "C_p,max, pressure rule, bands, intervals; ~1 min) and write OUT/sensitivity.csv, "
+         "which the report's comparison reads.")
+
+
 def report_cmd(
-    study_file: Path = typer.Argument(..., metavar="STUDY.toml", help="Study file (TOML).",
-                                      dir_okay=False),
-    store: Path = typer.Option(Path("data"), "--store", "-s", metavar="DIR",
-                               help="Results store directory; the study lives in DIR/NAME/."),
-    out: Path | None = typer.Option(None, "--out", "-o", metavar="DIR",
-                                    help="Report directory (default: reports/NAME)."),
-    sensitivity: bool = typer.Option(
-        False, "--sensitivity",
-        help="First re-solve the paper's points of the study under model variants (nose "
-             "off, C_p,max, pressure rule, bands, intervals; ~1 min) and write "
-             "OUT/sensitivity.csv, which the report's comparison reads."),
+    study_file: Path = _STUDY_ARG,
+    store: Path = _STORE_OPT,
+    out: Path | None = _OUT_OPT,
+    sensitivity: bool = _SENS_OPT,
 ):
     """Figures, tables, Pareto fronts and the paper comparison of a study, from the store.
 

@@ -17,7 +17,7 @@ from . import figures as F
 from . import tables as T
 from .data import AXIS_LABELS, StudyData, fmt_value, load_study_data
 from .document import Bullets, Figure, Heading, Para, Table, to_html, to_markdown
-from .paper import PAPER_SOURCE, paper_point_for
+from .paper import PAPER_POINTS, PAPER_SOURCE, paper_point_for
 from .pareto import PARETO_COSTS, non_dominated, pareto_table
 from .sensitivity import AERO_FILE, SENSITIVITY_FILE
 from .style import save, style
@@ -59,6 +59,19 @@ class _Builder:
                        files))
 
 
+def _range(values, decimals: int) -> str:
+    lo, hi = f"{min(values):.{decimals}f}", f"{max(values):.{decimals}f}"
+    return lo if lo == hi else f"{lo}–{hi}"
+
+
+def param_text(name: str, value) -> str:
+    label = AXIS_LABELS.get(name, name)
+    if "(" in label:
+        base, unit = label.split(" (")[0], label[label.find("(") + 1:-1]
+        return f"{base} = {fmt_value(value)} {unit}"
+    return f"{label} = {fmt_value(value)}"
+
+
 def _pct(x) -> str:
     return T.fmt(x, 1)
 
@@ -89,7 +102,7 @@ def _header(b: _Builder):
         "parking_alt_km", "n_intervals") and v is not None}
     if fixed:
         lines.append("Fixed parameters: " + ", ".join(
-            f"{AXIS_LABELS.get(k, k)} = {fmt_value(v)}" for k, v in fixed.items()) + ".")
+            param_text(k, v) for k, v in fixed.items()) + ".")
     if d.design_axes:
         lines.append(f"Design axes: {', '.join(AXIS_LABELS.get(a, a) for a in d.design_axes)}"
                      f" ({len(d.designs)} designs). Single-design figures show "
@@ -138,6 +151,18 @@ def _trajectory_sections(b: _Builder):
         b.figure(F.fig_trajectories(d), "trajectories",
                  f"Altitude, ground track, speed and flight-path angle at the {len(d.cases)}"
                  f" plotted cases ({labels}); stored multiple-shooting nodes.")
+    high = []
+    for _, row in d.case_rows().iterrows():
+        t = d.trajectories.get(row.key)
+        if t is not None and len(t):
+            h0, hf = t.alt_m.iloc[0] / 1e3, t.alt_m.iloc[-1] / 1e3
+            if max(h0, hf) > 130.5:
+                high.append(f"{d.case_label(row.case)}: entry {h0:.1f} km, exit {hf:.1f} km")
+    if high:
+        b.add(Para("Note: problem (28) only bounds the boundary altitudes from below "
+                   "(r ≥ 130 km + R⊕), and here the optimiser moved them up ("
+                   + "; ".join(high) + "). The \"interface\" burns of these runs are made at "
+                   "those altitudes, not at 130 km."))
     b.add(Heading(2, "Heating (the paper's Fig. 4)"))
     with style():
         b.figure(F.fig_heating(d), "heating",
@@ -263,50 +288,95 @@ def _modelling_notes(d: StudyData, comp: pd.DataFrame, sens, aero, lf) -> list[s
             f"{min(alt):.1f}–{max(alt):.1f} percentage points (pp), while our savings are "
             f"{min(gap):.1f}–{max(gap):.1f} pp below the paper's (vs 500 km): the baseline "
             "altitude explains only a small part of the gap.")
-    if sens is not None and c1:
-        dis = [p.delta_i_deg for _, p in c1]
+    if sens is not None and prs:
+        dis = [p.delta_i_deg for _, p in prs]
 
-        def svals(v):
-            return " / ".join(T.fmt(_sens_value(sens, v, "savings_parking_pct", x), 1)
-                              for x in dis)
-        paper_s = " / ".join(f"{p.savings_pct:g}" for _, p in c1)
+        def paper_saving(p):
+            return p.savings_pct if p.case == 1 else p.savings_from_dv_pct
+
+        def svals(v, col="savings_parking_pct", dec=1):
+            return " / ".join(T.fmt(_sens_value(sens, v, col, x), dec) for x in dis)
+
+        paper_s = " / ".join(f"{paper_saving(p):.1f}" for _, p in prs)
         dis_s = " / ".join(f"{x:g}" for x in dis)
+        # which re-solved variant moves the savings most, and which lands closest to the paper
+        effect, closeness = {}, {}
+        for v in dict.fromkeys(sens.variant):
+            ds = [_sens_value(sens, v, "savings_parking_pct", x)
+                  - _sens_value(sens, "baseline", "savings_parking_pct", x) for x in dis]
+            gap = [abs(_sens_value(sens, v, "savings_parking_pct", p.delta_i_deg)
+                       - paper_saving(p)) for _, p in prs]
+            effect[v], closeness[v] = float(np.nanmean(np.abs(ds))), float(np.nanmean(gap))
+        plausible = [v for v in effect if v not in ("baseline", "paper_literal")]
+        largest = max(plausible, key=effect.get, default=None)
+        closest = min(closeness, key=closeness.get)
         a = aero.set_index(["variant", "alpha_deg"]) if aero is not None else None
-        nose_txt = ""
-        if a is not None and ("baseline", 10.0) in a.index and ("no_nose", 10.0) in a.index:
-            ab, an = a.loc[("baseline", 10.0)], a.loc[("no_nose", 10.0)]
-            nose_txt = (f" The hemisphere nose (r_n = 0.5 m) adds ΔC_D = {ab.CD_nose:.3f} on "
-                        f"S = {ab.S_m2:.2f} m², so at α = 10° the banded max-L/D shape has "
-                        f"L/D = {ab.LD:.2f} with the nose and {an.LD:.2f} without.")
-        notes.append(
-            "**Nose drag.** Our model adds the Newtonian drag of the hemispherical nose "
-            "(DESIGN §2.1); the paper says its nose \"contributes to drag\" but does not "
-            f"give the term.{nose_txt} Re-solving without it gives savings (vs 500 km) of "
-            f"{svals('no_nose')} % at Δi = {dis_s}° against our {svals('baseline')} % and the "
-            f"paper's {paper_s} %: the largest single effect we measured, and the one that "
-            "brings our savings closest to the paper's, so the paper's results are "
-            "consistent with little or no nose drag.")
-        notes.append(
-            f"**C_p,max.** The paper's Table 2 gives C_p,max = 2 (what we use); the modified "
-            f"Newtonian value 1.839 gives savings of {svals('cp_max_1.839')} %: a small "
-            "effect (the shape's L/D barely depends on it; only the force scale does).")
-        notes.append(
-            "**Pressure rule.** Eqs. (3)–(5) print an extra factor (V̂·n̂)² inside the "
-            f"integral. Taken literally it gives savings of {svals('paper_literal')} % (the "
-            "skip costs more than a plane change), so the paper cannot have computed its "
-            "results that way; we use standard Newtonian C_p (DESIGN §2.1).")
-        if (sens.variant == "bank_5deg").any():
+        if (sens.variant == "no_nose").any():
+            nose_txt = ""
+            if a is not None and ("baseline", 10.0) in a.index and ("no_nose", 10.0) in a.index:
+                ab, an = a.loc[("baseline", 10.0)], a.loc[("no_nose", 10.0)]
+                nose_txt = (f" The hemisphere nose (r_n = 0.5 m) adds ΔC_D = {ab.CD_nose:.3f} "
+                            f"on S = {ab.S_m2:.2f} m², so at α = 10° the banded max-L/D shape "
+                            f"has L/D = {ab.LD:.2f} with the nose and {an.LD:.2f} without.")
+            txt = ("**Nose drag.** Our model adds the Newtonian drag of the hemispherical nose "
+                   "(DESIGN §2.1); the paper says its nose \"contributes to drag\" but does "
+                   f"not give the term.{nose_txt} Re-solving without it gives savings (vs "
+                   f"500 km) of {svals('no_nose')} % at Δi = {dis_s}° against our "
+                   f"{svals('baseline')} % and the paper's {paper_s} %")
+            dvp = [(x, p) for x, (_, p) in zip(dis, prs, strict=True) if p.dv_total_mps]
+            if dvp:
+                txt += (" (ΔV " + " / ".join(
+                    f"{_sens_value(sens, 'no_nose', 'dv_total_mps', x):.0f}" for x, _ in dvp)
+                    + " m/s against the paper's "
+                    + " / ".join(f"{p.dv_total_mps:.0f}" for _, p in dvp) + " m/s)")
+            txt += ". " + ("Apart from the literal pressure rule below, it is the largest "
+                           "effect we measured" if largest == "no_nose" else
+                           f"The largest effect we measured is `{largest}`")
+            txt += ("; without nose drag our savings come closest to the paper's, so the "
+                    "paper's results are consistent with little or no nose drag."
+                    if closest == "no_nose" else ".")
+            notes.append(txt)
+        if (sens.variant == "cp_max_1.839").any():
             notes.append(
-                "**Control bands.** The paper holds σ \"near 90°\" without a width; we allow "
-                f"±30°. Holding σ within ±5° gives {svals('bank_5deg')} %.")
+                "**C_p,max.** The paper's Table 2 gives C_p,max = 2 (what we use); the "
+                f"modified Newtonian value 1.839 gives savings of {svals('cp_max_1.839')} %: "
+                f"{effect['cp_max_1.839']:.1f} pp on average, a small effect: C_p,max scales "
+                "every force (panels and nose) alike, so L/D is unchanged and it acts like a "
+                "9 % heavier vehicle (2/1.839 = 1.088).")
+        if (sens.variant == "paper_literal").any():
+            notes.append(
+                "**Pressure rule.** Eqs. (3)–(5) print an extra factor (V̂·n̂)² inside the "
+                f"integral. Taken literally it gives savings of {svals('paper_literal')} %, "
+                "nowhere near the paper's, so the paper cannot have computed its results "
+                "that way; we use standard Newtonian C_p (DESIGN §2.1).")
+        if (sens.variant == "bank_5deg").any():
+            txt = ("**Control bands.** The paper holds σ \"near 90°\" without a width; we "
+                   f"allow ±30°. Holding σ within ±5° gives {svals('bank_5deg')} %.")
+            cheaper = []
+            for x in dis:
+                b5 = _sens_value(sens, "bank_5deg", "dv_total_mps", x)
+                b0 = _sens_value(sens, "baseline", "dv_total_mps", x)
+                if b5 < b0 - 0.1:
+                    cheaper.append(f"{b5:.1f} vs {b0:.1f} m/s at Δi = {x:g}°")
+            if cheaper:
+                txt += (" **Local optimum:** the ±5° solution is cheaper than our ±30° one ("
+                        + "; ".join(cheaper) + "). The ±5° controls are also admissible in "
+                        "the ±30° problem, so there the stored ±30° result is a local "
+                        "optimum, not the global one: a better solution exists that the "
+                        "warm-started continuation did not find.")
+            notes.append(txt)
         if (sens.variant == "n_intervals_100").any():
             dvb = [_sens_value(sens, "baseline", "dv_total_mps", x) for x in dis]
             dvn = [_sens_value(sens, "n_intervals_100", "dv_total_mps", x) for x in dis]
             rel = [100 * (n / b_ - 1) for n, b_ in zip(dvn, dvb, strict=True)]
-            notes.append(
-                "**Discretisation.** 100 shooting intervals instead of the paper's 50 change "
-                f"ΔV by {min(rel):+.2f} to {max(rel):+.2f} %: the 50-interval results are "
-                "converged well below the differences discussed here.")
+            txt = ("**Discretisation.** 100 shooting intervals instead of the paper's 50 "
+                   f"change ΔV by {min(rel):+.2f} to {max(rel):+.2f} %")
+            txt += (": the 50-interval results are converged well below the differences "
+                    "discussed here." if max(abs(x) for x in rel) < 1.0 else
+                    ", small against the differences to the paper, but more than "
+                    "discretisation error alone (the finer grid lands in a nearby local "
+                    "optimum).")
+            notes.append(txt)
         ks = sens[sens.variant == "k_sutton_graves"]
         if len(ks):
             notes.append(
@@ -314,42 +384,7 @@ def _modelling_notes(d: StudyData, comp: pd.DataFrame, sens, aero, lf) -> list[s
                 "Sutton & Graves' own constant for air, 1.7415e-4, lowers q̇ and the heat "
                 "load by exactly 4.8 %.")
     if lf is not None and len(lf):
-        po = lf.paper_force_area_m2
-        ours = lf.ours_force_area_m2
-        a = aero.set_index(["variant", "alpha_deg"]) if aero is not None else None
-        txt = (
-            "**Load factor: which n_max is self-consistent?** n = q S C_R/(m g₀) with C_R = "
-            "√(C_L² + C_D² + C_Y²), so n_max·m·g₀/max-Q is the force area S·C_R of the "
-            "flown shape at the bottom of the dip (both peaks occur there in a banded skip). "
-            f"Ours: {ours.min():.2f}–{ours.max():.2f} m²")
-        if a is not None and ("baseline", 10.0) in a.index:
-            ab = a.loc[("baseline", 10.0)]
-            txt += (f", equal to S·C_R = {ab.S_CR_m2:.2f} m² of the banded max-L/D shape "
-                    f"at α = 10° (S = {ab.S_m2:.2f} m², C_L = {ab.CL:.3f}, "
-                    f"C_D = {ab.CD:.3f}): our n_max and max-Q agree with each other and with "
-                    "the aerodynamics.")
-        else:
-            txt += "."
-        c1f = lf[lf.case == 1]
-        if len(c1f):
-            pf = c1f.paper_force_area_m2
-            txt += (f" The paper's case-1 rows all give {pf.min():.2f}–{pf.max():.2f} m² "
-                    "(so its Table 3 was computed with one fixed force coefficient)")
-            if a is not None and ("baseline", 9.0) in a.index:
-                ab9 = a.loc[("baseline", 9.0)]
-                txt += (f", but that is C_R = {pf.mean() / ab9.S_m2:.3f} on the shell's "
-                        f"S = {ab9.S_m2:.2f} m², less than the drag coefficient alone of the "
-                        f"max-L/D shape (C_D = {ab9.CD:.3f} at α = 9°); the closest simple "
-                        f"match is the shell's drag without nose and without lift, "
-                        f"S·C_D = {ab9.S_CD_shell_m2:.2f} m²")
-            n_ours = c1f.paper_max_q_kpa * 1e3 * ours.mean() / (c1f.mass_kg * EARTH.g_sl)
-            txt += (". With our force area the paper's own max-Q values would give n_max = "
-                    + " / ".join(f"{x:.2f}" for x in n_ours) + " g instead of its "
-                    + " / ".join(f"{x:g}" for x in c1f.paper_max_g)
-                    + " g: the paper's n_max looks like it leaves out the lift (the largest "
-                    "force at max L/D), which is why ours is about twice the paper's although "
-                    "our max-Q is lower.")
-        notes.append(txt)
+        notes.append(_load_factor_note(lf, aero))
     if c2:
         r0, p0 = c2[0]
         notes.append(
@@ -369,6 +404,52 @@ def _modelling_notes(d: StudyData, comp: pd.DataFrame, sens, aero, lf) -> list[s
         "orbit costs more (`dv_mission_mps`, DESIGN §2.3); against a plane change made in "
         "that orbit the skip pays off only at large Δi (see the ΔV figure).")
     return notes
+
+
+def _load_factor_note(lf: pd.DataFrame, aero) -> str:
+    a = aero.set_index(["variant", "alpha_deg"]) if aero is not None else None
+    ours = lf.ours_force_area_m2
+    txt = ("**Load factor: which n_max is self-consistent?** n = q S C_R/(m g₀) with C_R = "
+           "√(C_L² + C_D² + C_Y²), so n_max·m·g₀/max-Q is the force area S·C_R of the flown "
+           "shape at the bottom of the dip (both peaks occur there when the shape is held "
+           f"nearly fixed). Ours: {_range(ours, 2)} m²")
+    c1 = lf[lf.case == 1]
+    if a is not None and ("baseline", 10.0) in a.index and len(c1):
+        ab = a.loc[("baseline", 10.0)]
+        txt += (f" in case 1, equal to S·C_R = {ab.S_CR_m2:.2f} m² of the banded max-L/D "
+                f"shape at α = 10° (S = {ab.S_m2:.2f} m², C_L = {ab.CL:.3f}, C_D = "
+                f"{ab.CD:.3f}): our n_max and max-Q agree with each other and with the "
+                "aerodynamics.")
+    else:
+        txt += "."
+    if len(c1):
+        pf = c1.paper_force_area_m2
+        txt += (f" The paper's case-1 rows all give {_range(pf, 2)} m² (so its Table 3 used "
+                "one fixed force coefficient)")
+        if a is not None and ("baseline", 9.0) in a.index:
+            ab9 = a.loc[("baseline", 9.0)]
+            txt += (f", but that is C_R = {pf.mean() / ab9.S_m2:.3f} on the shell's "
+                    f"S = {ab9.S_m2:.2f} m², less than the drag coefficient alone of the "
+                    f"max-L/D shape (C_D = {ab9.CD:.3f} at α = 9°); the closest simple match "
+                    f"is the shell's drag without nose and without lift, S·C_D = "
+                    f"{ab9.S_CD_shell_m2:.2f} m²")
+        n_ours = (c1.paper_max_q_kpa * 1e3 * c1.ours_force_area_m2.mean()
+                  / (c1.mass_kg * EARTH.g_sl))
+        txt += (". With our force area the paper's own max-Q values would give n_max = "
+                + " / ".join(f"{x:.2f}" for x in n_ours) + " g instead of its "
+                + " / ".join(f"{x:g}" for x in c1.paper_max_g)
+                + " g. The paper's n_max is consistent with a load factor that leaves out "
+                "the lift (the largest force at max L/D); that would explain why ours is "
+                "about twice the paper's although our max-Q is lower.")
+    c2 = lf[lf.case == 2]
+    if len(c2):
+        p1 = [p.table3["max_g"] * 1250.0 * EARTH.g_sl / (p.table3["max_q_kpa"] * 1e3)
+              for p in PAPER_POINTS if p.case == 1]
+        txt += (f" The paper's case-2 rows give {_range(c2.paper_force_area_m2, 2)} m², "
+                f"a third of ours and below its own case-1 value ({_range(p1, 2)} m²), "
+                "although case 2 flies lower and harder: the paper's n_max is low against "
+                "its max-Q in both cases.")
+    return txt
 
 
 def _comparison_section(b: _Builder):
@@ -393,6 +474,17 @@ def _comparison_section(b: _Builder):
     aero = _read_optional(b.out / AERO_FILE)
     if sens is not None and not {"variant", "delta_i_target_deg"} <= set(sens.columns):
         sens = None
+    if sens is not None and "study" in sens and set(sens.study.dropna()) - {d.study.name}:
+        sens = None  # another study's file
+    stale = []
+    if sens is not None:
+        base = sens[sens.variant == "baseline"]
+        for _, s_row in base.iterrows():
+            r = d.reference[np.isclose(d.reference.case, s_row.delta_i_target_deg)]
+            if len(r) and not np.isclose(s_row.dv_total_mps, r.dv_total_mps.iloc[0],
+                                         rtol=1e-3):
+                stale.append(f"Δi = {s_row.delta_i_target_deg:g}°: {s_row.dv_total_mps:.1f} "
+                             f"vs {r.dv_total_mps.iloc[0]:.1f} m/s in the store")
     b.add(Heading(3, "Which modelling choices differ, and how much each matters"))
     b.add(Bullets(_modelling_notes(d, comp, sens, aero, lf)))
     if sens is None:
@@ -401,6 +493,10 @@ def _comparison_section(b: _Builder):
                    f"each model variant, about a minute) to write `{SENSITIVITY_FILE}`."))
         return
     b.result.sensitivity = True
+    if stale:
+        b.add(Para("**Warning: `sensitivity.csv` is out of date** (its re-solved baseline "
+                   "differs from the stored runs: " + "; ".join(stale) + "). Re-run "
+                   f"`tradespace report {d.study.source} --sensitivity`."))
     created = sens.created_at.iloc[0] if "created_at" in sens else "?"
     b.add(Para(f"Measured by re-solving the points above under each variant "
                f"([{SENSITIVITY_FILE}]({SENSITIVITY_FILE}), written {created} by "

@@ -52,14 +52,21 @@ def fig_dv(data: StudyData):
                                            di=("delta_i_deg", "mean"), n=(DV, "size"))
         ax.fill_between(band.di, band.lo / 1e3, band.hi / 1e3, color="#999999", alpha=0.25,
                         lw=0, label=f"skip-entry total, range over {len(data.designs)} designs")
-    ax.plot(x, r.dv_total_mps / 1e3, "o-", color=COLORS["total"], lw=2.0, ms=4.5,
+    # a sweep is drawn as lines; a few separate points (e.g. case 2) as markers only
+    sweep = len(x) >= 4
+    msz = 4.0 if sweep else 7.0
+
+    def ls(style):
+        return style if sweep else "none"
+
+    ax.plot(x, r.dv_total_mps / 1e3, marker="o", ls=ls("-"), color=COLORS["total"], lw=2.0, ms=msz + 0.5,
             label="skip entry: total (de-orbit + re-circ.)", zorder=5)
-    ax.plot(x, r.dv_deorbit_mps / 1e3, "s--", color=COLORS["deorbit"], ms=3.5,
+    ax.plot(x, r.dv_deorbit_mps / 1e3, marker="s", ls=ls("--"), color=COLORS["deorbit"], ms=msz,
             label="skip entry: de-orbit part")
-    ax.plot(x, r.dv_recirc_mps / 1e3, "^--", color=COLORS["recirc"], ms=3.5,
+    ax.plot(x, r.dv_recirc_mps / 1e3, marker="^", ls=ls("--"), color=COLORS["recirc"], ms=msz,
             label="skip entry: re-circularisation part")
     if r.dv_mission_mps.notna().any():
-        ax.plot(x, r.dv_mission_mps / 1e3, "d:", color=COLORS["mission"], ms=3.5,
+        ax.plot(x, r.dv_mission_mps / 1e3, marker="d", ls=ls(":"), color=COLORS["mission"], ms=msz,
                 label=f"skip entry: mission budget ({parking:g} km → skip → {parking:g} km)")
     pr = [(row, p) for row, p in _paper_rows(data) if p.dv_total_mps is not None]
     if pr:
@@ -74,16 +81,16 @@ def fig_dv(data: StudyData):
         title += f" (lines: {data.design_label(data.reference_design, short=True)})"
     ax.set_title(title)
 
-    ax2.plot(x, r.savings_pct, "o-", color=COLORS["pc_interface"], ms=4,
+    ax2.plot(x, r.savings_pct, marker="o", ls=ls("-"), color=COLORS["pc_interface"], ms=msz,
              label="vs pure plane change at 130 km")
-    ax2.plot(x, r.savings_parking_pct, "s-.", color=COLORS["pc_parking"], ms=4,
+    ax2.plot(x, r.savings_parking_pct, marker="s", ls=ls("-."), color=COLORS["pc_parking"], ms=msz,
              label=f"vs pure plane change at {parking:g} km")
     low = False
     if r.savings_mission_pct.notna().any():
         sm = r.savings_mission_pct.to_numpy()
         off = sm < SAVINGS_FLOOR
         low = bool(off.any())
-        ax2.plot(x, np.where(off, np.nan, sm), "d:", color=COLORS["mission"], ms=4,
+        ax2.plot(x, np.where(off, np.nan, sm), marker="d", ls=ls(":"), color=COLORS["mission"], ms=msz,
                  label=f"mission budget vs plane change at {parking:g} km")
         if low:
             ax2.plot(x[off], np.full(off.sum(), SAVINGS_FLOOR), "v", color=COLORS["mission"],
@@ -144,7 +151,7 @@ def fig_trajectories(data: StudyData):
     a_alt.set_ylabel("altitude (km)")
     a_alt.set_xlabel(TIME_LABEL)
     a_alt.set_title("altitude")
-    a_alt.legend(loc="lower right" if band is None else "center right")
+    a_alt.legend(loc="best")
     a_gt.set_xlabel("longitude (deg)")
     a_gt.set_ylabel("latitude (deg)")
     a_gt.set_title("ground track (● entry, ■ exit)")
@@ -174,7 +181,8 @@ def fig_heating(data: StudyData):
     ax.set_ylabel("stagnation-point heat rate $\\dot q$ (W/cm²)")
     rn = float(cases[0][2].nose_radius_m)
     ax.set_title(f"Sutton–Graves convective heating, r_n = {rn:g} m — {data.study.name}")
-    ax.set_ylim(bottom=0)
+    top = max(float(np.nanmax(t.heat_w_cm2)) for _, _, _, t in cases)
+    ax.set_ylim(0, 1.12 * top + 0.06 * top * len(cases))  # head-room for the legend
     ax.legend(loc="upper right")
     return fig
 
@@ -188,10 +196,11 @@ def fig_loads(data: StudyData):
         aq.plot(t.t_s, t.q_kpa, color=c, label=f"{label} (max {row.max_q_kpa:.2f} kPa)")
         an.plot(t.t_s, t.g_load, color=c, label=f"{label} (max {row.max_g:.2f} g)")
     aq.set_ylabel("dynamic pressure ½ρV² (kPa)")
-    an.set_ylabel("aerodynamic load factor |L, D, Y| / (m g₀) (g)")
-    for a, title in ((aq, "dynamic pressure"), (an, "load factor")):
+    an.set_ylabel("load factor n = |L, D, Y| / (m g₀) (g)")
+    for a, title, col in ((aq, "dynamic pressure", "q_kpa"), (an, "load factor", "g_load")):
+        top = max(float(np.nanmax(t[col])) for _, _, _, t in cases)
         a.set_xlabel(TIME_LABEL)
-        a.set_ylim(bottom=0)
+        a.set_ylim(0, 1.12 * top + 0.06 * top * len(cases))
         a.set_title(title)
         a.legend(loc="upper right")
     fig.suptitle(f"Loads — {data.study.name}")
@@ -208,6 +217,22 @@ def _steps(t: np.ndarray, v: np.ndarray):
 
 
 _ARM_STYLES = ("-", "--", ":", "-.")
+
+
+def _control_limits(row) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(α, σ) bounds of the solve that produced ``row`` [deg]: the control box of problem
+    (28), narrowed to the bands around α ≈ 9°, σ ≈ 90° in max-L/D mode."""
+    from ..ocp.skip import ControlBands, SkipBoxes
+
+    a_lo, a_hi = -10.0, 10.0
+    s_lo, s_hi = SkipBoxes().bank_deg
+    if row.get("mode") == "max_ld":
+        cb = ControlBands()
+        da = row.get("alpha_band_deg", cb.alpha_deg)
+        ds = row.get("bank_band_deg", cb.bank_deg)
+        a_lo, a_hi = max(a_lo, cb.alpha_center_deg - da), min(a_hi, cb.alpha_center_deg + da)
+        s_lo, s_hi = max(s_lo, cb.bank_center_deg - ds), min(s_hi, cb.bank_center_deg + ds)
+    return (a_lo, a_hi), (s_lo, s_hi)
 
 
 def fig_controls(data: StudyData):
@@ -230,17 +255,56 @@ def fig_controls(data: StudyData):
                                label=f"arm {k}" + (" (side)" if k - 1 in side else ""))
         axs[1, j].step(*_steps(tt, t.alpha_deg), where="post", color="black", lw=1.4)
         axs[2, j].step(*_steps(tt, t.bank_deg), where="post", color="black", lw=1.4)
+        for ax, (lo, hi) in zip(axs[1:, j], _control_limits(row), strict=True):
+            for v in (lo, hi):
+                ax.axhline(v, color="gray", ls="--", lw=0.9,
+                           label="bounds of the solve" if v == lo else None)
         axs[0, j].set_title(label)
         axs[2, j].set_xlabel(TIME_LABEL)
     axs[0, 0].set_ylabel("arm deflection u_j (deg)")
     axs[1, 0].set_ylabel("angle of attack α (deg)")
     axs[2, 0].set_ylabel("bank angle σ (deg)")
     handles, labels = axs[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside right upper", title="arm")
+    hb, lb = axs[1, 0].get_legend_handles_labels()
+    fig.legend(handles + hb, labels + [x.replace(" of the solve", " of α, σ") for x in lb],
+               loc="outside right upper")
     fig.suptitle(f"Controls (piecewise constant per interval) — {data.study.name}"
                  + (f" ({data.design_label(data.reference_design, short=True)})"
                     if data.has_designs else ""))
     return fig
+
+
+#: label offsets tried in turn (points), and the label box size (points) assumed
+_LABEL_OFFSETS = ((6, 5), (6, -12), (-30, 5), (-30, -12), (6, 16), (6, -23), (-30, 16),
+                  (-30, -23))
+_LABEL_BOX = (26.0, 9.0)
+
+
+def _label_points(ax, x, y, labels):
+    """Label points with the first offset whose box overlaps no earlier label."""
+    fig = ax.figure
+    fig.canvas.draw()  # fixes the transforms
+    to_px = ax.transData.transform
+    scale = fig.dpi / 72.0
+    placed = []
+    w, h = _LABEL_BOX[0] * scale, _LABEL_BOX[1] * scale
+    pts = to_px(np.column_stack([x, y])) if len(x) else np.empty((0, 2))
+    for (px, py), label, xi, yi in zip(pts, labels, x, y, strict=True):
+        choice = _LABEL_OFFSETS[0]
+        for dx, dy in _LABEL_OFFSETS:
+            bx, by = px + dx * scale, py + dy * scale
+            box = (bx, by, bx + w, by + h)
+            hits_label = any(not (box[2] < b[0] or box[0] > b[2] or box[3] < b[1]
+                                  or box[1] > b[3]) for b in placed)
+            hits_point = any(box[0] - 3 < qx < box[2] + 3 and box[1] - 3 < qy < box[3] + 3
+                             for qx, qy in pts)
+            if not hits_label and not hits_point:
+                choice = (dx, dy)
+                break
+        bx, by = px + choice[0] * scale, py + choice[1] * scale
+        placed.append((bx, by, bx + w, by + h))
+        ax.annotate(label, (xi, yi), textcoords="offset points", xytext=choice, fontsize=7.5,
+                    color="#7a2a00")
 
 
 def fig_pareto(data: StudyData, case: float):
@@ -260,13 +324,11 @@ def fig_pareto(data: StudyData, case: float):
             ax.scatter(ref[cost], ref[DV], s=110, facecolor="none", edgecolor="black",
                        linewidth=1.2, label=f"{data.reference_design} (reference design)",
                        zorder=5)
-        for i, (_, r) in enumerate(front.iterrows()):
-            dy = 7 if i % 2 == 0 else -11
-            ax.annotate(r.design, (r[cost], r[DV]), textcoords="offset points",
-                        xytext=(5, dy), fontsize=7.5, color="#7a2a00")
+        _label_points(ax, front[cost].to_numpy(), front[DV].to_numpy(),
+                      front.design.tolist())
         ax.set_xlabel(xlabel)
         ax.set_title(f"ΔV vs {short}")
-        ax.legend(loc="upper right", fontsize=7.5)
+        ax.legend(loc="best", fontsize=7.5)
     axs[0].set_ylabel("skip-entry ΔV total (m/s)")
     fig.suptitle(f"Pareto fronts at {data.case_label(case)} — {len(g)} designs of "
                  f"{data.study.name} (both axes minimised; labels = design ids)")
@@ -292,7 +354,8 @@ def fig_sensitivity(sens: pd.DataFrame):
             g = sens[sens.variant == v].sort_values("delta_i_target_deg")
             ax.plot(g.delta_i_target_deg, g[col], marker=markers[i % len(markers)],
                     color="black" if v == "baseline" else colors[(i - 1) % len(colors)],
-                    lw=2.2 if v == "baseline" else 1.3, ms=4, label=v)
+                    lw=2.2 if v == "baseline" else 1.3, ms=4, label=v,
+                    zorder=4 if v == "baseline" else 3)
         dis = sorted(set(sens.delta_i_target_deg))
         pts = []
         for di in dis:

@@ -171,7 +171,7 @@ def comparison_frame(rows: pd.DataFrame) -> pd.DataFrame:
                         "quantity": name, "label": label, "ours_value": ours,
                         "paper_value": paper, "difference_value": ours - paper,
                         "difference_pct": 100.0 * (ours - paper) / paper,
-                        "ours": fmt(ours, dec), "paper": fmt(paper, None),
+                        "ours": fmt(ours, dec), "paper": f"{round(paper, dec):g}",
                         "difference": fmt(ours - paper, dec), "key": r.key})
     return pd.DataFrame(out)
 
