@@ -81,3 +81,15 @@ def test_mission_objective_solves(free_of_limits):
     # optimising the mission cost cannot do worse on it than the interface optimum
     assert sq <= sqa * (1 + 1e-6)
     assert b.dv_mission_mps == pytest.approx(m.dv_total, rel=1e-9)
+
+
+def test_interface_sum_objective_lowers_the_total(free_of_limits):
+    """(28) minimises ΔV_d² + ΔV_r², not the total the reports show; the option
+    "interface_sum" minimises the total itself, started from (28)'s optimum, so its
+    total can only be lower (measured 997.5 vs 1037.1 m/s at Δi = 10°)."""
+    s = SkipEntrySolver(MorphingAeroshell(), options=SolveOptions(objective="interface_sum"))
+    b = s.solve(T10, mode="max_ld", bands=BANDS, warm=free_of_limits)
+    assert b.success, b.message
+    assert b.dv_total_mps <= free_of_limits.dv_total_mps + 1e-6
+    assert b.objective == pytest.approx(
+        (np.hypot(b.dv_deorbit_mps, 1.0) + np.hypot(b.dv_recirc_mps, 1.0)) / 1e3, rel=1e-6)

@@ -99,7 +99,8 @@ RUNS_COLUMNS: tuple[Column, ...] = (
     _c("parking_alt_km", F64, "km", "Circular parking-orbit altitude of the mission budget and "
        "of the parking-orbit plane-change baseline.", "parameter"),
     _c("objective", STR, "", "Cost minimised: `interface` = ΔV_deorbit² + ΔV_recirc² at the "
-       "130 km interface (paper problem 28); `mission` = sum of squares of the mission "
+       "130 km interface (paper problem 28); `interface_sum` = ΔV_deorbit + ΔV_recirc; "
+       "`mission` = sum of squares of the mission "
        "budget's burns from and back to the parking orbit.", "parameter"),
     _c("max_heat_rate_w_cm2", F64, "W/cm^2", "Design limit on the Sutton–Graves stagnation "
        "heat rate, imposed at every node (null = no limit).", "parameter"),

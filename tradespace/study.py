@@ -64,7 +64,7 @@ MODEL_VERSION = "1"
 KEY_LENGTH = 16
 
 MODES = ("max_ld", "free")
-OBJECTIVES = ("interface", "mission")
+OBJECTIVES = ("interface", "interface_sum", "mission")
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
 
 
@@ -188,8 +188,9 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
     Param("parking_alt_km", "mission", 500.0, _float_in(130, 40000, lo_open=True, unit="km"),
           "parking-orbit altitude, (130, 40000] km"),
     Param("objective", "mission", "interface", _choice(OBJECTIVES),
-          '"interface": minimise dv_deorbit^2 + dv_recirc^2 at 130 km; "mission": the '
-          "squares of the mission budget's burns from/to the parking orbit"),
+          '"interface": minimise dv_deorbit^2 + dv_recirc^2 at 130 km (paper); '
+          '"interface_sum": dv_deorbit + dv_recirc; "mission": the squares of the mission '
+          "budget's burns from/to the parking orbit"),
     Param("max_heat_rate_w_cm2", "mission", None, _optional(_float_in(0, 1e5, lo_open=True,
           unit="W/cm^2")), "limit on the stagnation heat rate, (0, 1e5] W/cm^2, or unset",
           key_when_unset=False),

@@ -104,7 +104,7 @@ class Limits:
         return tuple(k for k in self.PATH + self.INTEGRAL if getattr(self, k) is not None)
 
 
-OBJECTIVES = ("interface", "mission")
+OBJECTIVES = ("interface", "interface_sum", "mission")
 
 
 def mission_cost_squared(x0, xf, tf, planet: Planet, parking_alt_m: float):
@@ -150,7 +150,9 @@ def skip_entry_spec(
     ``limits`` names which optional limit constraints exist in the NLP (their values
     are bounds given at solve time): any of ``Limits`` field names.
     ``objective``: "interface" is (28)'s ΔV_deorbit² + ΔV_recirc² at the 130 km
-    interface; "mission" the squares of the mission budget's burns from and back to
+    interface (the paper's; it is not the total ΔV: unbalancing the two burns can
+    lower their sum while raising the sum of squares); "interface_sum" is
+    ΔV_deorbit + ΔV_recirc itself; "mission" the squares of the mission budget's burns from and back to
     the circular parking orbit at ``parking_alt_m`` (:func:`mission_cost_squared`).
     """
     if objective not in OBJECTIVES:
@@ -172,6 +174,15 @@ def skip_entry_spec(
         rf, vf = state_to_eci(xf, tf, planet)
         return (dv_to_circular_squared(r0, v0, planet)
                 + dv_to_circular_squared(rf, vf, planet)) / DV_SCALE**2
+
+    def objective_interface_sum(x0, xf, tf, p):
+        # ΔV_deorbit + ΔV_recirc itself (what reports show); each norm smoothed by
+        # (1 m/s)² so the cost stays differentiable when a burn vanishes
+        r0, v0 = state_to_eci(x0, 0.0, planet)
+        rf, vf = state_to_eci(xf, tf, planet)
+        d0 = B.sqrt(dv_to_circular_squared(r0, v0, planet) + 1.0)
+        df = B.sqrt(dv_to_circular_squared(rf, vf, planet) + 1.0)
+        return (d0 + df) / DV_SCALE
 
     def objective_mission(x0, xf, tf, p):
         return mission_cost_squared(x0, xf, tf, planet, parking_alt_m) / DV_SCALE**2
@@ -212,7 +223,8 @@ def skip_entry_spec(
         control_scale=tuple(vehicle.control_scale) + (1.0,),
         dynamics=dynamics,
         precompute=precompute,
-        objective=objective_mission if objective == "mission" else objective_interface,
+        objective={"interface": objective_interface, "interface_sum": objective_interface_sum,
+                   "mission": objective_mission}[objective],
         params=pnames,
         end_constraints=(Constraint("cos_i_f", cos_i_f),),
         path_constraints=tuple(path),
