@@ -352,19 +352,34 @@ def _modelling_notes(d: StudyData, comp: pd.DataFrame, sens, aero, lf) -> list[s
         if (sens.variant == "bank_5deg").any():
             txt = ("**Control bands.** The paper holds σ \"near 90°\" without a width; we "
                    f"allow ±30°. Holding σ within ±5° gives {svals('bank_5deg')} %.")
-            cheaper = []
+            cheaper, costlier = [], []
             for x in dis:
                 b5 = _sens_value(sens, "bank_5deg", "dv_total_mps", x)
                 b0 = _sens_value(sens, "baseline", "dv_total_mps", x)
+                # (28) minimises ΔV_d² + ΔV_r²: compare the optimised cost, not the total
+                c5 = sum(_sens_value(sens, "bank_5deg", k, x) ** 2
+                         for k in ("dv_deorbit_mps", "dv_recirc_mps"))
+                c0 = sum(_sens_value(sens, "baseline", k, x) ** 2
+                         for k in ("dv_deorbit_mps", "dv_recirc_mps"))
                 if b5 < b0 - 0.1:
-                    cheaper.append(f"{b5:.1f} vs {b0:.1f} m/s at Δi = {x:g}°")
+                    (cheaper if c5 < c0 * (1 - 1e-6) else costlier).append(
+                        f"{b5:.1f} vs {b0:.1f} m/s at Δi = {x:g}°")
             if cheaper:
-                txt += (" **Local optimum:** the ±5° solution is cheaper than our ±30° one ("
-                        + "; ".join(cheaper) + "). The ±5° controls are also admissible in "
-                        "the ±30° problem, so there the stored ±30° result is a local "
-                        "optimum, not the global one: a better solution exists that the "
-                        "warm-started continuation did not find.")
+                txt += (" **Local optimum:** the ±5° solution has a lower (28) cost than our "
+                        "±30° one (" + "; ".join(cheaper) + "); its controls are admissible "
+                        "in the ±30° problem, so the stored result there is a local optimum.")
+            if costlier:
+                txt += (" Its total ΔV is lower (" + "; ".join(costlier) + ") but its (28) "
+                        "cost ΔV_d² + ΔV_r² is higher: (28) does not minimise the total, it "
+                        "balances the two burns. The objective option `interface_sum` "
+                        "minimises the total itself (variant `objective_sum` below).")
             notes.append(txt)
+        if (sens.variant == "objective_sum").any():
+            notes.append(
+                "**Objective.** Problem (28) minimises ΔV_deorbit² + ΔV_recirc², while the "
+                "paper (and we) report ΔV_deorbit + ΔV_recirc. Minimising the total itself "
+                f"(objective `interface_sum`) gives savings of {svals('objective_sum')} % "
+                f"against {svals('baseline')} %.")
         if (sens.variant == "n_intervals_100").any():
             dvb = [_sens_value(sens, "baseline", "dv_total_mps", x) for x in dis]
             dvn = [_sens_value(sens, "n_intervals_100", "dv_total_mps", x) for x in dis]

@@ -36,8 +36,8 @@ class Variant:
     options: dict = field(default_factory=dict)   # SolveOptions fields
     bands: dict = field(default_factory=dict)     # ControlBands fields (max_ld mode)
     heat_scale: float | None = None                # exact rescaling of q̇, no re-solve
-    #: the variant's feasible set lies inside the baseline's: a cheaper solution of it is
-    #: also a cheaper solution of the baseline problem (the baseline is a local optimum)
+    #: the variant's feasible set lies inside the baseline's: a solution of it with a
+    #: lower *(28) cost* (not merely a lower total ΔV) shows the baseline is a local optimum
     restricts: bool = False
 
 
@@ -50,6 +50,8 @@ VARIANTS: tuple[Variant, ...] = (
             vehicle={"pressure_rule": "paper_literal"}),
     Variant("bank_5deg", "bank held within ±5° of 90° (default ±30°)",
             bands={"bank_deg": 5.0}, restricts=True),
+    Variant("objective_sum", "minimise ΔV_deorbit + ΔV_recirc instead of (28)'s sum of "
+            "squares", options={"objective": "interface_sum"}),
     Variant("n_intervals_100", "100 shooting intervals instead of 50",
             options={"n_intervals": 100}),
     Variant("k_sutton_graves", "heating constant k = 1.7415e-4 (Sutton & Graves) instead of "
