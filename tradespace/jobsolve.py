@@ -16,7 +16,7 @@ import numpy as np
 
 from .aero import MorphingAeroshell
 from .constants import DEG
-from .ocp.skip import ControlBands, Limits, Target
+from .ocp.skip import ControlBands, Limits, SkipBoxes, Target
 from .ocp.solve import SkipEntrySolver, SkipSolution, SolveOptions, WarmStart
 
 #: result fields of the runs table this module fills (NaN when a solve failed)
@@ -100,8 +100,10 @@ def solve_job(params: dict, warm: dict | None = None, *, cache: dict | None = No
             alpha_deg=float(_get(params, "alpha_band_deg", 1.0)),
             bank_deg=float(_get(params, "bank_band_deg", 30.0)),
         )
+        hmax = params.get("interface_alt_max_km")
+        boxes = SkipBoxes() if hmax is None else SkipBoxes(interface_alt_max_m=float(hmax) * 1e3)
         sol = solver.solve(target, vehicle=vehicle, mode=str(_get(params, "mode", "max_ld")),
-                           mid_band_km=band, bands=bands,
+                           mid_band_km=band, bands=bands, boxes=boxes,
                            warm=WarmStart.from_dict(warm) if warm else None)
     except Exception as exc:  # bad parameters or an unexpected error: a failed row
         run = {k: math.nan for k in RESULT_FIELDS}

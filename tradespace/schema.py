@@ -102,6 +102,9 @@ RUNS_COLUMNS: tuple[Column, ...] = (
        "130 km interface (paper problem 28); `interface_sum` = ΔV_deorbit + ΔV_recirc; "
        "`mission` = sum of squares of the mission "
        "budget's burns from and back to the parking orbit.", "parameter"),
+    _c("interface_alt_max_km", F64, "km", "Upper bound of the entry/exit interface "
+       "altitude (null = (28)'s ≥ 130 km with a 300 km guard; 130 = fixed at 130 km).",
+       "parameter"),
     _c("max_heat_rate_w_cm2", F64, "W/cm^2", "Design limit on the Sutton–Graves stagnation "
        "heat rate, imposed at every node (null = no limit).", "parameter"),
     _c("max_dynamic_pressure_kpa", F64, "kPa", "Design limit on the dynamic pressure ½ρV², "

@@ -191,6 +191,10 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
           '"interface": minimise dv_deorbit^2 + dv_recirc^2 at 130 km (paper); '
           '"interface_sum": dv_deorbit + dv_recirc; "mission": the squares of the mission '
           "budget's burns from/to the parking orbit"),
+    Param("interface_alt_max_km", "mission", None, _optional(_float_in(130, 300, unit="km")),
+          "upper bound of the entry and exit interface altitude, [130, 300] km; unset = "
+          "(28)'s r >= R + 130 km with a 300 km guard; 130 fixes the interface at Table 2's "
+          "130 km", key_when_unset=False),
     Param("max_heat_rate_w_cm2", "mission", None, _optional(_float_in(0, 1e5, lo_open=True,
           unit="W/cm^2")), "limit on the stagnation heat rate, (0, 1e5] W/cm^2, or unset",
           key_when_unset=False),
