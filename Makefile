@@ -7,7 +7,7 @@ JOBS ?= 2
 REPORTS ?= reports
 REPORT := $(BIN)/tradespace report
 
-.PHONY: install test test-slow lint paper figures sensitivity trade bench validate clean
+.PHONY: install test test-slow lint paper figures sensitivity trade limits bench validate clean
 
 install: $(BIN)/tradespace
 
@@ -62,6 +62,11 @@ trade: install
 	$(BIN)/tradespace run studies/geometry_trade.toml --store $(STORE) --jobs $(JOBS)
 	$(BIN)/tradespace status studies/geometry_trade.toml --store $(STORE)
 	$(REPORT) studies/geometry_trade.toml --store $(STORE) --out $(REPORTS)/geometry_trade
+
+# ΔV against the allowed peak heat rate (design limit as a constraint, issue 7).
+limits: install
+	$(BIN)/tradespace run studies/heating_limit_trade.toml --store $(STORE) --jobs $(JOBS)
+	$(REPORT) studies/heating_limit_trade.toml --store $(STORE) --out $(REPORTS)/heating_limit_trade
 
 bench: install
 	$(BIN)/python benchmarks/bench_ocp.py
