@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import time
 
 from tradespace.aero import MorphingAeroshell
 from tradespace.ocp import ControlBands, SkipEntrySolver, SolveOptions, Target
@@ -29,12 +28,10 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
-    t0 = time.perf_counter()
     cache: dict = {}
     s = SkipEntrySolver(MorphingAeroshell(), cache=cache)
-    build = time.perf_counter() - t0
     sw = SkipEntrySolver(MorphingAeroshell(), options=SolveOptions(warm_duals=True), cache=cache)
-    res = {"build_s": build}
+    res = {}
 
     def bench(name, fn):
         times, iters = [], []
@@ -55,10 +52,12 @@ def main(argv=None):
                                         warm=base))
     bench("free_cold", lambda: s.solve(Target("delta_i", 10.0), mode="free", bands=BANDS))
     res["reint_max_defect"] = base.reint.max_defect
+    # IPOPT set-ups are built lazily on first use: the NLP graph plus each set-up
+    res["build_s"] = s.ms.build_s
     if a.json:
         print(json.dumps(res, indent=2))
     else:
-        print(f"build {build:.2f} s")
+        print(f"build {res['build_s']:.2f} s (NLP graph + cold and warm IPOPT set-ups)")
         for k, v in res.items():
             if isinstance(v, dict):
                 print(f"{k:12s} median {v['median_s']:.3f} s  min {v['min_s']:.3f} s  "
