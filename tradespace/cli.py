@@ -122,7 +122,8 @@ STUDY_ARG = typer.Argument(..., metavar="STUDY.toml", help="Study file (TOML).",
                            dir_okay=False)
 EXECUTOR_OPT = typer.Option(
     "local", "--executor", "-e",
-    help="serial: in this process; local: a pool of worker processes.")
+    help="serial: in this process; local: a pool of worker processes; dask: a Dask "
+         "cluster (a LocalCluster on this machine, or the one at --scheduler).")
 STORE_OPT = typer.Option(Path("data"), "--store", "-s", metavar="DIR",
                          help="Results store directory; the study lives in DIR/NAME/.")
 
@@ -165,8 +166,13 @@ def run_cmd(
     store: Path = STORE_OPT,
     jobs: int | None = typer.Option(
         None, "--jobs", "-j", min=1,
-        help="Worker processes of the local executor (default: all cores)."),
+        help="Worker processes of the local executor or of the Dask LocalCluster "
+             "(default: all cores); with --scheduler, at most this many jobs at once."),
     executor: ExecutorName = EXECUTOR_OPT,
+    scheduler: str | None = typer.Option(
+        None, "--scheduler", metavar="tcp://HOST:PORT",
+        help="With --executor dask: the address of a running Dask scheduler to use "
+             "(default: start a LocalCluster)."),
     retry_failed: bool = typer.Option(
         False, "--retry-failed", help="Also re-run jobs whose stored result failed."),
     dry_run: bool = typer.Option(
@@ -184,8 +190,10 @@ def run_cmd(
 
     Each result is stored as soon as it is done; Ctrl-C or kill loses nothing finished.
     """
-    from .runner import plan_text, run_study
+    from .runner import make_executor, plan_text, run_study
 
+    if scheduler is not None and executor.value != "dask":
+        _fail("--scheduler needs --executor dask", 2)
     with _errors():
         study = _load(study_file)
         if dry_run:
@@ -194,8 +202,11 @@ def run_cmd(
         previous = None
         with contextlib.suppress(ValueError):  # not in the main thread
             previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+        exe = executor.value
+        if scheduler is not None:   # connect to a running cluster (sized by it)
+            exe = make_executor("dask", solver=solver, n_workers=jobs, address=scheduler)
         try:
-            summary = run_study(study, store, executor=executor.value, n_workers=jobs,
+            summary = run_study(study, store, executor=exe, n_workers=jobs,
                                 retry_failed=retry_failed, solver=solver,
                                 progress="auto" if progress else False,
                                 kill_margin_s=kill_margin)

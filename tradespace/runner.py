@@ -194,8 +194,8 @@ def execute_in_thread(task: Task, solver: str | SolveFn | None = None) -> Outcom
 class Executor(ABC):
     """Runs tasks. The runner calls, in a loop: ``capacity()`` → ``submit(task)`` for as
     many tasks as there is room, then ``wait(timeout)`` for the outcomes that are done.
-    Implementations: serial, local process pool; a Dask one (``client.submit`` of
-    :func:`execute_task` + ``as_completed``) fits the same shape."""
+    Implementations: serial, local process pool, and a Dask cluster
+    (:class:`tradespace.dask_executor.DaskExecutor`)."""
 
     name = "?"
     n_workers = 1
@@ -538,17 +538,31 @@ class LocalExecutor(Executor):
         self._workers.clear()
 
 
-#: Executors by name (the CLI's ``--executor`` choices).
-EXECUTORS: dict[str, type[Executor]] = {"serial": SerialExecutor, "local": LocalExecutor}
+def _dask_executor(**options) -> Executor:
+    """:class:`tradespace.dask_executor.DaskExecutor`, imported only when used."""
+    try:
+        from .dask_executor import DaskExecutor
+    except ImportError as exc:  # pragma: no cover - dask[distributed] is a dependency
+        raise RunnerError(f"the dask executor needs dask[distributed]: {exc}") from None
+    return DaskExecutor(**options)
 
 
-def make_executor(name: str, solver=None, n_workers: int | None = None) -> Executor:
+#: Executors by name (the CLI's ``--executor`` choices): classes or factories taking
+#: ``solver=``, ``n_workers=`` and executor-specific keywords.
+EXECUTORS: dict[str, Callable[..., Executor]] = {
+    "serial": SerialExecutor, "local": LocalExecutor, "dask": _dask_executor}
+
+
+def make_executor(name: str, solver=None, n_workers: int | None = None,
+                  **options) -> Executor:
+    """An executor by name; ``options`` go to its constructor (e.g. the dask
+    executor's ``address``)."""
     try:
         cls = EXECUTORS[name]
     except KeyError:
         raise RunnerError(f"unknown executor {name!r}; choose one of {sorted(EXECUTORS)}"
                           ) from None
-    return cls(solver=solver, n_workers=n_workers)
+    return cls(solver=solver, n_workers=n_workers, **options)
 
 
 # ---------------------------------------------------------------- scheduling
@@ -961,8 +975,10 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
     """Run the study's jobs that are not stored yet and store each result.
 
     store : a :class:`tradespace.store.Store` or its directory.
-    executor : "serial", "local" or an :class:`Executor` instance.
-    n_workers : workers of the local executor (default: all cores; never more than jobs).
+    executor : "serial", "local", "dask" (a local Dask cluster; see
+        :mod:`tradespace.dask_executor`) or an :class:`Executor` instance.
+    n_workers : workers of the local / dask executor (default: all cores; never more
+        than jobs).
     retry_failed : also re-run keys whose stored row failed (old rows go to history/).
     solver : solve function or "module:function" (default: tradespace.jobsolve.solve_job).
     kill_margin_s : hard-kill margin over each job's max_wall_s (default
@@ -1004,6 +1020,7 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
         reporter.start(study.n_jobs, summary.already_ok, summary.already_failed)
         try:
             with exe:
+                summary.n_workers = exe.n_workers   # known once started (e.g. a cluster)
                 while sched.has_work():
                     while exe.capacity() > 0:
                         nxt = sched.next_task()

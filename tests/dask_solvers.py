@@ -1,0 +1,81 @@
+"""Stand-in solve functions for tests/test_dask.py, imported by Dask worker processes
+(which get ``tests/`` on their ``PYTHONPATH`` or, for a LocalCluster, the test process's
+``sys.path``).
+
+They are driven by environment variables of the worker processes, since a test cannot
+flip a switch inside another process:
+
+* ``TRADESPACE_TEST_DIR``: a directory for marker files (one per job start) and switch
+  files;
+* ``TRADESPACE_TEST_SLEEP``: seconds each :func:`slow_solve` job takes (default 0.3);
+* ``TRADESPACE_TEST_HANG_AT``: the N-th job of this worker process hangs (120 s) after
+  writing a ``hang-<pid>`` marker holding the job key, so a test can kill the worker
+  while it is certainly mid-job.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+from tradespace.runner import closed_form_solve
+
+
+def _marker(name: str, text: str = "") -> None:
+    d = os.environ.get("TRADESPACE_TEST_DIR")
+    if d:
+        tmp = Path(d) / f".{name}.tmp"
+        tmp.write_text(text)
+        tmp.replace(Path(d) / name)   # atomic: a reader never sees it empty
+
+
+def slow_solve(params, warm=None, *, cache=None):
+    """The closed form, taking TRADESPACE_TEST_SLEEP s, with start markers and an
+    optional hang (see the module docstring)."""
+    cache["n"] = cache.get("n", 0) + 1
+    di = params["delta_i_target_deg"]
+    pid = os.getpid()
+    _marker(f"start-{di:g}-{pid}-{cache['n']}", str(di))
+    if os.environ.get("TRADESPACE_TEST_HANG_AT") == str(cache["n"]):
+        _marker(f"hang-{pid}", str(di))
+        time.sleep(120)
+    time.sleep(float(os.environ.get("TRADESPACE_TEST_SLEEP", "0.3")))
+    out = closed_form_solve(params, warm)
+    out["run"]["message"] = f"pid={pid} n={cache['n']}"
+    return out
+
+
+def probe_solve(params, warm=None, *, cache=None):
+    """The closed form; the message records the process and its cache's job count."""
+    cache["n"] = cache.get("n", 0) + 1
+    out = closed_form_solve(params, warm)
+    out["run"]["message"] = f"pid={os.getpid()} n={cache['n']}"
+    return out
+
+
+def hanging_solve(params, warm=None, *, cache=None):
+    """Δi 2 hangs (beyond any time limit); the others solve."""
+    if params["delta_i_target_deg"] == 2:
+        time.sleep(60)
+    return closed_form_solve(params, warm)
+
+
+def switch_solve(params, warm=None, *, cache=None):
+    """Fails for Δi < 4 while the file TRADESPACE_TEST_DIR/fail exists."""
+    out = closed_form_solve(params, warm)
+    d = os.environ.get("TRADESPACE_TEST_DIR")
+    if d and (Path(d) / "fail").exists() and params["delta_i_target_deg"] < 4:
+        out["run"].update(status="failed", solver_status="Restoration_Failed")
+        out["warm"] = None
+    return out
+
+
+switch_solve.warm_from_trajectory = closed_form_solve.warm_from_trajectory
+
+
+def crashing_solve(params, warm=None, *, cache=None):
+    """Δi 5 kills its worker process; the others solve."""
+    if params["delta_i_target_deg"] == 5:
+        os._exit(7)
+    return closed_form_solve(params, warm)
