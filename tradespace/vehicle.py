@@ -54,3 +54,16 @@ class Vehicle(Protocol):
     def default_controls(self) -> tuple[float, ...]:
         """A reasonable control vector for initial guesses (e.g. max L/D)."""
         ...
+
+
+class FixedCoefficients:
+    """A vehicle stand-in whose coefficients are fixed (e.g. for one interval of
+    piecewise-constant controls): the equations of motion need only
+    ``coefficients()`` and ``mass_kg``. Values may be floats, arrays or CasADi."""
+
+    def __init__(self, coefs, mass_kg):
+        self.coef = AeroCoefficients(*coefs)
+        self.mass_kg = mass_kg
+
+    def coefficients(self, controls=None) -> AeroCoefficients:
+        return self.coef

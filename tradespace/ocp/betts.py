@@ -73,7 +73,7 @@ from ..aero import (
 )
 from ..constants import DEG, Planet
 from ..dynamics import density, eom
-from ..vehicle import AeroCoefficients
+from ..vehicle import FixedCoefficients
 from .reintegrate import Reintegration, reintegrate
 from .spec import Bounds, Constraint, OCPSpec
 from .transcription import MultipleShooting, RawResult
@@ -149,17 +149,6 @@ def _check_case(case: str) -> BettsCase:
 # shared pieces
 
 
-class _Precomputed:
-    """Vehicle stand-in whose coefficients were evaluated once for the interval."""
-
-    def __init__(self, coefs, mass):
-        self._c = AeroCoefficients(*coefs)
-        self.mass_kg = mass
-
-    def coefficients(self, controls):
-        return self._c
-
-
 def _polar_dynamics(vehicle, planet: Planet):
     """(precompute, dynamics) hooks for a one-control drag polar + bank."""
 
@@ -167,7 +156,7 @@ def _polar_dynamics(vehicle, planet: Planet):
         return tuple(vehicle.coefficients(u[:1]))
 
     def dynamics(x, u, p, pre):
-        return eom(x, None, u[1], _Precomputed(pre, vehicle.mass_kg), planet)
+        return eom(x, None, u[1], FixedCoefficients(pre, vehicle.mass_kg), planet)
 
     return precompute, dynamics
 

@@ -20,19 +20,13 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ..dynamics import eom
-from ..vehicle import AeroCoefficients
+from ..vehicle import FixedCoefficients
 
 
-class _Frozen:
-    """A vehicle whose coefficients are fixed for one interval (floats)."""
-
-    def __init__(self, vehicle, controls):
-        c = vehicle.coefficients(tuple(float(v) for v in controls))
-        self.coef = AeroCoefficients(float(c.CD), float(c.CY), float(c.CL), float(c.S))
-        self.mass_kg = float(vehicle.mass_kg)
-
-    def coefficients(self, controls):
-        return self.coef
+def _frozen(vehicle, controls) -> FixedCoefficients:
+    """The vehicle with its coefficients evaluated once for an interval's controls."""
+    c = vehicle.coefficients(tuple(float(v) for v in controls))
+    return FixedCoefficients(tuple(float(x) for x in c), float(vehicle.mass_kg))
 
 
 @dataclass
@@ -59,7 +53,7 @@ def reintegrate(
     xc = X[0].copy()
     ts, xs, ks = [], [], []
     for k in range(N):
-        veh = _Frozen(vehicle, U[k, :-1])
+        veh = _frozen(vehicle, U[k, :-1])
         bank = float(U[k, -1])
 
         def rhs(_t, y, veh=veh, bank=bank):

@@ -41,7 +41,7 @@ from .. import _backend as B
 from ..constants import DEG, EARTH, INTERFACE_ALT_M, K_SUTTON_GRAVES_PAPER, Planet
 from ..dynamics import density, eom
 from ..orbit import cos_inclination, dv_to_circular_squared, state_to_eci
-from ..vehicle import AeroCoefficients
+from ..vehicle import FixedCoefficients
 from .spec import Bounds, Constraint, OCPSpec
 
 #: vehicle fields that become NLP parameters when the vehicle has them
@@ -68,17 +68,6 @@ def symbolic_vehicle(vehicle, values: dict):
 def vehicle_params(vehicle) -> dict:
     """Numeric values of the vehicle's parametric fields."""
     return {f: float(getattr(vehicle, f)) for f in PARAMETRIC_FIELDS if hasattr(vehicle, f)}
-
-
-class _Precomputed:
-    """Vehicle stand-in whose coefficients were evaluated once for the interval."""
-
-    def __init__(self, coefs, mass):
-        self._c = AeroCoefficients(*coefs)
-        self.mass_kg = mass
-
-    def coefficients(self, controls):
-        return self._c
 
 
 @dataclass(frozen=True)
@@ -167,7 +156,7 @@ def skip_entry_spec(
         return tuple(veh(p).coefficients(u[:nctl]))
 
     def dynamics(x, u, p, pre):
-        return eom(x, None, u[nctl], _Precomputed(pre, veh(p).mass_kg), planet)
+        return eom(x, None, u[nctl], FixedCoefficients(pre, veh(p).mass_kg), planet)
 
     def objective_interface(x0, xf, tf, p):
         r0, v0 = state_to_eci(x0, 0.0, planet)

@@ -17,7 +17,7 @@ from ..constants import DEG, EARTH, K_SUTTON_GRAVES_PAPER, PARKING_ALT_M, Planet
 from ..dynamics import aero_forces, density, eom
 from ..heating import load_factor, sutton_graves, trajectory_metrics
 from ..orbit import interface_dv, mission_dv, plane_change_dv
-from ..vehicle import AeroCoefficients
+from ..vehicle import AeroCoefficients, FixedCoefficients
 from .reintegrate import Reintegration, reintegrate
 from .skip import (
     STATE_SCALE,
@@ -68,17 +68,6 @@ def get_transcription(
 
 # ------------------------------------------------------------------------------------
 # initial guesses by forward simulation
-
-
-class _ConstAero:
-    """Vectorised constant-coefficient vehicle for the guess simulation."""
-
-    def __init__(self, coef: AeroCoefficients, mass):
-        self.coef = coef
-        self.mass_kg = mass
-
-    def coefficients(self, controls):
-        return self.coef
 
 
 @dataclass
@@ -135,7 +124,7 @@ def simulate_guesses(
     n = G.size
     alt0 = bounds.x_lb[0][0] - planet.radius if alt0_m is None else alt0_m
     r_if = bounds.x_lb[-1][0]
-    veh = _ConstAero(
+    veh = FixedCoefficients(
         AeroCoefficients(np.full(n, float(c.CD)), np.full(n, float(c.CY)), np.full(n, float(c.CL)),
                          np.full(n, float(c.S))),
         float(vehicle.mass_kg),
