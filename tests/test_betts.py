@@ -55,32 +55,24 @@ def betts_shuttle_eom_ft(h, lon, lat, v, gam, psi_b, alpha_deg, beta):
     """Betts (2010) eqs. (6.1)-(6.6) with the Example 6.1 polar and atmosphere."""
     mu, re = 0.14076539e17, 20902900.0
     rho = 0.002378 * math.exp(-h / 23800.0)
-    m = 203000.0 / 32.174
     cl = -0.20704 + 0.029244 * alpha_deg
     cd = 0.07854 - 0.61592e-2 * alpha_deg + 0.621408e-3 * alpha_deg**2
-    q = 0.5 * rho * v * v * 2690.0
-    L, D = q * cl, q * cd
-    r = re + h
-    g = mu / r**2
-    return np.array([
-        v * math.sin(gam),
-        v / r * math.cos(gam) * math.sin(psi_b) / math.cos(lat),
-        v / r * math.cos(gam) * math.cos(psi_b),
-        -D / m - g * math.sin(gam),
-        L / (m * v) * math.cos(beta) + math.cos(gam) * (v / r - g / v),
-        L * math.sin(beta) / (m * v * math.cos(gam))
-        + v / (r * math.cos(lat)) * math.cos(gam) * math.sin(psi_b) * math.sin(lat),
-    ])
+    return _point_mass_eom_ft(h, lat, v, gam, psi_b, beta, mu, re, rho, 203000.0 / 32.174,
+                              2690.0, cl, cd)
 
 
 def betts_plane_change_eom_ft(h, lon, lat, v, gam, psi_b, lam, beta):
     """The same point-mass equations with the plane-change polar and atmosphere."""
     mu, re = 1.40895e16, 2.092643e7
     rho = 3.3195e-5 * math.exp(-(h - 1e5) / 24138.8)
-    m = 331.5
     cd0, k = 0.032, 1.4
     cl, cd = lam * math.sqrt(cd0 / k), cd0 * (1 + lam * lam)
-    q = 0.5 * rho * v * v * 125.84
+    return _point_mass_eom_ft(h, lat, v, gam, psi_b, beta, mu, re, rho, 331.5, 125.84, cl, cd)
+
+
+def _point_mass_eom_ft(h, lat, v, gam, psi_b, beta, mu, re, rho, m, S, cl, cd):
+    """Betts' eqs. (6.1)-(6.6) (non-rotating, azimuth ψ_B from north), ft-slug-s."""
+    q = 0.5 * rho * v * v * S
     L, D = q * cl, q * cd
     r = re + h
     g = mu / r**2

@@ -499,27 +499,25 @@ def check_deflections(u, n_arms: int | None = None) -> tuple:
 # --------------------------------------------------------------------------------------
 
 
-def _positive(field: str, value, unit: str) -> float:
-    """check_positive with the whole allowed range (and unit) in every message."""
-    allowed = f"must be finite and > 0 [{unit}]"
+def _at_least(field: str, value, unit: str, *, strict: bool) -> float:
+    """check_positive / non-negative with the whole allowed range (and unit) in every
+    message: finite and > 0 (``strict``) or >= 0."""
+    allowed = f"must be finite and {'>' if strict else '>='} 0 [{unit}]"
     try:
         v = check_finite(field, value)
     except InputError:
         raise InputError(field, value, allowed) from None
-    if v <= 0.0:
+    if v < 0.0 or (strict and v == 0.0):
         raise InputError(field, value, allowed)
     return v
+
+
+def _positive(field: str, value, unit: str) -> float:
+    return _at_least(field, value, unit, strict=True)
 
 
 def _nonnegative(field: str, value, unit: str) -> float:
-    allowed = f"must be finite and >= 0 [{unit}]"
-    try:
-        v = check_finite(field, value)
-    except InputError:
-        raise InputError(field, value, allowed) from None
-    if v < 0.0:
-        raise InputError(field, value, allowed)
-    return v
+    return _at_least(field, value, unit, strict=False)
 
 
 def _bounds(field: str, value, lo: float, hi: float, unit: str, *, lo_open=False):
