@@ -1,10 +1,11 @@
 """The results-database schema: one definition of every stored column.
 
 Each column of the two tables of a study's store (``runs`` and ``trajectories``,
-see ``DESIGN.md`` §4) is defined once here: name (with its unit in the name, e.g.
+described in ``docs/database.md``) is defined once here: name (with its unit in the name, e.g.
 ``peak_heat_w_cm2``), Arrow type, unit and description. The Parquet schemas, the
 Parquet field metadata (``unit``, ``description``) and ``docs/database.md`` are all
-generated from this registry, so they cannot drift apart.
+generated from this registry, so they cannot drift apart. The parameter and effort
+columns come from the study-parameter registry (:mod:`tradespace.parameters`).
 
 Regenerate the docs with ``python -m tradespace.schema > docs/database.md`` (a test
 checks that the committed file equals :func:`database_markdown`).
@@ -15,6 +16,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import pyarrow as pa
+
+from .parameters import KINDS, MAX_ARMS, PARAMS
 
 #: Version of the table layout; written into the Parquet schema metadata.
 SCHEMA_VERSION = "1"
@@ -60,6 +63,32 @@ class Column:
 
 F64, I32, STR, BOOL = pa.float64(), pa.int32(), pa.string(), pa.bool_()
 TIMESTAMP = pa.timestamp("us", tz="UTC")
+_ARROW = {"double": F64, "int32": I32, "bool": BOOL, "string": STR}
+
+#: Order of the parameter and effort columns in stored tables, as first written (so that
+#: existing stores keep an equal schema); a parameter added to the registry and not
+#: listed here follows these, in registry order.
+_STORED_ORDER = (
+    "mode", "delta_i_target_deg", "heading_target_deg", "n_arms", "arm_length_m",
+    "nose_radius_m", "mass_kg", "mid_alt_min_km", "mid_alt_max_km", "n_intervals",
+    "multistart", "arm_band_deg", "alpha_band_deg", "bank_band_deg", "parking_alt_km",
+    "objective", "interface_alt_max_km", "max_heat_rate_w_cm2", "max_dynamic_pressure_kpa",
+    "max_load_factor_g", "max_heat_load_kj_cm2", "max_iter", "max_wall_s",
+)
+
+
+def _parameter_columns(group: str) -> tuple[Column, ...]:
+    """The runs columns of the study parameters (:data:`tradespace.parameters.PARAMS`):
+    group "parameter" for those in the job key, "effort" for the others."""
+    cols = []
+    for p in PARAMS.values():
+        if ("parameter" if p.in_key else "effort") != group:
+            continue
+        typ = _ARROW[KINDS[p.kind]]
+        named = p.band_columns if p.kind == "band" else ((p.name, p.description),)
+        cols += [Column(name, typ, p.unit, desc, group) for name, desc in named]
+    rank = {n: i for i, n in enumerate(_STORED_ORDER)}
+    return tuple(sorted(cols, key=lambda c: rank.get(c.name, len(rank))))
 
 
 def _c(name, type_, unit, description, group) -> Column:
@@ -72,53 +101,10 @@ RUNS_COLUMNS: tuple[Column, ...] = (
        "of the job's problem parameters and the model version (`tradespace.study.job_key`). "
        "Exactly one row per key.", "identity"),
     _c("study", STR, "", "Name of the study (the `name` in its TOML file).", "identity"),
-    # parameters
-    _c("mode", STR, "", "Solve mode: `max_ld` (controls held in bands around the max-L/D "
-       "shape) or `free` (full control box).", "parameter"),
-    _c("delta_i_target_deg", F64, "deg", "Target inclination change at the exit interface "
-       "(null when the job targets a heading).", "parameter"),
-    _c("heading_target_deg", F64, "deg", "Target final heading ψ(t_f), 0 = east, positive "
-       "toward north (null when the job targets Δi).", "parameter"),
-    _c("n_arms", I32, "", "Number of aeroshell arms N.", "parameter"),
-    _c("arm_length_m", F64, "m", "Arm length L.", "parameter"),
-    _c("nose_radius_m", F64, "m", "Nose (stagnation-point) radius r_n.", "parameter"),
-    _c("mass_kg", F64, "kg", "Vehicle mass m.", "parameter"),
-    _c("mid_alt_min_km", F64, "km", "Lower edge of the midpoint altitude band (null: no band).",
-       "parameter"),
-    _c("mid_alt_max_km", F64, "km", "Upper edge of the midpoint altitude band (null: no band).",
-       "parameter"),
-    _c("n_intervals", I32, "", "Number of multiple-shooting intervals.", "parameter"),
-    _c("multistart", BOOL, "", "Whether the solver tried several initial guesses and kept the "
-       "best.", "parameter"),
-    _c("arm_band_deg", F64, "deg", "Half-width of the band the arm deflections are held in "
-       "around the max-L/D shape (mode `max_ld`).", "parameter"),
-    _c("alpha_band_deg", F64, "deg", "Half-width of the angle-of-attack band around the "
-       "max-L/D α (mode `max_ld`).", "parameter"),
-    _c("bank_band_deg", F64, "deg", "Half-width of the bank-angle band around 90° (mode "
-       "`max_ld`).", "parameter"),
-    _c("parking_alt_km", F64, "km", "Circular parking-orbit altitude of the mission budget and "
-       "of the parking-orbit plane-change baseline.", "parameter"),
-    _c("objective", STR, "", "Cost minimised: `interface` = ΔV_deorbit² + ΔV_recirc² at the "
-       "130 km interface (paper problem 28); `interface_sum` = ΔV_deorbit + ΔV_recirc; "
-       "`mission` = sum of squares of the mission "
-       "budget's burns from and back to the parking orbit.", "parameter"),
-    _c("interface_alt_max_km", F64, "km", "Upper bound of the entry/exit interface "
-       "altitude (null = (28)'s ≥ 130 km with a 300 km guard; 130 = fixed at 130 km).",
-       "parameter"),
-    _c("max_heat_rate_w_cm2", F64, "W/cm^2", "Design limit on the Sutton–Graves stagnation "
-       "heat rate, imposed at every node (null = no limit).", "parameter"),
-    _c("max_dynamic_pressure_kpa", F64, "kPa", "Design limit on the dynamic pressure ½ρV², "
-       "at every node (null = no limit).", "parameter"),
-    _c("max_load_factor_g", F64, "g", "Design limit on the aerodynamic load factor "
-       "|L, D, Y|/(m g_SL), at every node (null = no limit).", "parameter"),
-    _c("max_heat_load_kj_cm2", F64, "kJ/cm^2", "Design limit on the total heat load ∫q̇ dt "
-       "(trapezoid rule on the nodes; null = no limit).", "parameter"),
+    *_parameter_columns("parameter"),
     _c("params_json", STR, "", "All the job's parameters (including effort limits) as "
        "canonical JSON, exactly as passed to the solver.", "parameter"),
-    # effort
-    _c("max_iter", I32, "", "IPOPT iteration limit.", "effort"),
-    _c("max_wall_s", F64, "s", "Per-job wall-time limit given to the solver; the runner kills "
-       "a worker that overruns it by a margin.", "effort"),
+    *_parameter_columns("effort"),
     # solver record
     _c("status", STR, "", "`ok` or `failed`. A failed job is a row, never a missing row.",
        "solver"),
@@ -159,7 +145,7 @@ RUNS_COLUMNS: tuple[Column, ...] = (
     _c("savings_parking_pct", F64, "%", "1 − dv_total_mps / dv_plane_change_parking_mps, in "
        "percent (the paper's comparison).", "result"),
     _c("dv_mission_mps", F64, "m/s", "Mission-level ΔV from and back to the circular parking "
-       "orbit (DESIGN §2.3).", "result"),
+       "orbit (docs/model.md §5).", "result"),
     _c("savings_mission_pct", F64, "%", "1 − dv_mission_mps / dv_plane_change_parking_mps, in "
        "percent.", "result"),
     _c("max_q_kpa", F64, "kPa", "Maximum dynamic pressure ½ρV² (Table 3).", "result"),
@@ -194,9 +180,6 @@ RUNS_COLUMNS: tuple[Column, ...] = (
 
 #: Solver result fields that map one to one onto float columns of ``runs``.
 RESULT_FIELDS: tuple[str, ...] = tuple(c.name for c in RUNS_COLUMNS if c.group == "result")
-
-#: Maximum number of arms a study may use (and so of arm columns in trajectories).
-MAX_ARMS = 24
 
 _TRAJ_HEAD: tuple[Column, ...] = (
     _c("key", STR, "", "Job key (joins `runs.key`).", "trajectory"),
@@ -256,14 +239,6 @@ def trajectory_schema(n_arm_columns: int) -> pa.Schema:
 def n_arm_columns_of(schema: pa.Schema) -> int:
     """How many arm columns a trajectories schema has."""
     return sum(1 for n in schema.names if n.startswith("arm") and n.endswith("_deg"))
-
-
-def runs_column(name: str) -> Column:
-    """The registry entry of a runs column (KeyError if unknown)."""
-    return _RUNS_BY_NAME[name]
-
-
-_RUNS_BY_NAME = {c.name: c for c in RUNS_COLUMNS}
 
 
 # ---------------------------------------------------------------- docs generator

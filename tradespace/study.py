@@ -22,7 +22,8 @@ and lists grid axes; every combination of axis values is one job::
     # n_arms = [6, 8, 10]
     # mid_alt_band_km = [[50, 60], [60, 70], "none"]
 
-Every parameter has a default (:data:`PARAMS`); a value is given either once in its
+Every parameter is defined once, with its default, unit and allowed range, in the
+registry :data:`tradespace.parameters.PARAMS` (reference: ``docs/studies.md``); a value is given either once in its
 section or as a ``[grid]`` axis, never both. Exactly one of ``delta_i_target_deg``
 and ``heading_target_deg`` must be set. Errors (:class:`StudyError`) name the file,
 the key, the value and what is allowed.
@@ -41,7 +42,6 @@ import itertools
 import json
 import math
 import re
-from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -52,7 +52,20 @@ try:
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10: the backport
     import tomli as tomllib
 
-from .validation import InputError, check_choice, check_int, check_range
+from .parameters import (
+    JOB_PARAMS,
+    KEY_PARAMS,
+    MODES,
+    OBJECTIVES,
+    PARAMS,
+    SECTIONS,
+    TARGETS,
+    Param,
+    canon_float,
+    job_params,
+    key_params,
+)
+from .validation import InputError
 
 #: Version of the physical model and solver formulation. Part of every job key: bump it
 #: when a change to the physics or the solver changes results, so that stored results
@@ -63,8 +76,6 @@ MODEL_VERSION = "1"
 #: Number of hex digits of a job key (64 bits: collisions are negligible below 10^8 jobs).
 KEY_LENGTH = 16
 
-MODES = ("max_ld", "free")
-OBJECTIVES = ("interface", "interface_sum", "mission")
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
 
 
@@ -90,170 +101,14 @@ class StudySyntaxError(StudyError):
 
 # ---------------------------------------------------------------- parameters
 
-def _float_in(lo, hi, *, lo_open=False, hi_open=False, unit=""):
-    def check(field, value):
-        return _canon_float(check_range(field, value, lo, hi, lo_open=lo_open, hi_open=hi_open,
-                                        unit=unit))
-    check.numeric = True
-    return check
-
-
-def _optional(check):
-    """Accept None (or "none") as "unset", else apply ``check``."""
-    def opt(field, value):
-        if value is None or (isinstance(value, str) and value.lower() == "none"):
-            return None
-        return check(field, value)
-    opt.numeric = getattr(check, "numeric", False)
-    return opt
-
-
-def _int_in(lo, hi):
-    def check(field, value):
-        if isinstance(value, float) and not value.is_integer():
-            raise InputError(field, value, "must be an integer")
-        return check_int(field, value, lo, hi)
-    check.numeric = True
-    check.integer = True
-    return check
-
-
-def _choice(choices):
-    def check(field, value):
-        if not isinstance(value, str):
-            raise InputError(field, value, f"must be a string, one of {list(choices)}")
-        return check_choice(field, value, choices)
-    return check
-
-
-def _bool(field, value):
-    if not isinstance(value, bool):
-        raise InputError(field, value, "must be true or false")
-    return value
-
-
-def _band(field, value):
-    """A midpoint altitude band: [min_km, max_km] in 20–130 km, or "none"."""
-    if value is None or value == "none":
-        return None
-    if not isinstance(value, (list, tuple)) or len(value) != 2:
-        raise InputError(field, value, 'must be [min_km, max_km] or "none"')
-    lo = _canon_float(check_range(f"{field}[0]", value[0], 20.0, 130.0, unit="km"))
-    hi = _canon_float(check_range(f"{field}[1]", value[1], 20.0, 130.0, unit="km"))
-    if not lo < hi:
-        raise InputError(field, list(value), "needs min < max (both in [20 km, 130 km])")
-    return (lo, hi)
-
-
-@dataclass(frozen=True)
-class Param:
-    """A study parameter: its section, default, check (→ canonical value) and role."""
-
-    name: str
-    section: str
-    default: Any
-    check: Callable[[str, Any], Any]
-    doc: str
-    in_key: bool = True
-    #: False for optional parameters added after keys were first issued: while unset
-    #: (None) they are left out of the key, so adding them changed no existing key
-    key_when_unset: bool = True
-
-    @property
-    def numeric(self) -> bool:
-        return getattr(self.check, "numeric", False)
-
-    @property
-    def integer(self) -> bool:
-        return getattr(self.check, "integer", False)
-
-
-#: Every study parameter, in canonical order.
-PARAMS: dict[str, Param] = {p.name: p for p in (
-    Param("mode", "mission", "max_ld", _choice(MODES),
-          '"max_ld": controls banded around the max-L/D shape; "free": full control box'),
-    Param("delta_i_target_deg", "mission", None, _float_in(0, 60, lo_open=True, unit="deg"),
-          "target inclination change, (0, 60] deg"),
-    Param("heading_target_deg", "mission", None, _float_in(-180, 180, unit="deg"),
-          "target final heading, [-180, 180] deg (0 = east, + toward north)"),
-    Param("n_arms", "vehicle", 8, _int_in(3, 24), "number of arms, integer in [3, 24]"),
-    Param("arm_length_m", "vehicle", 4.52, _float_in(0.5, 20, lo_open=True, unit="m"),
-          "arm length, (0.5, 20] m"),
-    Param("nose_radius_m", "vehicle", 0.5, _float_in(0.05, 3, unit="m"),
-          "nose radius, [0.05, 3] m"),
-    Param("mass_kg", "vehicle", 1250.0, _float_in(10, 1e5, lo_open=True, unit="kg"),
-          "vehicle mass, (10, 1e5] kg"),
-    Param("mid_alt_band_km", "mission", None, _band,
-          'midpoint altitude band [min, max] in 20-130 km, or "none"'),
-    Param("parking_alt_km", "mission", 500.0, _float_in(130, 40000, lo_open=True, unit="km"),
-          "parking-orbit altitude, (130, 40000] km"),
-    Param("objective", "mission", "interface", _choice(OBJECTIVES),
-          '"interface": minimise dv_deorbit^2 + dv_recirc^2 at 130 km (paper); '
-          '"interface_sum": dv_deorbit + dv_recirc; "mission": the squares of the mission '
-          "budget's burns from/to the parking orbit"),
-    Param("interface_alt_max_km", "mission", None, _optional(_float_in(130, 300, unit="km")),
-          "upper bound of the entry and exit interface altitude, [130, 300] km; unset = "
-          "(28)'s r >= R + 130 km with a 300 km guard; 130 fixes the interface at Table 2's "
-          "130 km", key_when_unset=False),
-    Param("max_heat_rate_w_cm2", "mission", None, _optional(_float_in(0, 1e5, lo_open=True,
-          unit="W/cm^2")), "limit on the stagnation heat rate, (0, 1e5] W/cm^2, or unset",
-          key_when_unset=False),
-    Param("max_dynamic_pressure_kpa", "mission", None, _optional(_float_in(0, 1e4, lo_open=True,
-          unit="kPa")), "limit on the dynamic pressure, (0, 1e4] kPa, or unset",
-          key_when_unset=False),
-    Param("max_load_factor_g", "mission", None, _optional(_float_in(0, 100, lo_open=True,
-          unit="g")), "limit on the aerodynamic load factor, (0, 100] g, or unset",
-          key_when_unset=False),
-    Param("max_heat_load_kj_cm2", "mission", None, _optional(_float_in(0, 1e4, lo_open=True,
-          unit="kJ/cm^2")), "limit on the total heat load, (0, 1e4] kJ/cm^2, or unset",
-          key_when_unset=False),
-    Param("n_intervals", "solver", 50, _int_in(10, 200),
-          "multiple-shooting intervals, integer in [10, 200]"),
-    Param("multistart", "solver", False, _bool, "try several initial guesses, keep the best"),
-    Param("arm_band_deg", "solver", 2.0, _float_in(0, 52, lo_open=True, unit="deg"),
-          "max_ld: half-width of the arm band around 70/18 deg, (0, 52] deg"),
-    Param("alpha_band_deg", "solver", 1.0, _float_in(0, 20, lo_open=True, unit="deg"),
-          "max_ld: half-width of the alpha band around max-L/D alpha, (0, 20] deg"),
-    Param("bank_band_deg", "solver", 30.0, _float_in(0, 180, lo_open=True, unit="deg"),
-          "max_ld: half-width of the bank band around 90 deg, (0, 180] deg"),
-    Param("max_iter", "solver", 1000, _int_in(1, 100000),
-          "IPOPT iteration limit (not part of the key)", in_key=False),
-    Param("max_wall_s", "solver", 120.0, _float_in(0, 86400, lo_open=True, unit="s"),
-          "per-job wall-time limit, (0, 86400] s (not part of the key)", in_key=False),
-)}
-
-SECTIONS = ("vehicle", "mission", "solver")
+#: Top-level keys of a study file.
 TOP_LEVEL = ("name", "description", *SECTIONS, "grid")
-TARGETS = ("delta_i_target_deg", "heading_target_deg")
-
-#: Names of the parameters passed to the solver, in canonical order (the band is split).
-JOB_PARAMS: tuple[str, ...] = tuple(itertools.chain.from_iterable(
-    ("mid_alt_min_km", "mid_alt_max_km") if n == "mid_alt_band_km" else (n,) for n in PARAMS))
-#: Parameters the key is computed from.
-KEY_PARAMS: tuple[str, ...] = tuple(
-    n for n in JOB_PARAMS if PARAMS.get(n, PARAMS["mid_alt_band_km"]).in_key)
 
 #: Axes along which a neighbour's solution cannot seed a warm start, because the NLP's
 #: dimensions differ (number of arm controls, number of intervals).
 WARM_INCOMPATIBLE_AXES = frozenset({"n_arms", "n_intervals"})
 
-
-def _canon_float(v) -> float:
-    """Round to 12 significant digits so that 0.1 + 0.2 and 0.3 give one key."""
-    x = float(f"{float(v):.12g}")
-    return 0.0 if x == 0.0 else x
-
-
-def job_params(values: dict[str, Any]) -> dict[str, Any]:
-    """Solver parameters (canonical order) from study-level values (band as a pair)."""
-    out = {}
-    for n in PARAMS:
-        v = values.get(n, PARAMS[n].default)
-        if n == "mid_alt_band_km":
-            out["mid_alt_min_km"], out["mid_alt_max_km"] = (None, None) if v is None else v
-        else:
-            out[n] = v
-    return out
+_canon_float = canon_float
 
 
 def canonical_json(obj) -> str:
@@ -262,11 +117,7 @@ def canonical_json(obj) -> str:
 
 def job_key(params: dict[str, Any], model_version: str = MODEL_VERSION) -> str:
     """Stable key of a job: sha256 of the canonical problem parameters + model version."""
-    problem = {n: params.get(n) for n in KEY_PARAMS
-               if n in params or PARAMS.get(n) is None or PARAMS[n].key_when_unset}
-    problem = {n: v for n, v in problem.items()
-               if not (v is None and n in PARAMS and not PARAMS[n].key_when_unset)}
-    text = canonical_json({"model_version": model_version, "params": problem})
+    text = canonical_json({"model_version": model_version, "params": key_params(params)})
     return hashlib.sha256(text.encode()).hexdigest()[:KEY_LENGTH]
 
 
@@ -291,9 +142,11 @@ class Job:
 def job_axis_values(job: Job) -> dict[str, Any]:
     out = {}
     for a in job.axes:
-        if a == "mid_alt_band_km":
-            lo = job.params["mid_alt_min_km"]
-            out[a] = None if lo is None else (lo, job.params["mid_alt_max_km"])
+        p = PARAMS[a]
+        if p.kind == "band":
+            lo_col, hi_col = p.columns
+            lo = job.params[lo_col]
+            out[a] = None if lo is None else (lo, job.params[hi_col])
         else:
             out[a] = job.params[a]
     return out
@@ -477,7 +330,7 @@ def _axis_values(source, field, param: Param, spec) -> tuple:
     if isinstance(spec, dict):
         values = _range_values(source, field, param, spec)
     elif isinstance(spec, list):
-        if param.name == "mid_alt_band_km" and len(spec) == 2 and all(
+        if param.kind == "band" and len(spec) == 2 and all(
                 isinstance(x, (int, float)) and not isinstance(x, bool) for x in spec):
             raise StudyError(source, field, spec, "an axis of bands is a list of bands, e.g. "
                              "[[50, 60]] (a single band belongs in [mission])")
@@ -493,7 +346,7 @@ def _axis_values(source, field, param: Param, spec) -> tuple:
         if v in seen:
             raise StudyError(source, field, spec, f"duplicate value {_fmt(v)} in the axis")
         seen.add(v)
-    if param.name in ("mode", "objective"):
+    if param.categorical:
         return tuple(values)           # categorical: keep the file's order
     return tuple(sorted(values, key=lambda v: (v is not None, v)))
 
@@ -548,9 +401,19 @@ def study_summary(study: Study) -> str:
         shown = ", ".join(_fmt(v) for v in vals[:8]) + (", …" if len(vals) > 8 else "")
         lines.append(f"  axis {a}: {len(vals)} values [{shown}]")
     fixed = job_params(study.fixed)
-    skip = set(study.axes) | ({"mid_alt_min_km", "mid_alt_max_km"}
-                              if "mid_alt_band_km" in study.axes else set())
+    skip = {c for a in study.axes for c in PARAMS[a].columns}
     fixed_txt = " ".join(f"{k}={_fmt(v)}" for k, v in fixed.items()
                          if k not in skip and not (k in TARGETS and v is None))
     lines.append(f"  fixed: {fixed_txt}")
     return "\n".join(lines)
+
+
+#: Names re-exported from :mod:`tradespace.parameters` (the registry) for callers that
+#: import them from here.
+__all__ = [
+    "JOB_PARAMS", "KEY_LENGTH", "KEY_PARAMS", "MODEL_VERSION", "MODES", "OBJECTIVES", "PARAMS",
+    "SECTIONS", "TARGETS", "TOP_LEVEL", "WARM_INCOMPATIBLE_AXES", "Job", "Param", "Study",
+    "StudyError", "StudySyntaxError", "canonical_json", "expand_grid", "job_axis_values",
+    "job_key", "job_params", "load_study", "loads_study", "neighbour_graph", "parse_study",
+    "study_summary",
+]

@@ -1,0 +1,447 @@
+"""The one registry of study parameters: name, section, type, unit, default, check,
+description and whether it enters the job key.
+
+Everything else is generated from or checked against :data:`PARAMS`:
+
+- study parsing, grid expansion and job keys (:mod:`tradespace.study`);
+- the parameter and effort columns of the ``runs`` table (:mod:`tradespace.schema`);
+- the typed job configuration that the solver adapter and the sensitivity re-solves
+  build from a job's parameters (:mod:`tradespace.pipeline.config`);
+- the defaults of the model dataclasses (the reference vehicle of
+  :class:`~tradespace.aero.MorphingAeroshell`, :class:`~tradespace.ocp.ControlBands`,
+  :class:`~tradespace.ocp.SolveOptions`): they read :func:`default`;
+- ``docs/studies.md``, the study-file reference (``python -m tradespace.parameters >
+  docs/studies.md``; a test checks the committed file equals :func:`studies_markdown`).
+
+Adding a parameter means adding one :class:`Param` here (and using it where the solver
+is configured, :mod:`tradespace.pipeline.config`); ``tests/test_parameters.py`` fails
+until its check, description and column exist.
+
+The reference values (the paper's Table 2 vehicle, the 130 km interface, the 500 km
+parking orbit) are explained in ``docs/model.md`` §2.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from .constants import INTERFACE_ALT_M, PARKING_ALT_M
+from .validation import InputError, check_choice, check_int, check_range
+
+#: Solve modes: controls banded around the max-L/D shape, or the whole control box.
+MODES = ("max_ld", "free")
+#: Costs the optimal-control problem can minimise (docs/model.md §6).
+OBJECTIVES = ("interface", "interface_sum", "mission")
+#: Largest arm count a study may use (and so of arm columns in the trajectories table).
+MAX_ARMS = 24
+#: Sections of a study file that hold fixed parameter values.
+SECTIONS = ("vehicle", "mission", "solver")
+#: Parameters of which a study sets exactly one.
+TARGETS = ("delta_i_target_deg", "heading_target_deg")
+#: Midpoint band limits [km]: the band must lie between these altitudes.
+BAND_LIMITS_KM = (20.0, INTERFACE_ALT_M / 1e3)
+
+
+def canon_float(v) -> float:
+    """Round to 12 significant digits so that 0.1 + 0.2 and 0.3 give one key."""
+    x = float(f"{float(v):.12g}")
+    return 0.0 if x == 0.0 else x
+
+
+# ---------------------------------------------------------------- checks
+
+def _is_unset(value) -> bool:
+    return value is None or (isinstance(value, str) and value.lower() == "none")
+
+
+def _float_check(lo, hi, lo_open, unit, optional):
+    def check(field, value):
+        if optional and _is_unset(value):
+            return None
+        return canon_float(check_range(field, value, lo, hi, lo_open=lo_open, unit=unit))
+    return check
+
+
+def _int_check(lo, hi):
+    def check(field, value):
+        if isinstance(value, float) and not value.is_integer():
+            raise InputError(field, value, "must be an integer")
+        return check_int(field, value, lo, hi)
+    return check
+
+
+def _choice_check(choices):
+    def check(field, value):
+        if not isinstance(value, str):
+            raise InputError(field, value, f"must be a string, one of {list(choices)}")
+        return check_choice(field, value, choices)
+    return check
+
+
+def _bool_check(field, value):
+    if not isinstance(value, bool):
+        raise InputError(field, value, "must be true or false")
+    return value
+
+
+def _band_check(field, value):
+    """A midpoint altitude band [min_km, max_km] inside BAND_LIMITS_KM, or "none"."""
+    if _is_unset(value):
+        return None
+    lo_km, hi_km = BAND_LIMITS_KM
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise InputError(field, value, 'must be [min_km, max_km] or "none"')
+    lo = canon_float(check_range(f"{field}[0]", value[0], lo_km, hi_km, unit="km"))
+    hi = canon_float(check_range(f"{field}[1]", value[1], lo_km, hi_km, unit="km"))
+    if not lo < hi:
+        raise InputError(field, list(value), f"needs min < max (both in [{lo_km:g} km, "
+                         f"{hi_km:g} km])")
+    return (lo, hi)
+
+
+# ---------------------------------------------------------------- the registry
+
+#: Value kinds and the Arrow type of their runs column(s).
+KINDS = {"float": "double", "int": "int32", "bool": "bool", "choice": "string",
+         "band": "double"}
+
+
+@dataclass(frozen=True)
+class Param:
+    """One study parameter.
+
+    name : key in the study file and column of the runs table (unit suffix in the name).
+    section : the study-file table it belongs in: "vehicle", "mission" or "solver".
+    kind : "float", "int", "bool", "choice" or "band" (a [min, max] pair stored as
+        two columns, :attr:`columns`).
+    unit : unit string ("" if none), as in the Parquet field metadata.
+    default : value when the study does not set it (None = unset).
+    allowed : the allowed values, in words (used in errors and docs).
+    description : what the parameter means (runs-column metadata and docs).
+    lo, hi, lo_open : numeric range (float and int kinds).
+    choices : allowed strings (choice kind).
+    optional : None ("none") is accepted and means unset.
+    in_key : the value enters the job key (False for effort limits: raising them and
+        running ``--retry-failed`` re-runs only the failures).
+    key_when_unset : False for optional parameters added after keys were first issued:
+        while unset they are left out of the key, so adding them changed no key.
+    """
+
+    name: str
+    section: str
+    kind: str
+    unit: str
+    default: Any
+    allowed: str
+    description: str
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    choices: tuple[str, ...] = ()
+    optional: bool = False
+    in_key: bool = True
+    key_when_unset: bool = True
+    #: the runs columns of a band parameter (lower and upper edge) with descriptions
+    band_columns: tuple[tuple[str, str], ...] = ()
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"Param {self.name}: kind = {self.kind!r} is not one of {list(KINDS)}")
+        if self.section not in SECTIONS:
+            raise ValueError(f"Param {self.name}: section = {self.section!r} is not one of "
+                             f"{list(SECTIONS)}")
+
+    @property
+    def check(self) -> Callable[[str, Any], Any]:
+        """``check(field, value) -> canonical value``; raises InputError naming ``field``."""
+        if self.kind == "float":
+            return _float_check(self.lo, self.hi, self.lo_open, self.unit, self.optional)
+        if self.kind == "int":
+            return _int_check(int(self.lo), int(self.hi))
+        if self.kind == "choice":
+            return _choice_check(self.choices)
+        if self.kind == "bool":
+            return _bool_check
+        return _band_check
+
+    @property
+    def numeric(self) -> bool:
+        return self.kind in ("float", "int")
+
+    @property
+    def integer(self) -> bool:
+        return self.kind == "int"
+
+    @property
+    def categorical(self) -> bool:
+        """Grid axes of this parameter keep the study file's order (not sorted)."""
+        return self.kind == "choice"
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """Names of the runs columns (and job parameters) this parameter fills."""
+        return tuple(c for c, _ in self.band_columns) if self.kind == "band" else (self.name,)
+
+
+def _rng(lo, hi, lo_open, unit):
+    u = f" {unit}" if unit else ""
+    return f"{'(' if lo_open else '['}{lo:g}{u}, {hi:g}{u}]"
+
+
+def _float(name, section, unit, default, lo, hi, description, *, lo_open=False,
+           optional=False, **kw) -> Param:
+    allowed = _rng(lo, hi, lo_open, unit) + (', or "none" (unset)' if optional else "")
+    return Param(name, section, "float", unit, default, allowed, description, lo=lo, hi=hi,
+                 lo_open=lo_open, optional=optional, **kw)
+
+
+def _limit(name, unit, hi, what) -> Param:
+    return _float(name, "mission", unit, None, 0, hi, f"Design limit on {what} (null = no "
+                  "limit).", lo_open=True, optional=True, key_when_unset=False)
+
+
+#: Every study parameter, in canonical order (the order of grid axes and job parameters).
+PARAMS: dict[str, Param] = {p.name: p for p in (
+    Param("mode", "mission", "choice", "", "max_ld", f"one of {list(MODES)}",
+          "Solve mode: `max_ld` (controls held in bands around the max-L/D shape) or "
+          "`free` (full control box).", choices=MODES),
+    _float("delta_i_target_deg", "mission", "deg", None, 0, 60, "Target inclination change "
+           "at the exit interface (null when the job targets a heading).", lo_open=True),
+    _float("heading_target_deg", "mission", "deg", None, -180, 180, "Target final heading "
+           "ψ(t_f), 0 = east, positive toward north (null when the job targets Δi)."),
+    Param("n_arms", "vehicle", "int", "", 8, f"an integer in [3, {MAX_ARMS}]",
+          "Number of aeroshell arms N.", lo=3, hi=MAX_ARMS),
+    _float("arm_length_m", "vehicle", "m", 4.52, 0.5, 20, "Arm length L.", lo_open=True),
+    _float("nose_radius_m", "vehicle", "m", 0.5, 0.05, 3, "Nose (stagnation-point) radius "
+           "r_n."),
+    _float("mass_kg", "vehicle", "kg", 1250.0, 10, 1e5, "Vehicle mass m.", lo_open=True),
+    Param("mid_alt_band_km", "mission", "band", "km", None,
+          f'[min, max] with {BAND_LIMITS_KM[0]:g} <= min < max <= {BAND_LIMITS_KM[1]:g} km, '
+          'or "none"', "Altitude band the middle node must lie in (case study 2).",
+          optional=True, band_columns=(
+              ("mid_alt_min_km", "Lower edge of the midpoint altitude band (null: no band)."),
+              ("mid_alt_max_km", "Upper edge of the midpoint altitude band (null: no band)."))),
+    _float("parking_alt_km", "mission", "km", PARKING_ALT_M / 1e3, INTERFACE_ALT_M / 1e3, 40000,
+           "Circular parking-orbit altitude of the mission budget and of the parking-orbit "
+           "plane-change baseline.", lo_open=True),
+    Param("objective", "mission", "choice", "", "interface", f"one of {list(OBJECTIVES)}",
+          "Cost minimised: `interface` = ΔV_deorbit² + ΔV_recirc² at the 130 km interface "
+          "(paper problem 28); `interface_sum` = ΔV_deorbit + ΔV_recirc; `mission` = sum of "
+          "squares of the mission budget's burns from and back to the parking orbit.",
+          choices=OBJECTIVES),
+    _float("interface_alt_max_km", "mission", "km", None, INTERFACE_ALT_M / 1e3, 300,
+           "Upper bound of the entry/exit interface altitude (null = (28)'s ≥ 130 km with a "
+           "300 km guard; 130 = fixed at 130 km).", optional=True, key_when_unset=False),
+    _limit("max_heat_rate_w_cm2", "W/cm^2", 1e5, "the Sutton–Graves stagnation heat rate, "
+           "imposed at every node"),
+    _limit("max_dynamic_pressure_kpa", "kPa", 1e4, "the dynamic pressure ½ρV², at every node"),
+    _limit("max_load_factor_g", "g", 100, "the aerodynamic load factor |L, D, Y|/(m g_SL), "
+           "at every node"),
+    _limit("max_heat_load_kj_cm2", "kJ/cm^2", 1e4, "the total heat load ∫q̇ dt (trapezoid "
+           "rule on the nodes)"),
+    Param("n_intervals", "solver", "int", "", 50, "an integer in [10, 200]",
+          "Number of multiple-shooting intervals.", lo=10, hi=200),
+    Param("multistart", "solver", "bool", "", False, "true or false",
+          "Whether the solver tried several (3) initial guesses on a cold start and kept "
+          "the best."),
+    _float("arm_band_deg", "solver", "deg", 2.0, 0, 52, "Half-width of the band the arm "
+           "deflections are held in around the max-L/D shape (mode `max_ld`).", lo_open=True),
+    _float("alpha_band_deg", "solver", "deg", 1.0, 0, 20, "Half-width of the angle-of-attack "
+           "band around the max-L/D α (mode `max_ld`).", lo_open=True),
+    _float("bank_band_deg", "solver", "deg", 30.0, 0, 180, "Half-width of the bank-angle band "
+           "around 90° (mode `max_ld`).", lo_open=True),
+    Param("max_iter", "solver", "int", "", 1000, "an integer in [1, 100000]",
+          "IPOPT iteration limit (not part of the key).", lo=1, hi=100000, in_key=False),
+    _float("max_wall_s", "solver", "s", 120.0, 0, 86400, "Per-job wall-time limit given to "
+           "the solver; the runner kills a worker that overruns it by a margin (not part of "
+           "the key).", lo_open=True, in_key=False),
+)}
+
+
+def default(name: str) -> Any:
+    """The registry default of parameter ``name`` (KeyError if unknown)."""
+    return PARAMS[name].default
+
+
+#: Job parameters (solver inputs) in canonical order; a band fills two.
+JOB_PARAMS: tuple[str, ...] = tuple(c for p in PARAMS.values() for c in p.columns)
+#: The parameter a job parameter (column) belongs to.
+PARAM_OF: dict[str, Param] = {c: p for p in PARAMS.values() for c in p.columns}
+#: Job parameters the key is computed from.
+KEY_PARAMS: tuple[str, ...] = tuple(c for c in JOB_PARAMS if PARAM_OF[c].in_key)
+
+
+def job_params(values: dict[str, Any]) -> dict[str, Any]:
+    """Solver parameters (canonical order) from study-level values (a band as a pair)."""
+    out = {}
+    for name, p in PARAMS.items():
+        v = values.get(name, p.default)
+        if p.kind == "band":
+            lo_col, hi_col = p.columns
+            out[lo_col], out[hi_col] = (None, None) if v is None else v
+        else:
+            out[name] = v
+    return out
+
+
+def key_params(params: dict[str, Any]) -> dict[str, Any]:
+    """The part of a job's parameters its key is computed from."""
+    out = {}
+    for c in KEY_PARAMS:
+        v = params.get(c)
+        if v is None and not PARAM_OF[c].key_when_unset:
+            continue
+        out[c] = v
+    return out
+
+
+# ---------------------------------------------------------------- docs generator
+
+def _fmt_default(p: Param) -> str:
+    if p.default is None:
+        return "unset"
+    if isinstance(p.default, bool):
+        return str(p.default).lower()
+    if isinstance(p.default, str):
+        return f'`"{p.default}"`'
+    if isinstance(p.default, float) and math.isfinite(p.default):
+        return f"{p.default:g}"
+    return str(p.default)
+
+
+def _esc(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+def parameter_table(section: str) -> list[str]:
+    lines = ["| key | type | unit | default | allowed | in key | description |",
+             "|---|---|---|---|---|---|---|"]
+    for p in PARAMS.values():
+        if p.section != section:
+            continue
+        unit = p.unit.replace("^2", "²")
+        key = "yes" if p.in_key else "no"
+        if p.in_key and not p.key_when_unset:
+            key = "when set"
+        lines.append(f"| `{p.name}` | {p.kind} | {unit} | {_fmt_default(p)} | "
+                     f"{_esc(p.allowed)} | {key} | {_esc(p.description)} |")
+    return lines
+
+
+_SECTION_TITLES = {
+    "vehicle": "`[vehicle]`: the aeroshell (docs/model.md §2–§3)",
+    "mission": "`[mission]`: target, mode, objective, limits (docs/model.md §5–§7)",
+    "solver": "`[solver]`: transcription, bands and effort (docs/model.md §6)",
+}
+
+
+def studies_markdown() -> str:
+    """The text of ``docs/studies.md``: the study-file reference."""
+    out = [
+        "# Study files",
+        "",
+        "<!-- Generated by `python -m tradespace.parameters > docs/studies.md` from the",
+        "     parameter registry in tradespace/parameters.py; do not edit by hand. -->",
+        "",
+        "A study is a TOML file (the paper's are in `studies/`). It names the study, fixes",
+        "parameter values in three sections and lists grid axes; every combination of axis",
+        "values is one job, solved once and stored under `STORE/NAME/` (docs/database.md).",
+        "",
+        "```toml",
+        'name = "nose_trade"               # required: letters, digits, _ - . (the store directory)',
+        'description = "ΔV against nose radius at Δi = 10°"   # optional',
+        "",
+        "[vehicle]",
+        "n_arms = 8",
+        "mass_kg = 1250.0",
+        "",
+        "[mission]",
+        "delta_i_target_deg = 10.0        # exactly one of delta_i_target_deg / heading_target_deg",
+        'mode = "max_ld"',
+        "",
+        "[solver]",
+        "n_intervals = 50",
+        "",
+        "[grid]                           # any parameter may be an axis",
+        "nose_radius_m = [0.3, 0.4, 0.5, 0.6]",
+        "```",
+        "",
+        "## Rules",
+        "",
+        "- Every parameter has a default (tables below); a parameter is given either once in",
+        "  its section or as a `[grid]` axis, never both. A key in the wrong section, an",
+        "  unknown key (with a did-you-mean hint) or a value out of range is an error that",
+        "  names the file, the key, the value and what is allowed.",
+        "- Exactly one of `delta_i_target_deg` and `heading_target_deg` is set, in",
+        "  `[mission]` or as an axis.",
+        "- A grid axis is a list of values (`n_arms = [6, 8, 10]`) or a numeric range",
+        "  `{ start, stop, step }` (stop included when it falls on the step) or",
+        "  `{ start, stop, num }` (num values, both ends included); at most 100000 values",
+        "  per axis, no duplicates. Numeric axes are sorted; `mode` and `objective` axes keep",
+        "  the file's order. An axis of midpoint bands is a list of bands:",
+        "  `mid_alt_band_km = [[50, 60], [60, 70], \"none\"]`.",
+        "- Optional parameters take `\"none\"` for unset.",
+        "- Each job has a stable key: the first 16 hex digits of the SHA-256 of the",
+        "  canonical JSON of its key parameters (column *in key* below) and the model",
+        "  version. The effort limits `max_iter` and `max_wall_s` are not in the key, so",
+        "  raising them and running `tradespace run STUDY.toml --retry-failed` re-runs only",
+        "  the failures. Optional parameters added later (*when set*) enter the key only",
+        "  when set, so existing keys did not change.",
+        "- Neighbouring jobs (one step apart along one axis) warm-start each other; jobs",
+        "  that differ in `n_arms` or `n_intervals` cannot (different NLP sizes).",
+        "",
+        "`tradespace run STUDY.toml --dry-run` prints the expanded grid without solving.",
+        "",
+    ]
+    for section in SECTIONS:
+        out += [f"## {_SECTION_TITLES[section]}", ""] + parameter_table(section) + [""]
+    out += [
+        "## Worked examples",
+        "",
+        "The paper's case 1 (`studies/paper_case1.toml`): the reference vehicle, max-L/D",
+        "bands, Δi from 1° to 25°:",
+        "",
+        "```toml",
+        'name = "paper_case1"',
+        "[mission]",
+        'mode = "max_ld"',
+        "[grid]",
+        "delta_i_target_deg = { start = 1, stop = 25, step = 1 }",
+        "```",
+        "",
+        "A heating-limit trade: ΔV against the allowed peak heat rate at two Δi, the limit",
+        "as a grid axis (a job whose limit cannot be met is stored as a failed row with",
+        "its reason):",
+        "",
+        "```toml",
+        'name = "heat_limit"',
+        "[mission]",
+        'objective = "interface_sum"',
+        "[grid]",
+        "delta_i_target_deg = [10, 15]",
+        "max_heat_rate_w_cm2 = [70, 80, 90, 100, 120, \"none\"]",
+        "```",
+        "",
+        "A geometry trade over two design axes and two arm counts:",
+        "",
+        "```toml",
+        'name = "my_geometry"',
+        "[mission]",
+        "delta_i_target_deg = 10.0",
+        "[grid]",
+        "n_arms = [6, 8]",
+        "arm_length_m = { start = 3.5, stop = 5.5, num = 5 }",
+        "mass_kg = [800, 1250, 1700]",
+        "```",
+        "",
+    ]
+    return "\n".join(out)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import sys
+
+    sys.stdout.write(studies_markdown())

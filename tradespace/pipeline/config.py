@@ -1,0 +1,143 @@
+"""A job's typed configuration, built once from its canonical parameters.
+
+:class:`JobConfig` maps the flat parameters of a study job (the registry of
+:mod:`tradespace.parameters`) onto the objects of the optimal-control layer: the
+vehicle, the target, the solve mode and its bands and boxes, the design limits and the
+solver options. It is what the pipeline's solver adapter (:func:`tradespace.jobsolve.solve_job`)
+and the report's sensitivity re-solves both use, so a re-solve of a stored job is the
+same problem as the one that produced the row.
+
+A parameter missing from the mapping (or None) takes its registry default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from ..aero import MorphingAeroshell
+from ..ocp import ControlBands, Limits, SkipBoxes, SolveOptions, Target
+from ..parameters import PARAMS
+
+#: A multistart job tries this many simulated initial guesses on a cold start.
+MULTISTART_GUESSES = 3
+
+
+def _value(params: Mapping[str, Any], name: str) -> Any:
+    """The job's value of a (non-band) parameter, else the registry default."""
+    v = params.get(name)
+    return PARAMS[name].default if v is None else v
+
+
+def vehicle_from_params(params: Mapping[str, Any]) -> MorphingAeroshell:
+    """The morphing aeroshell of a job (reference vehicle for missing parameters)."""
+    return MorphingAeroshell(
+        n_arms=int(_value(params, "n_arms")),
+        arm_length_m=float(_value(params, "arm_length_m")),
+        nose_radius_m=float(_value(params, "nose_radius_m")),
+        mass_kg=float(_value(params, "mass_kg")),
+    )
+
+
+def target_from_params(params: Mapping[str, Any]) -> Target:
+    di, hd = params.get("delta_i_target_deg"), params.get("heading_target_deg")
+    if (di is None) == (hd is None):
+        raise ValueError("exactly one of delta_i_target_deg / heading_target_deg must be set")
+    return Target("delta_i", float(di)) if di is not None else Target("heading", float(hd))
+
+
+def options_from_params(params: Mapping[str, Any]) -> SolveOptions:
+    wall = params.get("max_wall_s", PARAMS["max_wall_s"].default)
+    return SolveOptions(
+        n_intervals=int(_value(params, "n_intervals")),
+        multistart=MULTISTART_GUESSES if _value(params, "multistart") else 1,
+        max_iter=int(_value(params, "max_iter")),
+        max_wall_s=None if wall is None else float(wall),
+        parking_alt_m=float(_value(params, "parking_alt_km")) * 1e3,
+        objective=str(_value(params, "objective")),
+        # primal-dual warm starts from a neighbour: 7 vs 24 IPOPT iterations on a
+        # case-1 point (benchmarks/bench_ocp.py)
+        warm_duals=True,
+        # one IPOPT instance per worker instead of two: halves the per-worker build
+        one_solver=True,
+    )
+
+
+def limits_from_params(params: Mapping[str, Any]) -> Limits:
+    return Limits(
+        heat_rate_w_cm2=params.get("max_heat_rate_w_cm2"),
+        dynamic_pressure_kpa=params.get("max_dynamic_pressure_kpa"),
+        load_factor_g=params.get("max_load_factor_g"),
+        heat_load_kj_cm2=params.get("max_heat_load_kj_cm2"),
+    )
+
+
+def bands_from_params(params: Mapping[str, Any]) -> ControlBands:
+    return ControlBands(arm_deg=float(_value(params, "arm_band_deg")),
+                        alpha_deg=float(_value(params, "alpha_band_deg")),
+                        bank_deg=float(_value(params, "bank_band_deg")))
+
+
+def boxes_from_params(params: Mapping[str, Any]) -> SkipBoxes:
+    hmax = params.get("interface_alt_max_km")
+    return SkipBoxes() if hmax is None else SkipBoxes(interface_alt_max_m=float(hmax) * 1e3)
+
+
+def mid_band_from_params(params: Mapping[str, Any]) -> tuple[float, float] | None:
+    lo, hi = params.get("mid_alt_min_km"), params.get("mid_alt_max_km")
+    return None if lo is None or hi is None else (float(lo), float(hi))
+
+
+@dataclass(frozen=True)
+class JobConfig:
+    """Everything one solve of problem (28) needs, typed."""
+
+    vehicle: MorphingAeroshell
+    target: Target
+    mode: str
+    mid_band_km: tuple[float, float] | None
+    bands: ControlBands
+    boxes: SkipBoxes
+    limits: Limits
+    options: SolveOptions
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any]) -> JobConfig:
+        """The configuration of a job from its canonical parameters (``Job.params``)."""
+        return cls(
+            vehicle=vehicle_from_params(params),
+            target=target_from_params(params),
+            mode=str(_value(params, "mode")),
+            mid_band_km=mid_band_from_params(params),
+            bands=bands_from_params(params),
+            boxes=boxes_from_params(params),
+            limits=limits_from_params(params),
+            options=options_from_params(params),
+        )
+
+    def with_changes(self, *, vehicle: Mapping | None = None, options: Mapping | None = None,
+                     bands: Mapping | None = None) -> JobConfig:
+        """A variant: fields of the vehicle, the solve options or the bands replaced."""
+        return dataclasses.replace(
+            self,
+            vehicle=dataclasses.replace(self.vehicle, **(vehicle or {})),
+            options=dataclasses.replace(self.options, **(options or {})),
+            bands=dataclasses.replace(self.bands, **(bands or {})),
+        )
+
+    def solver(self, cache=None):
+        """A :class:`~tradespace.ocp.SkipEntrySolver` for this configuration's vehicle
+        family, from ``cache`` (built NLPs are reused across jobs of one family)."""
+        from ..ocp import SkipEntrySolver
+
+        return SkipEntrySolver(self.vehicle, options=self.options, limits=self.limits,
+                               cache=cache)
+
+    def solve(self, solver, warm=None):
+        """Solve this job with a solver from :meth:`solver` (warm: a WarmStart, a
+        SkipSolution or its dict form, or None for a cold start)."""
+        return solver.solve(self.target, vehicle=self.vehicle, mode=self.mode,
+                            mid_band_km=self.mid_band_km, bands=self.bands, boxes=self.boxes,
+                            warm=warm)

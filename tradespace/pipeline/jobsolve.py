@@ -1,0 +1,172 @@
+"""One sweep job → one problem-(28) solve → one runs row and one trajectory.
+
+This is where the pipeline (study, runner, store) meets the optimal-control layer: a
+job's canonical parameters become a :class:`~tradespace.pipeline.config.JobConfig`,
+and the solution (physical arrays and metrics, :class:`~tradespace.ocp.SkipSolution`)
+is mapped here onto the columns of the results database (:mod:`tradespace.schema`).
+It never raises for solver trouble: a failed solve comes back as ``status = "failed"``
+with the reason and the best iterate.
+
+The runner finds the solver as ``tradespace.jobsolve:solve_job`` (the default of
+``--solver``) and its companion :func:`warm_from_trajectory` in the same module.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..constants import DEG, EARTH, INTERFACE_ALT_M
+from ..schema import RESULT_FIELDS
+from .config import JobConfig
+
+
+def _build_cache(cache: dict | None):
+    """The process's cache of built NLPs, kept in the runner's per-process dict."""
+    return None if cache is None else cache
+
+
+def _built_s(cache) -> float:
+    """Seconds spent so far building NLPs held in ``cache``."""
+    if not cache:
+        return 0.0
+    return float(sum(getattr(ms, "build_s", 0.0) for ms in cache.values()))
+
+
+def solve_job(params: dict, warm: dict | None = None, *, cache: dict | None = None) -> dict:
+    """Solve one job: ``{"run": {...}, "trajectory": {...} | None, "warm": {...} | None}``."""
+    t0 = time.perf_counter()
+    build_cache = _build_cache(cache)
+    built_before = _built_s(build_cache)
+    try:
+        config = JobConfig.from_params(params)
+        sol = config.solve(config.solver(build_cache), warm)
+    except Exception as exc:  # bad parameters or an unexpected error: a failed row
+        run = {k: math.nan for k in RESULT_FIELDS}
+        run.update(status="failed", solver_status="error", iterations=0,
+                   solve_s=time.perf_counter() - t0, build_s=0.0,
+                   message=f"{type(exc).__name__}: {exc}")
+        return {"run": run, "trajectory": None, "warm": None}
+    out = solution_result(sol)
+    # build time this job paid for (0 when the process's cached solver served it)
+    out["run"]["build_s"] = _built_s(build_cache) - built_before
+    return out
+
+
+# ---------------------------------------------------------------- solution → columns
+
+def run_columns(sol) -> dict:
+    """The runs-table result and solver-record columns of a solution."""
+    R = sol.planet.radius
+    reint = sol.reint
+    run = {
+        "delta_i_deg": sol.delta_i_deg,
+        "heading_f_deg": sol.heading_f_deg,
+        "dv_deorbit_mps": sol.dv_deorbit_mps,
+        "dv_recirc_mps": sol.dv_recirc_mps,
+        "dv_total_mps": sol.dv_total_mps,
+        "plane_change_alt_km": INTERFACE_ALT_M / 1e3,
+        "dv_plane_change_mps": sol.dv_plane_change_130_mps,
+        "dv_plane_change_parking_mps": sol.dv_plane_change_parking_mps,
+        "savings_pct": sol.savings_pct,
+        "savings_parking_pct": sol.savings_parking_pct,
+        "dv_mission_mps": sol.dv_mission_mps,
+        "savings_mission_pct": sol.savings_mission_pct,
+        "max_q_kpa": sol.metrics.get("max_q_kpa", math.nan),
+        "max_g": sol.metrics.get("max_g", math.nan),
+        "peak_heat_w_cm2": sol.metrics.get("peak_heat_w_cm2", math.nan),
+        "heat_load_kj_cm2": sol.metrics.get("heat_load_kj_cm2", math.nan),
+        "duration_s": sol.tf,
+        "min_alt_km": float(np.min(sol.X[:, 0]) - R) / 1e3,
+        "mid_alt_km": sol.mid_alt_km,
+        "reint_max_defect": reint.max_defect if reint is not None else math.nan,
+        # end-state error in scaled units, comparable with the per-interval defect
+        "reint_end_error": (float(np.max(np.abs(reint.end_error) / np.asarray(_state_scale())))
+                            if reint is not None else math.nan),
+    }
+    run = {k: float(v) for k, v in run.items()}
+    run.update(status="ok" if sol.success else "failed", solver_status=sol.status,
+               message=sol.message, iterations=int(sol.iterations), solve_s=float(sol.solve_s),
+               build_s=float(sol.build_s))
+    return run
+
+
+def _state_scale():
+    from ..ocp.skip import STATE_SCALE
+
+    return STATE_SCALE
+
+
+def _control_column(name: str) -> str:
+    if name == "alpha":
+        return "alpha_deg"
+    if name.startswith("u") and name[1:].isdigit():
+        return f"arm{name[1:]}_deg"
+    return f"{name}_ctl"
+
+
+def trajectory_columns(sol) -> dict:
+    """Node-wise columns of the trajectories table (controls null at the last node)."""
+    R = sol.planet.radius
+    X, U = sol.X, sol.U
+    Ue = np.vstack([U, np.full((1, U.shape[1]), np.nan)])
+    cols = {
+        "node": np.arange(X.shape[0]),
+        "t_s": sol.t,
+        "alt_m": X[:, 0] - R,
+        "lon_deg": X[:, 1] / DEG,
+        "lat_deg": X[:, 2] / DEG,
+        "speed_mps": X[:, 3],
+        "fpa_deg": X[:, 4] / DEG,
+        "heading_deg": X[:, 5] / DEG,
+    }
+    for i, name in enumerate(sol.vehicle.control_names):
+        col = _control_column(name)
+        cols[col] = Ue[:, i] / DEG if col.endswith("_deg") else Ue[:, i]
+    cols["bank_deg"] = Ue[:, -1] / DEG
+    loads = sol.node_loads() if hasattr(sol, "node_loads") else _TEMP_node_loads(sol)
+    cols["q_kpa"] = loads["q_pa"] / 1e3
+    cols["heat_w_cm2"] = loads["heat_rate_w_m2"] / 1e4
+    cols["g_load"] = loads["load_factor_g"]
+    return cols
+
+
+def solution_result(sol) -> dict:
+    """The job result of a solution: runs columns, trajectory (when finite), warm start."""
+    traj = trajectory_columns(sol) if np.all(np.isfinite(sol.X)) else None
+    warm = sol.warm.to_dict() if (sol.success and sol.warm is not None) else None
+    return {"run": run_columns(sol), "trajectory": traj, "warm": warm}
+
+
+def warm_from_trajectory(traj) -> dict:
+    """Rebuild a warm start from a stored trajectory (pandas DataFrame or dict of columns)."""
+    names = traj.columns if hasattr(traj, "columns") else traj.keys()
+    cols = {k: np.asarray(traj[k]) for k in names}
+    order = np.argsort(cols["node"])
+    cols = {k: v[order] for k, v in cols.items()}
+    R = EARTH.radius
+    X = np.stack([cols["alt_m"] + R, cols["lon_deg"] * DEG, cols["lat_deg"] * DEG,
+                  cols["speed_mps"], cols["fpa_deg"] * DEG, cols["heading_deg"] * DEG], 1)
+    arms = sorted((k for k in cols if k.startswith("arm") and k.endswith("_deg")),
+                  key=lambda k: int(k[3:-4]))
+    U = np.stack([cols[a] for a in arms] + [cols["alpha_deg"], cols["bank_deg"]], 1)[:-1] * DEG
+    tf = float(cols["t_s"][-1] - cols["t_s"][0])
+    return {"X": X.astype(float), "U": U.astype(float), "tf": tf}
+
+
+def _TEMP_node_loads(sol):  # until the ocp refactor lands (SkipSolution.node_loads)
+    from ..dynamics import aero_forces, density
+    from ..heating import load_factor, sutton_graves
+    X, U = sol.X, sol.U
+    Uq = np.vstack([U, U[-1:]])
+    rho = density(X[:, 0] - sol.planet.radius, sol.planet)
+    F = [aero_forces(tuple(X[k]), tuple(Uq[k, :-1]), sol.vehicle, sol.planet)
+         for k in range(X.shape[0])]
+    L = np.array([float(f.L) for f in F])
+    D = np.array([float(f.D) for f in F])
+    Y = np.array([float(f.Y) for f in F])
+    return {"q_pa": 0.5 * rho * X[:, 3] ** 2,
+            "heat_rate_w_m2": sutton_graves(rho, X[:, 3], sol.vehicle.nose_radius_m),
+            "load_factor_g": load_factor(L, D, Y, sol.vehicle.mass_kg, sol.planet.g_sl)}
