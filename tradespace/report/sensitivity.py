@@ -42,7 +42,8 @@ class Variant:
 
 
 VARIANTS: tuple[Variant, ...] = (
-    Variant("baseline", "this repository's default model (re-solved; equals the store)"),
+    Variant("baseline", "the study's own configuration (re-solved from the stored "
+            "trajectory; equals the store)"),
     Variant("no_nose", "no nose drag (shell panels only)", vehicle={"nose": False}),
     Variant("cp_max_1.839", "C_p,max = 1.839 (modified Newtonian, γ = 1.4) instead of 2",
             vehicle={"cp_max": 1.83937}),
@@ -72,27 +73,20 @@ def sensitivity_points(data: StudyData) -> pd.DataFrame:
     return pts if len(pts) else data.case_rows()
 
 
-def _solve_setup(params: dict, variant: Variant):
-    from ..jobsolve import options_from_params, target_from_params, vehicle_from_params
-    from ..ocp import ControlBands
+def variant_config(params: dict, variant: Variant):
+    """The job's configuration (exactly what the pipeline solved, limits and boxes
+    included) with the variant's changes."""
+    from ..pipeline.config import JobConfig
 
-    vehicle = dataclasses.replace(vehicle_from_params(params), **variant.vehicle)
-    opts = dataclasses.replace(options_from_params(params), **variant.options)
-    g = params.get
-    bands = ControlBands(arm_deg=float(g("arm_band_deg") or 2.0),
-                         alpha_deg=float(g("alpha_band_deg") or 1.0),
-                         bank_deg=float(g("bank_band_deg") or 30.0))
-    bands = dataclasses.replace(bands, **variant.bands)
-    lo, hi = g("mid_alt_min_km"), g("mid_alt_max_km")
-    band = None if lo is None or hi is None else (float(lo), float(hi))
-    return vehicle, opts, bands, band, target_from_params(params)
+    return JobConfig.from_params(params).with_changes(
+        vehicle=variant.vehicle, options=variant.options, bands=variant.bands)
 
 
 def aero_reference(variants=VARIANTS, n_arms: int = 8) -> pd.DataFrame:
     """S, C_D, C_L, L/D and the force areas S·C_D, S·√(C_L²+C_D²) of the max-L/D shape
     (side arms 70°, others 18°) at α = 9° and 10°, for each vehicle variant."""
     from ..aero import aeroshell_coefficients, max_lift_to_drag_deflections
-    from ..jobsolve import vehicle_from_params
+    from ..pipeline.config import vehicle_from_params
 
     rows = []
     u = max_lift_to_drag_deflections(n_arms)
@@ -125,8 +119,8 @@ def measure_sensitivity(data: StudyData, out_dir: Path, variants=VARIANTS,
     Each variant's solve at a Δi starts from the baseline solution at the same Δi,
     which starts from the stored trajectory (so the baseline reproduces the store).
     """
-    from ..jobsolve import warm_from_trajectory
-    from ..ocp import SkipEntrySolver, WarmStart
+    from ..ocp import WarmStart
+    from ..pipeline.jobsolve import run_columns, warm_from_trajectory
     from ..runner import code_version
 
     pts = sensitivity_points(data).sort_values("case")
@@ -136,28 +130,24 @@ def measure_sensitivity(data: StudyData, out_dir: Path, variants=VARIANTS,
     base_solutions: dict[str, object] = {}
     rows = []
     t_all = time.perf_counter()
+    cache: dict = {}  # built NLPs, shared by the variants of one vehicle family
     for variant in variants:
         if variant.heat_scale is not None:
             continue
-        solvers: dict[tuple, SkipEntrySolver] = {}
         for _, r in pts.iterrows():
             params = dict(data.study.by_key[r.key].params)
             if variant.bands and params.get("mode") != "max_ld":
                 continue  # the control bands exist only in max-L/D mode
-            vehicle, opts, bands, band, target = _solve_setup(params, variant)
-            skey = (dataclasses.astuple(vehicle), dataclasses.astuple(opts))
-            if skey not in solvers:
-                solvers[skey] = SkipEntrySolver(vehicle, options=opts)
+            config = variant_config(params, variant)
             warm = base_solutions.get(r.key)
             if warm is None and r.key in stored:
                 warm = WarmStart.from_dict(warm_from_trajectory(stored[r.key]))
             t0 = time.perf_counter()
-            sol = solvers[skey].solve(target, vehicle=vehicle, mode=str(params["mode"]),
-                                      mid_band_km=band, bands=bands, warm=warm)
+            sol = config.solve(config.solver(cache), warm)
             dt = time.perf_counter() - t0
             if variant.name == "baseline" and sol.success:
                 base_solutions[r.key] = sol
-            s = sol.summary()
+            s = run_columns(sol)
             row = {"variant": variant.name, "description": variant.description,
                    "delta_i_target_deg": r.case, "key": r.key, "success": bool(sol.success),
                    "solver_status": str(sol.status), "solve_s": dt}

@@ -1,0 +1,53 @@
+"""The report's sensitivity re-solves use the job's own configuration: for a study with
+a binding heat-rate limit the re-solved baseline equals the stored row (the limit is
+not dropped), and it obeys the limit on the re-integrated trajectory."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from tradespace.pipeline.config import JobConfig
+from tradespace.report.data import load_study_data
+from tradespace.report.sensitivity import VARIANTS, measure_sensitivity, variant_config
+from tradespace.runner import run_study
+from tradespace.study import loads_study
+
+#: Δi = 10° with the reference vehicle peaks near 79 W/cm² unconstrained (max-L/D bands);
+#: 72 W/cm² binds and raises the ΔV (the heating-limit trade's measured curve).
+LIMITED = """
+name = "sens_limit"
+[mission]
+delta_i_target_deg = 10.0
+max_heat_rate_w_cm2 = 72.0
+"""
+
+
+def test_variant_config_keeps_limits_and_boxes():
+    params = loads_study(LIMITED + "interface_alt_max_km = 130\n").jobs[0].params
+    base = JobConfig.from_params(params)
+    assert base.limits.heat_rate_w_cm2 == 72.0
+    assert base.boxes.interface_alt_max_m == 130e3
+    no_nose = next(v for v in VARIANTS if v.name == "no_nose")
+    cfg = variant_config(params, no_nose)
+    assert cfg.vehicle.nose is False and base.vehicle.nose is True
+    assert cfg.limits == base.limits and cfg.boxes == base.boxes
+    assert cfg.options == base.options and cfg.target == base.target
+
+
+def test_sensitivity_baseline_equals_store_with_a_heat_rate_limit(tmp_path):
+    study = loads_study(LIMITED)
+    summary = run_study(study, tmp_path / "store", executor="serial", progress=False)
+    assert summary.ok == 1
+    data = load_study_data(study, tmp_path / "store")
+    row = data.ok.iloc[0]
+    # the limit binds: the stored peak is at the limit (nodes; dense ≤ 0.5 % above)
+    assert row.peak_heat_w_cm2 == pytest.approx(72.0, rel=5e-3)
+    baseline = tuple(v for v in VARIANTS if v.name == "baseline")
+    frame = measure_sensitivity(data, tmp_path / "out", variants=baseline, log=lambda *_: None)
+    b = frame[frame.variant == "baseline"].iloc[0]
+    assert bool(b.success)
+    for col in ("dv_total_mps", "delta_i_deg", "peak_heat_w_cm2", "heat_load_kj_cm2"):
+        assert b[col] == pytest.approx(float(row[col]), rel=1e-6), col
+    assert not math.isnan(b.dv_total_mps)
