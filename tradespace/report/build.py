@@ -17,7 +17,7 @@ from . import figures as F
 from . import tables as T
 from .data import AXIS_LABELS, StudyData, fmt_value, load_study_data
 from .document import Bullets, Figure, Heading, Para, Table, to_html, to_markdown
-from .paper import PAPER_POINTS, PAPER_SOURCE, paper_point_for
+from .paper import PAPER_POINTS, PAPER_SOURCE, PAPER_VEHICLE, paper_point_for
 from .pareto import PARETO_COSTS, non_dominated, pareto_table
 from .sensitivity import AERO_FILE, SENSITIVITY_FILE
 from .style import save, style
@@ -319,7 +319,7 @@ def _modelling_notes(d: StudyData, comp: pd.DataFrame, sens, aero, lf) -> list[s
                             f"on S = {ab.S_m2:.2f} m², so at α = 10° the banded max-L/D shape "
                             f"has L/D = {ab.LD:.2f} with the nose and {an.LD:.2f} without.")
             txt = ("**Nose drag.** Our model adds the Newtonian drag of the hemispherical nose "
-                   "(DESIGN §2.1); the paper says its nose \"contributes to drag\" but does "
+                   "(docs/model.md §3); the paper says its nose \"contributes to drag\" but does "
                    f"not give the term.{nose_txt} Re-solving without it gives savings (vs "
                    f"500 km) of {svals('no_nose')} % at Δi = {dis_s}° against our "
                    f"{svals('baseline')} % and the paper's {paper_s} %")
@@ -348,7 +348,7 @@ def _modelling_notes(d: StudyData, comp: pd.DataFrame, sens, aero, lf) -> list[s
                 "**Pressure rule.** Eqs. (3)–(5) print an extra factor (V̂·n̂)² inside the "
                 f"integral. Taken literally it gives savings of {svals('paper_literal')} %, "
                 "nowhere near the paper's, so the paper cannot have computed its results "
-                "that way; we use standard Newtonian C_p (DESIGN §2.1).")
+                "that way; we use standard Newtonian C_p (docs/model.md §3).")
         if (sens.variant == "bank_5deg").any():
             txt = ("**Control bands.** The paper holds σ \"near 90°\" without a width; we "
                    f"allow ±30°. Holding σ within ±5° gives {svals('bank_5deg')} %.")
@@ -416,7 +416,7 @@ def _modelling_notes(d: StudyData, comp: pd.DataFrame, sens, aero, lf) -> list[s
     notes.append(
         "**Interface vs mission budget.** The paper's ΔV (and our `dv_total_mps`) is the "
         "impulse at the 130 km interface only. Starting and ending in a circular parking "
-        "orbit costs more (`dv_mission_mps`, DESIGN §2.3); against a plane change made in "
+        "orbit costs more (`dv_mission_mps`, docs/model.md §5); against a plane change made in "
         "that orbit the skip pays off only at large Δi (see the ΔV figure).")
     return notes
 
@@ -458,7 +458,7 @@ def _load_factor_note(lf: pd.DataFrame, aero) -> str:
                 "about twice the paper's although our max-Q is lower.")
     c2 = lf[lf.case == 2]
     if len(c2):
-        p1 = [p.table3["max_g"] * 1250.0 * EARTH.g_sl / (p.table3["max_q_kpa"] * 1e3)
+        p1 = [p.table3["max_g"] * PAPER_VEHICLE["mass_kg"] * EARTH.g_sl / (p.table3["max_q_kpa"] * 1e3)
               for p in PAPER_POINTS if p.case == 1]
         txt += (f" The paper's case-2 rows give {_range(c2.paper_force_area_m2, 2)} m², "
                 f"a third of ours and below its own case-1 value ({_range(p1, 2)} m²), "

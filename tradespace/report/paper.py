@@ -1,4 +1,4 @@
-"""The paper's published values (Brown & Chou; ``reference/benchmarks.md`` §D) and
+"""The paper's published values (Brown & Chou; ``docs/validation.md`` §D) and
 which stored runs they compare with."""
 
 from __future__ import annotations
@@ -6,12 +6,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from ..constants import PARKING_ALT_M
+from ..parameters import default
+
 #: Table 3 columns of the runs table, in the paper's order.
 TABLE3_COLUMNS = ("max_q_kpa", "max_g", "peak_heat_w_cm2", "heat_load_kj_cm2", "duration_s")
 
-#: The paper's Table 2 vehicle (the design its results are for).
-PAPER_VEHICLE = {"n_arms": 8, "arm_length_m": 4.52, "nose_radius_m": 0.5, "mass_kg": 1250.0}
-PAPER_PARKING_ALT_KM = 500.0
+#: The paper's Table 2 vehicle (the design its results are for): the registry's reference
+#: vehicle, which is the default of every study (docs/model.md §2).
+PAPER_VEHICLE = {n: default(n) for n in ("n_arms", "arm_length_m", "nose_radius_m", "mass_kg")}
+#: The parking orbit the paper's pure plane change is quoted at [km].
+PAPER_PARKING_ALT_KM = PARKING_ALT_M / 1e3
 
 
 @dataclass(frozen=True)
@@ -51,7 +56,7 @@ PAPER_POINTS: tuple[PaperPoint, ...] = (
 )
 
 PAPER_SOURCE = ("Brown & Chou, shape-morphing aeroshell for skip-entry plane change: §IV text "
-                "(savings, case-2 ΔV) and Table 3 (`reference/benchmarks.md` §D)")
+                "(savings, case-2 ΔV) and Table 3 (`docs/validation.md` §D)")
 
 
 def _close(a, b, tol=1e-6) -> bool:
@@ -77,8 +82,3 @@ def paper_point_for(row) -> PaperPoint | None:
         if _close(di, p.delta_i_deg) and banded == (p.case == 2):
             return p
     return None
-
-
-def paper_savings_points(case: int) -> list[tuple[float, float]]:
-    return [(p.delta_i_deg, p.savings_pct) for p in PAPER_POINTS
-            if p.case == case and p.savings_pct is not None]
