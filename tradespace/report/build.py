@@ -272,152 +272,209 @@ def _sens_value(sens, variant, col, di):
     return float(g[col].iloc[0]) if len(g) and pd.notna(g[col].iloc[0]) else math.nan
 
 
+@dataclass
+class _Notes:
+    """What the modelling notes compare: the study's rows at the paper's points and the
+    re-solved sensitivity variants (``sensitivity.csv``)."""
+
+    d: StudyData
+    sens: pd.DataFrame | None
+    aero: pd.DataFrame | None
+    prs: list  # (runs row, PaperPoint) of the reference design
+
+    @property
+    def dis(self) -> list[float]:
+        return [p.delta_i_deg for _, p in self.prs]
+
+    @property
+    def dis_s(self) -> str:
+        return " / ".join(f"{x:g}" for x in self.dis)
+
+    def has(self, variant: str) -> bool:
+        return self.sens is not None and bool((self.sens.variant == variant).any())
+
+    def value(self, variant: str, col: str, di: float) -> float:
+        return _sens_value(self.sens, variant, col, di)
+
+    def svals(self, variant: str, col: str = "savings_parking_pct", dec: int = 1) -> str:
+        return " / ".join(T.fmt(self.value(variant, col, x), dec) for x in self.dis)
+
+    @staticmethod
+    def paper_saving(p) -> float:
+        return p.savings_pct if p.case == 1 else p.savings_from_dv_pct
+
+    @property
+    def paper_s(self) -> str:
+        return " / ".join(f"{self.paper_saving(p):.1f}" for _, p in self.prs)
+
+    def effects(self) -> tuple[dict, dict]:
+        """Per variant: mean |change of the savings| against the baseline, and mean
+        |distance to the paper's savings| [pp]."""
+        effect, closeness = {}, {}
+        for v in dict.fromkeys(self.sens.variant):
+            ds = [self.value(v, "savings_parking_pct", x)
+                  - self.value("baseline", "savings_parking_pct", x) for x in self.dis]
+            gap = [abs(self.value(v, "savings_parking_pct", p.delta_i_deg) - self.paper_saving(p))
+                   for _, p in self.prs]
+            effect[v], closeness[v] = float(np.nanmean(np.abs(ds))), float(np.nanmean(gap))
+        return effect, closeness
+
+
+def _note_baseline_altitude(c1) -> str:
+    gap = [p.savings_pct - r.savings_parking_pct for r, p in c1]
+    alt = [r.savings_pct - r.savings_parking_pct for r, _ in c1]
+    return (
+        "**Baseline altitude of the pure plane change.** The paper does not say at which "
+        "altitude case 1's \"pure plane change\" is computed (case 2 uses 500 km). Both "
+        "are stored: measuring against 130 km instead of 500 km raises our savings by "
+        f"{min(alt):.1f}–{max(alt):.1f} percentage points (pp), while our savings are "
+        f"{min(gap):.1f}–{max(gap):.1f} pp below the paper's (vs 500 km): the baseline "
+        "altitude explains only a small part of the gap.")
+
+
+def _note_nose(n: _Notes, effect: dict, closeness: dict) -> str:
+    plausible = [v for v in effect if v not in ("baseline", "paper_literal")]
+    largest = max(plausible, key=effect.get, default=None)
+    closest = min(closeness, key=closeness.get)
+    a = n.aero.set_index(["variant", "alpha_deg"]) if n.aero is not None else None
+    nose_txt = ""
+    if a is not None and ("baseline", 10.0) in a.index and ("no_nose", 10.0) in a.index:
+        ab, an = a.loc[("baseline", 10.0)], a.loc[("no_nose", 10.0)]
+        rn = float(n.prs[0][0].nose_radius_m)
+        nose_txt = (f" The hemisphere nose (r_n = {rn:g} m) adds ΔC_D = {ab.CD_nose:.3f} "
+                    f"on S = {ab.S_m2:.2f} m², so at α = 10° the banded max-L/D shape "
+                    f"has L/D = {ab.LD:.2f} with the nose and {an.LD:.2f} without.")
+    txt = ("**Nose drag.** Our model adds the Newtonian drag of the hemispherical nose "
+           "(docs/model.md §3); the paper says its nose \"contributes to drag\" but does "
+           f"not give the term.{nose_txt} Re-solving without it gives savings (vs "
+           f"500 km) of {n.svals('no_nose')} % at Δi = {n.dis_s}° against our "
+           f"{n.svals('baseline')} % and the paper's {n.paper_s} %")
+    dvp = [(x, p) for x, (_, p) in zip(n.dis, n.prs, strict=True) if p.dv_total_mps]
+    if dvp:
+        txt += (" (ΔV " + " / ".join(
+            f"{n.value('no_nose', 'dv_total_mps', x):.0f}" for x, _ in dvp)
+            + " m/s against the paper's "
+            + " / ".join(f"{p.dv_total_mps:.0f}" for _, p in dvp) + " m/s)")
+    txt += ". " + ("Apart from the literal pressure rule below, it is the largest "
+                   "effect we measured" if largest == "no_nose" else
+                   f"The largest effect we measured is `{largest}`")
+    txt += ("; without nose drag our savings come closest to the paper's, so the "
+            "paper's results are consistent with little or no nose drag."
+            if closest == "no_nose" else ".")
+    return txt
+
+
+def _note_bands(n: _Notes) -> str:
+    txt = ("**Control bands.** The paper holds σ \"near 90°\" without a width; we "
+           f"allow ±30°. Holding σ within ±5° gives {n.svals('bank_5deg')} %.")
+    cheaper, costlier = [], []
+    for x in n.dis:
+        b5 = n.value("bank_5deg", "dv_total_mps", x)
+        b0 = n.value("baseline", "dv_total_mps", x)
+        # (28) minimises ΔV_d² + ΔV_r²: compare the optimised cost, not the total
+        c5 = sum(n.value("bank_5deg", k, x) ** 2 for k in ("dv_deorbit_mps", "dv_recirc_mps"))
+        c0 = sum(n.value("baseline", k, x) ** 2 for k in ("dv_deorbit_mps", "dv_recirc_mps"))
+        if b5 < b0 - 0.1:
+            (cheaper if c5 < c0 * (1 - 1e-6) else costlier).append(
+                f"{b5:.1f} vs {b0:.1f} m/s at Δi = {x:g}°")
+    if cheaper:
+        txt += (" **Local optimum:** the ±5° solution has a lower (28) cost than our "
+                "±30° one (" + "; ".join(cheaper) + "); its controls are admissible "
+                "in the ±30° problem, so the stored result there is a local optimum.")
+    if costlier:
+        txt += (" Its total ΔV is lower (" + "; ".join(costlier) + ") but its (28) "
+                "cost ΔV_d² + ΔV_r² is higher: (28) does not minimise the total, it "
+                "balances the two burns. The objective option `interface_sum` "
+                "minimises the total itself (variant `objective_sum` below).")
+    return txt
+
+
+def _note_discretisation(n: _Notes) -> str:
+    dvb = [n.value("baseline", "dv_total_mps", x) for x in n.dis]
+    dvn = [n.value("n_intervals_100", "dv_total_mps", x) for x in n.dis]
+    rel = [100 * (a / b - 1) for a, b in zip(dvn, dvb, strict=True)]
+    txt = ("**Discretisation.** 100 shooting intervals instead of the paper's 50 "
+           f"change ΔV by {min(rel):+.2f} to {max(rel):+.2f} %")
+    return txt + (": the 50-interval results are converged well below the differences "
+                  "discussed here." if max(abs(x) for x in rel) < 1.0 else
+                  ", small against the differences to the paper, but more than "
+                  "discretisation error alone (the finer grid lands in a nearby local "
+                  "optimum).")
+
+
+def _variant_notes(n: _Notes) -> list[str]:
+    """One note per re-solved modelling variant present in ``sensitivity.csv``."""
+    notes = []
+    effect, closeness = n.effects()
+    if n.has("no_nose"):
+        notes.append(_note_nose(n, effect, closeness))
+    if n.has("cp_max_1.839"):
+        notes.append(
+            "**C_p,max.** The paper's Table 2 gives C_p,max = 2 (what we use); the "
+            f"modified Newtonian value 1.839 gives savings of {n.svals('cp_max_1.839')} %: "
+            f"{effect['cp_max_1.839']:.1f} pp on average, a small effect: C_p,max scales "
+            "every force (panels and nose) alike, so L/D is unchanged and it acts like a "
+            "9 % heavier vehicle (2/1.839 = 1.088).")
+    if n.has("paper_literal"):
+        notes.append(
+            "**Pressure rule.** Eqs. (3)–(5) print an extra factor (V̂·n̂)² inside the "
+            f"integral. Taken literally it gives savings of {n.svals('paper_literal')} %, "
+            "nowhere near the paper's, so the paper cannot have computed its results "
+            "that way; we use standard Newtonian C_p (docs/model.md §3).")
+    if n.has("bank_5deg"):
+        notes.append(_note_bands(n))
+    if n.has("objective_sum"):
+        notes.append(
+            "**Objective.** Problem (28) minimises ΔV_deorbit² + ΔV_recirc², while the "
+            "paper (and we) report ΔV_deorbit + ΔV_recirc. Minimising the total itself "
+            f"(objective `interface_sum`) gives savings of {n.svals('objective_sum')} % "
+            f"against {n.svals('baseline')} %.")
+    if n.has("n_intervals_100"):
+        notes.append(_note_discretisation(n))
+    if n.has("k_sutton_graves"):
+        notes.append(
+            "**Heating constant.** We use the paper's k = 1.83e-4 in q̇ = k √(ρ/r_n) V³; "
+            "Sutton & Graves' own constant for air, 1.7415e-4, lowers q̇ and the heat "
+            "load by exactly 4.8 %.")
+    return notes
+
+
+def _note_case2(c2) -> str:
+    r0, _ = c2[0]
+    return (
+        "**Case 2 (midpoint band).** The paper states the 50–60 km midpoint band but not "
+        "whether case 2 kept the max-L/D bands; our case 2 uses the full control box "
+        f"(mode `{r0['mode']}`). Our ΔV is "
+        + ", ".join(f"{r.dv_total_mps:.0f} m/s vs {p.dv_total_mps:.0f} m/s at Δi = "
+                    f"{p.delta_i_deg:g}° ({100 * (r.dv_total_mps / p.dv_total_mps - 1):+.0f} %)"
+                    for r, p in c2)
+        + ". The paper reports that IPOPT often stopped in poor local optima; our case-2 "
+        "loads (n_max " + " / ".join(f"{r.max_g:.1f}" for r, _ in c2) + " g vs the paper's "
+        + " / ".join(f"{p.table3['max_g']:g}" for _, p in c2)
+        + " g) show that the optimum found here pulls much harder through the band.")
+
+
+_NOTE_BUDGET = (
+    "**Interface vs mission budget.** The paper's ΔV (and our `dv_total_mps`) is the "
+    "impulse at the 130 km interface only. Starting and ending in a circular parking "
+    "orbit costs more (`dv_mission_mps`, docs/model.md §5); against a plane change made in "
+    "that orbit the skip pays off only at large Δi (see the ΔV figure).")
+
+
 def _modelling_notes(d: StudyData, comp: pd.DataFrame, sens, aero, lf) -> list[str]:
     notes = []
-    ref = d.reference
-    prs = [(r, p) for _, r in ref.iterrows() if (p := paper_point_for(r)) is not None]
+    prs = [(r, p) for _, r in d.reference.iterrows() if (p := paper_point_for(r)) is not None]
     c1 = [(r, p) for r, p in prs if p.case == 1]
     c2 = [(r, p) for r, p in prs if p.case == 2]
     if c1:
-        gap = [p.savings_pct - r.savings_parking_pct for r, p in c1]
-        alt = [r.savings_pct - r.savings_parking_pct for r, _ in c1]
-        notes.append(
-            "**Baseline altitude of the pure plane change.** The paper does not say at which "
-            "altitude case 1's \"pure plane change\" is computed (case 2 uses 500 km). Both "
-            "are stored: measuring against 130 km instead of 500 km raises our savings by "
-            f"{min(alt):.1f}–{max(alt):.1f} percentage points (pp), while our savings are "
-            f"{min(gap):.1f}–{max(gap):.1f} pp below the paper's (vs 500 km): the baseline "
-            "altitude explains only a small part of the gap.")
+        notes.append(_note_baseline_altitude(c1))
     if sens is not None and prs:
-        dis = [p.delta_i_deg for _, p in prs]
-
-        def paper_saving(p):
-            return p.savings_pct if p.case == 1 else p.savings_from_dv_pct
-
-        def svals(v, col="savings_parking_pct", dec=1):
-            return " / ".join(T.fmt(_sens_value(sens, v, col, x), dec) for x in dis)
-
-        paper_s = " / ".join(f"{paper_saving(p):.1f}" for _, p in prs)
-        dis_s = " / ".join(f"{x:g}" for x in dis)
-        # which re-solved variant moves the savings most, and which lands closest to the paper
-        effect, closeness = {}, {}
-        for v in dict.fromkeys(sens.variant):
-            ds = [_sens_value(sens, v, "savings_parking_pct", x)
-                  - _sens_value(sens, "baseline", "savings_parking_pct", x) for x in dis]
-            gap = [abs(_sens_value(sens, v, "savings_parking_pct", p.delta_i_deg)
-                       - paper_saving(p)) for _, p in prs]
-            effect[v], closeness[v] = float(np.nanmean(np.abs(ds))), float(np.nanmean(gap))
-        plausible = [v for v in effect if v not in ("baseline", "paper_literal")]
-        largest = max(plausible, key=effect.get, default=None)
-        closest = min(closeness, key=closeness.get)
-        a = aero.set_index(["variant", "alpha_deg"]) if aero is not None else None
-        if (sens.variant == "no_nose").any():
-            nose_txt = ""
-            if a is not None and ("baseline", 10.0) in a.index and ("no_nose", 10.0) in a.index:
-                ab, an = a.loc[("baseline", 10.0)], a.loc[("no_nose", 10.0)]
-                nose_txt = (f" The hemisphere nose (r_n = 0.5 m) adds ΔC_D = {ab.CD_nose:.3f} "
-                            f"on S = {ab.S_m2:.2f} m², so at α = 10° the banded max-L/D shape "
-                            f"has L/D = {ab.LD:.2f} with the nose and {an.LD:.2f} without.")
-            txt = ("**Nose drag.** Our model adds the Newtonian drag of the hemispherical nose "
-                   "(docs/model.md §3); the paper says its nose \"contributes to drag\" but does "
-                   f"not give the term.{nose_txt} Re-solving without it gives savings (vs "
-                   f"500 km) of {svals('no_nose')} % at Δi = {dis_s}° against our "
-                   f"{svals('baseline')} % and the paper's {paper_s} %")
-            dvp = [(x, p) for x, (_, p) in zip(dis, prs, strict=True) if p.dv_total_mps]
-            if dvp:
-                txt += (" (ΔV " + " / ".join(
-                    f"{_sens_value(sens, 'no_nose', 'dv_total_mps', x):.0f}" for x, _ in dvp)
-                    + " m/s against the paper's "
-                    + " / ".join(f"{p.dv_total_mps:.0f}" for _, p in dvp) + " m/s)")
-            txt += ". " + ("Apart from the literal pressure rule below, it is the largest "
-                           "effect we measured" if largest == "no_nose" else
-                           f"The largest effect we measured is `{largest}`")
-            txt += ("; without nose drag our savings come closest to the paper's, so the "
-                    "paper's results are consistent with little or no nose drag."
-                    if closest == "no_nose" else ".")
-            notes.append(txt)
-        if (sens.variant == "cp_max_1.839").any():
-            notes.append(
-                "**C_p,max.** The paper's Table 2 gives C_p,max = 2 (what we use); the "
-                f"modified Newtonian value 1.839 gives savings of {svals('cp_max_1.839')} %: "
-                f"{effect['cp_max_1.839']:.1f} pp on average, a small effect: C_p,max scales "
-                "every force (panels and nose) alike, so L/D is unchanged and it acts like a "
-                "9 % heavier vehicle (2/1.839 = 1.088).")
-        if (sens.variant == "paper_literal").any():
-            notes.append(
-                "**Pressure rule.** Eqs. (3)–(5) print an extra factor (V̂·n̂)² inside the "
-                f"integral. Taken literally it gives savings of {svals('paper_literal')} %, "
-                "nowhere near the paper's, so the paper cannot have computed its results "
-                "that way; we use standard Newtonian C_p (docs/model.md §3).")
-        if (sens.variant == "bank_5deg").any():
-            txt = ("**Control bands.** The paper holds σ \"near 90°\" without a width; we "
-                   f"allow ±30°. Holding σ within ±5° gives {svals('bank_5deg')} %.")
-            cheaper, costlier = [], []
-            for x in dis:
-                b5 = _sens_value(sens, "bank_5deg", "dv_total_mps", x)
-                b0 = _sens_value(sens, "baseline", "dv_total_mps", x)
-                # (28) minimises ΔV_d² + ΔV_r²: compare the optimised cost, not the total
-                c5 = sum(_sens_value(sens, "bank_5deg", k, x) ** 2
-                         for k in ("dv_deorbit_mps", "dv_recirc_mps"))
-                c0 = sum(_sens_value(sens, "baseline", k, x) ** 2
-                         for k in ("dv_deorbit_mps", "dv_recirc_mps"))
-                if b5 < b0 - 0.1:
-                    (cheaper if c5 < c0 * (1 - 1e-6) else costlier).append(
-                        f"{b5:.1f} vs {b0:.1f} m/s at Δi = {x:g}°")
-            if cheaper:
-                txt += (" **Local optimum:** the ±5° solution has a lower (28) cost than our "
-                        "±30° one (" + "; ".join(cheaper) + "); its controls are admissible "
-                        "in the ±30° problem, so the stored result there is a local optimum.")
-            if costlier:
-                txt += (" Its total ΔV is lower (" + "; ".join(costlier) + ") but its (28) "
-                        "cost ΔV_d² + ΔV_r² is higher: (28) does not minimise the total, it "
-                        "balances the two burns. The objective option `interface_sum` "
-                        "minimises the total itself (variant `objective_sum` below).")
-            notes.append(txt)
-        if (sens.variant == "objective_sum").any():
-            notes.append(
-                "**Objective.** Problem (28) minimises ΔV_deorbit² + ΔV_recirc², while the "
-                "paper (and we) report ΔV_deorbit + ΔV_recirc. Minimising the total itself "
-                f"(objective `interface_sum`) gives savings of {svals('objective_sum')} % "
-                f"against {svals('baseline')} %.")
-        if (sens.variant == "n_intervals_100").any():
-            dvb = [_sens_value(sens, "baseline", "dv_total_mps", x) for x in dis]
-            dvn = [_sens_value(sens, "n_intervals_100", "dv_total_mps", x) for x in dis]
-            rel = [100 * (n / b_ - 1) for n, b_ in zip(dvn, dvb, strict=True)]
-            txt = ("**Discretisation.** 100 shooting intervals instead of the paper's 50 "
-                   f"change ΔV by {min(rel):+.2f} to {max(rel):+.2f} %")
-            txt += (": the 50-interval results are converged well below the differences "
-                    "discussed here." if max(abs(x) for x in rel) < 1.0 else
-                    ", small against the differences to the paper, but more than "
-                    "discretisation error alone (the finer grid lands in a nearby local "
-                    "optimum).")
-            notes.append(txt)
-        ks = sens[sens.variant == "k_sutton_graves"]
-        if len(ks):
-            notes.append(
-                "**Heating constant.** We use the paper's k = 1.83e-4 in q̇ = k √(ρ/r_n) V³; "
-                "Sutton & Graves' own constant for air, 1.7415e-4, lowers q̇ and the heat "
-                "load by exactly 4.8 %.")
+        notes += _variant_notes(_Notes(d, sens, aero, prs))
     if lf is not None and len(lf):
         notes.append(_load_factor_note(lf, aero))
     if c2:
-        r0, p0 = c2[0]
-        notes.append(
-            "**Case 2 (midpoint band).** The paper states the 50–60 km midpoint band but not "
-            "whether case 2 kept the max-L/D bands; our case 2 uses the full control box "
-            f"(mode `{r0['mode']}`). Our ΔV is "
-            + ", ".join(f"{r.dv_total_mps:.0f} m/s vs {p.dv_total_mps:.0f} m/s at Δi = "
-                        f"{p.delta_i_deg:g}° ({100 * (r.dv_total_mps / p.dv_total_mps - 1):+.0f} %)"
-                        for r, p in c2)
-            + ". The paper reports that IPOPT often stopped in poor local optima; our case-2 "
-            "loads (n_max " + " / ".join(f"{r.max_g:.1f}" for r, _ in c2) + " g vs the paper's "
-            + " / ".join(f"{p.table3['max_g']:g}" for _, p in c2)
-            + " g) show that the optimum found here pulls much harder through the band.")
-    notes.append(
-        "**Interface vs mission budget.** The paper's ΔV (and our `dv_total_mps`) is the "
-        "impulse at the 130 km interface only. Starting and ending in a circular parking "
-        "orbit costs more (`dv_mission_mps`, docs/model.md §5); against a plane change made in "
-        "that orbit the skip pays off only at large Δi (see the ΔV figure).")
+        notes.append(_note_case2(c2))
+    notes.append(_NOTE_BUDGET)
     return notes
 
 
