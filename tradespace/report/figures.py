@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pandas as pd
 
-from ..aero import side_arm_indices
+from ..aero import ALPHA_BOUNDS_RAD, side_arm_indices
+from ..constants import DEG, INTERFACE_ALT_M
 from .data import StudyData
 from .paper import PAPER_POINTS, paper_point_for
 from .pareto import DV, PARETO_COSTS, non_dominated
@@ -144,7 +145,8 @@ def fig_trajectories(data: StudyData):
             band = (lo, hi)
             mid = len(t) // 2
             a_alt.plot(t.t_s.iloc[mid], t.alt_m.iloc[mid] / 1e3, "D", color=c, ms=5)
-    a_alt.axhline(130.0, color="gray", ls=":", lw=1.0, label="entry/exit interface 130 km")
+    h_if = INTERFACE_ALT_M / 1e3
+    a_alt.axhline(h_if, color="gray", ls=":", lw=1.0, label=f"entry/exit interface {h_if:g} km")
     if band is not None:
         a_alt.axhspan(*band, color="gray", alpha=0.18, lw=0,
                       label=f"midpoint band {band[0]:g}–{band[1]:g} km (◆ middle node)")
@@ -224,7 +226,7 @@ def _control_limits(row) -> tuple[tuple[float, float], tuple[float, float]]:
     (28), narrowed to the bands around α ≈ 9°, σ ≈ 90° in max-L/D mode."""
     from ..ocp.skip import ControlBands, SkipBoxes
 
-    a_lo, a_hi = -10.0, 10.0
+    a_lo, a_hi = (b / DEG for b in ALPHA_BOUNDS_RAD)
     s_lo, s_hi = SkipBoxes().bank_deg
     if row.get("mode") == "max_ld":
         cb = ControlBands()
