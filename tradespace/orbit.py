@@ -8,7 +8,7 @@ and the impulsive ΔV budgets:
 
 * the paper's *interface* budget (eqs. (25)-(27)): the ΔV between the state at the
   130 km interface and the circular velocity in the same plane at the same radius;
-* a *mission* budget (DESIGN §2.3, beyond the paper): de-orbit from, and return
+* a *mission* budget (docs/model.md §5, beyond the paper): de-orbit from, and return
   to, a circular parking orbit (default 500 km) along coasting conics;
 * the propulsive baseline, a pure plane change ΔV = 2 V_c sin(Δi/2).
 
@@ -331,7 +331,7 @@ def plane_change_dv(delta_i, altitude=PARKING_ALT_M, planet: Planet = EARTH):
     return 2.0 * circular_speed(planet.radius + altitude, planet) * B.sin(0.5 * delta_i)
 
 
-# --- mission-level budget (DESIGN §2.3, beyond the paper) ------------------------------
+# --- mission-level budget (docs/model.md §5, beyond the paper) -------------------------
 
 
 class MissionDV(NamedTuple):
@@ -383,7 +383,7 @@ def _dv_circular_at(eps, h_mag, r_c, mu):
 def mission_dv_eci(
     r_entry, v_entry, r_exit, v_exit, planet: Planet = EARTH, parking_alt_m=PARKING_ALT_M
 ) -> MissionDV:
-    """Mission ΔV budget for inertial interface states (DESIGN §2.3).
+    """Mission ΔV budget for inertial interface states (docs/model.md §5).
 
     The vehicle starts and ends in circular parking orbits of radius
     r_p = R + ``parking_alt_m``. Two-body conics with μ = planet.mu connect them to
