@@ -208,12 +208,22 @@ def test_defaults_and_band_axis():
     assert list(p) == list(S.JOB_PARAMS)
 
 
+def test_heading_target_range_is_the_solvers():
+    """The entry heads east on the equator: a heading target is a turn north in (0, 90]°
+    (the solver's Target accepts exactly that), refused in the study file otherwise."""
+    for bad in ("-5", "0", "95"):
+        with pytest.raises(StudyError, match=r"heading_target_deg.*\(0 deg, 90 deg\]"):
+            _study(BASE + f"[mission]\nheading_target_deg = {bad}\n")
+    assert _study(BASE + "[mission]\nheading_target_deg = 90\n").jobs[0].params[
+        "heading_target_deg"] == 90.0
+
+
 def test_heading_target_and_categorical_axis_order():
-    s = _study(BASE + '[grid]\nheading_target_deg = [10, -5]\nmode = ["free", "max_ld"]')
+    s = _study(BASE + '[grid]\nheading_target_deg = [10, 5]\nmode = ["free", "max_ld"]')
     # axes in canonical parameter order (mode first), whatever the file's order
     assert list(s.axes) == ["mode", "heading_target_deg"]
     assert [j.params["mode"] for j in s.jobs] == ["free", "free", "max_ld", "max_ld"]
-    assert [j.params["heading_target_deg"] for j in s.jobs] == [-5.0, 10.0, -5.0, 10.0]
+    assert [j.params["heading_target_deg"] for j in s.jobs] == [5.0, 10.0, 5.0, 10.0]
     assert all(j.params["delta_i_target_deg"] is None for j in s.jobs)
 
 

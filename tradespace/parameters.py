@@ -210,8 +210,9 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
           "`free` (full control box).", choices=MODES),
     _float("delta_i_target_deg", "mission", "deg", None, 0, 60, "Target inclination change "
            "at the exit interface (null when the job targets a heading).", lo_open=True),
-    _float("heading_target_deg", "mission", "deg", None, -180, 180, "Target final heading "
-           "ψ(t_f), 0 = east, positive toward north (null when the job targets Δi)."),
+    _float("heading_target_deg", "mission", "deg", None, 0, 90, "Target final heading "
+           "ψ(t_f), 0 = east, positive toward north (null when the job targets Δi); the "
+           "entry heads east, so the skip turns north by this angle.", lo_open=True),
     Param("n_arms", "vehicle", "int", "", 8, f"an integer in [3, {MAX_ARMS}]",
           "Number of aeroshell arms N.", lo=3, hi=MAX_ARMS),
     _float("arm_length_m", "vehicle", "m", 4.52, 0.5, 20, "Arm length L.", lo_open=True),
