@@ -19,7 +19,7 @@ import os
 import time
 from pathlib import Path
 
-from tradespace.runner import closed_form_solve
+from tradespace.testing import closed_form_solve
 
 
 def _marker(name: str, text: str = "") -> None:
@@ -42,7 +42,7 @@ def slow_solve(params, warm=None, *, cache=None):
         time.sleep(120)
     time.sleep(float(os.environ.get("TRADESPACE_TEST_SLEEP", "0.3")))
     out = closed_form_solve(params, warm)
-    out["run"]["message"] = f"pid={pid} n={cache['n']}"
+    out.run["message"] = f"pid={pid} n={cache['n']}"
     return out
 
 
@@ -50,7 +50,7 @@ def probe_solve(params, warm=None, *, cache=None):
     """The closed form; the message records the process and its cache's job count."""
     cache["n"] = cache.get("n", 0) + 1
     out = closed_form_solve(params, warm)
-    out["run"]["message"] = f"pid={os.getpid()} n={cache['n']}"
+    out.run["message"] = f"pid={os.getpid()} n={cache['n']}"
     return out
 
 
@@ -66,8 +66,8 @@ def switch_solve(params, warm=None, *, cache=None):
     out = closed_form_solve(params, warm)
     d = os.environ.get("TRADESPACE_TEST_DIR")
     if d and (Path(d) / "fail").exists() and params["delta_i_target_deg"] < 4:
-        out["run"].update(status="failed", solver_status="Restoration_Failed")
-        out["warm"] = None
+        out.run.update(status="failed", solver_status="Restoration_Failed")
+        out.warm = None
     return out
 
 

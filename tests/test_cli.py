@@ -20,12 +20,12 @@ from typer.testing import CliRunner
 
 from tradespace import cli
 from tradespace.cli import app
-from tradespace.runner import closed_form_solve
+from tradespace.testing import closed_form_solve
 from tradespace.study import load_study
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
-CLOSED_FORM = "tradespace.runner:closed_form_solve"
+CLOSED_FORM = "tradespace.testing:closed_form_solve"
 runner = CliRunner()
 
 

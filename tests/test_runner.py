@@ -20,18 +20,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tradespace.runner import (
-    DONE_FAILED,
-    DONE_OK,
-    LocalExecutor,
-    Scheduler,
-    Task,
-    closed_form_solve,
-    execute_task,
-    plan_text,
-    run_study,
-    study_status,
-)
+from tradespace.pipeline.executors.local import LocalExecutor
+from tradespace.pipeline.run import run_study
+from tradespace.pipeline.scheduler import DONE_FAILED, DONE_OK, Scheduler
+from tradespace.pipeline.status import plan_text, study_status
+from tradespace.pipeline.tasks import JobResult, RunnerError, Task, execute_task
+from tradespace.testing import closed_form_solve
 from tradespace.store import Store
 from tradespace.study import loads_study
 
@@ -62,10 +56,10 @@ def faulty_solve(params, warm=None, *, cache=None):
         raise ValueError("singular Jacobian")
     out = closed_form_solve(params, warm)
     if d == 9:
-        out["run"].update(status="failed", solver_status="Maximum_Iterations_Exceeded",
+        out.run.update(status="failed", solver_status="Maximum_Iterations_Exceeded",
                           message="no convergence")
-        out["warm"] = None
-    out["run"]["message"] = f"pid={os.getpid()} n={cache['n']}"
+        out.warm = None
+    out.run["message"] = f"pid={os.getpid()} n={cache['n']}"
     return out
 
 
@@ -73,7 +67,7 @@ def picky_solve(params, warm=None, *, cache=None):
     """Δi 4 fails whenever warm-started; Δi 1 fails cold (but solves warm)."""
     out = closed_form_solve(params, warm)
     if (di(params) == 4 and warm is not None) or (di(params) == 1 and warm is None):
-        out["run"].update(status="failed", solver_status="Infeasible_Problem_Detected")
+        out.run.update(status="failed", solver_status="Infeasible_Problem_Detected")
     return out
 
 
@@ -98,7 +92,7 @@ def flaky_solve(params, warm=None, *, cache=None):
     """Fails for Δi below FAIL_BELOW["value"] (a switch the tests flip)."""
     out = closed_form_solve(params, warm)
     if di(params) < FAIL_BELOW["value"]:
-        out["run"].update(status="failed", solver_status="Restoration_Failed")
+        out.run.update(status="failed", solver_status="Restoration_Failed")
     return out
 
 
@@ -342,8 +336,6 @@ def test_serial_time_limit(tmp_path):
 
 
 def test_unloadable_solver_stops_the_run(tmp_path):
-    from tradespace.runner import RunnerError
-
     s = study("delta_i_target_deg = [1]\n")
     with pytest.raises(RunnerError, match="cannot load"):
         run_study(s, tmp_path, executor="local", n_workers=1, solver="no_such_module:solve")
@@ -354,7 +346,7 @@ def test_unloadable_solver_stops_the_run(tmp_path):
 def test_local_executor_interface():
     """submit / capacity / wait, as a Dask executor will offer them."""
     s = study("delta_i_target_deg = [1, 2, 3]\n")
-    with LocalExecutor("tradespace.runner:closed_form_solve", n_workers=2) as exe:
+    with LocalExecutor("tradespace.testing:closed_form_solve", n_workers=2) as exe:
         assert exe.capacity() == 2
         for i, j in enumerate(s.jobs[:2]):
             exe.submit(Task(i, j.key, j.params))
@@ -384,11 +376,11 @@ def test_store_locked_by_another_run(tmp_path):
 def odd_output_solve(params, warm=None, *, cache=None):
     """Extra result fields, a ragged trajectory for Δi 2, a bad status for Δi 3."""
     out = closed_form_solve(params, warm)
-    out["run"]["dv_new_metric_mps"] = 12.5
+    out.run["dv_new_metric_mps"] = 12.5
     if di(params) == 2:
-        out["trajectory"]["alt_m"] = out["trajectory"]["alt_m"][:-1]
+        out.trajectory["alt_m"] = out.trajectory["alt_m"][:-1]
     if di(params) == 3:
-        out["run"]["status"] = "converged"
+        out.run["status"] = "converged"
     return out
 
 
@@ -416,14 +408,14 @@ def cache_probe_solve(params, warm=None, *, cache=None):
 
     cache["n"] = cache.get("n", 0) + 1
     out = closed_form_solve(params, warm)
-    out["run"]["message"] = f"{threading.current_thread().name}|{id(cache)}|{cache['n']}"
+    out.run["message"] = f"{threading.current_thread().name}|{id(cache)}|{cache['n']}"
     return out
 
 
 def test_thread_executor_helper_keeps_one_cache_per_thread():
     import threading
 
-    from tradespace.runner import execute_in_thread
+    from tradespace.pipeline.tasks import execute_in_thread
 
     s = study("delta_i_target_deg = [1, 2, 3, 4]\n")
     outs = []
@@ -439,7 +431,7 @@ def test_thread_executor_helper_keeps_one_cache_per_thread():
     for t in threads:
         t.join()
     assert len(outs) == 4 and all(o.ok for o in outs)
-    seen = [o.result["run"]["message"].split("|") for o in outs]
+    seen = [o.result.run["message"].split("|") for o in outs]
     by_thread: dict[str, set] = {}
     for tid, cid, n in seen:
         by_thread.setdefault(tid, set()).add((cid, n))
@@ -447,3 +439,87 @@ def test_thread_executor_helper_keeps_one_cache_per_thread():
     caches = [{c for c, _ in v} for v in by_thread.values()]
     assert all(len(c) == 1 for c in caches) and caches[0] != caches[1]   # one cache each
     assert all(sorted(n for _, n in v) == ["1", "2"] for v in by_thread.values())
+
+
+# ---------------------------------------------------------------- job results, old paths
+
+def legacy_dict_solve(params, warm=None, *, cache=None):
+    """A plugin solver returning the documented dict form instead of a JobResult."""
+    out = closed_form_solve(params, warm)
+    return {"run": out.run, "trajectory": out.trajectory, "warm": out.warm}
+
+
+def test_job_result_coerce_accepts_the_dict_form_and_names_what_is_missing():
+    r = JobResult({"status": "ok"}, warm={"x": 1})
+    assert JobResult.coerce(r) is r
+    c = JobResult.coerce({"run": {"status": "ok"}})
+    assert (c.run, c.trajectory, c.warm) == ({"status": "ok"}, None, None)
+    with pytest.raises(TypeError, match="without a 'run' entry.*'trajectory'"):
+        JobResult.coerce({"trajectory": {}})
+    with pytest.raises(TypeError, match="'run' is a list"):
+        JobResult.coerce({"run": []})
+    with pytest.raises(TypeError, match="returned tuple, expected a JobResult"):
+        JobResult.coerce(({}, None))
+    s = study("delta_i_target_deg = [7]\n")
+    j = s.jobs[0]
+    out = execute_task(Task(1, j.key, j.params), lambda p, w, cache: [1], None, {})
+    assert out.kind == "exception" and "returned list" in out.error
+
+
+def test_legacy_dict_solver_gives_the_same_rows(tmp_path):
+    s = study("delta_i_target_deg = [1, 2, 3]\n")
+    run_study(s, tmp_path / "a", executor="serial", solver=closed_form_solve)
+    run_study(s, tmp_path / "b", executor="serial", solver=legacy_dict_solve)
+    a, b = (pd.read_parquet(tmp_path / d / "t" / "runs").set_index("key").sort_index()
+            for d in ("a", "b"))
+    same = ["status", "solver_status", "message", "warm_start_from", "attempts",
+            "iterations", "dv_total_mps", "plane_change_alt_km", "has_trajectory"]
+    pd.testing.assert_frame_equal(a[same], b[same])
+    assert (a.plane_change_alt_km == 130.0).all()
+
+
+def test_old_paths_resolve_to_the_new_objects():
+    import tradespace.dask_executor as old_dask
+    import tradespace.pipeline as pipeline
+    import tradespace.runner as old
+    from tradespace import testing
+    from tradespace.pipeline import rows, status, tasks
+    from tradespace.pipeline import run as run_mod
+    from tradespace.pipeline.executors import base, dask, serial
+
+    assert old.run_study is run_mod.run_study is pipeline.run_study
+    assert old.closed_form_solve is testing.closed_form_solve
+    assert old.Task is tasks.Task and old.Outcome is tasks.Outcome
+    assert old.RunnerError is tasks.RunnerError and old.JobResult is tasks.JobResult
+    assert old.SerialExecutor is serial.SerialExecutor and old.LocalExecutor is LocalExecutor
+    assert old.make_executor is base.make_executor and old.Executor is base.Executor
+    assert old.study_status is status.study_status and old.plan_text is status.plan_text
+    assert old.code_version is rows.code_version and old.build_row is rows.build_row
+    assert old_dask.DaskExecutor is dask.DaskExecutor
+    assert set(pipeline.__all__) == set(pipeline._EXPORTS)
+    for name in pipeline.__all__:
+        assert getattr(pipeline, name) is not None
+    for spec in ("tradespace.runner:closed_form_solve", "tradespace.testing:closed_form_solve"):
+        fn, loader = tasks.resolve_solver(spec)
+        assert fn is testing.closed_form_solve and loader is not None
+
+
+def test_executor_registry():
+    from tradespace.pipeline.executors import base
+    from tradespace.pipeline.executors.serial import SerialExecutor
+
+    assert base.EXECUTORS == ("serial", "local", "dask")
+    assert isinstance(base.make_executor("serial"), SerialExecutor)
+    with pytest.raises(RunnerError, match="unknown executor 'nope'"):
+        base.make_executor("nope")
+    try:
+        base.register_executor("mine", "tradespace.pipeline.executors.serial:SerialExecutor")
+        base.register_executor("broken", "no_such_module:Executor")
+        assert "mine" in base.EXECUTORS
+        assert isinstance(base.make_executor("mine", n_workers=3), SerialExecutor)
+        with pytest.raises(RunnerError, match="cannot load the broken executor"):
+            base.make_executor("broken")
+    finally:
+        for name in ("mine", "broken"):
+            base._REGISTRY.pop(name, None)
+        base.EXECUTORS = tuple(base._REGISTRY)

@@ -1,5 +1,5 @@
 """The ``tradespace`` command line (typer). Commands only parse arguments and call
-library functions (:mod:`tradespace.study`, :mod:`tradespace.runner`,
+library functions (:mod:`tradespace.study`, :mod:`tradespace.pipeline`,
 :mod:`tradespace.store`).
 
 Commands defined in other modules are loaded lazily, only when invoked or listed:
@@ -11,7 +11,7 @@ signature into options), a ``typer.Typer`` or a click command.
 ``run`` has two hidden options, for tests and solver plugins: ``--solver
 module:function`` (also the environment variable ``TRADESPACE_SOLVER``) replaces
 ``tradespace.jobsolve:solve_job`` by any function with its signature, e.g.
-``tradespace.runner:closed_form_solve`` to try the pipeline without CasADi; and
+``tradespace.testing:closed_form_solve`` to try the pipeline without CasADi; and
 ``--kill-margin SECONDS`` sets how far beyond a job's ``max_wall_s`` its worker is
 killed.
 """
@@ -31,7 +31,8 @@ import click
 import typer
 from typer.core import TyperGroup
 
-from .runner import EXECUTORS, SOLVER_ENV
+from .pipeline.executors.base import EXECUTORS
+from .pipeline.tasks import SOLVER_ENV
 
 #: Commands living in other modules: name → "module:attribute". A command is listed
 #: only if its module exists.
@@ -136,7 +137,7 @@ def _fail(message: str, code: int = 1):
 @contextlib.contextmanager
 def _errors():
     """Turn library errors into a one-line message and an exit code (2: bad input)."""
-    from .runner import RunnerError
+    from .pipeline.tasks import RunnerError
     from .store import QueryError, StoreError
     from .study import StudyError
 
@@ -190,7 +191,9 @@ def run_cmd(
 
     Each result is stored as soon as it is done; Ctrl-C or kill loses nothing finished.
     """
-    from .runner import make_executor, plan_text, run_study
+    from .pipeline.executors.base import make_executor
+    from .pipeline.run import run_study
+    from .pipeline.status import plan_text
 
     if scheduler is not None and executor.value != "dask":
         _fail("--scheduler needs --executor dask", 2)
@@ -225,7 +228,7 @@ def status_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the status as JSON."),
 ):
     """Done / failed / pending jobs of a study, with the reasons of the failures."""
-    from .runner import study_status
+    from .pipeline.status import study_status
 
     with _errors():
         st = study_status(_load(study_file), store)

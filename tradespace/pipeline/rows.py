@@ -1,0 +1,100 @@
+"""The runs row and trajectory recorded for a job's final outcome, and the code version."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import subprocess
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..constants import INTERFACE_ALT_M
+from ..study import Study, canonical_json
+from .tasks import Outcome
+
+
+@lru_cache(maxsize=1)
+def code_version() -> str:
+    """Package version, plus the git commit (and ``.dirty``) when run from a checkout."""
+    try:
+        from importlib.metadata import version
+        v = version("tradespace")
+    except Exception:  # pragma: no cover
+        v = "unknown"
+    here = Path(__file__).resolve().parent
+    try:
+        sha = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here, timeout=5,
+                             capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=here, timeout=5, capture_output=True, text=True).stdout
+        v += f"+g{sha}" + (".dirty" if dirty.strip() else "")
+    except Exception:
+        pass
+    return v
+
+
+def _utc(t: float) -> _dt.datetime:
+    return _dt.datetime.fromtimestamp(t, _dt.timezone.utc)
+
+
+def _num(v, cast=float):
+    if v is None:
+        return None
+    try:
+        x = cast(v)
+    except (TypeError, ValueError):
+        return None
+    return x
+
+
+def build_row(study: Study, key: str, outcome: Outcome, *, attempts: int = 1,
+              retry_reason: str | None = None) -> tuple[dict, dict | None]:
+    """The runs row and the trajectory (or None) recorded for a job's final outcome."""
+    from ..schema import RESULT_FIELDS, RUNS_COLUMNS
+
+    job = study.by_key[key]
+    p = job.params
+    row: dict[str, Any] = {c.name: p[c.name] for c in RUNS_COLUMNS if c.name in p}
+    row.update(key=key, study=study.name, params_json=canonical_json(p),
+               model_version=study.model_version, code_version=code_version(),
+               attempts=attempts, retry_reason=retry_reason, worker=outcome.worker,
+               wall_s=outcome.finished - outcome.started, started_at=_utc(outcome.started),
+               finished_at=_dt.datetime.now(_dt.timezone.utc),
+               warm_start_from=outcome.warm_from if outcome.warm_used else None)
+    trajectory = None
+    if outcome.kind == "done":
+        run = dict(outcome.result.run)
+        status = run.pop("status", None)
+        row["status"] = status if status in ("ok", "failed") else "failed"
+        row["solver_status"] = str(run.pop("solver_status", "") or "")
+        row["message"] = str(run.pop("message", "") or "")
+        if status not in ("ok", "failed"):
+            row["solver_status"] = "invalid_output"
+            row["message"] = f"solver returned status {status!r}; {row['message']}"
+        row["iterations"] = _num(run.pop("iterations", None), int)
+        row["solve_s"] = _num(run.pop("solve_s", None))
+        row["build_s"] = _num(run.pop("build_s", None))
+        row["plane_change_alt_km"] = INTERFACE_ALT_M / 1e3
+        for name in RESULT_FIELDS:
+            if name in run:
+                row[name] = _num(run.pop(name))
+        extra = {k: v for k, v in run.items() if k not in row}
+        if extra:
+            row["extra_json"] = json.dumps(extra, default=_jsonable, sort_keys=True)
+        trajectory = outcome.result.trajectory
+    else:
+        row["status"] = "failed"
+        row["solver_status"] = outcome.kind
+        row["message"] = outcome.error or outcome.kind
+    return row, trajectory
+
+
+def _jsonable(v):
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    return str(v)

@@ -1,0 +1,271 @@
+"""Run a study: schedule its jobs with neighbour warm starts, execute them, store them.
+
+:func:`run_study` ties the pieces to the store: it skips keys already done
+(``retry_failed`` re-runs the failures), asks the
+:class:`~tradespace.pipeline.scheduler.Scheduler` what to run next, submits tasks to an
+executor (:mod:`tradespace.pipeline.executors`), writes each result durably as soon as
+it arrives (:func:`~tradespace.pipeline.rows.build_row`), shows progress and returns a
+:class:`RunSummary`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+from ..study import Study
+from .executors.base import Executor, make_executor
+from .executors.local import default_workers
+from .progress import Progress, make_progress
+from .rows import build_row
+from .scheduler import DONE_FAILED, DONE_OK, Scheduler
+from .tasks import Outcome, RunnerError, SolveFn, Task
+
+
+def kill_margin(max_wall_s: float) -> float:
+    """Grace beyond the solver's own limit before a worker is killed [s]."""
+    return max(10.0, 0.5 * max_wall_s)
+
+
+@dataclass
+class RunSummary:
+    study: str
+    store: str
+    n_jobs: int
+    executor: str = "serial"
+    n_workers: int = 1
+    already_ok: int = 0
+    already_failed: int = 0
+    retried_failed: int = 0
+    ok: int = 0
+    failed: int = 0
+    pending: int = 0
+    warm: int = 0
+    cold_retries: int = 0
+    wall_s: float = 0.0
+    solve_s: float = 0.0
+    interrupted: bool = False
+    failures: list[tuple[str, str, str]] = field(default_factory=list)
+
+    @property
+    def resolved(self) -> int:
+        """Jobs with a stored row: before this run or from it."""
+        return self.already_ok + self.already_failed + self.ok + self.failed
+
+    def format(self) -> str:
+        ran = self.ok + self.failed
+        lines = [f"study {self.study}: {self.n_jobs} jobs in {self.store}"]
+        if self.already_ok or self.already_failed:
+            lines.append(f"  skipped (already stored): {self.already_ok} ok, "
+                         f"{self.already_failed} failed")
+        if self.retried_failed:
+            lines.append(f"  re-ran {self.retried_failed} failed jobs (old rows moved to "
+                         "history/)")
+        lines.append(f"  this run: {ran} jobs ({self.ok} ok, {self.failed} failed; "
+                     f"{self.warm} warm-started, {self.cold_retries} cold retries) in "
+                     f"{self.wall_s:.1f} s on {self.n_workers} {self.executor} worker(s)"
+                     + (f", solver time {self.solve_s:.1f} s" if ran else ""))
+        if self.pending:
+            lines.append(f"  pending: {self.pending}"
+                         + ("  (interrupted: run again to resume)" if self.interrupted
+                            else ""))
+        for key, label, msg in self.failures[:10]:
+            lines.append(f"  failed {key} {label}: {msg}")
+        if len(self.failures) > 10:
+            lines.append(f"  … and {len(self.failures) - 10} more (tradespace status)")
+        return "\n".join(lines)
+
+
+def run_study(study: Study, store="data", *, executor: str | Executor = "local",
+              n_workers: int | None = None, retry_failed: bool = False,
+              solver: str | SolveFn | None = None, progress: Progress | str | bool = False,
+              kill_margin_s: float | None = None, compact_every: int = 64) -> RunSummary:
+    """Run the study's jobs that are not stored yet and store each result.
+
+    store : a :class:`tradespace.store.Store` or its directory.
+    executor : "serial", "local", "dask" (a local Dask cluster; see
+        :mod:`tradespace.pipeline.executors.dask`), another registered name (see
+        :func:`~tradespace.pipeline.executors.base.register_executor`) or an
+        :class:`~tradespace.pipeline.executors.base.Executor` instance.
+    n_workers : workers of the local / dask executor (default: all cores; never more
+        than jobs).
+    retry_failed : also re-run keys whose stored row failed (old rows go to history/).
+    solver : solve function or "module:function" (default: tradespace.jobsolve.solve_job).
+    kill_margin_s : hard-kill margin over each job's max_wall_s (default
+        :func:`kill_margin`).
+
+    Ctrl-C (KeyboardInterrupt) stops the run cleanly: finished results are kept and the
+    summary says what is pending. Raises :class:`~tradespace.pipeline.tasks.RunnerError`
+    or :class:`tradespace.store.StoreError` for problems that stop the whole run.
+    """
+    from ..store import Store
+
+    store = store if isinstance(store, Store) else Store(store)
+    t0 = time.monotonic()
+    summary = RunSummary(study.name, str(store.root), study.n_jobs)
+    reporter = progress if isinstance(progress, Progress) else make_progress(progress)
+    with store.open(study.name, n_arm_columns=study.max_n_arms,
+                    compact_every=compact_every) as writer:
+        stored = _stored_status(study, writer, summary, retry_failed)
+        todo = [j.key for j in study.jobs if j.key not in stored]
+        summary.pending = len(todo)
+        if not todo:
+            summary.wall_s = time.monotonic() - t0
+            return summary
+        sched = Scheduler(study, todo, [k for k, s in stored.items() if s == "ok"])
+        exe = _executor(executor, solver, n_workers, len(todo))
+        summary.executor, summary.n_workers = exe.name, exe.n_workers
+        state = _RunState(study, store, writer, sched, summary, kill_margin_s)
+        reporter.start(study.n_jobs, summary.already_ok, summary.already_failed)
+        try:
+            with exe:
+                summary.n_workers = exe.n_workers   # known once started (e.g. a cluster)
+                _drive(exe, sched, state, reporter)
+        except KeyboardInterrupt:
+            summary.interrupted = True
+            state.release(sched.drain())
+        finally:
+            _show(reporter, summary, 0)
+            reporter.stop()
+            summary.pending = summary.n_jobs - summary.resolved
+            summary.wall_s = time.monotonic() - t0
+    return summary
+
+
+def _stored_status(study: Study, writer, summary: RunSummary,
+                   retry_failed: bool) -> dict[str, str]:
+    """Status by key of the study's stored rows (without the failures to re-run, whose
+    rows are moved to history first); counts them in ``summary``."""
+    stored = {k: s for k, s in writer.status_by_key().items() if k in study.by_key}
+    if retry_failed:
+        again = [k for k, s in stored.items() if s == "failed"]
+        summary.retried_failed = writer.supersede(again)
+        for k in again:
+            del stored[k]
+    summary.already_ok = sum(s == "ok" for s in stored.values())
+    summary.already_failed = len(stored) - summary.already_ok
+    return stored
+
+
+def _executor(executor: str | Executor, solver, n_workers: int | None,
+              n_todo: int) -> Executor:
+    """The executor instance, or one made by name (no more workers than jobs)."""
+    if isinstance(executor, Executor):
+        return executor
+    n = min(n_workers or default_workers(), n_todo)
+    return make_executor(executor, solver=solver, n_workers=n)
+
+
+def _drive(exe: Executor, sched: Scheduler, state: _RunState, reporter: Progress) -> None:
+    """Submit what the scheduler offers while the executor has room, hand each outcome
+    to ``state``, until every job is resolved."""
+    while sched.has_work():
+        while exe.capacity() > 0:
+            nxt = sched.next_task()
+            if nxt is None:
+                break
+            exe.submit(state.task(*nxt))
+        if exe.running() == 0 and exe.capacity() > 0:
+            raise RunnerError("scheduler stalled with work left: "
+                              f"{dict(sched.counts())}")  # pragma: no cover
+        _show(reporter, state.summary, exe.running())
+        for out in exe.wait(timeout=0.5):
+            state.handle(out)
+    state.release(sched.drain())
+
+
+def _show(reporter: Progress, s: RunSummary, running: int) -> None:
+    reporter.update(s.already_ok + s.ok, s.already_failed + s.failed, running)
+
+
+class _RunState:
+    """The main process's bookkeeping during a run (warm starts, held failures)."""
+
+    def __init__(self, study, store, writer, sched, summary, kill_margin_s):
+        self.study, self.store, self.writer = study, store, writer
+        self.sched, self.summary = sched, summary
+        self.kill_margin_s = kill_margin_s
+        self.warm: dict[str, dict] = {}
+        self.held: dict[str, tuple[Outcome, str]] = {}
+        self.first_failure: dict[str, str] = {}
+        self.next_id = 0
+
+    def task(self, key: str, seed: str | None) -> Task:
+        job = self.study.by_key[key]
+        warm = traj = None
+        if seed is not None:
+            warm = self.warm.get(seed)
+            if warm is None:
+                traj = self._stored_trajectory(seed)
+        if seed is not None and warm is None and traj is None:
+            self.sched.attempts[key][-1] = "cold"   # nothing to start from: a cold start
+        limit = float(job.params["max_wall_s"])
+        margin = self.kill_margin_s if self.kill_margin_s is not None else kill_margin(limit)
+        self.next_id += 1
+        return Task(self.next_id, key, dict(job.params), warm, traj,
+                    seed if (warm is not None or traj is not None) else None, limit + margin)
+
+    def _stored_trajectory(self, key: str):
+        try:
+            df = self.store.read_trajectory(self.study.name, key)
+        except Exception:
+            return None
+        if df.empty:
+            return None
+        n = self.study.by_key[key].params["n_arms"]
+        drop = [c for c in df.columns if c.startswith("arm") and c.endswith("_deg")
+                and int(c[3:-4]) > n]
+        return df.drop(columns=drop + ["key"])
+
+    def handle(self, out: Outcome) -> None:
+        key = out.key
+        kinds = self.sched.attempts[key]
+        if kinds[-1] == "warm" and not out.warm_used:
+            kinds[-1] = "cold"  # no warm start could be built: it was a cold attempt
+        decision = self.sched.report(key, out.ok)
+        if decision.action == "retry":
+            self.first_failure[key] = (f"warm start from {out.warm_from} failed "
+                                       f"({out.reason}); retried cold")
+            self.summary.cold_retries += 1
+        elif decision.action == "hold":
+            self.first_failure[key] = f"cold start failed ({out.reason}); retried warm"
+            self.held[key] = (out, self.first_failure[key])
+        else:
+            self.held.pop(key, None)
+            self._record(key, out, len(kinds), self.first_failure.get(key))
+        if out.ok and out.result.warm is not None:
+            self.warm[key] = out.result.warm
+        self.release(decision.release)
+        self._forget_warm(key)
+
+    def release(self, keys: Iterable[str]) -> None:
+        for k in keys:
+            out, _ = self.held.pop(k)
+            self._record(k, out, len(self.sched.attempts[k]), None)
+
+    def _record(self, key: str, out: Outcome, attempts: int, reason: str | None) -> None:
+        row, traj = build_row(self.study, key, out, attempts=attempts, retry_reason=reason)
+        try:
+            self.writer.write(row, traj)
+        except ValueError as exc:  # an invalid trajectory from the solver
+            row["message"] = f"{row['message']} (trajectory not stored: {exc})".strip()
+            self.writer.write(row, None)
+        s = self.summary
+        if row["status"] == "ok":
+            s.ok += 1
+        else:
+            s.failed += 1
+            s.failures.append((key, self.study.by_key[key].label(), row["message"]))
+        if row["warm_start_from"]:
+            s.warm += 1
+        s.solve_s += row.get("solve_s") or 0.0
+        self.writer.maybe_compact()
+
+    def _forget_warm(self, key: str) -> None:
+        """Drop warm starts no pending neighbour can use any more (bounded memory)."""
+        st = self.sched.state
+        for k in (key, *self.sched.graph.get(key, ())):
+            if k in self.warm and all(st.get(n) in (DONE_OK, DONE_FAILED, None)
+                                      for n in self.sched.graph.get(k, ())):
+                del self.warm[k]
