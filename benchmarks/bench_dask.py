@@ -8,7 +8,7 @@ Prints one JSON object (stores go to a temporary directory, never to data/):
 * ``paper_case1``: wall time of ``studies/paper_case1.toml`` (25 real solves, 50
   intervals) with ``--executor local --jobs N`` and with ``--executor dask`` on a
   LocalCluster of N single-threaded workers (what ``tradespace run … -e dask -j N``
-  does), both through :func:`tradespace.runner.run_study`; median over ``--repeats``
+  does), both through :func:`tradespace.pipeline.run.run_study`; median over ``--repeats``
   (alternating the two). ``ratio`` = dask / local median wall time,
   ``paired_ratios`` the same per back-to-back pair. ``start_s`` is the
   executor's start-up (worker processes; for Dask also the scheduler and a solver
@@ -41,10 +41,11 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from tradespace.runner import make_executor, run_study  # noqa: E402
+from tradespace.pipeline.executors.base import make_executor  # noqa: E402
+from tradespace.pipeline.run import run_study  # noqa: E402
 from tradespace.study import load_study, loads_study  # noqa: E402
 
-TRIVIAL = "tradespace.runner:closed_form_solve"
+TRIVIAL = "tradespace.testing:closed_form_solve"
 
 
 def _timed_executor(name: str, n_workers: int, solver: str | None):

@@ -4,8 +4,8 @@
 
 Prints one JSON object:
 
-* ``store_overhead``: a sweep of ``--jobs`` jobs through :func:`tradespace.runner.run_study`
-  (serial executor, durable writes with fsync) with a stand-in solve function that
+* ``store_overhead``: a sweep of ``--jobs`` jobs through
+  :func:`tradespace.pipeline.run.run_study` (serial executor, durable writes with fsync) with a stand-in solve function that
   takes ``--solve-s`` seconds (the issue-3 target for a warm solve is 0.5 s) and returns
   a full-size result (50 intervals, 8 arms). ``write_ms_median`` is the time of one
   job's two atomic Parquet writes; ``runner_overhead_ms_per_job`` everything the
@@ -32,10 +32,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from tradespace import runner as R
+from tradespace.pipeline.executors import serial as serial_executor
+from tradespace.pipeline.run import run_study
 from tradespace.schema import RESULT_FIELDS
 from tradespace.store import Store, part_name, rows_to_table, write_parquet_atomic
 from tradespace.study import loads_study
+from tradespace.testing import closed_form_solve
 
 SOLVE_S = {"value": 0.5}
 
@@ -43,9 +45,9 @@ SOLVE_S = {"value": 0.5}
 def timed_solve(params, warm=None, *, cache=None):
     """The closed-form stand-in, made to take SOLVE_S seconds like a real solve."""
     t0 = time.perf_counter()
-    out = R.closed_form_solve(params, warm, cache=cache)
+    out = closed_form_solve(params, warm, cache=cache)
     time.sleep(max(0.0, SOLVE_S["value"] - (time.perf_counter() - t0)))
-    out["run"]["solve_s"] = time.perf_counter() - t0
+    out.run["solve_s"] = time.perf_counter() - t0
     return out
 
 
@@ -76,7 +78,7 @@ def bench_store_overhead(n_jobs: int, solve_s: float) -> dict:
         'name = "bench"\n[solver]\nn_intervals = 50\n[grid]\n'
         f"delta_i_target_deg = {{start = 0.1, stop = 60, num = {n_jobs}}}\n", "bench.toml")
     solve_walls: list[float] = []
-    original_execute = R.execute_task
+    original_execute = serial_executor.execute_task   # what the serial executor calls
 
     def execute(task, solve, loader, cache):
         out = original_execute(task, solve, loader, cache)
@@ -86,14 +88,14 @@ def bench_store_overhead(n_jobs: int, solve_s: float) -> dict:
     timer = _TimedWriter()
     from tradespace import store as S
     original_write = timer.patch()
-    R.execute_task = execute
+    serial_executor.execute_task = execute
     try:
         with tempfile.TemporaryDirectory() as d:
             t0 = time.perf_counter()
-            summary = R.run_study(study, Store(d), executor="serial", solver=timed_solve)
+            summary = run_study(study, Store(d), executor="serial", solver=timed_solve)
             wall = time.perf_counter() - t0
     finally:
-        R.execute_task = original_execute
+        serial_executor.execute_task = original_execute
         S.StudyWriter.write = original_write
     assert summary.ok == n_jobs, summary.format()
     per_job = (wall - sum(solve_walls)) / n_jobs

@@ -20,8 +20,8 @@ from typer.testing import CliRunner
 
 from tradespace import cli
 from tradespace.cli import app
-from tradespace.testing import closed_form_solve
 from tradespace.study import load_study
+from tradespace.testing import closed_form_solve
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent

@@ -25,9 +25,9 @@ from tradespace.pipeline.run import run_study
 from tradespace.pipeline.scheduler import DONE_FAILED, DONE_OK, Scheduler
 from tradespace.pipeline.status import plan_text, study_status
 from tradespace.pipeline.tasks import JobResult, RunnerError, Task, execute_task
-from tradespace.testing import closed_form_solve
 from tradespace.store import Store
 from tradespace.study import loads_study
+from tradespace.testing import closed_form_solve
 
 
 def study(grid: str, name: str = "t", solver: str = "max_wall_s = 1.0\n"):
