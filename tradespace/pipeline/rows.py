@@ -18,17 +18,23 @@ from .tasks import Outcome
 
 @lru_cache(maxsize=1)
 def code_version() -> str:
-    """Package version, plus the git commit (and ``.dirty``) when run from a checkout."""
+    """Package version, plus the git commit when run from a checkout, and ``.dirty``
+    when the package's own source (``tradespace/``, ``pyproject.toml``) differs from
+    that commit. Changes elsewhere in the checkout (reports being written, studies,
+    docs) do not make the code dirty."""
     try:
         from importlib.metadata import version
         v = version("tradespace")
     except Exception:  # pragma: no cover
         v = "unknown"
-    here = Path(__file__).resolve().parent
+    here = Path(__file__).resolve().parents[1]  # the package directory
     try:
         sha = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here, timeout=5,
                              capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+        top = Path(subprocess.run(["git", "rev-parse", "--show-toplevel"], cwd=here, timeout=5,
+                                  capture_output=True, text=True, check=True).stdout.strip())
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--",
+                                str(here), str(top / "pyproject.toml")],
                                cwd=here, timeout=5, capture_output=True, text=True).stdout
         v += f"+g{sha}" + (".dirty" if dirty.strip() else "")
     except Exception:

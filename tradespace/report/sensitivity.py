@@ -121,7 +121,7 @@ def measure_sensitivity(data: StudyData, out_dir: Path, variants=VARIANTS,
     """
     from ..ocp import WarmStart
     from ..pipeline.jobsolve import run_columns, warm_from_trajectory
-    from ..runner import code_version
+    from ..pipeline.rows import code_version
 
     pts = sensitivity_points(data).sort_values("case")
     keys = pts.key.tolist()
