@@ -10,7 +10,11 @@ One concern per module:
 * :mod:`.rows`: the runs row of an outcome, and the code version;
 * :mod:`.progress`: progress displays;
 * :mod:`.run`: :func:`run_study`;
-* :mod:`.status`: :func:`study_status` and :func:`plan_text` (``--dry-run``).
+* :mod:`.status`: :func:`study_status` and :func:`plan_text` (``--dry-run``);
+* :mod:`.config`: a job's typed configuration (:class:`~.config.JobConfig`) from its
+  parameters, shared by the solver adapter and the report's re-solves;
+* :mod:`.jobsolve`: the default solver (:func:`~.jobsolve.solve_job`): a job's
+  configuration → one problem-(28) solve → runs and trajectory columns.
 
 The names below are imported on first use, so ``import tradespace.pipeline`` stays
 light (no CasADi, no Dask, no optimal-control layer).

@@ -21,6 +21,7 @@ import numpy as np
 from ..constants import DEG, EARTH, INTERFACE_ALT_M
 from ..schema import RESULT_FIELDS
 from .config import JobConfig
+from .tasks import JobResult
 
 
 def _build_cache(cache: dict | None):
@@ -35,8 +36,9 @@ def _built_s(cache) -> float:
     return float(sum(getattr(ms, "build_s", 0.0) for ms in cache.values()))
 
 
-def solve_job(params: dict, warm: dict | None = None, *, cache: dict | None = None) -> dict:
-    """Solve one job: ``{"run": {...}, "trajectory": {...} | None, "warm": {...} | None}``."""
+def solve_job(params: dict, warm: dict | None = None, *,
+              cache: dict | None = None) -> JobResult:
+    """Solve one job: its runs-row fields, its trajectory columns and its warm start."""
     t0 = time.perf_counter()
     build_cache = _build_cache(cache)
     built_before = _built_s(build_cache)
@@ -48,10 +50,10 @@ def solve_job(params: dict, warm: dict | None = None, *, cache: dict | None = No
         run.update(status="failed", solver_status="error", iterations=0,
                    solve_s=time.perf_counter() - t0, build_s=0.0,
                    message=f"{type(exc).__name__}: {exc}")
-        return {"run": run, "trajectory": None, "warm": None}
+        return JobResult(run)
     out = solution_result(sol)
     # build time this job paid for (0 when the process's cached solver served it)
-    out["run"]["build_s"] = _built_s(build_cache) - built_before
+    out.run["build_s"] = _built_s(build_cache) - built_before
     return out
 
 
@@ -133,11 +135,11 @@ def trajectory_columns(sol) -> dict:
     return cols
 
 
-def solution_result(sol) -> dict:
+def solution_result(sol) -> JobResult:
     """The job result of a solution: runs columns, trajectory (when finite), warm start."""
     traj = trajectory_columns(sol) if np.all(np.isfinite(sol.X)) else None
     warm = sol.warm.to_dict() if (sol.success and sol.warm is not None) else None
-    return {"run": run_columns(sol), "trajectory": traj, "warm": warm}
+    return JobResult(run_columns(sol), traj, warm)
 
 
 def warm_from_trajectory(traj) -> dict:
