@@ -1,6 +1,6 @@
 """Stagnation-point heating, dynamic pressure, load factor and the Table 3 metrics.
 
-(Paper §III.E and Table 3; DESIGN §2.5.) :func:`sutton_graves`,
+(Paper §III.E and Table 3; docs/model.md §7.) :func:`sutton_graves`,
 :func:`dynamic_pressure` and :func:`load_factor` accept floats, numpy arrays or
 CasADi symbols (they are smooth and may be used as NLP path constraints).
 :func:`tauber_sutton_radiative`, the heat-load integrals and
@@ -64,16 +64,16 @@ def sutton_graves(rho, v, nose_radius, k=K_SUTTON_GRAVES_PAPER):
         Earth air).
     """
     kk = SUTTON_GRAVES_K[k] if isinstance(k, str) else k
-    return kk * B.sqrt(rho / nose_radius) * v * v * v
+    return kk * B.sqrt(rho / nose_radius) * (v * v * v)
 
 
 def dynamic_pressure(rho, v):
     """Dynamic pressure ½ρV² [Pa] for ρ [kg/m^3] and V [m/s]."""
-    return 0.5 * rho * v * v
+    return 0.5 * rho * (v * v)
 
 
 def load_factor(L, D, Y, mass, g_sl=EARTH.g_sl):
-    """Aerodynamic load factor n = √(L² + D² + Y²)/(m g_SL) [g] (DESIGN §2.5).
+    """Aerodynamic load factor n = √(L² + D² + Y²)/(m g_SL) [g] (docs/model.md §7).
 
     L, D, Y [N]; mass [kg]; g_sl [m/s^2] (the paper's 9.798 by default).
     """

@@ -1,4 +1,4 @@
-"""The paper's skip-entry problem (28) and its solve modes.
+"""The paper's skip-entry problem (28) and its solve modes (docs/model.md §6).
 
 Problem (28) (Brown & Chou §III.D), stated with :class:`~tradespace.ocp.spec.OCPSpec`:
 
@@ -26,7 +26,7 @@ interface altitude ≤ 300 km, 10 s ≤ tf ≤ 5000 s.
 
 Vehicle mass and geometry (arm length, nose radius) are NLP parameters, so one
 built solver serves a sweep over them; the arm count changes the NLP size and so
-needs its own solver (cached).
+needs its own solver (cached: :class:`~tradespace.ocp.cache.BuildCache`).
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ import numpy as np
 from .. import _backend as B
 from ..constants import DEG, EARTH, INTERFACE_ALT_M, K_SUTTON_GRAVES_PAPER, Planet
 from ..dynamics import density, eom
+from ..heating import W_PER_M2_PER_W_PER_CM2, dynamic_pressure, load_factor, sutton_graves
 from ..orbit import cos_inclination, dv_to_circular_squared, state_to_eci
 from ..vehicle import FixedCoefficients
 from .spec import Bounds, Constraint, OCPSpec
@@ -180,27 +181,35 @@ def skip_entry_spec(
         rf, vf = state_to_eci(xf, tf, planet)
         return cos_inclination(rf, vf)
 
+    # path and integral constraints: the functions of tradespace.heating (docs/model.md §7)
+    def rho_at(x):
+        return density(x[0] - planet.radius, planet)
+
     def heat(x, u, p):
         rn = p["nose_radius_m"] if "nose_radius_m" in p else vehicle.nose_radius_m
-        rho = density(x[0] - planet.radius, planet)
-        return k_heating * B.sqrt(rho / rn) * x[3] ** 3 / 1e4  # W/cm^2
+        return sutton_graves(rho_at(x), x[3], rn, k_heating) / W_PER_M2_PER_W_PER_CM2
+
+    def heat_kj(x, u, p):
+        # integrand of the heat load: W/cm² → kJ/cm² per second
+        return heat(x, u, p) / 1e3
+
+    def qdyn(x, u, p):
+        return dynamic_pressure(rho_at(x), x[3]) / 1e3  # kPa
+
+    def gload(x, u, p):
+        v = veh(p)
+        c = v.coefficients(u[:nctl])
+        qS = dynamic_pressure(rho_at(x), x[3]) * c.S
+        return load_factor(qS * c.CL, qS * c.CD, qS * c.CY, v.mass_kg, planet.g_sl)
 
     path, integral = [], []
     if "heat_rate_w_cm2" in limits:
         path.append(Constraint("heat_rate_w_cm2", heat, scale=100.0, unit="W/cm^2"))
     if "heat_load_kj_cm2" in limits:
-        integral.append(Constraint("heat_load_kj_cm2", lambda x, u, p: heat(x, u, p) / 1e3,
-                                   scale=10.0, unit="kJ/cm^2"))
+        integral.append(Constraint("heat_load_kj_cm2", heat_kj, scale=10.0, unit="kJ/cm^2"))
     if "dynamic_pressure_kpa" in limits:
-        def qdyn(x, u, p):
-            return 0.5 * density(x[0] - planet.radius, planet) * x[3] ** 2 / 1e3
         path.append(Constraint("dynamic_pressure_kpa", qdyn, scale=10.0, unit="kPa"))
     if "load_factor_g" in limits:
-        def gload(x, u, p):
-            v = veh(p)
-            c = v.coefficients(u[:nctl])
-            q = 0.5 * density(x[0] - planet.radius, planet) * x[3] ** 2
-            return q * c.S * B.sqrt(c.CD**2 + c.CL**2 + c.CY**2) / (v.mass_kg * planet.g_sl)
         path.append(Constraint("load_factor_g", gload, scale=1.0, unit="g"))
 
     return OCPSpec(
@@ -335,6 +344,6 @@ def make_bounds(
 
 
 __all__ = [
-    "ControlBands", "Limits", "SkipBoxes", "Target", "make_bounds", "max_ld_arm_centers_deg",
+    "STATE_SCALE", "ControlBands", "Limits", "SkipBoxes", "Target", "make_bounds", "max_ld_arm_centers_deg",
     "skip_entry_spec", "symbolic_vehicle", "vehicle_params",
 ]

@@ -86,7 +86,11 @@ class RawResult:
 
 
 class MultipleShooting:
-    """A built NLP for one spec and one discretisation; solve it many times."""
+    """A built NLP for one spec and one discretisation; solve it many times.
+
+    ``build_s`` (public) is the time spent building it [s]: the NLP graph, plus each
+    IPOPT set-up when it is built on first use.
+    """
 
     def __init__(
         self,
@@ -217,7 +221,6 @@ class MultipleShooting:
         # starts with zero multipliers, see solve(use=...)) builds only the second.
         self._solver = None
         self._warm_solver = None
-        self._fG = ca.Function("G", [W, P], [G])
         self.build_s = time.perf_counter() - t0
 
     @property
@@ -283,10 +286,6 @@ class MultipleShooting:
             lbg.append([lo / c.scale])
             ubg.append([hi / c.scale])
         return lbw, ubw, np.concatenate(lbg), np.concatenate(ubg)
-
-    def constraint_values(self, w, p):
-        """Evaluate the constraint vector at a raw decision vector (scaled)."""
-        return np.asarray(self._fG(w, p)).ravel()
 
     def solve(
         self,
@@ -354,11 +353,3 @@ class MultipleShooting:
             end_values=end_values,
             path_values=path_values,
         )
-
-    def integrate_interval(self, x, u, dt, params: dict | None = None) -> np.ndarray:
-        """The transcription's own RK4 map for one interval (physical units)."""
-        p = self.spec.param_vector(params)
-        xs = (np.asarray(x, float) - self._xo) / self._xs
-        us = np.asarray(u, float) / self._us
-        z = np.asarray(self.F(xs, us, dt, p)).ravel()
-        return z * self._xs + self._xo

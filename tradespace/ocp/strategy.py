@@ -1,0 +1,219 @@
+"""The solve strategy of problem (28): which starts are tried, in which order.
+
+One solve call tries, in order, until one succeeds (each attempt is recorded with
+a label, and the best iterate over all of them is kept, see
+:func:`~tradespace.ocp.solution.better`):
+
+1. :func:`warm_start_step` — the given warm start (primal, plus IPOPT's
+   multipliers with ``warm_duals``), label ``"warm"``;
+2. :func:`max_ld_seed_step` — free mode, morphing shell only: solve the
+   max-L/D-banded problem (its attempts are recorded as ``"max_ld-seed/…"``) and
+   start the free problem from its optimum, label ``"free<-max_ld"``;
+3. :func:`simulated_guesses_step` — the ``multistart`` simulated constant-control
+   skips closest to the target (or the generic fallback guess), and for each:
+   :func:`guess_attempt`, then on failure :func:`cold_ipopt_retry` (with
+   ``one_solver``: ``"…/cold-ipopt"``) and :func:`heading_continuation` (Δi
+   target: reach the nearby heading, then impose Δi: ``"…+heading"``,
+   ``"…+heading->delta_i"``). Every picked guess is tried.
+
+:func:`solve_problem` composes the steps; a step is a function of the solver, the
+:class:`SolveJob` (what is solved) and the :class:`Attempts` record.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..constants import DEG, Planet
+from ..orbit import interface_dv
+from .guesses import Guess, fallback_guess, pick_guesses, simulate_guesses
+from .skip import ControlBands, SkipBoxes, Target
+from .solution import SkipSolution, WarmStart, better, failure_message, no_iterate, post_process
+from .spec import Bounds
+from .transcription import MultipleShooting, RawResult
+
+
+@dataclass(frozen=True)
+class SolveJob:
+    """What one solve call is about: target, control mode, bounds and parameters."""
+
+    target: Target
+    mode: str
+    vehicle: object
+    mid_band_km: tuple[float, float] | None
+    bands: ControlBands
+    boxes: SkipBoxes
+    bounds: Bounds
+    params: dict
+
+
+def on_target(raw: RawResult, target: Target, planet: Planet, tol_deg: float) -> bool:
+    """Whether an iterate meets the target: the heading within ``tol_deg`` (at least
+    1e-6°), or Δi within 10 ``tol_deg``."""
+    if target.kind == "heading":
+        return abs(raw.X[-1, 5] / DEG - target.value_deg) < max(tol_deg, 1e-6)
+    d = interface_dv(tuple(raw.X[0]), 0.0, tuple(raw.X[-1]), raw.tf, planet)
+    return abs(float(d.delta_i) / DEG - target.value_deg) < tol_deg * 10
+
+
+@dataclass
+class Attempts:
+    """The record of one solve call: every attempt (label, status, objective,
+    iterations) and the best iterate so far. :meth:`run` makes one attempt."""
+
+    ms: MultipleShooting
+    job: SolveJob
+    planet: Planet
+    tol_deg: float
+    default_use: str = "auto"  # IPOPT set-up when none is asked for ("warm": one_solver)
+    records: list = field(default_factory=list)
+    best: RawResult | None = None
+
+    def run(self, w0, label: str, lam=None, bounds: Bounds | None = None,
+            use: str | None = None) -> RawResult | None:
+        """One NLP solve from the scaled point ``w0``; None if CasADi/IPOPT raised.
+        ``success`` of the result is IPOPT's success *and* being on target."""
+        b = self.job.bounds if bounds is None else bounds
+        try:
+            raw = self.ms.solve(b, w0, self.job.params,
+                                *(lam if lam is not None else (None, None)),
+                                use=use or self.default_use)
+        except Exception as exc:  # CasADi/IPOPT error: record, keep going
+            self.records.append((label, f"error: {exc}", math.nan, 0))
+            return None
+        raw.success = raw.success and on_target(raw, self.job.target, self.planet,
+                                                self.tol_deg)
+        self.records.append((label, raw.status, raw.objective, raw.iterations))
+        if self.best is None or better(raw, self.best):
+            self.best = raw
+        return raw
+
+    def extend(self, prefix: str, records) -> None:
+        """Record the attempts of a nested solve under ``prefix``."""
+        self.records.extend((prefix + a[0], *a[1:]) for a in records)
+
+
+def _ok(raw: RawResult | None) -> bool:
+    return raw is not None and raw.success
+
+
+# --- the steps ------------------------------------------------------------------------
+
+
+def warm_start_step(solver, rec: Attempts, warm: WarmStart) -> bool:
+    """Start from a neighbour's solution (resampled to this N). True if it succeeded."""
+    o = solver.options
+    ws = warm.resampled(o.n_intervals)
+    lam = None
+    if o.warm_duals and ws.lam_x is not None and len(ws.lam_x) == rec.ms.nw:
+        lam = (ws.lam_x, ws.lam_g)
+    return _ok(rec.run(rec.ms.pack(ws.X, ws.U, ws.tf), "warm", lam))
+
+
+def wants_max_ld_seed(solver, job: SolveJob) -> bool:
+    """Free mode on a morphing shell, with ``seed_free_from_max_ld`` on."""
+    return (job.mode == "free" and hasattr(job.vehicle, "n_arms")
+            and solver.options.seed_free_from_max_ld)
+
+
+def max_ld_seed_step(solver, rec: Attempts, multistart: int | None) -> bool:
+    """Shape-family start: the max-L/D-banded problem converges reliably; its optimum
+    is feasible for the free box and seeds the free solve, so the free optimum found
+    is never worse than the banded one. True if the seeded free solve succeeded."""
+    job = rec.job
+    seed = solver.solve(job.target, vehicle=job.vehicle, mode="max_ld",
+                        mid_band_km=job.mid_band_km, bands=job.bands, boxes=job.boxes,
+                        multistart=multistart)
+    rec.extend("max_ld-seed/", seed.attempts)
+    if not seed.success:
+        return False
+    lam = (seed.warm.lam_x, seed.warm.lam_g) if solver.options.warm_duals else None
+    return _ok(rec.run(rec.ms.pack(seed.X, seed.U, seed.tf), "free<-max_ld", lam))
+
+
+def picked_guesses(solver, job: SolveJob, multistart: int | None) -> list[Guess]:
+    """The simulated guesses closest to the target, or the fallback guess if no
+    constant-control skip exits the atmosphere."""
+    o = solver.options
+    guesses = simulate_guesses(job.vehicle, solver.planet, job.bounds, o.n_intervals)
+    picked = pick_guesses(guesses, job.target, multistart or o.multistart)
+    return picked or [fallback_guess(job.vehicle, job.bounds, o.n_intervals, solver.planet)]
+
+
+def guess_attempt(rec: Attempts, g: Guess) -> RawResult | None:
+    """Solve from a guess with the solver's default IPOPT set-up."""
+    return rec.run(rec.ms.pack(g.X, g.U, g.tf), g.label)
+
+
+def cold_ipopt_retry(rec: Attempts, g: Guess) -> RawResult | None:
+    """The same guess again with the cold IPOPT set-up (after a one-solver failure)."""
+    return rec.run(rec.ms.pack(g.X, g.U, g.tf), g.label + "/cold-ipopt", use="cold")
+
+
+def heading_continuation(solver, rec: Attempts, g: Guess) -> None:
+    """Continuation for a Δi target: reach the heading ψ_f = Δi (clipped to
+    [0.5°, 89°]) from the guess, then impose Δi from that point."""
+    job = rec.job
+    hd = Target("heading", float(np.clip(job.target.value_deg, 0.5, 89.0)))
+    bh = solver.bounds(hd, job.mode, job.mid_band_km, job.bands, job.boxes, job.vehicle)
+    rh = rec.run(rec.ms.pack(g.X, g.U, g.tf), g.label + "+heading", bounds=bh)
+    if rh is not None and np.all(np.isfinite(rh.w)):
+        rec.run(rh.w, g.label + "+heading->delta_i")
+
+
+def simulated_guesses_step(solver, rec: Attempts, multistart: int | None) -> None:
+    """Cold starts: every picked guess, each with its retry and continuation."""
+    for g in picked_guesses(solver, rec.job, multistart):
+        raw = guess_attempt(rec, g)
+        if not _ok(raw) and solver.options.one_solver:
+            raw = cold_ipopt_retry(rec, g)
+        if not _ok(raw) and rec.job.target.kind == "delta_i":
+            heading_continuation(solver, rec, g)
+
+
+# --- the driver -----------------------------------------------------------------------
+
+
+def run_steps(solver, rec: Attempts, warm: WarmStart | None, multistart: int | None) -> None:
+    """Warm start → max-L/D seed → simulated guesses, stopping at the first success."""
+    if warm is not None and warm_start_step(solver, rec, warm):
+        return
+    if wants_max_ld_seed(solver, rec.job) and max_ld_seed_step(solver, rec, multistart):
+        return
+    simulated_guesses_step(solver, rec, multistart)
+
+
+def solve_problem(solver, job: SolveJob, warm: WarmStart | None,
+                  multistart: int | None) -> SkipSolution:
+    """Run the strategy for one job and post-process the best iterate.
+
+    ``solve_s`` is the wall time of the whole strategy without IPOPT set-ups built
+    lazily during it; ``iterations`` the sum over all attempts.
+    """
+    o, ms = solver.options, solver.ms
+    t_start = time.perf_counter()
+    build0 = ms.build_s
+    rec = Attempts(ms, job, solver.planet, o.target_tol_deg,
+                   default_use="warm" if o.one_solver else "auto")
+    run_steps(solver, rec, warm, multistart)
+    wall = time.perf_counter() - t_start - (ms.build_s - build0)
+    best = rec.best if rec.best is not None else no_iterate(o.n_intervals, ms.nu, ms.nw, wall)
+    sol = post_process(best, job.target, job.mode, job.vehicle, solver.planet, ms,
+                       o.parking_alt_m, rec.records,
+                       reint=o.reintegrate and np.all(np.isfinite(best.X)),
+                       message="" if best.success else failure_message(best, job.target,
+                                                                       rec.records))
+    sol.solve_s = wall
+    sol.iterations = sum(a[3] for a in rec.records)
+    return sol
+
+
+__all__ = [
+    "Attempts", "SolveJob", "cold_ipopt_retry", "guess_attempt", "heading_continuation",
+    "max_ld_seed_step", "on_target", "picked_guesses", "run_steps", "simulated_guesses_step",
+    "solve_problem", "wants_max_ld_seed", "warm_start_step",
+]
