@@ -1,4 +1,4 @@
-"""Benchmark of the Betts validation solves (tradespace.ocp.betts); prints JSON.
+"""Benchmark of the Betts validation solves (tradespace.betts.problems); prints JSON.
 
 For each case: the NLP build time (once) and the median / min wall time of the IPOPT
 call over ``--repeats`` cold solves from the case's own initial guess (build
@@ -32,8 +32,8 @@ import sys
 import tempfile
 import time
 
+from tradespace.betts import problems as betts
 from tradespace.constants import DEG
-from tradespace.ocp import betts
 
 
 def log(msg: str) -> None:

@@ -18,7 +18,7 @@ import json
 import statistics
 
 from tradespace.aero import MorphingAeroshell
-from tradespace.ocp import ControlBands, SkipEntrySolver, SolveOptions, Target
+from tradespace.ocp import BuildCache, ControlBands, SkipEntrySolver, SolveOptions, Target
 
 BANDS = ControlBands(arm_deg=2.0, alpha_deg=1.0)
 
@@ -28,7 +28,7 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
-    cache: dict = {}
+    cache = BuildCache()
     s = SkipEntrySolver(MorphingAeroshell(), cache=cache)
     sw = SkipEntrySolver(MorphingAeroshell(), options=SolveOptions(warm_duals=True), cache=cache)
     res = {}
@@ -53,7 +53,7 @@ def main(argv=None):
     bench("free_cold", lambda: s.solve(Target("delta_i", 10.0), mode="free", bands=BANDS))
     res["reint_max_defect"] = base.reint.max_defect
     # IPOPT set-ups are built lazily on first use: the NLP graph plus each set-up
-    res["build_s"] = s.ms.build_s
+    res["build_s"] = cache.build_s
     if a.json:
         print(json.dumps(res, indent=2))
     else:

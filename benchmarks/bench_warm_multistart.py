@@ -18,7 +18,7 @@ import json
 import statistics
 
 from tradespace.aero import MorphingAeroshell
-from tradespace.ocp import ControlBands, SkipEntrySolver, SolveOptions, Target
+from tradespace.ocp import BuildCache, ControlBands, SkipEntrySolver, SolveOptions, Target
 
 BANDS = ControlBands(arm_deg=2.0, alpha_deg=1.0)
 
@@ -29,7 +29,7 @@ def main(argv=None):
     ap.add_argument("--free", action="store_true", help="also count multi-start wins in free mode")
     a = ap.parse_args(argv)
     lo, hi = (int(x) for x in a.targets.split(":"))
-    cache: dict = {}
+    cache = BuildCache()
     s = SkipEntrySolver(MorphingAeroshell(), options=SolveOptions(warm_duals=True), cache=cache)
     cold, warm, wins, ms_rows = [], [], 0, []
     prev = None

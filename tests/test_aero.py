@@ -1,6 +1,6 @@
 """Tests of tradespace.aero against Newtonian closed forms and published values.
 
-Reference values are from /work/shared/reference/benchmarks.md §A (Newtonian closed
+Reference values are from docs/validation.md §A (Newtonian closed
 forms), §B–C (Betts polars). Every tolerance says where it comes from.
 """
 
@@ -17,12 +17,8 @@ from scipy import integrate, optimize
 from tradespace import _backend as B
 from tradespace import aero
 from tradespace.aero import (
-    BETTS_PLANE_CHANGE_PLANET,
-    BETTS_SHUTTLE_PLANET,
     PRESSURE_RULES,
     MorphingAeroshell,
-    PlaneChangePolar,
-    ShuttlePolar,
     aeroshell_coefficients,
     aeroshell_panels,
     body_to_wind,
@@ -30,6 +26,12 @@ from tradespace.aero import (
     freestream_direction,
     max_lift_to_drag_deflections,
     newtonian_panel_force,
+)
+from tradespace.betts.vehicles import (
+    BETTS_PLANE_CHANGE_PLANET,
+    BETTS_SHUTTLE_PLANET,
+    PlaneChangePolar,
+    ShuttlePolar,
 )
 from tradespace.constants import CP_MAX_MODIFIED_GAMMA_1_4
 from tradespace.validation import InputError
@@ -62,7 +64,7 @@ def _flat_plate(alpha, rule="newtonian"):
 
 @pytest.mark.parametrize("alpha_deg", [1.0, 10.0, 30.0, 54.7356, 80.0, 90.0])
 def test_flat_plate_at_incidence(alpha_deg):
-    # benchmarks.md §A: C_N = 2 sin²α, C_A = 0, C_L = 2 sin²α cos α, C_D = 2 sin³α,
+    # docs/validation.md §A: C_N = 2 sin²α, C_A = 0, C_L = 2 sin²α cos α, C_D = 2 sin³α,
     # L/D = cot α. These are algebraic identities of the Newtonian law, so round-off.
     a = alpha_deg * DEG
     CA, CT, CN, CD, CY, CL = _flat_plate(a)
@@ -85,7 +87,7 @@ def test_flat_plate_negative_incidence_shadows_the_other_face():
 
 
 def test_flat_plate_max_lift():
-    # benchmarks.md §A: C_L,max = 0.769800 at α = 54.7356°, where C_D = 1.08866
+    # docs/validation.md §A: C_L,max = 0.769800 at α = 54.7356°, where C_D = 1.08866
     # (analytically tan²α = 2, C_L = 4/(3√3), C_D = 2 (2/3)^1.5). Tolerances are half
     # a unit in the last published digit; xatol=1e-12 rad puts the optimizer's own
     # error far below that (C_L is flat at the max, α is found to ~1e-8 rad).
@@ -124,7 +126,7 @@ def test_pressure_rules_each_cite_a_source():
 
 @pytest.mark.parametrize("n", [3, 4, 8, 12, 64])
 def test_disc_facing_the_flow(n):
-    # benchmarks.md §A: disc facing the flow, C_D = C_p,max = 2 on its frontal area,
+    # docs/validation.md §A: disc facing the flow, C_D = C_p,max = 2 on its frontal area,
     # which for N arms at 90° is the regular N-gon of circumradius L:
     # S = (N/2) L² sin(2π/N). Exact in real arithmetic, so round-off tolerance.
     L = 4.52
@@ -136,7 +138,7 @@ def test_disc_facing_the_flow(n):
 
 
 def test_hemisphere_nose():
-    # benchmarks.md §A: Newtonian hemisphere C_D = 1.000 on π r_n² (0.91969 with the
+    # docs/validation.md §A: Newtonian hemisphere C_D = 1.000 on π r_n² (0.91969 with the
     # modified-Newtonian C_p,max = 1.839 = tradespace.constants.CP_MAX_MODIFIED_GAMMA_1_4).
     # The increment is (C_p,max/2) π r_n²/S by construction, so round-off tolerance;
     # 0.91969 is published to 5 decimals (half-unit 5e-6).
@@ -163,7 +165,7 @@ def test_hemisphere_nose():
 
 
 def test_nose_adds_drag_only():
-    # DESIGN §2.1: the nose adds drag along V̂ only, so C_L and C_Y are unchanged and
+    # docs/model.md §3: the nose adds drag along V̂ only, so C_L and C_Y are unchanged and
     # the body coefficients change by ΔC_D·V̂ (and eq. (7) at β = 0 then maps them to
     # the wind coefficients). Round-off tolerance.
     rng = np.random.default_rng(7)
@@ -181,7 +183,7 @@ def test_nose_adds_drag_only():
 
 
 CONE_CASES = [
-    # (δ [deg], α [deg], C_A, C_N) from benchmarks.md §A
+    # (δ [deg], α [deg], C_A, C_N) from docs/validation.md §A
     (10.0, 0.0, 0.060307, 0.0),
     (20.0, 10.0, 0.253527, 0.302011),
     (30.0, 0.0, 0.5, 0.0),
@@ -190,7 +192,7 @@ CONE_CASES = [
 
 
 def _cone(delta, alpha):
-    """Newtonian sharp cone (benchmarks.md §A), base-area reference, α ≤ δ."""
+    """Newtonian sharp cone (docs/validation.md §A), base-area reference, α ≤ δ."""
     ca_ = 2 * math.sin(delta) ** 2 * math.cos(alpha) ** 2 + math.cos(delta) ** 2 * math.sin(alpha) ** 2
     cn_ = math.cos(delta) ** 2 * math.sin(2 * alpha)
     return ca_, cn_
@@ -472,7 +474,7 @@ def test_vehicle_accepts_casadi_vectors_and_numpy():
 
 
 # --------------------------------------------------------------------------------------
-# DESIGN §2.1 claim: no shadowed panel inside the control box, N = 3..12
+# docs/model.md §3 claim: no shadowed panel inside the control box, N = 3..12
 # --------------------------------------------------------------------------------------
 
 
@@ -532,7 +534,7 @@ def test_no_shadowed_panel_inside_the_control_box():
     for n, (m, deg, where) in margins.items():
         print(f"  N={n:2d}: {m:.6f}  {deg:.3f}°  {where}")
     assert all(m > 0 for m, _, _ in margins.values())
-    # DESIGN §2.1: "with 12 arms alternating 18°/70° a panel comes within 0.3° of
+    # docs/model.md §3: "with 12 arms alternating 18°/70° a panel comes within 0.3° of
     # grazing": the worst N = 12 panel has one arm at 18°, the next at 70°, |α| = 10°.
     m12, deg12, where12 = margins[12]
     assert 0.0 < deg12 < 0.3
@@ -618,7 +620,7 @@ def test_vehicle_protocol_for_every_model():
 
 
 # --------------------------------------------------------------------------------------
-# Betts polars and planets (benchmarks.md §B, §C)
+# Betts polars and planets (docs/validation.md §B, §C)
 # --------------------------------------------------------------------------------------
 
 
@@ -651,7 +653,7 @@ def test_shuttle_polar():
 
 def test_plane_change_polar():
     p = PlaneChangePolar()
-    # benchmarks.md §C: (L/D)max = 2.362 at λ = 1; closed form 1/(2√(k C_D0)) = 2.3623.
+    # docs/validation.md §C: (L/D)max = 2.362 at λ = 1; closed form 1/(2√(k C_D0)) = 2.3623.
     res = optimize.minimize_scalar(
         lambda x: -p.lift_to_drag(x), bounds=(1e-6, 2.0), method="bounded",
         options={"xatol": 1e-10},

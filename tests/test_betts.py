@@ -1,4 +1,4 @@
-"""Validation against the Betts benchmarks (../shared/reference/benchmarks.md §B-C).
+"""Validation against the Betts benchmarks (docs/validation.md §B-C).
 
 Tolerances are the issue's targets: shuttle θ_f within 0.02°, plane change v_f
 within 0.05 %. Our optimum sits *below* the published one because our controls are
@@ -24,7 +24,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from tradespace.aero import (
+from tradespace.betts import problems
+from tradespace.betts.validate import UnknownCaseError, run_validation, validate_cmd
+from tradespace.betts.vehicles import (
     BETTS_PLANE_CHANGE_PLANET,
     BETTS_SHUTTLE_PLANET,
     FT_M,
@@ -34,8 +36,6 @@ from tradespace.aero import (
 )
 from tradespace.constants import DEG
 from tradespace.dynamics import eom
-from tradespace.ocp import betts
-from tradespace.validate import UnknownCaseError, run_validation, validate_cmd
 
 expected = {  # Betts 2010, Example 6.1 (shuttle) / Table 10.3 (aeroassisted plane change)
     "shuttle_crossrange": {"theta_f_deg": 34.1412, "tf_s": 2008.59},
@@ -121,21 +121,21 @@ def test_heat_rates_match_betts_formulas():
     qa = 1.0672181 - 0.19213774e-1 * a + 0.21286289e-3 * a**2 - 0.10117249e-5 * a**3
     ref = qa * 17700.0 * math.sqrt(rho) * (1e-4 * v) ** 3.07
     x = ((20902900.0 + h) * FT_M, 0, 0, v * FT_M, 0, 0)
-    assert float(betts.shuttle_heat_rate(x, (a * DEG, 0.0))) == pytest.approx(ref, rel=1e-12)
+    assert float(problems.shuttle_heat_rate(x, (a * DEG, 0.0))) == pytest.approx(ref, rel=1e-12)
     # plane change: 17600 at ρ = ρ_s and v = v_s
     p = BETTS_PLANE_CHANGE_PLANET
     x = (p.radius, 0, 0, math.sqrt(p.mu / p.radius), 0, 0)
-    assert float(betts.plane_change_heat_rate(x, p)) == pytest.approx(17600.0, rel=1e-12)
+    assert float(problems.plane_change_heat_rate(x, p)) == pytest.approx(17600.0, rel=1e-12)
     rho_s = 3.3195e-5 * math.exp(1e5 / 24138.8)
     assert p.rho_sl / SLUG_FT3_KG_M3 == pytest.approx(rho_s, rel=1e-12)
 
 
 def test_bounds_follow_the_conventions():
-    b = betts.shuttle_bounds(10)
+    b = problems.shuttle_bounds(10)
     np.testing.assert_allclose(np.asarray(b.u_lb)[0] / DEG, [-90, -1])  # β ≤ 1° → σ ≥ −1°
     np.testing.assert_allclose(np.asarray(b.u_ub)[0] / DEG, [90, 89])  # β ≥ −89° → σ ≤ 89°
     assert np.asarray(b.x_lb)[0, 5] == np.asarray(b.x_ub)[0, 5] == 0.0  # ψ_B = 90° (east)
-    p = betts.plane_change_bounds(10)
+    p = problems.plane_change_bounds(10)
     np.testing.assert_allclose(np.asarray(p.u_ub)[0], [2.0, math.pi])
     assert p.end["cos_incl_f"] == pytest.approx((math.cos(18 * DEG),) * 2)
 
@@ -204,6 +204,6 @@ def test_heating_limit_midpoint_converges_faster_than_node():
     """Imposing q ≤ 70 at interval midpoints (default) beats imposing it at the nodes:
     at N = 100 the node form misses the target (measured −0.029°), the midpoint form
     is −0.009°."""
-    node = betts.solve_betts("shuttle_crossrange_heating", heat_at="node", reint=False)
-    mid = betts.solve_betts("shuttle_crossrange_heating", reint=False)
+    node = problems.solve_betts("shuttle_crossrange_heating", heat_at="node", reint=False)
+    mid = problems.solve_betts("shuttle_crossrange_heating", reint=False)
     assert abs(mid.abs_error) < 0.5 * abs(node.abs_error)

@@ -34,7 +34,7 @@ def test_heat_rate_limit_respected_and_costs_dv(free_of_limits):
     b = s.solve(T10, mode="max_ld", bands=BANDS, warm=a)
     assert b.success, b.message
     assert b.delta_i_deg == pytest.approx(10.0, abs=1e-6)
-    assert np.max(b.trajectory()["heat_w_cm2"]) <= limit * (1 + 1e-6)  # at the nodes
+    assert np.max(b.node_loads()["heat_rate_w_m2"]) / 1e4 <= limit * (1 + 1e-6)  # at the nodes
     assert b.metrics["peak_heat_w_cm2"] <= limit * 1.005  # dense re-integration
     assert b.reint.max_defect < 1e-4
     # a binding constraint cannot lower the optimum of (28)'s cost

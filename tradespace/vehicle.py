@@ -7,7 +7,7 @@ normalised by. Bank angle σ is not a vehicle control: it is common to every lif
 vehicle and enters the equations of motion directly (paper eqs. (12)-(13)).
 
 Implementations: :class:`tradespace.aero.MorphingAeroshell` (the paper's N-arm
-shell) and :class:`tradespace.aero.DragPolar` family (fixed lift/drag polars for the
+shell) and :class:`tradespace.betts.vehicles.DragPolar` family (fixed lift/drag polars for the
 Betts benchmarks).
 """
 

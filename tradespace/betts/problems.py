@@ -1,7 +1,7 @@
 r"""The Betts benchmarks, stated as :class:`~tradespace.ocp.spec.OCPSpec` problems and
 flown through *our* dynamics (:func:`tradespace.dynamics.eom`) with ω = 0.
 
-Three cases (``../shared/reference/benchmarks.md`` §B and §C):
+Three cases (docs/validation.md §B and §C):
 
 ``shuttle_crossrange``
     Space Shuttle maximum crossrange, Betts (2010) Example 6.1: maximise the final
@@ -63,7 +63,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import _backend as B
-from ..aero import (
+from ..constants import DEG, Planet
+from ..dynamics import density, eom
+from ..ocp.reintegrate import Reintegration, reintegrate
+from ..ocp.spec import Bounds, Constraint, OCPSpec
+from ..ocp.transcription import MultipleShooting, RawResult
+from ..vehicle import FixedCoefficients
+from .vehicles import (
     BETTS_PLANE_CHANGE_PLANET,
     BETTS_SHUTTLE_PLANET,
     FT_M,
@@ -71,12 +77,6 @@ from ..aero import (
     PlaneChangePolar,
     ShuttlePolar,
 )
-from ..constants import DEG, Planet
-from ..dynamics import density, eom
-from ..vehicle import FixedCoefficients
-from .reintegrate import Reintegration, reintegrate
-from .spec import Bounds, Constraint, OCPSpec
-from .transcription import MultipleShooting, RawResult
 
 # ------------------------------------------------------------------------------------
 # published values and targets

@@ -1,8 +1,8 @@
 """Validation of the optimal-control layer against published optima (``tradespace validate``).
 
-The cases are the Betts benchmarks of ``../shared/reference/benchmarks.md`` §B–C,
-solved through our own equations of motion with ω = 0 and the fixed drag polars
-(:mod:`tradespace.ocp.betts`):
+The cases are the Betts benchmarks of docs/validation.md §B–C, solved through our
+own equations of motion with ω = 0 and the fixed drag polars
+(:mod:`tradespace.betts.problems`, :mod:`tradespace.betts.vehicles`):
 
 - ``shuttle_crossrange``: final latitude θ_f, target |ours − 34.1412°| ≤ 0.02°;
 - ``shuttle_crossrange_heating``: θ_f with q ≤ 70 BTU/ft²/s, target 30.6255° ± 0.02°;
@@ -22,11 +22,11 @@ from collections.abc import Iterable
 
 import typer
 
-from .ocp.betts import CASES, solve_betts
+from .problems import CASES, solve_betts
 
 
 class UnknownCaseError(KeyError):
-    """A case name that is not one of :data:`tradespace.ocp.betts.CASES`."""
+    """A case name that is not one of :data:`tradespace.betts.problems.CASES`."""
 
     def __str__(self) -> str:  # KeyError would quote the message
         return str(self.args[0])
@@ -63,7 +63,7 @@ def run_validation(cases: str | Iterable[str] | None = None, **solve_kw) -> list
     ``tf_published``, ``solve_s`` (IPOPT call only), ``build_s``, ``iterations``,
     ``status``, ``max_defect`` (DOP853 re-integration, scaled states), ``n_intervals``,
     ``substeps`` and ``source``. ``solve_kw`` go to
-    :func:`~tradespace.ocp.betts.solve_betts` (e.g. ``n_intervals``, ``substeps``).
+    :func:`~tradespace.betts.problems.solve_betts` (e.g. ``n_intervals``, ``substeps``).
 
     Raises :class:`UnknownCaseError` for a name not in ``CASES``.
     """
