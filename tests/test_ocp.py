@@ -15,7 +15,7 @@ import pytest
 
 from tradespace.aero import MorphingAeroshell
 from tradespace.constants import DEG, EARTH
-from tradespace.ocp import ControlBands, SkipEntrySolver, SolveOptions, Target
+from tradespace.ocp import ControlBands, SkipBoxes, SkipEntrySolver, SolveOptions, Target
 from tradespace.ocp.skip import make_bounds
 from tradespace.orbit import interface_dv, plane_change_dv
 
@@ -127,3 +127,101 @@ def test_bad_mode_and_target_are_clear_errors():
     with pytest.raises(ValueError, match="kind"):
         Target("inclination", 3.0)
     assert math.isfinite(float(plane_change_dv(0.1, 130e3)))
+
+
+# --- solution object, build cache, strategy steps ------------------------------------
+
+
+def test_node_loads_are_the_heating_functions(sol10):
+    from tradespace.dynamics import aero_forces, density
+    from tradespace.heating import dynamic_pressure, load_factor, sutton_graves
+
+    s = sol10
+    loads = s.node_loads()
+    assert set(loads) == {"q_pa", "heat_rate_w_m2", "load_factor_g"}
+    N = s.U.shape[0]
+    assert all(v.shape == (N + 1,) for v in loads.values())
+    k = N  # the last node takes the last interval's controls
+    x = s.X[k]
+    rho = density(x[0] - EARTH.radius, EARTH)
+    f = aero_forces(tuple(x), tuple(s.U[-1, :-1]), s.vehicle, EARTH)
+    assert loads["q_pa"][k] == pytest.approx(dynamic_pressure(rho, x[3]), rel=1e-14)
+    assert loads["heat_rate_w_m2"][k] == pytest.approx(
+        sutton_graves(rho, x[3], s.vehicle.nose_radius_m), rel=1e-14)
+    assert loads["load_factor_g"][k] == pytest.approx(
+        load_factor(f.L, f.D, f.Y, s.vehicle.mass_kg, EARTH.g_sl), rel=1e-14)
+    # the node peaks cannot exceed the dense re-integration's by more than sampling
+    assert np.max(loads["heat_rate_w_m2"]) / 1e4 <= s.metrics["peak_heat_w_cm2"] * 1.01
+    assert not hasattr(s, "summary") and not hasattr(s, "trajectory")
+
+
+def test_build_cache_counts_build_time_and_accepts_a_dict():
+    from tradespace.ocp import BuildCache
+    from tradespace.ocp.cache import DICT_KEY
+
+    c = BuildCache()
+    assert len(c) == 0 and c.build_s == 0.0
+    opts = SolveOptions(n_intervals=10)
+    s1 = SkipEntrySolver(MorphingAeroshell(), options=opts, cache=c)
+    assert len(c) == 1 and c.build_s == pytest.approx(s1.ms.build_s) and c.build_s > 0
+    s2 = SkipEntrySolver(MorphingAeroshell(mass_kg=1800.0), options=opts, cache=c)
+    assert s2.ms is s1.ms and len(c) == 1  # mass is an NLP parameter: same family
+    s3 = SkipEntrySolver(MorphingAeroshell(n_arms=6), options=opts, cache=c)
+    assert s3.ms is not s1.ms and len(c) == 2
+    before = c.build_s
+    _ = s1.ms.solver  # an IPOPT set-up built lazily is counted too
+    assert c.build_s > before
+    total = c.build_s
+    c.clear()
+    assert len(c) == 0 and c.build_s == pytest.approx(total)  # never decreases
+    # a plain dict (deprecated): a BuildCache is kept inside it under a fixed key
+    d = {"other": 1}
+    with pytest.warns(DeprecationWarning):
+        a = SkipEntrySolver(MorphingAeroshell(), options=opts, cache=d)
+    with pytest.warns(DeprecationWarning):
+        b = SkipEntrySolver(MorphingAeroshell(), options=opts, cache=d)
+    assert a.ms is b.ms and isinstance(d[DICT_KEY], BuildCache) and d["other"] == 1
+    assert a.cache is d[DICT_KEY] and len(a.cache) == 1
+    with pytest.raises(TypeError, match="BuildCache"):
+        SkipEntrySolver(MorphingAeroshell(), options=opts, cache=[])
+
+
+def test_strategy_steps_alone(solver, sol10):
+    from tradespace.ocp import strategy as S
+
+    b = solver.bounds(Target("delta_i", 11.0), "max_ld", None, BANDS, SkipBoxes(),
+                      solver.vehicle)
+    job = S.SolveJob(Target("delta_i", 11.0), "max_ld", solver.vehicle, None, BANDS,
+                     SkipBoxes(), b, {})
+    # the warm-start step alone: one attempt labelled "warm", on target
+    rec = S.Attempts(solver.ms, job, EARTH, solver.options.target_tol_deg)
+    assert S.warm_start_step(solver, rec, sol10.warm)
+    assert [a[0] for a in rec.records] == ["warm"] and rec.best.success
+    assert S.on_target(rec.best, job.target, EARTH, 1e-4)
+    assert not S.on_target(rec.best, Target("delta_i", 12.0), EARTH, 1e-4)
+    # the max-L/D seed is wanted in free mode on the morphing shell only
+    assert not S.wants_max_ld_seed(solver, job)
+    free = S.SolveJob(job.target, "free", solver.vehicle, None, BANDS, SkipBoxes(), b, {})
+    assert S.wants_max_ld_seed(solver, free)
+    # simulated guesses: the picks are dynamically flown skips with labels
+    picked = S.picked_guesses(solver, job, 2)
+    assert len(picked) == 2 and all(g.label.startswith("sim(") for g in picked)
+    assert picked[0].X.shape == (solver.options.n_intervals + 1, 6)
+
+
+def test_fallback_guess_inside_the_control_box():
+    from tradespace.ocp.guesses import fallback_guess
+
+    v = MorphingAeroshell()
+    b = make_bounds(v, 20, Target("delta_i", 5.0), mode="max_ld", bands=BANDS)
+    g = fallback_guess(v, b, 20, EARTH)
+    assert g.X.shape == (21, 6) and g.U.shape == (20, 10) and g.label == "fallback"
+    assert np.all(g.U >= np.asarray(b.u_lb) - 1e-15) and np.all(g.U <= np.asarray(b.u_ub) + 1e-15)
+
+
+def test_free_mode_records_the_max_ld_seed(solver):
+    s = solver.solve(Target("delta_i", 10.0), mode="free", bands=BANDS)
+    labels = [a[0] for a in s.attempts]
+    assert s.success, s.message
+    assert labels[0].startswith("max_ld-seed/sim(") and labels[-1] == "free<-max_ld"
+    assert s.iterations == sum(a[3] for a in s.attempts)
