@@ -225,3 +225,25 @@ def test_free_mode_records_the_max_ld_seed(solver):
     assert s.success, s.message
     assert labels[0].startswith("max_ld-seed/sim(") and labels[-1] == "free<-max_ld"
     assert s.iterations == sum(a[3] for a in s.attempts)
+
+
+def test_limit_constraints_are_the_heating_functions():
+    from tradespace.dynamics import aero_forces, density
+    from tradespace.heating import dynamic_pressure, load_factor, sutton_graves
+    from tradespace.ocp.skip import Limits, limit_constraints, vehicle_params
+
+    v = MorphingAeroshell()
+    path, integral = limit_constraints(v, EARTH, Limits.PATH + Limits.INTEGRAL)
+    c = {k.name: k.fun for k in path + integral}
+    x = (EARTH.radius + 70e3, 0.1, 0.02, 7600.0, -0.01, 0.1)
+    u = tuple(v.default_controls()) + (1.2,)
+    p = vehicle_params(v)
+    rho = density(70e3, EARTH)
+    f = aero_forces(x, u[:-1], v, EARTH)
+    q_sg = sutton_graves(rho, x[3], v.nose_radius_m)
+    assert float(c["heat_rate_w_cm2"](x, u, p)) == pytest.approx(q_sg / 1e4, rel=1e-14)
+    assert float(c["heat_load_kj_cm2"](x, u, p)) == pytest.approx(q_sg / 1e7, rel=1e-14)
+    assert float(c["dynamic_pressure_kpa"](x, u, p)) == pytest.approx(
+        dynamic_pressure(rho, x[3]) / 1e3, rel=1e-14)
+    assert float(c["load_factor_g"](x, u, p)) == pytest.approx(
+        load_factor(f.L, f.D, f.Y, v.mass_kg, EARTH.g_sl), rel=1e-12)

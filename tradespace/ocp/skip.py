@@ -130,6 +130,50 @@ def mission_cost_squared(x0, xf, tf, planet: Planet, parking_alt_m: float):
     return dvd2 + dvr * dvr + dvc * dvc
 
 
+def limit_constraints(
+    vehicle, planet: Planet, limits: tuple[str, ...], k_heating: float = K_SUTTON_GRAVES_PAPER,
+) -> tuple[tuple[Constraint, ...], tuple[Constraint, ...]]:
+    """(path, integral) constraints of the named :class:`Limits`, written with the
+    functions of :mod:`tradespace.heating` (docs/model.md §7): Sutton–Graves heat rate
+    [W/cm²] and its integral [kJ/cm²], dynamic pressure [kPa], load factor [g]."""
+    pnames = vehicle_params(vehicle)
+    nctl = len(vehicle.control_names)
+
+    def veh(p):
+        return symbolic_vehicle(vehicle, {k: p[k] for k in pnames})
+
+    def rho_at(x):
+        return density(x[0] - planet.radius, planet)
+
+    def heat(x, u, p):
+        rn = p["nose_radius_m"] if "nose_radius_m" in p else vehicle.nose_radius_m
+        return sutton_graves(rho_at(x), x[3], rn, k_heating) / W_PER_M2_PER_W_PER_CM2
+
+    def heat_kj(x, u, p):
+        # integrand of the heat load: W/cm² → kJ/cm² per second
+        return heat(x, u, p) / 1e3
+
+    def qdyn(x, u, p):
+        return dynamic_pressure(rho_at(x), x[3]) / 1e3  # kPa
+
+    def gload(x, u, p):
+        v = veh(p)
+        c = v.coefficients(u[:nctl])
+        qS = dynamic_pressure(rho_at(x), x[3]) * c.S
+        return load_factor(qS * c.CL, qS * c.CD, qS * c.CY, v.mass_kg, planet.g_sl)
+
+    path, integral = [], []
+    if "heat_rate_w_cm2" in limits:
+        path.append(Constraint("heat_rate_w_cm2", heat, scale=100.0, unit="W/cm^2"))
+    if "heat_load_kj_cm2" in limits:
+        integral.append(Constraint("heat_load_kj_cm2", heat_kj, scale=10.0, unit="kJ/cm^2"))
+    if "dynamic_pressure_kpa" in limits:
+        path.append(Constraint("dynamic_pressure_kpa", qdyn, scale=10.0, unit="kPa"))
+    if "load_factor_g" in limits:
+        path.append(Constraint("load_factor_g", gload, scale=1.0, unit="g"))
+    return tuple(path), tuple(integral)
+
+
 def skip_entry_spec(
     vehicle, planet: Planet = EARTH, limits: tuple[str, ...] = (),
     k_heating: float = K_SUTTON_GRAVES_PAPER, objective: str = "interface",
@@ -181,37 +225,7 @@ def skip_entry_spec(
         rf, vf = state_to_eci(xf, tf, planet)
         return cos_inclination(rf, vf)
 
-    # path and integral constraints: the functions of tradespace.heating (docs/model.md §7)
-    def rho_at(x):
-        return density(x[0] - planet.radius, planet)
-
-    def heat(x, u, p):
-        rn = p["nose_radius_m"] if "nose_radius_m" in p else vehicle.nose_radius_m
-        return sutton_graves(rho_at(x), x[3], rn, k_heating) / W_PER_M2_PER_W_PER_CM2
-
-    def heat_kj(x, u, p):
-        # integrand of the heat load: W/cm² → kJ/cm² per second
-        return heat(x, u, p) / 1e3
-
-    def qdyn(x, u, p):
-        return dynamic_pressure(rho_at(x), x[3]) / 1e3  # kPa
-
-    def gload(x, u, p):
-        v = veh(p)
-        c = v.coefficients(u[:nctl])
-        qS = dynamic_pressure(rho_at(x), x[3]) * c.S
-        return load_factor(qS * c.CL, qS * c.CD, qS * c.CY, v.mass_kg, planet.g_sl)
-
-    path, integral = [], []
-    if "heat_rate_w_cm2" in limits:
-        path.append(Constraint("heat_rate_w_cm2", heat, scale=100.0, unit="W/cm^2"))
-    if "heat_load_kj_cm2" in limits:
-        integral.append(Constraint("heat_load_kj_cm2", heat_kj, scale=10.0, unit="kJ/cm^2"))
-    if "dynamic_pressure_kpa" in limits:
-        path.append(Constraint("dynamic_pressure_kpa", qdyn, scale=10.0, unit="kPa"))
-    if "load_factor_g" in limits:
-        path.append(Constraint("load_factor_g", gload, scale=1.0, unit="g"))
-
+    path, integral = limit_constraints(vehicle, planet, limits, k_heating)
     return OCPSpec(
         name=f"skip-entry/{type(vehicle).__name__}/{nctl}",
         state_names=("r", "theta", "phi", "v", "gamma", "psi"),
@@ -225,8 +239,8 @@ def skip_entry_spec(
                    "mission": objective_mission}[objective],
         params=pnames,
         end_constraints=(Constraint("cos_i_f", cos_i_f),),
-        path_constraints=tuple(path),
-        integral_constraints=tuple(integral),
+        path_constraints=path,
+        integral_constraints=integral,
         tf_scale=500.0,
     )
 
@@ -344,6 +358,7 @@ def make_bounds(
 
 
 __all__ = [
-    "STATE_SCALE", "ControlBands", "Limits", "SkipBoxes", "Target", "make_bounds", "max_ld_arm_centers_deg",
-    "skip_entry_spec", "symbolic_vehicle", "vehicle_params",
+    "STATE_SCALE", "ControlBands", "Limits", "SkipBoxes", "Target", "limit_constraints",
+    "make_bounds", "max_ld_arm_centers_deg", "skip_entry_spec", "symbolic_vehicle",
+    "vehicle_params",
 ]
