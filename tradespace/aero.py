@@ -50,6 +50,7 @@ import numpy as np
 
 from . import _backend as B
 from .constants import CP_MAX_NEWTONIAN, DEG
+from .parameters import default
 from .validation import InputError, check_choice, check_finite, check_int, check_range
 from .vehicle import AeroCoefficients
 
@@ -76,9 +77,9 @@ __all__ = [
     "check_deflections",
 ]
 
-#: Paper defaults (Table 2) [m].
-ARM_LENGTH_M = 4.52
-NOSE_RADIUS_M = 0.5
+#: Paper defaults (Table 2) [m], from the study-parameter registry.
+ARM_LENGTH_M = default("arm_length_m")
+NOSE_RADIUS_M = default("nose_radius_m")
 
 #: Limits on arm deflections accepted by the model (not the OCP box): (0°, 90°].
 #: At 0 an arm lies on the axis and its panels have no frontal area; beyond 90° the
@@ -568,10 +569,10 @@ class MorphingAeroshell:
         deflections in (0°, 90°], see :func:`check_deflections`).
     """
 
-    n_arms: int = 8
+    n_arms: int = default("n_arms")
     arm_length_m: float = ARM_LENGTH_M
     nose_radius_m: float = NOSE_RADIUS_M
-    mass_kg: float = 1250.0
+    mass_kg: float = default("mass_kg")
     cp_max: float = CP_MAX_NEWTONIAN
     pressure_rule: str = "newtonian"
     nose: bool = True

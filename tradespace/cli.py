@@ -37,7 +37,7 @@ from .pipeline.tasks import SOLVER_ENV
 #: Commands living in other modules: name → "module:attribute". A command is listed
 #: only if its module exists.
 LAZY_COMMANDS: dict[str, str] = {
-    "validate": "tradespace.validate:validate_cmd",
+    "validate": "tradespace.betts.validate:validate_cmd",
     "report": "tradespace.report:report_cmd",
 }
 ENTRY_POINT_GROUP = "tradespace.commands"

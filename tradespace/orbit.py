@@ -215,18 +215,6 @@ def inclination_acos(r_eci, v_eci):
     return B.arccos(cos_inclination(r_eci, v_eci))
 
 
-def plane_angle(r0, v0, rf, vf):
-    """Angle between two orbit planes, acos(ĥ_0 · ĥ_f) [rad].
-
-    This, not |i_f − i_0|, is the plane-change angle a propulsive manoeuvre would
-    have to turn; the two agree when i_0 = 0 (the paper's case studies) or when the
-    nodes coincide. Post-processing only (acos is non-smooth at 0).
-    """
-    h0, hf = angular_momentum(r0, v0), angular_momentum(rf, vf)
-    c = B.dot(h0, hf) / (B.norm(h0) * B.norm(hf))
-    return B.arccos(B.fmin(B.fmax(c, -1.0), 1.0))
-
-
 # --- circular reference and interface ΔV (eqs. (25)-(27)) ------------------------------
 
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..constants import DEG, Planet
+from ..constants import DEG, INTERFACE_ALT_M, Planet
 from ..dynamics import eom
 from ..orbit import interface_dv
 from ..vehicle import AeroCoefficients, FixedCoefficients
@@ -149,8 +149,8 @@ def fallback_guess(vehicle, bounds, n_intervals: int, planet: Planet) -> Guess:
     R = planet.radius
     tf = 600.0
     t = np.linspace(0, 1, N + 1)
-    alt = 130e3 - 70e3 * np.sin(np.pi * t)
-    v0 = entry_speed(planet, 130e3)
+    alt = INTERFACE_ALT_M - 70e3 * np.sin(np.pi * t)
+    v0 = entry_speed(planet, INTERFACE_ALT_M)
     X = np.stack([R + alt, v0 * tf * t / R, 0 * t, v0 - 500 * t, -0.02 * np.cos(np.pi * t),
                   0.2 * t], 1)
     u = np.clip(np.concatenate([vehicle.default_controls(), [60 * DEG]]),

@@ -38,10 +38,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _backend as B
-from ..constants import DEG, EARTH, INTERFACE_ALT_M, K_SUTTON_GRAVES_PAPER, Planet
+from ..constants import DEG, EARTH, INTERFACE_ALT_M, K_SUTTON_GRAVES_PAPER, PARKING_ALT_M, Planet
 from ..dynamics import density, eom
 from ..heating import W_PER_M2_PER_W_PER_CM2, dynamic_pressure, load_factor, sutton_graves
 from ..orbit import cos_inclination, dv_to_circular_squared, state_to_eci
+from ..parameters import OBJECTIVES as _OBJECTIVES
+from ..parameters import default
 from ..vehicle import FixedCoefficients
 from .spec import Bounds, Constraint, OCPSpec
 
@@ -94,7 +96,7 @@ class Limits:
         return tuple(k for k in self.PATH + self.INTEGRAL if getattr(self, k) is not None)
 
 
-OBJECTIVES = ("interface", "interface_sum", "mission")
+OBJECTIVES = _OBJECTIVES  # the registry's list (tradespace.parameters)
 
 
 def mission_cost_squared(x0, xf, tf, planet: Planet, parking_alt_m: float):
@@ -177,7 +179,7 @@ def limit_constraints(
 def skip_entry_spec(
     vehicle, planet: Planet = EARTH, limits: tuple[str, ...] = (),
     k_heating: float = K_SUTTON_GRAVES_PAPER, objective: str = "interface",
-    parking_alt_m: float = 500e3,
+    parking_alt_m: float = PARKING_ALT_M,
 ) -> OCPSpec:
     """Problem (28) for ``vehicle`` (any :class:`~tradespace.vehicle.Vehicle`).
 
@@ -254,11 +256,11 @@ class ControlBands:
     """Half-widths of the max-L/D bands (paper §III.F.3: arms near the max-L/D
     shape, α close to 9°, bank near 90°). Each band is intersected with the box."""
 
-    arm_deg: float = 5.0
+    arm_deg: float = default("arm_band_deg")
     alpha_center_deg: float = 9.0
-    alpha_deg: float = 1.0
+    alpha_deg: float = default("alpha_band_deg")
     bank_center_deg: float = 90.0
-    bank_deg: float = 30.0
+    bank_deg: float = default("bank_band_deg")
 
 
 @dataclass(frozen=True)
@@ -300,7 +302,7 @@ def max_ld_arm_centers_deg(n_arms: int, lo=18.0, hi=70.0) -> np.ndarray:
 
 
 def make_bounds(
-    vehicle, n_intervals: int, target: Target, mode: str = "free",
+    vehicle, n_intervals: int, target: Target, mode: str = default("mode"),
     mid_band_km: tuple[float, float] | None = None, bands: ControlBands = ControlBands(),
     boxes: SkipBoxes = SkipBoxes(), planet: Planet = EARTH, limits: Limits = Limits(),
 ) -> Bounds:

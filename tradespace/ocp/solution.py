@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..constants import DEG, K_SUTTON_GRAVES_PAPER, Planet
+from ..constants import DEG, INTERFACE_ALT_M, K_SUTTON_GRAVES_PAPER, Planet
 from ..dynamics import aero_forces, density
 from ..heating import dynamic_pressure, load_factor, sutton_graves, trajectory_metrics
 from ..orbit import interface_dv, mission_dv, plane_change_dv
@@ -135,7 +135,7 @@ def post_process(raw: RawResult, target, mode, vehicle, planet, ms: MultipleShoo
     t = np.linspace(0.0, tf, N + 1)
     d = interface_dv(tuple(X[0]), 0.0, tuple(X[-1]), tf, planet)
     di = float(d.delta_i)
-    pc130 = float(plane_change_dv(di, 130e3, planet))
+    pc130 = float(plane_change_dv(di, INTERFACE_ALT_M, planet))
     pcp = float(plane_change_dv(di, parking_alt_m, planet))
     mdv = mission_dv(tuple(X[0]), 0.0, tuple(X[-1]), tf, planet, parking_alt_m)
     ri = None

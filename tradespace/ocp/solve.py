@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..constants import EARTH, PARKING_ALT_M, Planet
+from ..parameters import default
 from .cache import BuildCache, as_build_cache, vehicle_key
 from .skip import ControlBands, Limits, SkipBoxes, Target, make_bounds, vehicle_params
 from .solution import SkipSolution, WarmStart
@@ -21,18 +22,18 @@ from .strategy import SolveJob, solve_problem
 class SolveOptions:
     """Discretisation, IPOPT limits and strategy switches of a SkipEntrySolver."""
 
-    n_intervals: int = 50
+    n_intervals: int = default("n_intervals")
     substeps: int = 1
     multistart: int = 1  # number of simulated guesses to try on a cold solve
-    max_iter: int = 400
-    max_wall_s: float | None = None
+    max_iter: int = default("max_iter")
+    max_wall_s: float | None = default("max_wall_s")
     warm_duals: bool = False
     smoothing: float = 1e-6
     reintegrate: bool = True
     parking_alt_m: float = PARKING_ALT_M
     target_tol_deg: float = 1e-4  # accepted |Δi − target| on a "success"
     seed_free_from_max_ld: bool = True  # free mode: start from the max-L/D-banded optimum
-    objective: str = "interface"  # or "mission" (skip.mission_cost_squared)
+    objective: str = default("objective")  # one of parameters.OBJECTIVES
     #: start cold solves, too, with the warm-start IPOPT set-up (zero multipliers), so a
     #: process builds one IPOPT instance; a failure is retried with the cold set-up
     one_solver: bool = False
@@ -64,7 +65,7 @@ class SkipEntrySolver:
                            boxes, self.planet, self.limits)
 
     def solve(
-        self, target: Target, *, vehicle=None, mode: str = "free",
+        self, target: Target, *, vehicle=None, mode: str = default("mode"),
         mid_band_km: tuple[float, float] | None = None, bands: ControlBands = ControlBands(),
         boxes: SkipBoxes = SkipBoxes(), warm: WarmStart | SkipSolution | dict | None = None,
         multistart: int | None = None,
@@ -86,7 +87,8 @@ class SkipEntrySolver:
 
 
 def solve_skip(target_deg: float, kind: str = "delta_i", vehicle=None, planet: Planet = EARTH,
-               mode: str = "free", options: SolveOptions | None = None, **kw) -> SkipSolution:
+               mode: str = default("mode"), options: SolveOptions | None = None,
+               **kw) -> SkipSolution:
     """One-call convenience: build (cached) and solve problem (28) for one target."""
     from ..aero import MorphingAeroshell
 

@@ -36,13 +36,14 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from ..parameters import default
 from .spec import Bounds, OCPSpec
 
 IPOPT_DEFAULTS = {
     "ipopt.tol": 1e-8,
     "ipopt.acceptable_tol": 1e-5,
     "ipopt.acceptable_iter": 10,
-    "ipopt.max_iter": 400,
+    "ipopt.max_iter": default("max_iter"),
     "ipopt.print_level": 0,
     "ipopt.sb": "yes",
     "ipopt.nlp_scaling_method": "none",

@@ -19,21 +19,22 @@ import time
 import numpy as np
 
 from ..constants import DEG, EARTH, INTERFACE_ALT_M
+from ..ocp.cache import DEFAULT_CACHE, DICT_KEY, BuildCache
+from ..ocp.skip import STATE_SCALE
 from ..schema import RESULT_FIELDS
 from .config import JobConfig
 from .tasks import JobResult
 
 
-def _build_cache(cache: dict | None):
-    """The process's cache of built NLPs, kept in the runner's per-process dict."""
-    return None if cache is None else cache
-
-
-def _built_s(cache) -> float:
-    """Seconds spent so far building NLPs held in ``cache``."""
-    if not cache:
-        return 0.0
-    return float(sum(getattr(ms, "build_s", 0.0) for ms in cache.values()))
+def _build_cache(cache: dict | None) -> BuildCache:
+    """The process's cache of built NLPs: kept in the runner's per-process scratch dict
+    (one entry of it), or the OCP layer's process-wide default without one."""
+    if cache is None:
+        return DEFAULT_CACHE
+    bc = cache.get(DICT_KEY)
+    if not isinstance(bc, BuildCache):
+        bc = cache[DICT_KEY] = BuildCache()
+    return bc
 
 
 def solve_job(params: dict, warm: dict | None = None, *,
@@ -41,7 +42,7 @@ def solve_job(params: dict, warm: dict | None = None, *,
     """Solve one job: its runs-row fields, its trajectory columns and its warm start."""
     t0 = time.perf_counter()
     build_cache = _build_cache(cache)
-    built_before = _built_s(build_cache)
+    built_before = build_cache.build_s
     try:
         config = JobConfig.from_params(params)
         sol = config.solve(config.solver(build_cache), warm)
@@ -53,7 +54,7 @@ def solve_job(params: dict, warm: dict | None = None, *,
         return JobResult(run)
     out = solution_result(sol)
     # build time this job paid for (0 when the process's cached solver served it)
-    out.run["build_s"] = _built_s(build_cache) - built_before
+    out.run["build_s"] = build_cache.build_s - built_before
     return out
 
 
@@ -85,7 +86,7 @@ def run_columns(sol) -> dict:
         "mid_alt_km": sol.mid_alt_km,
         "reint_max_defect": reint.max_defect if reint is not None else math.nan,
         # end-state error in scaled units, comparable with the per-interval defect
-        "reint_end_error": (float(np.max(np.abs(reint.end_error) / np.asarray(_state_scale())))
+        "reint_end_error": (float(np.max(np.abs(reint.end_error) / np.asarray(STATE_SCALE)))
                             if reint is not None else math.nan),
     }
     run = {k: float(v) for k, v in run.items()}
@@ -93,12 +94,6 @@ def run_columns(sol) -> dict:
                message=sol.message, iterations=int(sol.iterations), solve_s=float(sol.solve_s),
                build_s=float(sol.build_s))
     return run
-
-
-def _state_scale():
-    from ..ocp.skip import STATE_SCALE
-
-    return STATE_SCALE
 
 
 def _control_column(name: str) -> str:
@@ -128,7 +123,7 @@ def trajectory_columns(sol) -> dict:
         col = _control_column(name)
         cols[col] = Ue[:, i] / DEG if col.endswith("_deg") else Ue[:, i]
     cols["bank_deg"] = Ue[:, -1] / DEG
-    loads = sol.node_loads() if hasattr(sol, "node_loads") else _TEMP_node_loads(sol)
+    loads = sol.node_loads()
     cols["q_kpa"] = loads["q_pa"] / 1e3
     cols["heat_w_cm2"] = loads["heat_rate_w_m2"] / 1e4
     cols["g_load"] = loads["load_factor_g"]
@@ -157,18 +152,3 @@ def warm_from_trajectory(traj) -> dict:
     tf = float(cols["t_s"][-1] - cols["t_s"][0])
     return {"X": X.astype(float), "U": U.astype(float), "tf": tf}
 
-
-def _TEMP_node_loads(sol):  # until the ocp refactor lands (SkipSolution.node_loads)
-    from ..dynamics import aero_forces, density
-    from ..heating import load_factor, sutton_graves
-    X, U = sol.X, sol.U
-    Uq = np.vstack([U, U[-1:]])
-    rho = density(X[:, 0] - sol.planet.radius, sol.planet)
-    F = [aero_forces(tuple(X[k]), tuple(Uq[k, :-1]), sol.vehicle, sol.planet)
-         for k in range(X.shape[0])]
-    L = np.array([float(f.L) for f in F])
-    D = np.array([float(f.D) for f in F])
-    Y = np.array([float(f.Y) for f in F])
-    return {"q_pa": 0.5 * rho * X[:, 3] ** 2,
-            "heat_rate_w_m2": sutton_graves(rho, X[:, 3], sol.vehicle.nose_radius_m),
-            "load_factor_g": load_factor(L, D, Y, sol.vehicle.mass_kg, sol.planet.g_sl)}

@@ -119,7 +119,7 @@ def measure_sensitivity(data: StudyData, out_dir: Path, variants=VARIANTS,
     Each variant's solve at a Δi starts from the baseline solution at the same Δi,
     which starts from the stored trajectory (so the baseline reproduces the store).
     """
-    from ..ocp import WarmStart
+    from ..ocp import BuildCache, WarmStart
     from ..pipeline.jobsolve import run_columns, warm_from_trajectory
     from ..pipeline.rows import code_version
 
@@ -130,7 +130,7 @@ def measure_sensitivity(data: StudyData, out_dir: Path, variants=VARIANTS,
     base_solutions: dict[str, object] = {}
     rows = []
     t_all = time.perf_counter()
-    cache: dict = {}  # built NLPs, shared by the variants of one vehicle family
+    cache = BuildCache()  # built NLPs, shared by the variants of one vehicle family
     for variant in variants:
         if variant.heat_scale is not None:
             continue
