@@ -7,7 +7,7 @@ JOBS ?= 2
 REPORTS ?= reports
 REPORT := $(BIN)/tradespace report
 
-.PHONY: install test test-slow lint paper figures sensitivity trade limits bench validate clean
+.PHONY: install browser test test-slow lint paper figures sensitivity trade limits bench validate clean
 
 install: $(BIN)/tradespace
 
@@ -16,6 +16,14 @@ $(BIN)/tradespace: pyproject.toml
 	$(BIN)/pip install --upgrade pip
 	$(BIN)/pip install -e ".[dev]"
 	@touch $@
+
+# Debian's Chromium for the browser tests of the reports' explorer (needs root or sudo;
+# without it those tests skip locally, and fail in CI).
+browser:
+	@command -v chromium >/dev/null 2>&1 || { \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO env DEBIAN_FRONTEND=noninteractive apt-get update -qq && \
+	  $$SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; }
 
 test: install
 	$(BIN)/pytest -q

@@ -621,6 +621,15 @@ def build_report(study: Study, store: Store | str = "data", out: Path | str | No
     _pareto_section(b)
     _comparison_section(b)
     _failures_section(b)
+    from .explorer import EXPLORER_FILE, write_explorer
+
+    write_explorer(data, out)
+    b.add(Heading(2, "Explore"))
+    b.add(Para(f"[`{EXPLORER_FILE}`]({EXPLORER_FILE}): every run of the study in one "
+               "offline page: parallel coordinates over the swept parameters and results "
+               "(drag along an axis to filter), a linked scatter, the sortable and "
+               "filterable runs table (failed runs with their reason, the selection as "
+               "CSV), and each run's trajectory and controls on click."))
     b.add(Heading(2, "Files"))
     b.add(Para("Figures are in `figures/` as PNG and PDF; tables in `tables/` as CSV (full "
                "precision, equal to the store), Markdown and LaTeX (booktabs). Regenerate "

@@ -1,0 +1,249 @@
+"""``explorer.html`` as a person uses it, in a real headless Chromium: it loads offline
+with no console errors, plots exactly the store's successful runs, a mouse drag along a
+parallel-coordinates axis filters the table to exactly the matching rows, a click on a
+run draws its stored trajectory, and the CSV download is the selection. Plus the
+encoding: trajectories survive the 16-bit quantisation within its stated resolution."""
+
+from __future__ import annotations
+
+import base64
+import math
+import re
+
+import numpy as np
+import pandas as pd
+import pytest
+from browser import launch_chromium, require_browser
+
+from tradespace.report import build_report
+from tradespace.report import explorer as X
+from tradespace.runner import run_study
+from tradespace.schema import RESULT_FIELDS
+from tradespace.store import Store
+from tradespace.study import loads_study
+from tradespace.testing import closed_form_solve
+
+STUDY = """
+name = "explorer_trade"
+description = "A custom trade for the explorer tests"
+[vehicle]
+mass_kg = 1000.0
+[solver]
+n_intervals = 20
+[grid]
+delta_i_target_deg = [4, 8, 12]
+arm_length_m = [3.5, 4.5, 5.5]
+n_arms = [6, 8]
+"""
+
+
+def failing_at_12(params, warm=None, *, cache=None):
+    """The stand-in solver, failing every Δi = 12° job of the 6-arm design."""
+    out = closed_form_solve(params, warm, cache=cache)
+    if params["delta_i_target_deg"] == 12.0 and params["n_arms"] == 6:
+        out.run.update({k: math.nan for k in RESULT_FIELDS if k in out.run})
+        out.run.update(status="failed", solver_status="Infeasible_Problem_Detected",
+                       message="test: infeasible by construction")
+        out.trajectory = None
+    return out
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    root = tmp_path_factory.mktemp("explorer")
+    study = loads_study(STUDY)
+    run_study(study, root / "store", executor="serial", solver=failing_at_12)
+    build_report(study, root / "store", root / "out")
+    runs = pd.read_parquet(root / "store" / study.name / "runs")
+    traj = pd.read_parquet(root / "store" / study.name / "trajectories")
+    return {"study": study, "out": root / "out", "runs": runs, "traj": traj,
+            "store": root / "store"}
+
+
+@pytest.fixture(scope="module")
+def browser():
+    require_browser()
+    with launch_chromium() as b:
+        yield b
+
+
+@pytest.fixture(scope="module")
+def page(report, browser):
+    pg = browser.new_page(viewport={"width": 1400, "height": 1600})
+    errors = []
+    pg.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    requests = []
+    pg.on("request", lambda r: requests.append(r.url))
+    pg.goto((report["out"] / "explorer.html").as_uri())
+    pg.wait_for_function("window.tradespaceExplorer && tradespaceExplorer.state.ready",
+                         timeout=60_000)
+    pg.errors = errors
+    pg.requests = requests
+    yield pg
+
+
+# ---------------------------------------------------------------- no browser needed
+
+def test_payload_is_offline_and_complete(report):
+    html = (report["out"] / "explorer.html").read_text(encoding="utf-8")
+    assert not re.search(r"<script[^>]+src=", html)          # every script inline
+    assert not re.search(r"<(link|img|iframe)[^>]+(src|href)=[\"']https?://", html)
+    assert "explorer.html" in (report["out"] / "index.md").read_text(encoding="utf-8")
+    payload = X.explorer_payload(report["study"], report["runs"], report["traj"])
+    assert len(payload["runs"]["key"]) == len(report["runs"]) == 18
+    swept = [d["column"] for d in payload["dimensions"] if d["kind"] == "parameter"]
+    assert swept == ["delta_i_target_deg", "n_arms", "arm_length_m"]
+    ok = report["runs"][report["runs"].status == "ok"]
+    assert sorted(payload["trajectories"]["keys"]) == sorted(ok.key)
+
+
+def _decode(payload, key, channel):
+    t = payload["trajectories"]
+    j = t["keys"].index(key)
+    c = t["channels"][channel]
+    q = np.frombuffer(base64.b64decode(c["b64"]), dtype="<u2").astype(float)
+    q = q[t["offsets"][j]:t["offsets"][j + 1]]
+    return np.where(q == 65535, np.nan, c["lo"] + q / 65534 * c["span"]), c["span"]
+
+
+def test_trajectory_quantisation_within_resolution(report):
+    payload = X.explorer_payload(report["study"], report["runs"], report["traj"])
+    key = payload["trajectories"]["keys"][3]
+    nodes = report["traj"][report["traj"].key == key].sort_values("node")
+    for ch in ("alt_m", "speed_mps", "alpha_deg", "arm1_deg"):
+        got, span = _decode(payload, key, ch)
+        want = nodes[ch].to_numpy(float)
+        assert np.array_equal(np.isnan(got), np.isnan(want))       # nulls stay null
+        ok = ~np.isnan(want)
+        assert np.max(np.abs(got[ok] - want[ok]), initial=0.0) <= span / 65534 / 2 * 1.0001
+
+
+def test_trajectory_stride_keeps_first_and_last_nodes(report, monkeypatch):
+    monkeypatch.setattr(X, "TRAJECTORY_BUDGET_BYTES", 4_000)
+    payload = X.explorer_payload(report["study"], report["runs"], report["traj"])
+    t = payload["trajectories"]
+    assert t["stride"] > 1
+    key = t["keys"][0]
+    got, _ = _decode(payload, key, "t_s")
+    nodes = report["traj"][report["traj"].key == key].sort_values("node")
+    want = nodes.t_s.to_numpy()[(nodes.node % t["stride"] == 0) | (nodes.node == nodes.node.max())]
+    assert len(got) == len(want) < len(nodes)
+    assert got[0] == pytest.approx(want[0], abs=1e-6) and got[-1] == pytest.approx(want[-1], rel=1e-4)
+
+
+# ---------------------------------------------------------------- in Chromium
+
+def test_loads_without_errors_and_plots_every_successful_run(page, report):
+    assert page.errors == []
+    # offline: the page asks for nothing but itself (and its own blob/data URLs)
+    assert [u for u in page.requests if not u.startswith(("file:", "data:", "blob:"))] == []
+    runs = report["runs"]
+    assert page.evaluate("tradespaceExplorer.plotted()") == int((runs.status == "ok").sum()) == 15
+    assert page.evaluate("tradespaceExplorer.nRuns") == len(runs)
+    # the parallel coordinates and the scatter hold exactly those runs
+    assert page.evaluate("document.getElementById('parcoords').data[0].dimensions[0]"
+                         ".values.length") == 15
+    n_scatter = page.evaluate("document.getElementById('scatter').data"
+                              ".reduce((s, t) => s + t.x.length, 0)")
+    assert n_scatter == 15
+    assert page.locator("#runs tbody tr").count() == len(runs)
+    assert page.locator("#runs tbody tr.failed").count() == 3
+    assert "18 of 18 runs" in page.inner_text("#count")
+
+
+def _drag_axis(page, k, frac0, frac1):
+    box = page.evaluate(f"""() => {{
+        const r = document.querySelectorAll('#parcoords .axis-brush rect.background')[{k}]
+                  .getBoundingClientRect(); return [r.x, r.y, r.width, r.height]; }}""")
+    x, y, w, h = box
+    page.mouse.move(x + w / 2, y + frac0 * h)
+    page.mouse.down()
+    page.mouse.move(x + w / 2, y + (frac0 + frac1) / 2 * h, steps=6)
+    page.mouse.move(x + w / 2, y + frac1 * h, steps=6)
+    page.mouse.up()
+    page.wait_for_timeout(300)
+
+
+def test_brushing_filters_the_table_to_exactly_the_matching_rows(page, report):
+    dims = page.evaluate("tradespaceExplorer.data.dimensions.map(d => d.column)")
+    k = dims.index("dv_total_mps")
+    _drag_axis(page, k, 0.25, 0.65)           # a real mouse drag along the ΔV axis
+    lo, hi = page.evaluate(f"document.getElementById('parcoords').data[0]"
+                           f".dimensions[{k}].constraintrange")
+    runs = report["runs"]
+    expected = set(runs.key[(runs.status == "ok") & runs.dv_total_mps.between(lo, hi)])
+    assert 0 < len(expected) < 15
+    shown = set(page.eval_on_selector_all("#runs tbody tr", "rs => rs.map(r => r.dataset.key)"))
+    assert shown == expected
+    assert set(page.evaluate("tradespaceExplorer.filteredKeys()")) == expected
+    # the download is the selection: header plus one line per row, keys equal
+    csv = page.evaluate("tradespaceExplorer.csv()").strip().splitlines()
+    header = csv[0].split(",")
+    assert header[0] == "key" and len(csv) == len(expected) + 1
+    assert {line.split(",")[0] for line in csv[1:]} == expected
+    page.click("#clear")
+    page.wait_for_timeout(200)
+    assert page.locator("#runs tbody tr").count() == len(runs)
+
+
+def test_text_filter_by_column(page, report):
+    page.fill("#filter", "n_arms = 8, arm_length_m >= 4.5")
+    page.wait_for_timeout(500)
+    runs = report["runs"]
+    expected = set(runs.key[(runs.n_arms == 8) & (runs.arm_length_m >= 4.5)])
+    assert set(page.evaluate("tradespaceExplorer.filteredKeys()")) == expected
+    assert page.locator("#runs tbody tr").count() == len(expected) == 6
+    page.click("#clear")
+    page.wait_for_timeout(200)
+
+
+def test_clicking_a_run_draws_its_trajectory(page, report):
+    runs = report["runs"]
+    row = runs[(runs.status == "ok") & (runs.n_arms == 6)].iloc[0]
+    page.click(f"#runs tbody tr[data-key='{row.key}']")
+    page.wait_for_timeout(300)
+    nodes = report["traj"][report["traj"].key == row.key].sort_values("node")
+    assert page.evaluate("tradespaceExplorer.state.trajectoryPoints") == len(nodes) == 21
+    alt = page.evaluate("document.getElementById('trajectory').data[0].y")
+    span = nodes.alt_m.max() - nodes.alt_m.min()   # ≤ the channel's span over all runs
+    assert np.allclose(np.array(alt) * 1e3, nodes.alt_m, atol=max(span, 1.0) / 65534 + 1e-6)
+    # the controls panel has one line per arm of this 6-arm design, plus α and σ
+    names = page.evaluate("document.getElementById('controls').data.map(t => t.name)")
+    assert names == [f"arm{j}" for j in range(1, 7)] + ["α", "σ"]
+    assert row.key in page.inner_text("#run-title")
+    # a failed run says why and draws nothing
+    failed = runs[runs.status == "failed"].iloc[0]
+    page.click(f"#runs tbody tr[data-key='{failed.key}']")
+    page.wait_for_timeout(200)
+    assert "infeasible by construction" in page.inner_text("#run-title")
+    assert page.evaluate("tradespaceExplorer.state.trajectoryPoints") == 0
+
+
+def test_sorting_by_a_column(page, report):
+    page.click("#runs thead th[data-col='dv_total_mps']")
+    page.wait_for_timeout(200)
+    keys = page.eval_on_selector_all("#runs tbody tr", "rs => rs.map(r => r.dataset.key)")
+    runs = report["runs"].set_index("key")
+    dv = [runs.dv_total_mps[k] for k in keys]
+    finite = [v for v in dv if not math.isnan(v)]
+    assert finite == sorted(finite) and len(finite) == 15
+    assert all(math.isnan(v) for v in dv[15:])              # failed runs (no ΔV) last
+
+
+def test_index_html_loads_without_errors(report, browser):
+    pg = browser.new_page()
+    errors = []
+    pg.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.goto((report["out"] / "index.html").as_uri())
+    pg.wait_for_load_state("load")
+    assert errors == []
+    assert pg.locator("img").count() >= 1
+    assert pg.locator("a[href='explorer.html']").count() == 1
+
+
+def test_store_rows_equal_the_study(report):
+    """Sanity of the fixture itself: the store holds the 18 grid points, 3 failed."""
+    runs = Store(report["store"]).read_runs(report["study"].name)
+    assert len(runs) == 18 and int((runs.status == "failed").sum()) == 3

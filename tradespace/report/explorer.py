@@ -1,0 +1,191 @@
+"""``explorer.html``: one self-contained, offline page to explore a study's results.
+
+Parallel coordinates over the swept parameters and the key results (drag along an axis
+to brush a range), a linked scatter with selectable axes, hover text with a run's
+parameters and results, a sortable and filterable table of every run (failed runs
+included, with their reason), the filtered selection as CSV, and a click on a run (in
+the table or the scatter) draws its trajectory (altitude, speed, flight-path angle,
+heat rate) and controls (arms, α, σ).
+
+The page embeds Plotly.js from the ``plotly`` Python package (never a CDN), the runs as
+columnar JSON, and every successful run's trajectory quantised to 16 bits per value
+(per-channel range; resolution 1/65535 of it) and base64-encoded; studies so large that
+the trajectories would exceed :data:`TRAJECTORY_BUDGET_BYTES` keep every k-th node
+(first and last always). ``window.tradespaceExplorer`` exposes the page's state for
+tests and scripting.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..parameters import PARAMS
+
+EXPLORER_FILE = "explorer.html"
+
+#: Results shown as parallel-coordinate axes and scatter choices (when present).
+RESULT_DIMENSIONS = (
+    ("dv_total_mps", "ΔV total (m/s)", "ΔV (m/s)"),
+    ("savings_parking_pct", "saving vs parking (%)", "saving (%)"),
+    ("dv_mission_mps", "ΔV mission (m/s)", "ΔV mission"),
+    ("peak_heat_w_cm2", "peak heat rate (W/cm²)", "q̇ max (W/cm²)"),
+    ("heat_load_kj_cm2", "heat load (kJ/cm²)", "heat load"),
+    ("max_g", "max load factor (g)", "n max (g)"),
+    ("max_q_kpa", "max q (kPa)", "q max (kPa)"),
+    ("duration_s", "duration (s)", "duration (s)"),
+    ("delta_i_deg", "Δi achieved (deg)", "Δi (deg)"),
+)
+#: Short axis names of swept parameters on the parallel coordinates.
+SHORT = {"delta_i_target_deg": "Δi target", "heading_target_deg": "ψ_f target",
+         "n_arms": "N arms", "arm_length_m": "L (m)", "nose_radius_m": "r_n (m)",
+         "mass_kg": "m (kg)", "mid_alt_min_km": "band min", "mid_alt_max_km": "band max"}
+#: Columns of the runs table (besides the swept parameters and the results above).
+TABLE_EXTRA = ("key", "status", "solver_status", "iterations", "solve_s", "message")
+#: Trajectory channels embedded per run (controls are null at the last node).
+TRAJ_CHANNELS = ("t_s", "alt_m", "speed_mps", "fpa_deg", "heat_w_cm2", "alpha_deg",
+                 "bank_deg")
+#: Upper bound on the embedded trajectory data (base64 text) [bytes].
+TRAJECTORY_BUDGET_BYTES = 10_000_000
+
+_NAN_CODE = 65535  # quantised value meaning "null"
+
+
+def _label(name: str) -> str:
+    p = PARAMS.get(name)
+    if p is None:
+        return name
+    unit = p.unit.replace("^2", "²")
+    return f"{name} ({unit})" if unit else name
+
+
+def swept_columns(study, runs: pd.DataFrame) -> list[str]:
+    """Runs columns of the study's swept parameters (a band axis gives its two edges)."""
+    cols = []
+    for axis in study.axes:
+        cols += [c for c in PARAMS[axis].columns if c in runs]
+    return cols
+
+
+def _json_value(v):
+    if v is None:
+        return None
+    if isinstance(v, (float, np.floating)):
+        return None if not math.isfinite(float(v)) else float(f"{float(v):.6g}")
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (np.bool_, bool)):
+        return bool(v)
+    if isinstance(v, pd.Timestamp):
+        return v.isoformat()
+    return v if isinstance(v, (int, str)) else str(v)
+
+
+def _columnar(frame: pd.DataFrame) -> dict[str, list]:
+    return {c: [_json_value(v) for v in frame[c].tolist()] for c in frame.columns}
+
+
+def _encode_trajectories(traj: pd.DataFrame, keys: list[str]) -> dict:
+    """Every run's nodes as quantised uint16 channels, one base64 blob per channel."""
+    if traj is None or traj.empty or not keys:
+        return {"keys": [], "offsets": [0], "channels": {}, "stride": 1}
+    traj = traj[traj.key.isin(keys)].sort_values(["key", "node"])
+    arms = sorted((c for c in traj.columns if c.startswith("arm") and c.endswith("_deg")),
+                  key=lambda c: int(c[3:-4]))
+    arms = [c for c in arms if traj[c].notna().any()]
+    channels = [c for c in TRAJ_CHANNELS if c in traj.columns] + arms
+    n_values = len(traj) * len(channels)
+    stride = max(1, math.ceil(n_values * 2 * 4 / 3 / TRAJECTORY_BUDGET_BYTES))
+    if stride > 1:
+        last = traj.groupby("key").node.transform("max")
+        traj = traj[(traj.node % stride == 0) | (traj.node == last)]
+    order = {k: i for i, k in enumerate(keys)}
+    traj = traj.assign(_o=traj.key.map(order)).sort_values(["_o", "node"])
+    counts = traj.groupby("_o", sort=True).size()
+    present = [keys[i] for i in counts.index]
+    offsets = np.concatenate([[0], np.cumsum(counts.to_numpy())]).tolist()
+    enc = {}
+    for c in channels:
+        x = traj[c].to_numpy(dtype=float)
+        finite = np.isfinite(x)
+        lo = float(np.min(x[finite])) if finite.any() else 0.0
+        hi = float(np.max(x[finite])) if finite.any() else 1.0
+        span = hi - lo if hi > lo else 1.0
+        q = np.full(x.shape, _NAN_CODE, dtype="<u2")
+        q[finite] = np.round((x[finite] - lo) / span * (_NAN_CODE - 1)).astype("<u2")
+        enc[c] = {"lo": lo, "span": span, "b64": base64.b64encode(q.tobytes()).decode()}
+    return {"keys": present, "offsets": offsets, "channels": enc, "stride": stride,
+            "arms": arms}
+
+
+def explorer_payload(study, runs: pd.DataFrame, trajectories: pd.DataFrame | None) -> dict:
+    """The data the page embeds: dimensions, the runs table and the trajectories."""
+    runs = runs.reset_index(drop=True)
+    swept = swept_columns(study, runs)
+    results = [r for r in RESULT_DIMENSIONS if r[0] in runs]
+    table_cols = list(dict.fromkeys(
+        [c for c in TABLE_EXTRA[:2] if c in runs] + swept + [r[0] for r in results]
+        + [c for c in TABLE_EXTRA[2:] if c in runs]))
+    ok_keys = runs.key[runs.status == "ok"].tolist()
+    dims = []
+    for c in swept:
+        values = runs[c]
+        categorical = values.dtype == object or PARAMS.get(c) is not None and \
+            PARAMS[c].kind in ("choice", "bool")
+        dims.append({"column": c, "label": _label(c), "short": SHORT.get(c, c),
+                     "kind": "parameter", "categorical": bool(categorical)})
+    dims += [{"column": c, "label": lab, "short": short, "kind": "result",
+              "categorical": False} for c, lab, short in results]
+    return {
+        "study": study.name,
+        "description": study.description,
+        "dimensions": dims,
+        "columns": table_cols,
+        "runs": _columnar(runs[table_cols]),
+        "trajectories": _encode_trajectories(trajectories, ok_keys),
+    }
+
+
+def _asset(name: str) -> str:
+    return resources.files("tradespace.report").joinpath(name).read_text(encoding="utf-8")
+
+
+def _plotly_js() -> str:
+    from plotly.offline import get_plotlyjs
+
+    return get_plotlyjs()
+
+
+def explorer_html(study, runs: pd.DataFrame, trajectories: pd.DataFrame | None) -> str:
+    """The self-contained page (Plotly.js, data and the explorer's own script inline)."""
+    payload = json.dumps(explorer_payload(study, runs, trajectories), allow_nan=False,
+                         separators=(",", ":")).replace("</", "<\\/")
+    title = f"Explorer: {study.name}"
+    return (
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n"
+        f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
+        f"<title>{_escape(title)}</title>\n<style>{_asset('explorer.css')}</style>\n"
+        f"<script>{_plotly_js()}</script>\n</head><body>\n"
+        f"<script id=\"tradespace-data\" type=\"application/json\">{payload}</script>\n"
+        f"{_asset('explorer_body.html')}\n"
+        f"<script>{_asset('explorer.js')}</script>\n</body></html>\n"
+    )
+
+
+def _escape(text: str) -> str:
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
+def write_explorer(data, out: Path) -> Path:
+    """Write ``out/explorer.html`` for a loaded study (:class:`StudyData`)."""
+    ok = data.runs.key[data.runs.status == "ok"].tolist()
+    traj = data.store.read_trajectories(data.study.name, ok) if ok else None
+    path = Path(out) / EXPLORER_FILE
+    path.write_text(explorer_html(data.study, data.runs, traj), encoding="utf-8")
+    return path
