@@ -105,16 +105,48 @@ class LazyGroup(TyperGroup):
         return cmd
 
 
+#: Exit codes of every command (also in the README's CLI section).
+EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_STORE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_CODES_HELP = (
+    "Exit codes: 0 all done and ok; 1 some jobs failed (run: --allow-failures exits 0), "
+    "or a report has nothing to show; 2 bad input (study file, options, query); "
+    "3 store fault (missing or not a directory, unreadable or foreign file, permissions, "
+    "disk full); 130 interrupted (run again to resume).")
+
 app = typer.Typer(
     name="tradespace",
     cls=LazyGroup,
     help="Trade studies of shape-morphing aeroshells for skip-entry plane change: run "
-         "sweeps of optimal-control solves into a Parquet results store and query them.",
+         "sweeps of optimal-control solves into a Parquet results store and query them."
+         "\n\n" + EXIT_CODES_HELP,
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_show_locals=False,
     context_settings={"help_option_names": ["-h", "--help"]},
 )
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("tradespace")
+    except PackageNotFoundError:  # pragma: no cover - not installed
+        return "unknown"
+
+
+def _version_callback(value: bool):
+    if value:
+        typer.echo(f"tradespace {_version()}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: bool = typer.Option(False, "--version", callback=_version_callback,
+                                 is_eager=True, help="Print the version and exit."),
+):
+    """Trade studies of shape-morphing aeroshells for skip-entry plane change."""
+
 
 #: ``--executor`` choices: the runner's executor registry.
 ExecutorName = enum.Enum("ExecutorName", {k: k for k in sorted(EXECUTORS)}, type=str)
@@ -127,6 +159,9 @@ EXECUTOR_OPT = typer.Option(
          "cluster (a LocalCluster on this machine, or the one at --scheduler).")
 STORE_OPT = typer.Option(Path("data"), "--store", "-s", metavar="DIR",
                          help="Results store directory; the study lives in DIR/NAME/.")
+MAX_JOBS_OPT = typer.Option(
+    None, "--max-jobs", min=1, metavar="N",
+    help="Refuse studies of more than N jobs (default 1000000), before expanding them.")
 
 
 def _fail(message: str, code: int = 1):
@@ -136,25 +171,39 @@ def _fail(message: str, code: int = 1):
 
 @contextlib.contextmanager
 def _errors():
-    """Turn library errors into a one-line message and an exit code (2: bad input)."""
+    """Turn library errors into a one-line message and an exit code (2: bad input,
+    3: store fault)."""
     from .pipeline.tasks import RunnerError
-    from .store import QueryError, StoreError
+    from .store import QueryError, StoreError, io_error
     from .study import StudyError
 
     try:
         yield
     except StudyError as exc:
-        _fail(str(exc), 2)
+        _fail(str(exc), EXIT_INPUT)
     except QueryError as exc:
-        _fail(str(exc), 2)
-    except (StoreError, RunnerError) as exc:
-        _fail(str(exc), 1)
+        _fail(str(exc), EXIT_INPUT)
+    except StoreError as exc:
+        _fail(str(exc), EXIT_STORE)
+    except RunnerError as exc:
+        _fail(str(exc), EXIT_FAILED)
+    except OSError as exc:   # anything the store did not name itself
+        _fail(str(io_error(exc)), EXIT_STORE)
 
 
-def _load(path: Path):
-    from .study import load_study
+def _load(path: Path, max_jobs: int | None = None):
+    from .study import MAX_JOBS, load_study
 
-    return load_study(path)
+    return load_study(path, max_jobs=max_jobs or MAX_JOBS)
+
+
+def _store(path: Path):
+    """The store at ``path``, which must exist (readers)."""
+    from .store import Store
+
+    st = Store(path)
+    st.check_readable()
+    return st
 
 
 def _raise_interrupt(signum, frame):
@@ -186,10 +235,16 @@ def run_cmd(
     kill_margin: float | None = typer.Option(
         None, "--kill-margin", hidden=True, min=0.0,
         help="Seconds beyond a job's max_wall_s before its worker is killed."),
+    max_jobs: int | None = MAX_JOBS_OPT,
+    allow_failures: bool = typer.Option(
+        False, "--allow-failures",
+        help="Exit 0 even if some jobs of the study failed (default: exit 1)."),
 ):
     """Run a study's jobs that are not in the store yet (resumable: re-run to continue).
 
     Each result is stored as soon as it is done; Ctrl-C or kill loses nothing finished.
+    Exits 0 when every job of the study is stored and ok, 1 when some failed (unless
+    --allow-failures), 2 on bad input, 3 on a store fault, 130 when interrupted.
     """
     from .pipeline.executors.base import make_executor
     from .pipeline.run import run_study
@@ -198,9 +253,9 @@ def run_cmd(
     if scheduler is not None and executor.value != "dask":
         _fail("--scheduler needs --executor dask", 2)
     with _errors():
-        study = _load(study_file)
+        study = _load(study_file, max_jobs)
         if dry_run:
-            typer.echo(plan_text(study, store, retry_failed=retry_failed))
+            typer.echo(plan_text(study, store, retry_failed=retry_failed, n_workers=jobs))
             return
         previous = None
         with contextlib.suppress(ValueError):  # not in the main thread
@@ -218,7 +273,12 @@ def run_cmd(
                 signal.signal(signal.SIGTERM, previous)
     typer.echo(summary.format())
     if summary.interrupted:
-        raise typer.Exit(130)
+        raise typer.Exit(EXIT_INTERRUPTED)
+    if summary.already_failed + summary.failed and not allow_failures:
+        typer.echo(f"error: {summary.already_failed + summary.failed} jobs of the study "
+                   "failed (see above or tradespace status); --retry-failed re-runs them, "
+                   "--allow-failures exits 0", err=True)
+        raise typer.Exit(EXIT_FAILED)
 
 
 @app.command("status")
@@ -226,12 +286,14 @@ def status_cmd(
     study_file: Path = STUDY_ARG,
     store: Path = STORE_OPT,
     as_json: bool = typer.Option(False, "--json", help="Print the status as JSON."),
+    max_jobs: int | None = MAX_JOBS_OPT,
 ):
     """Done / failed / pending jobs of a study, with the reasons of the failures."""
     from .pipeline.status import study_status
 
     with _errors():
-        st = study_status(_load(study_file), store)
+        study = _load(study_file, max_jobs)
+        st = study_status(study, _store(store))
     typer.echo(json.dumps(st.to_dict(), indent=2) if as_json else st.format())
 
 
@@ -242,18 +304,28 @@ def show_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the runs row as JSON."),
     trajectory: bool = typer.Option(False, "--trajectory", "-t",
                                     help="Also print the trajectory nodes."),
+    study_name: str | None = typer.Option(
+        None, "--study", metavar="NAME",
+        help="Only this study's runs (when a key is stored in several studies)."),
 ):
     """One run's parameters, results and solver record."""
-    from .store import Store, format_run
+    from .store import format_run
 
     with _errors():
-        st = Store(store)
-        found = st.find(key)
+        st = _store(store)
+        if study_name is not None and study_name not in st.studies():
+            _fail(f"no study {study_name!r} in {store} (studies: "
+                  f"{', '.join(st.studies()) or 'none'})", EXIT_INPUT)
+        found = st.find(key, study=study_name)
         if not found:
-            _fail(f"no run with key {key!r} in {store}")
+            _fail(f"no run with key {key!r} in {store}", EXIT_FAILED)
         if len({row["key"] for _, row in found}) > 1:
             keys = ", ".join(sorted({row["key"] for _, row in found})[:10])
-            _fail(f"key prefix {key!r} is ambiguous: {keys}")
+            _fail(f"key prefix {key!r} is ambiguous: {keys}", EXIT_INPUT)
+        if len(found) > 1 and not as_json:
+            studies = ", ".join(sorted(study for study, _ in found))
+            typer.echo(f"note: key {found[0][1]['key']} is stored in {len(found)} studies "
+                       f"({studies}); --study NAME shows one", err=True)
         for study, row in found:
             traj = st.read_trajectory(study, row["key"])
             if as_json:
@@ -292,23 +364,34 @@ def query_cmd(
     store: Path = STORE_OPT,
     where: str | None = typer.Option(
         None, "--where", "-w", metavar="SQL",
-        help="DuckDB filter, e.g. \"status = 'ok' AND savings_pct > 30\"."),
+        help="DuckDB filter expression over the runs columns, e.g. \"status = 'ok' AND "
+             "savings_pct > 30\" (run in a sandbox: no files, subqueries or statements)."),
     columns: list[str] | None = COLUMNS_OPT,
     sort: str | None = typer.Option(
-        None, "--sort", metavar="SQL", help="ORDER BY expression, e.g. 'dv_total_mps DESC'."),
+        None, "--sort", metavar="COLUMNS",
+        help="Sort columns, each optionally ASC/DESC, e.g. 'dv_total_mps DESC, key' "
+             "(default: the study's grid order)."),
     limit: int | None = typer.Option(
         None, "--limit", "-n", min=0, help="At most this many rows (terminal default 50)."),
     csv: Path | None = CSV_OPT,
     all_rows: bool = typer.Option(
         False, "--all", help="Include stored rows whose keys are not in the study's grid."),
+    max_jobs: int | None = MAX_JOBS_OPT,
 ):
     """Query a study's runs (DuckDB SQL filters); print them or write CSV."""
     import pandas as pd
 
-    from .store import Store, query_runs
+    from .store import query_runs
 
+    if csv is not None:
+        parent = csv.parent if str(csv.parent) else Path(".")
+        if csv.is_dir():
+            _fail(f"--csv {csv}: is a directory; give a file name", EXIT_INPUT)
+        if not parent.is_dir():
+            _fail(f"--csv {csv}: directory {parent} does not exist; create it or give "
+                  "another path", EXIT_INPUT)
     with _errors():
-        study = _load(study_file)
+        study = _load(study_file, max_jobs)
         cols = [c.strip() for item in (columns or []) for c in item.split(",") if c.strip()]
         if cols == ["all"]:
             cols = []
@@ -319,11 +402,15 @@ def query_cmd(
             cols = list(dict.fromkeys([_DEFAULT_COLUMNS[0], _DEFAULT_COLUMNS[1], *axes,
                                        *_DEFAULT_COLUMNS[2:]]))
         display_limit = limit if limit is not None or csv is not None else 50
-        df = query_runs(Store(store), study.name, where=where, columns=cols or None,
-                        keys=None if all_rows else list(study.by_key), order_by=sort,
-                        limit=limit)
+        grid = list(study.iter_keys())
+        df = query_runs(_store(store), study.name, where=where, columns=cols or None,
+                        keys=None if all_rows else grid, order_by=sort, limit=limit,
+                        grid_order=grid)
     if csv is not None:
-        df.to_csv(csv, index=False)
+        try:
+            df.to_csv(csv, index=False)
+        except OSError as exc:
+            _fail(f"--csv {csv}: cannot write: {exc.strerror or exc}", EXIT_INPUT)
         typer.echo(f"wrote {len(df)} rows to {csv}")
         return
     shown = df if display_limit is None else df.head(display_limit)

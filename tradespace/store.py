@@ -46,8 +46,10 @@ from __future__ import annotations
 
 import contextlib
 import difflib
+import errno
 import json
 import os
+import re
 import secrets
 import time
 from collections.abc import Iterable, Sequence
@@ -91,6 +93,90 @@ class StoreLocked(StoreError):
     """Another process is writing this study."""
 
 
+class StoreCorrupt(StoreError):
+    """A file in the store is not a readable Parquet file of this store's tables."""
+
+
+class StoreIOError(StoreError):
+    """The store cannot be read or written (permissions, a full disk, a bad path)."""
+
+
+#: Columns a file of each table must have (a Parquet file without them is foreign).
+_REQUIRED = {RUNS: ("key", "status"), HISTORY: ("key", "status"),
+             TRAJECTORIES: ("key", "node")}
+
+
+def _short(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return (text[0] if text else type(exc).__name__)[:200]
+
+
+def corrupt_file_error(path: Path, detail: str) -> StoreCorrupt:
+    """The one-line error for an unreadable or foreign file of the store."""
+    return StoreCorrupt(f"{path}: not a readable results file ({detail}); move it out of "
+                        "the store (the jobs it held will simply run again) and retry")
+
+
+def io_error(exc: OSError, path: str | os.PathLike | None = None) -> StoreIOError:
+    """The one-line error for an OS error on the store, with what to do."""
+    where = exc.filename or path or "store"
+    what = exc.strerror or _short(exc)
+    if exc.errno == errno.ENOSPC:
+        hint = ("free some space (or use another --store) and run again: finished jobs are "
+                "kept and the run resumes")
+    elif exc.errno == errno.EROFS:
+        hint = "the file system is read-only: use a writable --store"
+    elif isinstance(exc, PermissionError) or exc.errno in (errno.EACCES, errno.EPERM):
+        hint = "check the permissions of the store directory (or use another --store)"
+    elif isinstance(exc, (NotADirectoryError, FileExistsError)):
+        hint = "--store must be a directory"
+    else:
+        hint = "check the store directory"
+    return StoreIOError(f"{where}: {what}; {hint}")
+
+
+def _diagnose(files: Sequence[Path], table: str | None = None) -> StoreError | None:
+    """The first file among ``files`` that cannot be read in full or lacks a required
+    column of its table, as a one-line error (None if all are fine)."""
+    for p in files:
+        required = _REQUIRED.get(table or Path(p).parent.name, ("key",))
+        try:
+            f = pq.ParquetFile(p)
+            names = f.schema_arrow.names
+            for c in required:
+                if c not in names:
+                    return corrupt_file_error(p, f"no {c!r} column: not a file of this "
+                                              "store")
+            f.read()
+        except FileNotFoundError:
+            continue
+        except PermissionError as exc:
+            return io_error(exc, p)
+        except (pa.ArrowException, OSError, ValueError) as exc:
+            return corrupt_file_error(p, _short(exc))
+    return None
+
+
+@contextlib.contextmanager
+def _reading(files: Sequence[Path] | Path, table: str | None = None):
+    """Turn an Arrow or OS error while reading ``files`` into a one-line store error
+    naming the bad file (a vanished file, FileNotFoundError, passes: callers retry)."""
+    try:
+        yield
+    except (FileNotFoundError, StoreError):
+        raise
+    except PermissionError as exc:
+        raise io_error(exc, files if isinstance(files, Path) else None) from None
+    except (pa.ArrowException, OSError, ValueError, KeyError) as exc:
+        files = [files] if isinstance(files, Path) else list(files)
+        err = _diagnose(files, table)
+        if err is not None:
+            raise err from None
+        if len(files) == 1:
+            raise corrupt_file_error(files[0], _short(exc)) from None
+        raise
+
+
 # ---------------------------------------------------------------- file primitives
 
 def _fsync_dir(directory: Path) -> None:
@@ -129,6 +215,10 @@ def write_parquet_atomic(table: pa.Table, directory: Path, name: str, *,
             if durable:
                 _sync_file(f.fileno())
         os.replace(tmp, final)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise io_error(exc, final) from None
     except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()
@@ -152,13 +242,16 @@ def _is_data_file(p: Path) -> bool:
 
 def _listing(directory: Path) -> tuple[list[Path], list[Path]]:
     """(live files in time order, files replaced by a compacted file that still exist)."""
-    if not directory.is_dir():
-        return [], []
-    files = sorted(p for p in directory.iterdir() if _is_data_file(p))
+    try:
+        if not directory.is_dir():
+            return [], []
+        files = sorted(p for p in directory.iterdir() if _is_data_file(p))
+    except PermissionError as exc:
+        raise io_error(exc, directory) from None
     replaced = set()
     for p in files:
         if "-c-" in p.name:
-            with contextlib.suppress(FileNotFoundError):
+            with contextlib.suppress(FileNotFoundError), _reading(p):
                 replaced.update(_replaced_by(str(p)))
     live = [p for p in files if p.name not in replaced]
     return live, [p for p in files if p.name in replaced]
@@ -186,14 +279,23 @@ def read_table(files: Sequence[Path], schema: pa.Schema, filter=None) -> pa.Tabl
     """
     if not files:
         return schema.empty_table()
-    try:
-        t = ds.dataset([str(p) for p in files], schema=schema, format="parquet").to_table(
-            filter=filter)
-        return t.replace_schema_metadata(schema.metadata)
-    except (pa.ArrowInvalid, pa.ArrowTypeError, pa.ArrowNotImplementedError):
-        tables = [align(pq.read_table(p), schema) for p in files]
-        t = pa.concat_tables(tables)
-        return t if filter is None else t.filter(filter)
+    with _reading(files):
+        try:
+            t = ds.dataset([str(p) for p in files], schema=schema,
+                           format="parquet").to_table(filter=filter)
+            t = t.replace_schema_metadata(schema.metadata)
+        except (pa.ArrowInvalid, pa.ArrowTypeError, pa.ArrowNotImplementedError):
+            tables = []
+            for p in files:
+                with _reading(p):
+                    tables.append(align(pq.read_table(p), schema))
+            t = pa.concat_tables(tables)
+            t = t if filter is None else t.filter(filter)
+    if "key" in t.column_names and t.column("key").null_count:   # a foreign file
+        err = _diagnose(files)
+        if err is not None:
+            raise err
+    return t
 
 
 def _retrying(fn, attempts: int = 5):
@@ -284,8 +386,11 @@ def _dedupe_nodes(table: pa.Table) -> pa.Table:
 
 def _keys_of(files: Sequence[Path]) -> pa.Array:
     """The key column of some files, as one flat string array."""
-    chunks = [c.cast(pa.string()) for p in files
-              for c in pq.read_table(p, columns=["key"]).column("key").chunks]
+    chunks = []
+    for p in files:
+        with _reading(p):
+            chunks += [c.cast(pa.string())
+                       for c in pq.read_table(p, columns=["key"]).column("key").chunks]
     return pa.concat_arrays(chunks) if chunks else pa.array([], type=pa.string())
 
 
@@ -303,6 +408,22 @@ class Store:
 
     def study_dir(self, study: str) -> Path:
         return self.root / study
+
+    def check_readable(self) -> None:
+        """Raise :class:`StoreIOError` if the store directory does not exist or is not a
+        directory (readers would otherwise see an empty store)."""
+        if not self.root.exists():
+            raise StoreIOError(f"store {self.root} does not exist: give the results "
+                               "directory with --store DIR (run a study to create it)")
+        if not self.root.is_dir():
+            raise StoreIOError(f"store {self.root} is not a directory: give the results "
+                               "directory with --store DIR")
+
+    def check_writable_root(self) -> None:
+        """Raise :class:`StoreIOError` if the store path exists but is not a directory."""
+        if self.root.exists() and not self.root.is_dir():
+            raise StoreIOError(f"store {self.root} is not a directory: give the results "
+                               "directory with --store DIR")
 
     def table_dir(self, study: str, table: str) -> Path:
         return self.root / study / table
@@ -342,7 +463,7 @@ class Store:
         """The widest trajectories schema among the study's files (8 arms if none)."""
         width = 0
         for p in self.live_files(study, TRAJECTORIES):
-            with contextlib.suppress(FileNotFoundError):
+            with contextlib.suppress(FileNotFoundError), _reading(p):
                 width = max(width, n_arm_columns_of(pq.read_schema(p)))
         return trajectory_schema(width or 8)
 
@@ -371,14 +492,16 @@ class Store:
         """The nodes of one run (empty if it has none)."""
         return self.read_trajectories(study, [key]).reset_index(drop=True)
 
-    def find(self, key_prefix: str) -> list[tuple[str, pd.Series]]:
-        """Runs whose key starts with ``key_prefix``, in every study: [(study, row)]."""
+    def find(self, key_prefix: str, study: str | None = None
+             ) -> list[tuple[str, pd.Series]]:
+        """Runs whose key starts with ``key_prefix``, in every study (or in ``study``):
+        [(study, row)]."""
         out = []
-        for study in self.studies():
-            t = self.read_runs_table(study)
+        for name in ([study] if study is not None else self.studies()):
+            t = self.read_runs_table(name)
             mask = pc.starts_with(t.column("key"), key_prefix)
             for _, row in t.filter(mask).to_pandas().iterrows():
-                out.append((study, row))
+                out.append((name, row))
         return out
 
     # -- writing
@@ -405,9 +528,12 @@ class StudyWriter:
         self.runs_dir = self.dir / RUNS
         self.traj_dir = self.dir / TRAJECTORIES
         self.history_dir = self.dir / HISTORY
-        for d in (self.runs_dir, self.traj_dir, self.history_dir):
-            d.mkdir(parents=True, exist_ok=True)
-        self._lock_file = self._acquire_lock()
+        try:
+            for d in (self.runs_dir, self.traj_dir, self.history_dir):
+                d.mkdir(parents=True, exist_ok=True)
+            self._lock_file = self._acquire_lock()
+        except OSError as exc:
+            raise io_error(exc, self.dir) from None
         try:
             existing = n_arm_columns_of(store.trajectory_schema(study)) \
                 if store.live_files(study, TRAJECTORIES) else 0
@@ -420,6 +546,9 @@ class StudyWriter:
             #: tables of the part files this writer wrote and has not compacted yet
             self._written: dict[str, dict[str, pa.Table]] = {RUNS: {}, TRAJECTORIES: {}}
             self.last_repair = self.repair()
+        except OSError as exc:
+            self._release_lock()
+            raise io_error(exc, self.dir) from None
         except BaseException:
             self._release_lock()
             raise
@@ -455,8 +584,9 @@ class StudyWriter:
     def __enter__(self) -> StudyWriter:
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, *exc) -> None:
+        # after an error (e.g. a full disk) only release the lock: the next open repairs
+        self.close(compact=exc_type is None)
 
     def close(self, *, compact: bool = True) -> None:
         """Compact (if anything was written) and release the lock."""
@@ -468,6 +598,8 @@ class StudyWriter:
             if self.durable:
                 for d in (self.runs_dir, self.traj_dir, self.history_dir):
                     _fsync_dir(d)
+        except OSError as exc:
+            raise io_error(exc, self.dir) from None
         finally:
             self._release_lock()
 
@@ -510,8 +642,11 @@ class StudyWriter:
         live, _ = _listing(directory)
         if any("-p-" in p.name for p in live) or len(live) > 1:
             return True
-        return any(not pq.read_schema(p).remove_metadata().equals(schema.remove_metadata())
-                   for p in live)
+        for p in live:
+            with _reading(p):
+                if not pq.read_schema(p).remove_metadata().equals(schema.remove_metadata()):
+                    return True
+        return False
 
     def _committed_keys(self) -> pa.Array:
         return _keys_of(self.store.live_files(self.study, RUNS))
@@ -604,7 +739,10 @@ class StudyWriter:
     def maybe_compact(self) -> bool:
         """Merge the per-job parts once ``compact_every`` of them have accumulated."""
         if self._parts >= self.compact_every:
-            self.compact(full=False)
+            try:
+                self.compact(full=False)
+            except OSError as exc:
+                raise io_error(exc, self.dir) from None
             return True
         return False
 
@@ -652,19 +790,127 @@ class QueryError(StoreError):
     """A bad column name or SQL filter."""
 
 
-def query_runs(store: Store, study: str, *, where: str | None = None,
-               columns: Sequence[str] | None = None, keys: Iterable[str] | None = None,
-               order_by: str | None = None, limit: int | None = None) -> pd.DataFrame:
-    """Runs of a study filtered with DuckDB SQL.
+#: Keywords refused in ``--where``: a filter is an expression over the runs columns, not
+#: a query of its own (no subqueries, no other tables, no second statement).
+_FORBIDDEN_KEYWORDS = frozenset({
+    "select", "from", "table", "with", "union", "except", "intersect", "values",
+    "summarize", "describe", "show", "pivot", "unpivot", "copy", "attach", "detach",
+    "install", "load", "set", "reset", "pragma", "create", "drop", "alter", "insert",
+    "update", "delete", "call", "export", "import", "use", "checkpoint", "vacuum",
+    "begin", "commit", "rollback", "prepare", "execute", "into", "returning", "lateral",
+    "join", "window", "qualify"})
 
-    where : a SQL boolean expression over runs columns, e.g.
-        ``"status = 'ok' AND savings_pct > 30"``.
-    columns : columns to return (default all); unknown names raise :class:`QueryError`.
-    keys : restrict to these keys (e.g. the study's current grid).
-    order_by : a SQL ORDER BY expression, e.g. ``"dv_total_mps DESC"``.
-    """
+_SORT_ITEM = re.compile(r'\s*("?)([A-Za-z_][A-Za-z0-9_]*)\1(?:\s+(ASC|DESC))?'
+                        r"(?:\s+NULLS\s+(FIRST|LAST))?\s*", re.IGNORECASE)
+
+
+def _unknown_column(c: str, names: Sequence[str], what: str = "column") -> QueryError:
+    hint = difflib.get_close_matches(c, names, n=1)
+    return QueryError(f"unknown {what} {c!r}" + (f"; did you mean {hint[0]!r}?" if hint
+                                                else "") + " (see docs/database.md)")
+
+
+def check_filter(where: str) -> str:
+    """``where`` if it is a plain SQL expression (no comment, no ``;``, no subquery or
+    statement keyword); raises :class:`QueryError` otherwise."""
     import duckdb
 
+    try:
+        tokens = duckdb.tokenize(where)
+    except Exception as exc:  # noqa: BLE001 - any tokenizer failure is a bad filter
+        raise QueryError(f"--where {where!r} cannot be parsed: {_short(exc)}") from None
+    for n, (pos, kind) in enumerate(tokens):
+        end = tokens[n + 1][0] if n + 1 < len(tokens) else len(where)
+        text = where[pos:end].strip()
+        name = str(kind).rsplit(".", 1)[-1]
+        if name == "comment":
+            raise QueryError(f"--where {where!r}: comments are not allowed in a filter")
+        if name == "operator" and ";" in text:
+            raise QueryError(f"--where {where!r}: one expression only (no ';')")
+        if name == "keyword" and text.lower() in _FORBIDDEN_KEYWORDS:
+            raise QueryError(f"--where {where!r}: {text.upper()} is not allowed: a filter "
+                             "is an expression over the runs columns (no subqueries or "
+                             "statements)")
+    return where
+
+
+def parse_sort(order_by: str, names: Sequence[str]) -> str:
+    """``--sort`` text → a safe ORDER BY clause: comma-separated runs columns, each
+    optionally ASC/DESC and NULLS FIRST/LAST; raises :class:`QueryError` otherwise."""
+    items = []
+    for part in order_by.split(","):
+        m = _SORT_ITEM.fullmatch(part)
+        if m is None:
+            raise QueryError(f"--sort {order_by!r}: give columns, each optionally ASC or "
+                             "DESC (and NULLS FIRST/LAST), comma-separated, e.g. "
+                             "'dv_total_mps DESC, key'")
+        _, col, direction, nulls = m.groups()
+        if col not in names:
+            raise _unknown_column(col, names, "sort column")
+        items.append(f'"{col}"' + (f" {direction.upper()}" if direction else "")
+                     + (f" NULLS {nulls.upper()}" if nulls else ""))
+    return ", ".join(items)
+
+
+def sandboxed_duckdb(tables: dict[str, pa.Table]):
+    """An in-memory DuckDB connection holding ``tables`` (copied in), then locked down:
+    no file system or network access (``enable_external_access = false``), no
+    extension auto-loading or installing, and the configuration locked
+    (``lock_configuration = true``) so that no statement can undo it."""
+    import duckdb
+
+    con = duckdb.connect(":memory:", config={"autoinstall_known_extensions": False,
+                                             "autoload_known_extensions": False})
+    try:
+        for name, table in tables.items():
+            src = f"__src_{name}"
+            con.register(src, table)
+            con.execute(f'CREATE TABLE "{name}" AS SELECT * FROM "{src}"')
+            con.unregister(src)
+        con.execute("SET enable_external_access = false")
+        con.execute("SET lock_configuration = true")
+    except BaseException:
+        con.close()
+        raise
+    return con
+
+
+def run_select(con, sql: str):
+    """Execute ``sql`` on a sandboxed connection if it is exactly one SELECT statement."""
+    import duckdb
+
+    try:
+        statements = duckdb.extract_statements(sql)
+    except duckdb.Error as exc:
+        raise QueryError(f"invalid query: {_short(exc)}") from None
+    if len(statements) != 1 or statements[0].type != duckdb.StatementType.SELECT:
+        raise QueryError("invalid query: one SELECT statement only")
+    try:
+        return con.execute(sql).df()
+    except duckdb.Error as exc:
+        raise QueryError(f"invalid query: {_short(exc)}") from None
+
+
+_GRID_INDEX = "__grid_index"
+
+
+def query_runs(store: Store, study: str, *, where: str | None = None,
+               columns: Sequence[str] | None = None, keys: Iterable[str] | None = None,
+               order_by: str | None = None, limit: int | None = None,
+               grid_order: Sequence[str] | None = None) -> pd.DataFrame:
+    """Runs of a study filtered with a DuckDB SQL expression, in a sandbox.
+
+    where : a SQL boolean expression over runs columns, e.g.
+        ``"status = 'ok' AND savings_pct > 30"`` (no subqueries, comments or ``;``).
+    columns : columns to return (default all); unknown names raise :class:`QueryError`.
+    keys : restrict to these keys (e.g. the study's current grid).
+    order_by : runs columns, each optionally ASC/DESC, e.g. ``"dv_total_mps DESC"``.
+    grid_order : keys in the study's grid order: without ``order_by`` the rows come in
+        this order (rows whose keys are not in it last, by key).
+
+    The query runs in an in-memory DuckDB without file or network access
+    (:func:`sandboxed_duckdb`), as exactly one SELECT statement.
+    """
     table = store.read_runs_table(study)
     if keys is not None:
         table = table.filter(pc.is_in(table.column("key"),
@@ -673,22 +919,22 @@ def query_runs(store: Store, study: str, *, where: str | None = None,
     cols = list(columns) if columns else names
     for c in cols:
         if c not in names:
-            hint = difflib.get_close_matches(c, names, n=1)
-            raise QueryError(f"unknown column {c!r}" + (f"; did you mean {hint[0]!r}?"
-                                                        if hint else ""))
+            raise _unknown_column(c, names)
     sql = "SELECT " + ", ".join(f'"{c}"' for c in cols) + " FROM runs"
     if where:
-        sql += f" WHERE {where}"
+        sql += f" WHERE ({check_filter(where)}\n)"
     if order_by:
-        sql += f" ORDER BY {order_by}"
+        sql += f" ORDER BY {parse_sort(order_by, names)}"
+    elif grid_order is not None:
+        idx = pc.index_in(table.column("key"),
+                          value_set=pa.array(list(grid_order), type=pa.string()))
+        table = table.append_column(_GRID_INDEX, idx.cast(pa.int64()))
+        sql += f' ORDER BY "{_GRID_INDEX}" NULLS LAST, "key"'
     if limit is not None:
         sql += f" LIMIT {int(limit)}"
-    con = duckdb.connect()
+    con = sandboxed_duckdb({"runs": table})
     try:
-        con.register("runs", table)
-        return con.execute(sql).df()
-    except duckdb.Error as exc:
-        raise QueryError(f"invalid query ({sql}): {exc}") from None
+        return run_select(con, sql)
     finally:
         con.close()
 

@@ -42,6 +42,7 @@ import itertools
 import json
 import math
 import re
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -76,7 +77,16 @@ MODEL_VERSION = "1"
 #: Number of hex digits of a job key (64 bits: collisions are negligible below 10^8 jobs).
 KEY_LENGTH = 16
 
-NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
+#: A study name (its store directory), matched in full (``re.fullmatch``: no trailing
+#: newline).
+NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
+
+#: Default cap on the number of jobs of a study (the product of its axis lengths); a
+#: larger study is refused before anything is expanded (``--max-jobs`` raises it).
+MAX_JOBS = 1_000_000
+
+#: At most this many values per grid axis.
+MAX_AXIS_VALUES = 100_000
 
 
 class StudyError(InputError):
@@ -175,12 +185,56 @@ class Study:
 
     @cached_property
     def jobs(self) -> tuple[Job, ...]:
-        """All jobs, in grid order (the last axis varies fastest)."""
+        """All jobs, in grid order (the last axis varies fastest). Holds every job in
+        memory: for small studies and reports; :meth:`iter_jobs` is the lazy form."""
         return expand_grid(self)
 
     @property
     def n_jobs(self) -> int:
         return math.prod(len(v) for v in self.axes.values())
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """Number of values of each axis, in axis order."""
+        return tuple(len(v) for v in self.axes.values())
+
+    def coords_of(self, index: int) -> tuple[int, ...]:
+        """Grid coordinates of the job at ``index`` (the last axis varies fastest)."""
+        coords = []
+        for n in reversed(self.shape):
+            index, c = divmod(index, n)
+            coords.append(c)
+        return tuple(reversed(coords))
+
+    def index_of(self, coords: Sequence[int]) -> int:
+        """Grid index of the job at ``coords`` (inverse of :meth:`coords_of`)."""
+        index = 0
+        for c, n in zip(coords, self.shape, strict=True):
+            index = index * n + c
+        return index
+
+    def job_at(self, index: int) -> Job:
+        """The job at grid ``index``, built on demand (no expansion of the grid)."""
+        if "jobs" in self.__dict__:
+            return self.jobs[index]
+        if not 0 <= index < self.n_jobs:
+            raise IndexError(f"job index {index} outside the grid of {self.n_jobs} jobs")
+        return _make_job(self, index, self.coords_of(index))
+
+    def iter_jobs(self) -> Iterator[Job]:
+        """Every job in grid order, one at a time (lazy: never all in memory)."""
+        if "jobs" in self.__dict__:
+            yield from self.jobs
+            return
+        names = tuple(self.axes)
+        ranges = [range(len(self.axes[a])) for a in names]
+        for index, coords in enumerate(itertools.product(*ranges)):
+            yield _make_job(self, index, coords)
+
+    def iter_keys(self) -> Iterator[str]:
+        """Every job key in grid order, lazily."""
+        for j in self.iter_jobs():
+            yield j.key
 
     @cached_property
     def by_key(self) -> dict[str, Job]:
@@ -188,7 +242,30 @@ class Study:
 
     @cached_property
     def max_n_arms(self) -> int:
-        return max(j.params["n_arms"] for j in self.jobs)
+        if "n_arms" in self.axes:
+            return max(self.axes["n_arms"])
+        return job_params(self.fixed)["n_arms"]
+
+    def neighbour_indices(self, index: int, exclude_axes=()) -> list[int]:
+        """Grid indices one step away along one axis (index arithmetic; order: axis by
+        axis, -1 then +1, as in :func:`neighbour_graph`)."""
+        shape = self.shape
+        out = []
+        stride = 1
+        strides = []
+        for n in reversed(shape):
+            strides.append(stride)
+            stride *= n
+        strides.reverse()
+        coords = self.coords_of(index)
+        for a, name in enumerate(self.axes):
+            if name in exclude_axes:
+                continue
+            if coords[a] > 0:
+                out.append(index - strides[a])
+            if coords[a] < shape[a] - 1:
+                out.append(index + strides[a])
+        return out
 
     def neighbours(self, exclude_axes=()) -> dict[str, tuple[str, ...]]:
         """Neighbour graph: key → keys of jobs one step away along one axis."""
@@ -200,16 +277,20 @@ class Study:
         return neighbour_graph(self, WARM_INCOMPATIBLE_AXES)
 
 
+def _make_job(study: Study, index: int, coords: tuple[int, ...]) -> Job:
+    names = tuple(study.axes)
+    values = dict(study.fixed)
+    values.update({a: study.axes[a][i] for a, i in zip(names, coords, strict=True)})
+    params = job_params(values)
+    return Job(job_key(params, study.model_version), index, coords, params, names)
+
+
 def expand_grid(study: Study) -> tuple[Job, ...]:
     """Every combination of axis values, as jobs with stable keys."""
     names = tuple(study.axes)
-    jobs = []
     ranges = [range(len(study.axes[a])) for a in names]
-    for index, coords in enumerate(itertools.product(*ranges)):
-        values = dict(study.fixed)
-        values.update({a: study.axes[a][i] for a, i in zip(names, coords, strict=True)})
-        params = job_params(values)
-        jobs.append(Job(job_key(params, study.model_version), index, coords, params, names))
+    jobs = [_make_job(study, index, coords)
+            for index, coords in enumerate(itertools.product(*ranges))]
     keys = [j.key for j in jobs]
     if len(set(keys)) != len(keys):  # pragma: no cover - would need a hash collision
         raise RuntimeError(f"{study.source}: two jobs share a key")
@@ -238,23 +319,39 @@ def neighbour_graph(study: Study, exclude_axes=()) -> dict[str, tuple[str, ...]]
 
 # ---------------------------------------------------------------- parsing
 
-def load_study(path: str | Path) -> Study:
-    """Read and validate a study file (raises :class:`StudyError`)."""
+def load_study(path: str | Path, *, max_jobs: int | None = MAX_JOBS) -> Study:
+    """Read and validate a study file (raises :class:`StudyError`).
+
+    The file must be UTF-8 text (a byte-order mark is allowed). A study of more than
+    ``max_jobs`` jobs is refused before anything is expanded (None: no cap).
+    """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except OSError as exc:
-        raise StudyError(str(path), "<file>", str(path), f"cannot be read: {exc}") from None
-    return loads_study(text, source=str(path))
+        raise StudyError(str(path), "<file>", str(path),
+                         f"cannot be read: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        bad = raw[exc.start:exc.start + 1]
+        raise StudySyntaxError(str(path), f"not UTF-8 text (byte 0x{bad.hex()} at offset "
+                               f"{exc.start}); save the file as UTF-8") from None
+    return loads_study(text, source=str(path), max_jobs=max_jobs)
 
 
-def loads_study(text: str, source: str = "<string>") -> Study:
+def loads_study(text: str, source: str = "<string>", *,
+                max_jobs: int | None = MAX_JOBS) -> Study:
     """Parse and validate study TOML text; ``source`` names it in errors."""
+    if text.startswith("\ufeff"):   # a UTF-8 byte-order mark
+        text = text[1:]
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise StudySyntaxError(source, str(exc)) from None
-    return parse_study(data, source)
+    except (ValueError, RecursionError, OverflowError) as exc:  # e.g. nesting too deep
+        raise StudySyntaxError(source, f"{type(exc).__name__}: {exc}") from None
+    return parse_study(data, source, max_jobs=max_jobs)
 
 
 def _unknown(source, field, value, allowed, name):
@@ -272,8 +369,25 @@ def _check(source, field, check, value):
         raise StudyError(source, exc.field, exc.value, exc.allowed) from None
 
 
-def parse_study(data: dict, source: str = "<dict>") -> Study:
-    """Validate a parsed study table (the TOML document as a dict)."""
+def parse_study(data: dict, source: str = "<dict>", *,
+                max_jobs: int | None = MAX_JOBS) -> Study:
+    """Validate a parsed study table (the TOML document as a dict).
+
+    Raises :class:`StudyError` for every invalid input (never another exception), and
+    for a study of more than ``max_jobs`` jobs (None: no cap).
+    """
+    try:
+        return _parse_study(data, source, max_jobs)
+    except StudyError:
+        raise
+    except (TypeError, ValueError, OverflowError, ArithmeticError, RecursionError) as exc:
+        raise StudyError(source, "<file>", None, f"a value cannot be used "
+                         f"({type(exc).__name__}: {exc})") from None
+
+
+def _parse_study(data: dict, source: str, max_jobs: int | None) -> Study:
+    if not isinstance(data, dict):
+        raise StudyError(source, "<file>", None, "must be a TOML table")
     for k, v in data.items():
         if k not in TOP_LEVEL:
             raise _unknown(source, k, v, TOP_LEVEL, k)
@@ -281,7 +395,7 @@ def parse_study(data: dict, source: str = "<dict>") -> Study:
     if name is None:
         raise StudyError(source, "name", None, "required: the study's name (its store "
                          "directory), e.g. name = \"my_trade\"")
-    if not isinstance(name, str) or not NAME_RE.match(name):
+    if not isinstance(name, str) or not NAME_RE.fullmatch(name):
         raise StudyError(source, "name", name, "must be a string of letters, digits, '_', "
                          "'-' or '.', starting with a letter or digit")
     description = data.get("description", "")
@@ -323,6 +437,12 @@ def parse_study(data: dict, source: str = "<dict>") -> Study:
                          "(in [mission] or as a [grid] axis)")
     # canonical order of axes, independent of the order in the file
     ordered = {n: axes[n] for n in PARAMS if n in axes}
+    n_jobs = math.prod(len(v) for v in ordered.values())
+    if max_jobs is not None and n_jobs > max_jobs:
+        sizes = " × ".join(f"{a} {len(v)}" for a, v in ordered.items())
+        raise StudyError(source, "grid", f"{n_jobs} jobs ({sizes})",
+                         f"at most {max_jobs} jobs; shrink the grid or raise the cap "
+                         "with --max-jobs")
     return Study(name=name, fixed=fixed, axes=ordered, description=description, source=source)
 
 
@@ -334,6 +454,9 @@ def _axis_values(source, field, param: Param, spec) -> tuple:
                 isinstance(x, (int, float)) and not isinstance(x, bool) for x in spec):
             raise StudyError(source, field, spec, "an axis of bands is a list of bands, e.g. "
                              "[[50, 60]] (a single band belongs in [mission])")
+        if len(spec) > MAX_AXIS_VALUES:
+            raise StudyError(source, field, f"{len(spec)} values", f"at most "
+                             f"{MAX_AXIS_VALUES} values per axis")
         values = [_check(source, f"{field}[{i}]", param.check, v) for i, v in enumerate(spec)]
     else:
         raise StudyError(source, field, spec, "a grid axis is a list of values or a "
@@ -372,21 +495,34 @@ def _range_values(source, field, param: Param, spec: dict) -> list:
     if stop < start:
         raise StudyError(source, f"{field}.stop", spec["stop"], f"empty grid: stop must be "
                          f">= start = {spec['start']}")
+    span = stop - start
+    if not math.isfinite(span):
+        raise StudyError(source, field, spec, "the range is too wide to be represented "
+                         "(stop - start overflows)")
     if "step" in spec:
         step = spec["step"]
         if isinstance(step, bool) or not isinstance(step, (int, float)) or not step > 0:
             raise StudyError(source, f"{field}.step", step, "must be a number > 0")
-        n = math.floor((stop - start) / step + 1e-9) + 1
-        raw = [start + i * step for i in range(min(n, 100_001))]
+        if not math.isfinite(step):
+            raise StudyError(source, f"{field}.step", step, "must be a finite number > 0")
+        count = (stop - start) / step + 1e-9
+        if not math.isfinite(count) or count >= MAX_AXIS_VALUES:
+            raise StudyError(source, field, spec, f"at most {MAX_AXIS_VALUES} values per "
+                             f"axis (this range has about {count + 1:.3g}); use a larger "
+                             "step")
+        n = math.floor(count) + 1
+        raw = [start + i * step for i in range(n)]
     else:
         num = spec["num"]
         if isinstance(num, bool) or not isinstance(num, int) or num < 1:
             raise StudyError(source, f"{field}.num", num, "must be an integer >= 1")
+        if num > MAX_AXIS_VALUES:
+            raise StudyError(source, field, spec, f"at most {MAX_AXIS_VALUES} values per "
+                             "axis")
         n = num
-        raw = [start] if num == 1 else [start + (stop - start) * i / (num - 1)
-                                        for i in range(min(num, 100_001))]
-    if n > 100_000:
-        raise StudyError(source, field, spec, "at most 100000 values per axis")
+        raw = [start] if num == 1 else [start + span * i / (num - 1) for i in range(num)]
+    if n > MAX_AXIS_VALUES:
+        raise StudyError(source, field, spec, f"at most {MAX_AXIS_VALUES} values per axis")
     if param.integer:
         raw = [round(v) if abs(v - round(v)) < 1e-9 else v for v in raw]
     return [_check(source, f"{field}[{i}]", param.check, v) for i, v in enumerate(raw)]
@@ -411,7 +547,7 @@ def study_summary(study: Study) -> str:
 #: Names re-exported from :mod:`tradespace.parameters` (the registry) for callers that
 #: import them from here.
 __all__ = [
-    "JOB_PARAMS", "KEY_LENGTH", "KEY_PARAMS", "MODEL_VERSION", "MODES", "OBJECTIVES", "PARAMS",
+    "JOB_PARAMS", "KEY_LENGTH", "KEY_PARAMS", "MAX_JOBS", "MODEL_VERSION", "MODES", "OBJECTIVES", "PARAMS",
     "SECTIONS", "TARGETS", "TOP_LEVEL", "WARM_INCOMPATIBLE_AXES", "Job", "Param", "Study",
     "StudyError", "StudySyntaxError", "canonical_json", "expand_grid", "job_axis_values",
     "job_key", "job_params", "load_study", "loads_study", "neighbour_graph", "parse_study",

@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 from ..study import Study
 from .executors.base import Executor, make_executor
@@ -102,18 +103,31 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
     from ..store import Store
 
     store = store if isinstance(store, Store) else Store(store)
+    store.check_writable_root()
     t0 = time.monotonic()
     summary = RunSummary(study.name, str(store.root), study.n_jobs)
     reporter = progress if isinstance(progress, Progress) else make_progress(progress)
+    keys = list(study.iter_keys())      # keys only: each job is built when it starts
+    index = {k: i for i, k in enumerate(keys)}
+    # Nothing to do? Then only read (a read-only store, or one another process reads,
+    # is fine): no lock, no repair.
+    stored = {k: s for k, s in store.status_by_key(study.name).items() if k in index}
+    if len(stored) == len(keys) and not (retry_failed and "failed" in stored.values()):
+        summary.already_ok = sum(s == "ok" for s in stored.values())
+        summary.already_failed = len(stored) - summary.already_ok
+        summary.wall_s = time.monotonic() - t0
+        return summary
     with store.open(study.name, n_arm_columns=study.max_n_arms,
                     compact_every=compact_every) as writer:
-        stored = _stored_status(study, writer, summary, retry_failed)
-        todo = [j.key for j in study.jobs if j.key not in stored]
+        stored = _stored_status(index, writer, summary, retry_failed)
+        todo = [k for k in keys if k not in stored]
         summary.pending = len(todo)
         if not todo:
             summary.wall_s = time.monotonic() - t0
             return summary
-        sched = Scheduler(study, todo, [k for k, s in stored.items() if s == "ok"])
+        sched = Scheduler(study, todo, [k for k, s in stored.items() if s == "ok"],
+                          keys=keys)
+        del keys, index
         exe = _executor(executor, solver, n_workers, len(todo))
         summary.executor, summary.n_workers = exe.name, exe.n_workers
         state = _RunState(study, store, writer, sched, summary, kill_margin_s)
@@ -133,11 +147,12 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
     return summary
 
 
-def _stored_status(study: Study, writer, summary: RunSummary,
+def _stored_status(index, writer, summary: RunSummary,
                    retry_failed: bool) -> dict[str, str]:
     """Status by key of the study's stored rows (without the failures to re-run, whose
-    rows are moved to history first); counts them in ``summary``."""
-    stored = {k: s for k, s in writer.status_by_key().items() if k in study.by_key}
+    rows are moved to history first); counts them in ``summary``. ``index``: the
+    study's keys (key → grid index)."""
+    stored = {k: s for k, s in writer.status_by_key().items() if k in index}
     if retry_failed:
         again = [k for k, s in stored.items() if s == "failed"]
         summary.retried_failed = writer.supersede(again)
@@ -191,8 +206,12 @@ class _RunState:
         self.first_failure: dict[str, str] = {}
         self.next_id = 0
 
+    def job(self, key: str):
+        """The job of ``key``, built from its grid index (no expanded grid needed)."""
+        return self.study.job_at(self.sched.index[key])
+
     def task(self, key: str, seed: str | None) -> Task:
-        job = self.study.by_key[key]
+        job = self.job(key)
         warm = traj = None
         if seed is not None:
             warm = self.warm.get(seed)
@@ -213,7 +232,7 @@ class _RunState:
             return None
         if df.empty:
             return None
-        n = self.study.by_key[key].params["n_arms"]
+        n = self.job(key).params["n_arms"]
         drop = [c for c in df.columns if c.startswith("arm") and c.endswith("_deg")
                 and int(c[3:-4]) > n]
         return df.drop(columns=drop + ["key"])
@@ -245,7 +264,12 @@ class _RunState:
             self._record(k, out, len(self.sched.attempts[k]), None)
 
     def _record(self, key: str, out: Outcome, attempts: int, reason: str | None) -> None:
-        row, traj = build_row(self.study, key, out, attempts=attempts, retry_reason=reason)
+        job = self.job(key)
+        # build_row looks the job up in study.by_key: give it a view holding this job
+        # only, so that a large study is never expanded in full.
+        view = SimpleNamespace(name=self.study.name, model_version=self.study.model_version,
+                               by_key={key: job})
+        row, traj = build_row(view, key, out, attempts=attempts, retry_reason=reason)
         try:
             self.writer.write(row, traj)
         except ValueError as exc:  # an invalid trajectory from the solver
@@ -256,7 +280,7 @@ class _RunState:
             s.ok += 1
         else:
             s.failed += 1
-            s.failures.append((key, self.study.by_key[key].label(), row["message"]))
+            s.failures.append((key, job.label(), row["message"]))
         if row["warm_start_from"]:
             s.warm += 1
         s.solve_s += row.get("solve_s") or 0.0

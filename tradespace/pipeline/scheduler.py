@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import heapq
 from collections import Counter, deque
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from ..study import WARM_INCOMPATIBLE_AXES
 
 if TYPE_CHECKING:
     from ..study import Study
@@ -35,6 +37,28 @@ class Decision:
     release: list[str] = field(default_factory=list)
 
 
+class GridNeighbours(Mapping):
+    """The neighbour graph of a study's grid (key → keys one step away along one axis,
+    ``exclude_axes`` left out), computed from grid coordinates by index arithmetic
+    instead of being stored: the same keys, in the same order, as
+    :func:`tradespace.study.neighbour_graph`."""
+
+    def __init__(self, study: Study, keys: list[str], index: dict[str, int],
+                 exclude_axes=()):
+        self.study, self.keys, self.index = study, keys, index
+        self.exclude = frozenset(exclude_axes)
+
+    def __getitem__(self, key: str) -> tuple[str, ...]:
+        i = self.index[key]
+        return tuple(self.keys[n] for n in self.study.neighbour_indices(i, self.exclude))
+
+    def __iter__(self):
+        return iter(self.keys)
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+
 class Scheduler:
     """Which job runs next, and from which neighbour it starts (pure logic, no I/O).
 
@@ -44,17 +68,19 @@ class Scheduler:
     """
 
     def __init__(self, study: Study, todo: Iterable[str], solved: Iterable[str] = (),
-                 graph: dict[str, tuple[str, ...]] | None = None):
+                 graph: dict[str, tuple[str, ...]] | None = None,
+                 keys: list[str] | None = None):
         self.study = study
-        self.graph = graph if graph is not None else study.warm_neighbours
-        jobs = study.jobs
-        self.index = {j.key: j.index for j in jobs}
-        self.keys = [j.key for j in jobs]
+        # keys only (given, or computed lazily): jobs are built on demand
+        self.keys = keys if keys is not None else list(study.iter_keys())
+        self.index = {k: i for i, k in enumerate(self.keys)}
+        self.graph = graph if graph is not None else GridNeighbours(
+            study, self.keys, self.index, WARM_INCOMPATIBLE_AXES)
         self.pos = self._positions(study)
         self.solved = set(solved)
         self.state: dict[str, str] = {k: PENDING for k in todo}
         self.attempts: dict[str, list[str]] = {}
-        self._mindist = np.full(len(jobs), np.inf)
+        self._mindist = np.full(len(self.keys), np.inf)
         self._ready: list[tuple[int, int, str]] = []
         self._seq = 0
         self._cold: deque[str] = deque()
@@ -79,8 +105,10 @@ class Scheduler:
                 scaled = [i / (n - 1) for i in range(n)]
             cols.append(scaled)
         out = np.zeros((study.n_jobs, len(cols)))
-        for j in study.jobs:
-            out[j.index] = [cols[a][c] for a, c in enumerate(j.coords)]
+        if cols:
+            coords = np.unravel_index(np.arange(study.n_jobs), study.shape)
+            for a, col in enumerate(cols):
+                out[:, a] = np.asarray(col, dtype=float)[coords[a]]
         return out
 
     def _touch(self, key: str) -> None:

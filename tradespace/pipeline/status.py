@@ -41,36 +41,85 @@ class StudyStatus:
 
 
 def study_status(study: Study, store="data") -> StudyStatus:
-    """Done / failed / pending counts of a study and the reasons of its failures."""
+    """Done / failed / pending counts of a study and the reasons of its failures.
+
+    Walks the study's keys lazily (the grid is never expanded in memory); memory grows
+    with the number of stored rows only.
+    """
     from ..store import Store
 
     store = store if isinstance(store, Store) else Store(store)
     runs = store.read_runs_table(study.name, ["key", "status", "solver_status", "message"])
-    rows = runs.to_pylist()
-    in_study = [r for r in rows if r["key"] in study.by_key]
-    ok = sum(r["status"] == "ok" for r in in_study)
-    failures = [dict(key=r["key"], label=study.by_key[r["key"]].label(),
-                     solver_status=r["solver_status"], message=r["message"])
-                for r in in_study if r["status"] != "ok"]
+    rows = {r["key"]: r for r in runs.to_pylist()}
+    del runs
+    ok = in_study = 0
+    failures = []
+    for job in study.iter_jobs():
+        r = rows.get(job.key)
+        if r is None:
+            continue
+        in_study += 1
+        if r["status"] == "ok":
+            ok += 1
+        else:
+            failures.append(dict(key=r["key"], label=job.label(),
+                                 solver_status=r["solver_status"], message=r["message"]))
     return StudyStatus(study.name, str(store.root), study.n_jobs, ok, len(failures),
-                       study.n_jobs - len(in_study), len(rows) - len(in_study), failures)
+                       study.n_jobs - in_study, len(rows) - in_study, failures)
+
+
+def timing_estimate(store, study: Study, n_to_run: int, n_workers: int | None = None
+                    ) -> str | None:
+    """An estimate of the wall time of ``n_to_run`` jobs from the stored runs' timings
+    (median wall time per job), or None if the store holds no timings."""
+    import math
+
+    from ..pipeline.executors.local import default_workers
+    from ..store import Store
+
+    store = store if isinstance(store, Store) else Store(store)
+    t = store.read_runs_table(study.name, ["wall_s"]).column("wall_s").drop_null()
+    vals = sorted(v for v in t.to_pylist() if v is not None and math.isfinite(v) and v >= 0)
+    if not vals or n_to_run == 0:
+        return None
+    median = vals[len(vals) // 2] if len(vals) % 2 else 0.5 * (vals[len(vals) // 2 - 1]
+                                                               + vals[len(vals) // 2])
+    workers = max(1, min(n_workers or default_workers(), n_to_run))
+    total = median * n_to_run / workers
+    return (f"estimated run time: ~{_duration(total)} ({n_to_run} jobs × median "
+            f"{median:.3g} s per job over {len(vals)} stored runs / {workers} worker(s); "
+            "excludes start-up)")
+
+
+def _duration(s: float) -> str:
+    if s < 120:
+        return f"{s:.0f} s"
+    if s < 7200:
+        return f"{s / 60:.0f} min"
+    if s < 172800:
+        return f"{s / 3600:.1f} h"
+    return f"{s / 86400:.1f} days"
 
 
 def plan_text(study: Study, store="data", *, retry_failed: bool = False,
-              sample: int = 5) -> str:
-    """What ``run --dry-run`` prints: the grid, what the store holds, a sample of jobs."""
+              sample: int = 5, n_workers: int | None = None) -> str:
+    """What ``run --dry-run`` prints: the grid, what the store holds, a sample of jobs
+    and, when the store holds timings, an estimate of the run time."""
     from ..study import study_summary
 
     st = study_status(study, store)
     to_run = st.pending + (st.failed if retry_failed else 0)
     lines = [study_summary(study),
              f"store {st.store}/{study.name}: {st.ok} ok, {st.failed} failed, "
-             f"{st.pending} pending → would run {to_run} jobs",
-             f"sample of jobs ({min(sample, study.n_jobs)} of {study.n_jobs}):"]
-    jobs = study.jobs
-    picks = sorted({round(i * (len(jobs) - 1) / max(sample - 1, 1)) for i in range(sample)})
+             f"{st.pending} pending → would run {to_run} jobs"]
+    estimate = timing_estimate(store, study, to_run, n_workers)
+    if estimate:
+        lines.append(estimate)
+    lines.append(f"sample of jobs ({min(sample, study.n_jobs)} of {study.n_jobs}):")
+    n = study.n_jobs
+    picks = sorted({round(i * (n - 1) / max(sample - 1, 1)) for i in range(sample)})
     for i in picks[:sample]:
-        j = jobs[i]
+        j = study.job_at(i)
         vals = job_axis_values(j)
         lines.append(f"  {j.key}  {j.label() if vals else ''}".rstrip())
     return "\n".join(lines)
