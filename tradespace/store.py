@@ -125,7 +125,7 @@ def io_error(exc: OSError, path: str | os.PathLike | None = None) -> StoreIOErro
         hint = ("free some space (or use another --store) and run again: finished jobs are "
                 "kept and the run resumes")
     elif exc.errno == errno.EROFS:
-        hint = "the file system is read-only: use a writable --store"
+        hint = "use a writable --store (or mount it read-write)"
     elif isinstance(exc, PermissionError) or exc.errno in (errno.EACCES, errno.EPERM):
         hint = "check the permissions of the store directory (or use another --store)"
     elif isinstance(exc, (NotADirectoryError, FileExistsError)):

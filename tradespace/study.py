@@ -237,6 +237,11 @@ class Study:
             yield j.key
 
     @cached_property
+    def _base_params(self) -> dict[str, Any]:
+        """``job_params`` of the fixed values (axes at their defaults)."""
+        return job_params(self.fixed)
+
+    @cached_property
     def by_key(self) -> dict[str, Job]:
         return {j.key: j for j in self.jobs}
 
@@ -279,9 +284,16 @@ class Study:
 
 def _make_job(study: Study, index: int, coords: tuple[int, ...]) -> Job:
     names = tuple(study.axes)
-    values = dict(study.fixed)
-    values.update({a: study.axes[a][i] for a, i in zip(names, coords, strict=True)})
-    params = job_params(values)
+    # job_params(fixed + axis values), without rebuilding the fixed part for every job
+    params = dict(study._base_params)
+    for a, i in zip(names, coords, strict=True):
+        v = study.axes[a][i]
+        p = PARAMS[a]
+        if p.kind == "band":
+            lo_col, hi_col = p.columns
+            params[lo_col], params[hi_col] = (None, None) if v is None else v
+        else:
+            params[a] = v
     return Job(job_key(params, study.model_version), index, coords, params, names)
 
 
@@ -367,6 +379,24 @@ def _check(source, field, check, value):
         raise
     except InputError as exc:
         raise StudyError(source, exc.field, exc.value, exc.allowed) from None
+    except OverflowError:
+        raise StudyError(source, field, _clip(value), "too large to be a number") from None
+
+
+def _finite(v) -> bool:
+    """A finite real number (bools excluded); huge integers are not."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    try:
+        return math.isfinite(float(v))
+    except OverflowError:
+        return False
+
+
+def _clip(v, n: int = 40):
+    """``v`` for an error message, long texts (e.g. a 400-digit integer) shortened."""
+    text = repr(v)
+    return v if len(text) <= n else text[:n] + "…"
 
 
 def parse_study(data: dict, source: str = "<dict>", *,
@@ -487,8 +517,8 @@ def _range_values(source, field, param: Param, spec: dict) -> list:
             raise StudyError(source, field, spec, "a range needs start, stop and one of step "
                              "or num")
         v = spec[k]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise StudyError(source, f"{field}.{k}", v, "must be a finite number")
+        if not _finite(v):
+            raise StudyError(source, f"{field}.{k}", _clip(v), "must be a finite number")
     if ("step" in spec) == ("num" in spec):
         raise StudyError(source, field, spec, "a range needs exactly one of step or num")
     start, stop = float(spec["start"]), float(spec["stop"])
@@ -501,10 +531,9 @@ def _range_values(source, field, param: Param, spec: dict) -> list:
                          "(stop - start overflows)")
     if "step" in spec:
         step = spec["step"]
-        if isinstance(step, bool) or not isinstance(step, (int, float)) or not step > 0:
-            raise StudyError(source, f"{field}.step", step, "must be a number > 0")
-        if not math.isfinite(step):
-            raise StudyError(source, f"{field}.step", step, "must be a finite number > 0")
+        if not _finite(step) or not step > 0:
+            raise StudyError(source, f"{field}.step", _clip(step), "must be a finite "
+                             "number > 0")
         count = (stop - start) / step + 1e-9
         if not math.isfinite(count) or count >= MAX_AXIS_VALUES:
             raise StudyError(source, field, spec, f"at most {MAX_AXIS_VALUES} values per "
@@ -515,10 +544,10 @@ def _range_values(source, field, param: Param, spec: dict) -> list:
     else:
         num = spec["num"]
         if isinstance(num, bool) or not isinstance(num, int) or num < 1:
-            raise StudyError(source, f"{field}.num", num, "must be an integer >= 1")
+            raise StudyError(source, f"{field}.num", _clip(num), "must be an integer >= 1")
         if num > MAX_AXIS_VALUES:
-            raise StudyError(source, field, spec, f"at most {MAX_AXIS_VALUES} values per "
-                             "axis")
+            raise StudyError(source, f"{field}.num", _clip(num), f"at most "
+                             f"{MAX_AXIS_VALUES} values per axis")
         n = num
         raw = [start] if num == 1 else [start + span * i / (num - 1) for i in range(num)]
     if n > MAX_AXIS_VALUES:
