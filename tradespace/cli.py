@@ -255,6 +255,9 @@ def run_cmd(
     with _errors():
         study = _load(study_file, max_jobs)
         if dry_run:
+            from .store import Store
+
+            Store(store).check_writable_root()
             typer.echo(plan_text(study, store, retry_failed=retry_failed, n_workers=jobs))
             return
         previous = None
