@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..constants import INTERFACE_ALT_M
-from ..study import Study, canonical_json
+from ..study import Job, Study, canonical_json
 from .tasks import Outcome
 
 
@@ -56,12 +56,17 @@ def _num(v, cast=float):
     return x
 
 
-def build_row(study: Study, key: str, outcome: Outcome, *, attempts: int = 1,
+def build_row(study: Study, job: Job | str, outcome: Outcome, *, attempts: int = 1,
               retry_reason: str | None = None) -> tuple[dict, dict | None]:
-    """The runs row and the trajectory (or None) recorded for a job's final outcome."""
+    """The runs row and the trajectory (or None) recorded for a job's final outcome.
+
+    ``job`` is the :class:`~tradespace.study.Job` (or its key, looked up in the study).
+    """
     from ..schema import RESULT_FIELDS, RUNS_COLUMNS
 
-    job = study.by_key[key]
+    if isinstance(job, str):
+        job = study.by_key[job]
+    key = job.key
     p = job.params
     row: dict[str, Any] = {c.name: p[c.name] for c in RUNS_COLUMNS if c.name in p}
     row.update(key=key, study=study.name, params_json=canonical_json(p),

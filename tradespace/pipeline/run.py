@@ -13,7 +13,6 @@ from __future__ import annotations
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from types import SimpleNamespace
 
 from ..study import Study
 from .executors.base import Executor, make_executor
@@ -264,12 +263,8 @@ class _RunState:
             self._record(k, out, len(self.sched.attempts[k]), None)
 
     def _record(self, key: str, out: Outcome, attempts: int, reason: str | None) -> None:
-        job = self.job(key)
-        # build_row looks the job up in study.by_key: give it a view holding this job
-        # only, so that a large study is never expanded in full.
-        view = SimpleNamespace(name=self.study.name, model_version=self.study.model_version,
-                               by_key={key: job})
-        row, traj = build_row(view, key, out, attempts=attempts, retry_reason=reason)
+        job = self.job(key)  # the job itself: a large study is never expanded in full
+        row, traj = build_row(self.study, job, out, attempts=attempts, retry_reason=reason)
         try:
             self.writer.write(row, traj)
         except ValueError as exc:  # an invalid trajectory from the solver

@@ -46,9 +46,10 @@ def report_cmd(
 ):
     """Figures, tables, Pareto fronts and the paper comparison of a study, from the store.
 
-    Writes OUT/index.md, OUT/index.html (self-contained), OUT/figures/*.png|pdf and
-    OUT/tables/*.csv|md|tex. Exits with 1 and a message if the store holds no
-    successful run of the study.
+    Writes OUT/index.md, OUT/index.html (self-contained), OUT/explorer.html (interactive,
+    offline), OUT/figures/*.png|pdf and OUT/tables/*.csv|md|tex. Exits with 1 and a
+    message if the store holds no successful run of the study, 2 on a bad study file,
+    3 on a store fault.
     """
     from ..store import StoreError
     from ..study import StudyError, load_study
@@ -77,7 +78,7 @@ def report_cmd(
         raise typer.Exit(1) from None
     except StoreError as exc:
         typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(1) from None
+        raise typer.Exit(3) from None
     typer.echo(f"wrote {out_dir}/index.md and index.html: {len(result.figures)} figures, "
                f"{len(result.tables)} tables"
                + (", paper comparison with measured sensitivities" if result.sensitivity

@@ -560,15 +560,15 @@ def _comparison_section(b: _Builder):
     b.add(Heading(3, "Which modelling choices differ, and how much each matters"))
     b.add(Bullets(_modelling_notes(d, comp, sens, aero, lf)))
     if sens is None:
-        b.add(Para(f"The measured effects are not in this report yet: run `tradespace report "
-                   f"{d.study.source} --sensitivity` (re-solves the paper's points under "
+        b.add(Para(f"The measured effects are not in this report yet: run "
+                   f"`{_report_command(d, ' --sensitivity')}` (re-solves the paper's points under "
                    f"each model variant, about a minute) to write `{SENSITIVITY_FILE}`."))
         return
     b.result.sensitivity = True
     if stale:
         b.add(Para("**Warning: `sensitivity.csv` is out of date** (its re-solved baseline "
                    "differs from the stored runs: " + "; ".join(stale) + "). Re-run "
-                   f"`tradespace report {d.study.source} --sensitivity`."))
+                   f"`{_report_command(d, ' --sensitivity')}`."))
     created = sens.created_at.iloc[0] if "created_at" in sens else "?"
     b.add(Para(f"Measured by re-solving the points above under each variant "
                f"([{SENSITIVITY_FILE}]({SENSITIVITY_FILE}), written {created} by "
@@ -604,6 +604,11 @@ def _failures_section(b: _Builder):
     b.add(Table(disp, f"{len(failed)} failed jobs (not in the figures and tables above)"))
 
 
+def _report_command(d: StudyData, extra: str = "") -> str:
+    """The command that regenerates this report (same study file and store)."""
+    return f"tradespace report {d.study.source} --store {d.store.root}{extra}"
+
+
 def build_report(study: Study, store: Store | str = "data", out: Path | str | None = None,
                  ) -> ReportResult:
     """Write the report of ``study`` from ``store`` to ``out`` (default reports/NAME).
@@ -633,7 +638,7 @@ def build_report(study: Study, store: Store | str = "data", out: Path | str | No
     b.add(Heading(2, "Files"))
     b.add(Para("Figures are in `figures/` as PNG and PDF; tables in `tables/` as CSV (full "
                "precision, equal to the store), Markdown and LaTeX (booktabs). Regenerate "
-               f"with `tradespace report {study.source}` (reads the store only)."))
+               f"with `{_report_command(data)}` (reads the store only)."))
     (out / "index.md").write_text(to_markdown(b.blocks), encoding="utf-8")
     (out / "index.html").write_text(to_html(b.blocks, out, f"Report: {study.name}"),
                                     encoding="utf-8")
