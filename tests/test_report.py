@@ -39,6 +39,9 @@ mode = "max_ld"
 arm_length_m = [3.5, 4.52, 5.5]
 nose_radius_m = [0.3, 0.5]
 delta_i_target_deg = [5.0, 10.0]
+
+[report]
+compare = "paper"   # the paper's layout: Fig. 2-4, Table 3, the comparison
 """
 
 SINGLE_TOML = """
@@ -46,6 +49,9 @@ name = "mini_single"
 
 [grid]
 delta_i_target_deg = [5.0, 10.0, 15.0]
+
+[report]
+compare = "paper"
 """
 
 
@@ -331,7 +337,8 @@ def test_tiny_real_study_end_to_end(tmp_path):
     """Two real solves through `tradespace run`, then `tradespace report`."""
     (tmp_path / "r.toml").write_text(
         'name = "tiny_real"\n[solver]\nn_intervals = 20\n'
-        '[grid]\ndelta_i_target_deg = [5.0, 6.0]\n', encoding="utf-8")
+        '[grid]\ndelta_i_target_deg = [5.0, 6.0]\n[report]\ncompare = "paper"\n',
+        encoding="utf-8")
     res = _cli("run", tmp_path / "r.toml", "--store", tmp_path / "store", "--jobs", "1",
                "--executor", "serial", "--no-progress")
     assert res.exit_code == 0, res.output

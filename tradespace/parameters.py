@@ -398,6 +398,17 @@ _STUDIES_INTRO = (
 )
 
 _STUDIES_EXAMPLES = (
+    "## `[report]`: how `tradespace report` presents the study",
+    "",
+    "Not job parameters (they change no key):",
+    "",
+    "| key | default | allowed | meaning |",
+    "|---|---|---|---|",
+    '| `compare` | `"none"` | `"none"`, `"paper"` | `"paper"` adds the paper\'s framing: '
+    "the Fig. 2–4 headings, Table 3, the comparison with Brown & Chou's published values "
+    "and the measured modelling sensitivities (the paper's own studies set it); "
+    '`"none"` reports the study on its own swept axes. |',
+    "",
         "## Worked examples",
         "",
         "The paper's case 1 (`studies/paper_case1.toml`): the reference vehicle, max-L/D",

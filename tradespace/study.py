@@ -43,7 +43,7 @@ import json
 import math
 import re
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -112,7 +112,13 @@ class StudySyntaxError(StudyError):
 # ---------------------------------------------------------------- parameters
 
 #: Top-level keys of a study file.
-TOP_LEVEL = ("name", "description", *SECTIONS, "grid")
+TOP_LEVEL = ("name", "description", *SECTIONS, "grid", "report")
+
+#: Keys of the optional ``[report]`` table: how ``tradespace report`` presents the study
+#: (not job parameters: they change no key). ``compare = "paper"`` adds the paper's
+#: framing (Fig. 2–4 headings, Table 3, the comparison with Brown & Chou and the measured
+#: modelling sensitivities); the default "none" reports the study on its own axes.
+REPORT_KEYS = {"compare": ("none", "paper")}
 
 #: Axes along which a neighbour's solution cannot seed a warm start, because the NLP's
 #: dimensions differ (number of arm controls, number of intervals).
@@ -182,6 +188,8 @@ class Study:
     description: str = ""
     source: str = "<study>"
     model_version: str = MODEL_VERSION
+    #: the ``[report]`` table (see :data:`REPORT_KEYS`), with defaults filled in
+    report: dict = field(default_factory=lambda: {k: v[0] for k, v in REPORT_KEYS.items()})
 
     @cached_property
     def jobs(self) -> tuple[Job, ...]:
@@ -473,7 +481,23 @@ def _parse_study(data: dict, source: str, max_jobs: int | None) -> Study:
         raise StudyError(source, "grid", f"{n_jobs} jobs ({sizes})",
                          f"at most {max_jobs} jobs; shrink the grid or raise the cap "
                          "with --max-jobs")
-    return Study(name=name, fixed=fixed, axes=ordered, description=description, source=source)
+    return Study(name=name, fixed=fixed, axes=ordered, description=description, source=source,
+                 report=_report_options(source, data.get("report", {})))
+
+
+def _report_options(source: str, table) -> dict:
+    """The validated ``[report]`` table, defaults filled in."""
+    if not isinstance(table, dict):
+        raise StudyError(source, "report", table, "must be a table [report]")
+    out = {k: v[0] for k, v in REPORT_KEYS.items()}
+    for k, v in table.items():
+        if k not in REPORT_KEYS:
+            raise _unknown(source, f"report.{k}", v, list(REPORT_KEYS), k)
+        if v not in REPORT_KEYS[k]:
+            raise StudyError(source, f"report.{k}", v,
+                             f"must be one of {list(REPORT_KEYS[k])}")
+        out[k] = v
+    return out
 
 
 def _axis_values(source, field, param: Param, spec) -> tuple:

@@ -11,8 +11,10 @@ import numpy as np
 import pandas as pd
 
 from ..constants import EARTH
+from ..parameters import PARAMS
 from ..store import Store
 from ..study import Study
+from . import effects as E
 from . import figures as F
 from . import tables as T
 from .data import AXIS_LABELS, StudyData, fmt_value, load_study_data
@@ -113,7 +115,7 @@ def _header(b: _Builder):
 def _dv_section(b: _Builder):
     d = b.data
     r = d.reference
-    b.add(Heading(2, "ΔV vs Δi (the paper's Fig. 2)"))
+    b.add(Heading(2, "ΔV vs Δi" + (" (the paper's Fig. 2)" if _paper(d) else "")))
     with style():
         b.figure(F.fig_dv(d), "dv_vs_di",
                  "Skip-entry ΔV (interface budget: de-orbit burn at the 130 km entry state "
@@ -146,7 +148,7 @@ def _dv_section(b: _Builder):
 def _trajectory_sections(b: _Builder):
     d = b.data
     labels = ", ".join(d.case_label(c) for c in d.cases)
-    b.add(Heading(2, "Trajectories (the paper's Fig. 3)"))
+    b.add(Heading(2, "Trajectories" + (" (the paper's Fig. 3)" if _paper(d) else "")))
     with style():
         b.figure(F.fig_trajectories(d), "trajectories",
                  f"Altitude, ground track, speed and flight-path angle at the {len(d.cases)}"
@@ -163,13 +165,15 @@ def _trajectory_sections(b: _Builder):
                    "(r ≥ 130 km + R⊕), and here the optimiser moved them up ("
                    + "; ".join(high) + "). The \"interface\" burns of these runs are made at "
                    "those altitudes, not at 130 km."))
-    b.add(Heading(2, "Heating (the paper's Fig. 4)"))
+    b.add(Heading(2, "Heating" + (" (the paper's Fig. 4)" if _paper(d) else "")))
     with style():
         b.figure(F.fig_heating(d), "heating",
                  "Stagnation-point convective heat rate q̇ = k √(ρ/r_n) V³ (Sutton–Graves, "
                  "k = 1.83e-4 as in the paper's eq. 29) along each trajectory; the legend's "
-                 "peak and heat load are the stored Table 3 values (from the dense "
-                 "re-integration, so the peak can exceed the highest node).")
+                 "peak and heat load are the stored "
+                 + ("Table 3 values" if _paper(d) else "results")
+                 + " (from the dense re-integration, so the peak can exceed the highest "
+                 "node).")
     b.add(Heading(2, "Loads"))
     with style():
         b.figure(F.fig_loads(d), "loads",
@@ -184,6 +188,55 @@ def _trajectory_sections(b: _Builder):
                  "18°).")
 
 
+def _paper(d: StudyData) -> bool:
+    """Whether the study asks for the paper's framing (``[report] compare = "paper"``)."""
+    return d.study.report.get("compare") == "paper"
+
+
+def _effects_sections(b: _Builder):
+    """Every key result against every swept axis, and two-axis interaction maps."""
+    d = b.data
+    axes = E.swept_axes(d)
+    if not axes:
+        return
+    runs = E.runs_with_axes(d)
+    b.add(Heading(2, "Results against each swept parameter"))
+    b.add(Para("Each panel is one result against one swept parameter, averaged over the "
+               "levels of the other swept parameters (a main effect); with another axis "
+               "swept, one line per level of it. × marks a point where every run failed; "
+               "for a design limit, the dashed line is the tightest limit the line still "
+               "met. Data of each figure: `tables/effects_AXIS.csv`."))
+    for a in axes:
+        frame = E.main_effect_frame(d, a, runs)
+        frame.to_csv(b.out / TAB_DIR / f"effects_{a}.csv", index=False)
+        b.result.tables.append(f"effects_{a}")
+        with style():
+            b.figure(E.fig_main_effect(d, a, runs), f"effects_{a}",
+                     f"Key results against {E.axis_label(a)}"
+                     + (f", one line per {E.axis_label(la)}" if (la := E.line_axis(d, a))
+                        else "") + ".")
+    pairs = E.interaction_pairs(d)
+    if pairs:
+        b.add(Heading(3, "Interactions"))
+        with style():
+            b.figure(E.fig_interactions(d, runs=runs), "interactions",
+                     "Total ΔV at each pair of levels of two swept parameters, averaged "
+                     "over the others: non-parallel contours mean the two interact.")
+
+
+def _results_table_section(b: _Builder):
+    """Key results of every successful run (the paper's Table 3 only when asked)."""
+    d = b.data
+    cols = ["key", *[c for a in d.study.axes for c in PARAMS[a].columns],
+            *[c for c, _ in E.KEY_RESULTS]]
+    ok = d.ok[[c for c in cols if c in d.ok]]
+    ok.to_csv(b.out / TAB_DIR / "results.csv", index=False)
+    b.result.tables.append("results")
+    b.add(Heading(2, "Results"))
+    b.add(Para(f"Key results of the {len(ok)} successful runs: [results.csv](tables/results.csv)"
+               " (full precision, equal to the store)."))
+
+
 def _table3_section(b: _Builder):
     d = b.data
     b.add(Heading(2, "Table 3: loads, heating and duration"))
@@ -192,6 +245,14 @@ def _table3_section(b: _Builder):
            + (f" ({d.reference_design}: {d.design_label(d.reference_design)})"
               if d.has_designs else ""))
     b.table(d.reference, T.table3_columns(d.target), "table3", cap)
+
+
+def _front_keys(d: StudyData, case) -> list[str]:
+    g = d.ok[d.ok.case == case]
+    keys = set()
+    for cost, _, _ in PARETO_COSTS:
+        keys |= set(g.key[non_dominated(g[["dv_total_mps", cost]].to_numpy())])
+    return sorted(keys)
 
 
 def _pareto_section(b: _Builder):
@@ -227,12 +288,16 @@ def _pareto_section(b: _Builder):
         name = f"pareto_{d.case_label(case).split('=')[0].strip().replace('Δi', 'di')}" \
                f"{case:g}".replace(".", "p").replace("ψ_f", "psi")
         b.add(Heading(3, f"{d.case_label(case)} ({len(g)} designs)"))
+        c_axis, m_axis = E._encoding_axes(d)
+        enc = ", ".join(x for x in (
+            f"colour = {E.axis_label(c_axis)}" if c_axis else "",
+            f"marker = {E.axis_label(m_axis)}" if m_axis else "") if x)
         with style():
-            b.figure(F.fig_pareto(d, case), name,
+            b.figure(E.fig_pareto_designs(d, case, PARETO_COSTS), name,
                      f"ΔV against peak heat rate, max load factor and heat load at "
-                     f"{d.case_label(case)}; grey: dominated designs, orange: the "
-                     f"non-dominated front, ring: the reference design "
-                     f"{d.reference_design}.")
+                     f"{d.case_label(case)}; grey: dominated designs; the non-dominated "
+                     f"front's designs" + (f" by {enc}" if enc else "")
+                     + ", labelled with their design ids (parameters in the table below).")
         on = {}
         for cost, _, short in PARETO_COSTS:
             m = non_dominated(g[["dv_total_mps", cost]].to_numpy())
@@ -251,6 +316,18 @@ def _pareto_section(b: _Builder):
         })
         b.add(Table(disp, f"Non-dominated designs at {d.case_label(case)}",
                     {"CSV": "tables/pareto.csv"}))
+    front_keys = {k for case in d.ok.case.unique() for k in _front_keys(d, case)}
+    bounds = E.front_bounds(d, sorted(front_keys))
+    if len(bounds):
+        sentence = E.bounds_sentence(bounds)
+        if sentence:
+            b.add(Para(sentence))
+        b.add(Table(pd.DataFrame({
+            "design axis": bounds.label, "range": bounds.low + " – " + bounds.high,
+            "front entries": bounds.n_front, "at the lowest": bounds.at_low,
+            "at the highest": bounds.at_high}),
+            "Where the non-dominated designs (all targets, all three costs) sit in the "
+            "design space"))
     b.add(Heading(3, "Design ids"))
     b.add(Table(dtab_disp, "Designs of the grid and their parameters",
                 {"CSV": "tables/designs.csv"}))
@@ -597,6 +674,10 @@ def _failures_section(b: _Builder):
     if failed.empty:
         return
     b.add(Heading(2, "Failed runs"))
+    reasons = E.failure_reasons(d.runs)
+    b.add(Table(pd.DataFrame({"runs": reasons.n, "solver status": reasons.solver_status,
+                              "reason": reasons.reason, "e.g. key": reasons.example_key}),
+                f"{len(failed)} failed runs by reason"))
     labels = [d.study.by_key[k].label() for k in failed.key]
     disp = pd.DataFrame({"key": failed.key, "job": labels,
                          "solver status": failed.solver_status.fillna(""),
@@ -619,12 +700,20 @@ def build_report(study: Study, store: Store | str = "data", out: Path | str | No
     data = load_study_data(study, store)
     out = Path(out) if out is not None else Path("reports") / study.name
     b = _Builder(data, out)
+    paper = _paper(data)
     _header(b)
-    _dv_section(b)
+    if not paper:
+        _effects_sections(b)
+    if paper or len(study.axes.get(data.target, ())) >= 3:
+        _dv_section(b)
     _trajectory_sections(b)
-    _table3_section(b)
+    if paper:
+        _table3_section(b)
+    else:
+        _results_table_section(b)
     _pareto_section(b)
-    _comparison_section(b)
+    if paper:
+        _comparison_section(b)
     _failures_section(b)
     from .explorer import EXPLORER_FILE, write_explorer
 

@@ -29,6 +29,9 @@ def _circular_speed(rows: pd.DataFrame, dv_col: str) -> float:
 
 
 def _paper_rows(data: StudyData) -> list[tuple[pd.Series, object]]:
+    """The paper's points to draw: only for a study that asks (``[report] compare``)."""
+    if data.study.report.get("compare") != "paper":
+        return []
     return [(r, p) for _, r in data.reference.iterrows()
             if (p := paper_point_for(r)) is not None]
 

@@ -1,0 +1,163 @@
+"""Reports that follow the study: a custom study (not the paper's) gets a figure of
+every key result against each swept axis, interaction maps, a design limit drawn with
+its feasibility edge, failures by reason, Pareto fronts that say where they sit in the
+design space, and none of the paper's sections. Values are checked against pandas
+group-bys of the store written in the tests."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from tradespace.report import build_report, load_study_data
+from tradespace.report import effects as E
+from tradespace.runner import run_study
+from tradespace.schema import RESULT_FIELDS
+from tradespace.store import Store
+from tradespace.study import loads_study
+from tradespace.testing import closed_form_solve
+
+NOSE_STUDY = """
+name = "nose_trade"
+description = "ΔV against nose radius at two Δi, and a heat-rate limit"
+[grid]
+nose_radius_m = [0.3, 0.5, 0.8]
+delta_i_target_deg = [6.0, 12.0]
+max_heat_rate_w_cm2 = [50.0, 80.0, 150.0]
+"""
+
+
+def limit_solver(params, warm=None, *, cache=None):
+    """The closed-form stand-in with a physical-looking heat rate q̇ ∝ Δi/√r_n; a job
+    whose limit is below it fails as infeasible (results null, like a failed row)."""
+    out = closed_form_solve(params, warm, cache=cache)
+    q = 10.0 * params["delta_i_target_deg"] / math.sqrt(params["nose_radius_m"])
+    out.run.update(peak_heat_w_cm2=q, dv_total_mps=out.run["dv_total_mps"]
+                   * (1 + 0.2 * params["nose_radius_m"]))
+    limit = params.get("max_heat_rate_w_cm2")
+    if limit is not None and q > limit:
+        out.run.update({k: math.nan for k in RESULT_FIELDS if k in out.run})
+        out.run.update(status="failed", solver_status="Infeasible_Problem_Detected",
+                       message=f"heat-rate limit {limit:g} W/cm2 not met; best iterate kept")
+        out.trajectory = None
+    return out
+
+
+@pytest.fixture(scope="module")
+def nose(tmp_path_factory):
+    root = tmp_path_factory.mktemp("nose")
+    study = loads_study(NOSE_STUDY)
+    run_study(study, root / "store", executor="serial", solver=limit_solver)
+    result = build_report(study, root / "store", root / "out")
+    runs = Store(root / "store").read_runs(study.name)
+    return study, root, result, runs
+
+
+def test_custom_study_has_a_figure_per_swept_axis_and_no_paper_section(nose):
+    study, root, result, runs = nose
+    for axis in ("nose_radius_m", "delta_i_target_deg", "max_heat_rate_w_cm2"):
+        assert f"effects_{axis}" in result.figures
+        assert (root / "out" / "figures" / f"effects_{axis}.png").stat().st_size > 10_000
+    assert "interactions" in result.figures
+    md = (root / "out" / "index.md").read_text(encoding="utf-8")
+    assert "## Results against each swept parameter" in md
+    for paper_only in ("Table 3", "Comparison with the paper", "the paper's Fig",
+                       "Brown & Chou", "Which modelling choices"):
+        assert paper_only not in md, paper_only
+    assert "dv_vs_di" not in result.figures            # Δi takes only 2 values
+    assert "range from" not in md                       # no one-point "range" sentence
+    res = pd.read_csv(root / "out" / "tables" / "results.csv")
+    assert len(res) == int((runs.status == "ok").sum())
+
+
+def test_main_effects_are_means_over_the_other_axes(nose):
+    study, root, _, runs = nose
+    data = load_study_data(study, root / "store")
+    frame = E.main_effect_frame(data, "nose_radius_m")
+    assert E.line_axis(data, "nose_radius_m") == "delta_i_target_deg"
+    ok = runs[runs.status == "ok"]
+    want = ok.groupby(["nose_radius_m", "delta_i_target_deg"]).dv_total_mps.mean()
+    for _, r in frame.iterrows():
+        key = (r["@nose_radius_m"], r["@delta_i_target_deg"])
+        if key in want.index:
+            assert r.dv_total_mps == pytest.approx(want[key], rel=1e-12)
+        else:
+            assert math.isnan(r.dv_total_mps) and r.n_failed == r.n_runs
+    # the figure holds these numbers: the ΔV panel's lines are the frame's means
+    fig = E.fig_main_effect(data, "nose_radius_m")
+    ax = fig.axes[0]
+    lines = [ln for ln in ax.get_lines() if len(ln.get_xdata()) == 3]
+    assert len(lines) == 2
+    for ln, di in zip(lines, (6.0, 12.0), strict=True):
+        g = frame[frame["@delta_i_target_deg"] == di].sort_values("@nose_radius_m")
+        np.testing.assert_allclose(ln.get_xdata(), [0.3, 0.5, 0.8])
+        np.testing.assert_allclose(ln.get_ydata(), g.dv_total_mps, equal_nan=True)
+    assert "ΔV total" in ax.get_title() and "nose radius" in fig.axes[-1].get_xlabel()
+
+
+def test_limit_axis_marks_the_feasibility_edge(nose):
+    study, root, _, runs = nose
+    data = load_study_data(study, root / "store")
+    fig = E.fig_main_effect(data, "max_heat_rate_w_cm2")
+    # independently: per Δi line, the tightest limit with a successful run, when a
+    # tighter one made every run at that limit fail
+    edges = {}
+    for di, g in runs.groupby("delta_i_target_deg"):
+        met = g[g.status == "ok"].max_heat_rate_w_cm2
+        dead = [lim for lim, h in g.groupby("max_heat_rate_w_cm2") if (h.status != "ok").all()]
+        if dead and min(dead) < met.min():
+            edges[di] = met.min()
+    assert edges == {12.0: 150.0, 6.0: 80.0}    # q̇ = 10 Δi/√r_n: 67–110 / 134–219 W/cm²
+    ax = fig.axes[0]
+    vlines = sorted({ln.get_xdata()[0] for ln in ax.get_lines()
+                     if len(set(ln.get_xdata())) == 1 and ln.get_linestyle() == "--"})
+    assert vlines == sorted(edges.values())
+    md = (root / "out" / "index.md").read_text(encoding="utf-8")
+    assert "## Failed runs" in md and "heat-rate limit 50 W/cm2 not met" in md
+
+
+def test_failures_grouped_by_reason(nose):
+    _, _, _, runs = nose
+    reasons = E.failure_reasons(runs)
+    assert reasons.n.sum() == int((runs.status != "ok").sum()) > 0
+    assert set(reasons.solver_status) == {"Infeasible_Problem_Detected"}
+    assert all("not met" in r and "best iterate" not in r for r in reasons.reason)
+    assert list(reasons.n) == sorted(reasons.n, reverse=True)
+
+
+def test_interaction_map_is_the_pairwise_mean(nose):
+    study, root, _, runs = nose
+    data = load_study_data(study, root / "store")
+    pairs = E.interaction_pairs(data)
+    assert pairs[0] == ("nose_radius_m", "max_heat_rate_w_cm2")    # design pairs first
+    m = E.interaction_frame(data, "nose_radius_m", "delta_i_target_deg")
+    ok = runs[runs.status == "ok"]
+    for r in (0.3, 0.5, 0.8):
+        for di in (6.0, 12.0):
+            sel = ok[(ok.nose_radius_m == r) & (ok.delta_i_target_deg == di)].dv_total_mps
+            got = m.loc[f"{r:g}", f"{di:g}"]
+            assert (math.isnan(got) and sel.empty) or got == pytest.approx(sel.mean())
+
+
+def test_pareto_front_on_a_bound_is_flagged(tmp_path):
+    """ΔV of the stand-in falls with arm length and a cost that rises with it makes a
+    front; when the front's designs all take the largest length the report says so."""
+    study = loads_study('name = "bounds"\n[mission]\ndelta_i_target_deg = 10\n[grid]\n'
+                        "arm_length_m = [3.5, 4.5, 5.5]\nmass_kg = [800, 1250]\n")
+
+    def solver(params, warm=None, *, cache=None):
+        out = closed_form_solve(params, warm, cache=cache)
+        L, m = params["arm_length_m"], params["mass_kg"]
+        out.run.update(dv_total_mps=2000 - 100 * L + 0.1 * m, peak_heat_w_cm2=50 + m / 100,
+                       max_g=1.0 + m / 1000, heat_load_kj_cm2=10 + m / 100)
+        return out
+
+    run_study(study, tmp_path / "store", executor="serial", solver=solver)
+    result = build_report(study, tmp_path / "store", tmp_path / "out")
+    md = (tmp_path / "out" / "index.md").read_text(encoding="utf-8")
+    assert "The front sits on bounds of the design space" in md
+    assert "at the highest arm length L (5.5)" in md
+    assert "pareto_di10" in result.figures

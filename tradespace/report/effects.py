@@ -1,0 +1,347 @@
+"""Results against the study's own axes: main effects of every swept parameter,
+two-axis interaction maps, design limits with their feasibility boundary, where a
+Pareto front sits in the design space, and failures by reason.
+
+A *main effect* of axis A on a result is the result at each level of A, averaged over
+the levels of the other swept axes (classical design-of-experiments main effect); when
+another axis is swept, one line is drawn per level of it (the target axis Δi when it is
+swept, else the axis with the fewest levels, up to :data:`MAX_LINES` levels) and the
+average runs over the rest. Failed runs enter no average; where every run of a point
+failed, the point is marked with ×.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from ..parameters import PARAMS
+from .data import StudyData, fmt_value
+from .style import case_color, plt
+
+#: Results drawn against every swept axis: column, label.
+KEY_RESULTS = (
+    ("dv_total_mps", "ΔV total (m/s)"),
+    ("savings_parking_pct", "saving vs parking orbit (%)"),
+    ("dv_mission_mps", "ΔV mission (m/s)"),
+    ("peak_heat_w_cm2", "peak heat rate (W/cm²)"),
+    ("heat_load_kj_cm2", "heat load (kJ/cm²)"),
+    ("max_g", "max load factor (g)"),
+    ("max_q_kpa", "max dynamic pressure (kPa)"),
+    ("duration_s", "skip duration (s)"),
+)
+#: At most this many lines (levels of the line axis) in a main-effect panel.
+MAX_LINES = 8
+#: At most this many two-axis interaction maps.
+MAX_PAIRS = 6
+#: Parameters that are design limits (a result against the limit has a feasibility edge).
+LIMIT_AXES = tuple(n for n, p in PARAMS.items() if n.startswith("max_") and p.optional)
+
+
+def axis_label(axis: str) -> str:
+    p = PARAMS.get(axis)
+    unit = p.unit.replace("^2", "²") if p is not None and p.unit else ""
+    name = {"delta_i_target_deg": "Δi target", "heading_target_deg": "ψ_f target",
+            "n_arms": "N arms", "arm_length_m": "arm length L", "nose_radius_m": "nose radius r_n",
+            "mass_kg": "mass m", "mid_alt_band_km": "midpoint band",
+            "max_heat_rate_w_cm2": "heat-rate limit", "max_dynamic_pressure_kpa": "q limit",
+            "max_load_factor_g": "load-factor limit", "max_heat_load_kj_cm2": "heat-load limit",
+            "parking_alt_km": "parking altitude", "interface_alt_max_km": "interface alt. max",
+            }.get(axis, axis)
+    return f"{name} ({unit})" if unit else name
+
+
+def swept_axes(data: StudyData) -> list[str]:
+    """The study's grid axes with at least two levels, in canonical order."""
+    return [a for a, v in data.study.axes.items() if len(v) >= 2]
+
+
+@dataclass(frozen=True)
+class Levels:
+    """An axis' levels as plot positions: numeric values where they are numbers, else
+    evenly spaced positions with labels (bands, "none", modes)."""
+
+    axis: str
+    values: tuple
+    positions: tuple[float, ...]
+    labels: tuple[str, ...]
+    numeric: bool
+
+    def position(self, value) -> float:
+        return self.positions[self.values.index(value)]
+
+
+def levels(data: StudyData, axis: str) -> Levels:
+    values = tuple(data.study.axes[axis])
+    numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+    positions = tuple(float(v) for v in values) if numeric else tuple(
+        float(i) for i in range(len(values)))
+    return Levels(axis, values, positions, tuple(fmt_value(v) for v in values), numeric)
+
+
+def runs_with_axes(data: StudyData) -> pd.DataFrame:
+    """Every stored grid run with one column per swept axis holding its level."""
+    runs = data.runs.copy()
+    for a in data.study.axes:
+        runs[f"@{a}"] = [data.study.by_key[k].params.get(a) if PARAMS[a].kind != "band"
+                         else _band_value(data.study.by_key[k].params) for k in runs.key]
+    return runs
+
+
+def _band_value(params: dict):
+    lo = params.get("mid_alt_min_km")
+    return None if lo is None else (lo, params.get("mid_alt_max_km"))
+
+
+def line_axis(data: StudyData, axis: str) -> str | None:
+    """The axis whose levels become the lines of ``axis``' main-effect panels."""
+    others = [a for a in swept_axes(data) if a != axis]
+    if not others:
+        return None
+    if data.target in others and len(data.study.axes[data.target]) <= MAX_LINES:
+        return data.target
+    fits = [a for a in others if len(data.study.axes[a]) <= MAX_LINES]
+    return min(fits, key=lambda a: len(data.study.axes[a])) if fits else None
+
+
+def main_effect_frame(data: StudyData, axis: str, runs: pd.DataFrame | None = None
+                      ) -> pd.DataFrame:
+    """Per (line level, axis level): mean of each key result over the successful runs,
+    the number of runs and of failures. The data of :func:`fig_main_effect`."""
+    runs = runs_with_axes(data) if runs is None else runs
+    la = line_axis(data, axis)
+    keys = [f"@{axis}"] + ([f"@{la}"] if la else [])
+    ok = runs[runs.status == "ok"]
+    cols = [c for c, _ in KEY_RESULTS if c in runs]
+    grouped = runs.groupby(keys, dropna=False, sort=False)
+    out = grouped.size().rename("n_runs").to_frame()
+    out["n_failed"] = grouped.status.apply(lambda s: int((s != "ok").sum()))
+    means = ok.groupby(keys, dropna=False, sort=False)[cols].mean()
+    out = out.join(means)
+    return out.reset_index()
+
+
+def _subplots(n: int, ncols: int = 4, panel=(2.55, 2.3)):
+    nrows = math.ceil(n / ncols)
+    fig, axs = plt.subplots(nrows, ncols, figsize=(panel[0] * ncols, panel[1] * nrows + 0.5),
+                            squeeze=False)
+    for ax in axs.flat[n:]:
+        ax.set_visible(False)
+    return fig, list(axs.flat[:n])
+
+
+def fig_main_effect(data: StudyData, axis: str, runs: pd.DataFrame | None = None):
+    """Each key result against ``axis`` (small multiples), one line per level of the
+    line axis; × marks points where every run failed; for a design-limit axis the
+    feasibility boundary (the tightest limit every line met) is drawn dashed."""
+    frame = main_effect_frame(data, axis, runs)
+    lv = levels(data, axis)
+    la = line_axis(data, axis)
+    line_levels = levels(data, la).values if la else (None,)
+    results = [(c, lab) for c, lab in KEY_RESULTS if c in frame]
+    fig, axs = _subplots(len(results))
+    handles = {}
+    for ax, (col, lab) in zip(axs, results, strict=True):
+        for i, lvl in enumerate(line_levels):
+            g = frame if la is None else frame[frame[f"@{la}"].apply(lambda v, x=lvl: v == x)]
+            g = g.assign(_x=[lv.position(v) for v in g[f"@{axis}"]]).sort_values("_x")
+            color = case_color(i)
+            label = "mean over the other axes" if la is None else \
+                f"{axis_label(la).split(' (')[0]} = {fmt_value(lvl)}"
+            (h,) = ax.plot(g._x, g[col], "-o", color=color, ms=3.5, lw=1.4, label=label)
+            handles[label] = h
+            dead = g[(g.n_failed == g.n_runs) & (g.n_runs > 0)]
+            if len(dead):
+                ax.scatter(dead._x, np.zeros(len(dead)), marker="x", color=color, s=28,
+                           transform=ax.get_xaxis_transform(), clip_on=False, zorder=5)
+                handles.setdefault("every run failed", ax.scatter(
+                    [], [], marker="x", color="#444444", s=28))
+            edge = _feasibility_edge(g, axis, lv) if axis in LIMIT_AXES else None
+            if edge is not None:
+                ax.axvline(edge, color=color, ls="--", lw=0.9)
+                handles.setdefault("tightest feasible limit", ax.plot(
+                    [], [], color="#444444", ls="--", lw=0.9)[0])
+        ax.set_title(lab, fontsize=9.5)
+        if not lv.numeric:
+            ax.set_xticks(lv.positions, lv.labels, rotation=30 if len(lv.values) > 3 else 0)
+    for ax in axs[-4:]:
+        ax.set_xlabel(axis_label(axis))
+    fig.suptitle(f"Results against {axis_label(axis)}", fontsize=11)
+    fig.legend(list(handles.values()), list(handles), loc="outside lower center",
+               ncol=min(len(handles), 4), fontsize=8.5, frameon=False)
+    return fig
+
+
+def _feasibility_edge(g: pd.DataFrame, axis: str, lv: Levels) -> float | None:
+    """For one line of a limit axis: the tightest limit with a successful run, when a
+    tighter limit made every run fail (else None: the limit never decided feasibility)."""
+    col = f"@{axis}"
+    numeric = g[g[col].apply(lambda v: isinstance(v, (int, float)))]
+    met = numeric[numeric.n_failed < numeric.n_runs]
+    dead = numeric[(numeric.n_failed == numeric.n_runs) & (numeric.n_runs > 0)]
+    if met.empty or dead.empty or dead[col].min() >= met[col].min():
+        return None
+    return lv.position(met[col].min())
+
+
+def interaction_pairs(data: StudyData) -> list[tuple[str, str]]:
+    """Pairs of swept axes, pairs of design axes first (the target's own effect is in
+    the main effects), at most :data:`MAX_PAIRS`."""
+    axes = swept_axes(data)
+    pairs = [(a, b) for i, a in enumerate(axes) for b in axes[i + 1:]]
+    pairs.sort(key=lambda p: data.target in p)
+    return pairs[:MAX_PAIRS]
+
+
+def interaction_frame(data: StudyData, a: str, b: str, col: str = "dv_total_mps",
+                      runs: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Mean of ``col`` over the successful runs at each (a, b) level pair (NaN where
+    all failed): rows = levels of a, columns = levels of b."""
+    runs = runs_with_axes(data) if runs is None else runs
+    ok = runs[runs.status == "ok"]
+    la, lb = levels(data, a), levels(data, b)
+    grid = np.full((len(la.values), len(lb.values)), np.nan)
+    for (va, vb), g in ok.groupby([f"@{a}", f"@{b}"], dropna=False):
+        if va in la.values and vb in lb.values:
+            grid[la.values.index(va), lb.values.index(vb)] = g[col].mean()
+    return pd.DataFrame(grid, index=la.labels, columns=lb.labels)
+
+
+def fig_interactions(data: StudyData, col: str = "dv_total_mps", runs=None):
+    """One heat map per pair of swept axes: the mean of ``col`` over the other axes."""
+    pairs = interaction_pairs(data)
+    label = dict(KEY_RESULTS).get(col, col)
+    ncols = min(len(pairs), 3)
+    fig, axs = _subplots(len(pairs), ncols=ncols, panel=(3.6, 3.0))
+    for ax, (a, b) in zip(axs, pairs, strict=True):
+        m = interaction_frame(data, a, b, col, runs)
+        im = ax.imshow(m.to_numpy(), origin="lower", aspect="auto", cmap="viridis")
+        ax.set_xticks(range(m.shape[1]), m.columns, rotation=30 if m.shape[1] > 4 else 0,
+                      fontsize=8.5)
+        ax.set_yticks(range(m.shape[0]), m.index, fontsize=8.5)
+        ax.set_xlabel(axis_label(b))
+        ax.set_ylabel(axis_label(a))
+        ax.grid(False)
+        if m.size <= 42:
+            vmin, vmax = np.nanmin(m.to_numpy()), np.nanmax(m.to_numpy())
+            for (i, j), v in np.ndenumerate(m.to_numpy()):
+                txt = "×" if np.isnan(v) else f"{v:.0f}"
+                light = np.isnan(v) or v < vmin + 0.5 * (vmax - vmin)
+                ax.text(j, i, txt, ha="center", va="center", fontsize=8,
+                        color="white" if light else "black")
+        fig.colorbar(im, ax=ax, shrink=0.85).set_label(label, fontsize=8.5)
+    fig.suptitle(f"{label}: interaction of each pair of swept axes (mean over the others; "
+                 "× all failed)", fontsize=10.5)
+    return fig
+
+
+# ---------------------------------------------------------------- Pareto fronts and bounds
+
+def front_bounds(data: StudyData, front_keys) -> pd.DataFrame:
+    """For each numeric design axis: how many front entries sit at its lowest and at its
+    highest level (a front pressed against a bound says the design space is too small)."""
+    rows = []
+    ok = data.ok.set_index("key")
+    keys = [k for k in front_keys if k in ok.index]
+    for a in data.design_axes:
+        lv = levels(data, a)
+        if not lv.numeric or len(lv.values) < 2:
+            continue
+        vals = [data.study.by_key[k].params.get(a) for k in keys]
+        lo, hi = min(lv.values), max(lv.values)
+        rows.append({"axis": a, "label": axis_label(a), "low": fmt_value(lo),
+                     "high": fmt_value(hi), "n_front": len(keys),
+                     "at_low": sum(v == lo for v in vals), "at_high": sum(v == hi for v in vals)})
+    return pd.DataFrame(rows)
+
+
+def bounds_sentence(table: pd.DataFrame) -> str:
+    """One sentence saying which bounds the front sits on (empty if none stands out)."""
+    parts = []
+    for r in table.itertuples():
+        for side, n, v in (("lowest", r.at_low, r.low), ("highest", r.at_high, r.high)):
+            if r.n_front and n == r.n_front:
+                parts.append(f"all {n} at the {side} {r.label.split(' (')[0]} ({v})")
+            elif r.n_front and n >= 0.75 * r.n_front:
+                parts.append(f"{n} of {r.n_front} at the {side} {r.label.split(' (')[0]} ({v})")
+    if not parts:
+        return ""
+    return ("**The front sits on bounds of the design space:** " + "; ".join(parts)
+            + ". Designs beyond these bounds may be better; widen those axes to see where "
+            "the front turns.")
+
+
+_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+
+
+def _encoding_axes(data: StudyData) -> tuple[str | None, str | None]:
+    """The design axes shown by colour (most levels, ≤ 8) and by marker (next, ≤ 8)."""
+    axes = sorted((a for a in data.design_axes if 2 <= len(data.study.axes[a]) <= 8),
+                  key=lambda a: -len(data.study.axes[a]))
+    return (axes[0] if axes else None), (axes[1] if len(axes) > 1 else None)
+
+
+def fig_pareto_designs(data: StudyData, case: float, costs):
+    """ΔV against each cost at one target value: dominated designs grey; the front's
+    designs coloured by one design axis and shaped by another, labelled by design id."""
+    from .figures import _label_points
+
+    g = data.ok[data.ok.case == case]
+    c_axis, m_axis = _encoding_axes(data)
+    c_lv = levels(data, c_axis).values if c_axis else (None,)
+    m_lv = levels(data, m_axis).values if m_axis else (None,)
+    param = {k: data.study.by_key[k].params for k in g.key}
+    fig, axs = plt.subplots(1, len(costs), figsize=(3.7 * len(costs), 4.2), squeeze=False)
+    handles = {}
+    for ax, (cost, xlabel, short) in zip(axs[0], costs, strict=True):
+        from .pareto import non_dominated
+
+        m = non_dominated(g[["dv_total_mps", cost]].to_numpy())
+        rest, front = g[~m], g[m].sort_values(cost)
+        h = ax.scatter(rest[cost], rest.dv_total_mps, s=14, color="#B8B8B8", zorder=2)
+        handles.setdefault("dominated", h)
+        ax.step(front[cost], front.dv_total_mps, where="post", color="#777777", lw=0.8,
+                zorder=3)
+        for _, r in front.iterrows():
+            p = param[r.key]
+            ci = c_lv.index(p[c_axis]) if c_axis else 0
+            mi = m_lv.index(p[m_axis]) if m_axis else 0
+            ax.scatter([r[cost]], [r.dv_total_mps], s=40, color=case_color(ci),
+                       marker=_MARKERS[mi % len(_MARKERS)], edgecolor="black", linewidth=0.5,
+                       zorder=4)
+        _label_points(ax, front[cost].to_numpy(), front.dv_total_mps.to_numpy(),
+                      front.design.tolist())
+        ax.set_xlabel(xlabel)
+        ax.set_title(f"ΔV vs {short}", fontsize=10)
+    axs[0][0].set_ylabel("skip-entry ΔV total (m/s)")
+    if c_axis:
+        for i, v in enumerate(c_lv):
+            handles[f"{axis_label(c_axis).split(' (')[0]} = {fmt_value(v)}"] = axs[0][0].scatter(
+                [], [], s=40, color=case_color(i), edgecolor="black", linewidth=0.5)
+    if m_axis:
+        for i, v in enumerate(m_lv):
+            handles[f"{axis_label(m_axis).split(' (')[0]} = {fmt_value(v)}"] = axs[0][0].scatter(
+                [], [], s=40, color="white", marker=_MARKERS[i % len(_MARKERS)],
+                edgecolor="black", linewidth=0.7)
+    fig.suptitle(f"Pareto fronts at {data.case_label(case)}: {len(g)} designs (both axes "
+                 "minimised; front labelled by design id)", fontsize=10.5)
+    fig.legend(list(handles.values()), list(handles), loc="outside lower center",
+               ncol=min(len(handles), 6), fontsize=8.5, frameon=False)
+    return fig
+
+
+# ---------------------------------------------------------------- failures
+
+def failure_reasons(runs: pd.DataFrame, width: int = 90) -> pd.DataFrame:
+    """Failed runs grouped by solver status and the start of their message."""
+    failed = runs[runs.status != "ok"]
+    if failed.empty:
+        return pd.DataFrame(columns=["solver_status", "reason", "n", "example_key"])
+    reason = failed.message.fillna("").str.split(";").str[0].str.slice(0, width)
+    g = failed.assign(reason=reason).groupby(["solver_status", "reason"], dropna=False)
+    out = g.key.agg(["size", "first"]).reset_index().rename(
+        columns={"size": "n", "first": "example_key"})
+    return out.sort_values("n", ascending=False, kind="stable").reset_index(drop=True)
