@@ -1,18 +1,18 @@
 """Validation against the Betts benchmarks (docs/validation.md §B-C).
 
-Tolerances are the issue's targets: shuttle θ_f within 0.02°, plane change v_f
-within 0.05 %. Our optimum sits *below* the published one because our controls are
-piecewise constant (Betts': continuous) and the gap falls as 1/N² (the study is in
-benchmarks/bench_betts.py); at the default N = 100 it is 0.0005° / 0.009° / 0.01 %.
+The published optima (Betts 2010, Example 6.1 and Table 10.3) are the expected values.
+The acceptance targets of ``tradespace validate`` are θ_f within 0.02° and v_f within
+0.05 %; the tests here are tighter: each bound is the error the method reaches at the
+default N = 100 (measured, listed in MEASURED) times FACTOR = 1.5, so a change that
+loses half of the accuracy fails. Our optimum sits *below* the published one because
+our controls are piecewise constant (Betts': continuous), and the gap falls as 1/N²
+(test_gap_falls_as_one_over_n_squared; the study is in benchmarks/bench_betts.py).
 
 Re-integration bounds. The NLP integrates each 10-20 s interval with one RK4 step;
-DOP853 at rtol 1e-10 re-flies the same controls. We require
-- worst per-interval defect ≤ 2e-3 in the NLP's scaled state units (altitude / 50 km,
-  γ / 0.1 rad, ...): the RK4 truncation error at h ≈ 20 s measured 4-8e-4; a
-  larger value would mean the dynamics the NLP optimised are not ours;
-- the continuous re-integration from x_0 reproduces the compared metric to within
-  5 % of its tolerance (0.001° of θ_f, 0.55 ft/s of v_f), i.e. the error of the
-  transcription's integrator cannot change a pass into a fail.
+DOP853 at rtol 1e-10 re-flies the same controls. The worst per-interval defect (in the
+NLP's scaled state units: altitude / 50 km, γ / 0.1 rad, ...) and the change of the
+compared metric under the continuous re-integration are bounded by FACTOR × their
+measured values: a larger value would mean the dynamics the NLP optimised are not ours.
 """
 
 from __future__ import annotations
@@ -42,9 +42,23 @@ expected = {  # Betts 2010, Example 6.1 (shuttle) / Table 10.3 (aeroassisted pla
     "shuttle_crossrange_heating": {"theta_f_deg": 30.6255, "tf_s": 2198.67},
     "plane_change": {"v_f_ft_s": 22043.5079, "tf_s": 1005.8778},
 }
-TOL_THETA_DEG = 0.02  # issue 3
-TOL_V_REL = 5e-4  # issue 3
-MAX_DEFECT_SCALED = 2e-3
+TOL_THETA_DEG = 0.02  # the acceptance target of `tradespace validate`
+TOL_V_REL = 5e-4  # idem, for v_f
+
+#: Measured at the default N = 100, M = 1 (Linux x86-64, IPOPT 3.14 / MUMPS): the error
+#: of the metric (ours − published, in its unit), of t_f (relative), the re-integrated
+#: end-state error of the metric (° of θ_f or ft/s of v_f) and the worst scaled defect.
+MEASURED = {
+    "shuttle_crossrange": {"err": -0.000460, "tf_rel": -2.39e-6, "end": 1.63e-5,
+                           "defect": 4.79e-4},
+    "shuttle_crossrange_heating": {"err": -0.00882, "tf_rel": -6.27e-4, "end": 3.28e-4,
+                                   "defect": 7.52e-4},
+    "plane_change": {"err": -2.184, "tf_rel": -2.00e-3, "end": 0.2254, "defect": 4.27e-4},
+}
+#: Each tolerance below is FACTOR × the measured value (t_f: TF_FACTOR, as the final
+#: time is flat near the optimum and so set less sharply by IPOPT's tolerance).
+FACTOR = 1.5
+TF_FACTOR = 2.0
 
 
 # --------------------------------------------------------------------------------------
@@ -160,20 +174,24 @@ def test_unknown_case_is_a_clear_error():
 def _check(row: dict, name: str):
     assert row["case"] == name
     assert row["status"] == "Solve_Succeeded", row["status"]
-    exp = expected[name]
+    exp, meas = expected[name], MEASURED[name]
     if "theta_f_deg" in exp:
         assert row["unit"] == "deg"
-        assert abs(row["ours"] - exp["theta_f_deg"]) <= TOL_THETA_DEG
+        err = row["ours"] - exp["theta_f_deg"]
         # re-integrated latitude at t_f against the NLP's (end_error is in rad)
-        assert abs(row["end_error"][2]) / DEG <= 0.05 * TOL_THETA_DEG
+        end = abs(row["end_error"][2]) / DEG
+        assert abs(err) <= TOL_THETA_DEG
     else:
         assert row["unit"] == "ft/s"
-        assert abs(row["ours"] / exp["v_f_ft_s"] - 1) <= TOL_V_REL
-        assert abs(row["end_error"][3]) / FT_M <= 0.05 * TOL_V_REL * exp["v_f_ft_s"]
+        err = row["ours"] - exp["v_f_ft_s"]
+        end = abs(row["end_error"][3]) / FT_M
+        assert abs(err) / exp["v_f_ft_s"] <= TOL_V_REL
+    # the discrete optimum (piecewise-constant controls) lies below the continuous one
+    assert -FACTOR * abs(meas["err"]) <= err < 0.0, err
+    assert end <= FACTOR * meas["end"], end
     assert row["passed"] is True
-    assert row["max_defect"] <= MAX_DEFECT_SCALED
-    # free final time: a loose check (t_f is flat near the optimum)
-    assert row["tf"] == pytest.approx(exp["tf_s"], rel=5e-3)
+    assert row["max_defect"] <= FACTOR * meas["defect"], row["max_defect"]
+    assert abs(row["tf"] / exp["tf_s"] - 1) <= TF_FACTOR * abs(meas["tf_rel"]), row["tf"]
 
 
 def test_shuttle_crossrange_via_cli_json():
@@ -191,19 +209,60 @@ def test_shuttle_crossrange_via_cli_json():
     _check(rows[0], "shuttle_crossrange")
 
 
-@pytest.mark.slow
+@pytest.mark.published
 @pytest.mark.parametrize("name", ["shuttle_crossrange_heating", "plane_change"])
 def test_betts_case(name):
+    """The path-constrained cases (each ~2 s): the heating-limited shuttle's θ_f and the
+    plane change's v_f against Betts' published optima."""
     (row,) = run_validation([name])
     _check(row, name)
+    # the limit holds where it is imposed (IPOPT's constraint tolerance, 1e-6 relative)
     assert row["path_max"] <= row["path_limit"] * (1 + 1e-6)
+    if name == "shuttle_crossrange_heating":
+        # it is active, and between the midpoints the dense re-integration exceeds it
+        # by the interpolation error of a ~22 s interval: measured 70.90 (1.3 %)
+        assert row["path_max"] >= row["path_limit"] * (1 - 1e-6)
+        assert row["path_max_dense"] <= row["path_limit"] * (1 + FACTOR * 0.0129)
+    else:
+        # not active at the optimum (Betts: neither); measured peak 771.7 BTU/ft²/s
+        assert row["path_max_dense"] < row["path_limit"]
 
 
-@pytest.mark.slow
+@pytest.mark.published
 def test_heating_limit_midpoint_converges_faster_than_node():
     """Imposing q ≤ 70 at interval midpoints (default) beats imposing it at the nodes:
-    at N = 100 the node form misses the target (measured −0.029°), the midpoint form
-    is −0.009°."""
+    at N = 100 the node form misses the target (measured −0.0295°), the midpoint form
+    is −0.0088°."""
     node = problems.solve_betts("shuttle_crossrange_heating", heat_at="node", reint=False)
     mid = problems.solve_betts("shuttle_crossrange_heating", reint=False)
+    assert node.success and mid.success
+    assert abs(node.abs_error) > TOL_THETA_DEG   # the node form misses the target
     assert abs(mid.abs_error) < 0.5 * abs(node.abs_error)
+
+
+def _order(ns, errors) -> float:
+    """The convergence order p of |error| ∝ N^−p, least squares on log-log."""
+    return -float(np.polyfit(np.log(ns), np.log(np.abs(errors)), 1)[0])
+
+
+@pytest.mark.published
+def test_gap_falls_as_one_over_n_squared():
+    """The gap to Betts' continuous optimum is the control parameterisation's, O(1/N²).
+
+    Plane change at N = 25 / 50 / 100: errors measured −28.51 / −9.341 / −2.184 ft/s,
+    fitted order 1.85 (successive ratios 3.05 and 4.28). Heating-limited shuttle at
+    N = 50 / 100 (at N = 25 its 88 s RK4 step does not converge: IPOPT stops with
+    Invalid_Number_Detected): −0.0346° / −0.00882°, order 1.97. We require the order
+    within 0.3 of 2 (a first-order method would give 1).
+    """
+    ns = (25, 50, 100)
+    pc = [problems.solve_betts("plane_change", n_intervals=n, reint=False) for n in ns]
+    assert all(r.success for r in pc)
+    assert all(r.abs_error < 0 for r in pc)   # below the continuous optimum, every N
+    errs = [r.abs_error for r in pc]
+    assert abs(errs[0]) > abs(errs[1]) > abs(errs[2])
+    assert _order(ns, errs) == pytest.approx(2.0, abs=0.3)
+    sh = [problems.solve_betts("shuttle_crossrange_heating", n_intervals=n, reint=False)
+          for n in (50, 100)]
+    assert all(r.success for r in sh)
+    assert _order((50, 100), [r.abs_error for r in sh]) == pytest.approx(2.0, abs=0.3)

@@ -285,3 +285,114 @@ def test_morphing_aeroshell_eom_derivatives():
     Js, fds = J * z_scale, fd * z_scale
     row_scale = np.max(np.abs(Js), axis=1, keepdims=True)
     np.testing.assert_allclose(Js / row_scale, fds / row_scale, rtol=0, atol=1e-6)
+
+
+# ---------------------------------------------------------------- the side force
+
+
+def _aero_acceleration_by_geometry(x, controls, sigma, veh, planet):
+    """The aerodynamic acceleration in local (east, north, up) axes, built from the
+    body-axis coefficients (C_A, C_T, C_N) by plain vector geometry.
+
+    Body axes: the freestream (air relative to the vehicle, the direction of drag) is
+    V̂_b = (cos α, 0, sin α) (paper eq. (1)); x, y, z right-handed. In local axes the
+    vehicle moves along v̂ = (cos γ cos ψ, cos γ sin ψ, sin γ), so the freestream is −v̂.
+    At σ = 0 the body z axis leans into the vertical plane (lift up, n̂ ⊥ v̂); a positive
+    bank σ rotates it about v̂ toward ĥ = (−sin ψ, cos ψ, 0), the direction of
+    increasing ψ. Then e_D = −v̂, e_L = cos σ n̂ + sin σ ĥ, e_Y = e_L × e_D completes a
+    right-handed wind triad (e_D, e_Y, e_L) and the body axes are x = cos α e_D − sin α
+    e_L, y = e_Y, z = sin α e_D + cos α e_L.
+    """
+    r, _, _, v, gam, psi = x
+    alpha = controls[-1]
+    c = veh.shell_coefficients(controls)
+    rho = planet.rho_sl * math.exp(-(r - planet.radius) / planet.scale_height)
+    qS = 0.5 * rho * v * v * float(c.S)
+    vhat = np.array([math.cos(gam) * math.cos(psi), math.cos(gam) * math.sin(psi),
+                     math.sin(gam)])
+    n_up = np.array([-math.sin(gam) * math.cos(psi), -math.sin(gam) * math.sin(psi),
+                     math.cos(gam)])
+    h_left = np.array([-math.sin(psi), math.cos(psi), 0.0])
+    e_d = -vhat
+    e_l = math.cos(sigma) * n_up + math.sin(sigma) * h_left
+    e_y = np.cross(e_l, e_d)
+    bx = math.cos(alpha) * e_d - math.sin(alpha) * e_l
+    by = e_y
+    bz = math.sin(alpha) * e_d + math.cos(alpha) * e_l
+    assert np.dot(np.cross(bx, by), bz) == pytest.approx(1.0, abs=1e-12)  # right-handed
+    force = qS * (float(c.CA) * bx + float(c.CT) * by + float(c.CN) * bz)
+    return force / veh.mass_kg, vhat, n_up, h_left
+
+
+ASYMMETRIC_ARMS = np.array([70, 18, 30, 18, 60, 25, 18, 40], float) * DEG
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_side_force_against_vector_geometry(seed):
+    """V γ̇, V cos γ ψ̇ and V̇ of eqs. (11)-(13) (non-rotating planet) equal the
+    components of the aerodynamic force built above, plus the point-mass terms over a
+    sphere written here: V γ̇ = a·n̂ + (V²/r − g) cos γ,
+    V cos γ ψ̇ = a·ĥ − (V²/r) cos²γ cos ψ tan φ, V̇ = a·v̂ − g sin γ. Asymmetric arms:
+    C_T ≠ 0, so the side force is tested, not only lift and drag."""
+    from tradespace.aero import MorphingAeroshell
+
+    veh = MorphingAeroshell()
+    rng = np.random.default_rng(seed)
+    for _ in range(10):
+        u = rng.permutation(ASYMMETRIC_ARMS)
+        alpha = rng.uniform(-10, 10) * DEG
+        sigma = rng.uniform(-180, 180) * DEG
+        x = (R + rng.uniform(40e3, 120e3), rng.uniform(-3, 3), rng.uniform(-1, 1),
+             rng.uniform(5000, 8000), rng.uniform(-0.2, 0.2), rng.uniform(-3, 3))
+        controls = (*u, alpha)
+        assert abs(float(veh.shell_coefficients(controls).CT)) > 1e-3
+        a, vhat, n_up, h_left = _aero_acceleration_by_geometry(x, controls, sigma, veh,
+                                                               NONROT)
+        r, _, phi, v, gam, psi = x
+        g = MU_G / r**2
+        d = dynamics.eom(x, controls, sigma, veh, NONROT)
+        scale = np.linalg.norm(a) + g
+        assert v * float(d[4]) == pytest.approx(
+            a @ n_up + (v * v / r - g) * math.cos(gam), abs=1e-12 * scale)
+        assert v * math.cos(gam) * float(d[5]) == pytest.approx(
+            a @ h_left - v * v / r * math.cos(gam) ** 2 * math.cos(psi) * math.tan(phi),
+            abs=1e-12 * scale)
+        assert float(d[3]) == pytest.approx(a @ vhat - g * math.sin(gam), abs=1e-12 * scale)
+
+
+def _mirror_arms(u):
+    """Arm j at azimuth 2πj/N from +y toward +z; the mirror y → −y sends azimuth φ to
+    π − φ, i.e. arm j to arm (N/2 − j) mod N."""
+    n = len(u)
+    return np.array([u[(n // 2 - j) % n] for j in range(n)])
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_mirrored_shell_and_bank_mirror_the_turn(seed):
+    """Mirror the shell through its x-z plane and the bank (σ → −σ) and the state
+    through the equator (φ, ψ → −φ, −ψ), non-rotating planet: the side force changes
+    sign, the turn rates ψ̇ and φ̇ change sign, V̇, γ̇, ṙ and θ̇ are unchanged."""
+    from tradespace.aero import MorphingAeroshell
+
+    veh = MorphingAeroshell()
+    rng = np.random.default_rng(10 + seed)
+    for _ in range(6):
+        u = rng.permutation(ASYMMETRIC_ARMS)
+        alpha = rng.uniform(-10, 10) * DEG
+        sigma = rng.uniform(-180, 180) * DEG
+        x = (R + rng.uniform(40e3, 120e3), rng.uniform(-3, 3), rng.uniform(-1, 1),
+             rng.uniform(5000, 8000), rng.uniform(-0.2, 0.2), rng.uniform(-3, 3))
+        xm = (x[0], x[1], -x[2], x[3], x[4], -x[5])
+        um = _mirror_arms(u)
+        c, cm = veh.shell_coefficients((*u, alpha)), veh.shell_coefficients((*um, alpha))
+        assert float(cm.CT) == pytest.approx(-float(c.CT), rel=1e-12, abs=1e-15)
+        assert abs(float(c.CT)) > 1e-3
+        for k in ("CA", "CN", "S"):
+            assert float(getattr(cm, k)) == pytest.approx(float(getattr(c, k)), rel=1e-12)
+        d = np.array(dynamics.eom(x, (*u, alpha), sigma, veh, NONROT), float)
+        dm = np.array(dynamics.eom(xm, (*um, alpha), -sigma, veh, NONROT), float)
+        np.testing.assert_allclose(dm, d * np.array([1, 1, -1, 1, 1, -1]), rtol=1e-11,
+                                   atol=1e-14 * np.abs(d).max())
+        # the turn is the side force's too: with the arms not mirrored the rates differ
+        d_unmirrored = np.array(dynamics.eom(xm, (*u, alpha), -sigma, veh, NONROT), float)
+        assert abs(d_unmirrored[5] + d[5]) > 1e-9

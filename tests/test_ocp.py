@@ -17,7 +17,7 @@ from tradespace.aero import MorphingAeroshell
 from tradespace.constants import DEG, EARTH
 from tradespace.ocp import ControlBands, SkipBoxes, SkipEntrySolver, SolveOptions, Target
 from tradespace.ocp.skip import make_bounds
-from tradespace.orbit import interface_dv, plane_change_dv
+from tradespace.orbit import plane_change_dv
 
 BANDS = ControlBands(arm_deg=2.0, alpha_deg=1.0)
 
@@ -53,17 +53,50 @@ def test_delta_i_target_reached_and_dynamics_obeyed(sol10):
     assert np.all((U[:, 9] >= 60 - 1e-6) & (U[:, 9] <= 90 + 1e-6))
 
 
-def test_budget_is_the_orbit_module_budget(sol10):
-    """The NLP's smooth cost equals eqs. (25)-(27) evaluated independently."""
+def _eci(x, t, planet=EARTH):
+    """Rotating-frame state (r, θ, φ, V, γ, ψ) at time t to inertial position and
+    velocity, written here with numpy: the Earth-fixed frame turned by ω t, the
+    relative velocity from its east/north/up components, plus ω × r."""
+    r, th, ph, v, g, ps = x
+    lon = th + planet.omega * t
+    up = np.array([math.cos(ph) * math.cos(lon), math.cos(ph) * math.sin(lon), math.sin(ph)])
+    east = np.array([-math.sin(lon), math.cos(lon), 0.0])
+    north = np.cross(up, east)
+    pos = r * up
+    vel = v * (math.cos(g) * math.cos(ps) * east + math.cos(g) * math.sin(ps) * north
+               + math.sin(g) * up) + np.cross([0.0, 0.0, planet.omega], pos)
+    return pos, vel
+
+
+def _dv_to_circular(pos, vel, mu=EARTH.mu):
+    """|v − V_c ĉ|: ĉ horizontal, in the plane of (r, v), along the motion."""
+    rhat = pos / np.linalg.norm(pos)
+    horiz = vel - (vel @ rhat) * rhat
+    return float(np.linalg.norm(vel - math.sqrt(mu / np.linalg.norm(pos))
+                                * horiz / np.linalg.norm(horiz)))
+
+
+def test_budget_against_an_independent_computation_and_the_plane_change(sol10):
+    """ΔV_deorbit + ΔV_recirc recomputed here from the entry and exit states (the
+    vehicle leaves and rejoins circular orbits through the interface points, eqs.
+    (25)-(27)), the Δi from the orbit normals, and the paper's claim that the skip
+    beats the pure plane change 2 V_c sin(Δi/2) at 130 km."""
     s = sol10
-    d = interface_dv(tuple(s.X[0]), 0.0, tuple(s.X[-1]), s.tf, EARTH)
-    assert s.dv_total_mps == pytest.approx(float(d.dv_total), rel=1e-12)
-    assert s.objective == pytest.approx(
-        (float(d.dv_deorbit) ** 2 + float(d.dv_recirc) ** 2) / 1e6, rel=1e-6, abs=1e-9)
-    pc = float(plane_change_dv(10 * DEG, 130e3, EARTH))
-    assert s.savings_pct == pytest.approx(100 * (1 - s.dv_total_mps / pc), rel=1e-12)
-    # a skip that saves nothing would not be worth solving: the paper's claim
-    assert s.dv_total_mps < pc
+    p0, v0 = _eci(s.X[0], 0.0)
+    pf, vf = _eci(s.X[-1], s.tf)
+    d0, df = _dv_to_circular(p0, v0), _dv_to_circular(pf, vf)
+    assert s.dv_deorbit_mps == pytest.approx(d0, rel=1e-9)
+    assert s.dv_recirc_mps == pytest.approx(df, rel=1e-9)
+    assert s.dv_total_mps == pytest.approx(d0 + df, rel=1e-9)
+    h0, hf = np.cross(p0, v0), np.cross(pf, vf)
+    incl = [math.degrees(math.acos(h[2] / np.linalg.norm(h))) for h in (h0, hf)]
+    assert abs(incl[1] - incl[0]) == pytest.approx(10.0, abs=1e-6)
+    # (28)'s cost is ΔV_d² + ΔV_r² in (km/s)²
+    assert s.objective == pytest.approx((d0**2 + df**2) / 1e6, rel=1e-6, abs=1e-9)
+    pc = 2 * math.sqrt(EARTH.mu / (EARTH.radius + 130e3)) * math.sin(math.radians(10) / 2)
+    assert s.dv_plane_change_130_mps == pytest.approx(pc, rel=1e-12)
+    assert s.savings_pct == pytest.approx(100 * (1 - (d0 + df) / pc), rel=1e-9)
+    assert s.dv_total_mps < pc   # the paper's claim: a skip that saves nothing is useless
 
 
 def test_heading_and_delta_i_targets_agree(solver, sol10):
@@ -126,32 +159,42 @@ def test_bad_mode_and_target_are_clear_errors():
         Target("delta_i", -3.0)
     with pytest.raises(ValueError, match="kind"):
         Target("inclination", 3.0)
-    assert math.isfinite(float(plane_change_dv(0.1, 130e3)))
+    # 2 V_c sin(Δi/2) (Vallado §6.4), V_c = √(μ/r) at 130 km
+    assert float(plane_change_dv(0.1, 130e3)) == pytest.approx(
+        2 * math.sqrt(EARTH.mu / (EARTH.radius + 130e3)) * math.sin(0.05), rel=1e-14)
 
 
 # --- solution object, build cache, strategy steps ------------------------------------
 
 
-def test_node_loads_are_the_heating_functions(sol10):
-    from tradespace.dynamics import aero_forces, density
-    from tradespace.heating import dynamic_pressure, load_factor, sutton_graves
-
+def test_node_loads_are_the_physics_at_every_node(sol10):
+    """At each node, from the states and the aerodynamic coefficients alone: q = ½ρV²
+    with ρ = ρ_SL exp(−h/H); Sutton-Graves q̇ = k √(ρ/r_n) V³ with the paper's k =
+    1.83e-4 (eq. (29)); and the load invariant n m g₀ / q = S |C_R(u)|, C_R = (C_A, C_T,
+    C_N) the body-axis force coefficients (a rotation to wind axes keeps the norm).
+    The stored peak (dense re-integration) is at least every node's value."""
     s = sol10
     loads = s.node_loads()
     assert set(loads) == {"q_pa", "heat_rate_w_m2", "load_factor_g"}
     N = s.U.shape[0]
     assert all(v.shape == (N + 1,) for v in loads.values())
-    k = N  # the last node takes the last interval's controls
-    x = s.X[k]
-    rho = density(x[0] - EARTH.radius, EARTH)
-    f = aero_forces(tuple(x), tuple(s.U[-1, :-1]), s.vehicle, EARTH)
-    assert loads["q_pa"][k] == pytest.approx(dynamic_pressure(rho, x[3]), rel=1e-14)
-    assert loads["heat_rate_w_m2"][k] == pytest.approx(
-        sutton_graves(rho, x[3], s.vehicle.nose_radius_m), rel=1e-14)
-    assert loads["load_factor_g"][k] == pytest.approx(
-        load_factor(f.L, f.D, f.Y, s.vehicle.mass_kg, EARTH.g_sl), rel=1e-14)
-    # the node peaks cannot exceed the dense re-integration's by more than sampling
-    assert np.max(loads["heat_rate_w_m2"]) / 1e4 <= s.metrics["peak_heat_w_cm2"] * 1.01
+    P, veh = EARTH, s.vehicle
+    Uq = np.vstack([s.U, s.U[-1:]])   # node N takes the last interval's controls
+    for k in range(N + 1):
+        r, v = s.X[k, 0], s.X[k, 3]
+        rho = P.rho_sl * math.exp(-(r - P.radius) / P.scale_height)
+        q = 0.5 * rho * v * v
+        assert loads["q_pa"][k] == pytest.approx(q, rel=1e-12)
+        assert loads["heat_rate_w_m2"][k] == pytest.approx(
+            1.83e-4 * math.sqrt(rho / veh.nose_radius_m) * v**3, rel=1e-12)
+        c = veh.shell_coefficients(tuple(Uq[k, :-1]))
+        cr = math.sqrt(float(c.CA) ** 2 + float(c.CT) ** 2 + float(c.CN) ** 2)
+        assert loads["load_factor_g"][k] * veh.mass_kg * P.g_sl / q == pytest.approx(
+            float(c.S) * cr, rel=1e-12)
+    m = s.metrics
+    assert m["peak_heat_w_cm2"] >= np.max(loads["heat_rate_w_m2"]) / 1e4 * (1 - 1e-6)
+    assert m["max_q_kpa"] >= np.max(loads["q_pa"]) / 1e3 * (1 - 1e-6)
+    assert m["max_g"] >= np.max(loads["load_factor_g"]) * (1 - 1e-6)
     assert not hasattr(s, "summary") and not hasattr(s, "trajectory")
 
 
