@@ -79,3 +79,30 @@ def crashing_solve(params, warm=None, *, cache=None):
     if params["delta_i_target_deg"] == 5:
         os._exit(7)
     return closed_form_solve(params, warm)
+
+
+def gated_solve(params, warm=None, *, cache=None):
+    """The closed form for as many jobs as there are tokens; every later job blocks.
+
+    With ``TRADESPACE_TEST_DIR`` set, each job claims one of ``TRADESPACE_TEST_TOKENS``
+    token files (atomically, O_EXCL) and solves; a job that finds none left writes a
+    ``blocked-<pid>`` marker and blocks until its parent process (the run) is gone,
+    then exits. So a sweep stores exactly that many rows and then holds still, with
+    every worker mid-job, until the test signals it: no timing is involved.
+    """
+    d = os.environ.get("TRADESPACE_TEST_DIR")
+    if d:
+        n_tokens = int(os.environ.get("TRADESPACE_TEST_TOKENS", "0"))
+        for i in range(n_tokens):
+            try:
+                os.close(os.open(Path(d) / f"token-{i}", os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+                break
+            except FileExistsError:
+                continue
+        else:
+            parent = os.getppid()
+            _marker(f"blocked-{os.getpid()}", str(params["delta_i_target_deg"]))
+            while os.getppid() == parent:   # not a timing: the wait of a blocked job
+                time.sleep(0.05)
+            os._exit(0)
+    return closed_form_solve(params, warm, cache=cache)

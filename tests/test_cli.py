@@ -4,7 +4,6 @@ and (once it exists) the real solver on a tiny study."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import signal
@@ -21,7 +20,6 @@ from typer.testing import CliRunner
 from tradespace import cli
 from tradespace.cli import app
 from tradespace.study import load_study
-from tradespace.testing import closed_form_solve
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
@@ -38,12 +36,6 @@ def write_study(tmp_path: Path, grid: str, name: str = "mini", extra: str = "") 
 
 def invoke(*args: str):
     return runner.invoke(app, [str(a) for a in args], catch_exceptions=False)
-
-
-def slow_solve(params, warm=None, *, cache=None):
-    """The closed-form stand-in, taking a realistic-ish 0.1 s per job."""
-    time.sleep(0.1)
-    return closed_form_solve(params, warm, cache=cache)
 
 
 def hello_cmd(name: str = "world"):
@@ -153,8 +145,11 @@ def test_lazy_plugin_commands(monkeypatch):
 
 # ---------------------------------------------------------------- real processes
 
-def _cli(*args, **kw):
+def _cli(*args, extra_env: dict | None = None, **kw):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(TESTS), str(ROOT)]))
+    for k in ("TRADESPACE_TEST_DIR", "TRADESPACE_TEST_TOKENS"):
+        env.pop(k, None)
+    env.update(extra_env or {})
     return subprocess.Popen([sys.executable, "-m", "tradespace.cli", *map(str, args)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env, **kw)
@@ -173,46 +168,67 @@ def pq_rows(p: Path) -> int:
         return 0
 
 
-def _wait_rows(store, name, n, proc, timeout=60):
+def _wait_until_held(store, name, n_rows, gate: Path, proc, n_workers=2, timeout=120):
+    """Wait until the gated sweep (dask_solvers.gated_solve) has stored its n_rows and
+    every worker is blocked mid-job: from then on nothing changes until a signal. The
+    timeout only turns a hang into a failure; it decides nothing about the outcome."""
     t_end = time.monotonic() + timeout
-    while _rows_on_disk(store, name) < n:
+    while not (_rows_on_disk(store, name) == n_rows
+               and len(list(gate.glob("blocked-*"))) == n_workers):
         assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < t_end, "sweep did not progress"
+        assert _rows_on_disk(store, name) <= n_rows
+        assert time.monotonic() < t_end, "the sweep did not reach its gate"
         time.sleep(0.02)
+
+
+def _gated(tmp_path: Path, tag: str, tokens: int) -> dict:
+    gate = tmp_path / f"gate-{tag}"
+    gate.mkdir()
+    return {"TRADESPACE_TEST_DIR": str(gate), "TRADESPACE_TEST_TOKENS": str(tokens)}
+
+
+GATED = "dask_solvers:gated_solve"
 
 
 def test_kill_and_resume_for_real(tmp_path):
     """kill -9 mid-sweep, then Ctrl-C mid-sweep, then resume: exactly one row per key,
-    every result finished before a kill kept unchanged, no orphan trajectory."""
-    f = write_study(tmp_path, "delta_i_target_deg = {start = 1, stop = 40, step = 1}",
-                    name="killme")
-    store = tmp_path / "store"
-    args = ("run", f, "--store", store, "--jobs", "2", "--solver", "test_cli:slow_solve",
-            "--no-progress")
+    every result finished before a kill kept unchanged, no orphan trajectory.
 
-    proc = _cli(*args)
-    _wait_rows(store, "killme", 6, proc)
+    Deterministic: the gated solver lets exactly 6 jobs through per run and blocks the
+    rest, and the signal is sent only once those 6 are stored and both workers are
+    blocked mid-job (so the sweep cannot finish before the signal)."""
+    f = write_study(tmp_path, "delta_i_target_deg = {start = 1, stop = 20, step = 1}",
+                    name="killme").resolve()
+    f.write_text(f.read_text().replace("max_wall_s = 5", "max_wall_s = 600"))
+    store = tmp_path / "store"
+    args = ("run", f, "--store", store, "--jobs", "2", "--solver", GATED, "--no-progress")
+
+    env = _gated(tmp_path, "1", 6)
+    proc = _cli(*args, extra_env=env)
+    _wait_until_held(store, "killme", 6, Path(env["TRADESPACE_TEST_DIR"]), proc)
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=30)
     assert proc.returncode == -signal.SIGKILL
     before = pd.read_parquet(store / "killme" / "runs")
-    assert before.key.is_unique and len(before) >= 6
+    assert before.key.is_unique and len(before) == 6
 
-    proc = _cli(*args)
-    _wait_rows(store, "killme", len(before) + 6, proc)
+    env = _gated(tmp_path, "2", 6)
+    proc = _cli(*args, extra_env=env)
+    _wait_until_held(store, "killme", 12, Path(env["TRADESPACE_TEST_DIR"]), proc)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "interrupted: run again to resume" in out
     middle = pd.read_parquet(store / "killme" / "runs")
-    assert middle.key.is_unique and len(middle) > len(before)
+    assert middle.key.is_unique and len(middle) == 12
+    assert set(before.key) <= set(middle.key)
 
-    proc = _cli(*args)
+    proc = _cli(*args)   # no gate: every job solves
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err
     after = pd.read_parquet(store / "killme" / "runs")
     study = load_study(f)
-    assert len(after) == 40 and after.key.is_unique and set(after.key) == set(study.by_key)
+    assert len(after) == 20 and after.key.is_unique and set(after.key) == set(study.by_key)
     assert (after.status == "ok").all()
     kept = after.set_index("key").finished_at
     for df in (before, middle):   # nothing finished was lost or re-run
@@ -220,10 +236,33 @@ def test_kill_and_resume_for_real(tmp_path):
     con = duckdb.connect()
     n, n_keys = con.execute(f"SELECT count(*), count(DISTINCT key) FROM read_parquet("
                             f"'{store}/killme/runs/*.parquet')").fetchone()
-    assert n == n_keys == 40
+    assert n == n_keys == 20
     traj = pd.read_parquet(store / "killme" / "trajectories")
     assert set(traj.key) == set(after.key) and traj.groupby("key").size().eq(11).all()
-    assert "skipped (already stored)" in out
+    assert "12 skipped (already stored)" in out or "skipped (already stored)" in out
+
+
+def test_sigterm_stops_the_sweep_like_ctrl_c(tmp_path):
+    """SIGTERM (what a batch scheduler sends) mid-sweep: exit code 130, the finished
+    rows kept, the message says how to resume; the resume completes the sweep."""
+    f = write_study(tmp_path, "delta_i_target_deg = [1, 2, 3, 4, 5, 6, 7, 8]",
+                    name="term").resolve()
+    f.write_text(f.read_text().replace("max_wall_s = 5", "max_wall_s = 600"))
+    store = tmp_path / "store"
+    args = ("run", f, "--store", store, "--jobs", "2", "--solver", GATED, "--no-progress")
+    env = _gated(tmp_path, "t", 3)
+    proc = _cli(*args, extra_env=env)
+    _wait_until_held(store, "term", 3, Path(env["TRADESPACE_TEST_DIR"]), proc)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted: run again to resume" in out
+    runs = pd.read_parquet(store / "term" / "runs")
+    assert len(runs) == 3 and (runs.status == "ok").all()
+    proc = _cli(*args)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert len(pd.read_parquet(store / "term" / "runs")) == 8
 
 
 def test_subprocess_end_to_end_local_pool(tmp_path):
@@ -241,16 +280,15 @@ def test_subprocess_end_to_end_local_pool(tmp_path):
 
 # ---------------------------------------------------------------- the real solver
 
-def _importable(name: str) -> bool:
-    try:
-        return importlib.util.find_spec(name) is not None
-    except ImportError:
-        return False
-
-
-@pytest.mark.skipif(not _importable("tradespace.jobsolve"),
-                    reason="the solver module tradespace.jobsolve does not exist yet")
 def test_real_solver_tiny_study(tmp_path):
+    """The default solver through `tradespace run`: both jobs converge on their
+    targets, the second is warm-started from the first, each costs less than the pure
+    plane change 2 V_c sin(Δi/2) at 130 km and more for the larger Δi, and each has its
+    21-node trajectory."""
+    import math
+
+    from tradespace.constants import EARTH
+
     f = write_study(tmp_path, "delta_i_target_deg = [5, 6]", name="real",
                     extra="max_iter = 500\n")
     f.write_text(f.read_text().replace("n_intervals = 10", "n_intervals = 20")
@@ -258,11 +296,97 @@ def test_real_solver_tiny_study(tmp_path):
     store = tmp_path / "store"
     res = invoke("run", f, "--store", store, "--executor", "serial", "--no-progress")
     assert res.exit_code == 0, res.output
+    assert "2 jobs (2 ok, 0 failed; 1 warm-started" in res.output
     runs = pd.read_parquet(store / "real" / "runs").set_index("delta_i_target_deg")
-    assert len(runs) == 2
-    ok = runs[runs.status == "ok"]
-    assert (ok.dv_total_mps > 0).all() and (ok.iterations > 0).all()
-    if runs.loc[5.0, "status"] == "ok":
-        assert runs.loc[6.0, "warm_start_from"] == runs.loc[5.0, "key"]
+    assert len(runs) == 2 and (runs.status == "ok").all(), runs[["status", "message"]]
+    assert (runs.iterations > 0).all()
+    assert runs.loc[6.0, "warm_start_from"] == runs.loc[5.0, "key"]
+    assert pd.isna(runs.loc[5.0, "warm_start_from"])
+    v130 = math.sqrt(EARTH.mu / (EARTH.radius + 130e3))
+    for di in (5.0, 6.0):
+        assert runs.loc[di, "delta_i_deg"] == pytest.approx(di, abs=1e-6)
+        pc = 2 * v130 * math.sin(math.radians(di) / 2)
+        assert 0 < runs.loc[di, "dv_total_mps"] < pc
+    assert runs.loc[6.0, "dv_total_mps"] > runs.loc[5.0, "dv_total_mps"]
     traj = pd.read_parquet(store / "real" / "trajectories")
-    assert traj[traj.key.isin(ok.key)].groupby("key").size().eq(21).all()
+    assert set(traj.key) == set(runs.key) and traj.groupby("key").size().eq(21).all()
+
+
+def test_validate_exit_codes(monkeypatch):
+    """`tradespace validate` exits 0 when every case is within its tolerance and 1 when
+    one is not. The failing case is a real one: the shuttle at 25 intervals, where the
+    80 s RK4 step lands 4° short of Betts' 34.1412° (tolerance 0.02°). The command has
+    no option for the discretisation, so the test sets the case's default
+    (problems.DEFAULTS, the data the command reads), not the command."""
+    from tradespace.betts import problems
+
+    res = runner.invoke(app, ["validate", "--case", "shuttle_crossrange"])
+    assert res.exit_code == 0, res.output
+    assert "PASS" in res.output and "1/1 cases within tolerance" in res.output
+    monkeypatch.setitem(problems.DEFAULTS, "shuttle_crossrange",
+                        {"n_intervals": 25, "substeps": 1})
+    res = runner.invoke(app, ["validate", "--case", "shuttle_crossrange"])
+    assert res.exit_code == 1, res.output
+    assert "FAIL" in res.output and "0/1 cases within tolerance" in res.output
+    res = runner.invoke(app, ["validate", "--case", "shuttle_crossrange", "--json"])
+    assert res.exit_code == 1
+    (row,) = json.loads(res.stdout)
+    assert row["passed"] is False and row["n_intervals"] == 25
+    assert abs(row["ours"] - 34.1412) > 0.02
+
+
+def test_query_limit_all_and_every_column(tmp_path):
+    f = write_study(tmp_path, "delta_i_target_deg = [2, 4, 6]")
+    store = tmp_path / "store"
+    assert invoke("run", f, "--store", store, "--executor", "serial", "--solver", CLOSED_FORM,
+                  "--no-progress").exit_code == 0
+    stored = pd.read_parquet(store / "mini" / "runs")
+
+    def rows(res):
+        return res.output.strip().splitlines()[1:]
+
+    res = invoke("query", f, "--store", store, "--limit", "2", "--sort", "delta_i_target_deg")
+    assert res.exit_code == 0 and len(rows(res)) == 2
+    assert [ln.split()[0] for ln in rows(res)] == list(
+        stored.sort_values("delta_i_target_deg").key[:2])
+    out = tmp_path / "all.csv"
+    res = invoke("query", f, "--store", store, "--columns", "all", "--csv", out)
+    assert res.exit_code == 0
+    assert set(pd.read_csv(out).columns) == set(stored.columns)
+    res = invoke("query", f, "--store", store, "--columns", "all", "--limit", "1")
+    header = res.output.splitlines()[0].split()
+    assert {"finished_at", "code_version", "n_arms", "dv_mission_mps"} <= set(header)
+    # a stored row whose key left the grid: shown with --all only
+    f.write_text(f.read_text().replace("[2, 4, 6]", "[2, 4]"))
+    assert len(rows(invoke("query", f, "--store", store))) == 2
+    res = invoke("query", f, "--store", store, "--all", "--columns", "key,delta_i_target_deg")
+    assert len(rows(res)) == 3 and "6.0" in res.output
+
+
+def test_run_retry_failed_through_the_cli(tmp_path, monkeypatch):
+    """Failed rows stay failed on a plain re-run; `--retry-failed` runs them again (the
+    failures go to the history table) once the cause is gone."""
+    gate = tmp_path / "gate"
+    gate.mkdir()
+    monkeypatch.setenv("TRADESPACE_TEST_DIR", str(gate))
+    monkeypatch.syspath_prepend(str(TESTS))
+    (gate / "fail").touch()   # dask_solvers.switch_solve fails Δi < 4 while this exists
+    f = write_study(tmp_path, "delta_i_target_deg = [2, 3, 4, 5]")
+    store = tmp_path / "store"
+    run = ("run", f, "--store", store, "--executor", "serial", "--solver",
+           "dask_solvers:switch_solve", "--no-progress")
+    res = invoke(*run)
+    assert res.exit_code == 0 and "4 jobs (2 ok, 2 failed" in res.output
+    (gate / "fail").unlink()
+    res = invoke(*run)
+    assert res.exit_code == 0
+    runs = pd.read_parquet(store / "mini" / "runs")
+    assert sorted(runs.delta_i_target_deg[runs.status == "failed"]) == [2.0, 3.0]
+    res = invoke(*run, "--retry-failed")
+    assert res.exit_code == 0, res.output
+    runs = pd.read_parquet(store / "mini" / "runs")
+    assert len(runs) == 4 and runs.key.is_unique and (runs.status == "ok").all()
+    hist = pd.read_parquet(store / "mini" / "history")
+    assert sorted(hist.delta_i_target_deg) == [2.0, 3.0] and (hist.status == "failed").all()
+    st = json.loads(invoke("status", f, "--store", store, "--json").output)
+    assert (st["ok"], st["failed"], st["pending"]) == (4, 0, 0)

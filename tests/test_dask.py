@@ -305,9 +305,8 @@ def test_hard_time_limit_cancels_the_job_and_restarts_its_worker(tmp_path):
     restarted by its nanny, and the other jobs finish."""
     s = study("delta_i_target_deg = [1, 2, 3, 4, 5, 6]\n", solver="max_wall_s = 0.5\n")
     exe = DaskExecutor("dask_solvers:hanging_solve", n_workers=2)
-    t0 = time.monotonic()
+    # without the limit the hang (60 s) would end and Δi 2 would be an "ok" row
     summary = run_study(s, tmp_path, executor=exe, kill_margin_s=1.0)
-    assert time.monotonic() - t0 < 40       # not the 60 s of the hang
     runs = runs_of(tmp_path).set_index("delta_i_target_deg")
     assert len(runs) == 6 and runs.key.is_unique
     r = runs.loc[2.0]

@@ -400,3 +400,65 @@ def test_float_numpy_casadi_agree():
     num = orbit.interface_dv(xs[0], 0.0, xs[1], 300.0)
     np.testing.assert_allclose(np.array(g(xs[0], xs[1], 300.0)).ravel(),
                                [float(a) for a in num], rtol=1e-13, atol=1e-12)
+
+
+def _rotation(incl, raan):
+    """R_z(Ω) R_x(i): takes the equatorial plane to a plane of inclination i, node Ω."""
+    ci, si, co, so = math.cos(incl), math.sin(incl), math.cos(raan), math.sin(raan)
+    rx = np.array([[1, 0, 0], [0, ci, -si], [0, si, ci]])
+    rz = np.array([[co, -so, 0], [so, co, 0], [0, 0, 1]])
+    return rz @ rx
+
+
+@pytest.mark.parametrize("incl, raan", [(0.0, 0.0), (40 * DEG, 70 * DEG), (97 * DEG, -30 * DEG)])
+def test_mission_dv_eci_hohmann_in_any_plane(incl, raan):
+    """mission_dv_eci on inertial vectors: the interface states are on the Hohmann
+    ellipse between r_IF and r_p (Vallado §6.3), at a point with γ = ∓3° (entry going
+    down, exit coming up, in an inclined plane). The de-orbit burn and the
+    circularisation are the Hohmann burn at r_p, √(μ/r_p)(1 − √(2 r_IF/(r_IF + r_p))),
+    whatever the plane, and no raise burn is needed."""
+    a = 0.5 * (R_IF + R_P)
+    e = (R_P - R_IF) / (R_P + R_IF)
+    p = a * (1 - e * e)
+    h = math.sqrt(MU * p)
+    # the point of the ellipse at radius r where the flight-path angle is 3°
+    nu = math.acos((p / (R_IF + 20e3) - 1) / e)   # true anomaly at r_IF + 20 km
+
+    def state(sign):   # sign −1: before periapsis (descending), +1: after
+        r = p / (1 + e * math.cos(nu))
+        vr, vt = sign * MU / h * e * math.sin(nu), h / r
+        ang = sign * nu
+        pos = r * np.array([math.cos(ang), math.sin(ang), 0.0])
+        vel = vr * pos / r + vt * np.array([-math.sin(ang), math.cos(ang), 0.0])
+        rot = _rotation(incl, raan)
+        return rot @ pos, rot @ vel
+
+    r0, v0 = state(-1)
+    rf, vf = state(+1)
+    m = orbit.mission_dv_eci(r0, v0, rf, vf, EARTH, R_P - EARTH.radius)
+    hohmann_b = math.sqrt(MU / R_P) * (1 - math.sqrt(2 * R_IF / (R_IF + R_P)))
+    assert m.feasible and m.reason == ""
+    assert m.dv_deorbit == pytest.approx(hohmann_b, rel=1e-9)
+    assert m.dv_circularize == pytest.approx(hohmann_b, rel=1e-6)
+    assert m.dv_exit_raise == pytest.approx(0.0, abs=1e-6)
+    assert m.dv_total == pytest.approx(m.dv_deorbit + m.dv_exit_raise + m.dv_circularize)
+
+
+def test_mission_dv_eci_raise_burn_in_an_inclined_plane():
+    """An exit whose conic's apoapsis is below r_p (here a circular 130 km orbit, in an
+    inclined plane): the raise burn is the first Hohmann burn to r_p and the
+    circularisation the second, √(μ/r)(√(2 r_p/(r + r_p)) − 1) and
+    √(μ/r_p)(1 − √(2 r/(r + r_p)))."""
+    rot = _rotation(51.6 * DEG, 20 * DEG)
+    vc = math.sqrt(MU / R_IF)
+    rf, vf = rot @ np.array([R_IF, 0, 0]), rot @ np.array([0, vc, 0])
+    # a feasible entry: periapsis of the Hohmann ellipse (horizontal at r_IF)
+    vp = math.sqrt(2 * MU / R_IF - 2 * MU / (R_IF + R_P))
+    r0, v0 = rot @ np.array([0, R_IF, 0]), rot @ np.array([-vp, 0, 0])
+    m = orbit.mission_dv_eci(r0, v0, rf, vf, EARTH, R_P - EARTH.radius)
+    s = R_IF + R_P
+    assert m.feasible
+    assert m.dv_exit_raise == pytest.approx(vc * (math.sqrt(2 * R_P / s) - 1), rel=1e-9)
+    assert m.dv_circularize == pytest.approx(
+        math.sqrt(MU / R_P) * (1 - math.sqrt(2 * R_IF / s)), rel=1e-9)
+    assert m.dv_deorbit == pytest.approx(m.dv_circularize, rel=1e-9)

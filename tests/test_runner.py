@@ -248,17 +248,26 @@ def test_local_pool_records_failures_and_finishes_the_rest(tmp_path):
     assert runs.dv_total_mps.loc[[3.0, 5.0, 7.0]].isna().all()   # no result: null
     ok = runs[runs.status == "ok"]
     assert ok.dv_total_mps.notna().all()
-    # a warm-started failure was retried cold before being recorded
+    # a failure is retried (once, with the other start) exactly when it says so; which
+    # of them started warm depends on the order the two workers finish in, so the
+    # deterministic retry cases are test_warm_failure_retried_cold_and_cold_failure_…
     for d in (3.0, 5.0, 7.0, 9.0):
         r = runs.loc[d]
-        if r.attempts == 2:
-            assert "retried" in r.retry_reason
-    # every worker process kept its cache across jobs: counts 1, 2, 3… per pid
+        assert r.attempts in (1, 2)
+        assert (r.attempts == 2) == (isinstance(r.retry_reason, str)
+                                     and "retried" in r.retry_reason), (d, r.retry_reason)
+    # every worker process kept its cache across jobs: within one pid the job counts are
+    # distinct (a cache rebuilt per job would give n = 1 every time)...
     per_pid: dict[str, list[int]] = {}
     for msg in ok.message:
         pid, n = (kv.split("=")[1] for kv in msg.split())
         per_pid.setdefault(pid, []).append(int(n))
-    assert any(max(ns) > 1 for ns in per_pid.values())
+    for ns in per_pid.values():
+        assert len(set(ns)) == len(ns), per_pid
+    # ...and, as at most 4 processes ever run (2 workers, one replaced after the crash
+    # of Δi 5, one after the kill of the hung Δi 3), 6 ok jobs must share a process
+    assert len(per_pid) <= 4 and sum(map(len, per_pid.values())) == 6
+    assert max(max(ns) for ns in per_pid.values()) > 1
     for seed, key in zip(ok.warm_start_from, ok.key, strict=True):
         assert pd.isna(seed) or seed in s.warm_neighbours[key]
     status = study_status(s, tmp_path)
@@ -328,9 +337,8 @@ def test_retry_failed_reruns_only_failures_with_one_row_per_key(tmp_path):
 
 def test_serial_time_limit(tmp_path):
     s = study("delta_i_target_deg = [1, 2]\n", solver="max_wall_s = 0.2\n")
-    t0 = time.monotonic()
+    # without the limit Δi 2 would sleep 30 s and then come back "ok"
     run_study(s, tmp_path, executor="serial", solver=sleepy_serial_solve, kill_margin_s=0.2)
-    assert time.monotonic() - t0 < 5
     runs = pd.read_parquet(tmp_path / "t" / "runs").set_index("delta_i_target_deg")
     assert runs.loc[2.0, "solver_status"] == "timeout" and runs.loc[1.0, "status"] == "ok"
 
@@ -355,7 +363,11 @@ def test_local_executor_interface():
         while len(outs) < 2:
             outs += exe.wait(5)
     assert sorted(o.task_id for o in outs) == [0, 1] and all(o.ok for o in outs)
-    assert len({o.worker for o in outs}) >= 1
+    # each outcome names the worker process that ran it: host:pid, not this process
+    me = f":{os.getpid()}"
+    for o in outs:
+        host, pid = o.worker.rsplit(":", 1)
+        assert host and int(pid) > 0 and not o.worker.endswith(me)
 
 
 def test_plan_text(tmp_path):

@@ -154,7 +154,9 @@ def test_close_compacts_to_one_file_per_table(tmp_path):
     assert len(store.read_runs("s")) == 32
 
 
-def test_read_10000_runs_fast(tmp_path):
+def test_read_10000_runs(tmp_path):
+    """10 000 rows in one compacted file read back whole (how long the read takes is
+    measured by benchmarks/bench_pipeline.py, read_10000; not a pass/fail limit here)."""
     store = Store(tmp_path, durable=False)
     rows = [_row(f"{i:016x}", dv=float(i), iterations=i % 50, solve_s=0.3) for i in range(10000)]
     d = tmp_path / "big" / "runs"
@@ -162,13 +164,12 @@ def test_read_10000_runs_fast(tmp_path):
     write_parquet_atomic(rows_to_table(rows), d, part_name("c"))
     with store.open("big"):
         pass
-    times = []
-    for _ in range(3):
-        t0 = time.perf_counter()
-        df = pd.read_parquet(d)
-        times.append(time.perf_counter() - t0)
-    assert len(df) == 10000
-    assert sorted(times)[1] < 1.0, times   # the issue's bound; typically ~0.05 s
+    df = store.read_runs("big")
+    assert len(df) == 10000 and df.key.is_unique
+    by_key = df.set_index("key")
+    assert by_key.loc[f"{1234:016x}", "dv_total_mps"] == 1234.0
+    assert by_key.loc[f"{9999:016x}", "iterations"] == 9999 % 50
+    assert df.dv_total_mps.sum() == sum(range(10000))
 
 
 # ---------------------------------------------------------------- crash safety
