@@ -386,8 +386,12 @@ def test_max_lift_to_drag_over_the_control_box():
     bound = np.max(1.0 / np.tan(theta[lifting]))
     shell = aeroshell_coefficients(list(expected[:8]), AMAX, nose=False)
     ld_shell = shell.CL / shell.CD
-    assert bound == pytest.approx(2.2486, abs=1e-4)
-    assert ld_shell == pytest.approx(2.0225, abs=1e-4)
+    # the shell alone through the independent implementation (r_n = 0: no nose term)
+    cd0, cy0, cl0, s0 = _reference_coefficients(expected[:8], AMAX, rn=0.0)[:4]
+    assert ld_shell == pytest.approx(cl0 / cd0, rel=1e-12)
+    # the nose's drag: the Newtonian hemisphere, (C_p,max / 2) π r_n² on S
+    nose_cd = v.shell_coefficients(expected).CD_nose
+    assert nose_cd == pytest.approx(math.pi * 0.5**2 / s0, rel=1e-12)
     assert LD_MAX_N8 < ld_shell < bound < 1.0 / math.tan(AMAX)  # flat plate at 10°: 5.67
     nose = v.shell_coefficients(expected)
     assert LD_MAX_N8 == pytest.approx(ld_shell * shell.CD / (shell.CD + nose.CD_nose), rel=1e-7)

@@ -18,8 +18,8 @@ from typer.testing import CliRunner
 
 from tradespace.cli import app
 from tradespace.report import ReportError, build_report, load_study_data, non_dominated
-from tradespace.report.paper import PAPER_POINTS
 from tradespace.report.pareto import PARETO_COSTS
+from tradespace.report.style import plt
 from tradespace.runner import run_study
 from tradespace.store import Store
 from tradespace.study import load_study
@@ -180,23 +180,122 @@ def test_table3_equals_store(trade):
             assert c == pytest.approx(round(v, dec), abs=10 ** -dec / 2 + 1e-12)
 
 
+#: Brown & Chou, §IV text (savings at Δi = 5° and 10°, case 1) and Table 3; typed here
+#: from the paper (docs/validation.md §D), not taken from tradespace.report.paper.
+PUBLISHED = {
+    5.0: {"savings_pct": 24.0, "max_q_kpa": 0.685, "max_g": 0.157, "peak_heat_w_cm2": 54.76,
+          "heat_load_kj_cm2": 20.77, "duration_s": 802.0},
+    10.0: {"savings_pct": 36.0, "max_q_kpa": 2.292, "max_g": 0.524, "peak_heat_w_cm2": 101.76,
+           "heat_load_kj_cm2": 22.31, "duration_s": 590.7},
+}
+
+
 def test_comparison_equals_store_and_paper(trade):
     study, store, out, _ = trade
     comp = _csv(out / "tables" / "comparison.csv")
     rows = _store_rows(study, store)
     ref = rows[(rows.arm_length_m == 4.52) & (rows.nose_radius_m == 0.5)]
-    paper = {p.delta_i_deg: p for p in PAPER_POINTS}
     assert set(comp.delta_i_target_deg) == {5.0, 10.0}
     for _, c in comp.iterrows():
         r = ref[ref.delta_i_target_deg == c.delta_i_target_deg].iloc[0]
         assert c.key == r.key
         assert c.ours == r[c.quantity]                     # exactly the stored value
-        p = paper[c.delta_i_target_deg]
-        expect = p.savings_pct if c.quantity.startswith("savings") else p.table3[c.quantity]
+        p = PUBLISHED[c.delta_i_target_deg]
+        expect = p["savings_pct"] if c.quantity.startswith("savings") else p[c.quantity]
         assert c.paper == expect
         assert c.difference_pct == pytest.approx(100 * (c.ours - c.paper) / c.paper)
     assert set(comp.quantity) == {"savings_parking_pct", "savings_pct", "max_q_kpa", "max_g",
                                   "peak_heat_w_cm2", "heat_load_kj_cm2", "duration_s"}
+    # the module's table carries the same published numbers
+    from tradespace.report.paper import PAPER_POINTS
+
+    for pp in PAPER_POINTS:
+        if pp.delta_i_deg in PUBLISHED:
+            assert pp.savings_pct == PUBLISHED[pp.delta_i_deg]["savings_pct"]
+            for k, v in pp.table3.items():
+                assert v == PUBLISHED[pp.delta_i_deg][k]
+
+
+# ---------------------------------------------------------------- figure content
+
+def _lines(ax) -> dict:
+    return {ln.get_label(): ln for ln in ax.get_lines()}
+
+
+def _units_in(label: str, unit: str) -> bool:
+    return f"({unit})" in label
+
+
+@pytest.fixture(scope="module")
+def figdata(trade):
+    study, store, _, _ = trade
+    rows = _store_rows(study, store)
+    ref = rows[(rows.arm_length_m == 4.52) & (rows.nose_radius_m == 0.5)]
+    return load_study_data(study, store), ref.sort_values("delta_i_target_deg"), store
+
+
+def test_dv_figure_plots_the_stored_values(figdata):
+    """The ΔV figure's lines, read back from the Figure before it is saved, are the
+    reference design's stored ΔV (km/s) and savings (%), and the plane-change curves are
+    2 V sin(Δi/2) with the V the stored baselines were computed at."""
+    from tradespace.report import figures as F
+
+    data, ref, _ = figdata
+    fig = F.fig_dv(data)
+    ax, ax2 = fig.axes[:2]
+    lines = _lines(ax)
+    x = ref.delta_i_deg.to_numpy()
+    for label, col in (("skip entry: total (de-orbit + re-circ.)", "dv_total_mps"),
+                       ("skip entry: de-orbit part", "dv_deorbit_mps"),
+                       ("skip entry: re-circularisation part", "dv_recirc_mps")):
+        np.testing.assert_array_equal(lines[label].get_xdata(), x)
+        np.testing.assert_allclose(lines[label].get_ydata(), ref[col] / 1e3, rtol=1e-15)
+    pc = lines["pure plane change at 130 km"]
+    v = ref.dv_plane_change_mps.iloc[0] / (2 * math.sin(math.radians(x[0]) / 2))
+    np.testing.assert_allclose(pc.get_ydata(),
+                               2 * v * np.sin(np.radians(pc.get_xdata()) / 2) / 1e3, rtol=1e-9)
+    s = _lines(ax2)
+    np.testing.assert_allclose(s["vs pure plane change at 130 km"].get_ydata(), ref.savings_pct)
+    assert _units_in(ax.get_ylabel(), "km/s") and _units_in(ax2.get_ylabel(), "%")
+    assert _units_in(ax2.get_xlabel(), "deg") and "Δi" in ax2.get_xlabel()
+    plt.close(fig)
+
+
+def test_trajectory_heating_and_load_figures_plot_the_stored_nodes(figdata):
+    """Each plotted case's curves are its stored trajectory's nodes, in the units its
+    axis label states."""
+    from tradespace.report import figures as F
+
+    data, ref, store = figdata
+    stored = {r.delta_i_target_deg: store.read_trajectory(data.study.name, r.key)
+              .sort_values("node") for _, r in ref.iterrows()}
+    assert data.cases and set(data.cases) <= set(stored)
+
+    def check(ax, xcol, ycol, scale, xunit, yunit):
+        lines = [ln for ln in ax.get_lines() if ln.get_label().startswith("Δi = ")]
+        assert len(lines) == len(data.cases)
+        for ln in lines:
+            di = float(ln.get_label().split("=")[1].split("°")[0])
+            t = stored[di]
+            np.testing.assert_allclose(ln.get_xdata(), t[xcol], rtol=1e-15)
+            np.testing.assert_allclose(ln.get_ydata(), t[ycol] / scale, rtol=1e-15)
+        assert _units_in(ax.get_xlabel(), xunit), ax.get_xlabel()
+        assert _units_in(ax.get_ylabel(), yunit), ax.get_ylabel()
+
+    fig = F.fig_trajectories(data)
+    a_alt, a_gt, a_v, a_fpa = fig.axes[:4]
+    check(a_alt, "t_s", "alt_m", 1e3, "s", "km")
+    check(a_gt, "lon_deg", "lat_deg", 1.0, "deg", "deg")
+    check(a_v, "t_s", "speed_mps", 1e3, "s", "km/s")
+    check(a_fpa, "t_s", "fpa_deg", 1.0, "s", "deg")
+    plt.close(fig)
+    fig = F.fig_heating(data)
+    check(fig.axes[0], "t_s", "heat_w_cm2", 1.0, "s", "W/cm²")
+    plt.close(fig)
+    fig = F.fig_loads(data)
+    check(fig.axes[0], "t_s", "q_kpa", 1.0, "s", "kPa")
+    check(fig.axes[1], "t_s", "g_load", 1.0, "s", "g")
+    plt.close(fig)
 
 
 # ---------------------------------------------------------------- Pareto
