@@ -51,3 +51,36 @@ def test_sensitivity_baseline_equals_store_with_a_heat_rate_limit(tmp_path):
     for col in ("dv_total_mps", "delta_i_deg", "peak_heat_w_cm2", "heat_load_kj_cm2"):
         assert b[col] == pytest.approx(float(row[col]), rel=1e-6), col
     assert not math.isnan(b.dv_total_mps)
+
+
+def test_no_nose_resolve_raises_the_savings(tmp_path):
+    """The README's explanation of the gap to the paper's savings: without the nose's
+    drag the shell's L/D is higher (the hemisphere adds drag only, docs/model.md §3)
+    and the re-solved skip saves more. Checked on the re-solve itself: the no-nose
+    variant's solve succeeds on the same target, costs less ΔV, saves more, and the
+    aero table's L/D for it is the shell's alone, C_L / (C_D − ΔC_D_nose), computed
+    here from the baseline's coefficients."""
+    from tradespace.aero import aeroshell_coefficients
+    from tradespace.constants import DEG
+
+    study = loads_study('name = "sens_nose"\n[mission]\ndelta_i_target_deg = 10.0\n')
+    assert run_study(study, tmp_path / "store", executor="serial", progress=False).ok == 1
+    data = load_study_data(study, tmp_path / "store")
+    chosen = tuple(v for v in VARIANTS if v.name in ("baseline", "no_nose"))
+    frame = measure_sensitivity(data, tmp_path / "out", variants=chosen, log=lambda *_: None)
+    b = frame[frame.variant == "baseline"].iloc[0]
+    n = frame[frame.variant == "no_nose"].iloc[0]
+    assert bool(b.success) and bool(n.success)
+    assert n.delta_i_deg == pytest.approx(10.0, abs=1e-6)
+    assert n.dv_total_mps < b.dv_total_mps
+    assert n.savings_pct > b.savings_pct and n.savings_parking_pct > b.savings_parking_pct
+    import pandas as pd
+
+    aero = pd.read_csv(tmp_path / "out" / "aero_reference.csv")
+    u = [70 * DEG if k in (0, 4) else 18 * DEG for k in range(8)]
+    c = aeroshell_coefficients(u, 10 * DEG)
+    ld_shell = float(c.CL) / (float(c.CD) - float(c.CD_nose))
+    row = aero[(aero.variant == "no_nose") & (aero.alpha_deg == 10.0)].iloc[0]
+    assert row.LD == pytest.approx(ld_shell, rel=1e-9)
+    base = aero[(aero.variant == "baseline") & (aero.alpha_deg == 10.0)].iloc[0]
+    assert base.LD == pytest.approx(float(c.CL) / float(c.CD), rel=1e-9) and base.LD < row.LD
