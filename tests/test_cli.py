@@ -145,14 +145,37 @@ def test_lazy_plugin_commands(monkeypatch):
 
 # ---------------------------------------------------------------- real processes
 
+_STARTED: list[subprocess.Popen] = []
+
+
+def _default_sigint():
+    """In the child before exec: SIGINT back to its default. A shell starting a command
+    in the background (`make test &`, CI runners) sets it to ignored, which a child
+    inherits and Python then keeps: Ctrl-C would never reach the CLI under test."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _cli(*args, extra_env: dict | None = None, **kw):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(TESTS), str(ROOT)]))
     for k in ("TRADESPACE_TEST_DIR", "TRADESPACE_TEST_TOKENS"):
         env.pop(k, None)
     env.update(extra_env or {})
-    return subprocess.Popen([sys.executable, "-m", "tradespace.cli", *map(str, args)],
+    proc = subprocess.Popen([sys.executable, "-m", "tradespace.cli", *map(str, args)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=env, **kw)
+                            env=env, preexec_fn=_default_sigint, **kw)
+    _STARTED.append(proc)
+    return proc
+
+
+@pytest.fixture(autouse=True)
+def _no_process_left():
+    """A CLI process a failed test left running is killed (its workers follow it)."""
+    yield
+    while _STARTED:
+        p = _STARTED.pop()
+        if p.poll() is None:
+            p.kill()
+            p.communicate(timeout=30)
 
 
 def _rows_on_disk(store: Path, name: str) -> int:
