@@ -13,8 +13,10 @@ Every test has exactly one kind, by what its expected values come from:
 - ``fault``: an injected failure (a killed or hung worker, a signal, a torn file) and
   what the system does about it.
 
-A test marked explicitly keeps its mark; the others get the kind of their module in
-``MODULE_KIND`` below (a module's tests are mostly of one kind). ``pytest
+A test marked explicitly keeps its mark; the others get the kind listed for them by
+name in ``TEST_KIND``, else the kind of their module in ``MODULE_KIND`` (a module's
+tests are mostly of one kind: a rough classification, by where the expected values of
+most of its tests come from). ``pytest
 --collect-only -q -m KIND`` counts them.
 """
 
@@ -51,6 +53,37 @@ MODULE_KIND = {
 }
 
 
+#: Tests whose kind differs from their module's (by function name).
+TEST_KIND = {
+    # fault injection
+    "test_kill_and_resume_for_real": "fault",
+    "test_sigterm_stops_the_sweep_like_ctrl_c": "fault",
+    "test_local_pool_records_failures_and_finishes_the_rest": "fault",
+    "test_serial_time_limit": "fault",
+    "test_interrupt_then_resume": "fault",
+    "test_temp_files_are_invisible_and_removed": "fault",
+    "test_crash_during_compaction_is_repaired": "fault",
+    "test_orphan_trajectories_are_removed": "fault",
+    "test_store_locked_by_another_run": "fault",
+    # end to end in property-default modules
+    "test_local_cluster_results_equal_the_local_executor": "end_to_end",
+    "test_cli_scheduler_option": "end_to_end",
+    "test_resume_and_retry_failed_keep_one_row_per_key": "end_to_end",
+    "test_warm_starts_and_one_solver_cache_per_worker": "end_to_end",
+    # published values in other modules
+    "test_comparison_equals_store_and_paper": "published",
+    "test_plane_change_paper_case2": "published",
+    # invariants in closed-form-default modules
+    "test_mirrored_shell_and_bank_mirror_the_turn": "property",
+    "test_float_numpy_casadi_agree": "property",
+    "test_casadi_jacobian_matches_central_differences": "property",
+    # independent computations in property-default modules
+    "test_budget_against_an_independent_computation_and_the_plane_change": "closed_form",
+    "test_node_loads_are_the_physics_at_every_node": "closed_form",
+    "test_mission_cost_is_the_mission_budget": "closed_form",
+}
+
+
 def pytest_configure(config):
     for name, text in KINDS.items():
         config.addinivalue_line("markers", f"{name}: {text}")
@@ -60,5 +93,6 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if any(item.get_closest_marker(k) for k in KINDS):
             continue
-        kind = MODULE_KIND.get(item.module.__name__.rsplit(".", 1)[-1], "property")
+        kind = TEST_KIND.get(item.originalname) or MODULE_KIND.get(
+            item.module.__name__.rsplit(".", 1)[-1], "property")
         item.add_marker(getattr(pytest.mark, kind))
