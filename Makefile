@@ -29,7 +29,7 @@ test: install
 	$(BIN)/pytest -q
 
 test-slow: install
-	$(BIN)/pytest -q -m slow
+	$(BIN)/pytest -q -m slow || [ $$? -eq 5 ]  # 5: no test is marked slow
 
 lint: install
 	$(BIN)/ruff check tradespace tests benchmarks

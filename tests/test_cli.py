@@ -335,23 +335,18 @@ def test_real_solver_tiny_study(tmp_path):
     assert set(traj.key) == set(runs.key) and traj.groupby("key").size().eq(21).all()
 
 
-def test_validate_exit_codes(monkeypatch):
+def test_validate_exit_codes():
     """`tradespace validate` exits 0 when every case is within its tolerance and 1 when
     one is not. The failing case is a real one: the shuttle at 25 intervals, where the
-    80 s RK4 step lands 4° short of Betts' 34.1412° (tolerance 0.02°). The command has
-    no option for the discretisation, so the test sets the case's default
-    (problems.DEFAULTS, the data the command reads), not the command."""
-    from tradespace.betts import problems
-
+    80 s RK4 step lands 4° short of Betts' 34.1412° (tolerance 0.02°)."""
     res = runner.invoke(app, ["validate", "--case", "shuttle_crossrange"])
     assert res.exit_code == 0, res.output
     assert "PASS" in res.output and "1/1 cases within tolerance" in res.output
-    monkeypatch.setitem(problems.DEFAULTS, "shuttle_crossrange",
-                        {"n_intervals": 25, "substeps": 1})
-    res = runner.invoke(app, ["validate", "--case", "shuttle_crossrange"])
+    coarse = ["validate", "--case", "shuttle_crossrange", "--intervals", "25"]
+    res = runner.invoke(app, coarse)
     assert res.exit_code == 1, res.output
     assert "FAIL" in res.output and "0/1 cases within tolerance" in res.output
-    res = runner.invoke(app, ["validate", "--case", "shuttle_crossrange", "--json"])
+    res = runner.invoke(app, [*coarse, "--json"])
     assert res.exit_code == 1
     (row,) = json.loads(res.stdout)
     assert row["passed"] is False and row["n_intervals"] == 25

@@ -142,8 +142,9 @@ def test_loads_without_errors_and_plots_every_successful_run(page, report):
     assert page.evaluate("tradespaceExplorer.plotted()") == int((runs.status == "ok").sum()) == 15
     assert page.evaluate("tradespaceExplorer.nRuns") == len(runs)
     # the parallel coordinates and the scatter hold exactly those runs
-    assert page.evaluate("document.getElementById('parcoords').data[0].dimensions[0]"
-                         ".values.length") == 15
+    assert page.evaluate("tradespaceExplorer.parcoords.lines()") == 15
+    axes = page.eval_on_selector_all("#parcoords .pc-axis", "gs => gs.map(g => g.dataset.col)")
+    assert axes == page.evaluate("tradespaceExplorer.data.dimensions.map(d => d.column)")
     n_scatter = page.evaluate("document.getElementById('scatter').data"
                               ".reduce((s, t) => s + t.x.length, 0)")
     assert n_scatter == 15
@@ -152,11 +153,9 @@ def test_loads_without_errors_and_plots_every_successful_run(page, report):
     assert "18 of 18 runs" in page.inner_text("#count")
 
 
-def _drag_axis(page, k, frac0, frac1):
-    box = page.evaluate(f"""() => {{
-        const r = document.querySelectorAll('#parcoords .axis-brush rect.background')[{k}]
-                  .getBoundingClientRect(); return [r.x, r.y, r.width, r.height]; }}""")
-    x, y, w, h = box
+def _drag_axis(page, col, frac0, frac1):
+    box = page.locator(f"#parcoords .pc-axis[data-col='{col}'] .pc-hit").bounding_box()
+    x, y, w, h = box["x"], box["y"], box["width"], box["height"]
     page.mouse.move(x + w / 2, y + frac0 * h)
     page.mouse.down()
     page.mouse.move(x + w / 2, y + (frac0 + frac1) / 2 * h, steps=6)
@@ -166,11 +165,9 @@ def _drag_axis(page, k, frac0, frac1):
 
 
 def test_brushing_filters_the_table_to_exactly_the_matching_rows(page, report):
-    dims = page.evaluate("tradespaceExplorer.data.dimensions.map(d => d.column)")
-    k = dims.index("dv_total_mps")
-    _drag_axis(page, k, 0.25, 0.65)           # a real mouse drag along the ΔV axis
-    lo, hi = page.evaluate(f"document.getElementById('parcoords').data[0]"
-                           f".dimensions[{k}].constraintrange")
+    _drag_axis(page, "dv_total_mps", 0.25, 0.65)     # a real mouse drag along the ΔV axis
+    ((lo, hi),) = page.evaluate("tradespaceExplorer.state.brush")["dv_total_mps"]
+    assert page.locator("#parcoords .pc-brush").count() == 1
     runs = report["runs"]
     expected = set(runs.key[(runs.status == "ok") & runs.dv_total_mps.between(lo, hi)])
     assert 0 < len(expected) < 15
@@ -182,9 +179,30 @@ def test_brushing_filters_the_table_to_exactly_the_matching_rows(page, report):
     header = csv[0].split(",")
     assert header[0] == "key" and len(csv) == len(expected) + 1
     assert {line.split(",")[0] for line in csv[1:]} == expected
+    # a click on the axis (no drag) clears its range
+    box = page.locator("#parcoords .pc-axis[data-col='dv_total_mps'] .pc-hit").bounding_box()
+    page.mouse.click(box["x"] + box["width"] / 2, box["y"] + 0.5 * box["height"])
+    page.wait_for_timeout(200)
+    assert page.evaluate("tradespaceExplorer.state.brush") == {}
+    assert page.locator("#runs tbody tr").count() == len(runs)
+
+
+def test_two_brushes_combine(page, report):
+    _drag_axis(page, "arm_length_m", 0.0, 0.6)       # the upper part: L = 4.5 and 5.5
+    _drag_axis(page, "n_arms", 0.4, 1.0)             # the lower part: N = 6
+    b = page.evaluate("tradespaceExplorer.state.brush")
+    runs = report["runs"]
+    (l_lo, l_hi), (n_lo, n_hi) = b["arm_length_m"][0], b["n_arms"][0]
+    assert n_hi < 8 and l_lo > 3.5 and l_hi >= 5.5       # N = 6 only; L = 4.5 and 5.5
+    # brushes on parameter axes keep failed runs of those parameters in the table too
+    expected = set(runs.key[runs.arm_length_m.between(l_lo, l_hi)
+                            & runs.n_arms.between(n_lo, n_hi)])
+    assert len(expected) == 6 and int((runs.status[runs.key.isin(expected)] != "ok").sum()) == 2
+    assert expected and set(page.evaluate("tradespaceExplorer.filteredKeys()")) == expected
     page.click("#clear")
     page.wait_for_timeout(200)
     assert page.locator("#runs tbody tr").count() == len(runs)
+    assert page.locator("#parcoords .pc-brush").count() == 0
 
 
 def test_text_filter_by_column(page, report):

@@ -133,6 +133,10 @@ def validate_cmd(
         help=f"Run one case only: {', '.join(CASES)} (default: all)."),
     json_out: bool = typer.Option(
         False, "--json", help="Print a JSON list of result objects (only JSON on stdout)."),
+    intervals: int | None = typer.Option(
+        None, "--intervals", min=5, max=1000, metavar="N",
+        help="Multiple-shooting intervals (default: each case's own, 100); fewer intervals "
+             "are coarser: the published optimum is reached only as N grows."),
 ):
     """Validate the optimal control against the Betts benchmarks (shuttle maximum
     crossrange with and without the heating limit, aeroassisted plane change).
@@ -143,7 +147,8 @@ def validate_cmd(
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from None
     with _stdout_to_stderr() if json_out else contextlib.nullcontext():
-        rows = run_validation(names)
+        rows = run_validation(names, **({} if intervals is None else
+                                         {"n_intervals": intervals}))
     if json_out:
         typer.echo(json.dumps(rows, indent=2))
     else:

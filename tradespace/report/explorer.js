@@ -60,38 +60,7 @@
   // ---------------------------------------------------------------- parallel coordinates
   const pcDiv = document.getElementById("parcoords");
   const colorCol = R.dv_total_mps ? "dv_total_mps" : dims.length ? dims[dims.length - 1].column : null;
-  function parcoordsTrace() {
-    return {
-      type: "parcoords",
-      line: colorCol ? { color: okIdx.map((i) => R[colorCol][i]), colorscale: "Viridis",
-                         showscale: true, colorbar: { title: { text: dimByCol[colorCol] ?
-                         dimByCol[colorCol].label : colorCol, side: "right" }, thickness: 12 } } : {},
-      labelfont: { size: 12 }, tickfont: { size: 11 }, rangefont: { size: 10 }, labelangle: -20,
-      dimensions: dims.map((d) => {
-        const out = { label: d.short, values: okIdx.map((i) => d.value(i)) };
-        if (d.categorical) {
-          out.tickvals = d.categories.map((_, k) => k);
-          out.ticktext = d.categories;
-          out.range = [-0.5, Math.max(d.categories.length - 0.5, 0.5)];
-        }
-        return out;
-      }),
-    };
-  }
-  Plotly.newPlot(pcDiv, [parcoordsTrace()], { margin: { l: 60, r: 80, t: 70, b: 20 } },
-                 { displaylogo: false, responsive: true });
-  mark("parcoords");
-  pcDiv.on("plotly_restyle", () => {
-    const pdims = pcDiv.data[0].dimensions;
-    state.brush = {};
-    pdims.forEach((pd, k) => {
-      let cr = pd.constraintrange;
-      if (!cr || !cr.length) return;
-      if (!Array.isArray(cr[0])) cr = [cr];
-      state.brush[dims[k].column] = cr.map((r) => [Math.min(r[0], r[1]), Math.max(r[0], r[1])]);
-    });
-    update();
-  });
+  let pc = null;
 
   // ---------------------------------------------------------------- filters
   const OPS = { "=": (a, b) => a === b, "==": (a, b) => a === b, "!=": (a, b) => a !== b,
@@ -313,6 +282,7 @@
     mark("filter");
     drawTable();
     mark("table");
+    if (pc) pc.highlight(new Set(state.filtered));
     drawScatter();
     mark("scatter");
     updateDownload();
@@ -326,13 +296,187 @@
   document.getElementById("clear").addEventListener("click", () => {
     document.getElementById("filter").value = "";
     state.text = "";
-    Plotly.restyle(pcDiv, Object.fromEntries(dims.map((_, k) => ["dimensions[" + k + "].constraintrange", [null]])));
+    pc.clear();
     state.brush = {};
     update();
   });
+  pc = parallelCoordinates(pcDiv, dims, okIdx, colorCol, () => {
+    state.brush = pc.brushes();
+    update();
+  });
+  mark("parcoords");
+  api.parcoords = pc;
   update();
   scDiv.on("plotly_click", (ev) => {
     if (ev && ev.points && ev.points.length) showRun(ev.points[0].customdata);
   });
+  window.addEventListener("resize", () => pc.draw());
+  state.interactive = true;
   state.ready = true;
+  mark("ready");
+
+  // ---------------------------------------------------------------- parallel coordinates
+  /* Canvas 2D lines (every run; coloured when selected) under an SVG of axes, ticks and
+     brushes: drag along an axis to keep a range of it, click the axis to clear it. */
+  function parallelCoordinates(root, dims, rows, colorCol, onBrush) {
+    const NS = "http://www.w3.org/2000/svg";
+    const canvas = document.createElement("canvas"), svg = document.createElementNS(NS, "svg");
+    root.style.position = "relative";
+    for (const e of [canvas, svg]) { e.style.position = "absolute"; e.style.left = "0"; e.style.top = "0"; }
+    root.append(canvas, svg);
+    const M = { l: 48, r: 86, t: 62, b: 22 };
+    const scales = dims.map((d) => {
+      const vals = rows.map((i) => d.value(i)).filter((v) => v !== null && !Number.isNaN(v));
+      let lo = d.categorical ? -0.5 : Math.min(...vals);
+      let hi = d.categorical ? d.categories.length - 0.5 : Math.max(...vals);
+      if (!(hi > lo)) { lo -= 0.5; hi += 0.5; }
+      return { lo, hi };
+    });
+    const cvals = colorCol ? rows.map((i) => R[colorCol][i]) : [];
+    const cfin = cvals.filter((v) => v !== null);
+    const cmin = Math.min(...cfin), cmax = Math.max(...cfin);
+    const VIRIDIS = ["#440154", "#482878", "#3e4a89", "#31688e", "#26828e", "#1f9e89", "#35b779",
+                     "#6ece58", "#b5de2b", "#fde725"];
+    const color = (v) => (v === null || !(cmax > cmin) ? VIRIDIS[4]
+      : VIRIDIS[Math.min(9, Math.max(0, Math.floor((v - cmin) / (cmax - cmin) * 10)))]);
+    const brush = {};      // axis index -> [v0, v1]
+    let selected = null;   // Set of run indices, or null (all)
+    let W = 0, H = 0;
+    const x = (k) => M.l + (dims.length > 1 ? k * (W - M.l - M.r) / (dims.length - 1) : (W - M.l - M.r) / 2);
+    const y = (k, v) => M.t + (1 - (v - scales[k].lo) / (scales[k].hi - scales[k].lo)) * (H - M.t - M.b);
+    const inv = (k, py) => scales[k].lo + (1 - (py - M.t) / (H - M.t - M.b)) * (scales[k].hi - scales[k].lo);
+    function ticks(k) {
+      const d = dims[k];
+      if (d.categorical) return d.categories.map((c, j) => [j, c]);
+      const { lo, hi } = scales[k], span = hi - lo;
+      const mag = Math.pow(10, Math.floor(Math.log10(span / 5)));
+      const step = [1, 2, 5, 10].map((f) => f * mag).find((st) => span / st <= 6);
+      const out = [];
+      for (let v = Math.ceil(lo / step) * step; v <= hi + step * 1e-9; v += step) {
+        out.push([v, fmt(+v.toPrecision(10))]);
+      }
+      return out;
+    }
+    function el(tag, attrs, parent) {
+      const e = document.createElementNS(NS, tag);
+      for (const a in attrs) e.setAttribute(a, attrs[a]);
+      (parent || svg).appendChild(e);
+      return e;
+    }
+    function drawLines() {
+      const dpr = window.devicePixelRatio || 1, ctx = canvas.getContext("2d");
+      canvas.width = W * dpr; canvas.height = H * dpr;
+      canvas.style.width = W + "px"; canvas.style.height = H + "px";
+      ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+      ctx.clearRect(0, 0, W, H);
+      ctx.lineWidth = 1;
+      const path = (i) => {
+        let pen = false;
+        dims.forEach((d, k) => {
+          const v = d.value(i);
+          if (v === null || Number.isNaN(v)) { pen = false; return; }
+          const px = x(k), py = y(k, v);
+          if (pen) ctx.lineTo(px, py); else { ctx.moveTo(px, py); pen = true; }
+        });
+      };
+      ctx.strokeStyle = "rgba(160,160,160,0.25)";
+      ctx.beginPath();
+      rows.forEach((i) => { if (selected && !selected.has(i)) path(i); });
+      ctx.stroke();
+      const buckets = new Map();
+      rows.forEach((i, j) => {
+        if (selected && !selected.has(i)) return;
+        const c = color(cvals[j]);
+        if (!buckets.has(c)) buckets.set(c, []);
+        buckets.get(c).push(i);
+      });
+      ctx.globalAlpha = rows.length > 2000 ? 0.35 : 0.7;
+      for (const [c, idx] of buckets) { ctx.strokeStyle = c; ctx.beginPath(); idx.forEach(path); ctx.stroke(); }
+      ctx.globalAlpha = 1;
+    }
+    function drawAxes() {
+      svg.replaceChildren();
+      svg.setAttribute("width", W); svg.setAttribute("height", H);
+      dims.forEach((d, k) => {
+        const g = el("g", { class: "pc-axis", "data-col": d.column });
+        const px = x(k);
+        el("line", { x1: px, x2: px, y1: M.t, y2: H - M.b, stroke: "#333", "stroke-width": 1 }, g);
+        for (const [v, label] of ticks(k)) {
+          const py = y(k, v);
+          el("line", { x1: px - 4, x2: px, y1: py, y2: py, stroke: "#333" }, g);
+          const t = el("text", { x: px - 6, y: py + 3.5, "text-anchor": "end", "font-size": 10.5,
+                                 fill: "#333" }, g);
+          t.textContent = label;
+        }
+        const lab = el("text", { x: px, y: M.t - 10, "text-anchor": "start", "font-size": 12,
+                                 fill: "#111", transform: `rotate(-24 ${px} ${M.t - 10})` }, g);
+        lab.textContent = d.short || d.label;
+        el("title", {}, lab).textContent = d.label;
+        if (brush[k]) {
+          const y0 = y(k, Math.max(...brush[k])), y1 = y(k, Math.min(...brush[k]));
+          el("rect", { class: "pc-brush", x: px - 7, width: 14, y: y0, height: Math.max(1, y1 - y0),
+                       fill: "rgba(31,119,180,0.25)", stroke: "#1f77b4" }, g);
+        }
+        const hit = el("rect", { class: "pc-hit", x: px - 10, width: 20, y: M.t,
+                                 height: H - M.t - M.b, fill: "transparent",
+                                 style: "cursor: ns-resize" }, g);
+        hit.addEventListener("mousedown", (e) => startBrush(e, k));
+      });
+      if (colorCol) {   // colour bar
+        const x0 = W - M.r + 26, h = H - M.t - M.b;
+        const grad = el("linearGradient", { id: "pc-grad", x1: 0, y1: 1, x2: 0, y2: 0 }, el("defs", {}));
+        VIRIDIS.forEach((c, j) => el("stop", { offset: j / 9, "stop-color": c }, grad));
+        el("rect", { x: x0, y: M.t, width: 10, height: h, fill: "url(#pc-grad)" });
+        for (const [v, py] of [[cmin, M.t + h], [cmax, M.t]]) {
+          el("text", { x: x0 + 14, y: py + 4, "font-size": 10.5, fill: "#333" }).textContent =
+            fmt(+v.toPrecision(4));
+        }
+        el("text", { x: x0 + 5, y: M.t - 10, "text-anchor": "middle", "font-size": 11,
+                     fill: "#333" }).textContent = (dimByCol[colorCol] || {}).short || colorCol;
+      }
+    }
+    function startBrush(e, k) {
+      e.preventDefault();
+      const top = root.getBoundingClientRect().top;
+      // within 4 px of an axis end means "to the end", so the extreme values are kept
+      const snap = (py) => {
+        const c = Math.min(Math.max(py, M.t), H - M.b);
+        return c - M.t < 4 ? M.t - 1e-6 : H - M.b - c < 4 ? H - M.b + 1e-6 : c;
+      };
+      const y0 = snap(e.clientY - top);
+      let moved = false;
+      const move = (ev) => {
+        const y1 = snap(ev.clientY - top);
+        if (Math.abs(y1 - y0) < 3 && !moved) return;
+        moved = true;
+        brush[k] = [inv(k, y0), inv(k, y1)];
+        drawAxes();
+      };
+      const up = () => {
+        window.removeEventListener("mousemove", move);
+        window.removeEventListener("mouseup", up);
+        if (!moved) delete brush[k];
+        drawAxes();
+        onBrush();
+      };
+      window.addEventListener("mousemove", move);
+      window.addEventListener("mouseup", up);
+    }
+    function draw() {
+      W = root.clientWidth; H = root.clientHeight;
+      drawLines(); drawAxes();
+    }
+    draw();
+    return {
+      draw,
+      highlight(set) { selected = set.size === N ? null : set; drawLines(); },
+      brushes() {
+        const out = {};
+        for (const k in brush) out[dims[k].column] = [[Math.min(...brush[k]), Math.max(...brush[k])]];
+        return out;
+      },
+      clear() { for (const k in brush) delete brush[k]; drawAxes(); },
+      lines: () => rows.length,
+    };
+  }
 })();
