@@ -394,10 +394,12 @@ def test_run_retry_failed_through_the_cli(tmp_path, monkeypatch):
     run = ("run", f, "--store", store, "--executor", "serial", "--solver",
            "dask_solvers:switch_solve", "--no-progress")
     res = invoke(*run)
-    assert res.exit_code == 0 and "4 jobs (2 ok, 2 failed" in res.output
+    # exit 1: some jobs failed (docs: `run` exit codes)
+    assert res.exit_code == 1 and "4 jobs (2 ok, 2 failed" in res.output
     (gate / "fail").unlink()
     res = invoke(*run)
-    assert res.exit_code == 0
+    assert res.exit_code == 1          # nothing re-run: the stored failures still stand
+    assert invoke(*run, "--allow-failures").exit_code == 0
     runs = pd.read_parquet(store / "mini" / "runs")
     assert sorted(runs.delta_i_target_deg[runs.status == "failed"]) == [2.0, 3.0]
     res = invoke(*run, "--retry-failed")
