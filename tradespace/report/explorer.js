@@ -324,7 +324,7 @@
     root.style.position = "relative";
     for (const e of [canvas, svg]) { e.style.position = "absolute"; e.style.left = "0"; e.style.top = "0"; }
     root.append(canvas, svg);
-    const M = { l: 48, r: 86, t: 62, b: 22 };
+    const M = { l: 48, r: 110, t: 62, b: 22 };
     const scales = dims.map((d) => {
       const vals = rows.map((i) => d.value(i)).filter((v) => v !== null && !Number.isNaN(v));
       let lo = d.categorical ? -0.5 : Math.min(...vals);
@@ -423,7 +423,7 @@
         hit.addEventListener("mousedown", (e) => startBrush(e, k));
       });
       if (colorCol) {   // colour bar
-        const x0 = W - M.r + 26, h = H - M.t - M.b;
+        const x0 = W - M.r + 56, h = H - M.t - M.b;
         const grad = el("linearGradient", { id: "pc-grad", x1: 0, y1: 1, x2: 0, y2: 0 }, el("defs", {}));
         VIRIDIS.forEach((c, j) => el("stop", { offset: j / 9, "stop-color": c }, grad));
         el("rect", { x: x0, y: M.t, width: 10, height: h, fill: "url(#pc-grad)" });

@@ -45,7 +45,12 @@ RESULT_DIMENSIONS = (
 #: Short axis names of swept parameters on the parallel coordinates.
 SHORT = {"delta_i_target_deg": "Δi target", "heading_target_deg": "ψ_f target",
          "n_arms": "N arms", "arm_length_m": "L (m)", "nose_radius_m": "r_n (m)",
-         "mass_kg": "m (kg)", "mid_alt_min_km": "band min", "mid_alt_max_km": "band max"}
+         "mass_kg": "m (kg)", "mid_alt_min_km": "band min", "mid_alt_max_km": "band max",
+         "max_heat_rate_w_cm2": "q̇ limit", "max_dynamic_pressure_kpa": "q limit",
+         "max_load_factor_g": "n limit", "max_heat_load_kj_cm2": "Q limit",
+         "parking_alt_km": "parking (km)", "interface_alt_max_km": "interface max",
+         "arm_band_deg": "arm band", "alpha_band_deg": "α band", "bank_band_deg": "σ band",
+         "n_intervals": "intervals"}
 #: Columns of the runs table (besides the swept parameters and the results above).
 TABLE_EXTRA = ("key", "status", "solver_status", "iterations", "solve_s", "message")
 #: Trajectory channels embedded per run (controls are null at the last node).
