@@ -13,7 +13,7 @@ from ..constants import DEG, INTERFACE_ALT_M
 from .data import StudyData
 from .paper import PAPER_POINTS, paper_point_for
 from .pareto import DV, PARETO_COSTS, non_dominated
-from .style import CASE_COLORS, COLORS, PAPER_MARKER, case_color, plt
+from .style import CASE_COLORS, COLORS, FULL_WIDTH_IN, PAPER_MARKER, case_color, plt
 
 DI_LABEL = "inclination change Δi (deg)"
 TIME_LABEL = "time since entry interface (s)"
@@ -128,7 +128,7 @@ def _no_trajectories(fig, ax):
 
 def fig_trajectories(data: StudyData):
     cases = _traj(data)
-    fig, axs = plt.subplots(2, 2, figsize=(10.5, 7.6))
+    fig, axs = plt.subplots(2, 2, figsize=(FULL_WIDTH_IN, 7.2))
     (a_alt, a_gt), (a_v, a_fpa) = axs
     if not cases:
         return _no_trajectories(fig, a_alt)
@@ -191,7 +191,7 @@ def fig_heating(data: StudyData):
 
 def fig_loads(data: StudyData):
     cases = _traj(data)
-    fig, (aq, an) = plt.subplots(1, 2, figsize=(10.5, 4.3))
+    fig, (aq, an) = plt.subplots(1, 2, figsize=(FULL_WIDTH_IN, 4.0))
     if not cases:
         return _no_trajectories(fig, aq)
     for label, c, row, t in cases:
@@ -240,7 +240,8 @@ def _control_limits(row) -> tuple[tuple[float, float], tuple[float, float]]:
 def fig_controls(data: StudyData):
     cases = _traj(data)
     n = max(len(cases), 1)
-    fig, axs = plt.subplots(3, n, figsize=(max(3.3 * n + 1.0, 6.5), 8.0), sharey="row",
+    fig, axs = plt.subplots(3, n, figsize=(min(max(2.3 * n + 1.0, 6.5), FULL_WIDTH_IN), 8.0),
+                            sharey="row",
                             squeeze=False)
     if not cases:
         return _no_trajectories(fig, axs[0, 0])
@@ -262,14 +263,16 @@ def fig_controls(data: StudyData):
                 ax.axhline(v, color="gray", ls="--", lw=0.9,
                            label="bounds of the solve" if v == lo else None)
         axs[0, j].set_title(label)
-        axs[2, j].set_xlabel(TIME_LABEL)
+        # narrow columns get a short label (the long ones would collide)
+        axs[2, j].set_xlabel(TIME_LABEL if n <= 2 else "time since entry (s)" if n <= 4
+                             else "time (s)")
     axs[0, 0].set_ylabel("arm deflection u_j (deg)")
     axs[1, 0].set_ylabel("angle of attack α (deg)")
     axs[2, 0].set_ylabel("bank angle σ (deg)")
     handles, labels = axs[0, 0].get_legend_handles_labels()
     hb, lb = axs[1, 0].get_legend_handles_labels()
-    fig.legend(handles + hb, labels + [x.replace(" of the solve", " of α, σ") for x in lb],
-               loc="outside right upper")
+    labels = labels + [x.replace(" of the solve", " of α, σ") for x in lb]
+    fig.legend(handles + hb, labels, loc="outside lower center", ncol=min(len(labels), 5))
     fig.suptitle(f"Controls (piecewise constant per interval) — {data.study.name}"
                  + (f" ({data.design_label(data.reference_design, short=True)})"
                     if data.has_designs else ""))
@@ -279,7 +282,7 @@ def fig_controls(data: StudyData):
 #: label offsets tried in turn (points), and the label box size (points) assumed
 _LABEL_OFFSETS = ((6, 5), (6, -12), (-30, 5), (-30, -12), (6, 16), (6, -23), (-30, 16),
                   (-30, -23))
-_LABEL_BOX = (26.0, 9.0)
+_LABEL_BOX = (28.0, 9.5)
 
 
 def _label_points(ax, x, y, labels):
@@ -305,13 +308,13 @@ def _label_points(ax, x, y, labels):
                 break
         bx, by = px + choice[0] * scale, py + choice[1] * scale
         placed.append((bx, by, bx + w, by + h))
-        ax.annotate(label, (xi, yi), textcoords="offset points", xytext=choice, fontsize=7.5,
+        ax.annotate(label, (xi, yi), textcoords="offset points", xytext=choice, fontsize=8,
                     color="#7a2a00")
 
 
 def fig_pareto(data: StudyData, case: float):
     g = data.ok[data.ok.case == case]
-    fig, axs = plt.subplots(1, 3, figsize=(13.5, 4.8))
+    fig, axs = plt.subplots(1, 3, figsize=(FULL_WIDTH_IN, 4.4))
     for ax, (cost, xlabel, short) in zip(axs, PARETO_COSTS, strict=True):
         m = non_dominated(g[[DV, cost]].to_numpy())
         rest, front = g[~m], g[m].sort_values(cost)
@@ -330,10 +333,10 @@ def fig_pareto(data: StudyData, case: float):
                       front.design.tolist())
         ax.set_xlabel(xlabel)
         ax.set_title(f"ΔV vs {short}")
-        ax.legend(loc="best", fontsize=7.5)
+        ax.legend(loc="best", fontsize=8)
     axs[0].set_ylabel("skip-entry ΔV total (m/s)")
     fig.suptitle(f"Pareto fronts at {data.case_label(case)} — {len(g)} designs of "
-                 f"{data.study.name} (both axes minimised; labels = design ids)")
+                 f"{data.study.name}\n(both axes minimised; labels = design ids)")
     return fig
 
 
@@ -346,7 +349,7 @@ def fig_sensitivity(sens: pd.DataFrame):
                ("max_q_kpa", "max-Q (kPa)"), ("max_g", "n_max (g)"),
                ("peak_heat_w_cm2", "peak heat rate $\\dot q_{max}$ (W/cm²)"),
                ("heat_load_kj_cm2", "heat load (kJ/cm²)"), ("duration_s", "skip duration (s)"))
-    fig, axs = plt.subplots(2, 3, figsize=(13.5, 7.6))
+    fig, axs = plt.subplots(2, 3, figsize=(FULL_WIDTH_IN, 7.4))
     variants = [v for v in dict.fromkeys(sens.variant) if v not in SENS_FIGURE_EXCLUDE]
     colors = [c for c in CASE_COLORS if c != "#000000"]
     paper = {p.delta_i_deg: p for p in PAPER_POINTS}
@@ -373,7 +376,8 @@ def fig_sensitivity(sens: pd.DataFrame):
         ax.set_xlabel(DI_LABEL)
         ax.set_ylabel(label)
     handles, labels = axs.flat[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside right upper", title="model variant")
+    fig.legend(handles, labels, loc="outside lower center", title="model variant",
+               ncol=min(len(labels), 4))
     fig.suptitle("Which modelling choice moves the results: re-solved paper points "
                  "(sensitivity.csv)")
     return fig
