@@ -249,9 +249,13 @@ def test_index_html_navigable_in_chromium(report, browser):
         const heads = [...document.querySelectorAll('h2, h3')].map(h => h.id);
         const toc = [...document.querySelectorAll('nav.toc a')].map(a => a.getAttribute('href'));
         const files = [...document.querySelectorAll('a.file')].map(a => a.getAttribute('href'));
+        const links = [...document.querySelectorAll('a[href]')].map(a => a.getAttribute('href'))
+            .filter(h => !h.startsWith('#') && !/^[a-z]+:/i.test(h));
+        const inner = [...document.querySelectorAll('a[href^="#"]')].map(
+            a => a.getAttribute('href'));
         const imgs = [...document.querySelectorAll('figure img')].map(
             i => i.complete && i.naturalWidth > 0);
-        return {ids: [...ids], heads, toc, files, imgs};
+        return {ids: [...ids], heads, toc, files, links, inner, imgs};
     }""")
     page.close()
     assert not errors, errors
@@ -260,14 +264,16 @@ def test_index_html_navigable_in_chromium(report, browser):
     assert info["heads"] and all(info["heads"]), info["heads"]
     assert [h[1:] for h in info["toc"]] == info["heads"]
     assert all(h.startswith("#") and h[1:] in ids for h in info["toc"])
-    # each figure links its PNG and PDF, each written table its CSV, Markdown and LaTeX
+    # each figure links its PNG and PDF, each written table its CSV, Markdown and LaTeX;
+    # every relative link (those and the data files named in the text) exists
     files = info["files"]
     for name in report["result"].figures:
         assert f"figures/{name}.png" in files and f"figures/{name}.pdf" in files, name
     for name in report["result"].tables:
         for ext in ("csv", "md", "tex"):
             assert f"tables/{name}.{ext}" in files, (name, ext)
-    missing = [f for f in files if not (out / unquote(urlparse(f).path)).is_file()]
+    assert all(h[1:] in ids for h in info["inner"])
+    missing = [f for f in info["links"] if not (out / unquote(urlparse(f).path)).is_file()]
     assert not missing, missing
     assert info["imgs"] and all(info["imgs"])
 

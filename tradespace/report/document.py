@@ -110,6 +110,10 @@ th, td { border: 1px solid #ccc; padding: .25em .6em; text-align: right; }
 th { background: #f0f0f0; }
 td:first-child, th:first-child { text-align: left; }
 code { background: #f4f4f4; padding: 0 .2em; }
+nav.toc { background: #f7f7f7; border: 1px solid #ddd; padding: .4em 1.2em; margin: 1em 0; }
+nav.toc .toc-title { font-weight: bold; margin: .2em 0; }
+nav.toc ul { margin: .2em 0; padding-left: 1.3em; }
+a.file { font-style: normal; }
 """
 
 
@@ -130,13 +134,66 @@ def html_table(frame: pd.DataFrame) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
 
 
+def _slug(text: str) -> str:
+    """An id from a heading's text: lower case, letters/digits kept, the rest as '-'."""
+    plain = re.sub(r"[`*]|\[([^\]]*)\]\([^)]*\)", r"\1", text).lower()
+    return re.sub(r"[^\w]+", "-", plain, flags=re.UNICODE).strip("-") or "section"
+
+
+def heading_ids(blocks: list[Block]) -> dict[int, str]:
+    """Unique ids of every h2/h3 heading: block index → id (a repeated slug gets -2, -3…)."""
+    ids, seen = {}, {}
+    for i, b in enumerate(blocks):
+        if isinstance(b, Heading) and b.level in (2, 3):
+            base = _slug(b.text)
+            n = seen.get(base, 0) + 1
+            seen[base] = n
+            ids[i] = base if n == 1 else f"{base}-{n}"
+    return ids
+
+
+def _toc(blocks: list[Block], ids: dict[int, str]) -> str:
+    """Nested list of links to every h2 and h3."""
+    out, open_sub = ["<nav class='toc'><p class='toc-title'>Contents</p><ul>"], False
+    for i, hid in ids.items():
+        b = blocks[i]
+        link = f"<a href='#{hid}'>{_inline(b.text)}</a>"
+        if b.level == 2:
+            out.append("</ul></li>" if open_sub else "</li>" if len(out) > 1 else "")
+            out.append(f"<li>{link}")
+            open_sub = False
+        else:
+            if not open_sub:
+                out.append("<ul>")
+                open_sub = True
+            out.append(f"<li>{link}</li>")
+    if len(out) > 1:
+        out.append("</ul></li>" if open_sub else "</li>")
+    out.append("</ul></nav>")
+    return "".join(out)
+
+
+def _file_links(files: dict[str, str]) -> str:
+    return ", ".join(f"<a class='file' href='{html.escape(path, quote=True)}'>"
+                     f"{html.escape(label)}</a>" for label, path in files.items())
+
+
 def to_html(blocks: list[Block], root: Path, title: str) -> str:
-    """HTML with every PNG read from ``root`` and embedded (base64)."""
+    """HTML with every PNG read from ``root`` and embedded (base64), a table of contents
+    (every h2/h3, with ids) after the title, and the same file links as
+    :func:`to_markdown`: each figure's PNG and PDF, each table's data files."""
+    ids = heading_ids(blocks)
     out = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+           f"<meta name='viewport' content='width=device-width, initial-scale=1'>"
            f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>"]
-    for b in blocks:
+    toc_done = not ids
+    for i, b in enumerate(blocks):
         if isinstance(b, Heading):
-            out.append(f"<h{b.level}>{_inline(b.text)}</h{b.level}>")
+            if not toc_done and b.level > 1:
+                out.append(_toc(blocks, ids))
+                toc_done = True
+            hid = f" id='{ids[i]}'" if i in ids else ""
+            out.append(f"<h{b.level}{hid}>{_inline(b.text)}</h{b.level}>")
         elif isinstance(b, Para):
             out.append(f"<p>{_inline(b.text)}</p>")
         elif isinstance(b, Bullets):
@@ -145,11 +202,16 @@ def to_html(blocks: list[Block], root: Path, title: str) -> str:
             data = base64.b64encode((root / b.png).read_bytes()).decode("ascii")
             out.append(f"<figure><img alt='{html.escape(b.caption, quote=True)}' "
                        f"src='data:image/png;base64,{data}'>"
-                       f"<figcaption>{_inline(b.caption)}</figcaption></figure>")
+                       f"<figcaption>{_inline(b.caption)} "
+                       f"({_file_links({'PNG': b.png, 'PDF': b.pdf})})</figcaption></figure>")
         elif isinstance(b, Table):
-            cap = b.caption + (f" ({_files_line(b.files)})" if b.files else "")
-            if cap:
-                out.append(f"<p class='caption'>{_inline(cap.strip())}</p>")
+            links = f" ({_file_links(b.files)})" if b.files else ""
+            if b.caption:
+                out.append(f"<p class='caption'>{_inline(b.caption.strip())}{links}</p>")
+            elif links:
+                out.append(f"<p class='caption'>{links.strip()}</p>")
             out.append(html_table(b.frame))
+    if not toc_done:
+        out.append(_toc(blocks, ids))
     out.append("</body></html>")
     return "\n".join(out)
