@@ -39,6 +39,7 @@ from .pipeline.tasks import SOLVER_ENV
 LAZY_COMMANDS: dict[str, str] = {
     "validate": "tradespace.betts.validate:validate_cmd",
     "report": "tradespace.report:report_cmd",
+    "compare": "tradespace.report.compare:compare_cmd",
 }
 ENTRY_POINT_GROUP = "tradespace.commands"
 

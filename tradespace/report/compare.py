@@ -1,0 +1,492 @@
+"""Compare two studies' stored results: matching runs side by side, a differences table
+and overlaid figures, written to ``reports/compare_A_vs_B/`` (``index.md``,
+self-contained ``index.html``, ``figures/``, ``tables/``).
+
+    tradespace compare A.toml B.toml [--store-a data] [--store-b data] [--out DIR]
+
+**Matching.** A run of A and a run of B match when they agree on every *match
+parameter*: a parameter swept (a grid axis) in either study and set in both (not
+"none" in every run of one of them). E.g. two sweeps over Δi with different nose radii
+match by Δi; a study sweeping a heat-rate limit against one without a limit matches by
+the other axes only (each limited run is paired with the unlimited one). The report
+lists the match parameters, the fixed values that differ between the studies (e.g.
+``nose_radius_m 0.5 vs 0.3``) and every successful run left without a partner.
+Nothing is re-solved: both studies are read from their stores.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import typer
+
+from ..parameters import PARAMS, canon_float
+from ..store import Store
+from ..study import Job, Study
+from . import tables as T
+from .data import AXIS_LABELS, ReportError, fmt_value
+from .document import Bullets, Figure, Heading, Para, Table, to_html, to_markdown
+from .style import FULL_WIDTH_IN, case_color, plt, save, style
+
+FIG_DIR, TAB_DIR = "figures", "tables"
+
+#: The key results compared: column, display name, decimals.
+KEY_RESULTS = (
+    ("dv_total_mps", "ΔV total (m/s)", 1),
+    ("savings_parking_pct", "saving vs parking (%)", 2),
+    ("dv_mission_mps", "ΔV mission (m/s)", 1),
+    ("peak_heat_w_cm2", "q̇_max (W/cm²)", 2),
+    ("heat_load_kj_cm2", "heat load (kJ/cm²)", 2),
+    ("max_g", "n_max (g)", 3),
+    ("max_q_kpa", "max-Q (kPa)", 3),
+    ("duration_s", "duration (s)", 1),
+)
+_LABELS = {"delta_i_target_deg": "Δi (deg)", "heading_target_deg": "ψ_f target (deg)",
+           **AXIS_LABELS}
+
+
+def param_label(name: str) -> str:
+    return _LABELS.get(name, name)
+
+
+# ---------------------------------------------------------------- parameter values
+
+def _norm(v):
+    """A parameter value made comparable across studies (floats to 12 digits)."""
+    if v is None:
+        return None
+    if isinstance(v, tuple):
+        return tuple(_norm(x) for x in v)
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        return canon_float(v)
+    return v
+
+
+def _value(job: Job, name: str):
+    p = PARAMS[name]
+    if p.kind == "band":
+        lo_col, hi_col = p.columns
+        lo = job.params.get(lo_col)
+        return None if lo is None else _norm((lo, job.params.get(hi_col)))
+    return _norm(job.params.get(name))
+
+
+def _values(study: Study, name: str) -> list:
+    """Distinct values of ``name`` over the study's jobs (grid order)."""
+    if name in study.axes:
+        seen = []
+        for j in study.jobs:
+            v = _value(j, name)
+            if v not in seen:
+                seen.append(v)
+        return seen
+    return [_value(study.jobs[0], name)]
+
+
+def _fmt_values(values: list, swept: bool) -> str:
+    text = ", ".join(fmt_value(v) for v in values)
+    return text + (" (swept)" if swept else "")
+
+
+@dataclass
+class Matching:
+    """How the runs of A and B are matched."""
+
+    on: tuple[str, ...]                 # match parameters (PARAMS order)
+    only_a: tuple[str, ...]             # swept in A, not set in B
+    only_b: tuple[str, ...]             # swept in B, not set in A
+    differs: list[tuple[str, str, str]]  # (parameter, A's values, B's values)
+
+
+def matching(a: Study, b: Study) -> Matching:
+    """The match parameters of two studies and the parameters whose values differ."""
+    swept = [n for n in PARAMS if n in a.axes or n in b.axes]
+    va = {n: _values(a, n) for n in PARAMS}
+    vb = {n: _values(b, n) for n in PARAMS}
+
+    def is_set(vals):
+        return any(v is not None for v in vals)
+
+    on = tuple(n for n in swept if is_set(va[n]) and is_set(vb[n]))
+    only_a = tuple(n for n in a.axes if n not in on)
+    only_b = tuple(n for n in b.axes if n not in on)
+    differs = []
+    for n, p in PARAMS.items():
+        if n in on or not p.in_key:
+            continue
+        if sorted(map(repr, va[n])) != sorted(map(repr, vb[n])):
+            differs.append((n, _fmt_values(va[n], n in a.axes), _fmt_values(vb[n], n in b.axes)))
+    return Matching(on, only_a, only_b, differs)
+
+
+# ---------------------------------------------------------------- runs
+
+def _ok_runs(study: Study, store: Store, cols: tuple[str, ...]) -> tuple[pd.DataFrame, int]:
+    """Successful grid runs of ``study`` with the values of ``cols`` (normalised), and the
+    number of stored grid runs that failed."""
+    runs = store.read_runs(study.name)
+    if len(runs):
+        runs = runs[runs.key.isin(study.by_key)]
+    if not len(runs) or not (runs.status == "ok").any():
+        where = f"{store.root}/{study.name}"
+        state = ("the store holds no run of its grid" if not len(runs) else
+                 f"all {len(runs)} stored runs of its grid failed")
+        raise ReportError(f"no successful runs of study {study.name!r} in {where} ({state}). "
+                          f"Run `tradespace run {study.source}` first.")
+    n_failed = int((runs.status != "ok").sum())
+    ok = runs[runs.status == "ok"].copy()
+    jobs = [study.by_key[k] for k in ok.key]
+    for c in cols:
+        ok[f"p:{c}"] = [_value(j, c) for j in jobs]
+    ok["label"] = [j.label() for j in jobs]
+    order = {k: i for i, k in enumerate(study.by_key)}
+    ok = ok.iloc[np.argsort(ok.key.map(order).to_numpy(), kind="stable")]
+    return ok.reset_index(drop=True), n_failed
+
+
+def _match_key(row, on) -> tuple:
+    return tuple(row[f"p:{c}"] for c in on)
+
+
+@dataclass
+class CompareResult:
+    out: Path
+    matching: Matching
+    pairs: pd.DataFrame                  # one row per matched pair (wide, A and B)
+    unmatched_a: pd.DataFrame
+    unmatched_b: pd.DataFrame
+    figures: list[str] = field(default_factory=list)
+    tables: list[str] = field(default_factory=list)
+
+
+def _pairs(ra: pd.DataFrame, rb: pd.DataFrame, m: Matching) -> pd.DataFrame:
+    ia = {}
+    for i, row in ra.iterrows():
+        ia.setdefault(_match_key(row, m.on), []).append(i)
+    rows = []
+    for j, row_b in rb.iterrows():
+        for i in ia.get(_match_key(row_b, m.on), []):
+            row_a = ra.loc[i]
+            r = {c: row_a[f"p:{c}"] for c in m.on}
+            r.update({f"{c} (A)": row_a[f"p:{c}"] for c in m.only_a})
+            r.update({f"{c} (B)": row_b[f"p:{c}"] for c in m.only_b})
+            r.update(key_a=row_a.key, key_b=row_b.key, _ia=i, _ib=j)
+            for col, _, _ in KEY_RESULTS:
+                va, vb = float(row_a.get(col, math.nan)), float(row_b.get(col, math.nan))
+                r[f"{col}_a"], r[f"{col}_b"] = va, vb
+                r[f"{col}_diff"] = vb - va
+                r[f"{col}_diff_pct"] = 100.0 * (vb - va) / va if va else math.nan
+            rows.append(r)
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------- tables
+
+def _param_cols(m: Matching) -> list[tuple[str, str]]:
+    """(column in the pairs frame, display header) of the parameters of a pair."""
+    return ([(c, param_label(c)) for c in m.on]
+            + [(f"{c} (A)", f"{param_label(c)} (A)") for c in m.only_a]
+            + [(f"{c} (B)", f"{param_label(c)} (B)") for c in m.only_b])
+
+
+def differences_frame(pairs: pd.DataFrame, m: Matching) -> pd.DataFrame:
+    """Long format: one row per pair and key result (A, B, B − A, (B − A)/A in %)."""
+    rows = []
+    pcols = _param_cols(m)
+    for _, r in pairs.iterrows():
+        for col, label, dec in KEY_RESULTS:
+            row = {c: r[c] for c, _ in pcols}
+            row.update(quantity=col, label=label, a=r[f"{col}_a"], b=r[f"{col}_b"],
+                       diff=r[f"{col}_diff"], diff_pct=r[f"{col}_diff_pct"],
+                       key_a=r.key_a, key_b=r.key_b, _dec=dec)
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _write_differences(diff: pd.DataFrame, m: Matching, out: Path, caption: str
+                       ) -> tuple[dict[str, str], pd.DataFrame]:
+    """tables/differences.{csv,md,tex}; returns the files and the display frame."""
+    pcols = _param_cols(m)
+    csv = diff.drop(columns=["label", "_dec"]).rename(columns=dict(pcols))
+    for c, h in pcols:  # tuples (bands) and None as text in the CSV
+        csv[h] = [fmt_value(v) for v in diff[c]]
+    out.mkdir(parents=True, exist_ok=True)
+    csv.to_csv(out / "differences.csv", index=False)
+    disp = pd.DataFrame({h: [fmt_value(v) for v in diff[c]] for c, h in pcols})
+    disp["quantity"] = diff.label.to_numpy()
+    for name, head in (("a", "A"), ("b", "B"), ("diff", "B − A")):
+        disp[head] = [T.fmt(v, int(d)) for v, d in zip(diff[name], diff._dec, strict=True)]
+    disp["(B − A)/A (%)"] = [T.fmt(v, 2) for v in diff.diff_pct]
+    from .document import markdown_table
+
+    (out / "differences.md").write_text(f"{caption}\n\n{markdown_table(disp)}\n",
+                                        encoding="utf-8")
+    tex_frame = disp.copy()
+    tex_frame.columns = [f"c{i}" for i in range(len(disp.columns))]
+    cols = tuple(T.Col(f"c{i}", h, T._tex_escape(h).replace("−", "$-$"), None)
+                 for i, h in enumerate(disp.columns))
+    (out / "differences.tex").write_text(
+        T.to_latex(tex_frame, cols, caption, "tab:differences").replace("−", "$-$")
+        .replace("²", "$^2$").replace("q̇", r"$\dot q$").replace("ΔV", r"$\Delta V$")
+        .replace("Δi", r"$\Delta i$"), encoding="utf-8")
+    return ({"CSV": f"{TAB_DIR}/differences.csv", "Markdown": f"{TAB_DIR}/differences.md",
+             "LaTeX": f"{TAB_DIR}/differences.tex"}, disp)
+
+
+def _side_by_side(pairs: pd.DataFrame, m: Matching) -> pd.DataFrame:
+    disp = pd.DataFrame({h: [fmt_value(v) for v in pairs[c]] for c, h in _param_cols(m)})
+    disp["run A"] = [f"`{k}`" for k in pairs.key_a]
+    disp["run B"] = [f"`{k}`" for k in pairs.key_b]
+    for col, label, dec in KEY_RESULTS[:2] + KEY_RESULTS[3:4]:
+        disp[f"{label} A"] = [T.fmt(v, dec) for v in pairs[f"{col}_a"]]
+        disp[f"{label} B"] = [T.fmt(v, dec) for v in pairs[f"{col}_b"]]
+    return disp
+
+
+# ---------------------------------------------------------------- figure
+
+def _x_axis(pairs: pd.DataFrame, m: Matching) -> str | None:
+    """The first match parameter that takes several values among the pairs."""
+    for c in m.on:
+        if pairs[c].map(repr).nunique() > 1:
+            return c
+    return m.on[0] if m.on else None
+
+
+def _plot_x(v):
+    if v is None:
+        return "none"
+    if isinstance(v, tuple):
+        return fmt_value(v)
+    return v
+
+
+def _level_text(names, values) -> str:
+    return ", ".join(f"{param_label(n).split(' (')[0]} = {fmt_value(v)}"
+                     for n, v in zip(names, values, strict=True))
+
+
+def fig_overlay(ra: pd.DataFrame, rb: pd.DataFrame, pairs: pd.DataFrame, m: Matching,
+                label_a: str, label_b: str):
+    """Every key result against the first matched swept axis: A solid, B dashed; one
+    colour per level of the other match parameters, one marker per level of an axis
+    swept in one study only."""
+    x = _x_axis(pairs, m)
+    others = [c for c in m.on if c != x]
+    fig, axs = plt.subplots(4, 2, figsize=(FULL_WIDTH_IN, 10.0), squeeze=False)
+    levels = list(dict.fromkeys(tuple(r[c] for c in others) for _, r in pairs.iterrows()))
+    cmap = plt.get_cmap("viridis")
+    colour = {lv: (case_color(i) if len(levels) <= 8 else cmap(i / max(len(levels) - 1, 1)))
+              for i, lv in enumerate(levels)}
+    markers = "osd^vP<>X*"
+    numeric_x = x is not None and PARAMS[x].numeric
+    used = {}
+    for runs, idx, extra, ls, who in ((ra, "_ia", m.only_a, "-", "A"),
+                                      (rb, "_ib", m.only_b, "--", "B")):
+        sub = runs.loc[sorted(set(pairs[idx]))]
+        groups = {}
+        for i, r in sub.iterrows():
+            lv = tuple(r[f"p:{c}"] for c in others)
+            ex = tuple(r[f"p:{c}"] for c in extra)
+            groups.setdefault((lv, ex), []).append(i)
+        extras = list(dict.fromkeys(ex for _, ex in groups))
+        for (lv, ex), rows in groups.items():
+            g = sub.loc[rows]
+            if numeric_x:
+                xs = np.array([np.nan if v is None else v for v in g[f"p:{x}"]], dtype=float)
+                order = np.argsort(xs, kind="stable")
+            else:
+                xs = np.array([str(_plot_x(v)) for v in g[f"p:{x}"]] if x
+                              else ["all runs"] * len(g), dtype=object)
+                order = np.arange(len(g))
+            name = who + (f" ({_level_text(others, lv)})" if others else "") + (
+                f" [{_level_text(extra, ex)}]" if extra else "")
+            for ax, (col, label, _) in zip(axs.flat, KEY_RESULTS, strict=True):
+                y = g[col].to_numpy(dtype=float) if col in g else np.full(len(g), np.nan)
+                h, = ax.plot(xs[order], y[order], ls=ls,
+                             marker=markers[extras.index(ex) % len(markers)],
+                             color=colour.get(lv, "black"), lw=1.6 if who == "A" else 1.4,
+                             ms=5 if who == "A" else 4, mfc="none" if who == "B" else None)
+                ax.set_ylabel(label)
+            used.setdefault(name, h)
+    for ax in axs[-1]:
+        ax.set_xlabel(param_label(x) if x else "")
+    fig.legend(list(used.values()), list(used), loc="outside lower center",
+               ncol=1 if len(used) > 6 or max(map(len, used)) > 40 else 2,
+               title=f"A: {label_a} (solid)   B: {label_b} (dashed)")
+    fig.suptitle("Key results of the matched runs" + (f" against {param_label(x)}" if x
+                                                      else ""))
+    return fig
+
+
+# ---------------------------------------------------------------- the report
+
+def _study_label(study: Study, store: Store, other: Study) -> str:
+    return study.name if study.name != other.name else f"{study.name} in {store.root}"
+
+
+def default_out(a: Study, b: Study) -> Path:
+    na, nb = a.name, b.name
+    if na == nb and a.source != b.source:
+        na, nb = Path(a.source).stem, Path(b.source).stem
+    return Path("reports") / f"compare_{na}_vs_{nb}"
+
+
+def _unmatched(ra, rb, pairs) -> pd.DataFrame:
+    ua = ra[~ra.index.isin(set(pairs._ia))] if len(pairs) else ra
+    ub = rb[~rb.index.isin(set(pairs._ib))] if len(pairs) else rb
+    return ua, ub
+
+
+def compare_studies(study_a: Study, study_b: Study, store_a: Store | str | Path = "data",
+                    store_b: Store | str | Path = "data", out: Path | str | None = None,
+                    ) -> CompareResult:
+    """Write the comparison of ``study_a`` (in ``store_a``) and ``study_b`` (in
+    ``store_b``) to ``out`` (default ``reports/compare_A_vs_B``).
+
+    Raises :class:`~tradespace.report.data.ReportError` if a study has no successful
+    run, or no run of A matches one of B.
+    """
+    sa = store_a if isinstance(store_a, Store) else Store(store_a)
+    sb = store_b if isinstance(store_b, Store) else Store(store_b)
+    m = matching(study_a, study_b)
+    cols = tuple(dict.fromkeys(m.on + m.only_a + m.only_b))
+    ra, fail_a = _ok_runs(study_a, sa, cols)
+    rb, fail_b = _ok_runs(study_b, sb, cols)
+    pairs = _pairs(ra, rb, m)
+    label_a, label_b = _study_label(study_a, sa, study_b), _study_label(study_b, sb, study_a)
+    on_text = ", ".join(param_label(c) for c in m.on) or "nothing (neither study sweeps a "\
+        "parameter set in both)"
+    if pairs.empty:
+        raise ReportError(
+            f"no matching successful runs: {len(ra)} ok runs of {label_a} and {len(rb)} of "
+            f"{label_b} agree on no value of the match parameters ({on_text})")
+    ua, ub = _unmatched(ra, rb, pairs)
+    out = Path(out) if out is not None else default_out(study_a, study_b)
+    (out / FIG_DIR).mkdir(parents=True, exist_ok=True)
+    (out / TAB_DIR).mkdir(parents=True, exist_ok=True)
+    result = CompareResult(out, m, pairs.drop(columns=["_ia", "_ib"]), ua, ub)
+
+    blocks: list = [Heading(1, f"Comparison: {label_a} (A) vs {label_b} (B)")]
+    lines = [
+        f"A: `{study_a.source}` ({study_a.n_jobs} jobs; {len(ra)} ok, {fail_a} failed in "
+        f"the store `{sa.root}`)" + (f": {study_a.description}" if study_a.description else ""),
+        f"B: `{study_b.source}` ({study_b.n_jobs} jobs; {len(rb)} ok, {fail_b} failed in "
+        f"the store `{sb.root}`)" + (f": {study_b.description}" if study_b.description else ""),
+        f"Matched on: **{on_text}** (parameters swept in either study and set in both): "
+        f"**{len(pairs)} matched pairs**; {len(ua)} ok runs of A and {len(ub)} of B "
+        "without a partner.",
+    ]
+    if m.only_a or m.only_b:
+        lines.append("Swept in one study only (not set in the other, so not matched on): "
+                     + "; ".join([f"{param_label(c)} in A" for c in m.only_a]
+                                 + [f"{param_label(c)} in B" for c in m.only_b]) + ".")
+    if m.differs:
+        lines.append("Differ between the studies: " + "; ".join(
+            f"`{n}` {va} vs {vb}" for n, va, vb in m.differs) + ".")
+    else:
+        lines.append("No other parameter differs between the studies.")
+    blocks.append(Bullets(lines))
+
+    blocks.append(Heading(2, "Key results overlaid"))
+    with style():
+        png, pdf = save(fig_overlay(ra, rb, pairs, m, label_a, label_b), out / FIG_DIR,
+                        "overlay")
+    result.figures.append("overlay")
+    blocks.append(Figure("overlay", f"Key results of the matched runs of A ({label_a}, "
+                         f"solid) and B ({label_b}, dashed).", f"{FIG_DIR}/{png}",
+                         f"{FIG_DIR}/{pdf}"))
+
+    blocks.append(Heading(2, "Matched runs side by side"))
+    wide = result.pairs.copy()
+    for c in wide.columns:
+        if wide[c].map(lambda v: isinstance(v, tuple)).any():
+            wide[c] = wide[c].map(fmt_value)
+    wide.to_csv(out / TAB_DIR / "pairs.csv", index=False)
+    result.tables.append("pairs")
+    blocks.append(Table(_side_by_side(pairs, m), f"{len(pairs)} matched pairs: run keys "
+                        "and headline results (every key result of A and B: pairs.csv)",
+                        {"CSV": f"{TAB_DIR}/pairs.csv"}))
+
+    blocks.append(Heading(2, "Differences"))
+    caption = "Key results of each matched pair: A, B, B − A and (B − A)/A"
+    files, disp = _write_differences(differences_frame(pairs, m), m, out / TAB_DIR, caption)
+    result.tables.append("differences")
+    blocks.append(Table(disp, caption, files))
+
+    if len(ua) or len(ub):
+        blocks.append(Heading(2, "Unmatched runs"))
+        blocks.append(Para(f"{len(ua)} successful runs of A and {len(ub)} of B have no "
+                           f"partner with the same {on_text}."))
+        un = pd.concat([pd.DataFrame({"study": "A", "key": ua.key, "run": ua.label}),
+                        pd.DataFrame({"study": "B", "key": ub.key, "run": ub.label})])
+        un.to_csv(out / TAB_DIR / "unmatched.csv", index=False)
+        result.tables.append("unmatched")
+        blocks.append(Table(un.assign(key=[f"`{k}`" for k in un.key]), "Unmatched runs",
+                            {"CSV": f"{TAB_DIR}/unmatched.csv"}))
+    blocks.append(Heading(2, "Files"))
+    blocks.append(Para(
+        "Tables in `tables/` (CSV at full precision, as stored), figures in `figures/` "
+        "(PNG, PDF). Regenerate with `tradespace compare "
+        f"{study_a.source} {study_b.source} --store-a {sa.root} --store-b {sb.root}` "
+        "(reads the stores only)."))
+    (out / "index.md").write_text(to_markdown(blocks), encoding="utf-8")
+    (out / "index.html").write_text(
+        to_html(blocks, out, f"Comparison: {label_a} vs {label_b}"), encoding="utf-8")
+    return result
+
+
+# ---------------------------------------------------------------- command
+
+_A_ARG = typer.Argument(..., metavar="A.toml", help="First study file (A).", dir_okay=False)
+_B_ARG = typer.Argument(..., metavar="B.toml", help="Second study file (B).", dir_okay=False)
+_STORE_A = typer.Option(Path("data"), "--store-a", metavar="DIR",
+                        help="Results store of A (A lives in DIR/NAME/).")
+_STORE_B = typer.Option(Path("data"), "--store-b", metavar="DIR",
+                        help="Results store of B (B lives in DIR/NAME/).")
+_OUT = typer.Option(None, "--out", "-o", metavar="DIR",
+                    help="Report directory (default: reports/compare_A_vs_B).")
+
+
+def compare_cmd(study_a: Path = _A_ARG, study_b: Path = _B_ARG, store_a: Path = _STORE_A,
+                store_b: Path = _STORE_B, out: Path | None = _OUT):
+    """Compare two studies from their stores: matching runs side by side, differences
+    (B − A and %), key results overlaid.
+
+    Runs match when they agree on every parameter swept in either study and set in both.
+    Writes OUT/index.md, OUT/index.html, OUT/figures/overlay.png|pdf and
+    OUT/tables/differences.csv|md|tex, pairs.csv, unmatched.csv. Exits with 1 if no
+    successful runs match, 2 on a bad study file, 3 on a store fault.
+    """
+    from ..store import StoreError
+    from ..study import StudyError, load_study
+
+    studies = []
+    for f in (study_a, study_b):
+        try:
+            studies.append(load_study(f))
+        except StudyError as exc:
+            typer.echo(f"error: {exc}", err=True)
+            raise typer.Exit(2) from None
+        except OSError as exc:
+            typer.echo(f"error: cannot read {f}: {exc.strerror or exc}", err=True)
+            raise typer.Exit(2) from None
+    try:
+        result = compare_studies(studies[0], studies[1], store_a, store_b, out)
+    except ReportError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(1) from None
+    except StoreError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(3) from None
+    typer.echo(f"wrote {result.out}/index.md and index.html: {len(result.pairs)} matched "
+               f"pairs on {', '.join(result.matching.on) or 'no parameter'}, "
+               f"{len(result.unmatched_a)} + {len(result.unmatched_b)} unmatched runs")
