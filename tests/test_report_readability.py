@@ -5,7 +5,7 @@ closed-form study) is checked as it will be seen: a PNG of width W inches at the
 dpi is shown at min(W·dpi, 880) CSS px on GitHub (README, index.md), i.e. scaled by
 s = min(W·dpi, 880) / (96·W) against its design size, so each visible text of f pt is
 seen at f·s pt and must be at least 8 pt. Legends lie inside the figure, do not overlap
-each other and cover no data point of their axes. Then ``index.html`` in a real
+each other and cover no data point of their axes and no other text. Then ``index.html`` in a real
 headless Chromium: no console errors, a table of contents whose every link targets an
 existing id, and every figure/table file link points at an existing file.
 """
@@ -62,7 +62,7 @@ class Saved:
     texts: list[tuple[float, str, object]]   # (font size pt, text, window extent)
     legends: list[object]                    # window extents (display px)
     fig_box: object
-    legend_hits: list[str]                   # "legend covers N data points of axes …"
+    legend_hits: list[str]                   # legends covering data points or other text
 
 
 def _legend_hits(fig, renderer) -> list[str]:
@@ -115,13 +115,21 @@ def _capture(fig, fname, kwargs) -> Saved:
     texts = [(t.get_fontsize(), t.get_text(), t.get_window_extent(renderer))
              for t in fig.findobj(matplotlib.text.Text)
              if t.get_visible() and t.get_text().strip() and id(t) not in undrawn]
-    legends = [leg.get_window_extent(renderer) for leg in fig.findobj(matplotlib.legend.Legend)
-               if leg.get_visible()]
+    legs = [leg for leg in fig.findobj(matplotlib.legend.Legend) if leg.get_visible()]
+    legends = [leg.get_window_extent(renderer) for leg in legs]
+    hits = _legend_hits(fig, renderer)
+    own = {id(t) for leg in legs for t in [*leg.get_texts(), leg.get_title()]}
+    for box in legends:  # a legend box covers no other text
+        for t in fig.findobj(matplotlib.text.Text):
+            if (id(t) not in own and id(t) not in undrawn and t.get_visible()
+                    and t.get_text().strip()
+                    and _overlap(box, t.get_window_extent(renderer).padded(-1.0))):
+                hits.append(f"a legend covers the text {t.get_text()[:30]!r}")
     dpi = kwargs.get("dpi") or matplotlib.rcParams["savefig.dpi"]
     if dpi == "figure":
         dpi = fig.dpi
     return Saved(Path(str(fname)).stem, fig.get_figwidth(), float(dpi), texts, legends,
-                 fig.bbox, _legend_hits(fig, renderer))
+                 fig.bbox, hits)
 
 
 def _sensitivity_rows(study_name: str) -> pd.DataFrame:

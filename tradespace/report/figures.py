@@ -153,7 +153,8 @@ def fig_trajectories(data: StudyData):
     a_alt.set_ylabel("altitude (km)")
     a_alt.set_xlabel(TIME_LABEL)
     a_alt.set_title("altitude")
-    a_alt.legend(loc="best")
+    handles, labels = a_alt.get_legend_handles_labels()  # below: the panels are full
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 3))
     a_gt.set_xlabel("longitude (deg)")
     a_gt.set_ylabel("latitude (deg)")
     a_gt.set_title("ground track (● entry, ■ exit)")
@@ -314,7 +315,7 @@ def _label_points(ax, x, y, labels):
 
 def fig_pareto(data: StudyData, case: float):
     g = data.ok[data.ok.case == case]
-    fig, axs = plt.subplots(1, 3, figsize=(FULL_WIDTH_IN, 4.4))
+    fig, axs = plt.subplots(1, 3, figsize=(FULL_WIDTH_IN, 5.0))
     for ax, (cost, xlabel, short) in zip(axs, PARETO_COSTS, strict=True):
         m = non_dominated(g[[DV, cost]].to_numpy())
         rest, front = g[~m], g[m].sort_values(cost)
@@ -333,7 +334,9 @@ def fig_pareto(data: StudyData, case: float):
                       front.design.tolist())
         ax.set_xlabel(xlabel)
         ax.set_title(f"ΔV vs {short}")
-        ax.legend(loc="best", fontsize=8)
+        # below the axes: a dense cloud of designs leaves no free corner
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=5.0,
+                  fontsize=8)
     axs[0].set_ylabel("skip-entry ΔV total (m/s)")
     fig.suptitle(f"Pareto fronts at {data.case_label(case)} — {len(g)} designs of "
                  f"{data.study.name}\n(both axes minimised; labels = design ids)")

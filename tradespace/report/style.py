@@ -4,6 +4,7 @@ PNG (for the index and the README) and PDF (for papers)."""
 from __future__ import annotations
 
 import contextlib
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -83,8 +84,22 @@ def style():
         yield
 
 
+def fit_suptitle(fig) -> None:
+    """Wrap the figure's title onto more lines when it is wider than the figure."""
+    title = getattr(fig, "_suptitle", None)
+    if title is None or not title.get_text().strip():
+        return
+    width = title.get_window_extent(fig.canvas.get_renderer()).width
+    room = 0.96 * fig.bbox.width
+    if width > room:
+        text = " ".join(title.get_text().split())
+        title.set_text(textwrap.fill(text, max(20, int(len(text) * room / width))))
+
+
 def save(fig, directory: Path, name: str) -> tuple[str, str]:
-    """Save ``fig`` as ``directory/NAME.png`` and ``.pdf``; close it; return the names."""
+    """Save ``fig`` as ``directory/NAME.png`` and ``.pdf``; close it; return the names.
+    A title wider than the figure is wrapped first."""
+    fit_suptitle(fig)
     directory.mkdir(parents=True, exist_ok=True)
     png, pdf = directory / f"{name}.png", directory / f"{name}.pdf"
     fig.savefig(png, metadata={"Software": None})
