@@ -205,16 +205,17 @@ def _effects_sections(b: _Builder):
                "levels of the other swept parameters (a main effect); with another axis "
                "swept, one line per level of it. × marks a point where every run failed; "
                "for a design limit, the dashed line is the tightest limit the line still "
-               "met. Data of each figure: `tables/effects_AXIS.csv`."))
+               "met."))
     for a in axes:
         frame = E.main_effect_frame(d, a, runs)
         frame.to_csv(b.out / TAB_DIR / f"effects_{a}.csv", index=False)
-        b.result.tables.append(f"effects_{a}")
         with style():
             b.figure(E.fig_main_effect(d, a, runs), f"effects_{a}",
                      f"Key results against {E.axis_label(a)}"
                      + (f", one line per {E.axis_label(la)}" if (la := E.line_axis(d, a))
                         else "") + ".")
+        b.add(Para(f"Data: [effects_{a}.csv]({TAB_DIR}/effects_{a}.csv) (the means drawn, "
+                   "with the number of runs and of failures at each point)."))
     pairs = E.interaction_pairs(d)
     if pairs:
         b.add(Heading(3, "Interactions"))
@@ -231,7 +232,6 @@ def _results_table_section(b: _Builder):
             *[c for c, _ in E.KEY_RESULTS]]
     ok = d.ok[[c for c in cols if c in d.ok]]
     ok.to_csv(b.out / TAB_DIR / "results.csv", index=False)
-    b.result.tables.append("results")
     b.add(Heading(2, "Results"))
     b.add(Para(f"Key results of the {len(ok)} successful runs: [results.csv](tables/results.csv)"
                " (full precision, equal to the store)."))

@@ -20,7 +20,7 @@ import pandas as pd
 
 from ..parameters import PARAMS
 from .data import StudyData, fmt_value
-from .style import case_color, plt
+from .style import FULL_WIDTH_IN, case_color, plt
 
 #: Results drawn against every swept axis: column, label.
 KEY_RESULTS = (
@@ -124,9 +124,11 @@ def main_effect_frame(data: StudyData, axis: str, runs: pd.DataFrame | None = No
     return out.reset_index()
 
 
-def _subplots(n: int, ncols: int = 4, panel=(2.55, 2.3)):
+def _subplots(n: int, ncols: int = 2, height: float = 2.2):
+    """n panels on a full-width figure (:data:`FULL_WIDTH_IN`: readable at page width)."""
+    ncols = max(1, min(ncols, n))
     nrows = math.ceil(n / ncols)
-    fig, axs = plt.subplots(nrows, ncols, figsize=(panel[0] * ncols, panel[1] * nrows + 0.5),
+    fig, axs = plt.subplots(nrows, ncols, figsize=(FULL_WIDTH_IN, height * nrows + 0.7),
                             squeeze=False)
     for ax in axs.flat[n:]:
         ax.set_visible(False)
@@ -167,7 +169,7 @@ def fig_main_effect(data: StudyData, axis: str, runs: pd.DataFrame | None = None
         ax.set_title(lab, fontsize=9.5)
         if not lv.numeric:
             ax.set_xticks(lv.positions, lv.labels, rotation=30 if len(lv.values) > 3 else 0)
-    for ax in axs[-4:]:
+    for ax in axs[-2:]:
         ax.set_xlabel(axis_label(axis))
     fig.suptitle(f"Results against {axis_label(axis)}", fontsize=11)
     fig.legend(list(handles.values()), list(handles), loc="outside lower center",
@@ -214,8 +216,7 @@ def fig_interactions(data: StudyData, col: str = "dv_total_mps", runs=None):
     """One heat map per pair of swept axes: the mean of ``col`` over the other axes."""
     pairs = interaction_pairs(data)
     label = dict(KEY_RESULTS).get(col, col)
-    ncols = min(len(pairs), 3)
-    fig, axs = _subplots(len(pairs), ncols=ncols, panel=(3.6, 3.0))
+    fig, axs = _subplots(len(pairs), ncols=2, height=3.0)
     for ax, (a, b) in zip(axs, pairs, strict=True):
         m = interaction_frame(data, a, b, col, runs)
         im = ax.imshow(m.to_numpy(), origin="lower", aspect="auto", cmap="viridis")
@@ -294,7 +295,7 @@ def fig_pareto_designs(data: StudyData, case: float, costs):
     c_lv = levels(data, c_axis).values if c_axis else (None,)
     m_lv = levels(data, m_axis).values if m_axis else (None,)
     param = {k: data.study.by_key[k].params for k in g.key}
-    fig, axs = plt.subplots(1, len(costs), figsize=(3.7 * len(costs), 4.2), squeeze=False)
+    fig, axs = plt.subplots(1, len(costs), figsize=(FULL_WIDTH_IN, 4.4), squeeze=False)
     handles = {}
     for ax, (cost, xlabel, short) in zip(axs[0], costs, strict=True):
         from .pareto import non_dominated
