@@ -463,17 +463,21 @@ def _append_tf_state(bounds: Bounds, X: np.ndarray, tf: float):
 
 def build_betts(case: str, n_intervals: int | None = None, substeps: int | None = None,
                 smoothing: float = 1e-6, ipopt_options: dict | None = None,
-                heat_at: str = "midpoint", cache: bool = True) -> BettsProblem:
+                heat_at: str = "midpoint", cache: bool = True,
+                compiled: bool | None = None) -> BettsProblem:
     """Build (or fetch from the cache) the NLP of a Betts case.
 
     ``n_intervals`` / ``substeps`` default to :data:`DEFAULTS`; ``heat_at`` (shuttle
-    heating case only) is a key of :data:`HEAT_AT`.
+    heating case only) is a key of :data:`HEAT_AT`; ``compiled`` as for
+    :class:`~tradespace.ocp.transcription.MultipleShooting` (None: compiled
+    derivatives unless ``TRADESPACE_CODEGEN=0`` or no C compiler).
     """
     c = _check_case(case)
     d = DEFAULTS[case]
     N = int(n_intervals or d["n_intervals"])
     M = int(substeps or d["substeps"])
-    key = (case, N, M, smoothing, heat_at, tuple(sorted((ipopt_options or {}).items())))
+    key = (case, N, M, smoothing, heat_at, tuple(sorted((ipopt_options or {}).items())),
+           compiled)
     if cache and key in _CACHE:
         return _CACHE[key]
     if case.startswith("shuttle"):
@@ -489,7 +493,8 @@ def build_betts(case: str, n_intervals: int | None = None, substeps: int | None 
         X, U, tf = plane_change_guess(N, planet)
     if spec.nx == 7:
         bounds, X = _append_tf_state(bounds, X, tf)
-    ms = MultipleShooting(spec, N, M, smoothing=smoothing, ipopt_options=ipopt_options)
+    ms = MultipleShooting(spec, N, M, smoothing=smoothing, ipopt_options=ipopt_options,
+                          compiled=compiled)
     prob = BettsProblem(c, ms, bounds, ms.pack(X, U, tf), vehicle, planet)
     if cache:
         _CACHE[key] = prob
@@ -514,7 +519,7 @@ class BettsResult:
     iterations: int
     status: str
     success: bool
-    max_defect: float  # DOP853 re-integration, worst interval, scaled state units
+    max_defect: float  # adaptive re-integration, worst interval, scaled state units
     end_error: list  # continuous re-integration minus final node, physical units
     n_intervals: int
     substeps: int

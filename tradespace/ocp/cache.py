@@ -22,6 +22,7 @@ import dataclasses
 import warnings
 
 from ..constants import EARTH, PARKING_ALT_M, Planet
+from . import codegen
 from .skip import skip_entry_spec, vehicle_params
 from .transcription import MultipleShooting
 
@@ -46,12 +47,15 @@ def transcription_key(
     vehicle, planet: Planet = EARTH, n_intervals: int = 50, substeps: int = 1,
     limits: tuple[str, ...] = (), smoothing: float = 1e-6, ipopt_options: dict | None = None,
     objective: str = "interface", parking_alt_m: float = PARKING_ALT_M,
+    compiled: bool | None = None,
 ) -> tuple:
-    """The cache key of one built NLP of problem (28)."""
+    """The cache key of one built NLP of problem (28). ``compiled`` None means
+    :func:`tradespace.ocp.codegen.enabled` at the time of the call."""
     return (
         vehicle_key(vehicle), planet, n_intervals, substeps, tuple(sorted(limits)), smoothing,
         tuple(sorted((ipopt_options or {}).items())), objective,
         parking_alt_m if objective == "mission" else None,
+        codegen.enabled() if compiled is None else bool(compiled),
     )
 
 
@@ -83,16 +87,17 @@ class BuildCache:
         self, vehicle, planet: Planet = EARTH, n_intervals: int = 50, substeps: int = 1,
         limits: tuple[str, ...] = (), smoothing: float = 1e-6,
         ipopt_options: dict | None = None, objective: str = "interface",
-        parking_alt_m: float = PARKING_ALT_M,
+        parking_alt_m: float = PARKING_ALT_M, compiled: bool | None = None,
     ) -> MultipleShooting:
-        """The built multiple-shooting NLP for this vehicle family (built on first use)."""
+        """The built multiple-shooting NLP for this vehicle family (built on first use);
+        ``compiled`` as for :class:`MultipleShooting`."""
         key = transcription_key(vehicle, planet, n_intervals, substeps, limits, smoothing,
-                                ipopt_options, objective, parking_alt_m)
+                                ipopt_options, objective, parking_alt_m, compiled)
         if key not in self._built:
             spec = skip_entry_spec(vehicle, planet, tuple(sorted(limits)), objective=objective,
                                    parking_alt_m=parking_alt_m)
             self._built[key] = MultipleShooting(spec, n_intervals, substeps, smoothing,
-                                                ipopt_options)
+                                                ipopt_options, compiled=key[-1])
         return self._built[key]
 
 

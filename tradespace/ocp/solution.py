@@ -128,7 +128,7 @@ def post_process(raw: RawResult, target, mode, vehicle, planet, ms: MultipleShoo
                   parking_alt_m, attempts, reint=True, k_heating=K_SUTTON_GRAVES_PAPER,
                   message="") -> SkipSolution:
     """The SkipSolution of the best iterate: interface and mission ΔV budgets, the
-    plane-change comparisons, and (``reint``) the DOP853 re-integration with the
+    plane-change comparisons, and (``reint``) the adaptive re-integration with the
     Table 3 metrics along it (NaN metrics if it is off or fails)."""
     X, U, tf = raw.X, raw.U, raw.tf
     N = U.shape[0]
@@ -144,10 +144,9 @@ def post_process(raw: RawResult, target, mode, vehicle, planet, ms: MultipleShoo
         try:
             ri = reintegrate(X, U, tf, vehicle, planet, STATE_SCALE)
             rho = density(ri.x[:, 0] - planet.radius, planet)
-            # coefficients are constant on an interval: evaluate them once per interval
-            C = np.array([[float(c) for c in vehicle.coefficients(tuple(U[k, :-1]))]
-                          for k in range(N)])  # (N, 4): CD, CY, CL, S
-            Ck = C[ri.u_index]
+            # coefficients are constant on an interval: the re-integration evaluated
+            # them once per interval, (N, 4): CD, CY, CL, S
+            Ck = ri.coefficients[ri.u_index]
             qS = 0.5 * rho * ri.x[:, 3] ** 2 * Ck[:, 3]
             forces = (qS * Ck[:, 2], qS * Ck[:, 0], qS * Ck[:, 1])  # L, D, Y
             m = trajectory_metrics(ri.t, rho, ri.x[:, 3], forces, vehicle.mass_kg,

@@ -21,6 +21,20 @@ Transcription
   entering the dynamics (mass, geometry) are NLP parameters: one built solver
   serves the whole sweep (see :func:`build`, which caches).
 
+Compiled derivatives
+--------------------
+By default (``compiled=None``: unless ``TRADESPACE_CODEGEN=0`` or no C compiler is
+found) IPOPT's constraint Jacobian and Lagrangian Hessian are not the SX graph's
+but assembled from two per-interval functions compiled to C
+(:mod:`tradespace.ocp.codegen`, cached on disk): ``ivj`` (the interval map and its
+Jacobian in z_k = (x_k, u_k, t_f)) and ``ivh`` (the upper triangle of the Hessian
+of λ_k·F(z_k) in z_k), mapped over the intervals. Their nonzeros are placed into the
+NLP's sparsity (the t_f entries summed) by one constant sparse matrix product; the
+derivatives of the small remaining terms (objective, smoothing, end, path and
+integral constraints) stay interpreted SX. Objective and constraint values are the
+SX graph's either way, so both paths converge to the same point (same iterates to
+rounding). ``compiled=False`` is the interpreted SX of every derivative.
+
 Optionally a small control-smoothing term ε Σ_k |Δu_k / u_scale|² is added to the
 cost. Controls on intervals flown in near-vacuum have almost no effect on the
 trajectory; without the term the reduced Hessian is singular along them and IPOPT
@@ -37,6 +51,7 @@ import casadi as ca
 import numpy as np
 
 from ..parameters import default
+from . import codegen
 from .spec import Bounds, OCPSpec
 
 IPOPT_DEFAULTS = {
@@ -89,8 +104,10 @@ class RawResult:
 class MultipleShooting:
     """A built NLP for one spec and one discretisation; solve it many times.
 
-    ``build_s`` (public) is the time spent building it [s]: the NLP graph, plus each
-    IPOPT set-up when it is built on first use.
+    ``build_s`` (public) is the time spent building it [s]: the NLP graph (and the
+    compiled interval functions, from the disk cache or compiled now), plus each
+    IPOPT set-up when it is built on first use. ``compiled`` (public, after
+    construction) says whether the compiled derivatives are in use.
     """
 
     def __init__(
@@ -102,6 +119,7 @@ class MultipleShooting:
         ipopt_options: dict | None = None,
         warm_ipopt_options: dict | None = None,
         symbolic: str = "sx",
+        compiled: bool | None = None,
     ):
         t0 = time.perf_counter()
         self.spec = spec
@@ -212,6 +230,16 @@ class MultipleShooting:
         if symbolic == "mx-expand":
             opts["expand"] = True
         opts.update(ipopt_options or {})
+        # compiled interval derivatives: IPOPT's constraint Jacobian and Lagrangian
+        # Hessian assembled from per-interval C functions (see _compiled_derivatives)
+        if compiled is None:
+            compiled = codegen.enabled()
+        self.compiled = False
+        if compiled and symbolic == "sx":
+            fns = self._compiled_derivatives(W, P, J, g[1:])
+            if fns is not None:
+                opts["jac_g"], opts["hess_lag"] = fns
+                self.compiled = True
         self._opts = opts
         self._nlp = nlp
         self._warm_opts = dict(opts)
@@ -223,6 +251,92 @@ class MultipleShooting:
         self._solver = None
         self._warm_solver = None
         self.build_s = time.perf_counter() - t0
+
+    def interval_functions(self) -> tuple[ca.Function, ca.Function]:
+        """The per-interval pieces, in z = (x_k, u_k, t_f) scaled and p:
+        ``ivj(z, p) -> (x_{k+1} of the interval map, its Jacobian in z)`` and
+        ``ivh(z, p, λ) -> upper triangle of the Hessian of λ·x_{k+1} in z``."""
+        nx, nu, N = self.nx, self.nu, self.N
+        z = ca.SX.sym("z", nx + nu + 1)
+        p = ca.SX.sym("p", len(self._pnames))
+        lam = ca.SX.sym("lam", nx)
+        xf = self.F(z[:nx], z[nx : nx + nu], z[-1] * self.spec.tf_scale / N, p)
+        ivj = ca.Function("ivj", [z, p], [xf, ca.jacobian(xf, z)], ["z", "p"], ["xf", "jac"])
+        H = ca.triu(ca.hessian(ca.dot(lam, xf), z)[0])
+        ivh = ca.Function("ivh", [z, p, lam], [H], ["z", "p", "lam"], ["hess"])
+        return ivj, ivh
+
+    def _compiled_derivatives(self, W, P, J, g_rest):
+        """IPOPT's ``jac_g`` and ``hess_lag`` from the compiled interval functions,
+        mapped over the intervals; their nonzeros are placed (and the t_f entries
+        summed) by one sparse matrix product each, and the derivatives of the other,
+        small terms (objective, smoothing, end/path/integral constraints) come from
+        interpreted SX. None if the pieces could not be compiled."""
+        nx, nu, N, nw = self.nx, self.nu, self.N, self.nw
+        comp = codegen.compile_functions(f"ms{nx}x{nu}n{N}m{self.M}",
+                                         list(self.interval_functions()))
+        if comp is None:
+            return None
+        ivj, ivh = comp
+        n_gap = self._n_gap
+        Gr = ca.vertcat(*g_rest) if g_rest else ca.SX(0, 1)
+        ng = n_gap + Gr.numel()
+        zidx = np.array([[k * nx + i for i in range(nx)]
+                         + [nx * (N + 1) + k * nu + j for j in range(nu)] + [nw - 1]
+                         for k in range(N)])  # (N, nz) positions of z_k in w
+
+        def placement(sp_block, rows_of, sp_rest, nrow):
+            """The union sparsity and the 0/1 matrix taking the N blocks' nonzeros
+            (block after block) to its nonzeros."""
+            br, bc = sp_block.get_triplet()
+            br, bc = np.array(br, int), np.array(bc, int)
+            R = np.concatenate([rows_of(k, br) for k in range(N)])
+            C = np.concatenate([zidx[k, bc] for k in range(N)])
+            rr, rc = sp_rest.get_triplet()
+            sp = ca.Sparsity.triplet(nrow, nw, np.concatenate([R, rr]).tolist(),
+                                     np.concatenate([C, rc]).tolist())
+            sr, sc = sp.get_triplet()  # column-major: keys c * nrow + r ascend
+            keys = np.array(sc, int) * nrow + np.array(sr, int)
+            nzi = np.searchsorted(keys, C * nrow + R)
+            A = ca.DM(ca.Sparsity.triplet(sp.nnz(), len(R), nzi.tolist(),
+                                          list(range(len(R)))), 1.0)
+            return sp, A
+
+        # Jacobian: gap rows F(z_k) - x_{k+1}, then the other constraints
+        eye_r = np.arange(n_gap)
+        eye_c = nx + eye_r  # x_{k+1} of gap row k*nx + i
+        Jr = ca.vertcat(ca.SX(n_gap, nw), ca.jacobian(Gr, W))
+        Jr = Jr + ca.SX(ca.Sparsity.triplet(ng, nw, eye_r.tolist(), eye_c.tolist()), -1.0)
+        spJ, AJ = placement(ivj.sparsity_out(1), lambda k, r: k * nx + r, Jr.sparsity(), ng)
+        jrest = ca.Function("jac_rest", [W, P], [Gr, ca.project(Jr, spJ)])
+        # Hessian (upper triangle): the interval blocks, then the rest
+        lam_f = ca.SX.sym("lam_f")
+        lam_r = ca.SX.sym("lam_r", Gr.numel())
+        Hr = ca.triu(ca.hessian(lam_f * J + ca.dot(lam_r, Gr), W)[0])
+        spH, AH = placement(ivh.sparsity_out(0), lambda k, r: zidx[k, r], Hr.sparsity(), nw)
+        hrest = ca.Function("hess_rest", [W, P, lam_f, lam_r], [ca.project(Hr, spH)])
+        # the MX functions IPOPT calls
+        Wm, Pm = ca.MX.sym("x", nw), ca.MX.sym("p", P.numel())
+        Xm = ca.reshape(Wm[: nx * (N + 1)], nx, N + 1)
+        Um = ca.reshape(Wm[nx * (N + 1) : nx * (N + 1) + nu * N], nu, N)
+        Zm = ca.vertcat(Xm[:, :N], Um, ca.repmat(Wm[-1], 1, N))
+        Prep = ca.repmat(Pm, 1, N)
+
+        def nonzeros(M):
+            return ca.sparsity_cast(M, ca.Sparsity.dense(M.nnz(), 1))
+
+        xf_m, jb_m = ivj.map(N)(Zm, Prep)
+        g_r, j_r = jrest(Wm, Pm)
+        gm = ca.vertcat(ca.vec(xf_m - Xm[:, 1:]), g_r)
+        jm = ca.sparsity_cast(ca.densify(ca.mtimes(AJ, nonzeros(jb_m))), spJ) + j_r
+        jac_g = ca.Function("nlp_jac_g", [Wm, Pm], [gm, jm], ["x", "p"], ["g", "jac_g_x"])
+        lf_m, lg_m = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", ng)
+        hb_m = ivh.map(N)(Zm, Prep, ca.reshape(lg_m[:n_gap], nx, N))
+        hm = ca.sparsity_cast(ca.densify(ca.mtimes(AH, nonzeros(hb_m))), spH) + hrest(Wm, Pm, lf_m,
+                                                                           lg_m[n_gap:])
+        hess = ca.Function("nlp_hess_l", [Wm, Pm, lf_m, lg_m], [hm],
+                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+        return jac_g, hess
 
     @property
     def solver(self):
