@@ -9,7 +9,8 @@ Prints medians (no thresholds) of:
   cache and with a warm one (graph, compiled pieces, the warm IPOPT set-up), and the
   interpreted build;
 - ``betts``: the Betts shuttle crossrange solve (IPOPT call) and build + solve with the
-  disk cache warm, compiled vs interpreted;
+  disk cache warm (in a fresh process, after loading the IPOPT plugin, which is timed
+  apart), compiled vs interpreted;
 - ``reint``: re-integration + dense metrics per job, SciPy DOP853 (old) vs CVODES (new),
   with the max defect and end errors each reports;
 - ``job``: a warm-started paper_case1 job end to end (solve, check, metrics, columns)
@@ -58,14 +59,20 @@ print(json.dumps({{"graph_s": graph, "build_s": time.perf_counter() - t,
 
 _BETTS = """
 import json, time
-t = time.perf_counter()
+import casadi as ca
 from tradespace.betts.problems import build_betts, solve_betts
+t = time.perf_counter()
+x = ca.SX.sym("x")
+ca.nlpsol("load", "ipopt", {{"x": x, "f": x * x}}, {{"print_time": False, "ipopt.sb": "yes",
+          "ipopt.print_level": 0}})(x0=1)  # loads the IPOPT plugin (once per process)
 t0 = time.perf_counter()
 p = build_betts("shuttle_crossrange", cache=False)
-r = solve_betts("shuttle_crossrange", problem=p, reint=False)
 t1 = time.perf_counter()
-print(json.dumps({{"build_solve_s": t1 - t0, "solve_s": r.solve_s, "iterations": r.iterations,
-                  "ours": r.ours, "compiled": p.ms.compiled}}))
+r = solve_betts("shuttle_crossrange", problem=p, reint=False)
+t2 = time.perf_counter()
+print(json.dumps({{"plugin_load_s": t0 - t, "build_s": t1 - t0, "build_solve_s": t2 - t0,
+                  "solve_s": r.solve_s, "iterations": r.iterations, "ours": r.ours,
+                  "compiled": p.ms.compiled}}))
 """
 
 
@@ -112,18 +119,22 @@ def bench_build(repeats: int) -> dict:
     return res
 
 
+def _betts_summary(runs) -> dict:
+    out = {k: statistics.median(r[k] for r in runs)
+           for k in ("plugin_load_s", "build_s", "build_solve_s", "solve_s")}
+    out.update(iterations=runs[0]["iterations"], ours=runs[0]["ours"],
+               compiled=runs[0]["compiled"])
+    return out
+
+
 def bench_betts(repeats: int) -> dict:
     res = {}
     with tempfile.TemporaryDirectory() as d:
         _child(_BETTS.format(), {"TRADESPACE_CACHE": d})  # fills the disk cache
         runs = [_child(_BETTS.format(), {"TRADESPACE_CACHE": d}) for _ in range(repeats)]
-    res["compiled"] = {"solve_s": statistics.median(r["solve_s"] for r in runs),
-                       "build_solve_s": statistics.median(r["build_solve_s"] for r in runs),
-                       "iterations": runs[0]["iterations"], "ours": runs[0]["ours"]}
+    res["compiled"] = _betts_summary(runs)
     runs = [_child(_BETTS.format(), {"TRADESPACE_CODEGEN": "0"}) for _ in range(repeats)]
-    res["interpreted"] = {"solve_s": statistics.median(r["solve_s"] for r in runs),
-                          "build_solve_s": statistics.median(r["build_solve_s"] for r in runs),
-                          "iterations": runs[0]["iterations"], "ours": runs[0]["ours"]}
+    res["interpreted"] = _betts_summary(runs)
     return res
 
 

@@ -27,6 +27,7 @@ the transcription's RK4.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import casadi as ca
@@ -69,8 +70,9 @@ _CVODES: dict = {}
 
 def _cvodes_functions(planet, scale: tuple, rtol: float, atol: float, samples: int, N: int):
     """(defects, continuous) CasADi functions for one planet, scaling, tolerances,
-    sampling and interval count (built once per process)."""
-    key = (planet, scale, rtol, atol, samples, N)
+    sampling and interval count (built once per thread: CasADi objects are not shared
+    across threads here, as for the built NLPs)."""
+    key = (threading.get_ident(), planet, scale, rtol, atol, samples, N)
     if key in _CVODES:
         return _CVODES[key]
     z = ca.SX.sym("z", 6)
