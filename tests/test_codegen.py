@@ -73,12 +73,16 @@ def test_compiled_and_interpreted_give_the_same_solution(solved):
 
 
 def test_compiled_derivatives_equal_the_sx_ones(solved):
-    """IPOPT's jac_g and hess_lag, compiled vs the SX graph's, at a solution."""
+    """IPOPT's functions (constraints, their Jacobian, the Lagrangian Hessian),
+    compiled vs the SX graph's, at a solution."""
     ms_c, cold, _ = solved["compiled"]
     ms_i = solved["interpreted"][0]
     w = ms_c.pack(cold.X, cold.U, cold.tf)
     p = ms_c.spec.param_vector(None)
     lam_g = np.linspace(-1.0, 1.0, ms_c.solver.get_function("nlp_g").size1_out(0))
+    np.testing.assert_allclose(np.asarray(ms_c.solver.get_function("nlp_g")(w, p)),
+                               np.asarray(ms_i.solver.get_function("nlp_g")(w, p)),
+                               rtol=1e-12, atol=1e-12)
     for name, args in (("nlp_jac_g", (w, p)), ("nlp_hess_l", (w, p, 1.0, lam_g))):
         a = ca.densify(ms_c.solver.get_function(name)(*args)[-1] if name == "nlp_jac_g"
                        else ms_c.solver.get_function(name)(*args))

@@ -238,7 +238,7 @@ class MultipleShooting:
         if compiled and symbolic == "sx":
             fns = self._compiled_derivatives(W, P, J, g[1:])
             if fns is not None:
-                opts["jac_g"], opts["hess_lag"] = fns
+                nlp, opts["jac_g"], opts["hess_lag"] = fns
                 self.compiled = True
         self._opts = opts
         self._nlp = nlp
@@ -252,10 +252,11 @@ class MultipleShooting:
         self._warm_solver = None
         self.build_s = time.perf_counter() - t0
 
-    def interval_functions(self) -> tuple[ca.Function, ca.Function]:
+    def interval_functions(self) -> tuple[ca.Function, ca.Function, ca.Function]:
         """The per-interval pieces, in z = (x_k, u_k, t_f) scaled and p:
-        ``ivj(z, p) -> (x_{k+1} of the interval map, its Jacobian in z)`` and
-        ``ivh(z, p, λ) -> upper triangle of the Hessian of λ·x_{k+1} in z``."""
+        ``ivj(z, p) -> (x_{k+1} of the interval map, its Jacobian in z)``,
+        ``ivh(z, p, λ) -> upper triangle of the Hessian of λ·x_{k+1} in z`` and
+        ``ivf(z, p) -> x_{k+1}``."""
         nx, nu, N = self.nx, self.nu, self.N
         z = ca.SX.sym("z", nx + nu + 1)
         p = ca.SX.sym("p", len(self._pnames))
@@ -264,7 +265,8 @@ class MultipleShooting:
         ivj = ca.Function("ivj", [z, p], [xf, ca.jacobian(xf, z)], ["z", "p"], ["xf", "jac"])
         H = ca.triu(ca.hessian(ca.dot(lam, xf), z)[0])
         ivh = ca.Function("ivh", [z, p, lam], [H], ["z", "p", "lam"], ["hess"])
-        return ivj, ivh
+        ivf = ca.Function("ivf", [z, p], [xf], ["z", "p"], ["xf"])
+        return ivj, ivh, ivf
 
     def _compiled_derivatives(self, W, P, J, g_rest):
         """IPOPT's ``jac_g`` and ``hess_lag`` from the compiled interval functions,
@@ -273,11 +275,14 @@ class MultipleShooting:
         small terms (objective, smoothing, end/path/integral constraints) come from
         interpreted SX. None if the pieces could not be compiled."""
         nx, nu, N, nw = self.nx, self.nu, self.N, self.nw
+        ivj, ivh, ivf = self.interval_functions()
+        # ivf with its Jacobian (jac_ivf, found by the external): first-order reverse
+        # mode through the mapped interval function, for CasADi's multiplier function
         comp = codegen.compile_functions(f"ms{nx}x{nu}n{N}m{self.M}",
-                                         list(self.interval_functions()))
+                                         [ivj, ivh, ivf, ivf.jacobian()])
         if comp is None:
             return None
-        ivj, ivh = comp
+        ivj, ivh, ivf, _ = comp
         n_gap = self._n_gap
         Gr = ca.vertcat(*g_rest) if g_rest else ca.SX(0, 1)
         ng = n_gap + Gr.numel()
@@ -336,7 +341,12 @@ class MultipleShooting:
                                                                            lg_m[n_gap:])
         hess = ca.Function("nlp_hess_l", [Wm, Pm, lf_m, lg_m], [hm],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-        return jac_g, hess
+        # the NLP itself over the compiled interval map (its set-up is cheaper than
+        # the SX graph's: no SX functions over all intervals to initialise)
+        frest = ca.Function("rest", [W, P], [J, Gr])
+        J_m, gr_m = frest(Wm, Pm)
+        g_m = ca.vertcat(ca.vec(ivf.map(N)(Zm, Prep) - Xm[:, 1:]), gr_m)
+        return {"x": Wm, "p": Pm, "f": J_m, "g": g_m}, jac_g, hess
 
     @property
     def solver(self):
