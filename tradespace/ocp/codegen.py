@@ -9,8 +9,10 @@ the interval's Lagrangian term), which IPOPT evaluates hundreds of times a solve
 The library is cached under :func:`cache_dir` (``$TRADESPACE_CACHE``, else
 ``$XDG_CACHE_HOME/tradespace``, else ``~/.cache/tradespace``), in ``codegen/``,
 named by a hash of everything that changes the generated code: the serialised
-functions themselves (so the model, arm count, intervals, substeps, limits and
-objective all enter), a recipe version, the CasADi version, the compiler and its
+functions themselves (their whole expression graph, so any change of the model, its
+constants, the arm count, the number of intervals or substeps changes the key, with
+no model-version bookkeeping; limits and objective are not in these functions and
+share a library), a recipe version, the CasADi version, the compiler and its
 flags. A library is compiled to a temporary name in the cache directory and then
 renamed into place (atomic on POSIX), so several processes building the same
 library at once all end with a valid one; an advisory lock (``flock``) on a

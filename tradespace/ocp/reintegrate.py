@@ -40,12 +40,6 @@ from ..vehicle import FixedCoefficients
 METHODS = ("cvodes", "dop853")
 
 
-def _frozen(vehicle, controls) -> FixedCoefficients:
-    """The vehicle with its coefficients evaluated once for an interval's controls."""
-    c = vehicle.coefficients(tuple(float(v) for v in controls))
-    return FixedCoefficients(tuple(float(x) for x in c), float(vehicle.mass_kg))
-
-
 def interval_coefficients(vehicle, U) -> np.ndarray:
     """(N, 4) coefficients (C_D, C_Y, C_L, S) of each interval's controls (U's last
     column, the bank angle, is not an aerodynamic control)."""
