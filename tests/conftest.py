@@ -22,7 +22,15 @@ most of its tests come from). ``pytest
 
 from __future__ import annotations
 
+import os
+import tempfile
+
 import pytest
+
+# Compiled NLP derivatives are cached on disk (tradespace.ocp.codegen): the tests use a
+# cache of their own, so they never depend on (or fill) the user's, unless
+# TRADESPACE_CACHE is set explicitly (e.g. to reuse compiled libraries across runs).
+os.environ.setdefault("TRADESPACE_CACHE", tempfile.mkdtemp(prefix="tradespace-test-cache-"))
 
 KINDS = {
     "closed_form": "expected values from an analytic result computed in the test",
@@ -50,6 +58,12 @@ MODULE_KIND = {
     "test_sensitivity": "end_to_end",
     "test_solves": "end_to_end",
     "test_study": "property",
+    "test_codegen": "property",
+    "test_compare": "end_to_end",
+    "test_explorer": "end_to_end",
+    "test_hardening": "fault",
+    "test_report_readability": "property",
+    "test_report_study": "end_to_end",
 }
 
 

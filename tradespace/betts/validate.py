@@ -61,7 +61,7 @@ def run_validation(cases: str | Iterable[str] | None = None, **solve_kw) -> list
     ``published``, ``abs_error`` (ours − published, in ``unit``), ``rel_error``,
     ``tolerance`` / ``tol_kind`` ("abs" in ``unit`` or "rel"), ``passed``, ``tf``,
     ``tf_published``, ``solve_s`` (IPOPT call only), ``build_s``, ``iterations``,
-    ``status``, ``max_defect`` (DOP853 re-integration, scaled states), ``n_intervals``,
+    ``status``, ``max_defect`` (CVODES re-integration, scaled states), ``n_intervals``,
     ``substeps`` and ``source``. ``solve_kw`` go to
     :func:`~tradespace.betts.problems.solve_betts` (e.g. ``n_intervals``, ``substeps``).
 

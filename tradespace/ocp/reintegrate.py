@@ -111,9 +111,14 @@ def reintegrate(
                                             float(atol_scaled), int(S), N)
     Q = np.column_stack([C, U[:, -1], np.full(N, float(vehicle.mass_kg)), np.full(N, dt)]).T
     Z = (X / scale).T  # (6, N+1) scaled
-    Zf = np.asarray(defect_fn(x0=Z[:, :N], p=Q)["xf"])
+    try:
+        Zf = np.asarray(defect_fn(x0=Z[:, :N], p=Q)["xf"])
+        _, Zd = dense_fn(Z[:, 0], Q)
+    except RuntimeError:
+        # CVODES gave up (e.g. CV_TOO_MUCH_WORK on a far-from-converged iterate that
+        # dives into the atmosphere): the SciPy integrator still gives the answer
+        return _dop853(X, U, tf, vehicle, planet, scale, rtol, atol_scaled, S, C)
     defects = np.max(np.abs(Zf - Z[:, 1:]), axis=0)
-    _, Zd = dense_fn(Z[:, 0], Q)
     Zd = np.asarray(Zd)  # (6, N*S): samples 1..S of each interval
     xd = np.vstack([X[0], Zd.T * scale])
     t = np.concatenate([[0.0], ((np.arange(N)[:, None] + np.arange(1, S + 1)[None, :] / S)

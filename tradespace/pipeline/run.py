@@ -139,6 +139,7 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
             summary.interrupted = True
             state.release(sched.drain())
         finally:
+            state.flush()   # every finished job's row, also when interrupted
             _show(reporter, summary, 0)
             reporter.stop()
             summary.pending = summary.n_jobs - summary.resolved
@@ -175,18 +176,28 @@ def _drive(exe: Executor, sched: Scheduler, state: _RunState, reporter: Progress
     """Submit what the scheduler offers while the executor has room, hand each outcome
     to ``state``, until every job is resolved."""
     while sched.has_work():
-        while exe.capacity() > 0:
-            nxt = sched.next_task()
-            if nxt is None:
-                break
-            exe.submit(state.task(*nxt))
+        _submit(exe, sched, state)
         if exe.running() == 0 and exe.capacity() > 0:
             raise RunnerError("scheduler stalled with work left: "
                               f"{dict(sched.counts())}")  # pragma: no cover
         _show(reporter, state.summary, exe.running())
         for out in exe.wait(timeout=0.5):
             state.handle(out)
+        # the freed workers start their next jobs before the finished rows are written
+        # (a row write is ~20 ms of fsyncs: longer than a warm solve's gap otherwise)
+        _submit(exe, sched, state)
+        state.flush()
     state.release(sched.drain())
+    state.flush()
+
+
+def _submit(exe: Executor, sched: Scheduler, state: _RunState) -> None:
+    """Submit what the scheduler offers while the executor has room."""
+    while exe.capacity() > 0 and sched.has_work():
+        nxt = sched.next_task()
+        if nxt is None:
+            break
+        exe.submit(state.task(*nxt))
 
 
 def _show(reporter: Progress, s: RunSummary, running: int) -> None:
@@ -204,6 +215,8 @@ class _RunState:
         self.held: dict[str, tuple[Outcome, str]] = {}
         self.first_failure: dict[str, str] = {}
         self.next_id = 0
+        #: final outcomes whose rows are not written yet (:meth:`flush`)
+        self.pending: list[tuple[str, Outcome, int, str | None]] = []
 
     def job(self, key: str):
         """The job of ``key``, built from its grid index (no expanded grid needed)."""
@@ -263,6 +276,15 @@ class _RunState:
             self._record(k, out, len(self.sched.attempts[k]), None)
 
     def _record(self, key: str, out: Outcome, attempts: int, reason: str | None) -> None:
+        """Queue the job's final outcome; :meth:`flush` writes it."""
+        self.pending.append((key, out, attempts, reason))
+
+    def flush(self) -> None:
+        """Write the rows of every queued final outcome (in the order they came)."""
+        while self.pending:
+            self._write(*self.pending.pop(0))
+
+    def _write(self, key: str, out: Outcome, attempts: int, reason: str | None) -> None:
         job = self.job(key)  # the job itself: a large study is never expanded in full
         row, traj = build_row(self.study, job, out, attempts=attempts, retry_reason=reason)
         try:
