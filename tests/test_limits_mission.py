@@ -105,13 +105,13 @@ def test_load_factor_limit_respected_at_the_nodes(free_of_limits, n_limited):
     assert b.metrics["max_g"] == pytest.approx(_dense_load_factor(b).max(), rel=1e-6)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "load-factor limit imposed at the nodes with the controls of the interval starting "
-    "there only: at the end of each interval (node k with the controls of interval k-1) "
-    "it is unconstrained. Measured: limit 1.016 g (85% of the free peak), dense "
-    "re-integrated peak 4.8% above it; the state-only q limit: 0.6%."))
 def test_load_factor_limit_respected_between_nodes(n_limited):
+    """The load factor depends on the controls, so its limit is imposed at both ends of
+    every interval (node k+1 with interval k's control too, ``Constraint.both_ends``):
+    the dense re-integrated peak then stays within 1 % of it. Measured before that
+    (nodes with the starting interval's control only): 4.8 % above."""
     limit, b = n_limited
+    assert np.max(b.node_loads()["load_factor_g"]) <= limit * (1 + 1e-6)
     assert _dense_load_factor(b).max() <= limit * 1.01
 
 

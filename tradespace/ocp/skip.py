@@ -172,7 +172,8 @@ def limit_constraints(
     if "dynamic_pressure_kpa" in limits:
         path.append(Constraint("dynamic_pressure_kpa", qdyn, scale=10.0, unit="kPa"))
     if "load_factor_g" in limits:
-        path.append(Constraint("load_factor_g", gload, scale=1.0, unit="g"))
+        # depends on the controls (the force coefficients): held at both interval ends
+        path.append(Constraint("load_factor_g", gload, scale=1.0, unit="g", both_ends=True))
     return tuple(path), tuple(integral)
 
 

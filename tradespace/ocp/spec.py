@@ -25,12 +25,17 @@ class Constraint:
     ``fun(x, u, p)`` for path constraints (evaluated at every node k = 0..N-1 with
     the control of the interval that starts there, and at node N with the last
     interval's control). Bounds are given at solve time by name.
+
+    ``both_ends``: a path constraint that depends on the controls is also imposed at the
+    end of each interval, node k+1 with the control of interval k (k = 0..N-1), so that
+    it holds at both ends of every interval and not only where each interval starts.
     """
 
     name: str
     fun: Callable
     scale: float = 1.0
     unit: str = ""
+    both_ends: bool = False
 
 
 @dataclass(frozen=True)

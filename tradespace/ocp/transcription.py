@@ -168,6 +168,13 @@ class MultipleShooting:
             self.Fpath = ca.Function("path", [Xs, Us, P], [pc])
         else:
             self.Fpath = None
+        # control-dependent path constraints also at each interval's end node
+        self._path_ends = tuple(c for c in spec.path_constraints if c.both_ends)
+        if self._path_ends:
+            x = [Xs[i] * xs[i] + xo[i] for i in range(nx)]
+            u = [Us[i] * us[i] for i in range(nu)]
+            pe = ca.vertcat(*[c.fun(x, u, pdict) / c.scale for c in self._path_ends])
+            self.Fpath_end = ca.Function("path_end", [Xs, Us, P], [pe])
         if spec.integral_constraints:
             x = [Xs[i] * xs[i] + xo[i] for i in range(nx)]
             u = [Us[i] * us[i] for i in range(nu)]
@@ -211,6 +218,10 @@ class MultipleShooting:
             pv = self.Fpath.map(N + 1)(Xk, Uext, ca.repmat(P, 1, N + 1))
             g.append(ca.vec(pv.T))  # grouped by constraint, node-major inside
         self._n_path = len(spec.path_constraints) * (N + 1)
+        if self._path_ends:
+            pe = self.Fpath_end.map(N)(Xk[:, 1:], Uk, ca.repmat(P, 1, N))
+            g.append(ca.vec(pe.T))  # node k+1 with interval k's control, k = 0..N-1
+        self._n_path_end = len(self._path_ends) * N
         if self.Fint is not None:
             Uext = ca.horzcat(Uk, Uk[:, N - 1])
             iv = self.Fint.map(N + 1)(Xk, Uext, ca.repmat(P, 1, N + 1))
@@ -406,6 +417,10 @@ class MultipleShooting:
             lo, hi = b.path.get(c.name, (-np.inf, np.inf))
             lbg.append(np.full(N + 1, lo / c.scale))
             ubg.append(np.full(N + 1, hi / c.scale))
+        for c in self._path_ends:
+            lo, hi = b.path.get(c.name, (-np.inf, np.inf))
+            lbg.append(np.full(N, lo / c.scale))
+            ubg.append(np.full(N, hi / c.scale))
         for c in self.spec.integral_constraints:
             lo, hi = b.integral.get(c.name, (-np.inf, np.inf))
             lbg.append([lo / c.scale])
@@ -459,6 +474,9 @@ class MultipleShooting:
         for c in self.spec.path_constraints:
             path_values[c.name] = gv[off : off + self.N + 1] * c.scale
             off += self.N + 1
+        for c in self._path_ends:   # the interval-end values, nodes 1..N
+            path_values[c.name + "@end"] = gv[off : off + self.N] * c.scale
+            off += self.N
         for c in self.spec.integral_constraints:
             end_values[c.name] = float(gv[off]) * c.scale
             off += 1
