@@ -73,7 +73,8 @@ trade: install
 
 # ΔV against the allowed peak heat rate (design limit as a constraint, issue 7).
 limits: install
-	$(BIN)/tradespace run studies/heating_limit_trade.toml --store $(STORE) --jobs $(JOBS)
+	$(BIN)/tradespace run studies/heating_limit_trade.toml --store $(STORE) --jobs $(JOBS) \
+	  --allow-failures  # limits too tight to meet are expected failures (rows with reasons)
 	$(REPORT) studies/heating_limit_trade.toml --store $(STORE) --out $(REPORTS)/heating_limit_trade
 
 bench: install
