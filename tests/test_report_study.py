@@ -161,3 +161,16 @@ def test_pareto_front_on_a_bound_is_flagged(tmp_path):
     assert "The front sits on bounds of the design space" in md
     assert "at the highest arm length L (5.5)" in md
     assert "pareto_di10" in result.figures
+
+
+def test_rebuild_leaves_no_stale_files(nose):
+    """A report rebuilt into the same directory holds only what this build wrote."""
+    study, root, result, _ = nose
+    stale = root / "out" / "tables" / "table3.csv"
+    stale.write_text("a stale file of another layout\n", encoding="utf-8")
+    (root / "out" / "figures" / "old_figure.png").write_bytes(b"x")
+    again = build_report(study, root / "store", root / "out")
+    assert not stale.exists() and not (root / "out" / "figures" / "old_figure.png").exists()
+    assert sorted(again.figures) == sorted(result.figures)
+    for name in again.figures:
+        assert (root / "out" / "figures" / f"{name}.png").is_file()

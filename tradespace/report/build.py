@@ -45,6 +45,12 @@ class _Builder:
         self.result = ReportResult(out)
         (out / FIG_DIR).mkdir(parents=True, exist_ok=True)
         (out / TAB_DIR).mkdir(parents=True, exist_ok=True)
+        # figures/ and tables/ hold only what this build writes: a section the study no
+        # longer has (e.g. after a change of its axes) leaves no stale file behind
+        for sub, exts in ((FIG_DIR, (".png", ".pdf")), (TAB_DIR, (".csv", ".md", ".tex"))):
+            for f in (out / sub).iterdir():
+                if f.is_file() and f.suffix in exts:
+                    f.unlink()
 
     def add(self, *blocks):
         self.blocks.extend(blocks)
