@@ -102,7 +102,18 @@ def test_load_factor_limit_respected_at_the_nodes(free_of_limits, n_limited):
     assert b.delta_i_deg == pytest.approx(10.0, abs=1e-6)
     assert np.max(b.node_loads()["load_factor_g"]) <= limit * (1 + 1e-6)
     assert b.objective > free_of_limits.objective
-    assert b.metrics["max_g"] == pytest.approx(_dense_load_factor(b).max(), rel=1e-6)
+    # the stored peak: the dense samples (each interval's own controls) and, where the
+    # controls switch, the node with the next interval's controls
+    dense = _dense_load_factor(b)
+    veh, ri = b.vehicle, b.reint
+    switch = []
+    for i in np.flatnonzero(np.diff(ri.u_index) != 0):
+        c = veh.shell_coefficients(tuple(b.U[ri.u_index[i + 1], :-1]))
+        xi = ri.x[i]
+        rho = EARTH.rho_sl * np.exp(-(xi[0] - EARTH.radius) / EARTH.scale_height)
+        cr = np.sqrt(float(c.CA) ** 2 + float(c.CT) ** 2 + float(c.CN) ** 2)
+        switch.append(0.5 * rho * xi[3] ** 2 * float(c.S) * cr / (veh.mass_kg * EARTH.g_sl))
+    assert b.metrics["max_g"] == pytest.approx(max(dense.max(), max(switch)), rel=1e-6)
 
 
 def test_load_factor_limit_respected_between_nodes(n_limited):

@@ -194,6 +194,8 @@ def test_node_loads_are_the_physics_at_every_node(sol10):
     m = s.metrics
     assert m["peak_heat_w_cm2"] >= np.max(loads["heat_rate_w_m2"]) / 1e4 * (1 - 1e-6)
     assert m["max_q_kpa"] >= np.max(loads["q_pa"]) / 1e3 * (1 - 1e-6)
+    # the stored peak is never below a node value (nodes take the control of the
+    # interval starting there; the switch side of each node is in the peak)
     assert m["max_g"] >= np.max(loads["load_factor_g"]) * (1 - 1e-6)
     assert not hasattr(s, "summary") and not hasattr(s, "trajectory")
 

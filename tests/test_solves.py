@@ -139,6 +139,9 @@ def test_warm_start_from_a_stored_trajectory(tmp_path, scratch):
     row = store.read_runs("w").iloc[0]
     traj = store.read_trajectory("w", row.key).sort_values("node")
     assert len(traj) == 51
+    # the stored peaks are never below a stored node
+    assert row.max_g >= traj.g_load.max() and row.max_q_kpa >= traj.q_kpa.max()
+    assert row.peak_heat_w_cm2 >= traj.heat_w_cm2.max()
     params = dict(s.jobs[0].params)
     # the mapping back is lossless: the nodes and controls, rebuilt here from the
     # stored columns (degrees, altitude above R)

@@ -120,6 +120,20 @@ class SkipSolution:
         }
 
 
+def _switch_load_factor(ri: Reintegration, rho, vehicle, planet) -> float:
+    """Largest load factor where the controls switch: the state at the end of each
+    interval with the coefficients of the next one. The dense samples hold each
+    interval's own controls up to its end; at a node the load factor jumps with the new
+    controls, and that side of the jump is a value the vehicle flies too."""
+    k = np.flatnonzero(np.diff(ri.u_index) != 0)   # sample k ends an interval
+    if k.size == 0:
+        return -math.inf
+    C = ri.coefficients[ri.u_index[k + 1]]          # the next interval's CD, CY, CL, S
+    qS = 0.5 * rho[k] * ri.x[k, 3] ** 2 * C[:, 3]
+    n = load_factor(qS * C[:, 2], qS * C[:, 0], qS * C[:, 1], vehicle.mass_kg, planet.g_sl)
+    return float(np.max(n))
+
+
 def _pct(saved_from, cost):
     return 100.0 * (1.0 - cost / saved_from) if saved_from > 0 else math.nan
 
@@ -152,6 +166,8 @@ def post_process(raw: RawResult, target, mode, vehicle, planet, ms: MultipleShoo
             m = trajectory_metrics(ri.t, rho, ri.x[:, 3], forces, vehicle.mass_kg,
                                    vehicle.nose_radius_m, planet.g_sl, k_heating)
             metrics = m._asdict()
+            metrics["max_g"] = max(metrics["max_g"], _switch_load_factor(ri, rho, vehicle,
+                                                                          planet))
         except Exception as exc:  # re-integration must never sink a sweep point
             message = (message + f"; re-integration failed: {exc}").strip("; ")
     if not metrics:

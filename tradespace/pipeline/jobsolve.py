@@ -130,11 +130,25 @@ def trajectory_columns(sol) -> dict:
     return cols
 
 
+#: Stored peaks and the trajectory column each must not fall below.
+_PEAK_OF = {"max_q_kpa": "q_kpa", "peak_heat_w_cm2": "heat_w_cm2", "max_g": "g_load"}
+
+
 def solution_result(sol) -> JobResult:
-    """The job result of a solution: runs columns, trajectory (when finite), warm start."""
+    """The job result of a solution: runs columns, trajectory (when finite), warm start.
+
+    A stored peak is the largest value over the dense re-integration and the stored
+    nodes, so it is never below any node of the stored trajectory (the two differ by
+    the re-integration's defect, ~1e-6 relative)."""
+    run = run_columns(sol)
     traj = trajectory_columns(sol) if np.all(np.isfinite(sol.X)) else None
+    if traj is not None:
+        for peak, col in _PEAK_OF.items():
+            node_max = float(np.nanmax(traj[col]))
+            if math.isfinite(run[peak]) and node_max > run[peak]:
+                run[peak] = node_max
     warm = sol.warm.to_dict() if (sol.success and sol.warm is not None) else None
-    return JobResult(run_columns(sol), traj, warm)
+    return JobResult(run, traj, warm)
 
 
 def warm_from_trajectory(traj) -> dict:
