@@ -51,20 +51,12 @@ def report_cmd(
     message if the store holds no successful run of the study, 2 on a bad study file,
     3 on a store fault.
     """
-    from ..store import StoreError
-    from ..study import StudyError, load_study
+    from .cli_common import load_study_or_exit, report_errors
 
     t0 = time.perf_counter()
-    try:
-        study = load_study(study_file)
-    except StudyError as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(2) from None
-    except OSError as exc:
-        typer.echo(f"error: cannot read {study_file}: {exc.strerror or exc}", err=True)
-        raise typer.Exit(2) from None
+    study = load_study_or_exit(study_file)
     out_dir = out if out is not None else Path("reports") / study.name
-    try:
+    with report_errors():
         if sensitivity:
             from .sensitivity import measure_sensitivity
 
@@ -73,12 +65,6 @@ def report_cmd(
                        err=True)
             measure_sensitivity(data, out_dir, log=lambda m: typer.echo(m, err=True))
         result = build_report(study, store, out_dir)
-    except ReportError as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(1) from None
-    except StoreError as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(3) from None
     typer.echo(f"wrote {out_dir}/index.md and index.html: {len(result.figures)} figures, "
                f"{len(result.tables)} tables"
                + (", paper comparison with measured sensitivities" if result.sensitivity

@@ -466,27 +466,11 @@ def compare_cmd(study_a: Path = _A_ARG, study_b: Path = _B_ARG, store_a: Path = 
     OUT/tables/differences.csv|md|tex, pairs.csv, unmatched.csv. Exits with 1 if no
     successful runs match, 2 on a bad study file, 3 on a store fault.
     """
-    from ..store import StoreError
-    from ..study import StudyError, load_study
+    from .cli_common import load_study_or_exit, report_errors
 
-    studies = []
-    for f in (study_a, study_b):
-        try:
-            studies.append(load_study(f))
-        except StudyError as exc:
-            typer.echo(f"error: {exc}", err=True)
-            raise typer.Exit(2) from None
-        except OSError as exc:
-            typer.echo(f"error: cannot read {f}: {exc.strerror or exc}", err=True)
-            raise typer.Exit(2) from None
-    try:
+    studies = [load_study_or_exit(f) for f in (study_a, study_b)]
+    with report_errors():
         result = compare_studies(studies[0], studies[1], store_a, store_b, out)
-    except ReportError as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(1) from None
-    except StoreError as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(3) from None
     typer.echo(f"wrote {result.out}/index.md and index.html: {len(result.pairs)} matched "
                f"pairs on {', '.join(result.matching.on) or 'no parameter'}, "
                f"{len(result.unmatched_a)} + {len(result.unmatched_b)} unmatched runs")
