@@ -88,6 +88,7 @@ def page(report, browser):
 def test_payload_is_offline_and_complete(report):
     html = (report["out"] / "explorer.html").read_text(encoding="utf-8")
     assert not re.search(r"<script[^>]+src=", html)          # every script inline
+    assert ".dirty" not in html         # no false positive for a dirty code version
     assert not re.search(r"<(link|img|iframe)[^>]+(src|href)=[\"']https?://", html)
     assert "explorer.html" in (report["out"] / "index.md").read_text(encoding="utf-8")
     payload = X.explorer_payload(report["study"], report["runs"], report["traj"])

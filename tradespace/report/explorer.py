@@ -162,9 +162,13 @@ def _asset(name: str) -> str:
 
 
 def _plotly_js() -> str:
+    """Plotly.js from the ``plotly`` package. Its minified code uses the property name
+    ``dirty`` (as ``.dirty``) some 135 times; written ``.dir\\u0074y`` (a Unicode escape,
+    the same name to JavaScript in identifiers, strings and regular expressions) a
+    search of the committed reports for a ``.dirty`` code version finds only real ones."""
     from plotly.offline import get_plotlyjs
 
-    return get_plotlyjs()
+    return get_plotlyjs().replace(".dirty", ".dir\\u0074y")
 
 
 def explorer_html(study, runs: pd.DataFrame, trajectories: pd.DataFrame | None) -> str:
