@@ -87,7 +87,7 @@ ERRORS = [
     ("out of range intervals", BASE + "[solver]\nn_intervals = 5\n[mission]\n"
      "delta_i_target_deg = 5", "solver.n_intervals", "[10, 200]"),
     ("bad mode", BASE + '[mission]\nmode = "fast"\ndelta_i_target_deg = 5', "mission.mode",
-     "one of ['free', 'max_ld']"),
+     "one of ['free', 'max_ld', 'rigid']"),
     ("band order", BASE + "[mission]\nmid_alt_band_km = [60, 50]\ndelta_i_target_deg = 5",
      "mission.mid_alt_band_km", "min < max"),
     ("band range", BASE + "[mission]\nmid_alt_band_km = [10, 50]\ndelta_i_target_deg = 5",

@@ -31,8 +31,9 @@ from typing import Any
 from .constants import INTERFACE_ALT_M, PARKING_ALT_M
 from .validation import InputError, check_choice, check_int, check_range
 
-#: Solve modes: controls banded around the max-L/D shape, or the whole control box.
-MODES = ("max_ld", "free")
+#: Solve modes: controls banded around the max-L/D shape, the whole control box, or the
+#: arms fixed at the max-L/D shape (a rigid shell) with α and σ in the whole box.
+MODES = ("max_ld", "free", "rigid")
 #: Costs the optimal-control problem can minimise (docs/model.md §6).
 OBJECTIVES = ("interface", "interface_sum", "mission")
 #: Largest arm count a study may use (and so of arm columns in the trajectories table).
@@ -206,8 +207,9 @@ def _limit(name, unit, hi, what) -> Param:
 #: Every study parameter, in canonical order (the order of grid axes and job parameters).
 PARAMS: dict[str, Param] = {p.name: p for p in (
     Param("mode", "mission", "choice", "", "max_ld", f"one of {list(MODES)}",
-          "Solve mode: `max_ld` (controls held in bands around the max-L/D shape) or "
-          "`free` (full control box).", choices=MODES),
+          "Solve mode: `max_ld` (controls held in bands around the max-L/D shape), "
+          "`free` (full control box) or `rigid` (arms fixed at the max-L/D shape for the "
+          "whole skip, α and σ in the full box).", choices=MODES),
     _float("delta_i_target_deg", "mission", "deg", None, 0, 60, "Target inclination change "
            "at the exit interface (null when the job targets a heading).", lo_open=True),
     _float("heading_target_deg", "mission", "deg", None, 0, 90, "Target final heading "

@@ -19,6 +19,11 @@ Solve modes (combinable):
 - control ``mode="max_ld"``: arms, α and σ held in bands around the max-L/D shape
   (side arms 70°, others 18°), α ≈ 9°, σ ≈ 90° — the paper's reported runs; band
   half-widths are parameters. ``mode="free"`` uses the whole Table 2 box.
+  ``mode="rigid"``: the arms fixed at the max-L/D shape for the whole skip (a rigid
+  shell), α and σ free in the Table 2 box;
+- rate limits (:class:`Limits` ``arm_rate_deg_s``, ``alpha_rate_deg_s``,
+  ``bank_rate_deg_s``): |u_{k+1} − u_k| ≤ rate · t_f/N between consecutive intervals,
+  for each arm (or α, σ), as NLP constraints (:class:`RatedSpec`).
 
 Beyond (28), guards that a physical trajectory never touches are added and
 reported if active: altitude ≥ 0, |γ| ≤ 80°, |φ| ≤ 80°, 100 ≤ V ≤ 12 km/s,
@@ -42,10 +47,14 @@ from ..constants import DEG, EARTH, INTERFACE_ALT_M, K_SUTTON_GRAVES_PAPER, PARK
 from ..dynamics import density, eom
 from ..heating import W_PER_M2_PER_W_PER_CM2, dynamic_pressure, load_factor, sutton_graves
 from ..orbit import cos_inclination, dv_to_circular_squared, state_to_eci
+from ..parameters import MODES as _MODES
 from ..parameters import OBJECTIVES as _OBJECTIVES
 from ..parameters import default
 from ..vehicle import FixedCoefficients
 from .spec import Bounds, Constraint, OCPSpec
+
+#: control modes of :func:`make_bounds` (the registry's list)
+MODES = _MODES
 
 #: vehicle fields that become NLP parameters when the vehicle has them
 PARAMETRIC_FIELDS = ("mass_kg", "arm_length_m", "nose_radius_m")
@@ -82,18 +91,58 @@ class Limits:
     load_factor_g: float | None = None
     #: total stagnation heat load ∫q̇ dt (trapezoid rule on the nodes) [kJ/cm²]
     heat_load_kj_cm2: float | None = None
+    #: actuator rate limits: |Δu| between consecutive intervals ≤ rate · t_f/N [deg/s]
+    arm_rate_deg_s: float | None = None
+    alpha_rate_deg_s: float | None = None
+    bank_rate_deg_s: float | None = None
 
     PATH = ("heat_rate_w_cm2", "dynamic_pressure_kpa", "load_factor_g")
     INTEGRAL = ("heat_load_kj_cm2",)
+    RATE = ("arm_rate_deg_s", "alpha_rate_deg_s", "bank_rate_deg_s")
 
     def __post_init__(self):
-        for k in self.PATH + self.INTEGRAL:
+        for k in self.PATH + self.INTEGRAL + self.RATE:
             v = getattr(self, k)
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise ValueError(f"limit {k} = {v!r} is not allowed: must be a finite number > 0")
 
     def active(self) -> tuple[str, ...]:
-        return tuple(k for k in self.PATH + self.INTEGRAL if getattr(self, k) is not None)
+        return tuple(k for k in self.PATH + self.INTEGRAL + self.RATE
+                     if getattr(self, k) is not None)
+
+
+@dataclass(frozen=True)
+class RatedSpec(OCPSpec):
+    """An :class:`OCPSpec` with rate-limited controls: for each named control, the
+    transcription adds |u_{k+1} − u_k| / (t_f/N) within bounds given at solve time
+    under ``Bounds.path["rate:<control>"]`` [control unit/s]."""
+
+    rate_controls: tuple[str, ...] = ()
+
+
+def rate_controls(vehicle, limits: tuple[str, ...]) -> tuple[str, ...]:
+    """The control names the rate limits named in ``limits`` apply to (arms of the
+    morphing shell for ``arm_rate_deg_s``, ``alpha``, ``bank``)."""
+    names = tuple(vehicle.control_names)
+    out = []
+    if "arm_rate_deg_s" in limits:
+        n = getattr(vehicle, "n_arms", 0)
+        out += list(names[:n])
+    if "alpha_rate_deg_s" in limits and "alpha" in names:
+        out.append("alpha")
+    if "bank_rate_deg_s" in limits:
+        out.append("bank")
+    return tuple(out)
+
+
+def rate_bounds(vehicle, limits: Limits) -> dict[str, tuple[float, float]]:
+    """Bounds of the rate constraints [rad/s], keyed ``rate:<control>``."""
+    out = {}
+    for name in rate_controls(vehicle, limits.active()):
+        r = {"bank": limits.bank_rate_deg_s, "alpha": limits.alpha_rate_deg_s}.get(
+            name, limits.arm_rate_deg_s)
+        out[f"rate:{name}"] = (-r * DEG, r * DEG)
+    return out
 
 
 OBJECTIVES = _OBJECTIVES  # the registry's list (tradespace.parameters)
@@ -229,7 +278,9 @@ def skip_entry_spec(
         return cos_inclination(rf, vf)
 
     path, integral = limit_constraints(vehicle, planet, limits, k_heating)
-    return OCPSpec(
+    rated = rate_controls(vehicle, limits)
+    extra = {"rate_controls": rated} if rated else {}
+    return (RatedSpec if rated else OCPSpec)(
         name=f"skip-entry/{type(vehicle).__name__}/{nctl}",
         state_names=("r", "theta", "phi", "v", "gamma", "psi"),
         control_names=tuple(vehicle.control_names) + ("bank",),
@@ -245,6 +296,7 @@ def skip_entry_spec(
         path_constraints=path,
         integral_constraints=integral,
         tf_scale=500.0,
+        **extra,
     )
 
 
@@ -337,9 +389,13 @@ def make_bounds(
     # controls
     lo = np.array([b[0] for b in vehicle.control_bounds] + [boxes.bank_deg[0] * DEG])
     hi = np.array([b[1] for b in vehicle.control_bounds] + [boxes.bank_deg[1] * DEG])
-    if mode == "max_ld":
-        if not hasattr(vehicle, "n_arms"):
-            raise ValueError("mode = 'max_ld' is only defined for the morphing aeroshell")
+    if mode in ("max_ld", "rigid") and not hasattr(vehicle, "n_arms"):
+        raise ValueError(f"mode = {mode!r} is only defined for the morphing aeroshell")
+    if mode == "rigid":
+        n = vehicle.n_arms
+        c = max_ld_arm_centers_deg(n, lo[0] / DEG, hi[0] / DEG) * DEG
+        lo[:n] = hi[:n] = c  # the max-L/D shape, held; α and σ keep the Table 2 box
+    elif mode == "max_ld":
         n = vehicle.n_arms
         lo_a, hi_a = lo[0] / DEG, hi[0] / DEG
         c = max_ld_arm_centers_deg(n, lo_a, hi_a)
@@ -351,17 +407,19 @@ def make_bounds(
         lo[-1] = max(lo[-1], (bands.bank_center_deg - bands.bank_deg) * DEG)
         hi[-1] = min(hi[-1], (bands.bank_center_deg + bands.bank_deg) * DEG)
     elif mode != "free":
-        raise ValueError(f"mode = {mode!r} is not allowed: use 'free' or 'max_ld'")
+        raise ValueError(f"mode = {mode!r} is not allowed: use one of {list(MODES)}")
     if np.any(lo > hi):
         raise ValueError("control bands are empty after intersecting with the box")
     path = {k: (-np.inf, getattr(limits, k)) for k in limits.active() if k in Limits.PATH}
     integral = {k: (-np.inf, getattr(limits, k)) for k in limits.active() if k in Limits.INTEGRAL}
+    path.update(rate_bounds(vehicle, limits))
     return Bounds(x_lb=x_lb, x_ub=x_ub, u_lb=np.tile(lo, (N, 1)), u_ub=np.tile(hi, (N, 1)),
                   tf=boxes.tf_s, end=end, path=path, integral=integral)
 
 
 __all__ = [
-    "STATE_SCALE", "ControlBands", "Limits", "SkipBoxes", "Target", "limit_constraints",
-    "make_bounds", "max_ld_arm_centers_deg", "skip_entry_spec", "symbolic_vehicle",
+    "MODES", "STATE_SCALE", "ControlBands", "Limits", "RatedSpec", "SkipBoxes", "Target",
+    "limit_constraints", "make_bounds", "max_ld_arm_centers_deg", "rate_bounds",
+    "rate_controls", "skip_entry_spec", "symbolic_vehicle",
     "vehicle_params",
 ]

@@ -33,6 +33,9 @@ class SolveOptions:
     parking_alt_m: float = PARKING_ALT_M
     target_tol_deg: float = 1e-4  # accepted |Δi − target| on a "success"
     seed_free_from_max_ld: bool = True  # free mode: start from the max-L/D-banded optimum
+    #: free mode: also start from the rigid optimum and keep the best (None: only with
+    #: the total-ΔV objective "interface_sum", where free ≤ min(rigid, banded) is checked)
+    seed_free_from_rigid: bool | None = None
     objective: str = default("objective")  # one of parameters.OBJECTIVES
     #: start cold solves, too, with the warm-start IPOPT set-up (zero multipliers), so a
     #: process builds one IPOPT instance; a failure is retried with the cold set-up

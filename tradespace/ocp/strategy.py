@@ -9,6 +9,11 @@ a label, and the best iterate over all of them is kept, see
 2. :func:`max_ld_seed_step` — free mode, morphing shell only: solve the
    max-L/D-banded problem (its attempts are recorded as ``"max_ld-seed/…"``) and
    start the free problem from its optimum, label ``"free<-max_ld"``;
+   With the total-ΔV objective (``interface_sum``, option ``seed_free_from_rigid``)
+   the free problem is also started from the rigid optimum (arms fixed at the
+   max-L/D shape, label ``"free<-rigid"``), both seeds are always tried (after a
+   warm start, too) and the best free iterate is kept: the banded and the rigid
+   feasible sets lie inside the free one, so free ≤ min(rigid, banded);
 3. :func:`simulated_guesses_step` — the ``multistart`` simulated constant-control
    skips closest to the target (or the generic fallback guess), and for each:
    :func:`guess_attempt`, then on failure :func:`cold_ipopt_retry` (with
@@ -120,19 +125,35 @@ def wants_max_ld_seed(solver, job: SolveJob) -> bool:
             and solver.options.seed_free_from_max_ld)
 
 
-def max_ld_seed_step(solver, rec: Attempts, multistart: int | None) -> bool:
-    """Shape-family start: the max-L/D-banded problem converges reliably; its optimum
-    is feasible for the free box and seeds the free solve, so the free optimum found
-    is never worse than the banded one. True if the seeded free solve succeeded."""
+def wants_rigid_seed(solver, job: SolveJob) -> bool:
+    """Free mode on a morphing shell, seeded from the rigid optimum too: option
+    ``seed_free_from_rigid`` (None = only with the total-ΔV objective
+    ``interface_sum``, where free ≤ min(rigid, banded) is the comparison reports make)."""
+    flag = solver.options.seed_free_from_rigid
+    if flag is None:
+        flag = solver.options.objective == "interface_sum"
+    return job.mode == "free" and hasattr(job.vehicle, "n_arms") and bool(flag)
+
+
+def seed_step(solver, rec: Attempts, multistart: int | None, mode: str) -> bool:
+    """Shape-family start: solve the problem in ``mode`` ("max_ld": banded, converges
+    reliably; "rigid": the max-L/D shape held) and start the free solve from its
+    optimum, which is feasible for the free box, so the free optimum found is not
+    worse than it. True if the seeded free solve succeeded."""
     job = rec.job
-    seed = solver.solve(job.target, vehicle=job.vehicle, mode="max_ld",
+    seed = solver.solve(job.target, vehicle=job.vehicle, mode=mode,
                         mid_band_km=job.mid_band_km, bands=job.bands, boxes=job.boxes,
                         multistart=multistart)
-    rec.extend("max_ld-seed/", seed.attempts)
+    rec.extend(f"{mode}-seed/", seed.attempts)
     if not seed.success:
         return False
     lam = (seed.warm.lam_x, seed.warm.lam_g) if solver.options.warm_duals else None
-    return _ok(rec.run(rec.ms.pack(seed.X, seed.U, seed.tf), "free<-max_ld", lam))
+    return _ok(rec.run(rec.ms.pack(seed.X, seed.U, seed.tf), f"free<-{mode}", lam))
+
+
+def max_ld_seed_step(solver, rec: Attempts, multistart: int | None) -> bool:
+    """:func:`seed_step` from the max-L/D-banded optimum."""
+    return seed_step(solver, rec, multistart, "max_ld")
 
 
 def picked_guesses(solver, job: SolveJob, multistart: int | None) -> list[Guess]:
@@ -179,7 +200,17 @@ def simulated_guesses_step(solver, rec: Attempts, multistart: int | None) -> Non
 
 
 def run_steps(solver, rec: Attempts, warm: WarmStart | None, multistart: int | None) -> None:
-    """Warm start → max-L/D seed → simulated guesses, stopping at the first success."""
+    """Warm start → max-L/D seed → simulated guesses, stopping at the first success;
+    with :func:`wants_rigid_seed` the banded and rigid seeds are both always tried and
+    the best iterate is kept."""
+    if wants_rigid_seed(solver, rec.job):
+        if warm is not None:
+            warm_start_step(solver, rec, warm)
+        ok = wants_max_ld_seed(solver, rec.job) and max_ld_seed_step(solver, rec, multistart)
+        ok = seed_step(solver, rec, multistart, "rigid") or ok
+        if not ok and not _ok(rec.best):
+            simulated_guesses_step(solver, rec, multistart)
+        return
     if warm is not None and warm_start_step(solver, rec, warm):
         return
     if wants_max_ld_seed(solver, rec.job) and max_ld_seed_step(solver, rec, multistart):
@@ -214,6 +245,7 @@ def solve_problem(solver, job: SolveJob, warm: WarmStart | None,
 
 __all__ = [
     "Attempts", "SolveJob", "cold_ipopt_retry", "guess_attempt", "heading_continuation",
-    "max_ld_seed_step", "on_target", "picked_guesses", "run_steps", "simulated_guesses_step",
-    "solve_problem", "wants_max_ld_seed", "warm_start_step",
+    "max_ld_seed_step", "on_target", "picked_guesses", "run_steps", "seed_step",
+    "simulated_guesses_step", "solve_problem", "wants_max_ld_seed", "wants_rigid_seed",
+    "warm_start_step",
 ]

@@ -229,6 +229,16 @@ class MultipleShooting:
             wts[0] = wts[-1] = 0.5
             g.append(ca.mtimes(iv, ca.DM(wts)) * dt)  # trapezoid rule over the nodes
         self._n_int = len(spec.integral_constraints)
+        # rate limits of named controls (spec.rate_controls, e.g. RatedSpec): the change
+        # between consecutive intervals per interval duration, in scaled control units
+        # per tf_scale seconds: (u_{k+1} − u_k) N / tf_s, bounded by ±rate·tf_scale/u_scale
+        self._rate_idx = tuple(spec.control_names.index(c)
+                               for c in getattr(spec, "rate_controls", ()))
+        if self._rate_idx and N > 1:
+            rows = [(Uk[j, 1:] - Uk[j, :-1]).T * (N / tf_s) for j in self._rate_idx]
+            g.append(ca.vertcat(*rows))  # grouped by control, interval-major inside
+        else:
+            self._rate_idx = ()
         G = ca.vertcat(*g)
 
         J = spec.objective(x0, xf, tf, pdict)
@@ -393,6 +403,10 @@ class MultipleShooting:
         U = w[nx * (N + 1) : nx * (N + 1) + nu * N].reshape(N, nu) * self._us
         return X, U, float(w[-1] * self.spec.tf_scale)
 
+    def _rate_name(self, j: int) -> str:
+        """Name of control ``j``'s rate constraint in ``Bounds.path``."""
+        return f"rate:{self.spec.control_names[j]}"
+
     def _bounds(self, b: Bounds):
         N = self.N
         x_lb = np.broadcast_to(np.asarray(b.x_lb, float), (N + 1, self.nx))
@@ -405,7 +419,8 @@ class MultipleShooting:
         lbg = [np.zeros(self._n_gap)]
         ubg = [np.zeros(self._n_gap)]
         unknown = set(b.end) - {c.name for c in self.spec.end_constraints}
-        unknown |= set(b.path) - {c.name for c in self.spec.path_constraints}
+        unknown |= set(b.path) - {c.name for c in self.spec.path_constraints} - {
+            self._rate_name(j) for j in self._rate_idx}
         unknown |= set(b.integral) - {c.name for c in self.spec.integral_constraints}
         if unknown:
             raise KeyError(f"bounds given for unknown constraints {sorted(unknown)}")
@@ -425,6 +440,11 @@ class MultipleShooting:
             lo, hi = b.integral.get(c.name, (-np.inf, np.inf))
             lbg.append([lo / c.scale])
             ubg.append([hi / c.scale])
+        rate_scale = self.spec.tf_scale / self._us
+        for j in self._rate_idx:  # physical rate bounds → scaled (see __init__)
+            lo, hi = b.path.get(self._rate_name(j), (-np.inf, np.inf))
+            lbg.append(np.full(N - 1, lo * rate_scale[j]))
+            ubg.append(np.full(N - 1, hi * rate_scale[j]))
         return lbw, ubw, np.concatenate(lbg), np.concatenate(ubg)
 
     def solve(
@@ -480,6 +500,10 @@ class MultipleShooting:
         for c in self.spec.integral_constraints:
             end_values[c.name] = float(gv[off]) * c.scale
             off += 1
+        for j in self._rate_idx:  # rates between consecutive intervals [unit/s], N−1
+            path_values[self._rate_name(j)] = (gv[off : off + self.N - 1] * self._us[j]
+                                               / self.spec.tf_scale)
+            off += self.N - 1
         return RawResult(
             X=X,
             U=U,
