@@ -34,7 +34,7 @@ from tradespace.store import (
 ROOT = Path(__file__).resolve().parents[1]
 UNIT_SUFFIXES = {"_deg": "deg", "_m": "m", "_km": "km", "_kg": "kg", "_mps": "m/s", "_s": "s",
                  "_kpa": "kPa", "_w_cm2": "W/cm^2", "_kj_cm2": "kJ/cm^2", "_pct": "%",
-                 "_g": "g"}
+                 "_g": "g", "_deg_s": "deg/s"}
 NO_SUFFIX_WITH_UNIT = {"g_load"}  # the contract's name for the load factor [g]
 
 

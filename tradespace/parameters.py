@@ -245,6 +245,10 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
            "at every node"),
     _limit("max_heat_load_kj_cm2", "kJ/cm^2", 1e4, "the total heat load ∫q̇ dt (trapezoid "
            "rule on the nodes)"),
+    _float("max_arm_rate_deg_s", "vehicle", "deg/s", None, 0, 1000, "Arm actuator rate "
+           "limit: each arm's deflection changes between consecutive intervals by at most "
+           "this rate × the interval duration t_f/N (null = no limit).", lo_open=True,
+           optional=True, key_when_unset=False),
     Param("n_intervals", "solver", "int", "", 50, "an integer in [10, 200]",
           "Number of multiple-shooting intervals.", lo=10, hi=200),
     Param("multistart", "solver", "bool", "", False, "true or false",

@@ -71,6 +71,7 @@ def limits_from_params(params: Mapping[str, Any]) -> Limits:
         dynamic_pressure_kpa=params.get("max_dynamic_pressure_kpa"),
         load_factor_g=params.get("max_load_factor_g"),
         heat_load_kj_cm2=params.get("max_heat_load_kj_cm2"),
+        arm_rate_deg_s=params.get("max_arm_rate_deg_s"),
     )
 
 
