@@ -190,7 +190,8 @@ def test_key_golden_value():
     assert job_key(dict(params, max_iter=5, max_wall_s=1.0), "1") == "29139cfe54896623"
     limits = {"interface_alt_max_km", "max_heat_rate_w_cm2", "max_dynamic_pressure_kpa",
               "max_load_factor_g", "max_heat_load_kj_cm2",
-              "max_arm_rate_deg_s"}  # added later: out of the key unset
+              "max_arm_rate_deg_s", "mass_model",
+              "payload_mass_kg"}  # added later: out of the key unset
     assert set(KEY_PARAMS) == (set(params) | limits) - {"max_iter", "max_wall_s"}
     assert job_key(dict(params, max_heat_rate_w_cm2=None), "1") == "29139cfe54896623"
     assert job_key(dict(params, max_heat_rate_w_cm2=80.0), "1") != "29139cfe54896623"

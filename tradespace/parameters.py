@@ -74,11 +74,14 @@ def _int_check(lo, hi):
     return check
 
 
-def _choice_check(choices):
+def _choice_check(choices, unset_value=None):
     def check(field, value):
+        if unset_value is not None and _is_unset(value):
+            return None
         if not isinstance(value, str):
             raise InputError(field, value, f"must be a string, one of {list(choices)}")
-        return check_choice(field, value, choices)
+        v = check_choice(field, value, choices)
+        return None if v == unset_value else v
     return check
 
 
@@ -147,6 +150,9 @@ class Param:
     key_when_unset: bool = True
     #: the runs columns of a band parameter (lower and upper edge) with descriptions
     band_columns: tuple[tuple[str, str], ...] = ()
+    #: choice kind: the choice that means "unset" (stored and keyed as null, so a
+    #: parameter added later with its old meaning as this choice changed no key)
+    unset_value: str | None = None
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -163,7 +169,7 @@ class Param:
         if self.kind == "int":
             return _int_check(int(self.lo), int(self.hi))
         if self.kind == "choice":
-            return _choice_check(self.choices)
+            return _choice_check(self.choices, self.unset_value)
         if self.kind == "bool":
             return _bool_check
         return _band_check
@@ -220,7 +226,17 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
     _float("arm_length_m", "vehicle", "m", 4.52, 0.5, 20, "Arm length L.", lo_open=True),
     _float("nose_radius_m", "vehicle", "m", 0.5, 0.05, 3, "Nose (stagnation-point) radius "
            "r_n."),
-    _float("mass_kg", "vehicle", "kg", 1250.0, 10, 1e5, "Vehicle mass m.", lo_open=True),
+    _float("mass_kg", "vehicle", "kg", 1250.0, 10, 1e5, "Vehicle mass m (the entry mass; "
+           "ignored with `mass_model = \"sized\"`).", lo_open=True),
+    Param("mass_model", "vehicle", "choice", "", None, 'one of ["fixed", "sized"]; "fixed" '
+          "is stored as null", "How the entry mass is set: `fixed` (unset): `mass_kg`; "
+          "`sized`: `payload_mass_kg` plus arms, fabric, nose heat shield and actuators "
+          "sized from the design and the run's own heat load (docs/model.md §9).",
+          choices=("fixed", "sized"), optional=True, key_when_unset=False,
+          unset_value="fixed"),
+    _float("payload_mass_kg", "vehicle", "kg", None, 0, 1e5, "Payload mass of a sized "
+           "vehicle (`mass_model = \"sized\"`, where it is required; null otherwise).",
+           lo_open=True, optional=True, key_when_unset=False),
     Param("mid_alt_band_km", "mission", "band", "km", None,
           f'[min, max] with {BAND_LIMITS_KM[0]:g} <= min < max <= {BAND_LIMITS_KM[1]:g} km, '
           'or "none"', "Altitude band the middle node must lie in (case study 2).",

@@ -164,6 +164,21 @@ RUNS_COLUMNS: tuple[Column, ...] = (
        "result"),
     _c("reint_end_error", F64, "", "End-state error of the independent re-integration, as "
        "reported by the solver.", "result"),
+    _c("entry_mass_kg", F64, "kg", "Entry mass the trajectory was flown with: `mass_kg` "
+       "(mass_model fixed), or payload_mass_kg + Σ mass_*_kg exactly (sized, docs/model.md "
+       "§9).", "result"),
+    _c("payload_fraction", F64, "", "payload_mass_kg / entry_mass_kg (null unless sized).",
+       "result"),
+    _c("mass_arms_kg", F64, "kg", "Sized mass of the arms N λ_arm L (null unless sized).",
+       "result"),
+    _c("mass_fabric_kg", F64, "kg", "Sized mass of the flexible heat-shield fabric over the "
+       "panels at full extent (null unless sized).", "result"),
+    _c("mass_nose_tps_kg", F64, "kg", "Sized mass of the nose heat shield, from the run's own "
+       "stagnation heat load (null unless sized).", "result"),
+    _c("mass_actuators_kg", F64, "kg", "Sized mass of the arm actuators (null unless sized).",
+       "result"),
+    _c("sizing_iterations", F64, "", "Solves of the mass ↔ heat-load fixed point (null "
+       "unless sized).", "result"),
     # provenance
     _c("model_version", STR, "", "Model version the key was computed with "
        "(`tradespace.study.MODEL_VERSION`).", "provenance"),

@@ -20,9 +20,12 @@ from typing import Any
 from ..aero import MorphingAeroshell
 from ..ocp import ControlBands, Limits, SkipBoxes, SolveOptions, Target
 from ..parameters import PARAMS
+from ..sizing import DEFAULT_COEFFICIENTS, MASS_TOL, MassBreakdown, SizingCoefficients, size_vehicle
 
 #: A multistart job tries this many simulated initial guesses on a cold start.
 MULTISTART_GUESSES = 3
+#: most solves of the sized-mass fixed point (mass ↔ heat load)
+MAX_SIZING_SOLVES = 8
 
 
 def _value(params: Mapping[str, Any], name: str) -> Any:
@@ -75,6 +78,17 @@ def limits_from_params(params: Mapping[str, Any]) -> Limits:
     )
 
 
+def mass_model_from_params(params: Mapping[str, Any]) -> dict:
+    """The mass-model fields of a job: ``mass_model`` (unset = "fixed") and, for
+    "sized", the required ``payload_mass_kg``."""
+    model = params.get("mass_model") or "fixed"
+    payload = params.get("payload_mass_kg")
+    if model == "sized" and payload is None:
+        raise ValueError('mass_model = "sized" needs payload_mass_kg')
+    return {"mass_model": str(model),
+            "payload_mass_kg": None if payload is None else float(payload)}
+
+
 def bands_from_params(params: Mapping[str, Any]) -> ControlBands:
     return ControlBands(arm_deg=float(_value(params, "arm_band_deg")),
                         alpha_deg=float(_value(params, "alpha_band_deg")),
@@ -103,6 +117,10 @@ class JobConfig:
     boxes: SkipBoxes
     limits: Limits
     options: SolveOptions
+    #: "fixed" (the vehicle's mass_kg is the entry mass) or "sized" (tradespace.sizing)
+    mass_model: str = "fixed"
+    payload_mass_kg: float | None = None
+    sizing: SizingCoefficients = DEFAULT_COEFFICIENTS
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> JobConfig:
@@ -116,6 +134,7 @@ class JobConfig:
             boxes=boxes_from_params(params),
             limits=limits_from_params(params),
             options=options_from_params(params),
+            **mass_model_from_params(params),
         )
 
     def with_changes(self, *, vehicle: Mapping | None = None, options: Mapping | None = None,
@@ -138,7 +157,48 @@ class JobConfig:
 
     def solve(self, solver, warm=None):
         """Solve this job with a solver from :meth:`solver` (warm: a WarmStart, a
-        SkipSolution or its dict form, or None for a cold start)."""
-        return solver.solve(self.target, vehicle=self.vehicle, mode=self.mode,
+        SkipSolution or its dict form, or None for a cold start).
+
+        With ``mass_model = "sized"`` the entry mass follows from the design and the
+        run's own heat load (:mod:`tradespace.sizing`): solve with the mass sized for
+        no heat load, size the nose for the heat load found, re-solve (warm-started;
+        mass is an NLP parameter) until the entry mass changes by at most
+        :data:`~tradespace.sizing.MASS_TOL` (0.1 %). The solution carries the breakdown
+        (``sol.sizing``) sized for its own heat load, whose sum differs from the mass
+        it was flown with by at most that tolerance; ``iterations`` and ``solve_s`` are
+        summed over the solves."""
+        if self.mass_model != "sized":
+            return self._solve_once(solver, self.vehicle, warm)
+        v = self.vehicle
+        m = self._breakdown(0.0, 0)
+        total_it, total_s = 0, 0.0
+        for i in range(1, MAX_SIZING_SOLVES + 1):
+            vehicle = dataclasses.replace(v, mass_kg=m.entry_mass_kg)
+            sol = self._solve_once(solver, vehicle, warm)
+            total_it += int(sol.iterations)
+            total_s += float(sol.solve_s)
+            heat = float(sol.metrics.get("heat_load_kj_cm2", float("nan")))
+            if not (sol.success and heat == heat):
+                sol.sizing = m
+                break
+            new = self._breakdown(heat, i)
+            sol.sizing = new
+            if abs(new.entry_mass_kg - m.entry_mass_kg) <= MASS_TOL * new.entry_mass_kg:
+                break
+            m, warm = new, sol
+        else:
+            sol.success = False
+            sol.message = (f"sizing fixed point not converged to {MASS_TOL:g} in "
+                           f"{MAX_SIZING_SOLVES} solves; " + sol.message)
+        sol.iterations, sol.solve_s = total_it, total_s
+        return sol
+
+    def _breakdown(self, heat_load_kj_cm2: float, iterations: int) -> MassBreakdown:
+        v = self.vehicle
+        return size_vehicle(self.payload_mass_kg, v.n_arms, v.arm_length_m, v.nose_radius_m,
+                            heat_load_kj_cm2, self.sizing, iterations)
+
+    def _solve_once(self, solver, vehicle, warm):
+        return solver.solve(self.target, vehicle=vehicle, mode=self.mode,
                             mid_band_km=self.mid_band_km, bands=self.bands, boxes=self.boxes,
                             warm=warm)

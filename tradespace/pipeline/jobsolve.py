@@ -89,11 +89,25 @@ def run_columns(sol) -> dict:
         "reint_end_error": (float(np.max(np.abs(reint.end_error) / np.asarray(STATE_SCALE)))
                             if reint is not None else math.nan),
     }
+    run.update(mass_columns(sol))
     run = {k: float(v) for k, v in run.items()}
     run.update(status="ok" if sol.success else "failed", solver_status=sol.status,
                message=sol.message, iterations=int(sol.iterations), solve_s=float(sol.solve_s),
                build_s=float(sol.build_s))
     return run
+
+
+def mass_columns(sol) -> dict:
+    """The entry-mass columns: the sized breakdown (``sol.sizing``, set by
+    :meth:`~tradespace.pipeline.config.JobConfig.solve`) or, for a fixed mass, only
+    ``entry_mass_kg`` = the vehicle's mass (the others null)."""
+    sizing = getattr(sol, "sizing", None)
+    if sizing is not None:
+        return sizing.columns()
+    out = {k: math.nan for k in ("payload_fraction", "mass_arms_kg", "mass_fabric_kg",
+                                 "mass_nose_tps_kg", "mass_actuators_kg", "sizing_iterations")}
+    out["entry_mass_kg"] = float(getattr(sol.vehicle, "mass_kg", math.nan))
+    return out
 
 
 def _control_column(name: str) -> str:
