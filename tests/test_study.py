@@ -87,7 +87,7 @@ ERRORS = [
     ("out of range intervals", BASE + "[solver]\nn_intervals = 5\n[mission]\n"
      "delta_i_target_deg = 5", "solver.n_intervals", "[10, 200]"),
     ("bad mode", BASE + '[mission]\nmode = "fast"\ndelta_i_target_deg = 5', "mission.mode",
-     "one of ['free', 'max_ld']"),
+     "one of ['free', 'max_ld', 'rigid']"),
     ("band order", BASE + "[mission]\nmid_alt_band_km = [60, 50]\ndelta_i_target_deg = 5",
      "mission.mid_alt_band_km", "min < max"),
     ("band range", BASE + "[mission]\nmid_alt_band_km = [10, 50]\ndelta_i_target_deg = 5",
@@ -189,7 +189,9 @@ def test_key_golden_value():
     assert job_key(params, "2") != job_key(params, "1")          # model version is in
     assert job_key(dict(params, max_iter=5, max_wall_s=1.0), "1") == "29139cfe54896623"
     limits = {"interface_alt_max_km", "max_heat_rate_w_cm2", "max_dynamic_pressure_kpa",
-              "max_load_factor_g", "max_heat_load_kj_cm2"}  # added later: out of the key unset
+              "max_load_factor_g", "max_heat_load_kj_cm2",
+              "max_arm_rate_deg_s", "mass_model",
+              "payload_mass_kg"}  # added later: out of the key unset
     assert set(KEY_PARAMS) == (set(params) | limits) - {"max_iter", "max_wall_s"}
     assert job_key(dict(params, max_heat_rate_w_cm2=None), "1") == "29139cfe54896623"
     assert job_key(dict(params, max_heat_rate_w_cm2=80.0), "1") != "29139cfe54896623"

@@ -31,8 +31,9 @@ from typing import Any
 from .constants import INTERFACE_ALT_M, PARKING_ALT_M
 from .validation import InputError, check_choice, check_int, check_range
 
-#: Solve modes: controls banded around the max-L/D shape, or the whole control box.
-MODES = ("max_ld", "free")
+#: Solve modes: controls banded around the max-L/D shape, the whole control box, or the
+#: arms fixed at the max-L/D shape (a rigid shell) with α and σ in the whole box.
+MODES = ("max_ld", "free", "rigid")
 #: Costs the optimal-control problem can minimise (docs/model.md §6).
 OBJECTIVES = ("interface", "interface_sum", "mission")
 #: Largest arm count a study may use (and so of arm columns in the trajectories table).
@@ -73,11 +74,14 @@ def _int_check(lo, hi):
     return check
 
 
-def _choice_check(choices):
+def _choice_check(choices, unset_value=None):
     def check(field, value):
+        if unset_value is not None and _is_unset(value):
+            return None
         if not isinstance(value, str):
             raise InputError(field, value, f"must be a string, one of {list(choices)}")
-        return check_choice(field, value, choices)
+        v = check_choice(field, value, choices)
+        return None if v == unset_value else v
     return check
 
 
@@ -146,6 +150,9 @@ class Param:
     key_when_unset: bool = True
     #: the runs columns of a band parameter (lower and upper edge) with descriptions
     band_columns: tuple[tuple[str, str], ...] = ()
+    #: choice kind: the choice that means "unset" (stored and keyed as null, so a
+    #: parameter added later with its old meaning as this choice changed no key)
+    unset_value: str | None = None
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -162,7 +169,7 @@ class Param:
         if self.kind == "int":
             return _int_check(int(self.lo), int(self.hi))
         if self.kind == "choice":
-            return _choice_check(self.choices)
+            return _choice_check(self.choices, self.unset_value)
         if self.kind == "bool":
             return _bool_check
         return _band_check
@@ -206,8 +213,9 @@ def _limit(name, unit, hi, what) -> Param:
 #: Every study parameter, in canonical order (the order of grid axes and job parameters).
 PARAMS: dict[str, Param] = {p.name: p for p in (
     Param("mode", "mission", "choice", "", "max_ld", f"one of {list(MODES)}",
-          "Solve mode: `max_ld` (controls held in bands around the max-L/D shape) or "
-          "`free` (full control box).", choices=MODES),
+          "Solve mode: `max_ld` (controls held in bands around the max-L/D shape), "
+          "`free` (full control box) or `rigid` (arms fixed at the max-L/D shape for the "
+          "whole skip, α and σ in the full box).", choices=MODES),
     _float("delta_i_target_deg", "mission", "deg", None, 0, 60, "Target inclination change "
            "at the exit interface (null when the job targets a heading).", lo_open=True),
     _float("heading_target_deg", "mission", "deg", None, 0, 90, "Target final heading "
@@ -218,7 +226,17 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
     _float("arm_length_m", "vehicle", "m", 4.52, 0.5, 20, "Arm length L.", lo_open=True),
     _float("nose_radius_m", "vehicle", "m", 0.5, 0.05, 3, "Nose (stagnation-point) radius "
            "r_n."),
-    _float("mass_kg", "vehicle", "kg", 1250.0, 10, 1e5, "Vehicle mass m.", lo_open=True),
+    _float("mass_kg", "vehicle", "kg", 1250.0, 10, 1e5, "Vehicle mass m (the entry mass; "
+           "ignored with `mass_model = \"sized\"`).", lo_open=True),
+    Param("mass_model", "vehicle", "choice", "", None, 'one of ["fixed", "sized"]; "fixed" '
+          "is stored as null", "How the entry mass is set: `fixed` (unset): `mass_kg`; "
+          "`sized`: `payload_mass_kg` plus arms, fabric, nose heat shield and actuators "
+          "sized from the design and the run's own heat load (docs/model.md §9).",
+          choices=("fixed", "sized"), optional=True, key_when_unset=False,
+          unset_value="fixed"),
+    _float("payload_mass_kg", "vehicle", "kg", None, 0, 1e5, "Payload mass of a sized "
+           "vehicle (`mass_model = \"sized\"`, where it is required; null otherwise).",
+           lo_open=True, optional=True, key_when_unset=False),
     Param("mid_alt_band_km", "mission", "band", "km", None,
           f'[min, max] with {BAND_LIMITS_KM[0]:g} <= min < max <= {BAND_LIMITS_KM[1]:g} km, '
           'or "none"', "Altitude band the middle node must lie in (case study 2).",
@@ -243,6 +261,10 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
            "at every node"),
     _limit("max_heat_load_kj_cm2", "kJ/cm^2", 1e4, "the total heat load ∫q̇ dt (trapezoid "
            "rule on the nodes)"),
+    _float("max_arm_rate_deg_s", "vehicle", "deg/s", None, 0, 1000, "Arm actuator rate "
+           "limit: each arm's deflection changes between consecutive intervals by at most "
+           "this rate × the interval duration t_f/N (null = no limit).", lo_open=True,
+           optional=True, key_when_unset=False),
     Param("n_intervals", "solver", "int", "", 50, "an integer in [10, 200]",
           "Number of multiple-shooting intervals.", lo=10, hi=200),
     Param("multistart", "solver", "bool", "", False, "true or false",
