@@ -7,7 +7,7 @@ JOBS ?= 2
 REPORTS ?= reports
 REPORT := $(BIN)/tradespace report
 
-.PHONY: install browser test test-slow lint paper figures sensitivity trade limits bench validate clean
+.PHONY: install browser test test-slow lint paper figures sensitivity trade limits morphing bench validate clean
 
 install: $(BIN)/tradespace
 
@@ -76,6 +76,15 @@ limits: install
 	$(BIN)/tradespace run studies/heating_limit_trade.toml --store $(STORE) --jobs $(JOBS) \
 	  --allow-failures  # limits too tight to meet are expected failures (rows with reasons)
 	$(REPORT) studies/heating_limit_trade.toml --store $(STORE) --out $(REPORTS)/heating_limit_trade
+
+# What morphing buys (rigid / banded / free, with and without a heat-rate limit) and the
+# geometry trade with a sized entry mass; their reports.
+morphing: install
+	$(BIN)/tradespace run studies/morphing_value.toml --store $(STORE) --jobs $(JOBS) \
+	  --allow-failures  # a fixed shape can be infeasible under the limit (rows with reasons)
+	$(REPORT) studies/morphing_value.toml --store $(STORE) --out $(REPORTS)/morphing_value
+	$(BIN)/tradespace run studies/sized_trade.toml --store $(STORE) --jobs $(JOBS)
+	$(REPORT) studies/sized_trade.toml --store $(STORE) --out $(REPORTS)/sized_trade
 
 bench: install
 	$(BIN)/python benchmarks/bench_ocp.py

@@ -174,3 +174,32 @@ def test_rebuild_leaves_no_stale_files(nose):
     assert sorted(again.figures) == sorted(result.figures)
     for name in again.figures:
         assert (root / "out" / "figures" / f"{name}.png").is_file()
+
+
+def test_what_morphing_buys(tmp_path):
+    """With `mode` swept, the report compares free morphing against the best fixed-shape
+    mode at each point of the other axes, in m/s and %."""
+    study = loads_study('name = "modes"\n[grid]\nmode = ["rigid", "max_ld", "free"]\n'
+                        "delta_i_target_deg = [5, 10]\n")
+    factor = {"rigid": 1.03, "max_ld": 1.02, "free": 1.0}
+
+    def solver(params, warm=None, *, cache=None):
+        out = closed_form_solve(params, warm, cache=cache)
+        out.run["dv_total_mps"] *= factor[params["mode"]]
+        if params["mode"] != "free" and params["delta_i_target_deg"] == 10.0:
+            out.run.update(status="failed", message="infeasible in its bands")
+        return out
+
+    run_study(study, tmp_path / "store", executor="serial", solver=solver)
+    build_report(study, tmp_path / "store", tmp_path / "out")
+    runs = Store(tmp_path / "store").read_runs("modes")
+    modes = pd.read_csv(tmp_path / "out" / "tables" / "modes.csv")
+    at5 = modes[modes.delta_i_target_deg == 5.0].iloc[0]
+    r5 = runs[(runs.delta_i_target_deg == 5.0)].set_index("mode").dv_total_mps
+    assert at5.saving_mps == pytest.approx(r5["max_ld"] - r5["free"], rel=1e-12)
+    assert at5.saving_pct == pytest.approx(100 * (1 - 1 / 1.02), rel=1e-9)
+    at10 = modes[modes.delta_i_target_deg == 10.0].iloc[0]
+    assert math.isnan(at10.best_fixed_mps) and not math.isnan(at10.dv_free_mps)
+    md = (tmp_path / "out" / "index.md").read_text(encoding="utf-8")
+    assert "### What morphing buys" in md
+    assert "At 1 point only free morphing found a solution" in md

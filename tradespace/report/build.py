@@ -222,6 +222,20 @@ def _effects_sections(b: _Builder):
                         else "") + ".")
         b.add(Para(f"Data: [effects_{a}.csv]({TAB_DIR}/effects_{a}.csv) (the means drawn, "
                    "with the number of runs and of failures at each point)."))
+    modes = E.mode_comparison(d, runs)
+    if len(modes):
+        b.add(Heading(3, "What morphing buys"))
+        b.add(Para(E.morphing_sentence(modes)))
+        modes.to_csv(b.out / TAB_DIR / "modes.csv", index=False)
+        cols = [c for c in modes.columns if c in PARAMS]
+        disp = pd.DataFrame({E.axis_label(c): [fmt_value(v) for v in modes[c]] for c in cols})
+        for m in d.study.axes["mode"]:
+            disp[f"ΔV {m} (m/s)"] = [T.fmt(v, 1) for v in modes[f"dv_{m}_mps"]]
+        disp["free saves (m/s)"] = [T.fmt(v, 1) for v in modes.saving_mps]
+        disp["free saves (%)"] = [T.fmt(v, 2) for v in modes.saving_pct]
+        b.add(Table(disp, "Total ΔV of each mode at each point of the other axes, and what "
+                          "free morphing saves against the best of the others",
+                    {"CSV": f"{TAB_DIR}/modes.csv"}))
     pairs = E.interaction_pairs(d)
     if pairs:
         b.add(Heading(3, "Interactions"))

@@ -346,3 +346,60 @@ def failure_reasons(runs: pd.DataFrame, width: int = 90) -> pd.DataFrame:
     out = g.key.agg(["size", "first"]).reset_index().rename(
         columns={"size": "n", "first": "example_key"})
     return out.sort_values("n", ascending=False, kind="stable").reset_index(drop=True)
+
+
+# ---------------------------------------------------------------- what morphing buys
+
+def mode_comparison(data: StudyData, runs: pd.DataFrame | None = None) -> pd.DataFrame:
+    """When ``mode`` is swept with ``free`` among its levels: at each combination of the
+    other swept axes, the total ΔV of each mode (NaN where it failed) and what free
+    morphing saves against the best of the other modes, in m/s and %. Free's feasible
+    set contains the others', so a negative saving is a local optimum of free."""
+    modes = data.study.axes.get("mode", ())
+    if "free" not in modes or len(modes) < 2:
+        return pd.DataFrame()
+    runs = runs_with_axes(data) if runs is None else runs
+    others = [f"@{a}" for a in swept_axes(data) if a != "mode"]
+    rows = []
+    groups = runs.groupby(others, dropna=False, sort=False) if others else [((), runs)]
+    for levels_, g in groups:
+        levels_ = levels_ if isinstance(levels_, tuple) else (levels_,)
+        row = {c[1:]: v for c, v in zip(others, levels_, strict=True)}
+        for m in modes:
+            ok = g[(g["@mode"] == m) & (g.status == "ok")]
+            row[f"dv_{m}_mps"] = float(ok.dv_total_mps.min()) if len(ok) else math.nan
+        best = min((row[f"dv_{m}_mps"] for m in modes if m != "free"
+                    if not math.isnan(row[f"dv_{m}_mps"])), default=math.nan)
+        row["best_fixed_mps"] = best
+        row["saving_mps"] = best - row["dv_free_mps"]
+        row["saving_pct"] = 100.0 * row["saving_mps"] / best if best == best else math.nan
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def morphing_sentence(frame: pd.DataFrame) -> str:
+    """What the comparison says, in one or two sentences."""
+    both = frame.dropna(subset=["saving_mps"])
+    only_free = frame[frame.best_fixed_mps.isna() & frame.dv_free_mps.notna()]
+    parts = []
+    if len(both):
+        s, p = both.saving_mps, both.saving_pct
+        i = int(np.argmax(s.to_numpy()))
+        best = both.iloc[i]
+        where = ", ".join(f"{axis_label(c).split(' (')[0]} = {fmt_value(best[c])}"
+                          for c in frame.columns if c in PARAMS)
+        parts.append(f"Free morphing saves {s.min():.1f} to {s.max():.1f} m/s "
+                     f"({p.min():.2f} to {p.max():.2f} %) against the best fixed-shape mode "
+                     f"where both solved; most at {where or 'the study point'}.")
+        worse = both[both.saving_mps < -1e-6 * both.best_fixed_mps]
+        if len(worse):
+            parts.append(f"At {_points(len(worse))} free morphing found a worse optimum "
+                         "than a mode its feasible set contains (a local optimum of free).")
+    if len(only_free):
+        parts.append(f"At {_points(len(only_free))} only free morphing found a solution "
+                     "(the fixed shapes failed, e.g. infeasible under a limit).")
+    return " ".join(parts)
+
+
+def _points(n: int) -> str:
+    return f"{n} point" + ("" if n == 1 else "s")
