@@ -203,3 +203,15 @@ def test_what_morphing_buys(tmp_path):
     md = (tmp_path / "out" / "index.md").read_text(encoding="utf-8")
     assert "### What morphing buys" in md
     assert "At 1 point only free morphing found a solution" in md
+
+
+def test_unset_levels_on_an_axis(tmp_path):
+    """A limit axis with an unset level ("none") and a mode axis: every figure and the
+    morphing table are drawn (pandas turns the unset level into NaN on the way)."""
+    study = loads_study('name = "unset"\n[grid]\nmode = ["max_ld", "free"]\n'
+                        'delta_i_target_deg = [5, 10]\nmax_heat_rate_w_cm2 = ["none", 100]\n')
+    run_study(study, tmp_path / "store", executor="serial", solver=limit_solver)
+    result = build_report(study, tmp_path / "store", tmp_path / "out")
+    assert {"effects_mode", "effects_max_heat_rate_w_cm2", "interactions"} <= set(result.figures)
+    modes = pd.read_csv(tmp_path / "out" / "tables" / "modes.csv")
+    assert len(modes) == 4 and modes.max_heat_rate_w_cm2.isna().sum() == 2

@@ -71,7 +71,12 @@ class Levels:
     numeric: bool
 
     def position(self, value) -> float:
-        return self.positions[self.values.index(value)]
+        return self.positions[self.values.index(_level(value))]
+
+
+def _level(v):
+    """A level as the study holds it: pandas turns an unset (None) level into NaN."""
+    return None if v is None or (isinstance(v, float) and math.isnan(v)) else v
 
 
 def levels(data: StudyData, axis: str) -> Levels:
@@ -148,7 +153,8 @@ def fig_main_effect(data: StudyData, axis: str, runs: pd.DataFrame | None = None
     handles = {}
     for ax, (col, lab) in zip(axs, results, strict=True):
         for i, lvl in enumerate(line_levels):
-            g = frame if la is None else frame[frame[f"@{la}"].apply(lambda v, x=lvl: v == x)]
+            g = frame if la is None else frame[frame[f"@{la}"].map(_level).apply(
+                lambda v, x=lvl: v == x)]
             g = g.assign(_x=[lv.position(v) for v in g[f"@{axis}"]]).sort_values("_x")
             color = case_color(i)
             label = "mean over the other axes" if la is None else \
@@ -181,7 +187,7 @@ def _feasibility_edge(g: pd.DataFrame, axis: str, lv: Levels) -> float | None:
     """For one line of a limit axis: the tightest limit with a successful run, when a
     tighter limit made every run fail (else None: the limit never decided feasibility)."""
     col = f"@{axis}"
-    numeric = g[g[col].apply(lambda v: isinstance(v, (int, float)))]
+    numeric = g[g[col].apply(lambda v: _level(v) is not None and isinstance(v, (int, float)))]
     met = numeric[numeric.n_failed < numeric.n_runs]
     dead = numeric[(numeric.n_failed == numeric.n_runs) & (numeric.n_runs > 0)]
     if met.empty or dead.empty or dead[col].min() >= met[col].min():
@@ -207,6 +213,7 @@ def interaction_frame(data: StudyData, a: str, b: str, col: str = "dv_total_mps"
     la, lb = levels(data, a), levels(data, b)
     grid = np.full((len(la.values), len(lb.values)), np.nan)
     for (va, vb), g in ok.groupby([f"@{a}", f"@{b}"], dropna=False):
+        va, vb = _level(va), _level(vb)
         if va in la.values and vb in lb.values:
             grid[la.values.index(va), lb.values.index(vb)] = g[col].mean()
     return pd.DataFrame(grid, index=la.labels, columns=lb.labels)
@@ -364,7 +371,7 @@ def mode_comparison(data: StudyData, runs: pd.DataFrame | None = None) -> pd.Dat
     groups = runs.groupby(others, dropna=False, sort=False) if others else [((), runs)]
     for levels_, g in groups:
         levels_ = levels_ if isinstance(levels_, tuple) else (levels_,)
-        row = {c[1:]: v for c, v in zip(others, levels_, strict=True)}
+        row = {c[1:]: _level(v) for c, v in zip(others, levels_, strict=True)}
         for m in modes:
             ok = g[(g["@mode"] == m) & (g.status == "ok")]
             row[f"dv_{m}_mps"] = float(ok.dv_total_mps.min()) if len(ok) else math.nan
