@@ -228,7 +228,8 @@ def _effects_sections(b: _Builder):
         b.add(Para(E.morphing_sentence(modes)))
         modes.to_csv(b.out / TAB_DIR / "modes.csv", index=False)
         cols = [c for c in modes.columns if c in PARAMS]
-        disp = pd.DataFrame({E.axis_label(c): [fmt_value(v) for v in modes[c]] for c in cols})
+        disp = pd.DataFrame({E.axis_label(c): [fmt_value(E._level(v)) for v in modes[c]]
+                             for c in cols})
         for m in d.study.axes["mode"]:
             disp[f"ΔV {m} (m/s)"] = [T.fmt(v, 1) for v in modes[f"dv_{m}_mps"]]
         disp["free saves (m/s)"] = [T.fmt(v, 1) for v in modes.saving_mps]

@@ -393,11 +393,15 @@ def morphing_sentence(frame: pd.DataFrame) -> str:
         s, p = both.saving_mps, both.saving_pct
         i = int(np.argmax(s.to_numpy()))
         best = both.iloc[i]
-        where = ", ".join(f"{axis_label(c).split(' (')[0]} = {fmt_value(best[c])}"
+        where = ", ".join(f"{axis_label(c).split(' (')[0]} = {fmt_value(_level(best[c]))}"
                           for c in frame.columns if c in PARAMS)
-        parts.append(f"Free morphing saves {s.min():.1f} to {s.max():.1f} m/s "
-                     f"({p.min():.2f} to {p.max():.2f} %) against the best fixed-shape mode "
-                     f"where both solved; most at {where or 'the study point'}.")
+        def num(x, d):
+            return f"{0.0 if abs(x) < 0.5 * 10 ** -d else x:.{d}f}"
+
+        parts.append(f"Free morphing saves {num(s.min(), 1)} to {num(s.max(), 1)} m/s "
+                     f"({num(p.min(), 2)} to {num(p.max(), 2)} %; median {num(s.median(), 1)} "
+                     f"m/s, {num(p.median(), 2)} %) against the best fixed-shape mode where "
+                     f"both solved; most at {where or 'the study point'}.")
         worse = both[both.saving_mps < -1e-6 * both.best_fixed_mps]
         if len(worse):
             parts.append(f"At {_points(len(worse))} free morphing found a worse optimum "
