@@ -210,8 +210,9 @@ def _effects_sections(b: _Builder):
     b.add(Para("Each panel is one result against one swept parameter, averaged over the "
                "levels of the other swept parameters (a main effect); with another axis "
                "swept, one line per level of it. × marks a point where every run failed; "
-               "for a design limit, the dashed line is the tightest limit the line still "
-               "met."))
+               "where only some failed, the mean is over the successful ones (fewer points: "
+               "`n_failed` in the CSV), so compare such points with care. For a design "
+               "limit, the dashed line is the tightest limit the line still met."))
     for a in axes:
         frame = E.main_effect_frame(d, a, runs)
         frame.to_csv(b.out / TAB_DIR / f"effects_{a}.csv", index=False)
