@@ -23,7 +23,7 @@ Solve modes (combinable):
   shell), α and σ free in the Table 2 box;
 - rate limits (:class:`Limits` ``arm_rate_deg_s``, ``alpha_rate_deg_s``,
   ``bank_rate_deg_s``): |u_{k+1} − u_k| ≤ rate · t_f/N between consecutive intervals,
-  for each arm (or α, σ), as NLP constraints (:class:`RatedSpec`).
+  for each arm (or α, σ), as NLP constraints (``OCPSpec.rate_controls``).
 
 Beyond (28), guards that a physical trajectory never touches are added and
 reported if active: altitude ≥ 0, |γ| ≤ 80°, |φ| ≤ 80°, 100 ≤ V ≤ 12 km/s,
@@ -109,15 +109,6 @@ class Limits:
     def active(self) -> tuple[str, ...]:
         return tuple(k for k in self.PATH + self.INTEGRAL + self.RATE
                      if getattr(self, k) is not None)
-
-
-@dataclass(frozen=True)
-class RatedSpec(OCPSpec):
-    """An :class:`OCPSpec` with rate-limited controls: for each named control, the
-    transcription adds |u_{k+1} − u_k| / (t_f/N) within bounds given at solve time
-    under ``Bounds.path["rate:<control>"]`` [control unit/s]."""
-
-    rate_controls: tuple[str, ...] = ()
 
 
 def rate_controls(vehicle, limits: tuple[str, ...]) -> tuple[str, ...]:
@@ -278,9 +269,7 @@ def skip_entry_spec(
         return cos_inclination(rf, vf)
 
     path, integral = limit_constraints(vehicle, planet, limits, k_heating)
-    rated = rate_controls(vehicle, limits)
-    extra = {"rate_controls": rated} if rated else {}
-    return (RatedSpec if rated else OCPSpec)(
+    return OCPSpec(
         name=f"skip-entry/{type(vehicle).__name__}/{nctl}",
         state_names=("r", "theta", "phi", "v", "gamma", "psi"),
         control_names=tuple(vehicle.control_names) + ("bank",),
@@ -296,7 +285,7 @@ def skip_entry_spec(
         path_constraints=path,
         integral_constraints=integral,
         tf_scale=500.0,
-        **extra,
+        rate_controls=rate_controls(vehicle, limits),
     )
 
 
@@ -418,7 +407,7 @@ def make_bounds(
 
 
 __all__ = [
-    "MODES", "STATE_SCALE", "ControlBands", "Limits", "RatedSpec", "SkipBoxes", "Target",
+    "MODES", "STATE_SCALE", "ControlBands", "Limits", "SkipBoxes", "Target",
     "limit_constraints", "make_bounds", "max_ld_arm_centers_deg", "rate_bounds",
     "rate_controls", "skip_entry_spec", "symbolic_vehicle",
     "vehicle_params",

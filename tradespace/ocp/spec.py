@@ -80,6 +80,10 @@ class OCPSpec:
     #: ∫ fun(x, u, p) dt over the trajectory, by the trapezoid rule on the nodes
     integral_constraints: tuple[Constraint, ...] = ()
     tf_scale: float = 1000.0
+    #: controls whose rate is limited: for each, the transcription adds
+    #: |u_{k+1} − u_k| / (t_f/N) with bounds given at solve time under
+    #: ``Bounds.path["rate:<control>"]`` [control unit/s]
+    rate_controls: tuple[str, ...] = ()
 
     @property
     def nx(self) -> int:

@@ -229,11 +229,11 @@ class MultipleShooting:
             wts[0] = wts[-1] = 0.5
             g.append(ca.mtimes(iv, ca.DM(wts)) * dt)  # trapezoid rule over the nodes
         self._n_int = len(spec.integral_constraints)
-        # rate limits of named controls (spec.rate_controls, e.g. RatedSpec): the change
+        # rate limits of named controls (spec.rate_controls): the change
         # between consecutive intervals per interval duration, in scaled control units
         # per tf_scale seconds: (u_{k+1} − u_k) N / tf_s, bounded by ±rate·tf_scale/u_scale
         self._rate_idx = tuple(spec.control_names.index(c)
-                               for c in getattr(spec, "rate_controls", ()))
+                               for c in spec.rate_controls)
         if self._rate_idx and N > 1:
             rows = [(Uk[j, 1:] - Uk[j, :-1]).T * (N / tf_s) for j in self._rate_idx]
             g.append(ca.vertcat(*rows))  # grouped by control, interval-major inside
