@@ -149,8 +149,9 @@ RUNS_COLUMNS: tuple[Column, ...] = (
     _c("savings_mission_pct", F64, "%", "1 − dv_mission_mps / dv_plane_change_parking_mps, in "
        "percent.", "result"),
     _c("max_q_kpa", F64, "kPa", "Maximum dynamic pressure ½ρV² (Table 3).", "result"),
-    _c("max_g", F64, "g", "Maximum aerodynamic load factor |L, D, Y| / (m g_SL) (Table 3).",
-       "result"),
+    _c("max_g", F64, "g", "Maximum aerodynamic load factor |L, D, Y| / (m g_SL) (Table 3), "
+       "over the dense re-integration (both sides of every control switch) and the stored "
+       "nodes: never below a trajectory node's g_load.", "result"),
     _c("peak_heat_w_cm2", F64, "W/cm^2", "Peak Sutton–Graves stagnation-point heat rate "
        "(eq. 29, Table 3).", "result"),
     _c("heat_load_kj_cm2", F64, "kJ/cm^2", "Integrated stagnation-point heat load ∫q̇ dt "
@@ -160,7 +161,8 @@ RUNS_COLUMNS: tuple[Column, ...] = (
     _c("mid_alt_km", F64, "km", "Altitude at the middle node (the midpoint band's node).",
        "result"),
     _c("reint_max_defect", F64, "", "Worst per-interval defect of the independent "
-       "re-integration of the controls (solve_ivp DOP853), as reported by the solver.",
+       "re-integration of the controls (CVODES, or SciPy DOP853 where CVODES gives up), "
+       "as reported by the solver.",
        "result"),
     _c("reint_end_error", F64, "", "End-state error of the independent re-integration, as "
        "reported by the solver.", "result"),
