@@ -95,7 +95,7 @@ def test_run_status_show_query(tmp_path):
     rec = json.loads(invoke("show", key, "--store", store, "--json").output)
     assert rec["key"] == key and rec["status"] == "ok"
     res = invoke("show", key, "--store", store, "--trajectory")
-    assert "alt_m" in res.output and "arm9_deg" not in res.output
+    assert "alt_km" in res.output and "arm9_deg" not in res.output
     res = runner.invoke(app, ["show", "ffffffffffff", "--store", str(store)])
     assert res.exit_code == 1 and "no run with key" in res.output
 
@@ -112,7 +112,7 @@ def test_run_status_show_query(tmp_path):
     res = invoke("query", f, "--store", store, "--csv", out)
     assert res.exit_code == 0 and "wrote 6 rows" in res.output
     csv = pd.read_csv(out)
-    assert len(csv) == 6 and "peak_heat_w_cm2" in csv.columns
+    assert len(csv) == 6 and "peak_heat_rate_w_cm2" in csv.columns
     res = runner.invoke(app, ["query", str(f), "--store", str(store), "--columns", "dv"])
     assert res.exit_code == 2 and "unknown column 'dv'" in res.output
     res = runner.invoke(app, ["query", str(f), "--store", str(store), "--where", "nope > 1"])

@@ -65,7 +65,7 @@ def nose_solve(params, warm=None, *, cache=None):
     """The stand-in solver with results that depend on the nose radius and heat limit."""
     out = closed_form_solve(params, warm, cache=cache)
     rn = params["nose_radius_m"]
-    out.run["peak_heat_w_cm2"] = 100.0 / math.sqrt(rn)
+    out.run["peak_heat_rate_w_cm2"] = 100.0 / math.sqrt(rn)
     out.run["dv_total_mps"] *= 1.0 + 0.1 * rn
     lim = params.get("max_heat_rate_w_cm2")
     if lim is not None:

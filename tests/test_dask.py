@@ -135,7 +135,7 @@ def test_local_cluster_results_equal_the_local_executor(tmp_path, monkeypatch):
     assert (b.solve_s > 0).all() and not b.message.str.contains("stand-in").any()
     # IPOPT converges to tol 1e-8 (scaled); warm starts from another neighbour would
     # still land within 1e-6 of the same optimum
-    for col in ("dv_total_mps", "dv_deorbit_mps", "dv_recirc_mps", "peak_heat_w_cm2"):
+    for col in ("dv_total_mps", "dv_deorbit_mps", "dv_recirc_mps", "peak_heat_rate_w_cm2"):
         np.testing.assert_allclose(b[col], a[col], rtol=1e-6, err_msg=col)
     ta = pd.read_parquet(tmp_path / "local" / "eq" / "trajectories")
     tb = pd.read_parquet(tmp_path / "dask" / "eq" / "trajectories")

@@ -112,7 +112,7 @@ def test_trajectory_quantisation_within_resolution(report):
     payload = X.explorer_payload(report["study"], report["runs"], report["traj"])
     key = payload["trajectories"]["keys"][3]
     nodes = report["traj"][report["traj"].key == key].sort_values("node")
-    for ch in ("alt_m", "speed_mps", "alpha_deg", "arm1_deg"):
+    for ch in ("alt_km", "speed_mps", "alpha_deg", "arm1_deg"):
         got, span = _decode(payload, key, ch)
         want = nodes[ch].to_numpy(float)
         assert np.array_equal(np.isnan(got), np.isnan(want))       # nulls stay null
@@ -225,8 +225,8 @@ def test_clicking_a_run_draws_its_trajectory(page, report):
     nodes = report["traj"][report["traj"].key == row.key].sort_values("node")
     assert page.evaluate("tradespaceExplorer.state.trajectoryPoints") == len(nodes) == 21
     alt = page.evaluate("document.getElementById('trajectory').data[0].y")
-    span = nodes.alt_m.max() - nodes.alt_m.min()   # ≤ the channel's span over all runs
-    assert np.allclose(np.array(alt) * 1e3, nodes.alt_m, atol=max(span, 1.0) / 65534 + 1e-6)
+    span = nodes.alt_km.max() - nodes.alt_km.min()   # ≤ the channel's span over all runs
+    assert np.allclose(np.array(alt), nodes.alt_km, atol=max(span, 1e-3) / 65534 + 1e-9)
     # the controls panel has one line per arm of this 6-arm design, plus α and σ
     names = page.evaluate("document.getElementById('controls').data.map(t => t.name)")
     assert names == [f"arm{j}" for j in range(1, 7)] + ["α", "σ"]

@@ -17,7 +17,7 @@ from tradespace.validation import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
 ARROW = {"double": pa.float64(), "int32": pa.int32(), "bool": pa.bool_(),
-         "string": pa.string()}
+         "string": pa.string(), "dictionary": pa.dictionary(pa.int32(), pa.string())}
 #: a value no parameter accepts, per kind
 BAD = {"float": "text", "int": 2.5, "bool": "yes", "choice": 3, "band": [1, 2, 3]}
 

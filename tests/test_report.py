@@ -79,7 +79,7 @@ def fake_solve(params, warm=None, *, cache=None):
         "dv_plane_change_mps": pc130, "dv_plane_change_parking_mps": pcp,
         "savings_pct": 100 * (1 - dv / pc130), "savings_parking_pct": 100 * (1 - dv / pcp),
         "dv_mission_mps": dv + 300.0, "savings_mission_pct": 100 * (1 - (dv + 300) / pcp),
-        "max_q_kpa": 0.2 * di * (1 + _u(params, "qq")), "max_g": g, "peak_heat_w_cm2": heat,
+        "peak_dynamic_pressure_kpa": 0.2 * di * (1 + _u(params, "qq")), "peak_load_factor_g": g, "peak_heat_rate_w_cm2": heat,
         "heat_load_kj_cm2": load, "duration_s": 900.0 - 20 * di, "min_alt_km": 90.0 - di,
         "mid_alt_km": 95.0, "reint_max_defect": 1e-9, "reint_end_error": 1e-9,
     }
@@ -87,12 +87,12 @@ def fake_solve(params, warm=None, *, cache=None):
     t = np.linspace(0.0, run["duration_s"], n)
     s = np.sin(np.pi * t / t[-1])
     ctl = np.r_[np.full(n - 1, 1.0), np.nan]
-    traj = {"node": np.arange(n), "t_s": t, "alt_m": 130e3 - 40e3 * s,
+    traj = {"node": np.arange(n), "t_s": t, "alt_km": 130.0 - 40.0 * s,
             "lon_deg": np.linspace(0, 40, n), "lat_deg": di / 4 * (1 - np.cos(np.pi * t / t[-1])),
             "speed_mps": 7800 - 800 * t / t[-1], "fpa_deg": -2 * np.cos(np.pi * t / t[-1]),
             "heading_deg": np.linspace(0, di, n), "alpha_deg": 9.5 * ctl,
-            "bank_deg": 80 * ctl, "q_kpa": run["max_q_kpa"] * s, "heat_w_cm2": heat * s,
-            "g_load": g * s}
+            "bank_deg": 80 * ctl, "dynamic_pressure_kpa": run["peak_dynamic_pressure_kpa"] * s, "heat_rate_w_cm2": heat * s,
+            "load_factor_g": g * s}
     for k in range(1, 9):
         traj[f"arm{k}_deg"] = (70.0 if k in (1, 5) else 18.0) * ctl
     return {"run": run, "trajectory": traj, "warm": None}
@@ -169,7 +169,7 @@ def test_table3_equals_store(trade):
     data = load_study_data(study, store)
     ref = data.reference
     table = _csv(out / "tables" / "table3.csv")
-    cols = ["delta_i_target_deg", "max_q_kpa", "max_g", "peak_heat_w_cm2",
+    cols = ["delta_i_target_deg", "peak_dynamic_pressure_kpa", "peak_load_factor_g", "peak_heat_rate_w_cm2",
             "heat_load_kj_cm2", "duration_s"]
     assert list(table.columns) == cols
     want = ref.sort_values("delta_i_target_deg")[cols].reset_index(drop=True)
@@ -189,9 +189,9 @@ def test_table3_equals_store(trade):
 #: Brown & Chou, §IV text (savings at Δi = 5° and 10°, case 1) and Table 3; typed here
 #: from the paper (docs/validation.md §D), not taken from tradespace.report.paper.
 PUBLISHED = {
-    5.0: {"savings_pct": 24.0, "max_q_kpa": 0.685, "max_g": 0.157, "peak_heat_w_cm2": 54.76,
+    5.0: {"savings_pct": 24.0, "peak_dynamic_pressure_kpa": 0.685, "peak_load_factor_g": 0.157, "peak_heat_rate_w_cm2": 54.76,
           "heat_load_kj_cm2": 20.77, "duration_s": 802.0},
-    10.0: {"savings_pct": 36.0, "max_q_kpa": 2.292, "max_g": 0.524, "peak_heat_w_cm2": 101.76,
+    10.0: {"savings_pct": 36.0, "peak_dynamic_pressure_kpa": 2.292, "peak_load_factor_g": 0.524, "peak_heat_rate_w_cm2": 101.76,
            "heat_load_kj_cm2": 22.31, "duration_s": 590.7},
 }
 
@@ -210,8 +210,8 @@ def test_comparison_equals_store_and_paper(trade):
         expect = p["savings_pct"] if c.quantity.startswith("savings") else p[c.quantity]
         assert c.paper == expect
         assert c.difference_pct == pytest.approx(100 * (c.ours - c.paper) / c.paper)
-    assert set(comp.quantity) == {"savings_parking_pct", "savings_pct", "max_q_kpa", "max_g",
-                                  "peak_heat_w_cm2", "heat_load_kj_cm2", "duration_s"}
+    assert set(comp.quantity) == {"savings_parking_pct", "savings_pct", "peak_dynamic_pressure_kpa", "peak_load_factor_g",
+                                  "peak_heat_rate_w_cm2", "heat_load_kj_cm2", "duration_s"}
     # the module's table carries the same published numbers
     from tradespace.report.paper import PAPER_POINTS
 
@@ -290,17 +290,17 @@ def test_trajectory_heating_and_load_figures_plot_the_stored_nodes(figdata):
 
     fig = F.fig_trajectories(data)
     a_alt, a_gt, a_v, a_fpa = fig.axes[:4]
-    check(a_alt, "t_s", "alt_m", 1e3, "s", "km")
+    check(a_alt, "t_s", "alt_km", 1.0, "s", "km")
     check(a_gt, "lon_deg", "lat_deg", 1.0, "deg", "deg")
     check(a_v, "t_s", "speed_mps", 1e3, "s", "km/s")
     check(a_fpa, "t_s", "fpa_deg", 1.0, "s", "deg")
     plt.close(fig)
     fig = F.fig_heating(data)
-    check(fig.axes[0], "t_s", "heat_w_cm2", 1.0, "s", "W/cm²")
+    check(fig.axes[0], "t_s", "heat_rate_w_cm2", 1.0, "s", "W/cm²")
     plt.close(fig)
     fig = F.fig_loads(data)
-    check(fig.axes[0], "t_s", "q_kpa", 1.0, "s", "kPa")
-    check(fig.axes[1], "t_s", "g_load", 1.0, "s", "g")
+    check(fig.axes[0], "t_s", "dynamic_pressure_kpa", 1.0, "s", "kPa")
+    check(fig.axes[1], "t_s", "load_factor_g", 1.0, "s", "g")
     plt.close(fig)
 
 
@@ -363,7 +363,7 @@ def test_stored_sensitivity_file_is_read(trade, tmp_path):
         for di in (5.0, 10.0):
             rows.append({"variant": v, "description": v, "delta_i_target_deg": di,
                          "dv_total_mps": 500 * di * scale, "savings_parking_pct": 20 / scale,
-                         "max_q_kpa": di * scale, "max_g": 0.1 * di, "peak_heat_w_cm2": 9 * di,
+                         "peak_dynamic_pressure_kpa": di * scale, "peak_load_factor_g": 0.1 * di, "peak_heat_rate_w_cm2": 9 * di,
                          "heat_load_kj_cm2": 20.0, "duration_s": 800.0,
                          "created_at": "2025-01-01T00:00:00+00:00"})
     pd.DataFrame(rows).to_csv(out / "sensitivity.csv", index=False)
@@ -371,7 +371,7 @@ def test_stored_sensitivity_file_is_read(trade, tmp_path):
     assert result.sensitivity and "sensitivity" in result.figures
     summ = _csv(out / "tables" / "sensitivity_summary.csv")
     nn = summ[summ.variant == "no_nose"].iloc[0]
-    assert nn.max_q_kpa == pytest.approx(-20.0)            # mean change vs baseline, %
+    assert nn.peak_dynamic_pressure_kpa == pytest.approx(-20.0)            # mean change vs baseline, %
     md = (out / "index.md").read_text(encoding="utf-8")
     assert "no_nose" in md
     # its baseline is not the stored result: the report says the file is out of date
@@ -448,8 +448,8 @@ def test_tiny_real_study_end_to_end(tmp_path):
     assert (runs.status == "ok").all()
     t3 = _csv(tmp_path / "out" / "tables" / "table3.csv")
     want = runs.sort_values("delta_i_target_deg")
-    np.testing.assert_array_equal(t3.peak_heat_w_cm2.to_numpy(),
-                                  want.peak_heat_w_cm2.to_numpy())
+    np.testing.assert_array_equal(t3.peak_heat_rate_w_cm2.to_numpy(),
+                                  want.peak_heat_rate_w_cm2.to_numpy())
     comp = _csv(tmp_path / "out" / "tables" / "comparison.csv")
     assert set(comp.delta_i_target_deg) == {5.0}
     for f in ("dv_vs_di", "trajectories", "heating", "controls"):

@@ -140,8 +140,8 @@ def _sensitivity_rows(study_name: str) -> pd.DataFrame:
             rows.append({"variant": v, "description": v, "delta_i_target_deg": di,
                          "dv_total_mps": 500 * di * scale, "dv_deorbit_mps": 250 * di,
                          "dv_recirc_mps": 250 * di * scale,
-                         "savings_parking_pct": 20 / scale, "max_q_kpa": di * scale,
-                         "max_g": 0.1 * di, "peak_heat_w_cm2": 9 * di,
+                         "savings_parking_pct": 20 / scale, "peak_dynamic_pressure_kpa": di * scale,
+                         "peak_load_factor_g": 0.1 * di, "peak_heat_rate_w_cm2": 9 * di,
                          "heat_load_kj_cm2": 20.0, "duration_s": 800.0, "study": study_name,
                          "created_at": "2025-01-01T00:00:00+00:00"})
     return pd.DataFrame(rows)

@@ -35,7 +35,7 @@ def limit_solver(params, warm=None, *, cache=None):
     whose limit is below it fails as infeasible (results null, like a failed row)."""
     out = closed_form_solve(params, warm, cache=cache)
     q = 10.0 * params["delta_i_target_deg"] / math.sqrt(params["nose_radius_m"])
-    out.run.update(peak_heat_w_cm2=q, dv_total_mps=out.run["dv_total_mps"]
+    out.run.update(peak_heat_rate_w_cm2=q, dv_total_mps=out.run["dv_total_mps"]
                    * (1 + 0.2 * params["nose_radius_m"]))
     limit = params.get("max_heat_rate_w_cm2")
     if limit is not None and q > limit:
@@ -151,8 +151,8 @@ def test_pareto_front_on_a_bound_is_flagged(tmp_path):
     def solver(params, warm=None, *, cache=None):
         out = closed_form_solve(params, warm, cache=cache)
         L, m = params["arm_length_m"], params["mass_kg"]
-        out.run.update(dv_total_mps=2000 - 100 * L + 0.1 * m, peak_heat_w_cm2=50 + m / 100,
-                       max_g=1.0 + m / 1000, heat_load_kj_cm2=10 + m / 100)
+        out.run.update(dv_total_mps=2000 - 100 * L + 0.1 * m, peak_heat_rate_w_cm2=50 + m / 100,
+                       peak_load_factor_g=1.0 + m / 1000, heat_load_kj_cm2=10 + m / 100)
         return out
 
     run_study(study, tmp_path / "store", executor="serial", solver=solver)

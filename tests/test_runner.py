@@ -390,7 +390,7 @@ def odd_output_solve(params, warm=None, *, cache=None):
     out = closed_form_solve(params, warm)
     out.run["dv_new_metric_mps"] = 12.5
     if di(params) == 2:
-        out.trajectory["alt_m"] = out.trajectory["alt_m"][:-1]
+        out.trajectory["alt_km"] = out.trajectory["alt_km"][:-1]
     if di(params) == 3:
         out.run["status"] = "converged"
     return out

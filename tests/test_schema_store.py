@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 UNIT_SUFFIXES = {"_deg": "deg", "_m": "m", "_km": "km", "_kg": "kg", "_mps": "m/s", "_s": "s",
                  "_kpa": "kPa", "_w_cm2": "W/cm^2", "_kj_cm2": "kJ/cm^2", "_pct": "%",
                  "_g": "g", "_deg_s": "deg/s"}
-NO_SUFFIX_WITH_UNIT = {"g_load"}  # the contract's name for the load factor [g]
+NO_SUFFIX_WITH_UNIT = {"load_factor_g"}  # the contract's name for the load factor [g]
 
 
 # ---------------------------------------------------------------- registry and docs
@@ -68,18 +68,18 @@ def test_contract_columns_present():
               "status", "solver_status", "iterations", "solve_s", "warm_start_from",
               "delta_i_deg", "dv_deorbit_mps", "dv_recirc_mps", "dv_total_mps",
               "dv_plane_change_mps", "plane_change_alt_km", "savings_pct", "dv_mission_mps",
-              "max_q_kpa", "max_g", "peak_heat_w_cm2", "heat_load_kj_cm2", "duration_s",
+              "peak_dynamic_pressure_kpa", "peak_load_factor_g", "peak_heat_rate_w_cm2", "heat_load_kj_cm2", "duration_s",
               "min_alt_km", "code_version", "model_version", "started_at", "finished_at"}
     assert design <= runs
     traj = sch.trajectory_schema(8).names
-    assert traj[:11] == ["key", "node", "t_s", "alt_m", "lon_deg", "lat_deg", "speed_mps",
+    assert traj[:11] == ["key", "node", "t_s", "alt_km", "lon_deg", "lat_deg", "speed_mps",
                          "fpa_deg", "heading_deg", "alpha_deg", "bank_deg"]
     assert traj[11:19] == [f"arm{j}_deg" for j in range(1, 9)]
-    assert traj[19:] == ["q_kpa", "heat_w_cm2", "g_load"]
+    assert traj[19:] == ["dynamic_pressure_kpa", "heat_rate_w_cm2", "load_factor_g"]
 
 
 def test_field_metadata():
-    f = sch.runs_schema().field("peak_heat_w_cm2")
+    f = sch.runs_schema().field("peak_heat_rate_w_cm2")
     assert f.metadata[b"unit"] == b"W/cm^2" and b"Sutton" in f.metadata[b"description"]
     assert sch.runs_schema().metadata[b"tradespace.table"] == b"runs"
 
@@ -96,7 +96,7 @@ def _row(key: str, status: str = "ok", dv: float = 100.0, t: float | None = None
 
 
 def _traj(n_arms: int = 8, n: int = 11) -> dict:
-    tr = {"node": np.arange(n), "t_s": np.linspace(0, 100, n), "alt_m": np.full(n, 8e4),
+    tr = {"node": np.arange(n), "t_s": np.linspace(0, 100, n), "alt_km": np.full(n, 80.0),
           "alpha_deg": np.append(np.full(n - 1, 9.0), np.nan)}
     for j in range(1, n_arms + 1):
         tr[f"arm{j}_deg"] = np.append(np.full(n - 1, 18.0), np.nan)
@@ -320,6 +320,6 @@ def test_query_runs(tmp_path):
 
 
 def test_format_run_has_units(tmp_path):
-    text = format_run("s", _row("k", dv=1234.5, peak_heat_w_cm2=210.0), 11)
+    text = format_run("s", _row("k", dv=1234.5, peak_heat_rate_w_cm2=210.0), 11)
     assert "dv_total_mps" in text and "1234.5 m/s" in text and "210 W/cm^2" in text
     assert "trajectory: 11 nodes" in text

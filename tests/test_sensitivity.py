@@ -43,12 +43,12 @@ def test_sensitivity_baseline_equals_store_with_a_heat_rate_limit(tmp_path):
     data = load_study_data(study, tmp_path / "store")
     row = data.ok.iloc[0]
     # the limit binds: the stored peak is at the limit (nodes; dense ≤ 0.5 % above)
-    assert row.peak_heat_w_cm2 == pytest.approx(72.0, rel=5e-3)
+    assert row.peak_heat_rate_w_cm2 == pytest.approx(72.0, rel=5e-3)
     baseline = tuple(v for v in VARIANTS if v.name == "baseline")
     frame = measure_sensitivity(data, tmp_path / "out", variants=baseline, log=lambda *_: None)
     b = frame[frame.variant == "baseline"].iloc[0]
     assert bool(b.success)
-    for col in ("dv_total_mps", "delta_i_deg", "peak_heat_w_cm2", "heat_load_kj_cm2"):
+    for col in ("dv_total_mps", "delta_i_deg", "peak_heat_rate_w_cm2", "heat_load_kj_cm2"):
         assert b[col] == pytest.approx(float(row[col]), rel=1e-6), col
     assert not math.isnan(b.dv_total_mps)
 

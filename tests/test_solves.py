@@ -140,13 +140,13 @@ def test_warm_start_from_a_stored_trajectory(tmp_path, scratch):
     traj = store.read_trajectory("w", row.key).sort_values("node")
     assert len(traj) == 51
     # the stored peaks are never below a stored node
-    assert row.max_g >= traj.g_load.max() and row.max_q_kpa >= traj.q_kpa.max()
-    assert row.peak_heat_w_cm2 >= traj.heat_w_cm2.max()
+    assert row.peak_load_factor_g >= traj.load_factor_g.max() and row.peak_dynamic_pressure_kpa >= traj.dynamic_pressure_kpa.max()
+    assert row.peak_heat_rate_w_cm2 >= traj.heat_rate_w_cm2.max()
     params = dict(s.jobs[0].params)
     # the mapping back is lossless: the nodes and controls, rebuilt here from the
     # stored columns (degrees, altitude above R)
     w = warm_from_trajectory(traj)
-    X = np.column_stack([traj.alt_m + R, np.radians(traj.lon_deg), np.radians(traj.lat_deg),
+    X = np.column_stack([traj.alt_km * 1e3 + R, np.radians(traj.lon_deg), np.radians(traj.lat_deg),
                          traj.speed_mps, np.radians(traj.fpa_deg),
                          np.radians(traj.heading_deg)])
     U = np.radians(np.column_stack([traj[f"arm{j}_deg"] for j in range(1, 9)]
@@ -160,7 +160,7 @@ def test_warm_start_from_a_stored_trajectory(tmp_path, scratch):
     assert warm.run["dv_total_mps"] == pytest.approx(row.dv_total_mps, rel=1e-7)
     assert warm.run["delta_i_deg"] == pytest.approx(10.0, abs=1e-6)
     assert 0 < warm.run["iterations"] < row.iterations
-    np.testing.assert_allclose(warm.trajectory["alt_m"], traj["alt_m"], atol=1.0)  # m
+    np.testing.assert_allclose(warm.trajectory["alt_km"], traj["alt_km"], atol=1e-3)  # 1 m
 
 
 def test_interface_alt_max_km_bounds_entry_and_exit(scratch):
@@ -215,7 +215,7 @@ def test_run_and_trajectory_columns_are_the_physics(case2_free):
     n = sol.X.shape[0]
     assert all(len(v) == n for v in tr.values())
     np.testing.assert_array_equal(tr["node"], np.arange(n))
-    np.testing.assert_allclose(tr["alt_m"], sol.X[:, 0] - R, rtol=1e-15)
+    np.testing.assert_allclose(tr["alt_km"], (sol.X[:, 0] - R) / 1e3, rtol=1e-15)
     np.testing.assert_allclose(tr["heading_deg"], np.degrees(sol.X[:, 5]), rtol=1e-12)
     np.testing.assert_allclose(tr["fpa_deg"], np.degrees(sol.X[:, 4]), rtol=1e-12)
     for j in range(8):
@@ -227,8 +227,8 @@ def test_run_and_trajectory_columns_are_the_physics(case2_free):
         assert math.isnan(tr[c][-1])
     rho = EARTH.rho_sl * np.exp(-(sol.X[:, 0] - R) / EARTH.scale_height)
     v = sol.X[:, 3]
-    np.testing.assert_allclose(tr["q_kpa"], 0.5 * rho * v**2 / 1e3, rtol=1e-12)
-    np.testing.assert_allclose(tr["heat_w_cm2"],
+    np.testing.assert_allclose(tr["dynamic_pressure_kpa"], 0.5 * rho * v**2 / 1e3, rtol=1e-12)
+    np.testing.assert_allclose(tr["heat_rate_w_cm2"],
                                1.83e-4 * np.sqrt(rho / 0.5) * v**3 / 1e4, rtol=1e-12)
     # the warm start of the row is the solution itself
     w = warm_from_trajectory(pd.DataFrame(tr))
@@ -242,7 +242,7 @@ def test_solve_job_failures_become_failed_rows(scratch):
     assert bad.run["status"] == "failed" and bad.run["solver_status"] == "error"
     assert "ValueError" in bad.run["message"] and "exactly one of" in bad.run["message"]
     assert bad.trajectory is None and bad.warm is None
-    assert all(math.isnan(bad.run[k]) for k in ("dv_total_mps", "max_g", "savings_pct"))
+    assert all(math.isnan(bad.run[k]) for k in ("dv_total_mps", "peak_load_factor_g", "savings_pct"))
     short = solve_job(_case2(mode="max_ld", max_iter=3, n_intervals=10), cache=scratch)
     assert short.run["status"] == "failed"
     assert short.run["solver_status"] != "Solve_Succeeded"

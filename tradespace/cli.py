@@ -359,7 +359,7 @@ def _plain(v):
 
 
 _DEFAULT_COLUMNS = ("key", "status", "dv_total_mps", "savings_pct", "savings_parking_pct",
-                    "peak_heat_w_cm2", "max_g", "iterations", "solve_s", "warm_start_from")
+                    "peak_heat_rate_w_cm2", "peak_load_factor_g", "iterations", "solve_s", "warm_start_from")
 
 
 @app.command("query")

@@ -42,6 +42,10 @@ MAX_ARMS = 24
 SECTIONS = ("vehicle", "mission", "solver")
 #: Parameters of which a study sets exactly one.
 TARGETS = ("delta_i_target_deg", "heading_target_deg")
+#: Pressure rules of the Newtonian panels (keys of ``tradespace.aero.PRESSURE_RULES``).
+PRESSURE_RULE_CHOICES = ("newtonian", "paper_literal")
+#: Named Sutton–Graves constants (keys of ``tradespace.heating.SUTTON_GRAVES_K``).
+HEATING_CONSTANT_CHOICES = ("paper", "sutton_graves_1971")
 #: Midpoint band limits [km]: the band must lie between these altitudes.
 BAND_LIMITS_KM = (20.0, INTERFACE_ALT_M / 1e3)
 
@@ -91,6 +95,17 @@ def _bool_check(field, value):
     return value
 
 
+def _unset_as_null(check, unset_value):
+    """``check`` that also accepts "none" and stores ``unset_value`` as None (unset)."""
+    def wrapped(field, value):
+        if _is_unset(value):
+            return None
+        v = check(field, value)
+        same = (v is unset_value) if isinstance(unset_value, bool) else (v == unset_value)
+        return None if same else v
+    return wrapped
+
+
 def _band_check(field, value):
     """A midpoint altitude band [min_km, max_km] inside BAND_LIMITS_KM, or "none"."""
     if _is_unset(value):
@@ -108,8 +123,9 @@ def _band_check(field, value):
 
 # ---------------------------------------------------------------- the registry
 
-#: Value kinds and the Arrow type of their runs column(s).
-KINDS = {"float": "double", "int": "int32", "bool": "bool", "choice": "string",
+#: Value kinds and the Arrow type of their runs column(s) ("dictionary": dictionary<int32,
+#: string>, schema 2).
+KINDS = {"float": "double", "int": "int32", "bool": "bool", "choice": "dictionary",
          "band": "double"}
 
 
@@ -150,9 +166,9 @@ class Param:
     key_when_unset: bool = True
     #: the runs columns of a band parameter (lower and upper edge) with descriptions
     band_columns: tuple[tuple[str, str], ...] = ()
-    #: choice kind: the choice that means "unset" (stored and keyed as null, so a
-    #: parameter added later with its old meaning as this choice changed no key)
-    unset_value: str | None = None
+    #: the value that means "unset" (choice, bool or float kinds): stored and keyed as
+    #: null, so a parameter added later with its old meaning as this value changed no key
+    unset_value: Any = None
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -171,7 +187,11 @@ class Param:
         if self.kind == "choice":
             return _choice_check(self.choices, self.unset_value)
         if self.kind == "bool":
-            return _bool_check
+            return _bool_check if self.unset_value is None else _unset_as_null(
+                _bool_check, self.unset_value)
+        if self.kind == "float" and self.unset_value is not None:
+            return _unset_as_null(_float_check(self.lo, self.hi, self.lo_open, self.unit,
+                                               True), float(self.unset_value))
         return _band_check
 
     @property
@@ -265,6 +285,27 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
            "limit: each arm's deflection changes between consecutive intervals by at most "
            "this rate × the interval duration t_f/N (null = no limit).", lo_open=True,
            optional=True, key_when_unset=False),
+    # modelling options (docs/model.md §8): unset = today's model, so no key changed
+    Param("nose_drag", "vehicle", "bool", "", None, "true or false; true (the default) is "
+          "stored as null", "Modelling option: include the Newtonian hemisphere nose drag "
+          "ΔC_D = (C_p,max/2) π r_n²/S (unset = true; false: shell panels only).",
+          optional=True, key_when_unset=False, unset_value=True),
+    _float("cp_max", "vehicle", "", None, 1, 2, "Modelling option: the Newtonian pressure "
+           "coefficient C_p,max (unset = 2, Table 2; 1.83937 is modified Newtonian for "
+           "γ = 1.4); 2 is stored as null.", lo_open=True, optional=True,
+           key_when_unset=False, unset_value=2.0),
+    Param("pressure_rule", "vehicle", "choice", "", None,
+          f'one of {list(PRESSURE_RULE_CHOICES)}; "newtonian" is stored as null',
+          "Modelling option: the panel pressure in eqs. (3)–(5): `newtonian` (unset, "
+          "C_p,max cos²η) or `paper_literal` (the printed integrand, C_p,max cos⁴η).",
+          choices=PRESSURE_RULE_CHOICES, optional=True, key_when_unset=False,
+          unset_value="newtonian"),
+    Param("heating_constant", "vehicle", "choice", "", None,
+          f'one of {list(HEATING_CONSTANT_CHOICES)}; "paper" is stored as null',
+          "Modelling option: the Sutton–Graves constant k of the heat rate (eq. 29): `paper` "
+          "(unset, 1.83e-4) or `sutton_graves_1971` (1.7415e-4). q̇, the heat load and their "
+          "limits scale exactly with k.", choices=HEATING_CONSTANT_CHOICES, optional=True,
+          key_when_unset=False, unset_value="paper"),
     Param("n_intervals", "solver", "int", "", 50, "an integer in [10, 200]",
           "Number of multiple-shooting intervals.", lo=10, hi=200),
     Param("multistart", "solver", "bool", "", False, "true or false",
@@ -355,7 +396,8 @@ def parameter_table(section: str) -> list[str]:
 
 
 _SECTION_TITLES = {
-    "vehicle": "`[vehicle]`: the aeroshell (docs/model.md §2–§3)",
+    "vehicle": "`[vehicle]`: the aeroshell and its modelling options (docs/model.md §2–§3, "
+               "§8)",
     "mission": "`[mission]`: target, mode, objective, limits (docs/model.md §5–§7)",
     "solver": "`[solver]`: transcription, bands and effort (docs/model.md §6)",
 }

@@ -2,10 +2,15 @@
 
 Each column of the two tables of a study's store (``runs`` and ``trajectories``,
 described in ``docs/database.md``) is defined once here: name (with its unit in the name, e.g.
-``peak_heat_w_cm2``), Arrow type, unit and description. The Parquet schemas, the
+``peak_heat_rate_w_cm2``), Arrow type, unit and description. The Parquet schemas, the
 Parquet field metadata (``unit``, ``description``) and ``docs/database.md`` are all
 generated from this registry, so they cannot drift apart. The parameter and effort
 columns come from the study-parameter registry (:mod:`tradespace.parameters`).
+
+Naming rule (schema 2): a trajectory node quantity is ``Q``, its peak in ``runs`` is
+``peak_Q``, its minimum ``min_Q``, and a design-limit parameter on it ``max_Q``. Tables
+written by an older schema are brought to this one by :func:`migrate` (the renames are
+:data:`RENAMES`).
 
 Regenerate the docs with ``python -m tradespace.schema > docs/database.md`` (a test
 checks that the committed file equals :func:`database_markdown`).
@@ -16,11 +21,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import pyarrow as pa
+import pyarrow.compute as pc
 
 from .parameters import KINDS, MAX_ARMS, PARAMS
 
-#: Version of the table layout; written into the Parquet schema metadata.
-SCHEMA_VERSION = "1"
+#: Version of the table layout; written into the Parquet schema metadata
+#: (``tradespace.schema_version``). History: "1" (first layout), "2" (one name per
+#: quantity, dictionary-typed choices, failed rows without results, provenance).
+SCHEMA_VERSION = "2"
+
+
+class SchemaError(ValueError):
+    """A table this code cannot bring to the current schema: written by a newer schema
+    version, or carrying columns this version does not know."""
 
 #: Groups of runs columns, in display order, with a heading for the docs.
 GROUPS = {
@@ -28,7 +41,9 @@ GROUPS = {
     "parameter": "Job parameters (the canonical parameters the key is computed from)",
     "effort": "Effort limits (recorded, but not part of the key)",
     "solver": "Solver record",
-    "result": "Results (null when the job failed)",
+    "result": "Results (null when the job failed; every null result has its reason in "
+              "`null_reason`)",
+    "diagnostic": "Diagnostics of a failed job's best iterate (null for ok rows)",
     "provenance": "Provenance",
     "trajectory": "Trajectory columns",
 }
@@ -62,8 +77,11 @@ class Column:
 
 
 F64, I32, STR, BOOL = pa.float64(), pa.int32(), pa.string(), pa.bool_()
+#: Fixed-choice columns (status, mode, objective, solver_status and every choice
+#: parameter): dictionary-encoded strings (pandas reads them as categoricals).
+DICT = pa.dictionary(pa.int32(), pa.string())
 TIMESTAMP = pa.timestamp("us", tz="UTC")
-_ARROW = {"double": F64, "int32": I32, "bool": BOOL, "string": STR}
+_ARROW = {"double": F64, "int32": I32, "bool": BOOL, "string": STR, "dictionary": DICT}
 
 #: Order of the parameter and effort columns in stored tables, as first written (so that
 #: existing stores keep an equal schema); a parameter added to the registry and not
@@ -106,11 +124,17 @@ RUNS_COLUMNS: tuple[Column, ...] = (
        "canonical JSON, exactly as passed to the solver.", "parameter"),
     *_parameter_columns("effort"),
     # solver record
-    _c("status", STR, "", "`ok` or `failed`. A failed job is a row, never a missing row.",
-       "solver"),
-    _c("solver_status", STR, "", "Solver return status (IPOPT's, or `exception`, `timeout`, "
+    _c("status", DICT, "", "`ok` or `failed`. A failed job is a row, never a missing row; "
+       "its result columns are null (its best iterate, where kept, is in the `best_iterate_*` "
+       "columns).", "solver"),
+    _c("solver_status", DICT, "", "Solver return status (IPOPT's, or `exception`, `timeout`, "
        "`crashed`, `invalid_output` from the runner).", "solver"),
     _c("message", STR, "", "Human-readable outcome; for a failure, its reason.", "solver"),
+    _c("null_reason", STR, "", "Why result columns are null, as `columns: reason` parts "
+       "joined by `; ` (e.g. `dv_mission_mps, savings_mission_pct: entry conic apoapsis 83.2 "
+       "km is below the parking orbit 500.0 km: no coasting arc from it`; for a failed row "
+       "`all results: job failed (SOLVER_STATUS): MESSAGE`). Null when no result is null. "
+       "The one place a null result's reason is recorded.", "solver"),
     _c("iterations", I32, "", "IPOPT iterations of the recorded solve.", "solver"),
     _c("solve_s", F64, "s", "Wall time of the solve call (solver build excluded).", "solver"),
     _c("build_s", F64, "s", "Wall time spent building the solver for this job (0 when the "
@@ -148,12 +172,15 @@ RUNS_COLUMNS: tuple[Column, ...] = (
        "orbit (docs/model.md §5).", "result"),
     _c("savings_mission_pct", F64, "%", "1 − dv_mission_mps / dv_plane_change_parking_mps, in "
        "percent.", "result"),
-    _c("max_q_kpa", F64, "kPa", "Maximum dynamic pressure ½ρV² (Table 3).", "result"),
-    _c("max_g", F64, "g", "Maximum aerodynamic load factor |L, D, Y| / (m g_SL) (Table 3), "
-       "over the dense re-integration (both sides of every control switch) and the stored "
-       "nodes: never below a trajectory node's g_load.", "result"),
-    _c("peak_heat_w_cm2", F64, "W/cm^2", "Peak Sutton–Graves stagnation-point heat rate "
-       "(eq. 29, Table 3).", "result"),
+    _c("peak_dynamic_pressure_kpa", F64, "kPa", "Peak dynamic pressure ½ρV² (Table 3), over "
+       "the dense re-integration and the stored nodes: never below a trajectory node's "
+       "dynamic_pressure_kpa.", "result"),
+    _c("peak_load_factor_g", F64, "g", "Peak aerodynamic load factor |L, D, Y| / (m g_SL) "
+       "(Table 3), over the dense re-integration (both sides of every control switch) and the "
+       "stored nodes: never below a trajectory node's load_factor_g.", "result"),
+    _c("peak_heat_rate_w_cm2", F64, "W/cm^2", "Peak Sutton–Graves stagnation-point heat rate "
+       "(eq. 29, Table 3), over the dense re-integration and the stored nodes: never below a "
+       "trajectory node's heat_rate_w_cm2.", "result"),
     _c("heat_load_kj_cm2", F64, "kJ/cm^2", "Integrated stagnation-point heat load ∫q̇ dt "
        "(Table 3).", "result"),
     _c("duration_s", F64, "s", "Skip duration t_f − t_0 (Table 3).", "result"),
@@ -181,11 +208,29 @@ RUNS_COLUMNS: tuple[Column, ...] = (
        "result"),
     _c("sizing_iterations", F64, "", "Solves of the mass ↔ heat-load fixed point (null "
        "unless sized).", "result"),
+    # diagnostics of a failed job's best iterate
+    *(_c(f"best_iterate_{name}", F64, unit, f"Failed job: `{name}` of the best iterate the "
+         "solver returned (not a result; null for ok rows and when no iterate was kept).",
+         "diagnostic") for name, unit in (
+        ("delta_i_deg", "deg"), ("dv_total_mps", "m/s"),
+        ("peak_dynamic_pressure_kpa", "kPa"), ("peak_load_factor_g", "g"),
+        ("peak_heat_rate_w_cm2", "W/cm^2"), ("heat_load_kj_cm2", "kJ/cm^2"))),
     # provenance
     _c("model_version", STR, "", "Model version the key was computed with "
        "(`tradespace.study.MODEL_VERSION`).", "provenance"),
     _c("code_version", STR, "", "Package version and git commit of the code that ran the "
        "job.", "provenance"),
+    _c("versions_json", STR, "", "Library versions of the process that solved the job, as "
+       "JSON: `tradespace`, `casadi`, `ipopt` (the IPOPT library CasADi loads, from its "
+       "`GetIpoptVersion`), `numpy`, `python` (those the solver reports; else those of the "
+       "process that recorded the row).", "provenance"),
+    _c("solver_options_json", STR, "", "Solver options that shape the answer, as JSON: "
+       "transcription (`n_intervals`, `substeps`, `smoothing`), strategy (`multistart`, "
+       "`target_tol_deg`, `warm_duals`, `one_solver`), the IPOPT options (`tol`, "
+       "`acceptable_tol`, `max_iter`, `max_wall_time`, ...) and the re-integration tolerances "
+       "(null for a solver that reports none).", "provenance"),
+    _c("study_hash", STR, "", "SHA-256 (hex) of the study file the run was started from "
+       "(`Study.source_hash`).", "provenance"),
     _c("started_at", TIMESTAMP, "", "UTC time the recorded attempt started.", "provenance"),
     _c("finished_at", TIMESTAMP, "", "UTC time the row was recorded; when two rows share a key "
        "the later one wins.", "provenance"),
@@ -195,14 +240,21 @@ RUNS_COLUMNS: tuple[Column, ...] = (
        "column for, as JSON (null if none).", "provenance"),
 )
 
-#: Solver result fields that map one to one onto float columns of ``runs``.
+#: The result columns of ``runs`` (the "result" group; solver result fields that map one
+#: to one onto float columns): all null in a failed row.
 RESULT_FIELDS: tuple[str, ...] = tuple(c.name for c in RUNS_COLUMNS if c.group == "result")
+#: Best-iterate diagnostic column → the result it keeps for a failed row.
+BEST_ITERATE: dict[str, str] = {c.name: c.name.removeprefix("best_iterate_")
+                                for c in RUNS_COLUMNS if c.group == "diagnostic"}
+#: Result columns that are null by design unless the job sizes its mass.
+SIZED_ONLY: tuple[str, ...] = ("payload_fraction", "mass_arms_kg", "mass_fabric_kg",
+                               "mass_nose_tps_kg", "mass_actuators_kg", "sizing_iterations")
 
 _TRAJ_HEAD: tuple[Column, ...] = (
     _c("key", STR, "", "Job key (joins `runs.key`).", "trajectory"),
     _c("node", I32, "", "Node index 0 … n_intervals.", "trajectory"),
     _c("t_s", F64, "s", "Time since the entry interface.", "trajectory"),
-    _c("alt_m", F64, "m", "Altitude above the spherical Earth r − R.", "trajectory"),
+    _c("alt_km", F64, "km", "Altitude above the spherical Earth r − R.", "trajectory"),
     _c("lon_deg", F64, "deg", "Longitude θ.", "trajectory"),
     _c("lat_deg", F64, "deg", "Latitude φ.", "trajectory"),
     _c("speed_mps", F64, "m/s", "Earth-relative speed V.", "trajectory"),
@@ -214,9 +266,11 @@ _TRAJ_HEAD: tuple[Column, ...] = (
        "last node).", "trajectory"),
 )
 _TRAJ_TAIL: tuple[Column, ...] = (
-    _c("q_kpa", F64, "kPa", "Dynamic pressure ½ρV².", "trajectory"),
-    _c("heat_w_cm2", F64, "W/cm^2", "Sutton–Graves stagnation-point heat rate.", "trajectory"),
-    _c("g_load", F64, "g", "Aerodynamic load factor |L, D, Y| / (m g_SL).", "trajectory"),
+    _c("dynamic_pressure_kpa", F64, "kPa", "Dynamic pressure ½ρV².", "trajectory"),
+    _c("heat_rate_w_cm2", F64, "W/cm^2", "Sutton–Graves stagnation-point heat rate.",
+       "trajectory"),
+    _c("load_factor_g", F64, "g", "Aerodynamic load factor |L, D, Y| / (m g_SL).",
+       "trajectory"),
 )
 _ARM_DESCRIPTION = ("Deflection u_{j} of arm {j} from the shell axis on the interval starting "
                     "at the node (null at the last node, and for arms beyond the job's "
@@ -258,18 +312,286 @@ def n_arm_columns_of(schema: pa.Schema) -> int:
     return sum(1 for n in schema.names if n.startswith("arm") and n.endswith("_deg"))
 
 
+# ---------------------------------------------------------------- failed rows, null reasons
+
+def _is_null(v) -> bool:
+    return v is None or (isinstance(v, float) and v != v)
+
+
+def failed_row_results(row: dict) -> dict:
+    """Apply the failed-row rule to a runs row (in place, and returned): a row whose
+    ``status`` is not ``ok`` keeps its best iterate only in the ``best_iterate_*``
+    diagnostic columns (:data:`BEST_ITERATE`), and every result column is null."""
+    if row.get("status") == "ok":
+        return row
+    for diag, src in BEST_ITERATE.items():
+        v = row.get(src)
+        row[diag] = None if _is_null(v) else float(v)
+    for name in RESULT_FIELDS:
+        row[name] = None
+    return row
+
+
+#: Reason of a null result that the solver did not explain.
+UNEXPLAINED = "not reported by the solver"
+
+
+def null_reason(row, reasons=None, *, unexplained: str = UNEXPLAINED) -> str | None:
+    """The ``null_reason`` of a runs row (a mapping of column → value).
+
+    A failed row: ``all results: job failed (SOLVER_STATUS): MESSAGE``. An ok row: one
+    ``columns: reason`` part per distinct reason of its null result columns, the reason
+    from ``reasons`` (column → text, as the solver gives it), else ``mass_model is
+    fixed (not sized)`` for the sizing columns, else ``unexplained``. None when no
+    result column is null."""
+    if row.get("status") != "ok":
+        status = row.get("solver_status") or "unknown"
+        return f"all results: job failed ({status}): {row.get('message') or 'no message'}"
+    reasons = reasons or {}
+    sized = row.get("mass_model") == "sized"
+    parts: dict[str, list[str]] = {}
+    for name in RESULT_FIELDS:
+        if not _is_null(row.get(name)):
+            continue
+        why = reasons.get(name)
+        if not why:
+            why = ("mass_model is fixed (not sized)" if name in SIZED_ONLY and not sized
+                   else unexplained)
+        parts.setdefault(why, []).append(name)
+    if not parts:
+        return None
+    return "; ".join(f"{', '.join(cols)}: {why}" for why, cols in parts.items())
+
+
+# ---------------------------------------------------------------- migration
+
+#: Column renames from schema 1 to schema 2, by table kind (old → new).
+RENAMES: dict[str, dict[str, str]] = {
+    "runs": {"max_q_kpa": "peak_dynamic_pressure_kpa", "max_g": "peak_load_factor_g",
+             "peak_heat_w_cm2": "peak_heat_rate_w_cm2"},
+    "trajectories": {"q_kpa": "dynamic_pressure_kpa", "heat_w_cm2": "heat_rate_w_cm2",
+                     "g_load": "load_factor_g", "alt_m": "alt_km"},
+}
+RENAMES["history"] = RENAMES["runs"]
+
+#: Columns a schema-1 table may hold (arm columns ``armN_deg`` besides, for trajectories).
+_V1_COLUMNS: dict[str, tuple[str, ...]] = {
+    "runs": (
+        "key", "study", "mode", "delta_i_target_deg", "heading_target_deg", "n_arms",
+        "arm_length_m", "nose_radius_m", "mass_kg", "mid_alt_min_km", "mid_alt_max_km",
+        "n_intervals", "multistart", "arm_band_deg", "alpha_band_deg", "bank_band_deg",
+        "parking_alt_km", "objective", "interface_alt_max_km", "max_heat_rate_w_cm2",
+        "max_dynamic_pressure_kpa", "max_load_factor_g", "max_heat_load_kj_cm2",
+        "mass_model", "payload_mass_kg", "max_arm_rate_deg_s", "params_json", "max_iter",
+        "max_wall_s", "status", "solver_status", "message", "iterations", "solve_s",
+        "build_s", "wall_s", "warm_start_from", "attempts", "retry_reason", "worker",
+        "delta_i_deg", "heading_f_deg", "dv_deorbit_mps", "dv_recirc_mps", "dv_total_mps",
+        "plane_change_alt_km", "dv_plane_change_mps", "dv_plane_change_parking_mps",
+        "savings_pct", "savings_parking_pct", "dv_mission_mps", "savings_mission_pct",
+        "max_q_kpa", "max_g", "peak_heat_w_cm2", "heat_load_kj_cm2", "duration_s",
+        "min_alt_km", "mid_alt_km", "reint_max_defect", "reint_end_error", "entry_mass_kg",
+        "payload_fraction", "mass_arms_kg", "mass_fabric_kg", "mass_nose_tps_kg",
+        "mass_actuators_kg", "sizing_iterations", "model_version", "code_version",
+        "started_at", "finished_at", "has_trajectory", "extra_json"),
+    "trajectories": (
+        "key", "node", "t_s", "alt_m", "lon_deg", "lat_deg", "speed_mps", "fpa_deg",
+        "heading_deg", "alpha_deg", "bank_deg", "q_kpa", "heat_w_cm2", "g_load"),
+}
+_V1_COLUMNS["history"] = _V1_COLUMNS["runs"]
+
+#: Why each schema-1 name changed (docs/database.md, "Changes in schema 2").
+_RENAME_WHY = {
+    "max_q_kpa": "a peak in runs is `peak_Q` of its trajectory quantity `Q`; `max_Q` is "
+                 "the limit parameter",
+    "max_g": "one name per quantity: it was `max_g` here, `g_load` in trajectories and "
+             "`max_load_factor_g` as a limit",
+    "peak_heat_w_cm2": "the quantity is the heat *rate* (the limit was already "
+                       "`max_heat_rate_w_cm2`)",
+    "q_kpa": "spelled out like its limit `max_dynamic_pressure_kpa`",
+    "heat_w_cm2": "the quantity is the heat rate, as in `max_heat_rate_w_cm2`",
+    "g_load": "named like its limit `max_load_factor_g`",
+    "alt_m": "altitudes are in km everywhere else (`min_alt_km`, `mid_alt_km`, "
+             "`parking_alt_km`); values divided by 1000",
+}
+
+
+def _is_arm(name: str) -> bool:
+    return name.startswith("arm") and name.endswith("_deg") and name[3:-4].isdigit()
+
+
+def _target_schema(kind: str, table: pa.Table) -> pa.Schema:
+    if kind in ("runs", "history"):
+        return runs_schema()
+    n = sum(1 for c in table.column_names if _is_arm(c))
+    return trajectory_schema(min(max(n, 1), MAX_ARMS))
+
+
+def _align(table: pa.Table, schema: pa.Schema) -> pa.Table:
+    """``table`` with exactly ``schema``'s columns (missing ones null, types cast)."""
+    cols = []
+    for f in schema:
+        if f.name not in table.column_names:
+            cols.append(pa.nulls(table.num_rows, f.type))
+            continue
+        col = table.column(f.name)
+        if col.type != f.type:
+            if pa.types.is_dictionary(f.type) and not pa.types.is_dictionary(col.type):
+                col = col.cast(f.type.value_type).dictionary_encode()
+            col = col.cast(f.type)
+        cols.append(col)
+    return pa.Table.from_arrays(cols, schema=schema)
+
+
+def _version(from_version) -> int:
+    text = from_version.decode() if isinstance(from_version, bytes) else str(from_version)
+    if not text.isdigit() or int(text) < 1:
+        raise SchemaError(f"schema version {text!r} is not one this code knows "
+                          f"(1 … {SCHEMA_VERSION})")
+    v = int(text)
+    if v > int(SCHEMA_VERSION):
+        raise SchemaError(f"written by schema version {v}, newer than this code's "
+                          f"{SCHEMA_VERSION}: upgrade tradespace to read or write it")
+    return v
+
+
+def migrate(table: pa.Table, kind: str, from_version) -> pa.Table:
+    """A table of ``kind`` ("runs", "trajectories" or "history") written by schema
+    ``from_version``, brought to the current schema (:data:`SCHEMA_VERSION`).
+
+    From schema 1: the renames of :data:`RENAMES` (``alt_m`` → ``alt_km`` divided by
+    1000), choice columns dictionary-encoded, the new columns null, and failed rows'
+    result values moved to the ``best_iterate_*`` columns and nulled
+    (:func:`failed_row_results`), with their ``null_reason``. A table of the current
+    version is only checked and aligned (columns in schema order, types cast).
+
+    Raises :class:`SchemaError` for a version newer than this code's, or for a column
+    this code does not know (never drops one silently).
+    """
+    if kind not in RENAMES:
+        raise ValueError(f"kind = {kind!r}: must be one of {sorted(RENAMES)}")
+    v = _version(from_version)
+    if v == 1:
+        known = set(_V1_COLUMNS[kind])
+        unknown = [c for c in table.column_names if c not in known and not
+                   (kind == "trajectories" and _is_arm(c))]
+        if unknown:
+            raise SchemaError(f"{kind} table of schema 1 has columns this code does not know: "
+                              f"{', '.join(unknown)}")
+        table = _v1_to_v2(table, kind)
+    target = _target_schema(kind, table)
+    unknown = [c for c in table.column_names if c not in target.names]
+    if unknown:
+        raise SchemaError(f"{kind} table of schema {v} has columns this code does not know: "
+                          f"{', '.join(unknown)} (written by a newer version?)")
+    return _align(table, target)
+
+
+def _v1_to_v2(table: pa.Table, kind: str) -> pa.Table:
+    renames = RENAMES[kind]
+    table = table.rename_columns([renames.get(c, c) for c in table.column_names])
+    if kind == "trajectories":
+        if "alt_km" in table.column_names:
+            i = table.column_names.index("alt_km")
+            alt = pc.divide(table.column(i).cast(F64), 1000.0)
+            table = table.set_column(i, pa.field("alt_km", F64), alt)
+        return table
+    if "status" not in table.column_names or table.num_rows == 0:
+        return table
+    status = table.column("status").cast(STR)
+    failed = pc.fill_null(pc.not_equal(status, "ok"), True)
+    for diag, src in BEST_ITERATE.items():
+        if src in table.column_names:
+            best = pc.if_else(failed, table.column(src).cast(F64), pa.scalar(None, F64))
+            table = table.append_column(diag, best)
+    for name in RESULT_FIELDS:
+        if name in table.column_names:
+            i = table.column_names.index(name)
+            col = table.column(i)
+            table = table.set_column(i, table.field(i),
+                                     pc.if_else(failed, pa.scalar(None, col.type), col))
+    need = [c for c in ("status", "solver_status", "message", "mass_model", *RESULT_FIELDS)
+            if c in table.column_names]
+    reasons = [null_reason(r, unexplained="not recorded (row written by schema 1)")
+               for r in table.select(need).to_pylist()]
+    return table.append_column("null_reason", pa.array(reasons, type=STR))
+
+
+#: Runs columns of schema 1 → their schema-2 names (for errors on old names).
+OLD_RUNS_NAMES: dict[str, str] = dict(RENAMES["runs"])
+
+
+def renamed_columns_in(text: str) -> list[tuple[str, str]]:
+    """(old, new) for each schema-1 runs column name used as an identifier in ``text``
+    (a SQL filter or sort list; quoted string literals are ignored)."""
+    import re
+
+    code = re.sub(r"'(?:[^']|'')*'", "''", text or "")
+    return [(old, new) for old, new in OLD_RUNS_NAMES.items()
+            if re.search(rf"(?<![\w.]){re.escape(old)}(?!\w)", code)]
+
+
 # ---------------------------------------------------------------- docs generator
 
 def _md_escape(text: str) -> str:
     return text.replace("|", "\\|")
 
 
+def _type_name(t: pa.DataType) -> str:
+    if pa.types.is_dictionary(t):
+        return f"dictionary<{t.index_type}, {t.value_type}>"
+    return str(t)
+
+
 def _md_table(columns) -> list[str]:
     lines = ["| column | type | unit | description |", "|---|---|---|---|"]
     for c in columns:
         unit = c.unit.replace("^2", "²") if c.unit else ""
-        lines.append(f"| `{c.name}` | {c.type} | {unit} | {_md_escape(c.description)} |")
+        lines.append(f"| `{c.name}` | {_type_name(c.type)} | {unit} | "
+                     f"{_md_escape(c.description)} |")
     return lines
+
+
+def _changes_markdown() -> list[str]:
+    """The "Changes in schema 2" section: renames, types, new columns, migration."""
+    out = [
+        "## Changes in schema 2",
+        "",
+        "One name per quantity: a trajectory node quantity is `Q`, its peak in `runs` is",
+        "`peak_Q`, its minimum `min_Q`, and a design-limit parameter on it `max_Q` (the",
+        "limit parameters kept their names, so no job key changed).",
+        "",
+        "| table | schema 1 | schema 2 | why |",
+        "|---|---|---|---|",
+    ]
+    for kind in ("runs", "trajectories"):
+        for old, new in RENAMES[kind].items():
+            out.append(f"| {kind} | `{old}` | `{new}` | {_md_escape(_RENAME_WHY[old])} |")
+    choice = [c.name for c in RUNS_COLUMNS if pa.types.is_dictionary(c.type)]
+    new_cols = [c.name for c in RUNS_COLUMNS
+                if c.name not in _V1_COLUMNS["runs"] and c.name not in RENAMES["runs"].values()]
+    out += [
+        "",
+        "- Fixed-choice columns are `dictionary<int32, string>` (pandas reads them as",
+        "  categoricals; compare them with strings as before): " +
+        ", ".join(f"`{n}`" for n in choice) + ".",
+        "- A failed row's result columns are null. In schema 1 they held the solver's best",
+        "  iterate (e.g. `delta_i_deg` 8.46 for a 10° target); its few telling values are",
+        "  now in the `best_iterate_*` columns, and `null_reason` says why results are null.",
+        "- New columns (null in migrated rows): " + ", ".join(f"`{n}`" for n in new_cols) +
+        ".",
+        "",
+        "Migration: `tradespace.schema.migrate(table, kind, from_version)` brings a table",
+        "written by schema 1 to schema 2 (renames, `alt_m` / 1000 → `alt_km`, dictionary",
+        "types, new columns null, failed rows' results moved to `best_iterate_*` and",
+        "nulled, `null_reason` filled: a schema-1 ok row's null result gets \"not recorded",
+        "(row written by schema 1)\"). The store applies it to older files when it opens or",
+        "reads them. A file of a newer schema, or with a column this version does not",
+        "know, raises `tradespace.schema.SchemaError` and is never rewritten. Old names",
+        "given to `tradespace query --where/--sort/--columns` are an error naming the new",
+        "name.",
+        "",
+    ]
+    return out
 
 
 def database_markdown() -> str:
@@ -302,11 +624,12 @@ def database_markdown() -> str:
         "",
         "```sql",
         "-- duckdb",
-        "SELECT n_arms, arm_length_m, min(dv_total_mps) AS best_dv_mps, max(peak_heat_w_cm2)",
+        "SELECT n_arms, arm_length_m, min(dv_total_mps) AS best_dv_mps,",
+        "       max(peak_heat_rate_w_cm2)",
         "FROM read_parquet('data/geometry_trade/runs/*.parquet')",
         "WHERE status = 'ok' GROUP BY ALL ORDER BY best_dv_mps;",
         "",
-        "SELECT r.delta_i_deg, t.t_s, t.alt_m",
+        "SELECT r.delta_i_deg, t.t_s, t.alt_km",
         "FROM read_parquet('data/paper_case1/runs/*.parquet') r",
         "JOIN read_parquet('data/paper_case1/trajectories/*.parquet') t USING (key)",
         "WHERE r.status = 'ok' ORDER BY r.delta_i_deg, t.node;",
@@ -325,6 +648,19 @@ def database_markdown() -> str:
         "values (failed results, controls at the last node) are stored as nulls (NaN in",
         "pandas). Units are in the column names and in each Parquet field's metadata",
         "(`unit`, `description`).",
+        "",
+        "Failed rows: a job that failed is a row with `status = 'failed'`, its reason in",
+        "`message`, and every result column null; the best iterate the solver returned,",
+        "where it kept one, is in the `best_iterate_*` columns (a diagnostic, not a result)",
+        "and its trajectory in `trajectories` (reports never plot it). Every null result",
+        "carries its reason in `null_reason`, also in ok rows (e.g. `dv_mission_mps` when",
+        "no coasting arc joins the parking orbit and the entry state).",
+        "",
+        "Provenance: each row records the library versions that solved it",
+        "(`versions_json`), the solver options that shape the answer",
+        "(`solver_options_json`), the modelling options (parameter columns `nose_drag`,",
+        "`cp_max`, `pressure_rule`, `heating_constant`; docs/model.md §8), the code",
+        "version and the study file's hash (`study_hash`).",
         "",
         f"Schema version {SCHEMA_VERSION}.",
         "",
@@ -349,6 +685,7 @@ def database_markdown() -> str:
     out += _md_table(_TRAJ_HEAD + arms) + [
         f"| … `armN_deg` | double | deg | {_md_escape(_ARM_DESCRIPTION.format(j='N'))} |"
     ] + _md_table(_TRAJ_TAIL)[2:] + [""]
+    out += _changes_markdown()
     return "\n".join(out)
 
 

@@ -36,6 +36,7 @@ them and running ``--retry-failed`` re-runs only the failures.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import hashlib
 import itertools
@@ -190,6 +191,9 @@ class Study:
     model_version: str = MODEL_VERSION
     #: the ``[report]`` table (see :data:`REPORT_KEYS`), with defaults filled in
     report: dict = field(default_factory=lambda: {k: v[0] for k, v in REPORT_KEYS.items()})
+    #: SHA-256 (hex) of the study file's bytes (of the canonical JSON of the parsed table
+    #: when built from a string or dict); recorded as ``runs.study_hash``
+    source_hash: str = ""
 
     @cached_property
     def jobs(self) -> tuple[Job, ...]:
@@ -357,7 +361,8 @@ def load_study(path: str | Path, *, max_jobs: int | None = MAX_JOBS) -> Study:
         bad = raw[exc.start:exc.start + 1]
         raise StudySyntaxError(str(path), f"not UTF-8 text (byte 0x{bad.hex()} at offset "
                                f"{exc.start}); save the file as UTF-8") from None
-    return loads_study(text, source=str(path), max_jobs=max_jobs)
+    study = loads_study(text, source=str(path), max_jobs=max_jobs)
+    return dataclasses.replace(study, source_hash=hashlib.sha256(raw).hexdigest())
 
 
 def loads_study(text: str, source: str = "<string>", *,
@@ -415,7 +420,10 @@ def parse_study(data: dict, source: str = "<dict>", *,
     for a study of more than ``max_jobs`` jobs (None: no cap).
     """
     try:
-        return _parse_study(data, source, max_jobs)
+        study = _parse_study(data, source, max_jobs)
+        text = json.dumps(data, sort_keys=True, ensure_ascii=False, separators=(",", ":"),
+                          default=str)
+        return dataclasses.replace(study, source_hash=hashlib.sha256(text.encode()).hexdigest())
     except StudyError:
         raise
     except (TypeError, ValueError, OverflowError, ArithmeticError, RecursionError) as exc:

@@ -49,8 +49,8 @@ def _closed_form_run(params: dict, di: float, warm: dict | None) -> dict:
                 dv_recirc_mps=dv / 2, dv_total_mps=dv, dv_plane_change_mps=dv_pc,
                 dv_plane_change_parking_mps=dv_pc_park, savings_pct=100 * (1 - dv / dv_pc),
                 savings_parking_pct=100 * (1 - dv / dv_pc_park), dv_mission_mps=dv * 1.1,
-                savings_mission_pct=100 * (1 - 1.1 * dv / dv_pc_park), max_q_kpa=10.0,
-                max_g=2.0, peak_heat_w_cm2=100.0, heat_load_kj_cm2=20.0, duration_s=400.0,
+                savings_mission_pct=100 * (1 - 1.1 * dv / dv_pc_park), peak_dynamic_pressure_kpa=10.0,
+                peak_load_factor_g=2.0, peak_heat_rate_w_cm2=100.0, heat_load_kj_cm2=20.0, duration_s=400.0,
                 min_alt_km=70.0, mid_alt_km=70.0, reint_max_defect=0.0, reint_end_error=0.0)
 
 
@@ -58,13 +58,13 @@ def _closed_form_trajectory(params: dict, di: float) -> dict:
     """A trajectory of the right shape (n_intervals + 1 nodes, one column per arm)."""
     n = params["n_intervals"] + 1
     t = np.linspace(0.0, 400.0, n)
-    traj = {"node": np.arange(n), "t_s": t, "alt_m": 130e3 - 60e3 * np.sin(np.pi * t / 400),
+    traj = {"node": np.arange(n), "t_s": t, "alt_km": 130.0 - 60.0 * np.sin(np.pi * t / 400),
             "lon_deg": t / 20, "lat_deg": di * t / 400, "speed_mps": np.full(n, 7800.0),
             "fpa_deg": np.cos(np.pi * t / 400), "heading_deg": di * t / 400,
             "alpha_deg": np.append(np.full(n - 1, 9.0), np.nan),
             "bank_deg": np.append(np.full(n - 1, 90.0), np.nan),
-            "q_kpa": np.full(n, 10.0), "heat_w_cm2": np.full(n, 100.0),
-            "g_load": np.full(n, 2.0)}
+            "dynamic_pressure_kpa": np.full(n, 10.0), "heat_rate_w_cm2": np.full(n, 100.0),
+            "load_factor_g": np.full(n, 2.0)}
     for j in range(1, params["n_arms"] + 1):
         traj[f"arm{j}_deg"] = np.append(np.full(n - 1, 70.0 if j % 4 in (1, 3) else 18.0),
                                         np.nan)

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..aero import MorphingAeroshell
+from ..constants import CP_MAX_NEWTONIAN, K_SUTTON_GRAVES_PAPER
+from ..heating import SUTTON_GRAVES_K
 from ..ocp import ControlBands, Limits, SkipBoxes, SolveOptions, Target
 from ..parameters import PARAMS
 from ..sizing import DEFAULT_COEFFICIENTS, MASS_TOL, MassBreakdown, SizingCoefficients, size_vehicle
@@ -35,13 +37,31 @@ def _value(params: Mapping[str, Any], name: str) -> Any:
 
 
 def vehicle_from_params(params: Mapping[str, Any]) -> MorphingAeroshell:
-    """The morphing aeroshell of a job (reference vehicle for missing parameters)."""
+    """The morphing aeroshell of a job (reference vehicle for missing parameters), with
+    the modelling options ``nose_drag``, ``cp_max`` and ``pressure_rule`` (unset: the
+    default model, docs/model.md §8)."""
+    nose, cp, rule = (params.get(k) for k in ("nose_drag", "cp_max", "pressure_rule"))
     return MorphingAeroshell(
         n_arms=int(_value(params, "n_arms")),
         arm_length_m=float(_value(params, "arm_length_m")),
         nose_radius_m=float(_value(params, "nose_radius_m")),
         mass_kg=float(_value(params, "mass_kg")),
+        cp_max=CP_MAX_NEWTONIAN if cp is None else float(cp),
+        pressure_rule="newtonian" if rule is None else str(rule),
+        nose=True if nose is None else bool(nose),
     )
+
+
+def heat_scale_from_params(params: Mapping[str, Any]) -> float:
+    """k / k_paper for the job's ``heating_constant`` (1 when unset).
+
+    The optimal-control layer evaluates the Sutton–Graves heat rate with the paper's k;
+    q̇ and the heat load are exactly proportional to k, so another k is applied by
+    scaling: the heat limits given to the NLP by 1/scale (:func:`limits_from_params`),
+    the heat metrics and node heat rates of the solution by scale
+    (:meth:`JobConfig.solve`, :func:`tradespace.pipeline.jobsolve.trajectory_columns`)."""
+    name = params.get("heating_constant")
+    return 1.0 if name is None else SUTTON_GRAVES_K[str(name)] / K_SUTTON_GRAVES_PAPER
 
 
 def target_from_params(params: Mapping[str, Any]) -> Target:
@@ -69,11 +89,19 @@ def options_from_params(params: Mapping[str, Any]) -> SolveOptions:
 
 
 def limits_from_params(params: Mapping[str, Any]) -> Limits:
+    """The design limits, as the NLP sees them: with a ``heating_constant`` other than
+    the paper's, the heat limits divided by :func:`heat_scale_from_params` (the NLP's
+    heat rate uses the paper's k)."""
+    scale = heat_scale_from_params(params)
+    heat, load = params.get("max_heat_rate_w_cm2"), params.get("max_heat_load_kj_cm2")
+    if scale != 1.0:
+        heat = None if heat is None else float(heat) / scale
+        load = None if load is None else float(load) / scale
     return Limits(
-        heat_rate_w_cm2=params.get("max_heat_rate_w_cm2"),
+        heat_rate_w_cm2=heat,
         dynamic_pressure_kpa=params.get("max_dynamic_pressure_kpa"),
         load_factor_g=params.get("max_load_factor_g"),
-        heat_load_kj_cm2=params.get("max_heat_load_kj_cm2"),
+        heat_load_kj_cm2=load,
         arm_rate_deg_s=params.get("max_arm_rate_deg_s"),
     )
 
@@ -121,6 +149,8 @@ class JobConfig:
     mass_model: str = "fixed"
     payload_mass_kg: float | None = None
     sizing: SizingCoefficients = DEFAULT_COEFFICIENTS
+    #: k / k_paper of the job's heating constant (:func:`heat_scale_from_params`)
+    heat_scale: float = 1.0
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> JobConfig:
@@ -135,6 +165,7 @@ class JobConfig:
             limits=limits_from_params(params),
             options=options_from_params(params),
             **mass_model_from_params(params),
+            heat_scale=heat_scale_from_params(params),
         )
 
     def with_changes(self, *, vehicle: Mapping | None = None, options: Mapping | None = None,
@@ -199,6 +230,37 @@ class JobConfig:
                             heat_load_kj_cm2, self.sizing, iterations)
 
     def _solve_once(self, solver, vehicle, warm):
-        return solver.solve(self.target, vehicle=vehicle, mode=self.mode,
-                            mid_band_km=self.mid_band_km, bands=self.bands, boxes=self.boxes,
-                            warm=warm)
+        sol = solver.solve(self.target, vehicle=vehicle, mode=self.mode,
+                           mid_band_km=self.mid_band_km, bands=self.bands, boxes=self.boxes,
+                           warm=warm)
+        sol.heat_scale = self.heat_scale
+        if self.heat_scale != 1.0:
+            for k in ("peak_heat_w_cm2", "heat_load_kj_cm2"):
+                if k in sol.metrics:
+                    sol.metrics[k] = sol.metrics[k] * self.heat_scale
+        return sol
+
+    def solver_options(self) -> dict:
+        """The solver options that shape the answer (the ``solver_options_json`` column):
+        transcription, strategy, IPOPT options and re-integration tolerances."""
+        import inspect
+
+        from ..ocp.reintegrate import reintegrate
+        from ..ocp.transcription import IPOPT_DEFAULTS
+
+        o = self.options
+        ipopt = {k.removeprefix("ipopt."): v for k, v in IPOPT_DEFAULTS.items()
+                 if k.startswith("ipopt.") and k not in ("ipopt.print_level", "ipopt.sb")}
+        ipopt["max_iter"] = int(o.max_iter)
+        if o.max_wall_s is not None:
+            ipopt["max_wall_time"] = float(o.max_wall_s)
+        sig = inspect.signature(reintegrate).parameters
+        return {
+            "n_intervals": int(o.n_intervals), "substeps": int(o.substeps),
+            "smoothing": float(o.smoothing), "multistart": int(o.multistart),
+            "target_tol_deg": float(o.target_tol_deg), "warm_duals": bool(o.warm_duals),
+            "one_solver": bool(o.one_solver), "reintegrate": bool(o.reintegrate),
+            "ipopt": ipopt,
+            "reintegration": {k: sig[k].default for k in
+                              ("rtol", "atol_scaled", "samples_per_interval") if k in sig},
+        }

@@ -5,7 +5,11 @@ job's canonical parameters become a :class:`~tradespace.pipeline.config.JobConfi
 and the solution (physical arrays and metrics, :class:`~tradespace.ocp.SkipSolution`)
 is mapped here onto the columns of the results database (:mod:`tradespace.schema`).
 It never raises for solver trouble: a failed solve comes back as ``status = "failed"``
-with the reason and the best iterate.
+with the reason and the best iterate (which the row builder moves to the
+``best_iterate_*`` diagnostics, :func:`tradespace.schema.failed_row_results`). A null
+result comes with its reason (``null_reasons``, recorded in the ``null_reason``
+column), and each result carries the solver options and library versions it was
+computed with (``solver_options_json``, ``versions_json``).
 
 The runner finds the solver as ``tradespace.jobsolve:solve_job`` (the default of
 ``--solver``) and its companion :func:`warm_from_trajectory` in the same module.
@@ -13,6 +17,7 @@ The runner finds the solver as ``tradespace.jobsolve:solve_job`` (the default of
 
 from __future__ import annotations
 
+import json
 import math
 import time
 
@@ -21,8 +26,10 @@ import numpy as np
 from ..constants import DEG, EARTH, INTERFACE_ALT_M
 from ..ocp.cache import DEFAULT_CACHE, DICT_KEY, BuildCache
 from ..ocp.skip import STATE_SCALE
+from ..orbit import mission_dv
 from ..schema import RESULT_FIELDS
 from .config import JobConfig
+from .rows import versions_json
 from .tasks import JobResult
 
 
@@ -43,18 +50,23 @@ def solve_job(params: dict, warm: dict | None = None, *,
     t0 = time.perf_counter()
     build_cache = _build_cache(cache)
     built_before = build_cache.build_s
+    options_json = None
     try:
         config = JobConfig.from_params(params)
+        options_json = json.dumps(config.solver_options(), sort_keys=True)
         sol = config.solve(config.solver(build_cache), warm)
     except Exception as exc:  # bad parameters or an unexpected error: a failed row
         run = {k: math.nan for k in RESULT_FIELDS}
         run.update(status="failed", solver_status="error", iterations=0,
                    solve_s=time.perf_counter() - t0, build_s=0.0,
-                   message=f"{type(exc).__name__}: {exc}")
+                   message=f"{type(exc).__name__}: {exc}", versions_json=versions_json(),
+                   solver_options_json=options_json)
         return JobResult(run)
     out = solution_result(sol)
     # build time this job paid for (0 when the process's cached solver served it)
     out.run["build_s"] = build_cache.build_s - built_before
+    out.run["versions_json"] = versions_json()
+    out.run["solver_options_json"] = options_json
     return out
 
 
@@ -77,9 +89,9 @@ def run_columns(sol) -> dict:
         "savings_parking_pct": sol.savings_parking_pct,
         "dv_mission_mps": sol.dv_mission_mps,
         "savings_mission_pct": sol.savings_mission_pct,
-        "max_q_kpa": sol.metrics.get("max_q_kpa", math.nan),
-        "max_g": sol.metrics.get("max_g", math.nan),
-        "peak_heat_w_cm2": sol.metrics.get("peak_heat_w_cm2", math.nan),
+        "peak_dynamic_pressure_kpa": sol.metrics.get("max_q_kpa", math.nan),
+        "peak_load_factor_g": sol.metrics.get("max_g", math.nan),
+        "peak_heat_rate_w_cm2": sol.metrics.get("peak_heat_w_cm2", math.nan),
         "heat_load_kj_cm2": sol.metrics.get("heat_load_kj_cm2", math.nan),
         "duration_s": sol.tf,
         "min_alt_km": float(np.min(sol.X[:, 0]) - R) / 1e3,
@@ -94,7 +106,42 @@ def run_columns(sol) -> dict:
     run.update(status="ok" if sol.success else "failed", solver_status=sol.status,
                message=sol.message, iterations=int(sol.iterations), solve_s=float(sol.solve_s),
                build_s=float(sol.build_s))
+    reasons = null_reasons(sol, run)
+    if reasons:
+        run["null_reasons"] = reasons
     return run
+
+
+_REINT_COLUMNS = ("reint_max_defect", "reint_end_error", "peak_dynamic_pressure_kpa",
+                  "peak_load_factor_g", "peak_heat_rate_w_cm2", "heat_load_kj_cm2")
+
+
+def null_reasons(sol, run: dict) -> dict:
+    """Why result columns of a solution are null (NaN): column → reason. The mission
+    budget gives its own (e.g. the entry conic's apoapsis below the parking orbit);
+    the re-integration's columns say whether it was off or failed."""
+    out = {}
+    if not math.isfinite(run["dv_mission_mps"]):
+        why = "mission budget undefined"
+        try:
+            mdv = mission_dv(tuple(sol.X[0]), 0.0, tuple(sol.X[-1]), sol.tf, sol.planet,
+                             sol.parking_alt_km * 1e3)
+            why = mdv.reason or why
+        except Exception as exc:  # non-finite states
+            why = f"mission budget not computable ({type(exc).__name__}: {exc})"
+        out["dv_mission_mps"] = out["savings_mission_pct"] = why
+    if not (run["dv_plane_change_parking_mps"] > 0):
+        out.setdefault("savings_mission_pct", "no plane change to compare with (Δi = 0)")
+        out["savings_parking_pct"] = "no plane change to compare with (Δi = 0)"
+    if not (run["dv_plane_change_mps"] > 0):
+        out["savings_pct"] = "no plane change to compare with (Δi = 0)"
+    if sol.reint is None:
+        why = ("re-integration failed (see message)" if "re-integration failed" in
+               (sol.message or "") else "re-integration not run (non-finite iterate or off)")
+        for c in _REINT_COLUMNS:
+            if not math.isfinite(run[c]):
+                out[c] = why
+    return out
 
 
 def mass_columns(sol) -> dict:
@@ -126,7 +173,7 @@ def trajectory_columns(sol) -> dict:
     cols = {
         "node": np.arange(X.shape[0]),
         "t_s": sol.t,
-        "alt_m": X[:, 0] - R,
+        "alt_km": (X[:, 0] - R) / 1e3,
         "lon_deg": X[:, 1] / DEG,
         "lat_deg": X[:, 2] / DEG,
         "speed_mps": X[:, 3],
@@ -138,14 +185,15 @@ def trajectory_columns(sol) -> dict:
         cols[col] = Ue[:, i] / DEG if col.endswith("_deg") else Ue[:, i]
     cols["bank_deg"] = Ue[:, -1] / DEG
     loads = sol.node_loads()
-    cols["q_kpa"] = loads["q_pa"] / 1e3
-    cols["heat_w_cm2"] = loads["heat_rate_w_m2"] / 1e4
-    cols["g_load"] = loads["load_factor_g"]
+    cols["dynamic_pressure_kpa"] = loads["q_pa"] / 1e3
+    cols["heat_rate_w_cm2"] = loads["heat_rate_w_m2"] / 1e4 * getattr(sol, "heat_scale", 1.0)
+    cols["load_factor_g"] = loads["load_factor_g"]
     return cols
 
 
 #: Stored peaks and the trajectory column each must not fall below.
-_PEAK_OF = {"max_q_kpa": "q_kpa", "peak_heat_w_cm2": "heat_w_cm2", "max_g": "g_load"}
+_PEAK_OF = {"peak_dynamic_pressure_kpa": "dynamic_pressure_kpa",
+            "peak_heat_rate_w_cm2": "heat_rate_w_cm2", "peak_load_factor_g": "load_factor_g"}
 
 
 def solution_result(sol) -> JobResult:
@@ -172,7 +220,8 @@ def warm_from_trajectory(traj) -> dict:
     order = np.argsort(cols["node"])
     cols = {k: v[order] for k, v in cols.items()}
     R = EARTH.radius
-    X = np.stack([cols["alt_m"] + R, cols["lon_deg"] * DEG, cols["lat_deg"] * DEG,
+    alt_m = cols["alt_km"] * 1e3 if "alt_km" in cols else cols["alt_m"]   # schema 2 / 1
+    X = np.stack([alt_m + R, cols["lon_deg"] * DEG, cols["lat_deg"] * DEG,
                   cols["speed_mps"], cols["fpa_deg"] * DEG, cols["heading_deg"] * DEG], 1)
     arms = sorted((k for k in cols if k.startswith("arm") and k.endswith("_deg")),
                   key=lambda k: int(k[3:-4]))

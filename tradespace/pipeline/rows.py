@@ -1,4 +1,8 @@
-"""The runs row and trajectory recorded for a job's final outcome, and the code version."""
+"""The runs row and trajectory recorded for a job's final outcome, and the code version.
+
+A failed row's results are null (its best iterate in the ``best_iterate_*``
+diagnostics) and every null result has its reason in ``null_reason``
+(:func:`finish_results`); each row records its provenance (:func:`provenance`)."""
 
 from __future__ import annotations
 
@@ -42,6 +46,54 @@ def code_version() -> str:
     return v
 
 
+def ipopt_version() -> str:
+    """Version of the IPOPT library CasADi's IPOPT plugin loads: from the library's
+    ``GetIpoptVersion`` (IPOPT ≥ 3.14), else from CasADi's build record
+    (``BUILD_IPOPT_VERSION`` in ``CasadiMeta.feature_list()``), else "unknown"."""
+    import ctypes
+    import os
+    import re
+
+    import casadi
+
+    here = os.path.dirname(casadi.__file__)
+    for name in sorted(os.listdir(here)):
+        if not re.match(r"(lib)?ipopt(-\d+)?\.(so|dylib|dll)", name):
+            continue
+        try:
+            lib = ctypes.CDLL(os.path.join(here, name))
+            v = [ctypes.c_int() for _ in range(3)]
+            lib.GetIpoptVersion(*(ctypes.byref(x) for x in v))
+            return ".".join(str(x.value) for x in v)
+        except (OSError, AttributeError):
+            continue
+    m = re.search(r"BUILD_IPOPT_VERSION=([\w.\-]+)", casadi.CasadiMeta.feature_list())
+    return m.group(1) if m else "unknown"
+
+
+@lru_cache(maxsize=1)
+def versions() -> dict:
+    """Library versions of this process: tradespace (with its git commit), CasADi,
+    IPOPT, numpy, Python."""
+    import platform
+
+    out = {"tradespace": code_version(), "numpy": np.__version__,
+           "python": platform.python_version()}
+    try:
+        import casadi
+
+        out["casadi"] = casadi.__version__
+        out["ipopt"] = ipopt_version()
+    except Exception:  # pragma: no cover - CasADi is a dependency
+        out.setdefault("casadi", "unavailable")
+    return out
+
+
+def versions_json() -> str:
+    """:func:`versions` as canonical JSON (the ``versions_json`` column)."""
+    return json.dumps(versions(), sort_keys=True)
+
+
 def _utc(t: float) -> _dt.datetime:
     return _dt.datetime.fromtimestamp(t, _dt.timezone.utc)
 
@@ -76,8 +128,11 @@ def build_row(study: Study, job: Job | str, outcome: Outcome, *, attempts: int =
                finished_at=_dt.datetime.now(_dt.timezone.utc),
                warm_start_from=outcome.warm_from if outcome.warm_used else None)
     trajectory = None
+    reasons = None
+    run = {}
     if outcome.kind == "done":
         run = dict(outcome.result.run)
+        reasons = run.pop("null_reasons", None)
         status = run.pop("status", None)
         row["status"] = status if status in ("ok", "failed") else "failed"
         row["solver_status"] = str(run.pop("solver_status", "") or "")
@@ -92,6 +147,7 @@ def build_row(study: Study, job: Job | str, outcome: Outcome, *, attempts: int =
         for name in RESULT_FIELDS:
             if name in run:
                 row[name] = _num(run.pop(name))
+        row.update(provenance(study, run))
         extra = {k: v for k, v in run.items() if k not in row}
         if extra:
             row["extra_json"] = json.dumps(extra, default=_jsonable, sort_keys=True)
@@ -100,7 +156,34 @@ def build_row(study: Study, job: Job | str, outcome: Outcome, *, attempts: int =
         row["status"] = "failed"
         row["solver_status"] = outcome.kind
         row["message"] = outcome.error or outcome.kind
+        row.update(provenance(study, run))
+    finish_results(row, reasons if isinstance(reasons, dict) else None)
     return row, trajectory
+
+
+def provenance(study: Study, run: dict) -> dict:
+    """The provenance columns of a row: the versions and solver options the solver
+    reported (popped from ``run``; the versions default to this process's) and the
+    study file's hash."""
+    out = {"study_hash": getattr(study, "source_hash", "") or None}
+    for name in ("versions_json", "solver_options_json"):
+        v = run.pop(name, None)
+        out[name] = v if isinstance(v, str) or v is None else json.dumps(
+            v, default=_jsonable, sort_keys=True)
+    if out["versions_json"] is None:
+        out["versions_json"] = versions_json()
+    return out
+
+
+def finish_results(row: dict, reasons: dict | None = None) -> dict:
+    """The failed-row rule and the null reasons (in place): a failed row's results go
+    to the ``best_iterate_*`` diagnostics and are nulled; ``null_reason`` says why each
+    null result is null (``reasons``: column → reason, from the solver)."""
+    from ..schema import failed_row_results, null_reason
+
+    failed_row_results(row)
+    row["null_reason"] = null_reason(row, reasons)
+    return row
 
 
 def _jsonable(v):

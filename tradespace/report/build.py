@@ -163,7 +163,7 @@ def _trajectory_sections(b: _Builder):
     for _, row in d.case_rows().iterrows():
         t = d.trajectories.get(row.key)
         if t is not None and len(t):
-            h0, hf = t.alt_m.iloc[0] / 1e3, t.alt_m.iloc[-1] / 1e3
+            h0, hf = t.alt_km.iloc[0], t.alt_km.iloc[-1]
             if max(h0, hf) > 130.5:
                 high.append(f"{d.case_label(row.case)}: entry {h0:.1f} km, exit {hf:.1f} km")
     if high:
@@ -294,7 +294,7 @@ def _pareto_section(b: _Builder):
     dtab.to_csv(designs_csv, index=False)
     summary = d.ok.merge(dtab, on="design", how="left", suffixes=("", "_design"))
     keep = ["design", *d.design_axes, "case", "key", "dv_total_mps", "savings_parking_pct",
-            "max_q_kpa", "max_g", "peak_heat_w_cm2", "heat_load_kj_cm2", "duration_s"]
+            "peak_dynamic_pressure_kpa", "peak_load_factor_g", "peak_heat_rate_w_cm2", "heat_load_kj_cm2", "duration_s"]
     summary[[c for c in keep if c in summary]].to_csv(b.out / TAB_DIR / "all_designs.csv",
                                                       index=False)
     b.add(Para(
@@ -331,8 +331,8 @@ def _pareto_section(b: _Builder):
             "parameters": [d.design_label(x, short=True) for x in rows.design],
             "ΔV (m/s)": [T.fmt(v, 1) for v in rows.dv_total_mps],
             "saving vs 500 km (%)": [T.fmt(v, 1) for v in rows.savings_parking_pct],
-            "q̇_max (W/cm²)": [T.fmt(v, 1) for v in rows.peak_heat_w_cm2],
-            "n_max (g)": [T.fmt(v, 2) for v in rows.max_g],
+            "q̇_max (W/cm²)": [T.fmt(v, 1) for v in rows.peak_heat_rate_w_cm2],
+            "n_max (g)": [T.fmt(v, 2) for v in rows.peak_load_factor_g],
             "heat load (kJ/cm²)": [T.fmt(v, 2) for v in rows.heat_load_kj_cm2],
             "non-dominated in ΔV vs": [", ".join(on[k]) for k in rows.key],
         })
@@ -548,8 +548,8 @@ def _note_case2(c2) -> str:
                     f"{p.delta_i_deg:g}° ({100 * (r.dv_total_mps / p.dv_total_mps - 1):+.0f} %)"
                     for r, p in c2)
         + ". The paper reports that IPOPT often stopped in poor local optima; our case-2 "
-        "loads (n_max " + " / ".join(f"{r.max_g:.1f}" for r, _ in c2) + " g vs the paper's "
-        + " / ".join(f"{p.table3['max_g']:g}" for _, p in c2)
+        "loads (n_max " + " / ".join(f"{r.peak_load_factor_g:.1f}" for r, _ in c2) + " g vs the paper's "
+        + " / ".join(f"{p.table3['peak_load_factor_g']:g}" for _, p in c2)
         + " g) show that the optimum found here pulls much harder through the band.")
 
 
@@ -604,17 +604,17 @@ def _load_factor_note(lf: pd.DataFrame, aero) -> str:
                     f"max-L/D shape (C_D = {ab9.CD:.3f} at α = 9°); the closest simple match "
                     f"is the shell's drag without nose and without lift, S·C_D = "
                     f"{ab9.S_CD_shell_m2:.2f} m²")
-        n_ours = (c1.paper_max_q_kpa * 1e3 * c1.ours_force_area_m2.mean()
+        n_ours = (c1.paper_peak_dynamic_pressure_kpa * 1e3 * c1.ours_force_area_m2.mean()
                   / (c1.mass_kg * EARTH.g_sl))
         txt += (". With our force area the paper's own max-Q values would give n_max = "
                 + " / ".join(f"{x:.2f}" for x in n_ours) + " g instead of its "
-                + " / ".join(f"{x:g}" for x in c1.paper_max_g)
+                + " / ".join(f"{x:g}" for x in c1.paper_peak_load_factor_g)
                 + " g. The paper's n_max is consistent with a load factor that leaves out "
                 "the lift (the largest force at max L/D); that would explain why ours is "
                 "about twice the paper's although our max-Q is lower.")
     c2 = lf[lf.case == 2]
     if len(c2):
-        p1 = [p.table3["max_g"] * PAPER_VEHICLE["mass_kg"] * EARTH.g_sl / (p.table3["max_q_kpa"] * 1e3)
+        p1 = [p.table3["peak_load_factor_g"] * PAPER_VEHICLE["mass_kg"] * EARTH.g_sl / (p.table3["peak_dynamic_pressure_kpa"] * 1e3)
               for p in PAPER_POINTS if p.case == 1]
         txt += (f" The paper's case-2 rows give {_range(c2.paper_force_area_m2, 2)} m², "
                 f"a third of ours and below its own case-1 value ({_range(p1, 2)} m²), "

@@ -39,10 +39,10 @@ KEY_RESULTS = (
     ("dv_total_mps", "ΔV total (m/s)", 1),
     ("savings_parking_pct", "saving vs parking (%)", 2),
     ("dv_mission_mps", "ΔV mission (m/s)", 1),
-    ("peak_heat_w_cm2", "q̇_max (W/cm²)", 2),
+    ("peak_heat_rate_w_cm2", "q̇_max (W/cm²)", 2),
     ("heat_load_kj_cm2", "heat load (kJ/cm²)", 2),
-    ("max_g", "n_max (g)", 3),
-    ("max_q_kpa", "max-Q (kPa)", 3),
+    ("peak_load_factor_g", "n_max (g)", 3),
+    ("peak_dynamic_pressure_kpa", "max-Q (kPa)", 3),
     ("duration_s", "duration (s)", 1),
 )
 _LABELS = {"delta_i_target_deg": "Δi (deg)", "heading_target_deg": "ψ_f target (deg)",

@@ -105,6 +105,20 @@ class StudyData:
         return f"ψ_f = {value:g}°"
 
 
+def plain_strings(df: pd.DataFrame) -> pd.DataFrame:
+    """``df`` with its categorical columns (the store's dictionary-typed choices:
+    status, mode, objective, solver_status, ...) as plain object columns, None for null,
+    so string operations and fills work on them."""
+    cats = [c for c in df.columns if isinstance(df[c].dtype, pd.CategoricalDtype)]
+    if not cats:
+        return df
+    df = df.copy()
+    for c in cats:
+        col = df[c].astype(object)
+        df[c] = col.where(col.notna(), None)
+    return df
+
+
 def _failure_summary(runs: pd.DataFrame, limit: int = 3) -> str:
     failed = runs[runs.status != "ok"]
     if failed.empty:
@@ -150,7 +164,7 @@ def load_study_data(study: Study, store: Store | str) -> StudyData:
     grid (nothing stored, all failed, or only rows of another model version).
     """
     store = store if isinstance(store, Store) else Store(store)
-    all_runs = store.read_runs(study.name)
+    all_runs = plain_strings(store.read_runs(study.name))
     order = {k: i for i, k in enumerate(study.by_key)}
     in_grid = all_runs.key.isin(order) if len(all_runs) else pd.Series([], dtype=bool)
     runs = all_runs[in_grid].copy()

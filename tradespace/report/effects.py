@@ -27,10 +27,10 @@ KEY_RESULTS = (
     ("dv_total_mps", "ΔV total (m/s)"),
     ("savings_parking_pct", "saving vs parking orbit (%)"),
     ("dv_mission_mps", "ΔV mission (m/s)"),
-    ("peak_heat_w_cm2", "peak heat rate (W/cm²)"),
+    ("peak_heat_rate_w_cm2", "peak heat rate (W/cm²)"),
     ("heat_load_kj_cm2", "heat load (kJ/cm²)"),
-    ("max_g", "max load factor (g)"),
-    ("max_q_kpa", "max dynamic pressure (kPa)"),
+    ("peak_load_factor_g", "max load factor (g)"),
+    ("peak_dynamic_pressure_kpa", "max dynamic pressure (kPa)"),
     ("duration_s", "skip duration (s)"),
 )
 #: At most this many lines (levels of the line axis) in a main-effect panel.

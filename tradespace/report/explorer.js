@@ -245,10 +245,10 @@
     const panel = (y, name, ax, unit) => ({ x: t, y: y, name: name + " (" + unit + ")", xaxis: "x" + ax,
                                               yaxis: "y" + ax, mode: "lines", line: { width: 1.8 } });
     Plotly.react("trajectory", t.length ? [
-      panel(nodes(key, "alt_m", 1e-3), "altitude", "", "km"),
+      panel(nodes(key, "alt_km"), "altitude", "", "km"),
       panel(nodes(key, "speed_mps", 1e-3), "speed", "2", "km/s"),
       panel(nodes(key, "fpa_deg"), "flight-path angle", "3", "deg"),
-      panel(nodes(key, "heat_w_cm2"), "heat rate", "4", "W/cm²"),
+      panel(nodes(key, "heat_rate_w_cm2"), "heat rate", "4", "W/cm²"),
     ] : [], { grid: { rows: 2, columns: 2, pattern: "independent" }, showlegend: false,
               margin: { l: 55, r: 10, t: 24, b: 36 },
               annotations: t.length ? [] : [{ text: "no trajectory stored for this run",

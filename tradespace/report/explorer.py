@@ -35,10 +35,10 @@ RESULT_DIMENSIONS = (
     ("dv_total_mps", "ΔV total (m/s)", "ΔV (m/s)"),
     ("savings_parking_pct", "saving vs parking (%)", "saving (%)"),
     ("dv_mission_mps", "ΔV mission (m/s)", "ΔV mission"),
-    ("peak_heat_w_cm2", "peak heat rate (W/cm²)", "q̇ max (W/cm²)"),
+    ("peak_heat_rate_w_cm2", "peak heat rate (W/cm²)", "q̇ max (W/cm²)"),
     ("heat_load_kj_cm2", "heat load (kJ/cm²)", "heat load"),
-    ("max_g", "max load factor (g)", "n max (g)"),
-    ("max_q_kpa", "max q (kPa)", "q max (kPa)"),
+    ("peak_load_factor_g", "max load factor (g)", "n max (g)"),
+    ("peak_dynamic_pressure_kpa", "max q (kPa)", "q max (kPa)"),
     ("duration_s", "duration (s)", "duration (s)"),
     ("delta_i_deg", "Δi achieved (deg)", "Δi (deg)"),
 )
@@ -54,7 +54,7 @@ SHORT = {"delta_i_target_deg": "Δi target", "heading_target_deg": "ψ_f target"
 #: Columns of the runs table (besides the swept parameters and the results above).
 TABLE_EXTRA = ("key", "status", "solver_status", "iterations", "solve_s", "message")
 #: Trajectory channels embedded per run (controls are null at the last node).
-TRAJ_CHANNELS = ("t_s", "alt_m", "speed_mps", "fpa_deg", "heat_w_cm2", "alpha_deg",
+TRAJ_CHANNELS = ("t_s", "alt_km", "speed_mps", "fpa_deg", "heat_rate_w_cm2", "alpha_deg",
                  "bank_deg")
 #: Upper bound on the embedded trajectory data (base64 text) [bytes].
 TRAJECTORY_BUDGET_BYTES = 10_000_000

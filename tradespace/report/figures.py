@@ -137,7 +137,7 @@ def fig_trajectories(data: StudyData):
         return _no_trajectories(fig, a_alt)
     band = None
     for label, c, row, t in cases:
-        a_alt.plot(t.t_s, t.alt_m / 1e3, color=c, label=label)
+        a_alt.plot(t.t_s, t.alt_km, color=c, label=label)
         a_gt.plot(t.lon_deg, t.lat_deg, color=c, label=label)
         a_gt.plot(t.lon_deg.iloc[0], t.lat_deg.iloc[0], "o", color=c, ms=5)
         a_gt.plot(t.lon_deg.iloc[-1], t.lat_deg.iloc[-1], "s", color=c, ms=5)
@@ -147,7 +147,7 @@ def fig_trajectories(data: StudyData):
         if lo is not None and not (isinstance(lo, float) and math.isnan(lo)):
             band = (lo, hi)
             mid = len(t) // 2
-            a_alt.plot(t.t_s.iloc[mid], t.alt_m.iloc[mid] / 1e3, "D", color=c, ms=5)
+            a_alt.plot(t.t_s.iloc[mid], t.alt_km.iloc[mid], "D", color=c, ms=5)
     h_if = INTERFACE_ALT_M / 1e3
     a_alt.axhline(h_if, color="gray", ls=":", lw=1.0, label=f"entry/exit interface {h_if:g} km")
     if band is not None:
@@ -180,14 +180,14 @@ def fig_heating(data: StudyData):
     if not cases:
         return _no_trajectories(fig, ax)
     for label, c, row, t in cases:
-        ax.plot(t.t_s, t.heat_w_cm2, color=c,
-                label=f"{label}: peak {row.peak_heat_w_cm2:.1f} W/cm², "
+        ax.plot(t.t_s, t.heat_rate_w_cm2, color=c,
+                label=f"{label}: peak {row.peak_heat_rate_w_cm2:.1f} W/cm², "
                       f"heat load {row.heat_load_kj_cm2:.1f} kJ/cm²")
     ax.set_xlabel(TIME_LABEL)
     ax.set_ylabel("stagnation-point heat rate $\\dot q$ (W/cm²)")
     rn = float(cases[0][2].nose_radius_m)
     ax.set_title(f"Sutton–Graves convective heating, r_n = {rn:g} m — {data.study.name}")
-    top = max(float(np.nanmax(t.heat_w_cm2)) for _, _, _, t in cases)
+    top = max(float(np.nanmax(t.heat_rate_w_cm2)) for _, _, _, t in cases)
     ax.set_ylim(0, 1.12 * top + 0.06 * top * len(cases))  # head-room for the legend
     ax.legend(loc="upper right")
     return fig
@@ -199,11 +199,11 @@ def fig_loads(data: StudyData):
     if not cases:
         return _no_trajectories(fig, aq)
     for label, c, row, t in cases:
-        aq.plot(t.t_s, t.q_kpa, color=c, label=f"{label} (max {row.max_q_kpa:.2f} kPa)")
-        an.plot(t.t_s, t.g_load, color=c, label=f"{label} (max {row.max_g:.2f} g)")
+        aq.plot(t.t_s, t.dynamic_pressure_kpa, color=c, label=f"{label} (max {row.peak_dynamic_pressure_kpa:.2f} kPa)")
+        an.plot(t.t_s, t.load_factor_g, color=c, label=f"{label} (max {row.peak_load_factor_g:.2f} g)")
     aq.set_ylabel("dynamic pressure ½ρV² (kPa)")
     an.set_ylabel("load factor n = |L, D, Y| / (m g₀) (g)")
-    for a, title, col in ((aq, "dynamic pressure", "q_kpa"), (an, "load factor", "g_load")):
+    for a, title, col in ((aq, "dynamic pressure", "dynamic_pressure_kpa"), (an, "load factor", "load_factor_g")):
         top = max(float(np.nanmax(t[col])) for _, _, _, t in cases)
         a.set_xlabel(TIME_LABEL)
         a.set_ylim(0, 1.12 * top + 0.06 * top * len(cases))
@@ -352,8 +352,8 @@ SENS_FIGURE_EXCLUDE = ("paper_literal",)
 
 def fig_sensitivity(sens: pd.DataFrame):
     metrics = (("savings_parking_pct", "ΔV saving vs plane change at 500 km (%)"),
-               ("max_q_kpa", "max-Q (kPa)"), ("max_g", "n_max (g)"),
-               ("peak_heat_w_cm2", "peak heat rate $\\dot q_{max}$ (W/cm²)"),
+               ("peak_dynamic_pressure_kpa", "max-Q (kPa)"), ("peak_load_factor_g", "n_max (g)"),
+               ("peak_heat_rate_w_cm2", "peak heat rate $\\dot q_{max}$ (W/cm²)"),
                ("heat_load_kj_cm2", "heat load (kJ/cm²)"), ("duration_s", "skip duration (s)"))
     fig, axs = plt.subplots(2, 3, figsize=(FULL_WIDTH_IN, 7.4))
     variants = [v for v in dict.fromkeys(sens.variant) if v not in SENS_FIGURE_EXCLUDE]

@@ -10,7 +10,7 @@ from ..constants import PARKING_ALT_M
 from ..parameters import default
 
 #: Table 3 columns of the runs table, in the paper's order.
-TABLE3_COLUMNS = ("max_q_kpa", "max_g", "peak_heat_w_cm2", "heat_load_kj_cm2", "duration_s")
+TABLE3_COLUMNS = ("peak_dynamic_pressure_kpa", "peak_load_factor_g", "peak_heat_rate_w_cm2", "heat_load_kj_cm2", "duration_s")
 
 #: The paper's Table 2 vehicle (the design its results are for): the registry's reference
 #: vehicle, which is the default of every study (docs/model.md §2).

@@ -9,8 +9,8 @@ import pandas as pd
 
 #: (column, axis label, short name) of the costs traded against ΔV.
 PARETO_COSTS = (
-    ("peak_heat_w_cm2", "peak heat rate $\\dot q_{max}$ (W/cm²)", "peak heat rate"),
-    ("max_g", "max load factor $n_{max}$ (g)", "max load factor"),
+    ("peak_heat_rate_w_cm2", "peak heat rate $\\dot q_{max}$ (W/cm²)", "peak heat rate"),
+    ("peak_load_factor_g", "max load factor $n_{max}$ (g)", "max load factor"),
     ("heat_load_kj_cm2", "heat load (kJ/cm²)", "heat load"),
 )
 DV = "dv_total_mps"
@@ -70,6 +70,6 @@ def pareto_table(ok: pd.DataFrame, designs: pd.DataFrame) -> pd.DataFrame:
                 rows.append({"case": case, "front": f"ΔV vs {short}", "cost": cost,
                              "design": r.design, **designs.loc[r.design].to_dict(),
                              DV: r[DV], "savings_parking_pct": r.savings_parking_pct,
-                             "peak_heat_w_cm2": r.peak_heat_w_cm2, "max_g": r.max_g,
+                             "peak_heat_rate_w_cm2": r.peak_heat_rate_w_cm2, "peak_load_factor_g": r.peak_load_factor_g,
                              "heat_load_kj_cm2": r.heat_load_kj_cm2, "key": r.key})
     return pd.DataFrame(rows)

@@ -61,7 +61,7 @@ VARIANTS: tuple[Variant, ...] = (
 )
 
 METRICS = ("delta_i_deg", "dv_deorbit_mps", "dv_recirc_mps", "dv_total_mps", "savings_pct",
-           "savings_parking_pct", "dv_mission_mps", "max_q_kpa", "max_g", "peak_heat_w_cm2",
+           "savings_parking_pct", "dv_mission_mps", "peak_dynamic_pressure_kpa", "peak_load_factor_g", "peak_heat_rate_w_cm2",
            "heat_load_kj_cm2", "duration_s")
 
 
@@ -163,7 +163,7 @@ def measure_sensitivity(data: StudyData, out_dir: Path, variants=VARIANTS,
             continue
         scaled = frame[frame.variant == "baseline"].copy()
         scaled["variant"], scaled["description"] = variant.name, variant.description
-        for c in ("peak_heat_w_cm2", "heat_load_kj_cm2"):
+        for c in ("peak_heat_rate_w_cm2", "heat_load_kj_cm2"):
             scaled[c] = scaled[c] * variant.heat_scale
         scaled["solve_s"] = 0.0
         frame = pd.concat([frame, scaled], ignore_index=True)

@@ -31,9 +31,9 @@ def _di_col(target: str) -> Col:
 
 
 TABLE3 = (
-    Col("max_q_kpa", "max-Q (kPa)", r"Max-$Q$ (kPa)", 3),
-    Col("max_g", "n_max (g)", r"$n_{\max}$ (g)", 3),
-    Col("peak_heat_w_cm2", "q̇_max (W/cm²)", r"$\dot{Q}_{\max}$ (W/cm$^2$)", 2),
+    Col("peak_dynamic_pressure_kpa", "max-Q (kPa)", r"Max-$Q$ (kPa)", 3),
+    Col("peak_load_factor_g", "n_max (g)", r"$n_{\max}$ (g)", 3),
+    Col("peak_heat_rate_w_cm2", "q̇_max (W/cm²)", r"$\dot{Q}_{\max}$ (W/cm$^2$)", 2),
     Col("heat_load_kj_cm2", "heat load (kJ/cm²)", r"Heat load (kJ/cm$^2$)", 2),
     Col("duration_s", "duration (s)", r"Duration (s)", 1),
 )
@@ -134,9 +134,9 @@ _QUANTITY_LABELS = {
     "savings_pct": ("ΔV saving vs pure plane change at 130 km (%)", 2),
     "dv_total_mps": ("skip-entry ΔV total (m/s)", 1),
     "dv_plane_change_parking_mps": ("pure plane change at 500 km (m/s)", 1),
-    "max_q_kpa": ("max-Q (kPa)", 3),
-    "max_g": ("n_max (g)", 3),
-    "peak_heat_w_cm2": ("q̇_max (W/cm²)", 2),
+    "peak_dynamic_pressure_kpa": ("max-Q (kPa)", 3),
+    "peak_load_factor_g": ("n_max (g)", 3),
+    "peak_heat_rate_w_cm2": ("q̇_max (W/cm²)", 2),
     "heat_load_kj_cm2": ("heat load (kJ/cm²)", 2),
     "duration_s": ("skip duration (s)", 1),
 }
@@ -204,23 +204,23 @@ def load_factor_check(rows: pd.DataFrame) -> pd.DataFrame:
         if p is None:
             continue
         g, m = EARTH.g_sl, float(r.mass_kg)
-        ours = r.max_g * m * g / (r.max_q_kpa * 1e3)
-        paper = p.table3["max_g"] * m * g / (p.table3["max_q_kpa"] * 1e3)
+        ours = r.peak_load_factor_g * m * g / (r.peak_dynamic_pressure_kpa * 1e3)
+        paper = p.table3["peak_load_factor_g"] * m * g / (p.table3["peak_dynamic_pressure_kpa"] * 1e3)
         out.append({"delta_i_target_deg": r.delta_i_target_deg, "case": p.case,
-                    "mass_kg": m, "ours_max_q_kpa": r.max_q_kpa, "ours_max_g": r.max_g,
+                    "mass_kg": m, "ours_peak_dynamic_pressure_kpa": r.peak_dynamic_pressure_kpa, "ours_peak_load_factor_g": r.peak_load_factor_g,
                     "ours_force_area_m2": ours,
-                    "paper_max_q_kpa": p.table3["max_q_kpa"], "paper_max_g": p.table3["max_g"],
+                    "paper_peak_dynamic_pressure_kpa": p.table3["peak_dynamic_pressure_kpa"], "paper_peak_load_factor_g": p.table3["peak_load_factor_g"],
                     "paper_force_area_m2": paper})
     return pd.DataFrame(out)
 
 
 LOAD_CHECK_COLS = (
     Col("delta_i_target_deg", "Δi (deg)", r"$\Delta i$ (deg)", None),
-    Col("ours_max_q_kpa", "ours max-Q (kPa)", r"Ours max-$Q$ (kPa)", 3),
-    Col("ours_max_g", "ours n_max (g)", r"Ours $n_{\max}$ (g)", 3),
+    Col("ours_peak_dynamic_pressure_kpa", "ours max-Q (kPa)", r"Ours max-$Q$ (kPa)", 3),
+    Col("ours_peak_load_factor_g", "ours n_max (g)", r"Ours $n_{\max}$ (g)", 3),
     Col("ours_force_area_m2", "ours n·m·g/Q (m²)", r"Ours $n m g/Q$ (m$^2$)", 2),
-    Col("paper_max_q_kpa", "paper max-Q (kPa)", r"Paper max-$Q$ (kPa)", 3),
-    Col("paper_max_g", "paper n_max (g)", r"Paper $n_{\max}$ (g)", 3),
+    Col("paper_peak_dynamic_pressure_kpa", "paper max-Q (kPa)", r"Paper max-$Q$ (kPa)", 3),
+    Col("paper_peak_load_factor_g", "paper n_max (g)", r"Paper $n_{\max}$ (g)", 3),
     Col("paper_force_area_m2", "paper n·m·g/Q (m²)", r"Paper $n m g/Q$ (m$^2$)", 2),
 )
 
@@ -270,9 +270,9 @@ SENS_SUMMARY_COLS = (
     Col("variant", "variant", "Variant", None),
     Col("change", "what changes", "Change", None),
     Col("savings", "saving vs 500 km (%) at each Δi", r"Saving (\%)", None),
-    Col("max_q_kpa", "max-Q (Δ%)", r"Max-$Q$ ($\Delta$\%)", 1),
-    Col("max_g", "n_max (Δ%)", r"$n_{\max}$ ($\Delta$\%)", 1),
-    Col("peak_heat_w_cm2", "q̇_max (Δ%)", r"$\dot{Q}_{\max}$ ($\Delta$\%)", 1),
+    Col("peak_dynamic_pressure_kpa", "max-Q (Δ%)", r"Max-$Q$ ($\Delta$\%)", 1),
+    Col("peak_load_factor_g", "n_max (Δ%)", r"$n_{\max}$ ($\Delta$\%)", 1),
+    Col("peak_heat_rate_w_cm2", "q̇_max (Δ%)", r"$\dot{Q}_{\max}$ ($\Delta$\%)", 1),
     Col("heat_load_kj_cm2", "heat load (Δ%)", r"Heat load ($\Delta$\%)", 1),
     Col("duration_s", "duration (Δ%)", r"Duration ($\Delta$\%)", 1),
     Col("paper_mean_abs_diff_pct", "mean |ours − paper| (%)", r"Mean $|\cdot|$ vs paper (\%)",
