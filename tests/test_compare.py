@@ -119,7 +119,7 @@ def test_matched_by_the_swept_axis_and_differences_equal_the_store(stores, tmp_p
     un = pd.read_csv(tmp_path / "tables" / "unmatched.csv")
     assert sorted(un.run) == ["delta_i_target_deg=15", "delta_i_target_deg=20"]
     pairs = pd.read_csv(tmp_path / "tables" / "pairs.csv", float_precision="round_trip")
-    assert set(pairs.key_a) == set(diff.key_a) and "peak_heat_w_cm2_b" in pairs
+    assert set(pairs.key_a) == set(diff.key_a) and "peak_heat_rate_w_cm2_b" in pairs
 
 
 def test_axis_swept_in_one_study_only(stores, tmp_path):

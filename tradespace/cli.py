@@ -362,6 +362,20 @@ _DEFAULT_COLUMNS = ("key", "status", "dv_total_mps", "savings_pct", "savings_par
                     "peak_heat_rate_w_cm2", "peak_load_factor_g", "iterations", "solve_s", "warm_start_from")
 
 
+def _refuse_old_names(**options: str | list[str] | None) -> None:
+    """Exit with an input error naming the new name when an option uses a runs column
+    name of schema 1 (renamed in schema 2, docs/database.md)."""
+    from .schema import renamed_columns_in
+
+    for opt, value in options.items():
+        text = ",".join(value) if isinstance(value, list) else value
+        found = renamed_columns_in(text or "")
+        if found:
+            names = "; ".join(f"{old!r} is now {new!r}" for old, new in found)
+            _fail(f"--{opt.replace('_', '-')}: column renamed in schema 2: {names} "
+                  "(docs/database.md, \"Changes in schema 2\")", EXIT_INPUT)
+
+
 @app.command("query")
 def query_cmd(
     study_file: Path = STUDY_ARG,
@@ -394,6 +408,7 @@ def query_cmd(
         if not parent.is_dir():
             _fail(f"--csv {csv}: directory {parent} does not exist; create it or give "
                   "another path", EXIT_INPUT)
+    _refuse_old_names(where=where, sort=sort, columns=columns)
     with _errors():
         study = _load(study_file, max_jobs)
         cols = [c.strip() for item in (columns or []) for c in item.split(",") if c.strip()]

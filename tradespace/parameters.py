@@ -180,6 +180,9 @@ class Param:
     @property
     def check(self) -> Callable[[str, Any], Any]:
         """``check(field, value) -> canonical value``; raises InputError naming ``field``."""
+        if self.kind == "float" and self.unset_value is not None:
+            return _unset_as_null(_float_check(self.lo, self.hi, self.lo_open, self.unit,
+                                               True), float(self.unset_value))
         if self.kind == "float":
             return _float_check(self.lo, self.hi, self.lo_open, self.unit, self.optional)
         if self.kind == "int":
@@ -189,9 +192,6 @@ class Param:
         if self.kind == "bool":
             return _bool_check if self.unset_value is None else _unset_as_null(
                 _bool_check, self.unset_value)
-        if self.kind == "float" and self.unset_value is not None:
-            return _unset_as_null(_float_check(self.lo, self.hi, self.lo_open, self.unit,
-                                               True), float(self.unset_value))
         return _band_check
 
     @property

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from ..parameters import PARAMS
-from .data import StudyData, fmt_value
+from .data import StudyData, fmt_value, plain_strings
 from .style import FULL_WIDTH_IN, case_color, plt
 
 #: Results drawn against every swept axis: column, label.
@@ -345,6 +345,7 @@ def fig_pareto_designs(data: StudyData, case: float, costs):
 
 def failure_reasons(runs: pd.DataFrame, width: int = 90) -> pd.DataFrame:
     """Failed runs grouped by solver status and the start of their message."""
+    runs = plain_strings(runs)
     failed = runs[runs.status != "ok"]
     if failed.empty:
         return pd.DataFrame(columns=["solver_status", "reason", "n", "example_key"])
