@@ -577,8 +577,8 @@ def _changes_markdown() -> list[str]:
         "- A failed row's result columns are null. In schema 1 they held the solver's best",
         "  iterate (e.g. `delta_i_deg` 8.46 for a 10° target); its few telling values are",
         "  now in the `best_iterate_*` columns, and `null_reason` says why results are null.",
-        "- New columns (null in migrated rows): " + ", ".join(f"`{n}`" for n in new_cols) +
-        ".",
+        "- New columns: " + ", ".join(f"`{n}`" for n in new_cols) + " (in migrated rows",
+        "  the migration fills `null_reason` and `best_iterate_*`; the others are null).",
         "",
         "Migration: `tradespace.schema.migrate(table, kind, from_version)` brings a table",
         "written by schema 1 to schema 2 (renames, `alt_m` / 1000 → `alt_km`, dictionary",
