@@ -65,7 +65,7 @@ def nose_solve(params, warm=None, *, cache=None):
     """The stand-in solver with results that depend on the nose radius and heat limit."""
     out = closed_form_solve(params, warm, cache=cache)
     rn = params["nose_radius_m"]
-    out.run["peak_heat_w_cm2"] = 100.0 / math.sqrt(rn)
+    out.run["peak_heat_rate_w_cm2"] = 100.0 / math.sqrt(rn)
     out.run["dv_total_mps"] *= 1.0 + 0.1 * rn
     lim = params.get("max_heat_rate_w_cm2")
     if lim is not None:
@@ -119,7 +119,7 @@ def test_matched_by_the_swept_axis_and_differences_equal_the_store(stores, tmp_p
     un = pd.read_csv(tmp_path / "tables" / "unmatched.csv")
     assert sorted(un.run) == ["delta_i_target_deg=15", "delta_i_target_deg=20"]
     pairs = pd.read_csv(tmp_path / "tables" / "pairs.csv", float_precision="round_trip")
-    assert set(pairs.key_a) == set(diff.key_a) and "peak_heat_w_cm2_b" in pairs
+    assert set(pairs.key_a) == set(diff.key_a) and "peak_heat_rate_w_cm2_b" in pairs
 
 
 def test_axis_swept_in_one_study_only(stores, tmp_path):

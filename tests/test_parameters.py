@@ -17,7 +17,7 @@ from tradespace.validation import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
 ARROW = {"double": pa.float64(), "int32": pa.int32(), "bool": pa.bool_(),
-         "string": pa.string()}
+         "string": pa.string(), "dictionary": pa.dictionary(pa.int32(), pa.string())}
 #: a value no parameter accepts, per kind
 BAD = {"float": "text", "int": 2.5, "bool": "yes", "choice": 3, "band": [1, 2, 3]}
 
@@ -103,7 +103,7 @@ def test_numeric_range_ends(name):
     if p.integer:
         inside_lo = int(p.lo)
     assert p.check(name, inside_lo) is not None
-    assert p.check(name, p.hi) is not None
+    assert p.check(name, p.hi) is not None or p.hi == p.unset_value  # the unset value: null
     below = p.lo if p.lo_open else p.lo - max(1.0, span * 1e-3)
     for bad in (below, p.hi + max(1.0, span * 1e-3)):
         with pytest.raises(InputError, match=name):

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from ..parameters import PARAMS
-from .data import StudyData, fmt_value
+from .data import StudyData, fmt_value, plain_strings
 from .style import FULL_WIDTH_IN, case_color, plt
 
 #: Results drawn against every swept axis: column, label.
@@ -27,10 +27,10 @@ KEY_RESULTS = (
     ("dv_total_mps", "ΔV total (m/s)"),
     ("savings_parking_pct", "saving vs parking orbit (%)"),
     ("dv_mission_mps", "ΔV mission (m/s)"),
-    ("peak_heat_w_cm2", "peak heat rate (W/cm²)"),
+    ("peak_heat_rate_w_cm2", "peak heat rate (W/cm²)"),
     ("heat_load_kj_cm2", "heat load (kJ/cm²)"),
-    ("max_g", "max load factor (g)"),
-    ("max_q_kpa", "max dynamic pressure (kPa)"),
+    ("peak_load_factor_g", "max load factor (g)"),
+    ("peak_dynamic_pressure_kpa", "max dynamic pressure (kPa)"),
     ("duration_s", "skip duration (s)"),
 )
 #: At most this many lines (levels of the line axis) in a main-effect panel.
@@ -345,6 +345,7 @@ def fig_pareto_designs(data: StudyData, case: float, costs):
 
 def failure_reasons(runs: pd.DataFrame, width: int = 90) -> pd.DataFrame:
     """Failed runs grouped by solver status and the start of their message."""
+    runs = plain_strings(runs)
     failed = runs[runs.status != "ok"]
     if failed.empty:
         return pd.DataFrame(columns=["solver_status", "reason", "n", "example_key"])
