@@ -190,6 +190,7 @@ class Study:
     model_version: str = MODEL_VERSION
     #: the ``[report]`` table (see :data:`REPORT_KEYS`), with defaults filled in
     report: dict = field(default_factory=lambda: {k: v[0] for k, v in REPORT_KEYS.items()})
+    design: object | None = None  # interface stub: H12a (the [design] section or None)
 
     @cached_property
     def jobs(self) -> tuple[Job, ...]:

@@ -16,6 +16,7 @@ from ..store import Store
 from ..study import Study
 from . import effects as E
 from . import figures as F
+from . import indices as IX
 from . import tables as T
 from .data import AXIS_LABELS, StudyData, fmt_value, load_study_data
 from .document import Bullets, Figure, Heading, Para, Table, to_html, to_markdown
@@ -734,6 +735,8 @@ def build_report(study: Study, store: Store | str = "data", out: Path | str | No
     else:
         _results_table_section(b)
     _pareto_section(b)
+    if not paper:
+        IX.which_parameters_matter(b)
     if paper:
         _comparison_section(b)
     _failures_section(b)
