@@ -1,0 +1,258 @@
+"""Where to solve next: the rule behind ``tradespace refine``.
+
+:func:`propose` picks ``n`` new designs in the normalised design box [0, 1]^d where
+they are expected to improve the Pareto front of the designs solved so far the most.
+
+The rule (expected hypervolume improvement with a Kriging-believer batch):
+
+1. Objectives (minimised) are scaled to [0, 1] by their range over the solved designs;
+   the hypervolume reference point is 1.1 in each (10 % beyond the worst solved value).
+2. One Gaussian process per objective (the surrogate of
+   :class:`tradespace.report.indices.GaussianProcess`: anisotropic Matérn 5/2 plus white
+   noise, hyperparameters by maximum marginal likelihood).
+3. Candidates: ``max(1024, 128·d)`` scrambled Sobol points (seeded), or the caller's;
+   integer dimensions are rounded to their levels; candidates equal to a solved design
+   (or to each other) are dropped.
+4. For two objectives, the expected hypervolume improvement (EHVI) of each candidate
+   in closed form: for the front sorted by the first objective, the region a new point
+   y could add splits into vertical strips [l_j, h_j) × (−∞, u_j), and
+   HVI(y) = Σ_j (h_j − max(l_j, y1))⁺ (u_j − y2)⁺; with independent Gaussian
+   predictions both factors have closed-form expectations (E(a − Y)⁺ = (a − μ)Φ(z) +
+   σφ(z), z = (a − μ)/σ), so EHVI = Σ_j [g(h_j) − g(l_j)]₁ g(u_j)₂. For m ≠ 2, the
+   improvement is averaged over 256 common posterior draws (Monte Carlo), each with
+   the exact :func:`hypervolume`.
+5. The best candidate is taken; it is added to the surrogates with its predicted mean
+   as if solved (the "Kriging believer": its predictive spread collapses, so the next
+   pick goes elsewhere) and to the front; repeat until ``n`` are picked. When no
+   candidate improves (EHVI ≈ 0 everywhere, e.g. a converged front), the rest are
+   filled by the candidate farthest from every solved and picked design (maximin).
+
+Deterministic for a given seed (Sobol scrambling, GP restarts).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+
+import numpy as np
+from scipy.stats import norm, qmc
+
+from .report.indices import GaussianProcess
+
+#: The default objectives of ``tradespace refine`` (runs columns, both minimised).
+DEFAULT_OBJECTIVES: tuple[str, ...] = ("dv_total_mps", "peak_heat_w_cm2")
+#: Hypervolume reference point in objectives scaled to [0, 1] by the solved range.
+REF_SCALED = 1.1
+_MC_DRAWS = 256
+_EHVI_TINY = 1e-12
+
+
+# ------------------------------------------------------------------ hypervolume
+
+def non_dominated_mask(Y: np.ndarray) -> np.ndarray:
+    """Rows of ``Y`` (k × m, minimised) that no other row dominates (duplicates: the
+    first is kept)."""
+    Y = np.asarray(Y, dtype=float)
+    keep = np.ones(len(Y), dtype=bool)
+    for i in range(len(Y)):
+        if not keep[i]:
+            continue
+        dom = np.all(Y <= Y[i], axis=1) & np.any(Y < Y[i], axis=1)
+        same = np.all(Y == Y[i], axis=1)
+        same[: i + 1] = False
+        if dom.any():
+            keep[i] = False
+        keep[same] = False
+    return keep
+
+
+def _front_2d(Y: np.ndarray, ref) -> np.ndarray:
+    """The non-dominated points strictly inside the reference box, by increasing f1."""
+    Y = np.asarray(Y, dtype=float).reshape(-1, 2)
+    Y = Y[np.all(Y < np.asarray(ref, dtype=float), axis=1)]
+    if not len(Y):
+        return Y
+    Y = Y[non_dominated_mask(Y)]
+    return Y[np.argsort(Y[:, 0], kind="stable")]
+
+
+def hypervolume_2d(Y, ref) -> float:
+    """Exact hypervolume (area) dominated by the points ``Y`` (k × 2, minimised) and
+    bounded by the reference point ``ref``; points not better than ``ref`` in both
+    objectives add nothing."""
+    P = _front_2d(Y, ref)
+    if not len(P):
+        return 0.0
+    r1, r2 = float(ref[0]), float(ref[1])
+    right = np.append(P[1:, 0], r1)
+    return float(np.sum((right - P[:, 0]) * (r2 - P[:, 1])))
+
+
+def hypervolume(Y, ref) -> float:
+    """Exact hypervolume for any number of objectives (slicing along the last one;
+    fine for the small fronts of a trade study)."""
+    Y = np.asarray(Y, dtype=float)
+    ref = np.asarray(ref, dtype=float)
+    if Y.ndim == 1:
+        Y = Y[None]
+    Y = Y[np.all(Y < ref, axis=1)]
+    m = len(ref)
+    if not len(Y):
+        return 0.0
+    if m == 1:
+        return float(ref[0] - Y[:, 0].min())
+    if m == 2:
+        return hypervolume_2d(Y, ref)
+    Y = Y[non_dominated_mask(Y)]
+    Y = Y[np.argsort(Y[:, -1])]
+    total = 0.0
+    for i in range(len(Y)):
+        top = Y[i + 1, -1] if i + 1 < len(Y) else ref[-1]
+        total += (top - Y[i, -1]) * hypervolume(Y[: i + 1, :-1], ref[:-1])
+    return float(total)
+
+
+# ------------------------------------------------------------------ EHVI
+
+def _g(a, mu, sd):
+    """E[(a − Y)⁺] for Y ~ N(mu, sd²) (a may be ±inf)."""
+    a = np.asarray(a, dtype=float)
+    sd = np.maximum(sd, 1e-300)
+    with np.errstate(invalid="ignore"):
+        z = (a - mu) / sd
+        out = (a - mu) * norm.cdf(z) + sd * norm.pdf(z)
+    out = np.where(np.isneginf(a), 0.0, out)
+    return np.where(np.isposinf(a), np.inf, out)
+
+
+def ehvi_2d(mu: np.ndarray, sd: np.ndarray, front: np.ndarray, ref) -> np.ndarray:
+    """Exact expected hypervolume improvement of independent Gaussian predictions
+    (``mu``, ``sd``: c × 2) over ``front`` (non-dominated, minimised) w.r.t. ``ref``."""
+    P = _front_2d(front, ref)
+    r1, r2 = float(ref[0]), float(ref[1])
+    lo = np.concatenate([[-np.inf], P[:, 0]])           # strip j: f1 in [lo_j, hi_j)
+    hi = np.concatenate([P[:, 0], [r1]])
+    up = np.concatenate([[r2], P[:, 1]])                # non-dominated below up_j
+    m1, s1 = mu[:, :1], sd[:, :1]
+    m2, s2 = mu[:, 1:], sd[:, 1:]
+    width = _g(hi[None], m1, s1) - _g(lo[None], m1, s1)
+    height = _g(up[None], m2, s2)
+    return np.sum(width * height, axis=1)
+
+
+def _ehvi_mc(mu, sd, front, ref, rng) -> np.ndarray:
+    Z = rng.standard_normal((_MC_DRAWS, mu.shape[1]))
+    base = hypervolume(front, ref) if len(front) else 0.0
+    out = np.empty(len(mu))
+    for i in range(len(mu)):
+        draws = mu[i] + sd[i] * Z
+        out[i] = np.mean([hypervolume(np.vstack([front, y]), ref) - base for y in draws])
+    return out
+
+
+# ------------------------------------------------------------------ propose
+
+def _integer_levels(integer_dims, X: np.ndarray) -> dict[int, np.ndarray]:
+    """Dimension → its allowed normalised levels. ``integer_dims``: a mapping (or pairs)
+    dimension → number of levels L (levels 0, 1/(L−1), …, 1), or bare dimensions
+    (levels: the distinct values of that column of ``X``)."""
+    items: Iterable = integer_dims.items() if isinstance(integer_dims, Mapping) else integer_dims
+    out = {}
+    for it in items:
+        if isinstance(it, tuple | list):
+            j, L = int(it[0]), int(it[1])
+            out[j] = np.linspace(0.0, 1.0, L) if L >= 2 else np.array([0.0])
+        else:
+            j = int(it)
+            out[j] = np.unique(X[:, j])
+    return out
+
+
+def _round(C: np.ndarray, levels: dict[int, np.ndarray]) -> np.ndarray:
+    C = C.copy()
+    for j, lv in levels.items():
+        C[:, j] = lv[np.abs(C[:, j][:, None] - lv[None]).argmin(axis=1)]
+    return C
+
+
+def _distinct_from(C: np.ndarray, X: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """Unique rows of ``C`` not within ``tol`` (max-norm) of any row of ``X``."""
+    C = np.unique(np.round(C / tol) * tol, axis=0) if len(C) else C
+    if len(X) and len(C):
+        far = np.ones(len(C), dtype=bool)
+        for lo in range(0, len(C), 2048):
+            d = np.abs(C[lo:lo + 2048, None, :] - X[None]).max(axis=2)
+            far[lo:lo + 2048] = d.min(axis=1) > tol
+        C = C[far]
+    return C
+
+
+def propose(X, Y, n: int, *, integer_dims=(), seed: int = 0, candidates=None) -> np.ndarray:
+    """``n`` new points (n × d, in [0, 1]^d) where they most improve the Pareto front.
+
+    ``X`` (k × d): normalised designs that solved; ``Y`` (k × m): their objectives, all
+    minimised. ``integer_dims``: see :func:`_integer_levels`. ``candidates`` (c × d):
+    the points to choose from (default: a seeded scrambled Sobol set). The rule is in
+    the module docstring. Raises ValueError when fewer than ``n`` distinct new
+    candidates exist.
+    """
+    X = np.atleast_2d(np.asarray(X, dtype=float))
+    Y = np.asarray(Y, dtype=float).reshape(len(X), -1)
+    k, d = X.shape
+    m = Y.shape[1]
+    if n <= 0:
+        return np.empty((0, d))
+    ok = np.all(np.isfinite(Y), axis=1)
+    X, Y = X[ok], Y[ok]
+    levels = _integer_levels(integer_dims, X)
+    if candidates is None:
+        n_c = max(1024, 128 * d)
+        candidates = qmc.Sobol(d, scramble=True, seed=seed).random(
+            1 << int(np.ceil(np.log2(n_c))))
+    C = _round(np.clip(np.asarray(candidates, dtype=float), 0.0, 1.0), levels)
+    C = _distinct_from(C, X)
+    if len(C) < n:
+        raise ValueError(f"only {len(C)} distinct new candidate points for n = {n}")
+    if len(X) < 2:  # no surrogate: space-filling choice
+        return _maximin(C, X, n)
+    lo, hi = Y.min(axis=0), Y.max(axis=0)
+    span = np.where(hi > lo, hi - lo, 1.0)
+    Ys = (Y - lo) / span
+    ref = np.full(m, REF_SCALED)
+    gps = [GaussianProcess.fit(X, Ys[:, j], seed=seed) for j in range(m)]
+    front = Ys[non_dominated_mask(Ys)]
+    rng = np.random.default_rng(seed)
+    picked: list[np.ndarray] = []
+    alive = np.ones(len(C), dtype=bool)
+    for _ in range(n):
+        preds = [gp.predict(C, return_std=True) for gp in gps]
+        mu = np.column_stack([p[0] for p in preds])
+        sd = np.column_stack([p[1] for p in preds])
+        score = (ehvi_2d(mu, sd, front, ref) if m == 2 else _ehvi_mc(mu, sd, front, ref, rng))
+        score = np.where(alive, score, -np.inf)
+        i = int(np.argmax(score))
+        if not score[i] > _EHVI_TINY:
+            rest = _maximin(C[alive], np.vstack([X, *picked]) if picked else X,
+                            n - len(picked))
+            return np.vstack([*picked, rest]) if picked else rest
+        x, y = C[i], mu[i]
+        picked.append(x)
+        alive[i] = False
+        gps = [gp.with_points(x[None], y[j]) for j, gp in enumerate(gps)]
+        both = np.vstack([front, y])
+        front = both[non_dominated_mask(both)]
+    return np.array(picked)
+
+
+def _maximin(C: np.ndarray, X: np.ndarray, n: int) -> np.ndarray:
+    """Greedy maximin: each pick is the candidate farthest from the solved and picked."""
+    C = C.copy()
+    dist = (np.full(len(C), np.inf) if not len(X) else
+            np.min(np.linalg.norm(C[:, None] - X[None], axis=2), axis=1))
+    out = []
+    for _ in range(n):
+        i = int(np.argmax(dist))
+        out.append(C[i])
+        dist = np.minimum(dist, np.linalg.norm(C - C[i], axis=1))
+        dist[i] = -np.inf
+    return np.array(out)
