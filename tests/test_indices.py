@@ -33,7 +33,7 @@ def test_ishigami_against_analytic_values(ishigami_indices):
     """From 1024 scrambled-Sobol runs (not a Saltelli design). Tolerance 0.02: the
     Monte-Carlo error of the estimators on the surrogate at N_POINT = 4096 base points
     is ≤ 0.003 (measured on the exact function, 5 seeds) and the surrogate's own error
-    at 1024 runs is ≤ 0.003 (seeds 0–2); 0.02 leaves room for BLAS/optimiser differences
+    at 1024 runs is ≤ 0.004 (seeds 0–2); 0.02 leaves room for BLAS/optimiser differences
     across machines while still separating every index from its neighbours (the
     smallest gap between distinct analytic values is 0.11)."""
     r = ishigami_indices
@@ -151,7 +151,6 @@ def _geometry_solver(params, warm=None, *, cache=None):
 def _report(tmp_path, text, design=None):
     import dataclasses
 
-    from tradespace.report import build_report
     from tradespace.runner import run_study
     from tradespace.study import loads_study
 
@@ -159,10 +158,8 @@ def _report(tmp_path, text, design=None):
     if design is not None:
         study = dataclasses.replace(study, design=design)
     run_study(study, tmp_path / "store", executor="serial", solver=_geometry_solver)
-    if design is None:  # the whole report once
-        res = build_report(study, tmp_path / "store", tmp_path / "out")
-        return res, (tmp_path / "out" / "index.md").read_text(encoding="utf-8")
-    # only the section (fast): the builder that build_report uses
+    # only the section (fast), with the builder build_report uses (the whole report,
+    # with this section, is built by tests/test_report_study.py)
     from tradespace.report.build import _Builder
     from tradespace.report.data import load_study_data
     from tradespace.report.document import to_markdown

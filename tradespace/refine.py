@@ -37,7 +37,7 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 from scipy.stats import norm, qmc
 
-from .report.indices import GaussianProcess
+from .report.indices import GaussianProcess, one_blas_thread
 
 #: The default objectives of ``tradespace refine`` (runs columns, both minimised).
 DEFAULT_OBJECTIVES: tuple[str, ...] = ("dv_total_mps", "peak_heat_w_cm2")
@@ -196,6 +196,11 @@ def propose(X, Y, n: int, *, integer_dims=(), seed: int = 0, candidates=None) ->
     the module docstring. Raises ValueError when fewer than ``n`` distinct new
     candidates exist.
     """
+    with one_blas_thread():
+        return _propose(X, Y, n, integer_dims, seed, candidates)
+
+
+def _propose(X, Y, n, integer_dims, seed, candidates) -> np.ndarray:
     X = np.atleast_2d(np.asarray(X, dtype=float))
     Y = np.asarray(Y, dtype=float).reshape(len(X), -1)
     k, d = X.shape

@@ -119,7 +119,7 @@ class GaussianProcess:
 
     @classmethod
     def fit(cls, X, y, *, seed: int = 0, max_fit_rows: int = MAX_FIT_ROWS,
-            restarts: int = 2) -> GaussianProcess:
+            restarts: int = 1) -> GaussianProcess:
         """Fit the hyperparameters (on at most ``max_fit_rows`` rows) and condition on
         all rows."""
         from sklearn.exceptions import ConvergenceWarning
@@ -136,7 +136,7 @@ class GaussianProcess:
         if len(X) > max_fit_rows:
             rows = np.sort(np.random.default_rng(seed).choice(len(X), max_fit_rows,
                                                               replace=False))
-        kernel = (ConstantKernel(1.0, (1e-2, 1e2))
+        kernel = (ConstantKernel(1.0, (1e-2, 1e4))
                   * Matern(np.full(d, 0.5), (1e-2, 1e3), nu=2.5)
                   + WhiteKernel(1e-4, (1e-6, 0.5)))
         gpr = GaussianProcessRegressor(kernel, alpha=0.0, normalize_y=False,
@@ -185,9 +185,19 @@ class GaussianProcess:
         V = linalg.solve_triangular(self.L, Ks, lower=True)
         cov = self.kernel(Xs) - V.T @ V
         mu = Ks.T @ self.alpha
-        C = _cholesky(cov, jitter=1e-10 * max(float(np.mean(np.diag(cov))), 1e-12))
+        # round-off in the subtraction is relative to the prior variance, so is the jitter
+        C = _cholesky(cov, jitter=1e-12 * float(np.mean(self.kernel.diag(Xs))))
         Z = rng.standard_normal((len(Xs), n))
         return self.y_mean + self.y_std * (mu[:, None] + C @ Z).T
+
+
+def one_blas_thread():
+    """A context limiting BLAS to one thread: the matrices here (≤ a few thousand rows)
+    gain little from threads, and on a busy machine oversubscribed BLAS threads made
+    the indices of a 1000-run study 6× slower (13 s against 2 s per metric)."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def _cholesky(K: np.ndarray, jitter: float = 0.0) -> np.ndarray:
@@ -253,7 +263,12 @@ def sobol_from_sample(X, y, *, integer_levels: Mapping[int, int] | None = None,
     """First-order and total Sobol indices of ``y`` (k values) on the sample ``X``
     (k × d, normalised to [0, 1]), via a GP surrogate (see the module docstring).
     ``integer_levels``: dimension → number of equally spaced levels."""
-    X = np.asarray(X, dtype=float)
+    with one_blas_thread():
+        return _sobol_from_sample(np.asarray(X, dtype=float), y, integer_levels, seed,
+                                  n_point, n_real, n_realisations, gp)
+
+
+def _sobol_from_sample(X, y, integer_levels, seed, n_point, n_real, n_realisations, gp):
     d = X.shape[1]
     gp = gp if gp is not None else GaussianProcess.fit(X, y, seed=seed)
     A, B, AB = saltelli_points(d, n_point, integer_levels=integer_levels, seed=seed)
