@@ -402,6 +402,13 @@ def _metric_label(m: str) -> str:
     return dict(KEY_RESULTS).get(m, m)
 
 
+def _short(p: str) -> str:
+    """A parameter's symbol for tick labels (L, r_n, m, N), else its name without unit."""
+    from .data import _SHORT
+
+    return _SHORT.get(p) or (axis_label(p).split(" (")[0] if p in PARAMS else p)
+
+
 def _err(t: pd.DataFrame, col: str):
     e = pd.to_numeric(t[col], errors="coerce").to_numpy(dtype=float)
     return None if np.all(np.isnan(e)) else np.nan_to_num(e)
@@ -418,7 +425,8 @@ def fig_indices(table: pd.DataFrame, title: str | None = None, *, total: bool = 
                             squeeze=False, sharey=True)
     x = np.arange(len(params))
     w = 0.38 if total else 0.7
-    labels = [axis_label(p) if p in PARAMS else p for p in params]
+    labels = [_short(p) for p in params]
+    rotate = max(len(lb) for lb in labels) * len(params) > 18
     for ax, m in zip(axs.flat, metrics, strict=False):
         t = table[table.metric == m].set_index("parameter").reindex(params)
         s1 = pd.to_numeric(t.S1, errors="coerce").to_numpy(dtype=float)
@@ -430,15 +438,16 @@ def fig_indices(table: pd.DataFrame, title: str | None = None, *, total: bool = 
                    edgecolor="white", label="ST (with interactions)", capsize=2,
                    error_kw={"linewidth": 0.8})
         ax.set_title(_metric_label(m), fontsize=9)
-        ax.set_xticks(x, labels, rotation=30 if len(params) > 3 else 0, ha="right"
-                      if len(params) > 3 else "center", fontsize=8)
-        ax.set_ylim(0, 1.05)
+        ax.set_xticks(x, labels, rotation=30 if rotate else 0,
+                      ha="right" if rotate else "center", fontsize=8)
+        ax.set_ylim(0, 1.15)
         ax.tick_params(axis="y", labelsize=8)
     for ax in list(axs.flat)[len(metrics):]:
         ax.set_visible(False)
     for r in range(nrow):
         axs[r, 0].set_ylabel("share of variance", fontsize=9)
-    axs.flat[0].legend(fontsize=8, loc="upper left")
+    handles, names = axs.flat[0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="outside upper center", ncol=2, fontsize=8)
     if title:
         fig.suptitle(title, fontsize=10)
     return fig
@@ -498,6 +507,10 @@ def _cols(group_by: Sequence[str], conf: bool):
     return tuple(cols)
 
 
+def _name(p: str) -> str:
+    return axis_label(p).split(" (")[0] if p in PARAMS else p
+
+
 def _summary(table: pd.DataFrame) -> str:
     """One sentence per metric: the dominant parameter and those that can be fixed."""
     out = []
@@ -505,11 +518,25 @@ def _summary(table: pd.DataFrame) -> str:
         st = pd.to_numeric(g.ST, errors="coerce")
         key = st if st.notna().any() else g.S1
         top = g.parameter.iloc[int(np.nanargmax(key.to_numpy(dtype=float)))]
-        small = [axis_label(p) for p, v in zip(g.parameter, st, strict=True)
+        small = [_name(p) for p, v in zip(g.parameter, st, strict=True)
                  if p != "interactions" and np.isfinite(v) and v < 0.05]
-        out.append(f"{_metric_label(m)}: mostly {axis_label(top)}"
-                   + (f"; {', '.join(small)} barely matter (ST < 0.05)" if small else ""))
+        out.append(f"{_metric_label(m).split(' (')[0]}: mostly {_name(top)}"
+                   + (f"; {', '.join(small)} barely matter{'s' if len(small) == 1 else ''}"
+                      " (ST < 0.05)" if small else ""))
     return "; ".join(out) + "."
+
+
+def _display(table: pd.DataFrame, cols) -> pd.DataFrame:
+    """Display strings: labels for results and parameters, |x| < 0.0005 shown as 0."""
+    from .tables import display
+
+    t = table.copy()
+    for c in ("S1", "S1_conf", "ST", "ST_conf"):
+        v = pd.to_numeric(t[c], errors="coerce")
+        t[c] = v.where(~(v.abs() < 5e-4), 0.0)
+    t["metric"] = [_metric_label(m) for m in t.metric]
+    t["parameter"] = [axis_label(p) if p in PARAMS else p for p in t.parameter]
+    return display(t, cols)
 
 
 def which_parameters_matter(b) -> None:
@@ -538,7 +565,8 @@ def which_parameters_matter(b) -> None:
             + (f" Computed at each level of {', '.join(axis_label(g) for g in group_by)}."
                if group_by else "") + " " + _summary(table)))
         b.table(table, _cols(group_by, True), INDICES_FILE,
-                "Sobol indices of each result with respect to each sampled parameter")
+                "Sobol indices of each result with respect to each sampled parameter",
+                display=_display(table, _cols(group_by, True)))
         first = table
         if group_by:
             k0 = table[group_by].iloc[0]
@@ -564,12 +592,10 @@ def which_parameters_matter(b) -> None:
         "with interactions (ST = 1 − Var(E[Y | other axes]) / Var(Y)) and the interaction "
         "remainder 1 − Σ S1: an exact ANOVA over the grid's levels, each equally weighted "
         "(docs/analysis.md). ST is empty where some runs failed. " + _summary(table)))
-    from .tables import display
-
     cols = _cols((), True)  # the CSV keeps the six columns; the display drops the empty ±
     b.table(table, cols, SHARES_FILE,
             "Variance shares of each result over the grid's swept axes",
-            display=display(table, _cols((), False)))
+            display=_display(table, _cols((), False)))
     with style():
         b.figure(fig_indices(table[table.parameter != "interactions"],
                              total=bool(table.ST.notna().any())), "variance_shares",
