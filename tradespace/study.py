@@ -194,6 +194,7 @@ class Study:
     #: SHA-256 (hex) of the study file's bytes (of the canonical JSON of the parsed table
     #: when built from a string or dict); recorded as ``runs.study_hash``
     source_hash: str = ""
+    design: object | None = None  # interface stub: H12a (the [design] section or None)
 
     @cached_property
     def jobs(self) -> tuple[Job, ...]:
