@@ -71,6 +71,9 @@ def picky_solve(params, warm=None, *, cache=None):
     return out
 
 
+picky_solve.warm_from_trajectory = closed_form_solve.warm_from_trajectory
+
+
 CALLS: list = []
 
 
@@ -183,16 +186,24 @@ def test_warm_failure_is_retried_cold_and_cold_failure_waits_for_a_neighbour():
 @given(fail=st.sets(st.tuples(st.integers(0, 9), st.booleans())), slots=st.integers(1, 3))
 def test_scheduler_terminates_with_every_job_resolved(fail, slots):
     """Random failures (by job and warm/cold): every job ends ok or failed, runs at most
-    twice, and a warm seed is always a solved neighbour."""
+    three times (warm, warm from the next nearest solved design, cold), a first warm
+    seed is always a solved neighbour and a fallback seed another solved job."""
     s = study(CHAIN)
     keys = [j.key for j in s.jobs]
     bad = {(keys[i], warm) for i, warm in fail}
     sched = Scheduler(s, keys)
     starts = _drive(sched, ok=lambda k, seed: (k, seed is not None) not in bad, slots=slots)
     assert set(sched.state.values()) <= {DONE_OK, DONE_FAILED}
-    assert max(Counter(k for k, _ in starts).values()) <= 2
+    assert max(Counter(k for k, _ in starts).values()) <= 3
+    seen = Counter()
     for k, seed in starts:
-        assert seed is None or seed in s.warm_neighbours[k]
+        if seed is not None:
+            seen[k] += 1
+            assert seed in sched.solved
+            if seen[k] == 1 and sched.attempts[k][0] == "warm":
+                assert seed in s.warm_neighbours[k]
+    for seeds in sched.seeds.values():
+        assert len(seeds) == len(set(seeds))   # a fallback never repeats the failed seed
 
 
 # ---------------------------------------------------------------- execute_task
@@ -253,8 +264,8 @@ def test_local_pool_records_failures_and_finishes_the_rest(tmp_path):
     # deterministic retry cases are test_warm_failure_retried_cold_and_cold_failure_…
     for d in (3.0, 5.0, 7.0, 9.0):
         r = runs.loc[d]
-        assert r.attempts in (1, 2)
-        assert (r.attempts == 2) == (isinstance(r.retry_reason, str)
+        assert r.attempts in (1, 2, 3)   # 3: warm, next nearest warm, cold
+        assert (r.attempts >= 2) == (isinstance(r.retry_reason, str)
                                      and "retried" in r.retry_reason), (d, r.retry_reason)
     # every worker process kept its cache across jobs: within one pid the job counts are
     # distinct (a cache rebuilt per job would give n = 1 every time)...
@@ -280,9 +291,17 @@ def test_warm_failure_retried_cold_and_cold_failure_retried_warm(tmp_path):
     run_study(s, tmp_path, executor="serial", solver=picky_solve)
     runs = pd.read_parquet(tmp_path / "t" / "runs").set_index("delta_i_target_deg")
     assert (runs.status == "ok").all()
-    r4 = runs.loc[4.0]   # its warm start failed; the cold retry solved it
-    assert r4.status == "ok" and r4.attempts == 2 and pd.isna(r4.warm_start_from)
-    assert "warm start from" in r4.retry_reason and "retried cold" in r4.retry_reason
+    r4 = runs.loc[4.0]   # its warm start failed, then the one from the next nearest
+    # solved design (Δi 2 or 5); the cold retry solved it
+    assert r4.status == "ok" and r4.attempts == 3 and pd.isna(r4.warm_start_from)
+    assert "retried warm from the next nearest solved design" in r4.retry_reason
+    assert r4.retry_reason.count("warm start from") == 2
+    assert r4.retry_reason.endswith("retried cold")
+    assert pd.isna(r4.warm_start_distance)
+    r5 = runs.loc[5.0]
+    assert r5.warm_start_from == runs.loc[6.0, "key"] or r5.warm_start_from == \
+        runs.loc[4.0, "key"]
+    assert r5.warm_start_distance == pytest.approx(1 / 5)   # one step of 5 on [1, 6]
     r1 = runs.loc[1.0]   # cold failed while a neighbour was pending: retried warm
     assert r1.status == "ok" and r1.attempts == 2
     assert r1.warm_start_from == runs.loc[2.0, "key"]

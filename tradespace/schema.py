@@ -119,6 +119,12 @@ RUNS_COLUMNS: tuple[Column, ...] = (
        "build and overheads).", "solver"),
     _c("warm_start_from", STR, "", "Key of the solved grid neighbour whose solution "
        "initialised the recorded solve; null for a cold start.", "solver"),
+    _c("warm_start_distance", F64, "", "Distance from the warm-start source in normalised "
+       "parameter space (L1; each grid axis scaled to [0, 1] by value or index, each "
+       "sampled parameter by its bounds); null for a cold start.", "solver"),
+    _c("design_origin", STR, "", "Where the job's design came from: `grid`, the "
+       "`[design]` kind (`sobol`, `lhs`, `random`) or the refinement round "
+       "(`refine-0001`, …).", "solver"),
     _c("attempts", I32, "", "Number of solve attempts (2 when a warm start failed and the job "
        "was retried cold, or a failed cold start was retried warm).", "solver"),
     _c("retry_reason", STR, "", "Why the first attempt was not kept (null with one attempt).",

@@ -36,6 +36,7 @@ them and running ``--retry-failed`` re-runs only the failures.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import hashlib
 import itertools
@@ -53,6 +54,7 @@ try:
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10: the backport
     import tomli as tomllib
 
+from .design import Design, round_value
 from .parameters import (
     JOB_PARAMS,
     KEY_PARAMS,
@@ -112,7 +114,7 @@ class StudySyntaxError(StudyError):
 # ---------------------------------------------------------------- parameters
 
 #: Top-level keys of a study file.
-TOP_LEVEL = ("name", "description", *SECTIONS, "grid", "report")
+TOP_LEVEL = ("name", "description", *SECTIONS, "grid", "design", "report")
 
 #: Keys of the optional ``[report]`` table: how ``tradespace report`` presents the study
 #: (not job parameters: they change no key). ``compare = "paper"`` adds the paper's
@@ -148,6 +150,9 @@ class Job:
     coords: tuple[int, ...]
     params: dict[str, Any]
     axes: tuple[str, ...] = ()
+    #: where the job's design came from: "grid", the ``[design]`` kind ("sobol", …)
+    #: or the refinement round ("refine-0001", …)
+    origin: str = "grid"
 
     def label(self) -> str:
         """The job's axis values, e.g. ``delta_i_target_deg=5 n_arms=8``."""
@@ -180,7 +185,15 @@ def _fmt(v) -> str:
 
 @dataclass(frozen=True, eq=False)
 class Study:
-    """A validated study: fixed values and grid axes (each axis sorted)."""
+    """A validated study: fixed values, grid axes (each axis sorted) and optionally a
+    sampled design (:mod:`tradespace.design`).
+
+    ``axes`` are the study's swept parameters, as the reports see them: the grid axes
+    and, for a sampled study, each sampled parameter with its distinct sampled values
+    (sorted). The job structure is ``grid_axes`` (the ``[grid]`` axes only) crossed with
+    the designs: job ``index = design * (grid size) + grid index``, so a grown design
+    appends jobs. Without a design ``grid_axes`` equals ``axes``.
+    """
 
     name: str
     fixed: dict[str, Any]
@@ -190,6 +203,25 @@ class Study:
     model_version: str = MODEL_VERSION
     #: the ``[report]`` table (see :data:`REPORT_KEYS`), with defaults filled in
     report: dict = field(default_factory=lambda: {k: v[0] for k, v in REPORT_KEYS.items()})
+    #: the sampled design (None: a grid study)
+    design: Design | None = None
+    #: the ``[grid]`` axes when the study has a design (None: the same as ``axes``)
+    grid_axes: dict[str, tuple] | None = None
+
+    @property
+    def grid(self) -> dict[str, tuple]:
+        """The full-factorial axes (crossed with the designs of a sampled study)."""
+        return self.axes if self.grid_axes is None else self.grid_axes
+
+    @property
+    def dims(self) -> tuple[str, ...]:
+        """Names of the coordinates of a job: ``DESIGN_DIM`` (the design index) first
+        for a sampled study, then the grid axes."""
+        return ((DESIGN_DIM,) if self.design is not None else ()) + tuple(self.grid)
+
+    @property
+    def sampled(self) -> tuple[str, ...]:
+        return self.design.names if self.design is not None else ()
 
     @cached_property
     def jobs(self) -> tuple[Job, ...]:
@@ -199,15 +231,16 @@ class Study:
 
     @property
     def n_jobs(self) -> int:
-        return math.prod(len(v) for v in self.axes.values())
+        return math.prod(self.shape)
 
     @property
     def shape(self) -> tuple[int, ...]:
-        """Number of values of each axis, in axis order."""
-        return tuple(len(v) for v in self.axes.values())
+        """Number of values of each coordinate (:attr:`dims`)."""
+        grid = tuple(len(v) for v in self.grid.values())
+        return ((self.design.n_designs,) if self.design is not None else ()) + grid
 
     def coords_of(self, index: int) -> tuple[int, ...]:
-        """Grid coordinates of the job at ``index`` (the last axis varies fastest)."""
+        """Coordinates (:attr:`dims`) of the job at ``index`` (the last varies fastest)."""
         coords = []
         for n in reversed(self.shape):
             index, c = divmod(index, n)
@@ -234,8 +267,7 @@ class Study:
         if "jobs" in self.__dict__:
             yield from self.jobs
             return
-        names = tuple(self.axes)
-        ranges = [range(len(self.axes[a])) for a in names]
+        ranges = [range(n) for n in self.shape]
         for index, coords in enumerate(itertools.product(*ranges)):
             yield _make_job(self, index, coords)
 
@@ -260,8 +292,9 @@ class Study:
         return job_params(self.fixed)["n_arms"]
 
     def neighbour_indices(self, index: int, exclude_axes=()) -> list[int]:
-        """Grid indices one step away along one axis (index arithmetic; order: axis by
-        axis, -1 then +1, as in :func:`neighbour_graph`)."""
+        """Grid indices one step away along one grid axis (index arithmetic; order: axis
+        by axis, -1 then +1, as in :func:`neighbour_graph`). Designs of a sampled study
+        are not ordered: only jobs of the same design are grid neighbours."""
         shape = self.shape
         out = []
         stride = 1
@@ -271,8 +304,8 @@ class Study:
             stride *= n
         strides.reverse()
         coords = self.coords_of(index)
-        for a, name in enumerate(self.axes):
-            if name in exclude_axes:
+        for a, name in enumerate(self.dims):
+            if name in exclude_axes or name == DESIGN_DIM:
                 continue
             if coords[a] > 0:
                 out.append(index - strides[a])
@@ -289,26 +322,72 @@ class Study:
         """Neighbours whose solution can seed a warm start (same NLP dimensions)."""
         return neighbour_graph(self, WARM_INCOMPATIBLE_AXES)
 
+    def with_designs(self, rows: Sequence[Sequence], origin: str) -> Study:
+        """This study with designs added (values of :attr:`sampled`, in order); designs
+        already in the study are skipped. Used for the designs ``tradespace refine``
+        stored (:func:`tradespace.design.include_refined`)."""
+        if self.design is None:
+            raise ValueError(f"{self.source}: study {self.name} has no [design]")
+        have = set(self.design.values)
+        new = []
+        for r in rows:
+            t = tuple(round_value(n, v) for n, v in zip(self.design.names, r, strict=True))
+            if t not in have:
+                have.add(t)
+                new.append(t)
+        if not new:
+            return self
+        design = self.design.with_added(new, origin)
+        return dataclasses.replace(self, design=design,
+                                   axes=_swept_axes(self.grid, design))
+
+
+#: The coordinate of a sampled study's design index (:attr:`Study.dims`).
+DESIGN_DIM = "@design"
+
+
+def _swept_axes(grid: dict[str, tuple], design: Design | None) -> dict[str, tuple]:
+    """Grid axes and sampled parameters (distinct values, sorted), in registry order."""
+    if design is None:
+        return grid
+    cols = dict(zip(design.names, zip(*design.values, strict=True), strict=True)) \
+        if design.values else {n: () for n in design.names}
+    out = {}
+    for n in PARAMS:
+        if n in grid:
+            out[n] = grid[n]
+        elif n in cols:
+            out[n] = tuple(sorted(set(cols[n])))
+    return out
+
 
 def _make_job(study: Study, index: int, coords: tuple[int, ...]) -> Job:
-    names = tuple(study.axes)
+    names = tuple(study.grid)
     # job_params(fixed + axis values), without rebuilding the fixed part for every job
     params = dict(study._base_params)
-    for a, i in zip(names, coords, strict=True):
-        v = study.axes[a][i]
+    origin = "grid"
+    design = study.design
+    if design is not None:
+        d, coords_grid = coords[0], coords[1:]
+        params.update(zip(design.names, design.values[d], strict=True))
+        origin = design.origins[d]
+    else:
+        coords_grid = coords
+    for a, i in zip(names, coords_grid, strict=True):
+        v = study.grid[a][i]
         p = PARAMS[a]
         if p.kind == "band":
             lo_col, hi_col = p.columns
             params[lo_col], params[hi_col] = (None, None) if v is None else v
         else:
             params[a] = v
-    return Job(job_key(params, study.model_version), index, coords, params, names)
+    return Job(job_key(params, study.model_version), index, coords, params,
+               tuple(study.axes), origin)
 
 
 def expand_grid(study: Study) -> tuple[Job, ...]:
-    """Every combination of axis values, as jobs with stable keys."""
-    names = tuple(study.axes)
-    ranges = [range(len(study.axes[a])) for a in names]
+    """Every combination of axis values (and design), as jobs with stable keys."""
+    ranges = [range(n) for n in study.shape]
     jobs = [_make_job(study, index, coords)
             for index, coords in enumerate(itertools.product(*ranges))]
     keys = [j.key for j in jobs]
@@ -318,14 +397,15 @@ def expand_grid(study: Study) -> tuple[Job, ...]:
 
 
 def neighbour_graph(study: Study, exclude_axes=()) -> dict[str, tuple[str, ...]]:
-    """Adjacency along each axis: jobs whose coordinates differ by 1 on exactly one axis."""
-    names = tuple(study.axes)
+    """Adjacency along each grid axis: jobs whose coordinates differ by 1 on exactly one
+    grid axis (a sampled study's designs are not ordered: never neighbours)."""
+    names = tuple(study.dims)
     by_coords = {j.coords: j.key for j in study.jobs}
     out = {}
     for j in study.jobs:
         nbrs = []
         for a, name in enumerate(names):
-            if name in exclude_axes:
+            if name in exclude_axes or name == DESIGN_DIM:
                 continue
             for step in (-1, 1):
                 c = list(j.coords)
@@ -468,21 +548,110 @@ def _parse_study(data: dict, source: str, max_jobs: int | None) -> Study:
                              f"[{PARAMS[k].section}]; give it in one place")
         axes[k] = _axis_values(source, field_name, PARAMS[k], spec)
 
-    given = [t for t in TARGETS if fixed.get(t) is not None or t in axes]
+    design = None
+    if "design" in data:
+        design, design_axes = _parse_design(source, data["design"], fixed, axes)
+        axes.update(design_axes)
+
+    given = [t for t in TARGETS if fixed.get(t) is not None or t in axes
+             or (design is not None and t in design.names)]
     if len(given) != 1:
         raise StudyError(source, "mission.delta_i_target_deg", None if not given else given,
                          "give exactly one of delta_i_target_deg / heading_target_deg "
-                         "(in [mission] or as a [grid] axis)")
+                         "(in [mission], as a [grid] axis or in [design.bounds])")
     # canonical order of axes, independent of the order in the file
     ordered = {n: axes[n] for n in PARAMS if n in axes}
-    n_jobs = math.prod(len(v) for v in ordered.values())
+    n_jobs = math.prod(len(v) for v in ordered.values()) * (
+        design.n_designs if design is not None else 1)
     if max_jobs is not None and n_jobs > max_jobs:
-        sizes = " × ".join(f"{a} {len(v)}" for a, v in ordered.items())
+        sizes = " × ".join(([f"{design.n_designs} designs"] if design is not None else [])
+                           + [f"{a} {len(v)}" for a, v in ordered.items()])
         raise StudyError(source, "grid", f"{n_jobs} jobs ({sizes})",
                          f"at most {max_jobs} jobs; shrink the grid or raise the cap "
                          "with --max-jobs")
-    return Study(name=name, fixed=fixed, axes=ordered, description=description, source=source,
-                 report=_report_options(source, data.get("report", {})))
+    report = _report_options(source, data.get("report", {}))
+    if design is None:
+        return Study(name=name, fixed=fixed, axes=ordered, description=description,
+                     source=source, report=report)
+    return Study(name=name, fixed=fixed, axes=_swept_axes(ordered, design),
+                 description=description, source=source, report=report, design=design,
+                 grid_axes=ordered)
+
+
+def _parse_design(source, table, fixed, axes) -> tuple[Design | None, dict[str, tuple]]:
+    """The ``[design]`` table: a sampled :class:`~tradespace.design.Design`, or for
+    ``kind = "grid"`` the grid axes it expands into."""
+    from . import design as dz
+
+    if not isinstance(table, dict):
+        raise StudyError(source, "design", table, "must be a table [design]")
+    for k, v in table.items():
+        if k not in dz.DESIGN_KEYS:
+            raise _unknown(source, f"design.{k}", v, list(dz.DESIGN_KEYS), k)
+    kind = table.get("kind")
+    if kind not in dz.KINDS:
+        raise StudyError(source, "design.kind", kind, f"required: one of {list(dz.KINDS)}")
+    n = table.get("n")
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= dz.MAX_SAMPLES:
+        raise StudyError(source, "design.n", _clip(n), f"required: the number of designs, "
+                         f"an integer in [1, {dz.MAX_SAMPLES}]")
+    seed = table.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+        raise StudyError(source, "design.seed", _clip(seed), "must be an integer >= 0 "
+                         "(default 0)")
+    bounds_t = table.get("bounds")
+    if not isinstance(bounds_t, dict) or not bounds_t:
+        raise StudyError(source, "design.bounds", bounds_t, "required: a table "
+                         "[design.bounds] of name = [lo, hi] for the sampled parameters")
+    bounds = {}
+    for k, spec in bounds_t.items():
+        f = f"design.bounds.{k}"
+        if k not in PARAMS:
+            raise _unknown(source, f, spec, [n for n, p in PARAMS.items() if p.numeric], k)
+        p = PARAMS[k]
+        if not p.numeric:
+            raise StudyError(source, f, spec, f"{k} is a {p.kind} parameter; only numeric "
+                             "(float or int) parameters can be sampled: give it in "
+                             f"[{p.section}] or as a [grid] axis")
+        if k in fixed:
+            raise StudyError(source, f, spec, f"{k} is also set in [{p.section}]; give it "
+                             "in one place")
+        if k in axes:
+            raise StudyError(source, f, spec, f"{k} is also a [grid] axis; give it in one "
+                             "place")
+        if not isinstance(spec, list) or len(spec) != 2:
+            raise StudyError(source, f, spec, f"must be [lo, hi] with lo < hi, each "
+                             f"{p.allowed}")
+        lo = _check(source, f"{f}[0]", p.check, spec[0])
+        hi = _check(source, f"{f}[1]", p.check, spec[1])
+        if lo is None or hi is None:
+            raise StudyError(source, f, spec, f"bounds must be numbers ({p.allowed})")
+        if not lo < hi:
+            raise StudyError(source, f, spec, "needs lo < hi")
+        bounds[k] = (lo, hi)
+    names = tuple(n for n in PARAMS if n in bounds)
+    bnds = tuple(bounds[n] for n in names)
+    if kind == "grid":
+        k = dz.grid_k(n, len(names))
+        if k is None:
+            raise StudyError(source, "design.n", n, f"a grid design of {len(names)} "
+                             f"parameters needs n = k^{len(names)} (k levels each)")
+        out = {}
+        for name, (lo, hi) in zip(names, bnds, strict=True):
+            levels = dz.grid_levels(name, lo, hi, k)
+            if len(set(levels)) != len(levels):
+                raise StudyError(source, f"design.bounds.{name}", list(bounds[name]),
+                                 f"{k} integer levels do not fit in [{lo}, {hi}]")
+            out[name] = tuple(_check(source, f"design.bounds.{name}", PARAMS[name].check, v)
+                              for v in levels)
+        return None, out
+    values = dz.sample_values(kind, n, seed, names, bnds)
+    if len(set(values)) != len(values):
+        raise StudyError(source, "design.n", n, "some sampled designs coincide (only "
+                         "integer parameters are sampled and n exceeds their "
+                         "combinations, or the bounds are too narrow): lower n, or use "
+                         'kind = "grid"')
+    return dz.Design(kind, n, seed, names, bnds, tuple(values), (kind,) * n), {}
 
 
 def _report_options(source: str, table) -> dict:
@@ -586,15 +755,39 @@ def study_summary(study: Study) -> str:
     lines = [f"study {study.name} ({study.source}): {study.n_jobs} jobs"]
     if study.description:
         lines.append(f"  {study.description}")
-    for a, vals in study.axes.items():
+    for a, vals in study.grid.items():
         shown = ", ".join(_fmt(v) for v in vals[:8]) + (", …" if len(vals) > 8 else "")
         lines.append(f"  axis {a}: {len(vals)} values [{shown}]")
+    lines += design_lines(study)
     fixed = job_params(study.fixed)
     skip = {c for a in study.axes for c in PARAMS[a].columns}
     fixed_txt = " ".join(f"{k}={_fmt(v)}" for k, v in fixed.items()
                          if k not in skip and not (k in TARGETS and v is None))
     lines.append(f"  fixed: {fixed_txt}")
     return "\n".join(lines)
+
+
+def design_lines(study: Study, limit: int = 20) -> list[str]:
+    """The sampled designs of a study, one line each (the first ``limit``; for
+    --dry-run)."""
+    d = study.design
+    if d is None:
+        return []
+    bounds = ", ".join(f"{n} in [{_fmt(lo)}, {_fmt(hi)}]"
+                       for n, (lo, hi) in zip(d.names, d.bounds, strict=True))
+    added = d.n_designs - d.n
+    lines = [f"  design: {d.kind}, n = {d.n}, seed = {d.seed}"
+             + (f", + {added} refined" if added else "") + f"; {bounds}"]
+    if study.grid:
+        per = math.prod(len(v) for v in study.grid.values())
+        lines.append(f"    each design at every grid point ({per} per design)")
+    for i, (vals, origin) in enumerate(zip(d.values, d.origins, strict=True)):
+        if i == limit:
+            lines.append(f"    … and {d.n_designs - limit} more")
+            break
+        txt = " ".join(f"{n}={_fmt(v)}" for n, v in zip(d.names, vals, strict=True))
+        lines.append(f"    D{i + 1:<4d} {txt}" + ("" if origin == d.kind else f"  ({origin})"))
+    return lines
 
 
 #: Names re-exported from :mod:`tradespace.parameters` (the registry) for callers that
@@ -604,5 +797,5 @@ __all__ = [
     "SECTIONS", "TARGETS", "TOP_LEVEL", "WARM_INCOMPATIBLE_AXES", "Job", "Param", "Study",
     "StudyError", "StudySyntaxError", "canonical_json", "expand_grid", "job_axis_values",
     "job_key", "job_params", "load_study", "loads_study", "neighbour_graph", "parse_study",
-    "study_summary",
+    "study_summary", "DESIGN_DIM", "design_lines",
 ]

@@ -57,10 +57,12 @@ def _num(v, cast=float):
 
 
 def build_row(study: Study, job: Job | str, outcome: Outcome, *, attempts: int = 1,
-              retry_reason: str | None = None) -> tuple[dict, dict | None]:
+              retry_reason: str | None = None, warm_distance: float | None = None
+              ) -> tuple[dict, dict | None]:
     """The runs row and the trajectory (or None) recorded for a job's final outcome.
 
-    ``job`` is the :class:`~tradespace.study.Job` (or its key, looked up in the study).
+    ``job`` is the :class:`~tradespace.study.Job` (or its key, looked up in the study);
+    ``warm_distance`` the normalised L1 distance to the warm-start source (None: cold).
     """
     from ..schema import RESULT_FIELDS, RUNS_COLUMNS
 
@@ -74,7 +76,9 @@ def build_row(study: Study, job: Job | str, outcome: Outcome, *, attempts: int =
                attempts=attempts, retry_reason=retry_reason, worker=outcome.worker,
                wall_s=outcome.finished - outcome.started, started_at=_utc(outcome.started),
                finished_at=_dt.datetime.now(_dt.timezone.utc),
-               warm_start_from=outcome.warm_from if outcome.warm_used else None)
+               warm_start_from=outcome.warm_from if outcome.warm_used else None,
+               warm_start_distance=warm_distance if outcome.warm_used else None,
+               design_origin=job.origin)
     trajectory = None
     if outcome.kind == "done":
         run = dict(outcome.result.run)

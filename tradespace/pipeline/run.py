@@ -1,4 +1,4 @@
-"""Run a study: schedule its jobs with neighbour warm starts, execute them, store them.
+"""Run a study: schedule its jobs with nearest-design warm starts, execute, store them.
 
 :func:`run_study` ties the pieces to the store: it skips keys already done
 (``retry_failed`` re-runs the failures), asks the
@@ -19,7 +19,7 @@ from .executors.base import Executor, make_executor
 from .executors.local import default_workers
 from .progress import Progress, make_progress
 from .rows import build_row
-from .scheduler import DONE_FAILED, DONE_OK, Scheduler
+from .scheduler import DONE_FAILED, DONE_OK, WAIT_WARM, Scheduler
 from .tasks import Outcome, RunnerError, SolveFn, Task
 
 
@@ -256,9 +256,14 @@ class _RunState:
             kinds[-1] = "cold"  # no warm start could be built: it was a cold attempt
         decision = self.sched.report(key, out.ok)
         if decision.action == "retry":
-            self.first_failure[key] = (f"warm start from {out.warm_from} failed "
-                                       f"({out.reason}); retried cold")
-            self.summary.cold_retries += 1
+            fallback = self.sched.state.get(key) == WAIT_WARM
+            then = "retried warm from the next nearest solved design" if fallback \
+                else "retried cold"
+            first = self.first_failure.get(key)
+            reason = (f"warm start from {out.warm_from} failed ({out.reason}); {then}")
+            self.first_failure[key] = f"{first}; {reason}" if first else reason
+            if not fallback:
+                self.summary.cold_retries += 1
         elif decision.action == "hold":
             self.first_failure[key] = f"cold start failed ({out.reason}); retried warm"
             self.held[key] = (out, self.first_failure[key])
@@ -286,7 +291,10 @@ class _RunState:
 
     def _write(self, key: str, out: Outcome, attempts: int, reason: str | None) -> None:
         job = self.job(key)  # the job itself: a large study is never expanded in full
-        row, traj = build_row(self.study, job, out, attempts=attempts, retry_reason=reason)
+        dist = (self.sched.distance(key, out.warm_from)
+                if out.warm_used and out.warm_from in self.sched.index else None)
+        row, traj = build_row(self.study, job, out, attempts=attempts, retry_reason=reason,
+                              warm_distance=dist)
         try:
             self.writer.write(row, traj)
         except ValueError as exc:  # an invalid trajectory from the solver

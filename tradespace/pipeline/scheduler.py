@@ -1,10 +1,29 @@
-"""Which job runs next, and from which solved neighbour it starts (pure: no I/O).
+"""Which job runs next, and from which solved design it starts (pure: no I/O).
 
-A job with an already-solved grid neighbour starts warm from it (recorded as
-``warm_start_from``); when a worker is idle and no such job exists, a cold job as far as
-possible from the jobs already started. A warm-started job that fails is retried cold; a
-cold job that fails while some of its neighbours are still unresolved is held and
-retried warm once a neighbour solves.
+Every job has a position in normalised parameter space: each grid axis scaled to [0, 1]
+by value (numeric axes) or by index (the others), each sampled parameter by its
+``[design.bounds]``; distances are L1. Jobs that differ in ``n_arms`` or ``n_intervals``
+(:data:`~tradespace.study.WARM_INCOMPATIBLE_AXES`: different NLP sizes) are in different
+*compatibility groups* and never seed each other; other differences (mode, objective,
+limits) do not stop a warm start.
+
+- A job becomes *ready* when a neighbour solves: a grid neighbour (one step along one
+  axis) in a grid study, one of its k nearest designs (a symmetric kNN graph within the
+  group, made connected) in a sampled study.
+- A ready job starts warm (recorded as ``warm_start_from`` with the distance): in a grid
+  from the nearest solved grid neighbour (ties: lowest grid index), in a sampled study
+  from the nearest solved design of its group (a k-d tree query).
+- When a warm start fails, the job is retried once from the next nearest solved design
+  of its group (if there is one), then cold.
+- When a worker is idle and no job is ready, a cold job as far as possible from the jobs
+  already started (and solved before the run); a cold job that fails while some of its
+  neighbours are unresolved is held and retried warm once a neighbour solves.
+
+The cost per job does not grow with the study: readiness and seeds use neighbour lists
+and k-d trees over the solved designs (a logarithmic set of static trees, rebuilt as in
+a binary counter), the state counts are kept up to date, and the cold pick keeps the
+distances of a bounded set of candidates (:data:`COLD_CANDIDATES`; all pending jobs in
+a study no larger than that, which is exactly the farthest-point rule).
 """
 
 from __future__ import annotations
@@ -22,16 +41,22 @@ from ..study import WARM_INCOMPATIBLE_AXES
 if TYPE_CHECKING:
     from ..study import Study
 
-PENDING, RUNNING, WAIT_COLD, HELD, DONE_OK, DONE_FAILED = (
-    "pending", "running", "wait_cold", "held", "ok", "failed")
-_UNRESOLVED = (PENDING, RUNNING, WAIT_COLD)
+PENDING, RUNNING, WAIT_COLD, WAIT_WARM, HELD, DONE_OK, DONE_FAILED = (
+    "pending", "running", "wait_cold", "wait_warm", "held", "ok", "failed")
+_UNRESOLVED = (PENDING, RUNNING, WAIT_COLD, WAIT_WARM)
+
+#: At most this many pending jobs are kept as candidates of the farthest-point cold
+#: pick (with their distance to the started jobs); refilled when they are all started.
+COLD_CANDIDATES = 4096
+#: Neighbours per design of a sampled study's readiness graph (before symmetrising).
+KNN = 8
 
 
 @dataclass
 class Decision:
-    """What to do with a finished attempt: ``record`` its row, ``retry`` (cold) or
-    ``hold`` it (a cold failure waiting for a neighbour to solve), plus held keys whose
-    failure is now final (``release``)."""
+    """What to do with a finished attempt: ``record`` its row, ``retry`` (warm from the
+    next nearest solved design, or cold) or ``hold`` it (a cold failure waiting for a
+    neighbour to solve), plus held keys whose failure is now final (``release``)."""
 
     action: str
     release: list[str] = field(default_factory=list)
@@ -59,42 +84,197 @@ class GridNeighbours(Mapping):
         return len(self.keys)
 
 
+class IndexGraph(Mapping):
+    """A graph stored as CSR arrays over job indices (key → neighbour keys)."""
+
+    def __init__(self, keys: list[str], index: dict[str, int], indptr: np.ndarray,
+                 indices: np.ndarray):
+        self.keys, self.index, self.indptr, self.indices = keys, index, indptr, indices
+
+    def __getitem__(self, key: str) -> tuple[str, ...]:
+        i = self.index[key]
+        return tuple(self.keys[n] for n in
+                     self.indices[self.indptr[i]:self.indptr[i + 1]].tolist())
+
+    def __iter__(self):
+        return iter(self.keys)
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+
+def knn_graph(pos: np.ndarray, group: np.ndarray, k: int = KNN
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """A symmetric k-nearest-neighbour graph (L1) within each group, with components
+    joined by their closest pair so that each group is connected. CSR arrays."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    n = len(pos)
+    rows, cols = [], []
+    for g in np.unique(group):
+        members = np.flatnonzero(group == g)
+        m = len(members)
+        if m < 2:
+            continue
+        tree = cKDTree(pos[members])
+        kk = min(k + 1, m)
+        _, nb = tree.query(pos[members], k=kk, p=1)
+        nb = np.asarray(nb).reshape(m, kk)
+        src = np.repeat(np.arange(m), kk)
+        dst = nb.ravel()
+        keep = src != dst
+        src, dst = src[keep], dst[keep]
+        # join the components of this group (closest pair between a component and the rest)
+        while True:
+            adj = coo_matrix((np.ones(len(src)), (src, dst)), shape=(m, m))
+            nc, labels = connected_components(adj, directed=False)
+            if nc <= 1:
+                break
+            sizes = np.bincount(labels)
+            c = int(np.argmin(sizes))
+            inside = np.flatnonzero(labels == c)
+            outside = np.flatnonzero(labels != c)
+            d, j = cKDTree(pos[members[outside]]).query(pos[members[inside]], k=1, p=1)
+            b = int(np.argmin(d))
+            src = np.append(src, inside[b])
+            dst = np.append(dst, outside[j[b]])
+        rows.append(members[src])
+        cols.append(members[dst])
+    if rows:
+        r = np.concatenate(rows + cols)
+        c = np.concatenate(cols + rows)
+    else:
+        r = c = np.zeros(0, dtype=np.int64)
+    adj = coo_matrix((np.ones(len(r)), (r, c)), shape=(n, n)).tocsr()
+    adj.sum_duplicates()
+    adj.sort_indices()
+    return adj.indptr, adj.indices
+
+
+class SolvedIndex:
+    """Nearest solved design (L1) among points added over time: static k-d trees of
+    sizes ``BUFFER · 2^j`` merged as in a binary counter (Bentley–Saxe), plus a small
+    buffer searched by brute force. Adding is amortised O(log² n), a query
+    O(log² n)."""
+
+    BUFFER = 32
+
+    def __init__(self, pos: np.ndarray):
+        self.pos = pos
+        self.levels: list[tuple[np.ndarray, object] | None] = []
+        self.buffer: list[int] = []
+        self.n = 0
+
+    def add(self, i: int) -> None:
+        from scipy.spatial import cKDTree
+
+        self.n += 1
+        self.buffer.append(i)
+        if len(self.buffer) < self.BUFFER:
+            return
+        carry = np.asarray(self.buffer, dtype=np.int64)
+        self.buffer = []
+        j = 0
+        while j < len(self.levels) and self.levels[j] is not None:
+            carry = np.concatenate([self.levels[j][0], carry])
+            self.levels[j] = None
+            j += 1
+        if j == len(self.levels):
+            self.levels.append(None)
+        self.levels[j] = (carry, cKDTree(self.pos[carry]))
+
+    def nearest(self, p: np.ndarray, exclude=frozenset()) -> tuple[int, float] | None:
+        """(index, distance) of the nearest added point not in ``exclude`` (ties: the
+        lowest index), or None."""
+        best: tuple[float, int] | None = None
+        if self.buffer:
+            b = np.asarray(self.buffer)
+            d = np.abs(self.pos[b] - p).sum(axis=1)
+            for dist, i in zip(d.tolist(), b.tolist(), strict=True):
+                if i not in exclude and (best is None or (dist, i) < best):
+                    best = (dist, i)
+        for level in self.levels:
+            if level is None:
+                continue
+            idx, tree = level
+            kk = min(len(idx), 1 + len(exclude))
+            d, j = tree.query(p, k=kk, p=1)
+            d, j = np.atleast_1d(d), np.atleast_1d(j)
+            for dist, jj in zip(d.tolist(), j.tolist(), strict=True):
+                i = int(idx[jj])
+                if i not in exclude and (best is None or (dist, i) < best):
+                    best = (dist, i)
+                    break
+        if best is None:
+            return None
+        # the tree's distance and a direct sum may differ in the last bit: report the sum
+        return best[1], float(np.abs(self.pos[best[1]] - p).sum())
+
+
 class Scheduler:
-    """Which job runs next, and from which neighbour it starts (pure logic, no I/O).
+    """Which job runs next, and from which solved design it starts (pure logic, no I/O).
 
     ``todo`` are the keys to run; ``solved`` the keys already solved (status ok), which
-    seed warm starts. Positions along each axis are scaled to [0, 1] (by value for
-    numeric axes, by index otherwise); distances are L1 over axes.
+    seed warm starts. See the module docstring for the rules.
     """
 
     def __init__(self, study: Study, todo: Iterable[str], solved: Iterable[str] = (),
-                 graph: dict[str, tuple[str, ...]] | None = None,
+                 graph: Mapping[str, tuple[str, ...]] | None = None,
                  keys: list[str] | None = None):
         self.study = study
         # keys only (given, or computed lazily): jobs are built on demand
         self.keys = keys if keys is not None else list(study.iter_keys())
         self.index = {k: i for i, k in enumerate(self.keys)}
-        self.graph = graph if graph is not None else GridNeighbours(
-            study, self.keys, self.index, WARM_INCOMPATIBLE_AXES)
         self.pos = self._positions(study)
-        self.solved = set(solved)
-        self.state: dict[str, str] = {k: PENDING for k in todo}
+        self.group = self._groups(study)
+        self.sampled = study.design is not None
+        if graph is not None:
+            self.graph = graph
+        elif self.sampled:
+            self.graph = IndexGraph(self.keys, self.index, *knn_graph(self.pos, self.group))
+        else:
+            self.graph = GridNeighbours(study, self.keys, self.index,
+                                        WARM_INCOMPATIBLE_AXES)
+        self.solved = set()
+        self._solved_index: dict[int, SolvedIndex] = {}
+        self.state: dict[str, str] = {}
+        self._counts: Counter = Counter()
+        for k in todo:
+            self._set(k, PENDING)
         self.attempts: dict[str, list[str]] = {}
-        self._mindist = np.full(len(self.keys), np.inf)
+        #: seeds tried by each job's warm attempts (in order)
+        self.seeds: dict[str, list[str]] = {}
+        self._fallback: dict[str, str] = {}
         self._ready: list[tuple[int, int, str]] = []
         self._seq = 0
         self._cold: deque[str] = deque()
-        for k in self.solved:
+        self._warm_retry: deque[str] = deque()
+        # the cold pick: candidates and their distance to started (or solved) jobs
+        self._started: list[int] = []        # every started or pre-solved job index
+        self._fresh: list[int] = []          # started since the candidates were updated
+        self._cand = np.zeros(0, dtype=np.int64)
+        self._cand_d = np.zeros(0)
+        for k in solved:
             if k in self.index:
-                self._touch(k)
-        for k in self.keys:
-            if k in self.state and self._solved_neighbours(k):
-                self._push(k)
+                self._add_solved(k)
+                self._started.append(self.index[k])
+        if self.solved:   # pending neighbours of stored solutions, in grid order
+            ready = {self.index[n] for k in self.solved for n in self.graph.get(k, ())
+                     if self.state.get(n) == PENDING}
+            for i in sorted(ready):
+                self._push(self.keys[i])
+
+    # ------------------------------------------------------------ positions, groups
 
     @staticmethod
     def _positions(study: Study) -> np.ndarray:
         cols = []
-        for values in study.axes.values():
+        if study.design is not None:
+            u = study.design.unit_matrix()
+            cols += [u[:, a] for a in range(u.shape[1])]
+        for values in study.grid.values():
             n = len(values)
             if n == 1:
                 scaled = [0.0]
@@ -103,17 +283,61 @@ class Scheduler:
                 scaled = [(float(v) - lo) / (hi - lo) for v in values]
             else:
                 scaled = [i / (n - 1) for i in range(n)]
-            cols.append(scaled)
+            cols.append(np.asarray(scaled, dtype=float))
         out = np.zeros((study.n_jobs, len(cols)))
         if cols:
             coords = np.unravel_index(np.arange(study.n_jobs), study.shape)
+            if study.design is not None:   # the design coordinate indexes every sampled col
+                coords = (coords[0],) * study.design.unit_matrix().shape[1] + coords[1:]
             for a, col in enumerate(cols):
-                out[:, a] = np.asarray(col, dtype=float)[coords[a]]
+                out[:, a] = col[coords[a]]
         return out
 
-    def _touch(self, key: str) -> None:
-        d = np.abs(self.pos - self.pos[self.index[key]]).sum(axis=1)
-        np.minimum(self._mindist, d, out=self._mindist)
+    @staticmethod
+    def _groups(study: Study) -> np.ndarray:
+        """Compatibility group of each job (same values of the warm-incompatible
+        parameters)."""
+        n = study.n_jobs
+        parts = []
+        coords = None
+        for a, name in enumerate(study.dims):
+            if name in WARM_INCOMPATIBLE_AXES:
+                coords = coords if coords is not None else np.unravel_index(
+                    np.arange(n), study.shape)
+                parts.append(coords[a])
+        if study.design is not None:
+            for a, name in enumerate(study.design.names):
+                if name in WARM_INCOMPATIBLE_AXES:
+                    coords = coords if coords is not None else np.unravel_index(
+                        np.arange(n), study.shape)
+                    vals = np.asarray([v[a] for v in study.design.values])
+                    parts.append(vals[coords[0]])
+        if not parts:
+            return np.zeros(n, dtype=np.int64)
+        _, inv = np.unique(np.stack(parts, axis=1), axis=0, return_inverse=True)
+        return np.asarray(inv, dtype=np.int64).ravel()
+
+    def distance(self, key: str, other: str) -> float:
+        """Normalised L1 distance between two jobs."""
+        return float(np.abs(self.pos[self.index[key]] - self.pos[self.index[other]]).sum())
+
+    # ------------------------------------------------------------ state
+
+    def _set(self, key: str, st: str) -> None:
+        old = self.state.get(key)
+        if old is not None:
+            self._counts[old] -= 1
+        self.state[key] = st
+        self._counts[st] += 1
+
+    def _add_solved(self, key: str) -> None:
+        self.solved.add(key)
+        i = self.index[key]
+        g = int(self.group[i])
+        idx = self._solved_index.get(g)
+        if idx is None:
+            idx = self._solved_index[g] = SolvedIndex(self.pos)
+        idx.add(i)
 
     def _push(self, key: str) -> None:
         self._seq += 1
@@ -122,8 +346,29 @@ class Scheduler:
     def _solved_neighbours(self, key: str) -> list[str]:
         return [n for n in self.graph.get(key, ()) if n in self.solved]
 
+    def _startable_warm(self, key: str) -> bool:
+        st = self.state.get(key)
+        return st == PENDING or (st == HELD and "warm" not in self.attempts.get(key, []))
+
+    # ------------------------------------------------------------ seeds
+
+    def nearest_solved(self, key: str, exclude=()) -> tuple[str, float] | None:
+        """The nearest solved job of ``key``'s compatibility group not in ``exclude``,
+        with its distance (ties: lowest grid index), or None."""
+        i = self.index[key]
+        idx = self._solved_index.get(int(self.group[i]))
+        if idx is None:
+            return None
+        hit = idx.nearest(self.pos[i], frozenset(self.index[k] for k in exclude))
+        return None if hit is None else (self.keys[hit[0]], hit[1])
+
     def best_seed(self, key: str) -> str | None:
-        """The solved neighbour closest in parameter space (ties: lowest grid index)."""
+        """The seed of a warm start: in a grid the solved grid neighbour closest in
+        parameter space (ties: lowest grid index); in a sampled study the nearest
+        solved design of the group."""
+        if self.sampled:
+            hit = self.nearest_solved(key)
+            return None if hit is None else hit[0]
         p = self.pos[self.index[key]]
         cands = self._solved_neighbours(key)
         if not cands:
@@ -131,53 +376,99 @@ class Scheduler:
         return min(cands, key=lambda n: (float(np.abs(self.pos[self.index[n]] - p).sum()),
                                          self.index[n]))
 
-    def next_task(self) -> tuple[str, str | None] | None:
-        """(key, seed key or None for a cold start), or None if nothing can start now."""
+    # ------------------------------------------------------------ next task
+
+    def next_task(self, allow_cold: bool = True) -> tuple[str, str | None] | None:
+        """(key, seed key or None for a cold start), or None if nothing can start now.
+        With ``allow_cold=False`` only a warm start is returned (or None)."""
+        while self._warm_retry:
+            k = self._warm_retry.popleft()
+            if self.state.get(k) == WAIT_WARM:
+                seed = self._fallback.pop(k)
+                if seed in self.solved:
+                    return self._start(k, seed)
+                self._set(k, WAIT_COLD)           # pragma: no cover - solved stays solved
+                self._cold.append(k)
+        while self._ready:
+            _, _, k = heapq.heappop(self._ready)
+            if self._startable_warm(k):
+                seed = self.best_seed(k)
+                if seed is not None:
+                    return self._start(k, seed)
+        if not allow_cold:
+            return None
         while self._cold:
             k = self._cold.popleft()
             if self.state.get(k) == WAIT_COLD:
                 return self._start(k, None)
-        while self._ready:
-            _, _, k = heapq.heappop(self._ready)
-            st = self.state.get(k)
-            if st == PENDING or (st == HELD and "warm" not in self.attempts.get(k, [])):
-                seed = self.best_seed(k)
-                if seed is not None:
-                    return self._start(k, seed)
-        pending = [self.index[k] for k, s in self.state.items() if s == PENDING]
-        if not pending:
+        if not self._counts[PENDING]:
             return None
-        pending.sort()
-        idx = np.asarray(pending)
-        best = idx[int(np.argmax(self._mindist[idx]))]   # first max: lowest index
+        best = self._cold_pick()
         return self._start(self.keys[best], None)
 
+    def _cold_pick(self) -> int:
+        """The pending candidate farthest (L1) from every started or pre-solved job
+        (ties: the lowest grid index)."""
+        if len(self._cand):
+            alive = np.fromiter((self.state.get(self.keys[i]) == PENDING
+                                 for i in self._cand.tolist()), bool, len(self._cand))
+            self._cand, self._cand_d = self._cand[alive], self._cand_d[alive]
+        if not len(self._cand):
+            pend = np.fromiter((self.index[k] for k, s in self.state.items() if s == PENDING),
+                               np.int64)
+            pend.sort()
+            if len(pend) > COLD_CANDIDATES:
+                pend = pend[np.linspace(0, len(pend) - 1, COLD_CANDIDATES).astype(np.int64)]
+            self._cand = pend
+            self._cand_d = _min_distance(self.pos, pend, self._started)
+        elif self._fresh:
+            np.minimum(self._cand_d, _min_distance(self.pos, self._cand, self._fresh),
+                       out=self._cand_d)
+        self._fresh = []
+        return int(self._cand[int(np.argmax(self._cand_d))])   # first max: lowest index
+
     def _start(self, key: str, seed: str | None) -> tuple[str, str | None]:
-        self.state[key] = RUNNING
+        self._set(key, RUNNING)
         self.attempts.setdefault(key, []).append("warm" if seed else "cold")
-        self._touch(key)
+        if seed:
+            self.seeds.setdefault(key, []).append(seed)
+        i = self.index[key]
+        self._started.append(i)
+        self._fresh.append(i)
+        if len(self._fresh) > 4 * COLD_CANDIDATES and len(self._cand):
+            np.minimum(self._cand_d, _min_distance(self.pos, self._cand, self._fresh),
+                       out=self._cand_d)
+            self._fresh = []
         return key, seed
+
+    # ------------------------------------------------------------ outcomes
 
     def report(self, key: str, ok: bool) -> Decision:
         """Record the outcome of the running attempt of ``key``."""
         kinds = self.attempts[key]
         if ok:
-            self.state[key] = DONE_OK
-            self.solved.add(key)
+            self._set(key, DONE_OK)
+            self._add_solved(key)
             for n in self.graph.get(key, ()):
-                st = self.state.get(n)
-                if st == PENDING or (st == HELD and "warm" not in self.attempts.get(n, [])):
+                if self._startable_warm(n):
                     self._push(n)
             return Decision("record")
+        if kinds[-1] == "warm" and kinds.count("warm") == 1 and "cold" not in kinds:
+            nxt = self.nearest_solved(key, exclude=self.seeds.get(key, ()))
+            if nxt is not None:
+                self._set(key, WAIT_WARM)
+                self._fallback[key] = nxt[0]
+                self._warm_retry.append(key)
+                return Decision("retry")
         if kinds[-1] == "warm" and "cold" not in kinds:
-            self.state[key] = WAIT_COLD
+            self._set(key, WAIT_COLD)
             self._cold.append(key)
             return Decision("retry")
         if kinds[-1] == "cold" and "warm" not in kinds and any(
                 self.state.get(n) in _UNRESOLVED for n in self.graph.get(key, ())):
-            self.state[key] = HELD
+            self._set(key, HELD)
             return Decision("hold", self._releasable(key))
-        self.state[key] = DONE_FAILED
+        self._set(key, DONE_FAILED)
         return Decision("record", self._releasable(key))
 
     def _releasable(self, key: str) -> list[str]:
@@ -186,21 +477,44 @@ class Scheduler:
         for h in self.graph.get(key, ()):
             if self.state.get(h) == HELD and not any(
                     self.state.get(n) in _UNRESOLVED for n in self.graph.get(h, ())):
-                self.state[h] = DONE_FAILED
+                self._set(h, DONE_FAILED)
                 out.append(h)
         return out
 
     def drain(self) -> list[str]:
         """Finalise every held job (end of the sweep, or interruption)."""
+        if not self._counts[HELD]:
+            return []
         held = [k for k, s in self.state.items() if s == HELD]
         for k in held:
-            self.state[k] = DONE_FAILED
+            self._set(k, DONE_FAILED)
         return held
 
     def has_work(self) -> bool:
-        return any(s in _UNRESOLVED for s in self.state.values()) or any(
-            self.state.get(k) == HELD and "warm" not in self.attempts.get(k, [])
-            for _, _, k in self._ready)
+        if any(self._counts[s] for s in _UNRESOLVED):
+            return True
+        # only held jobs a solved neighbour may still retry warm
+        while self._ready and not self._startable_warm(self._ready[0][2]):
+            heapq.heappop(self._ready)
+        return bool(self._ready)
 
     def counts(self) -> Counter:
-        return Counter(self.state.values())
+        return Counter({s: n for s, n in self._counts.items() if n})
+
+
+def _min_distance(pos: np.ndarray, cand: np.ndarray, others: list[int]) -> np.ndarray:
+    """For each candidate index, the L1 distance to the nearest of ``others`` (inf if
+    none)."""
+    out = np.full(len(cand), np.inf)
+    if not len(others) or not len(cand):
+        return out
+    others_a = np.asarray(others, dtype=np.int64)
+    if len(others_a) * len(cand) <= 4_000_000:
+        for chunk in np.array_split(others_a, max(1, len(others_a) // 256)):
+            d = np.abs(pos[cand][:, None, :] - pos[chunk][None, :, :]).sum(axis=2)
+            np.minimum(out, d.min(axis=1), out=out)
+        return out
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(pos[np.unique(others_a)]).query(pos[cand], k=1, p=1)
+    return np.minimum(out, d)
