@@ -192,10 +192,17 @@ def _errors():
         _fail(str(io_error(exc)), EXIT_STORE)
 
 
-def _load(path: Path, max_jobs: int | None = None):
+def _load(path: Path, max_jobs: int | None = None, store: Path | None = None):
+    """The study of ``path``; with ``store``, with the designs ``tradespace refine``
+    stored there for it."""
     from .study import MAX_JOBS, load_study
 
-    return load_study(path, max_jobs=max_jobs or MAX_JOBS)
+    study = load_study(path, max_jobs=max_jobs or MAX_JOBS)
+    if store is not None and study.design is not None:
+        from .design import include_refined
+
+        study = include_refined(study, store)
+    return study
 
 
 def _store(path: Path):
@@ -254,7 +261,7 @@ def run_cmd(
     if scheduler is not None and executor.value != "dask":
         _fail("--scheduler needs --executor dask", 2)
     with _errors():
-        study = _load(study_file, max_jobs)
+        study = _load(study_file, max_jobs, store)
         if dry_run:
             from .store import Store
 
@@ -285,6 +292,76 @@ def run_cmd(
         raise typer.Exit(EXIT_FAILED)
 
 
+@app.command("refine")
+def refine_cmd(
+    study_file: Path = STUDY_ARG,
+    n: int = typer.Option(..., "--n", min=1, max=100_000,
+                          help="Number of designs to add."),
+    objectives: str | None = typer.Option(
+        None, "--objectives", metavar="COL,COL",
+        help="Runs columns to minimise (default: the module constant "
+             "tradespace.design.DEFAULT_OBJECTIVES)."),
+    store: Path = STORE_OPT,
+    jobs: int | None = typer.Option(
+        None, "--jobs", "-j", min=1, help="Worker processes (default: all cores)."),
+    executor: ExecutorName = EXECUTOR_OPT,
+    progress: bool = typer.Option(True, "--progress/--no-progress",
+                                  help="Show a progress bar on stderr."),
+    solver: str | None = typer.Option(
+        None, "--solver", hidden=True, envvar=SOLVER_ENV,
+        help="Solve function as module:function (for testing and plugins)."),
+    max_jobs: int | None = MAX_JOBS_OPT,
+    allow_failures: bool = typer.Option(
+        False, "--allow-failures",
+        help="Exit 0 even if some jobs of the study failed (default: exit 1)."),
+):
+    """Add n designs to a sampled study where they most improve the front of the
+    objectives, store them with the study (STORE/NAME/designs/) and run them.
+
+    The study must have a [design] section and solved runs. Each call is a new round
+    (the designs keep their keys; `run`, `status` and `report` include them); the runs
+    are resumable as with `run` (Ctrl-C, then `tradespace run STUDY.toml`).
+    """
+    from .design import DEFAULT_OBJECTIVES, RefineError, refine_study
+    from .pipeline.run import run_study
+
+    objs = tuple(c.strip() for c in (objectives or "").split(",") if c.strip()) \
+        or DEFAULT_OBJECTIVES
+    with _errors():
+        study = _load(study_file, max_jobs, store)
+        from .store import Store
+
+        Store(store).check_writable_root()
+        try:
+            study, path, added = refine_study(study, store, n, objs)
+        except RefineError as exc:
+            _fail(str(exc), 1)
+        if path is None:
+            typer.echo("refine: every proposed design is in the study already; nothing "
+                       "added")
+        else:
+            per = study.n_jobs // study.design.n_designs
+            typer.echo(f"refine: added {added} designs ({added * per} jobs) to "
+                       f"{study.name}, round file {path}")
+        previous = None
+        with contextlib.suppress(ValueError):  # not in the main thread
+            previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+        try:
+            summary = run_study(study, store, executor=executor.value, n_workers=jobs,
+                                solver=solver, progress="auto" if progress else False)
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
+    typer.echo(summary.format())
+    if summary.interrupted:
+        raise typer.Exit(EXIT_INTERRUPTED)
+    if summary.already_failed + summary.failed and not allow_failures:
+        typer.echo(f"error: {summary.already_failed + summary.failed} jobs of the study "
+                   "failed (see above or tradespace status); `tradespace run "
+                   "--retry-failed` re-runs them", err=True)
+        raise typer.Exit(EXIT_FAILED)
+
+
 @app.command("status")
 def status_cmd(
     study_file: Path = STUDY_ARG,
@@ -296,7 +373,7 @@ def status_cmd(
     from .pipeline.status import study_status
 
     with _errors():
-        study = _load(study_file, max_jobs)
+        study = _load(study_file, max_jobs, store)
         st = study_status(study, _store(store))
     typer.echo(json.dumps(st.to_dict(), indent=2) if as_json else st.format())
 
@@ -395,7 +472,7 @@ def query_cmd(
             _fail(f"--csv {csv}: directory {parent} does not exist; create it or give "
                   "another path", EXIT_INPUT)
     with _errors():
-        study = _load(study_file, max_jobs)
+        study = _load(study_file, max_jobs, store)
         cols = [c.strip() for item in (columns or []) for c in item.split(",") if c.strip()]
         if cols == ["all"]:
             cols = []

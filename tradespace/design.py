@@ -161,3 +161,152 @@ def grid_k(n: int, d: int) -> int | None:
         if c >= 1 and c ** d == n:
             return c
     return None
+
+
+# ---------------------------------------------------------------- refined designs
+
+#: Objectives ``tradespace refine`` minimises by default (runs columns).
+DEFAULT_OBJECTIVES = ("dv_total_mps", "peak_heat_w_cm2")
+#: Directory of a study's added designs, inside its store directory.
+DESIGNS_DIR = "designs"
+
+
+def designs_dir(store, study_name: str):
+    """``STORE/NAME/designs``: the designs ``tradespace refine`` added to a study."""
+    from pathlib import Path
+
+    if hasattr(store, "study_dir"):   # a Store (a Path's .root is its anchor)
+        store = store.root
+    return Path(store) / study_name / DESIGNS_DIR
+
+
+def read_refined(store, study_name: str) -> list[dict]:
+    """The stored refinement rounds of a study, in round order (each the JSON of
+    :func:`write_refined`)."""
+    import json
+
+    d = designs_dir(store, study_name)
+    if not d.is_dir():
+        return []
+    out = []
+    for f in sorted(d.glob("refine-*.json")):
+        try:
+            out.append(json.loads(f.read_text(encoding="utf-8")))
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"{f}: unreadable refinement round ({exc}); move it away "
+                             "to drop the round") from None
+    return out
+
+
+def write_refined(store, study_name: str, record: dict) -> str:
+    """Write one refinement round atomically (a temporary file, fsync, rename) as
+    ``designs/refine-NNNN.json``; ``record`` has at least ``round``, ``parameters`` and
+    ``designs``. Returns the path."""
+    import json
+    import os
+
+    d = designs_dir(store, study_name)
+    d.mkdir(parents=True, exist_ok=True)
+    path = d / f"{refine_origin(record['round'])}.json"
+    if path.exists():
+        raise FileExistsError(f"{path} exists already (another refine ran at once?)")
+    tmp = d / f".{path.name}.{os.getpid()}.tmp"
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(record, fh, indent=1, sort_keys=True)
+        fh.write("\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+    try:
+        fd = os.open(d, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    except OSError:  # pragma: no cover - e.g. a file system without directory fsync
+        pass
+    return str(path)
+
+
+def refine_origin(round_: int) -> str:
+    return f"refine-{round_:04d}"
+
+
+def include_refined(study, store):
+    """``study`` with the designs ``tradespace refine`` stored for it under ``store``
+    (rounds whose sampled parameters differ from the study's are left out). A study
+    without a ``[design]`` is returned as is."""
+    if study.design is None:
+        return study
+    for rec in read_refined(store, study.name):
+        if tuple(rec.get("parameters", ())) != study.design.names:
+            continue
+        study = study.with_designs(rec["designs"], refine_origin(int(rec["round"])))
+    return study
+
+
+class RefineError(ValueError):
+    """``tradespace refine`` cannot propose designs (no design, nothing solved, …)."""
+
+
+def refine_study(study, store, n: int, objectives=DEFAULT_OBJECTIVES, *,
+                 propose=None) -> tuple[Any, str | None, int]:
+    """Add ``n`` designs to a sampled study: read its ok rows, scale their sampled
+    parameters to [0, 1], ask the refinement rule (:func:`tradespace.refine.propose`)
+    for ``n`` points and store them as the next round (``designs/refine-NNNN.json``).
+
+    With grid axes crossed with the designs, a design's objectives are the means over
+    its ok grid points. Returns (the study with the new designs, the round's file,
+    the number of designs added: ``n`` unless some proposals fell on designs the study
+    already has, e.g. when only integer parameters are sampled).
+    """
+    import datetime as _dt
+
+    from .store import Store
+
+    store = store if isinstance(store, Store) else Store(store)
+    study = include_refined(study, store)
+    if study.design is None:
+        raise RefineError(f"{study.source}: study {study.name} has no [design] section: "
+                          "refine adds sampled designs (give [design] with kind, n and "
+                          "[design.bounds])")
+    d = study.design
+    runs = store.read_runs(study.name) if store.study_dir(study.name).exists() else None
+    if runs is None or not len(runs):
+        raise RefineError(f"no results of study {study.name} in {store.root}: run "
+                          f"`tradespace run {study.source}` first")
+    missing = [c for c in (*objectives, *d.names) if c not in runs.columns]
+    if missing:
+        raise RefineError(f"unknown objective column(s) {missing}; e.g. "
+                          f"{', '.join(DEFAULT_OBJECTIVES)}")
+    keys = set(study.iter_keys())
+    ok = runs[(runs.status == "ok") & runs.key.isin(keys)]
+    ok = ok.dropna(subset=list(objectives))
+    if not len(ok):
+        raise RefineError(f"study {study.name} has no successful run with "
+                          f"{', '.join(objectives)} in {store.root}")
+    per_design = ok.groupby(list(d.names), sort=True)[list(objectives)].mean().reset_index()
+    X = np.column_stack([(per_design[c].to_numpy(float) - lo) / (hi - lo)
+                         for c, (lo, hi) in zip(d.names, d.bounds, strict=True)])
+    Y = per_design[list(objectives)].to_numpy(float)
+    if propose is None:
+        from .refine import propose
+    round_ = 1 + max((int(r["round"]) for r in read_refined(store, study.name)), default=0)
+    U = np.asarray(propose(X, Y, n, integer_dims=d.integer_dims(), seed=d.seed + round_),
+                   dtype=float).reshape(-1, len(d.names))
+    have = set(d.values)
+    rows = []
+    for u in U:
+        t = tuple(from_unit(nm, x, lo, hi) for nm, x, (lo, hi) in zip(d.names, u, d.bounds,
+                                                                      strict=True))
+        if t not in have:
+            have.add(t)
+            rows.append(t)
+    if not rows:
+        return study, None, 0
+    record = dict(round=round_, study=study.name, parameters=list(d.names),
+                  designs=[list(r) for r in rows], objectives=list(objectives),
+                  n_requested=n, n_solved_designs=len(per_design),
+                  created_at=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"))
+    path = write_refined(store, study.name, record)
+    return study.with_designs(rows, refine_origin(round_)), path, len(rows)

@@ -99,10 +99,12 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
     summary says what is pending. Raises :class:`~tradespace.pipeline.tasks.RunnerError`
     or :class:`tradespace.store.StoreError` for problems that stop the whole run.
     """
+    from ..design import include_refined
     from ..store import Store
 
     store = store if isinstance(store, Store) else Store(store)
     store.check_writable_root()
+    study = include_refined(study, store)   # the designs `tradespace refine` added
     t0 = time.monotonic()
     summary = RunSummary(study.name, str(store.root), study.n_jobs)
     reporter = progress if isinstance(progress, Progress) else make_progress(progress)

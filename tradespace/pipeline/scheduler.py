@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..study import WARM_INCOMPATIBLE_AXES
+from ..study import DESIGN_DIM, WARM_INCOMPATIBLE_AXES
 
 if TYPE_CHECKING:
     from ..study import Study
@@ -72,10 +72,28 @@ class GridNeighbours(Mapping):
                  exclude_axes=()):
         self.study, self.keys, self.index = study, keys, index
         self.exclude = frozenset(exclude_axes)
+        shape = study.shape
+        strides, stride = [], 1
+        for n in reversed(shape):
+            strides.append(stride)
+            stride *= n
+        strides.reverse()
+        # (stride, length) of each axis a neighbour may differ along (as
+        # Study.neighbour_indices: the design coordinate and excluded axes never)
+        self._steps = [(strides[a], shape[a]) for a, name in enumerate(study.dims)
+                       if name not in self.exclude and name != DESIGN_DIM
+                       and shape[a] > 1]
 
     def __getitem__(self, key: str) -> tuple[str, ...]:
         i = self.index[key]
-        return tuple(self.keys[n] for n in self.study.neighbour_indices(i, self.exclude))
+        out = []
+        for stride, n in self._steps:
+            c = (i // stride) % n
+            if c > 0:
+                out.append(self.keys[i - stride])
+            if c < n - 1:
+                out.append(self.keys[i + stride])
+        return tuple(out)
 
     def __iter__(self):
         return iter(self.keys)
@@ -104,15 +122,17 @@ class IndexGraph(Mapping):
 
 
 def knn_graph(pos: np.ndarray, group: np.ndarray, k: int = KNN
-              ) -> tuple[np.ndarray, np.ndarray]:
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A symmetric k-nearest-neighbour graph (L1) within each group, with components
-    joined by their closest pair so that each group is connected. CSR arrays."""
+    joined by their closest pair so that each group is connected: CSR arrays, and each
+    job's own k nearest (n × k, nearest first, -1 where the group is smaller)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
     n = len(pos)
     rows, cols = [], []
+    near = np.full((n, k), -1, dtype=np.int64)
     for g in np.unique(group):
         members = np.flatnonzero(group == g)
         m = len(members)
@@ -122,6 +142,12 @@ def knn_graph(pos: np.ndarray, group: np.ndarray, k: int = KNN
         kk = min(k + 1, m)
         _, nb = tree.query(pos[members], k=kk, p=1)
         nb = np.asarray(nb).reshape(m, kk)
+        # each row without the point itself (the first entry, unless a tie moved it)
+        mask = nb != np.arange(m)[:, None]
+        has_self = ~mask.all(axis=1)
+        own = nb[:, :kk - 1].copy()
+        own[has_self] = nb[has_self][mask[has_self]].reshape(-1, kk - 1)
+        near[members, :kk - 1] = members[own]
         src = np.repeat(np.arange(m), kk)
         dst = nb.ravel()
         keep = src != dst
@@ -150,7 +176,7 @@ def knn_graph(pos: np.ndarray, group: np.ndarray, k: int = KNN
     adj = coo_matrix((np.ones(len(r)), (r, c)), shape=(n, n)).tocsr()
     adj.sum_duplicates()
     adj.sort_indices()
-    return adj.indptr, adj.indices
+    return adj.indptr, adj.indices, near
 
 
 class SolvedIndex:
@@ -166,11 +192,16 @@ class SolvedIndex:
         self.levels: list[tuple[np.ndarray, object] | None] = []
         self.buffer: list[int] = []
         self.n = 0
+        self._later: list[int] = []   # added, not yet in the structure (no query since)
 
     def add(self, i: int) -> None:
+        """Add a point (O(1): the trees are updated at the next query)."""
+        self.n += 1
+        self._later.append(i)
+
+    def _insert(self, i: int) -> None:
         from scipy.spatial import cKDTree
 
-        self.n += 1
         self.buffer.append(i)
         if len(self.buffer) < self.BUFFER:
             return
@@ -188,6 +219,10 @@ class SolvedIndex:
     def nearest(self, p: np.ndarray, exclude=frozenset()) -> tuple[int, float] | None:
         """(index, distance) of the nearest added point not in ``exclude`` (ties: the
         lowest index), or None."""
+        if self._later:
+            for i in self._later:
+                self._insert(i)
+            self._later = []
         best: tuple[float, int] | None = None
         if self.buffer:
             b = np.asarray(self.buffer)
@@ -230,10 +265,12 @@ class Scheduler:
         self.pos = self._positions(study)
         self.group = self._groups(study)
         self.sampled = study.design is not None
+        self._near = None
         if graph is not None:
             self.graph = graph
         elif self.sampled:
-            self.graph = IndexGraph(self.keys, self.index, *knn_graph(self.pos, self.group))
+            indptr, indices, self._near = knn_graph(self.pos, self.group)
+            self.graph = IndexGraph(self.keys, self.index, indptr, indices)
         else:
             self.graph = GridNeighbours(study, self.keys, self.index,
                                         WARM_INCOMPATIBLE_AXES)
@@ -359,7 +396,21 @@ class Scheduler:
         idx = self._solved_index.get(int(self.group[i]))
         if idx is None:
             return None
-        hit = idx.nearest(self.pos[i], frozenset(self.index[k] for k in exclude))
+        ex = frozenset(self.index[k] for k in exclude)
+        if self._near is not None and not ex:
+            # a solved design among the job's own k nearest is the nearest solved one
+            p = self.pos[i]
+            best = None
+            for j in self._near[i].tolist():
+                if j < 0:
+                    break
+                if self.keys[j] in self.solved:
+                    d = float(np.abs(self.pos[j] - p).sum())
+                    if best is None or (d, j) < best:
+                        best = (d, j)
+            if best is not None:
+                return self.keys[best[1]], best[0]
+        hit = idx.nearest(self.pos[i], ex)
         return None if hit is None else (self.keys[hit[0]], hit[1])
 
     def best_seed(self, key: str) -> str | None:
@@ -369,12 +420,13 @@ class Scheduler:
         if self.sampled:
             hit = self.nearest_solved(key)
             return None if hit is None else hit[0]
-        p = self.pos[self.index[key]]
         cands = self._solved_neighbours(key)
-        if not cands:
-            return None
-        return min(cands, key=lambda n: (float(np.abs(self.pos[self.index[n]] - p).sum()),
-                                         self.index[n]))
+        if len(cands) <= 1:
+            return cands[0] if cands else None
+        p = self.pos[self.index[key]]
+        idx = [self.index[n] for n in cands]
+        d = np.abs(self.pos[idx] - p).sum(axis=1).tolist()
+        return min(zip(d, idx, cands, strict=True))[2]
 
     # ------------------------------------------------------------ next task
 
