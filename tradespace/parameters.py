@@ -412,11 +412,66 @@ _STUDIES_INTRO = (
         "  raising them and running `tradespace run STUDY.toml --retry-failed` re-runs only",
         "  the failures. Optional parameters added later (*when set*) enter the key only",
         "  when set, so existing keys did not change.",
-        "- Neighbouring jobs (one step apart along one axis) warm-start each other; jobs",
-        "  that differ in `n_arms` or `n_intervals` cannot (different NLP sizes).",
+        "- A job starts warm from the nearest solved job in normalised parameter space",
+        "  (each grid axis scaled to [0, 1] by value, or by index for non-numeric axes;",
+        "  each sampled parameter by its bounds; L1 distance, recorded as",
+        "  `warm_start_distance`): in a grid from a solved neighbour (one step along one",
+        "  axis), in a sampled study from the nearest solved design. Jobs that differ in",
+        "  `n_arms` or `n_intervals` never seed each other (different NLP sizes). A failed",
+        "  warm start is retried once from the next nearest solved job, then cold.",
         "",
-        "`tradespace run STUDY.toml --dry-run` prints the expanded grid without solving.",
+        "`tradespace run STUDY.toml --dry-run` prints the expanded grid (and the sampled",
+        "designs) without solving.",
         "",
+)
+
+_STUDIES_DESIGN = (
+    "## `[design]`: sampled designs",
+    "",
+    "Instead of (or crossed with) a full grid, a study may sample its numeric parameters:",
+    "",
+    "```toml",
+    "[design]",
+    'kind = "sobol"      # "sobol" | "lhs" | "random" | "grid"',
+    "n = 64              # sampled designs",
+    "seed = 11           # default 0",
+    "[design.bounds]",
+    "arm_length_m = [3.5, 5.5]",
+    "nose_radius_m = [0.3, 0.8]",
+    "n_arms = [6, 12]    # integer parameters sample integers",
+    "```",
+    "",
+    "- Any float or int parameter of the tables below may have bounds `[lo, hi]`",
+    "  (lo < hi, both in its allowed range); a bounded parameter may not also be set in",
+    "  its section or be a `[grid]` axis. Choice, bool and band parameters cannot be",
+    "  sampled (make them `[grid]` axes).",
+    "- The sample is drawn in the unit cube and mapped to the bounds: floats linearly",
+    "  (rounded to 6 significant digits), integers to `lo + floor(u (hi - lo + 1))`",
+    "  (each integer equally likely). The same file always gives the same designs and",
+    "  keys (for the installed scipy / numpy generators).",
+    "- `sobol`: a scrambled Sobol' sequence (`scipy.stats.qmc.Sobol`, seeded); the first",
+    "  n points, so raising `n` keeps the earlier designs and solves only the new ones.",
+    "  Powers of two are best balanced. `random`: uniform points (`numpy`",
+    "  `default_rng(seed)`); raising `n` keeps the earlier designs too.",
+    "- `lhs`: a Latin hypercube (`scipy.stats.qmc.LatinHypercube`, seeded). A Latin",
+    "  hypercube of another size is another design: raising `n` draws every point anew",
+    "  (the earlier results stay in the store, outside the study). Keep `n` and use",
+    "  `tradespace refine` to add points, or use `sobol` to grow a study.",
+    "- `grid`: a full factorial over the bounds with k levels each, `n = k^d` (e.g.",
+    "  64 = 4^3 for three parameters); it expands into ordinary grid axes (the same",
+    "  keys as the same `[grid]` written by hand).",
+    "- Sampled designs are crossed with the `[grid]` axes: every design at every grid",
+    "  point (`n × grid size` jobs). Reports treat each sampled parameter as a swept",
+    "  parameter whose levels are its sampled values.",
+    "",
+    "`tradespace refine STUDY.toml --n 16 [--objectives dv_total_mps,peak_heat_w_cm2]`",
+    "adds 16 designs where they most improve the front of the objectives (minimised;",
+    "with grid axes, a design's objectives are the means over its grid points), stores",
+    "them as one round in `STORE/NAME/designs/refine-NNNN.json` (round, designs,",
+    "objectives, time) and runs them like `run` (resumable; failures are rows). `run`,",
+    "`status` and `query` with that store include the stored designs (a re-run of `run`",
+    "adds none); each row's `design_origin` says `sobol`, … or `refine-0001`, ….",
+    "",
 )
 
 _STUDIES_EXAMPLES = (
@@ -477,7 +532,7 @@ def studies_markdown() -> str:
     out = list(_STUDIES_INTRO)
     for section in SECTIONS:
         out += [f"## {_SECTION_TITLES[section]}", ""] + parameter_table(section) + [""]
-    return "\n".join(out + list(_STUDIES_EXAMPLES))
+    return "\n".join(out + list(_STUDIES_DESIGN) + list(_STUDIES_EXAMPLES))
 
 if __name__ == "__main__":  # pragma: no cover
     import sys
