@@ -256,7 +256,9 @@ class _RunState:
         kinds = self.sched.attempts[key]
         if kinds[-1] == "warm" and not out.warm_used:
             kinds[-1] = "cold"  # no warm start could be built: it was a cold attempt
-        decision = self.sched.report(key, out.ok)
+        # a failed solve may succeed from another start; a timeout or crash would cost
+        # another time limit: straight to the cold retry
+        decision = self.sched.report(key, out.ok, fallback=out.kind == "done")
         if decision.action == "retry":
             fallback = self.sched.state.get(key) == WAIT_WARM
             then = "retried warm from the next nearest solved design" if fallback \

@@ -13,8 +13,9 @@ limits) do not stop a warm start.
 - A ready job starts warm (recorded as ``warm_start_from`` with the distance): in a grid
   from the nearest solved grid neighbour (ties: lowest grid index), in a sampled study
   from the nearest solved design of its group (a k-d tree query).
-- When a warm start fails, the job is retried once from the next nearest solved design
-  of its group (if there is one), then cold.
+- When a warm start fails (the solver returned a failed solve), the job is retried
+  once from the next nearest solved design of its group (if there is one), then cold;
+  a warm start that timed out, crashed or raised is retried cold directly.
 - When a worker is idle and no job is ready, a cold job as far as possible from the jobs
   already started (and solved before the run); a cold job that fails while some of its
   neighbours are unresolved is held and retried warm once a neighbour solves.
@@ -495,8 +496,11 @@ class Scheduler:
 
     # ------------------------------------------------------------ outcomes
 
-    def report(self, key: str, ok: bool) -> Decision:
-        """Record the outcome of the running attempt of ``key``."""
+    def report(self, key: str, ok: bool, *, fallback: bool = True) -> Decision:
+        """Record the outcome of the running attempt of ``key``. ``fallback=False``:
+        a failed warm start goes straight to the cold retry (the run passes it for
+        timeouts and crashes, which another warm start would likely repeat at the
+        cost of another time limit)."""
         kinds = self.attempts[key]
         if ok:
             self._set(key, DONE_OK)
@@ -505,7 +509,8 @@ class Scheduler:
                 if self._startable_warm(n):
                     self._push(n)
             return Decision("record")
-        if kinds[-1] == "warm" and kinds.count("warm") == 1 and "cold" not in kinds:
+        if fallback and kinds[-1] == "warm" and kinds.count("warm") == 1 \
+                and "cold" not in kinds:
             nxt = self.nearest_solved(key, exclude=self.seeds.get(key, ()))
             if nxt is not None:
                 self._set(key, WAIT_WARM)
