@@ -37,10 +37,9 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 from scipy.stats import norm, qmc
 
+from .design import DEFAULT_OBJECTIVES  # noqa: F401 - re-exported
 from .report.indices import GaussianProcess, one_blas_thread
 
-#: The default objectives of ``tradespace refine`` (runs columns, both minimised).
-DEFAULT_OBJECTIVES: tuple[str, ...] = ("dv_total_mps", "peak_heat_rate_w_cm2")
 #: Hypervolume reference point in objectives scaled to [0, 1] by the solved range.
 REF_SCALED = 1.1
 _MC_DRAWS = 256

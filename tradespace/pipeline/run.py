@@ -1,4 +1,4 @@
-"""Run a study: schedule its jobs with neighbour warm starts, execute them, store them.
+"""Run a study: schedule its jobs with nearest-design warm starts, execute, store them.
 
 :func:`run_study` ties the pieces to the store: it skips keys already done
 (``retry_failed`` re-runs the failures), asks the
@@ -19,7 +19,7 @@ from .executors.base import Executor, make_executor
 from .executors.local import default_workers
 from .progress import Progress, make_progress
 from .rows import build_row
-from .scheduler import DONE_FAILED, DONE_OK, Scheduler
+from .scheduler import DONE_FAILED, DONE_OK, WAIT_WARM, Scheduler
 from .tasks import Outcome, RunnerError, SolveFn, Task
 
 
@@ -99,10 +99,12 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
     summary says what is pending. Raises :class:`~tradespace.pipeline.tasks.RunnerError`
     or :class:`tradespace.store.StoreError` for problems that stop the whole run.
     """
+    from ..design import include_refined
     from ..store import Store
 
     store = store if isinstance(store, Store) else Store(store)
     store.check_writable_root()
+    study = include_refined(study, store)   # the designs `tradespace refine` added
     t0 = time.monotonic()
     summary = RunSummary(study.name, str(store.root), study.n_jobs)
     reporter = progress if isinstance(progress, Progress) else make_progress(progress)
@@ -254,11 +256,18 @@ class _RunState:
         kinds = self.sched.attempts[key]
         if kinds[-1] == "warm" and not out.warm_used:
             kinds[-1] = "cold"  # no warm start could be built: it was a cold attempt
-        decision = self.sched.report(key, out.ok)
+        # a failed solve may succeed from another start; a timeout or crash would cost
+        # another time limit: straight to the cold retry
+        decision = self.sched.report(key, out.ok, fallback=out.kind == "done")
         if decision.action == "retry":
-            self.first_failure[key] = (f"warm start from {out.warm_from} failed "
-                                       f"({out.reason}); retried cold")
-            self.summary.cold_retries += 1
+            fallback = self.sched.state.get(key) == WAIT_WARM
+            then = "retried warm from the next nearest solved design" if fallback \
+                else "retried cold"
+            first = self.first_failure.get(key)
+            reason = (f"warm start from {out.warm_from} failed ({out.reason}); {then}")
+            self.first_failure[key] = f"{first}; {reason}" if first else reason
+            if not fallback:
+                self.summary.cold_retries += 1
         elif decision.action == "hold":
             self.first_failure[key] = f"cold start failed ({out.reason}); retried warm"
             self.held[key] = (out, self.first_failure[key])
@@ -286,7 +295,10 @@ class _RunState:
 
     def _write(self, key: str, out: Outcome, attempts: int, reason: str | None) -> None:
         job = self.job(key)  # the job itself: a large study is never expanded in full
-        row, traj = build_row(self.study, job, out, attempts=attempts, retry_reason=reason)
+        dist = (self.sched.distance(key, out.warm_from)
+                if out.warm_used and out.warm_from in self.sched.index else None)
+        row, traj = build_row(self.study, job, out, attempts=attempts, retry_reason=reason,
+                              warm_distance=dist)
         try:
             self.writer.write(row, traj)
         except ValueError as exc:  # an invalid trajectory from the solver

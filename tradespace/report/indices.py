@@ -483,10 +483,7 @@ def grid_coords(study, axes: Sequence[str]) -> tuple[dict[str, tuple[int, ...]],
 
 def _sampled(study) -> tuple[str, ...]:
     """The sampled parameters of a study with a space-filling ``[design]``, else ()."""
-    design = study.design
-    if design is None or design.kind == "grid":
-        return ()
-    return tuple(design.parameters)
+    return tuple(study.sampled)
 
 
 def _metrics(frame: pd.DataFrame) -> list[str]:
