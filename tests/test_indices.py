@@ -65,9 +65,9 @@ def test_sensitivity_table_columns_and_rows():
     runs = pd.DataFrame({"arm_length_m": 3.5 + 2 * X[:, 0], "nose_radius_m": 0.3 + 0.5 * X[:, 1],
                          "mass_kg": 800 + 900 * X[:, 2]})
     runs["dv_total_mps"] = 4 * X[:, 0] + X[:, 1]
-    runs["peak_heat_w_cm2"] = 100.0  # constant: no indices
+    runs["peak_heat_rate_w_cm2"] = 100.0  # constant: no indices
     t = I.sensitivity_table(runs, ["arm_length_m", "nose_radius_m", "mass_kg"],
-                            ["dv_total_mps", "peak_heat_w_cm2"])
+                            ["dv_total_mps", "peak_heat_rate_w_cm2"])
     assert list(t.columns) == ["metric", "parameter", "S1", "S1_conf", "ST", "ST_conf"]
     assert set(t.metric) == {"dv_total_mps"}
     expect = np.array([16, 1, 0]) / 17
@@ -126,7 +126,7 @@ def test_variance_shares_table_with_a_missing_cell():
 def test_figure_draws(tmp_path):
     from tradespace.report.style import save, style
 
-    t = pd.DataFrame({"metric": ["dv_total_mps"] * 2 + ["max_g"] * 2,
+    t = pd.DataFrame({"metric": ["dv_total_mps"] * 2 + ["peak_load_factor_g"] * 2,
                       "parameter": ["arm_length_m", "mass_kg"] * 2,
                       "S1": [0.7, 0.2, 0.1, 0.8], "S1_conf": [0.05] * 4,
                       "ST": [0.75, 0.25, 0.2, 0.9], "ST_conf": [0.05] * 4})
@@ -144,19 +144,15 @@ def _geometry_solver(params, warm=None, *, cache=None):
     out = closed_form_solve(params, warm, cache=cache)
     L, r, m = params["arm_length_m"], params["nose_radius_m"], params["mass_kg"]
     out.run.update(dv_total_mps=1000 + 80 * (L - 4.5) ** 2 + 30 * r,
-                   peak_heat_w_cm2=100 * (m / 1250) / np.sqrt(r))
+                   peak_heat_rate_w_cm2=100 * (m / 1250) / np.sqrt(r))
     return out
 
 
-def _report(tmp_path, text, design=None):
-    import dataclasses
-
+def _report(tmp_path, text):
     from tradespace.runner import run_study
     from tradespace.study import loads_study
 
     study = loads_study(text)
-    if design is not None:
-        study = dataclasses.replace(study, design=design)
     run_study(study, tmp_path / "store", executor="serial", solver=_geometry_solver)
     # only the section (fast), with the builder build_report uses (the whole report,
     # with this section, is built by tests/test_report_study.py)
@@ -180,29 +176,30 @@ delta_i_target_deg = [10.0]
     assert "## Which parameters matter" in md and "variance_shares" in res.figures
     t = pd.read_csv(tmp_path / "out" / "tables" / "variance_shares.csv")
     assert list(t.columns) == list(I.COLUMNS)
-    heat = t[t.metric == "peak_heat_w_cm2"].set_index("parameter")
+    heat = t[t.metric == "peak_heat_rate_w_cm2"].set_index("parameter")
     # peak heat depends on the nose radius only
     assert heat.S1["nose_radius_m"] == pytest.approx(1.0) and abs(heat.S1["arm_length_m"]) < 1e-12
     assert not (tmp_path / "out" / "tables" / "sensitivity_indices.csv").exists()
 
 
 def test_sampled_report_has_sobol_indices(tmp_path):
-    from types import SimpleNamespace
-
-    # stands in for a [design] sample: a 3 × 3 × 3 grid read as 27 given runs
     res, md = _report(tmp_path, """
 name = "sampled"
-[grid]
-arm_length_m = [3.5, 4.5, 5.5]
-nose_radius_m = [0.3, 0.55, 0.8]
-mass_kg = [800.0, 1250.0, 1700.0]
-delta_i_target_deg = [10.0]
-""", design=SimpleNamespace(kind="sobol",
-                            parameters=("arm_length_m", "nose_radius_m", "mass_kg")))
+[mission]
+delta_i_target_deg = 10.0
+[design]
+kind = "sobol"
+n = 32
+seed = 3
+[design.bounds]
+arm_length_m = [3.5, 5.5]
+nose_radius_m = [0.3, 0.8]
+mass_kg = [800.0, 1700.0]
+""")
     assert "## Which parameters matter" in md and "sensitivity_indices" in res.figures
     t = pd.read_csv(tmp_path / "out" / "tables" / "sensitivity_indices.csv")
     assert list(t.columns) == list(I.COLUMNS)
-    heat = t[t.metric == "peak_heat_w_cm2"].set_index("parameter")
+    heat = t[t.metric == "peak_heat_rate_w_cm2"].set_index("parameter")
     assert heat.ST["arm_length_m"] < 0.05 < heat.ST["mass_kg"]
     dv = t[t.metric == "dv_total_mps"].set_index("parameter")
     assert dv.ST["mass_kg"] < 0.05 and dv.ST["arm_length_m"] > 0.5
