@@ -233,6 +233,11 @@ def test_refine_adds_exactly_n_keys_and_run_adds_none(tmp_path):
     k1 = keys(include_refined(loads_study(text(n=16, grid="mass_kg = [800, 1700]\n")),
                               tmp_path))
     assert k1 == keys(s2)
+    # ... and so does the report's data (report, explorer)
+    from tradespace.report.data import load_study_data
+
+    data = load_study_data(loads_study(text(n=16, grid="mass_kg = [800, 1700]\n")), tmp_path)
+    assert set(data.runs.key) == set(runs.key)
 
 
 def test_refine_needs_a_design_and_results(tmp_path):

@@ -163,7 +163,10 @@ def load_study_data(study: Study, store: Store | str) -> StudyData:
     Raises :class:`ReportError` when the store holds no successful run of the study's
     grid (nothing stored, all failed, or only rows of another model version).
     """
+    from ..design import include_refined
+
     store = store if isinstance(store, Store) else Store(store)
+    study = include_refined(study, store)   # the designs `tradespace refine` added
     all_runs = plain_strings(store.read_runs(study.name))
     order = {k: i for i, k in enumerate(study.by_key)}
     in_grid = all_runs.key.isin(order) if len(all_runs) else pd.Series([], dtype=bool)
