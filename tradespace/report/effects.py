@@ -55,8 +55,45 @@ def axis_label(axis: str) -> str:
 
 
 def swept_axes(data: StudyData) -> list[str]:
-    """The study's grid axes with at least two levels, in canonical order."""
-    return [a for a, v in data.study.axes.items() if len(v) >= 2]
+    """The study's grid axes and sampled parameters with at least two levels, in
+    canonical order."""
+    return [a for a in data.study.axes if len(axis_levels(data, a)) >= 2]
+
+
+#: A sampled parameter is shown in this many equal-width bins of its bounds.
+SAMPLE_BINS = 8
+
+
+def _bins(data: StudyData, axis: str) -> tuple[np.ndarray, tuple] | None:
+    """(bin edges, bin centres) of a sampled parameter; None for a grid axis or an
+    integer parameter with at most :data:`SAMPLE_BINS` values (shown as themselves)."""
+    design = data.study.design
+    if design is None or axis not in design.names:
+        return None
+    lo, hi = design.bounds[design.names.index(axis)]
+    if PARAMS[axis].integer and hi - lo + 1 <= SAMPLE_BINS:
+        return None
+    edges = np.linspace(float(lo), float(hi), SAMPLE_BINS + 1)
+    centres = tuple(float(f"{c:.4g}") for c in 0.5 * (edges[:-1] + edges[1:]))
+    return edges, centres
+
+
+def axis_levels(data: StudyData, axis: str) -> tuple:
+    """The levels the report shows for an axis: its grid values, or the bin centres of
+    a sampled parameter (:data:`SAMPLE_BINS` equal-width bins of its bounds)."""
+    b = _bins(data, axis)
+    return tuple(data.study.axes[axis]) if b is None else b[1]
+
+
+def _binned(data: StudyData, axis: str, values: list) -> list:
+    """Values of an axis as report levels (a sampled value → its bin centre)."""
+    b = _bins(data, axis)
+    if b is None:
+        return values
+    edges, centres = b
+    idx = np.clip(np.searchsorted(edges, np.asarray(values, float), side="right") - 1,
+                  0, len(centres) - 1)
+    return [centres[i] for i in idx]
 
 
 @dataclass(frozen=True)
@@ -80,7 +117,7 @@ def _level(v):
 
 
 def levels(data: StudyData, axis: str) -> Levels:
-    values = tuple(data.study.axes[axis])
+    values = axis_levels(data, axis)
     numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
     positions = tuple(float(v) for v in values) if numeric else tuple(
         float(i) for i in range(len(values)))
@@ -91,8 +128,9 @@ def runs_with_axes(data: StudyData) -> pd.DataFrame:
     """Every stored grid run with one column per swept axis holding its level."""
     runs = data.runs.copy()
     for a in data.study.axes:
-        runs[f"@{a}"] = [data.study.by_key[k].params.get(a) if PARAMS[a].kind != "band"
-                         else _band_value(data.study.by_key[k].params) for k in runs.key]
+        runs[f"@{a}"] = _binned(data, a, [
+            data.study.by_key[k].params.get(a) if PARAMS[a].kind != "band"
+            else _band_value(data.study.by_key[k].params) for k in runs.key])
     return runs
 
 
@@ -106,10 +144,10 @@ def line_axis(data: StudyData, axis: str) -> str | None:
     others = [a for a in swept_axes(data) if a != axis]
     if not others:
         return None
-    if data.target in others and len(data.study.axes[data.target]) <= MAX_LINES:
+    if data.target in others and len(axis_levels(data, data.target)) <= MAX_LINES:
         return data.target
-    fits = [a for a in others if len(data.study.axes[a]) <= MAX_LINES]
-    return min(fits, key=lambda a: len(data.study.axes[a])) if fits else None
+    fits = [a for a in others if len(axis_levels(data, a)) <= MAX_LINES]
+    return min(fits, key=lambda a: len(axis_levels(data, a))) if fits else None
 
 
 def main_effect_frame(data: StudyData, axis: str, runs: pd.DataFrame | None = None
@@ -258,7 +296,7 @@ def front_bounds(data: StudyData, front_keys) -> pd.DataFrame:
         lv = levels(data, a)
         if not lv.numeric or len(lv.values) < 2:
             continue
-        vals = [data.study.by_key[k].params.get(a) for k in keys]
+        vals = _binned(data, a, [data.study.by_key[k].params.get(a) for k in keys])
         lo, hi = min(lv.values), max(lv.values)
         rows.append({"axis": a, "label": axis_label(a), "low": fmt_value(lo),
                      "high": fmt_value(hi), "n_front": len(keys),
@@ -287,8 +325,8 @@ _MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 
 def _encoding_axes(data: StudyData) -> tuple[str | None, str | None]:
     """The design axes shown by colour (most levels, ≤ 8) and by marker (next, ≤ 8)."""
-    axes = sorted((a for a in data.design_axes if 2 <= len(data.study.axes[a]) <= 8),
-                  key=lambda a: -len(data.study.axes[a]))
+    axes = sorted((a for a in data.design_axes if 2 <= len(axis_levels(data, a)) <= 8),
+                  key=lambda a: -len(axis_levels(data, a)))
     return (axes[0] if axes else None), (axes[1] if len(axes) > 1 else None)
 
 
@@ -315,8 +353,8 @@ def fig_pareto_designs(data: StudyData, case: float, costs):
                 zorder=3)
         for _, r in front.iterrows():
             p = param[r.key]
-            ci = c_lv.index(p[c_axis]) if c_axis else 0
-            mi = m_lv.index(p[m_axis]) if m_axis else 0
+            ci = c_lv.index(_binned(data, c_axis, [p[c_axis]])[0]) if c_axis else 0
+            mi = m_lv.index(_binned(data, m_axis, [p[m_axis]])[0]) if m_axis else 0
             ax.scatter([r[cost]], [r.dv_total_mps], s=40, color=case_color(ci),
                        marker=_MARKERS[mi % len(_MARKERS)], edgecolor="black", linewidth=0.5,
                        zorder=4)
