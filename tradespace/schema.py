@@ -141,16 +141,18 @@ RUNS_COLUMNS: tuple[Column, ...] = (
        "worker reused a cached one).", "solver"),
     _c("wall_s", F64, "s", "Wall time of the recorded attempt as seen by the worker (solve, "
        "build and overheads).", "solver"),
-    _c("warm_start_from", STR, "", "Key of the solved grid neighbour whose solution "
-       "initialised the recorded solve; null for a cold start.", "solver"),
+    _c("warm_start_from", STR, "", "Key of the solved design whose solution "
+       "initialised the recorded solve (a grid neighbour in a grid study, the nearest "
+       "solved design of the same arm count in a sampled one); null for a cold start.", "solver"),
     _c("warm_start_distance", F64, "", "Distance from the warm-start source in normalised "
        "parameter space (L1; each grid axis scaled to [0, 1] by value or index, each "
        "sampled parameter by its bounds); null for a cold start.", "solver"),
     _c("design_origin", STR, "", "Where the job's design came from: `grid`, the "
        "`[design]` kind (`sobol`, `lhs`, `random`) or the refinement round "
        "(`refine-0001`, …).", "solver"),
-    _c("attempts", I32, "", "Number of solve attempts (2 when a warm start failed and the job "
-       "was retried cold, or a failed cold start was retried warm).", "solver"),
+    _c("attempts", I32, "", "Number of solve attempts, at most 3: a failed warm start is "
+       "retried from the next nearest solved design, then cold; a failed cold start is "
+       "retried warm once a neighbour solves.", "solver"),
     _c("retry_reason", STR, "", "Why the first attempt was not kept (null with one attempt).",
        "solver"),
     _c("worker", STR, "", "Host and process id of the worker that ran the recorded attempt.",
