@@ -106,3 +106,23 @@ def gated_solve(params, warm=None, *, cache=None):
                 time.sleep(0.05)
             os._exit(0)
     return closed_form_solve(params, warm, cache=cache)
+
+
+def two_worker_solve(params, warm=None, *, cache=None):
+    """The closed form after TRADESPACE_TEST_SLEEP s (default 0.2: the Dask scheduler's
+    estimate of a task's duration), with a ``worker-<pid>`` marker per worker process;
+    from its second job on, a worker waits until a second worker process has started a
+    job (at most 60 s, then it goes on: the test then fails on its assertions, not on
+    a timing). So a run on an adaptive cluster of one worker cannot finish before the
+    cluster has grown to two workers that both solve jobs."""
+    cache["n"] = cache.get("n", 0) + 1
+    d = Path(os.environ["TRADESPACE_TEST_DIR"])
+    pid = os.getpid()
+    _marker(f"worker-{pid}", str(pid))
+    time.sleep(float(os.environ.get("TRADESPACE_TEST_SLEEP", "0.2")))
+    t_end = time.monotonic() + 60.0
+    while cache["n"] > 1 and len(list(d.glob("worker-*"))) < 2 and time.monotonic() < t_end:
+        time.sleep(0.05)   # a bounded wait for the other worker, not a measured time
+    out = closed_form_solve(params, warm)
+    out.run["message"] = f"pid={pid} n={cache['n']}"
+    return out

@@ -224,6 +224,11 @@ def run_cmd(
         None, "--scheduler", metavar="tcp://HOST:PORT",
         help="With --executor dask: the address of a running Dask scheduler to use "
              "(default: start a LocalCluster)."),
+    queue_ahead: int | None = typer.Option(
+        None, "--queue-ahead", min=0, metavar="N",
+        help="With --executor dask: warm-startable jobs queued on the Dask scheduler "
+             "beyond the running ones, so that an adaptive cluster (cluster.adapt()) "
+             "grows; 0: none (default: max(2 x worker threads, 8))."),
     retry_failed: bool = typer.Option(
         False, "--retry-failed", help="Also re-run jobs whose stored result failed."),
     dry_run: bool = typer.Option(
@@ -253,6 +258,8 @@ def run_cmd(
 
     if scheduler is not None and executor.value != "dask":
         _fail("--scheduler needs --executor dask", 2)
+    if queue_ahead is not None and executor.value != "dask":
+        _fail("--queue-ahead needs --executor dask", 2)
     with _errors():
         study = _load(study_file, max_jobs)
         if dry_run:
@@ -265,8 +272,10 @@ def run_cmd(
         with contextlib.suppress(ValueError):  # not in the main thread
             previous = signal.signal(signal.SIGTERM, _raise_interrupt)
         exe = executor.value
-        if scheduler is not None:   # connect to a running cluster (sized by it)
-            exe = make_executor("dask", solver=solver, n_workers=jobs, address=scheduler)
+        if scheduler is not None or queue_ahead is not None:
+            # a running cluster (sized by it), or the LocalCluster with an option
+            exe = make_executor("dask", solver=solver, n_workers=jobs, address=scheduler,
+                                queue_ahead=queue_ahead)
         try:
             summary = run_study(study, store, executor=exe, n_workers=jobs,
                                 retry_failed=retry_failed, solver=solver,

@@ -189,12 +189,23 @@ def _drive(exe: Executor, sched: Scheduler, state: _RunState, reporter: Progress
         state.flush()
     state.release(sched.drain())
     state.flush()
+    # workers that joined during the run (e.g. an adaptive Dask cluster growing)
+    state.summary.n_workers = max(state.summary.n_workers, exe.n_workers)
 
 
 def _submit(exe: Executor, sched: Scheduler, state: _RunState) -> None:
-    """Submit what the scheduler offers while the executor has room."""
+    """Submit what the scheduler offers while the executor has free workers (a
+    warm-startable job first, else a cold one), then warm-startable jobs only while the
+    executor may queue tasks ahead of its workers (:meth:`Executor.queue_room`: 0 for
+    the serial and local executors). Each task is built now, from seeds already solved,
+    so a task queued ahead carries its seed's warm start like any other."""
     while exe.capacity() > 0 and sched.has_work():
         nxt = sched.next_task()
+        if nxt is None:
+            break
+        exe.submit(state.task(*nxt))
+    while exe.queue_room() > 0:
+        nxt = sched.next_task(allow_cold=False)
         if nxt is None:
             break
         exe.submit(state.task(*nxt))

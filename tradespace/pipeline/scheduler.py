@@ -131,9 +131,12 @@ class Scheduler:
         return min(cands, key=lambda n: (float(np.abs(self.pos[self.index[n]] - p).sum()),
                                          self.index[n]))
 
-    def next_task(self) -> tuple[str, str | None] | None:
-        """(key, seed key or None for a cold start), or None if nothing can start now."""
-        while self._cold:
+    def next_task(self, allow_cold: bool = True) -> tuple[str, str | None] | None:
+        """(key, seed key or None for a cold start), or None if nothing can start now.
+
+        With ``allow_cold=False`` only a warm-startable job (or None)."""
+        # interface stub: H12a (allow_cold)
+        while allow_cold and self._cold:
             k = self._cold.popleft()
             if self.state.get(k) == WAIT_COLD:
                 return self._start(k, None)
@@ -144,6 +147,8 @@ class Scheduler:
                 seed = self.best_seed(k)
                 if seed is not None:
                     return self._start(k, seed)
+        if not allow_cold:   # interface stub: H12a
+            return None
         pending = [self.index[k] for k, s in self.state.items() if s == PENDING]
         if not pending:
             return None

@@ -1,7 +1,10 @@
 """The executor interface and the registry of executors by name.
 
 The runner calls, in a loop: ``capacity()`` → ``submit(task)`` for as many tasks as
-there is room, then ``wait(timeout)`` for the outcomes that are done. Executors are
+there are free workers (warm or cold starts), then ``queue_room()`` → ``submit(task)``
+for as many warm-startable tasks as the executor may queue ahead of its workers (none
+by default; the dask executor queues some so that an adaptive cluster sees pending
+work), then ``wait(timeout)`` for the outcomes that are done. Executors are
 registered by name (the CLI's ``--executor`` choices) as ``"module:Class"`` strings,
 imported when first made, or as factories: this module never imports an executor's
 module (nor Dask).
@@ -36,6 +39,12 @@ class Executor(ABC):
     @abstractmethod
     def capacity(self) -> int:
         """How many tasks can be submitted now."""
+
+    def queue_room(self) -> int:
+        """How many more tasks may be submitted now beyond :meth:`capacity`, to wait
+        in a queue for a worker (the runner submits only warm-startable ones there).
+        Default 0: tasks are submitted only to free workers."""
+        return 0
 
     @abstractmethod
     def submit(self, task: Task) -> None:

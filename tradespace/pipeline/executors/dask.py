@@ -17,10 +17,13 @@ executor starts.
   ``distributed.nanny.pre-spawn-environ``), with lighter polling than Dask's defaults
   (:data:`LOCAL_CLUSTER_CONFIG`).
 * **Jobs.** One ``client.submit(..., pure=False)`` per task, under a key unique to this
-  run, and never more tasks in flight than the cluster has worker threads (otherwise
-  jobs would be started cold that could have started warm from a neighbour solved a
-  moment later). A done-callback queues each finished future; ``wait`` returns their
-  outcomes.
+  run. The runner fills the free worker threads (:meth:`DaskExecutor.capacity`; a cold
+  start only goes to a free thread, otherwise jobs would be started cold that could
+  have started warm from a neighbour solved a moment later), then queues up to
+  ``queue_ahead`` more tasks, warm-startable ones only (:meth:`DaskExecutor.queue_room`),
+  so that the Dask scheduler sees pending work: ``cluster.adapt()`` only grows a cluster
+  whose scheduler has tasks waiting. A done-callback queues each finished future;
+  ``wait`` returns their outcomes.
 * **Solver cache.** Each worker thread resolves the solver once and keeps one ``cache``
   dict across all its jobs (module-level thread-local state of the worker process;
   with one thread per worker, that is one cache per worker).
@@ -167,6 +170,12 @@ class DaskExecutor(Executor):
         (used as is, not closed); None: Dask's ``scheduler-address`` config, else a new
         LocalCluster.
     cluster_kwargs : extra keyword arguments of the LocalCluster.
+    queue_ahead : how many warm-startable tasks may wait on the Dask scheduler beyond
+        the tasks its worker threads are running; None (default): ``max(2 × threads,``
+        :attr:`min_queue_ahead` ``)``, re-read as workers join or leave; 0: none (a
+        task is submitted only when a thread is free). With ``n_workers`` and an
+        ``address``, the tasks in flight, queued ones included, never exceed
+        ``n_workers``.
     """
 
     name = "dask"
@@ -177,15 +186,21 @@ class DaskExecutor(Executor):
     #: A task whose future Dask cancels by itself (not via this executor) is submitted
     #: again this many times before it becomes a ``crashed`` outcome.
     max_resubmits = 2
+    #: The smallest queue ahead of the worker threads when ``queue_ahead`` is None.
+    min_queue_ahead = 8
 
     def __init__(self, solver: str | SolveFn | None = None, n_workers: int | None = None,
                  address: Any = None, *, cluster_kwargs: dict | None = None,
-                 startup_timeout_s: float | None = None, **_ignored):
+                 startup_timeout_s: float | None = None, queue_ahead: int | None = None,
+                 **_ignored):
         self.solver = solver_spec(solver)
         self._solver_id = _solver_id(self.solver)
         self._requested = int(n_workers) if n_workers else None
         self.address = address
         self.cluster_kwargs = dict(cluster_kwargs or {})
+        if queue_ahead is not None and int(queue_ahead) < 0:
+            raise ValueError(f"queue_ahead must be >= 0 or None, not {queue_ahead!r}")
+        self.queue_ahead = None if queue_ahead is None else int(queue_ahead)
         if startup_timeout_s is not None:
             self.startup_timeout_s = float(startup_timeout_s)
         self.n_workers = self._requested or 1
@@ -206,10 +221,12 @@ class DaskExecutor(Executor):
         self._cap: int | None = None
         self._recycling: list[threading.Thread] = []
         self._release: list = []
-        #: counts of what happened: submitted, reruns (re-executions after a lost
-        #: worker), timeouts, crashed, resubmitted, results_lost
-        self.stats: dict[str, int] = dict(submitted=0, reruns=0, timeouts=0, crashed=0,
-                                          resubmitted=0, results_lost=0)
+        #: counts of what happened: submitted, queued_ahead (submitted while every
+        #: worker thread had a task), reruns (re-executions after a lost worker),
+        #: timeouts, crashed, resubmitted, results_lost, and max_in_flight
+        self.stats: dict[str, int] = dict(submitted=0, queued_ahead=0, reruns=0,
+                                          timeouts=0, crashed=0, resubmitted=0,
+                                          results_lost=0, max_in_flight=0)
 
     # ------------------------------------------------------------ lifecycle
 
@@ -341,6 +358,7 @@ class DaskExecutor(Executor):
         return n
 
     def capacity(self) -> int:
+        """Free worker threads: tasks that would start at once (warm or cold)."""
         threads = self._threads()
         if threads == 0 and not self._jobs:
             try:   # every worker left between jobs: wait for one to (re)join
@@ -352,6 +370,25 @@ class DaskExecutor(Executor):
         if self._cap is not None:
             threads = min(threads, self._cap)
         return max(0, threads - len(self._jobs))
+
+    def queue_limit(self, threads: int | None = None) -> int:
+        """Tasks that may wait on the scheduler beyond the ``threads`` running ones."""
+        if self.queue_ahead is not None:
+            return self.queue_ahead
+        threads = self._threads() if threads is None else threads
+        return max(2 * threads, self.min_queue_ahead)
+
+    def queue_room(self) -> int:
+        """How many more tasks may be queued now, beyond :meth:`capacity`."""
+        if self.client is None:
+            return 0
+        threads = self._threads()
+        if threads == 0:    # no worker (yet): capacity() waits for one
+            return 0
+        limit = threads + self.queue_limit(threads)
+        if self._cap is not None:
+            limit = min(limit, self._cap)
+        return max(0, limit - len(self._jobs))
 
     def running(self) -> int:
         return len(self._jobs) + len(self._out)
@@ -372,7 +409,11 @@ class DaskExecutor(Executor):
         with self._lock:
             job.future = fut
             self._by_key[fut.key] = task.task_id
+            in_flight = len(self._jobs)
         self.stats["submitted"] += 1
+        if in_flight > self._threads_cache[0]:
+            self.stats["queued_ahead"] += 1
+        self.stats["max_in_flight"] = max(self.stats["max_in_flight"], in_flight)
         fut.add_done_callback(self._done.put)
         # finished futures are released (dropped) only now: their release message
         # would otherwise hold this submission back in the client's batched stream
