@@ -298,6 +298,14 @@ def test_cli_scheduler_option(tmp_path, cluster):
     assert res.exit_code == 0, res.output
     assert "3 ok, 0 failed" in res.output and "2 dask worker(s)" in res.output
     assert len(runs_of(tmp_path, "c")) == 3
+    res = cli.invoke(app, ["run", str(f), "--store", str(tmp_path / "q"), "--queue-ahead",
+                           "4"], catch_exceptions=False)
+    assert res.exit_code == 2 and "--queue-ahead needs --executor dask" in res.output
+    res = cli.invoke(app, ["run", str(f), "--store", str(tmp_path / "q"), "-e", "dask",
+                           "--scheduler", cluster.scheduler_address, "--queue-ahead", "0",
+                           "--no-progress", "--solver", "tradespace.testing:closed_form_solve"],
+                     catch_exceptions=False)
+    assert res.exit_code == 0 and "3 ok, 0 failed" in res.output, res.output
 
 
 def test_hard_time_limit_cancels_the_job_and_restarts_its_worker(tmp_path):
