@@ -278,16 +278,18 @@ def run_cmd(
         previous = None
         with contextlib.suppress(ValueError):  # not in the main thread
             previous = signal.signal(signal.SIGTERM, _raise_interrupt)
-        exe = executor.value
-        if scheduler is not None or queue_ahead is not None:
-            # a running cluster (sized by it), or the LocalCluster with an option
+        exe, options = executor.value, {}
+        if scheduler is not None:
+            # a running cluster: sized by it (--jobs caps the jobs at once)
             exe = make_executor("dask", solver=solver, n_workers=jobs, address=scheduler,
                                 queue_ahead=queue_ahead)
+        elif queue_ahead is not None:
+            options["queue_ahead"] = queue_ahead
         try:
             summary = run_study(study, store, executor=exe, n_workers=jobs,
                                 retry_failed=retry_failed, solver=solver,
                                 progress="auto" if progress else False,
-                                kill_margin_s=kill_margin)
+                                kill_margin_s=kill_margin, executor_options=options)
         finally:
             if previous is not None:
                 signal.signal(signal.SIGTERM, previous)

@@ -80,7 +80,8 @@ class RunSummary:
 def run_study(study: Study, store="data", *, executor: str | Executor = "local",
               n_workers: int | None = None, retry_failed: bool = False,
               solver: str | SolveFn | None = None, progress: Progress | str | bool = False,
-              kill_margin_s: float | None = None, compact_every: int = 64) -> RunSummary:
+              kill_margin_s: float | None = None, compact_every: int = 64,
+              executor_options: dict | None = None) -> RunSummary:
     """Run the study's jobs that are not stored yet and store each result.
 
     store : a :class:`tradespace.store.Store` or its directory.
@@ -94,6 +95,8 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
     solver : solve function or "module:function" (default: tradespace.jobsolve.solve_job).
     kill_margin_s : hard-kill margin over each job's max_wall_s (default
         :func:`kill_margin`).
+    executor_options : keywords for the executor made by name (e.g. the dask
+        executor's ``address`` and ``queue_ahead``).
 
     Ctrl-C (KeyboardInterrupt) stops the run cleanly: finished results are kept and the
     summary says what is pending. Raises :class:`~tradespace.pipeline.tasks.RunnerError`
@@ -129,7 +132,7 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
         sched = Scheduler(study, todo, [k for k, s in stored.items() if s == "ok"],
                           keys=keys)
         del keys, index
-        exe = _executor(executor, solver, n_workers, len(todo))
+        exe = _executor(executor, solver, n_workers, len(todo), executor_options or {})
         summary.executor, summary.n_workers = exe.name, exe.n_workers
         state = _RunState(study, store, writer, sched, summary, kill_margin_s)
         reporter.start(study.n_jobs, summary.already_ok, summary.already_failed)
@@ -166,12 +169,12 @@ def _stored_status(index, writer, summary: RunSummary,
 
 
 def _executor(executor: str | Executor, solver, n_workers: int | None,
-              n_todo: int) -> Executor:
+              n_todo: int, options: dict) -> Executor:
     """The executor instance, or one made by name (no more workers than jobs)."""
     if isinstance(executor, Executor):
         return executor
     n = min(n_workers or default_workers(), n_todo)
-    return make_executor(executor, solver=solver, n_workers=n)
+    return make_executor(executor, solver=solver, n_workers=n, **options)
 
 
 def _drive(exe: Executor, sched: Scheduler, state: _RunState, reporter: Progress) -> None:
