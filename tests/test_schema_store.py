@@ -140,18 +140,28 @@ def test_empty_study_reads_with_all_columns(tmp_path):
     assert len(pd.read_parquet(tmp_path / "s" / "trajectories").columns) == 11 + 8 + 3
 
 
-def test_close_compacts_to_one_file_per_table(tmp_path):
+def test_batches_and_tiers_bound_the_files(tmp_path):
     store = Store(tmp_path)
-    _fill(store, "s", [f"k{i}" for i in range(20)])
+    _fill(store, "s", [f"k{i}" for i in range(20)])          # one batch: one file each
     assert len(list((tmp_path / "s" / "runs").glob("*.parquet"))) == 1
     assert len(list((tmp_path / "s" / "trajectories").glob("*.parquet"))) == 1
-    with store.open("s", compact_every=5) as w:
-        for i in range(12):
+    with store.open("s", batch_rows=5, fanout=4) as w:
+        for i in range(100):
             w.write(_row(f"n{i}"), _traj())
             w.maybe_compact()
-        # 1 file + 2 merges of 5 parts + 2 parts, instead of 13 files
-        assert len(store.live_files("s", "runs")) == 5
-    assert len(store.read_runs("s")) == 32
+            assert len(store.live_files("s", "runs")) <= 1 + 3 * 3   # < fanout per level
+        assert 1 < len(store.live_files("s", "runs"))
+    df = pd.read_parquet(tmp_path / "s" / "runs")
+    assert len(df) == 120 and df.key.is_unique
+    assert pd.read_parquet(tmp_path / "s" / "trajectories").groupby("key").size().eq(11).all()
+
+
+def test_a_batch_is_written_on_an_exception(tmp_path):
+    store = Store(tmp_path)
+    with pytest.raises(KeyboardInterrupt), store.open("s") as w:
+        w.write(_row("a"), _traj())
+        raise KeyboardInterrupt
+    assert pd.read_parquet(tmp_path / "s" / "runs").key.tolist() == ["a"]
 
 
 def test_read_10000_runs(tmp_path):
@@ -242,6 +252,8 @@ def test_later_row_wins_and_compaction_dedupes(tmp_path):
     with store.open("s") as w:
         w.write(_row("a", status="failed", t=t))
         w.write(_row("a", status="ok", t=t + 1))
+        assert store.read_runs("s").empty      # buffered: a batch is written when due
+        w.flush()
         assert store.read_runs("s").status.tolist() == ["ok"]
     assert pd.read_parquet(tmp_path / "s" / "runs").status.tolist() == ["ok"]
 
@@ -261,7 +273,7 @@ def test_trajectory_schema_widens_when_a_study_gains_arms(tmp_path):
     with store.open("s", n_arm_columns=12) as w:
         w.write(_row("b", n_arms=12), _traj(12))
     files = list((tmp_path / "s" / "trajectories").glob("*.parquet"))
-    assert len(files) == 1
+    assert all("arm12_deg" in pq.read_schema(f).names for f in files)  # narrower rewritten
     tr = pd.read_parquet(tmp_path / "s" / "trajectories")
     assert "arm12_deg" in tr and tr[tr.key == "a"].arm12_deg.isna().all()
     assert tr[tr.key == "b"].arm12_deg.notna().sum() == 10
@@ -293,6 +305,7 @@ def test_one_row_per_key_whatever_the_sequence(tmp_path_factory, ops):
         else:
             w.close()
             w = store.open("s", compact_every=3)
+    w.flush()                                  # readers see written batches only
     got = store.read_runs("s").set_index("key").dv_total_mps.to_dict()
     assert got == last
     w.close()

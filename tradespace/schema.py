@@ -258,6 +258,18 @@ def n_arm_columns_of(schema: pa.Schema) -> int:
     return sum(1 for n in schema.names if n.startswith("arm") and n.endswith("_deg"))
 
 
+class SchemaError(ValueError):  # interface stub: H13B
+    """A table this version of the schema cannot read (newer, or unknown columns)."""
+
+
+def migrate(table: pa.Table, kind: str, from_version: str) -> pa.Table:  # interface stub: H13B
+    """``table`` of ``kind`` ("runs" | "trajectories" | "history") written by schema
+    ``from_version``, converted to the current schema (identity for version 1)."""
+    if int(from_version) > int(SCHEMA_VERSION):
+        raise SchemaError(f"schema version {from_version} is newer than {SCHEMA_VERSION}")
+    return table
+
+
 # ---------------------------------------------------------------- docs generator
 
 def _md_escape(text: str) -> str:

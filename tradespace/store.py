@@ -1,4 +1,4 @@
-"""The embedded results store: Parquet part files, atomic writes, one row per key.
+"""The embedded results store: versioned Parquet tables, batched writes, tiered merges.
 
 Layout of a store directory (``--store DIR``, default ``data/``)::
 
@@ -7,39 +7,43 @@ Layout of a store directory (``--store DIR``, default ``data/``)::
     DIR/NAME/history/*.parquet       failed runs rows replaced by --retry-failed
     DIR/NAME/.lock                   held (flock) by the one process writing the study
 
-Both tables are plain directories of Parquet files, so ``pandas.read_parquet(DIR/NAME/runs)``
-and DuckDB's ``read_parquet('DIR/NAME/runs/*.parquet')`` read them without this package.
+``runs``, ``trajectories`` and ``history`` are symlinks into the current version of the
+study (``DIR/NAME/current -> versions/vNNNNNN``; see :mod:`tradespace.store_layout`), so
+``pandas.read_parquet(DIR/NAME/runs)``, ``pyarrow.dataset``, polars and DuckDB's
+``read_parquet('DIR/NAME/runs/*.parquet')`` read them without this package.
 
 How the guarantees are kept
 ---------------------------
-* **Atomic files.** Every file is written under a temporary name starting with ``.``
-  (ignored by pyarrow, pandas and the ``*.parquet`` glob), flushed and fdatasync'ed, then
-  renamed into place with :func:`os.replace`. A reader never sees a partial file; a crash
-  leaves at most a temporary file, removed at the next open. A killed process (even
-  ``kill -9``) loses nothing it had written. The directories are fsync'ed after every
-  compaction (before the merged files are deleted) and when a run ends, but not after
-  each job's rename (that costs ~4 ms per directory here): after a power cut or OS crash
-  the last jobs' files may be missing, never partial, and those jobs simply re-run.
-* **Commit marker.** A job's trajectory part is written before its runs row; the runs row
-  commits the job. A trajectory whose key has no runs row is an orphan (the job was killed
-  between the two writes); :meth:`StudyWriter.repair` removes orphans when a study is
-  opened for writing, so a re-run of the job cannot duplicate its nodes.
-* **One row per key.** The runner never writes a key twice in one run, and skips keys that
-  already have a row. ``--retry-failed`` first *moves* the failed rows it will re-run to
-  ``history/`` (one crash-safe compaction), so a retried key never has two rows.
-* **Crash-safe compaction.** Part files (``…-p-….parquet``, one per job) are merged into
-  compacted files (``…-c-….parquet``) at the start and end of a run and every
-  ``compact_every`` jobs. A compacted file lists in its Parquet metadata the files it
-  replaces; it is renamed into place *before* those are deleted, and any replaced file a
-  crash left behind is deleted at the next open (and ignored by this module's readers).
-  Compaction also unifies the schema of all files (e.g. when a study gains arm columns),
-  since pandas reads a directory with the first file's schema.
+* **Batched, atomic files.** The writer buffers finished jobs and writes one part file
+  per table per batch (every ``batch_rows`` rows or ``batch_s`` seconds, whichever comes
+  first, and when it is closed, also by an exception or Ctrl-C). Every file is written
+  under a temporary name starting with ``.`` (ignored by pyarrow, pandas and the
+  ``*.parquet`` glob), fdatasync'ed and renamed into place. ``kill -9`` loses at most the
+  unwritten batch (those jobs simply run again), never a partial file.
+* **Commit marker.** A batch's trajectory part is written before its runs part; the runs
+  row commits the job. Trajectories without a runs row (a kill between the two) are
+  removed when the study is next opened for writing.
+* **Tiered compaction, constant cost per job.** Batch parts are level 0; when
+  ``fanout`` files of one level exist they are merged (streamed row group by row group,
+  never the whole table in memory) into one file of the next level, so each row is
+  rewritten O(log N) times and the number of files stays O(fanout × log N).
+* **Readers never see a duplicate.** A merge builds the *next version* (hard links to
+  the files it keeps plus the merged file) and switches ``current`` with one atomic
+  rename; the files it replaced stay in the retired version for a grace period. So at
+  every instant, and after ``kill -9`` at any point, the tables on disk hold each key
+  once. A reader that resolves the path first (``os.path.realpath``, as this module's
+  readers do) never fails either; a reader that lists ``DIR/NAME/runs`` and opens its
+  files after a switch may find one gone (FileNotFoundError: read again) -- no file
+  layout can prevent that for readers that re-resolve the path per file.
+* **Schema versions.** Files carry ``tradespace.schema_version``; older files are
+  passed through :func:`tradespace.schema.migrate`; a file of a newer version, or with
+  columns this version does not know, is never rewritten (a :class:`StoreError` says
+  which file and what to do).
 * **Single writer.** Opening a study for writing takes an exclusive ``flock`` on
   ``DIR/NAME/.lock``; the OS releases it when the process dies, even by ``kill -9``.
 
-Readers in this module (:meth:`Store.read_runs`, …) additionally ignore replaced files,
-drop orphan trajectories and de-duplicate by key (the later ``finished_at`` wins), so they
-give one row per key even while a run is writing.
+``tradespace store check`` / ``store repair`` (:mod:`tradespace.store_check`) verify a
+study and quarantine unreadable files (their jobs become pending again).
 """
 
 from __future__ import annotations
@@ -48,6 +52,7 @@ import contextlib
 import difflib
 import errno
 import json
+import math
 import os
 import re
 import secrets
@@ -63,9 +68,12 @@ import pyarrow.compute as pc
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
+from . import schema as _schema
+from . import store_layout as L
 from .schema import (
     MAX_ARMS,
     RUNS_COLUMNS,
+    SCHEMA_VERSION,
     n_arm_columns_of,
     runs_schema,
     trajectory_schema,
@@ -83,6 +91,12 @@ _REPLACES = b"tradespace.replaces"
 #: costs ~3 ms on a one-row file with 70 columns).
 _COMPRESSION = "zstd"
 _PART_COMPRESSION = "snappy"
+#: A batch is written every BATCH_ROWS finished jobs or BATCH_S seconds, whichever first.
+BATCH_ROWS, BATCH_S = 256, 2.0
+#: Files of one level merged into one file of the next level.
+FANOUT = 8
+_LEVEL = re.compile(r"-(p|c(\d*))-")
+_VERSION_KEY = b"tradespace.schema_version"
 
 
 class StoreError(RuntimeError):
@@ -114,7 +128,8 @@ def _short(exc: BaseException) -> str:
 def corrupt_file_error(path: Path, detail: str) -> StoreCorrupt:
     """The one-line error for an unreadable or foreign file of the store."""
     return StoreCorrupt(f"{path}: not a readable results file ({detail}); move it out of "
-                        "the store (the jobs it held will simply run again) and retry")
+                        "the store (`tradespace store repair STUDY.toml` does, and the "
+                        "jobs it held simply run again) and retry")
 
 
 def io_error(exc: OSError, path: str | os.PathLike | None = None) -> StoreIOError:
@@ -139,7 +154,7 @@ def _diagnose(files: Sequence[Path], table: str | None = None) -> StoreError | N
     """The first file among ``files`` that cannot be read in full or lacks a required
     column of its table, as a one-line error (None if all are fine)."""
     for p in files:
-        required = _REQUIRED.get(table or Path(p).parent.name, ("key",))
+        required = _REQUIRED.get(table or Path(p).parent.name.split(".")[0], ("key",))
         try:
             f = pq.ParquetFile(p)
             names = f.schema_arrow.names
@@ -271,14 +286,90 @@ def align(table: pa.Table, schema: pa.Schema) -> pa.Table:
     return pa.Table.from_arrays(cols, schema=schema)
 
 
-def read_table(files: Sequence[Path], schema: pa.Schema, filter=None) -> pa.Table:
+def _file_info(path: Path) -> tuple[str, tuple[str, ...], int]:
+    """(schema version, column names, rows) of a data file, from its footer (cached:
+    files are immutable once renamed into place)."""
+    st = os.stat(path)
+    return _file_info_cached(str(path), st.st_size, st.st_mtime_ns, st.st_ino)
+
+
+@lru_cache(maxsize=8192)
+def _file_info_cached(path: str, size: int, mtime_ns: int, ino: int):
+    md = pq.read_metadata(path)
+    sch = md.schema.to_arrow_schema()
+    meta = sch.metadata or {}
+    version = meta.get(_VERSION_KEY, b"1").decode()
+    return version, tuple(sch.names), md.num_rows
+
+
+def _known_columns(kind: str) -> set[str]:
+    return set((trajectory_schema(MAX_ARMS) if kind == TRAJECTORIES else runs_schema()).names)
+
+
+def check_file(path: Path, kind: str) -> tuple[str, tuple[str, ...], int]:
+    """:func:`_file_info` of a file of table ``kind``, refusing a file of a newer schema
+    version or with columns this version does not know (a :class:`StoreError` naming
+    the file and what to do)."""
+    with _reading(path, kind):
+        version, names, rows = _file_info(path)
+    try:
+        newer = int(version) > int(SCHEMA_VERSION)
+    except ValueError:
+        newer = True
+    if newer:
+        raise StoreError(f"{path}: written with schema version {version}, newer than this "
+                         f"tradespace's {SCHEMA_VERSION}; use a newer tradespace for this "
+                         "store (this version never rewrites it)")
+    if version == SCHEMA_VERSION:
+        unknown = [c for c in names if c not in _known_columns(kind)]
+        if unknown:
+            raise StoreError(f"{path}: column(s) {', '.join(unknown)} unknown to this "
+                             f"tradespace (schema version {SCHEMA_VERSION}); it was "
+                             "probably written by a newer tradespace: use that version for "
+                             "this store (this version never rewrites it, so nothing is "
+                             "dropped)")
+    return version, names, rows
+
+
+def _migrate(table: pa.Table, kind: str, version: str, path: Path) -> pa.Table:
+    try:
+        return _schema.migrate(table, kind, version)
+    except ValueError as exc:     # schema.SchemaError
+        raise StoreError(f"{path}: {exc}; use a newer tradespace for this store") from None
+
+
+def read_table(files: Sequence[Path], schema: pa.Schema, filter=None, *,
+               kind: str | None = None) -> pa.Table:
     """The rows of ``files`` (in file order) with exactly ``schema``'s columns.
 
-    One multi-threaded dataset scan; a file missing a column gives nulls. Falls back to
-    reading file by file (casting types) if the files' types do not match the schema.
+    One multi-threaded dataset scan; a file missing a column gives nulls. Files of an
+    older schema version are read one by one through :func:`tradespace.schema.migrate`;
+    a file of a newer version raises :class:`StoreError`. Falls back to reading file by
+    file (casting types) if the files' types do not match the schema.
     """
     if not files:
         return schema.empty_table()
+    kind = kind or Path(files[0]).parent.name.split(".")[0]
+    old = set()
+    for p in files:
+        try:
+            version = check_file(p, kind)[0] if kind in _REQUIRED else SCHEMA_VERSION
+        except StoreError as exc:
+            if "unknown to this" in str(exc):
+                continue      # reading ignores columns it does not know
+            raise
+        if version != SCHEMA_VERSION:
+            old.add(p)
+    if old:
+        tables = []
+        for p in files:
+            with _reading(p, kind):
+                t = pq.read_table(p)
+            if p in old:
+                t = _migrate(t, kind, check_file(p, kind)[0], p)
+            tables.append(align(t, schema))
+        t = pa.concat_tables(tables)
+        return t if filter is None else t.filter(filter)
     with _reading(files):
         try:
             t = ds.dataset([str(p) for p in files], schema=schema,
@@ -435,16 +526,29 @@ class Store:
         return sorted(p.name for p in self.root.iterdir() if (p / RUNS).is_dir())
 
     def live_files(self, study: str, table: str) -> list[Path]:
-        return _listing(self.table_dir(study, table))[0]
+        """The data files of a table now (symlinks resolved: every listed file stays
+        readable for the layout's grace period)."""
+        sdir = self.study_dir(study)
+        d = L.resolved_table_dir(sdir, table)
+        if L.current_version(sdir) is not None:
+            try:
+                return L.table_files(d)
+            except PermissionError as exc:
+                raise io_error(exc, d) from None
+        return _listing(d)[0]
 
     # -- reading
     def read_runs_table(self, study: str, columns: Sequence[str] | None = None) -> pa.Table:
         """The runs table of a study as Arrow, one row per key (empty if none)."""
         schema = runs_schema()
+        if columns:
+            need = list(dict.fromkeys([*columns, "key", "finished_at"]))
+            schema = pa.schema([schema.field(c) for c in need if c in schema.names],
+                               metadata=schema.metadata)
 
         def read():
             files = self.live_files(study, RUNS)
-            return _dedupe_runs(read_table(files, schema))
+            return _dedupe_runs(read_table(files, schema, kind=RUNS))
 
         table = _retrying(read)
         return table.select(list(columns)) if columns else table
@@ -465,13 +569,12 @@ class Store:
         for p in self.live_files(study, TRAJECTORIES):
             with contextlib.suppress(FileNotFoundError), _reading(p):
                 width = max(width, n_arm_columns_of(pq.read_schema(p)))
-        return trajectory_schema(width or 8)
+        return trajectory_schema(min(max(width, 1), MAX_ARMS) if width else 8)
 
     def read_trajectories(self, study: str, keys: Iterable[str] | None = None) -> pd.DataFrame:
         """Trajectory nodes of committed runs (orphans dropped), sorted by key and node."""
         keys = None if keys is None else list(keys)
-        committed = pa.array(self.read_runs_table(study, ["key"]).column("key").to_pylist(),
-                             type=pa.string())
+        committed = self.read_runs_table(study, ["key"]).column("key").cast(pa.string())
         if keys is not None:
             committed = pc.filter(committed, pc.is_in(committed, value_set=pa.array(
                 keys, type=pa.string())))
@@ -482,7 +585,7 @@ class Store:
                 return schema.empty_table()
             flt = None if keys is None else pc.field("key").isin(keys)
             return _dedupe_nodes(read_table(self.live_files(study, TRAJECTORIES), schema,
-                                            filter=flt))
+                                            filter=flt, kind=TRAJECTORIES))
 
         t = _retrying(read)
         t = t.filter(pc.is_in(t.column("key"), value_set=committed))
@@ -505,47 +608,98 @@ class Store:
         return out
 
     # -- writing
-    def open(self, study: str, *, n_arm_columns: int = 8, compact_every: int = 64
-             ) -> StudyWriter:
+    def open(self, study: str, *, n_arm_columns: int = 8, compact_every: int | None = None,
+             batch_rows: int | None = None, batch_s: float | None = None,
+             fanout: int = FANOUT) -> StudyWriter:
         """Open a study for writing: lock it and repair it (see :class:`StudyWriter`)."""
         return StudyWriter(self, study, n_arm_columns=n_arm_columns,
-                           compact_every=compact_every)
+                           compact_every=compact_every, batch_rows=batch_rows,
+                           batch_s=batch_s, fanout=fanout)
+
+
+def acquire_lock(study_dir: Path, study: str, root: Path):
+    """Take the study's exclusive writer lock (an open file; close it to release)."""
+    path = study_dir / ".lock"
+    f = open(path, "a+")  # noqa: SIM115 - held for the writer's lifetime
+    if fcntl is not None:
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.seek(0)
+            holder = f.read().strip() or "?"
+            f.close()
+            raise StoreLocked(f"study {study!r} in {root} is being written by another "
+                              f"process (pid {holder}); wait for it to finish or stop "
+                              "it") from None
+    f.seek(0)
+    f.truncate()
+    f.write(f"{os.getpid()}\n")
+    f.flush()
+    return f
+
+
+def release_lock(f) -> None:
+    if f is not None:
+        with contextlib.suppress(OSError):
+            if fcntl is not None:
+                fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+            f.close()
+
+
+def level_of(path: Path, rows: int | None = None) -> int:
+    """Tier of a file: 0 for a batch part, N for a file merged at level N (a legacy
+    compacted file's level follows from its row count)."""
+    m = _LEVEL.search(path.name)
+    if m and m.group(1) == "p":
+        return 0
+    if m and m.group(2):
+        return int(m.group(2))
+    if rows is None:
+        rows = _file_info(path)[2]
+    return max(1, round(math.log(max(rows, 1) / BATCH_ROWS, FANOUT))) if rows else 0
 
 
 class StudyWriter:
     """The single writer of one study; use as a context manager.
 
-    Opening takes the study's lock and runs :meth:`repair`; closing compacts and
-    releases the lock. :meth:`write` records one finished job durably.
+    Opening takes the study's lock and runs :meth:`repair`. :meth:`write` buffers one
+    finished job; a batch is written every ``batch_rows`` rows or ``batch_s`` seconds
+    (checked by :meth:`maybe_compact`, which the run loop calls often), and always by
+    :meth:`close` -- also when the block exits by an exception or Ctrl-C. A ``kill -9``
+    loses at most the unwritten batch (those jobs run again).
     """
 
     def __init__(self, store: Store, study: str, *, n_arm_columns: int = 8,
-                 compact_every: int = 64):
+                 compact_every: int | None = None, batch_rows: int | None = None,
+                 batch_s: float | None = None, fanout: int = FANOUT):
         self.store, self.study = store, study
         self.durable = store.durable
-        self.compact_every = max(1, int(compact_every))
+        env_rows = os.environ.get("TRADESPACE_STORE_BATCH_ROWS")
+        self.batch_rows = max(1, int(env_rows or batch_rows or BATCH_ROWS))
+        self.batch_s = BATCH_S if batch_s is None else float(batch_s)
+        self.fanout = max(2, int(fanout))
+        del compact_every   # accepted for old callers: the tiers decide when to merge
         self.dir = store.study_dir(study)
-        self.runs_dir = self.dir / RUNS
-        self.traj_dir = self.dir / TRAJECTORIES
-        self.history_dir = self.dir / HISTORY
+        self._rows: list[dict] = []
+        self._trajs: list[pa.Table] = []
+        self._t_first = 0.0
+        self._lock_file = None
         try:
-            for d in (self.runs_dir, self.traj_dir, self.history_dir):
-                d.mkdir(parents=True, exist_ok=True)
-            self._lock_file = self._acquire_lock()
+            self.dir.mkdir(parents=True, exist_ok=True)
+            self._lock_file = acquire_lock(self.dir, study, store.root)
         except OSError as exc:
             raise io_error(exc, self.dir) from None
         try:
-            existing = n_arm_columns_of(store.trajectory_schema(study)) \
-                if store.live_files(study, TRAJECTORIES) else 0
-            width = max(int(n_arm_columns), existing)
+            legacy = self._legacy_cleanup()
+            self.layout_report = L.ensure_layout(self.dir, self.durable)
+            width = max(int(n_arm_columns), self._stored_width())
             if not 1 <= width <= MAX_ARMS:
                 raise StoreError(f"n_arm_columns = {width} must be in [1, {MAX_ARMS}]")
             self.runs_schema = runs_schema()
             self.traj_schema = trajectory_schema(width)
-            self._parts = 0
-            #: tables of the part files this writer wrote and has not compacted yet
-            self._written: dict[str, dict[str, pa.Table]] = {RUNS: {}, TRAJECTORIES: {}}
             self.last_repair = self.repair()
+            self.last_repair["temp_files"] += legacy["temp_files"]
+            self.last_repair["replaced_files"] += legacy["replaced_files"]
         except OSError as exc:
             self._release_lock()
             raise io_error(exc, self.dir) from None
@@ -553,209 +707,220 @@ class StudyWriter:
             self._release_lock()
             raise
 
-    # -- lock
-    def _acquire_lock(self):
-        path = self.dir / ".lock"
-        f = open(path, "a+")  # noqa: SIM115 - held for the writer's lifetime
-        if fcntl is not None:
-            try:
-                fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                f.seek(0)
-                holder = f.read().strip() or "?"
-                f.close()
-                raise StoreLocked(f"study {self.study!r} in {self.store.root} is being "
-                                  f"written by another process (pid {holder}); wait for it "
-                                  f"to finish or stop it") from None
-        f.seek(0)
-        f.truncate()
-        f.write(f"{os.getpid()}\n")
-        f.flush()
-        return f
+    # -- paths and files
+    def table_dir(self, table: str) -> Path:
+        """The current version's directory of ``table`` (where batches go)."""
+        return L.resolved_table_dir(self.dir, table)
 
+    def files(self, table: str) -> list[Path]:
+        return L.table_files(self.table_dir(table))
+
+    def _schema_of(self, table: str) -> pa.Schema:
+        return self.traj_schema if table == TRAJECTORIES else self.runs_schema
+
+    def _stored_width(self) -> int:
+        width = 0
+        for p in self.files(TRAJECTORIES):
+            with _reading(p, TRAJECTORIES):
+                width = max(width, n_arm_columns_of(pq.read_schema(p)))
+        return width
+
+    def _legacy_cleanup(self) -> dict:
+        """Before a legacy study (tables as plain directories) is converted: remove
+        its temporary files and the files a compacted file already replaced."""
+        report = {"temp_files": 0, "replaced_files": 0}
+        if L.current_version(self.dir) is not None:
+            return report
+        for t in L.TABLE_NAMES:
+            d = self.dir / t
+            if not d.is_dir() or d.is_symlink():
+                continue
+            for p in d.iterdir():
+                if p.name.startswith(".") and p.name.endswith(".tmp"):
+                    p.unlink(missing_ok=True)
+                    report["temp_files"] += 1
+            for p in _listing(d)[1]:
+                p.unlink(missing_ok=True)
+                report["replaced_files"] += 1
+        return report
+
+    # -- lock
     def _release_lock(self):
-        f, self._lock_file = getattr(self, "_lock_file", None), None
-        if f is not None:
-            with contextlib.suppress(OSError):
-                if fcntl is not None:
-                    fcntl.flock(f.fileno(), fcntl.LOCK_UN)
-                f.close()
+        f, self._lock_file = self._lock_file, None
+        release_lock(f)
 
     def __enter__(self) -> StudyWriter:
         return self
 
     def __exit__(self, exc_type, *exc) -> None:
-        # after an error (e.g. a full disk) only release the lock: the next open repairs
-        self.close(compact=exc_type is None)
+        # after an error only write the buffered batch and release the lock
+        if exc_type is None:
+            self.close()
+            return
+        try:
+            self.close(compact=False)
+        except Exception:  # noqa: BLE001 - the original error is the one to report
+            self._release_lock()
 
     def close(self, *, compact: bool = True) -> None:
-        """Compact (if anything was written) and release the lock."""
+        """Write the buffered batch, merge tiers (``compact``) and release the lock."""
         if self._lock_file is None:
             return
         try:
+            self.flush()
             if compact:
-                self.compact(full=True)
-            if self.durable:
-                for d in (self.runs_dir, self.traj_dir, self.history_dir):
-                    _fsync_dir(d)
+                self._tiered()
+                if _has_duplicates(_keys_of(self.files(RUNS))):
+                    self._merge(RUNS, self.files(RUNS), dedupe=True)
+                self._ensure_nonempty()
+                L.collect_garbage(self.dir)
         except OSError as exc:
             raise io_error(exc, self.dir) from None
         finally:
             self._release_lock()
 
-    # -- repair and compaction
+    # -- repair
     def repair(self) -> dict:
         """Make the files consistent after any crash; returns what was done.
 
-        Removes temporary files and files already replaced by a compacted one, removes
-        orphan trajectories (no runs row), de-duplicates runs rows and merges part files,
-        and rewrites files whose schema differs from the current one.
+        Removes temporary files, refuses files of a newer schema or with unknown
+        columns, rewrites files of an older schema (through :func:`schema.migrate`) or a
+        narrower trajectories schema, de-duplicates runs rows and removes orphan
+        trajectories (no runs row). Unpublished versions were removed on open.
         """
         report = {"temp_files": 0, "replaced_files": 0, "orphan_trajectories": 0,
-                  "compacted": []}
-        for d in (self.runs_dir, self.traj_dir, self.history_dir):
-            for p in d.iterdir():
+                  "compacted": [], "rewritten": 0,
+                  "unpublished_versions": self.layout_report["unpublished_versions"]}
+        for t in L.TABLE_NAMES:
+            for p in self.table_dir(t).iterdir():
                 if p.name.startswith(".") and p.name.endswith(".tmp"):
                     p.unlink(missing_ok=True)
                     report["temp_files"] += 1
-            _, replaced = _listing(d)
-            for p in replaced:
-                p.unlink(missing_ok=True)
-                report["replaced_files"] += 1
-        if self._needs_compaction(self.runs_dir, self.runs_schema):
-            self._compact_runs()
+        rewrite: dict[str, list[Path]] = {}
+        for t in L.TABLE_NAMES:
+            target = self._schema_of(t)
+            for p in self.files(t):
+                version, names, _ = check_file(p, t)
+                if version != SCHEMA_VERSION or names != tuple(target.names):
+                    rewrite.setdefault(t, []).append(p)
+        for t, files in rewrite.items():
+            for p in files:
+                self._merge(t, [p], level=level_of(p))
+                report["rewritten"] += 1
+        keys = _keys_of(self.files(RUNS))
+        if _has_duplicates(keys):
+            self._merge(RUNS, self.files(RUNS), dedupe=True)
             report["compacted"].append(RUNS)
-        committed = self._committed_keys()
-        traj_keys = pc.unique(_keys_of(self.store.live_files(self.study, TRAJECTORIES)))
-        orphans = pc.invert(pc.is_in(traj_keys, value_set=committed))
-        report["orphan_trajectories"] = pc.sum(orphans.cast(pa.int64())).as_py() or 0
-        if report["orphan_trajectories"] or self._needs_compaction(self.traj_dir,
-                                                                   self.traj_schema):
-            self._compact_trajectories(keep_keys=committed)
+            keys = _keys_of(self.files(RUNS))
+        committed = pc.unique(keys)
+        drop, add = [], []
+        for p in self.files(TRAJECTORIES):
+            if level_of(p) != 0:
+                continue      # merged files never hold orphans: repair ran before
+            tk = pc.unique(_keys_of([p]))
+            orphan = pc.invert(pc.is_in(tk, value_set=committed))
+            n = pc.sum(orphan.cast(pa.int64())).as_py() or 0
+            if n:
+                report["orphan_trajectories"] += n
+                drop.append(p.name)
+                add.append(self._writer_of(TRAJECTORIES, [p], level=0, keep=committed))
+        if drop:
+            L.publish(self.dir, {TRAJECTORIES: drop}, {TRAJECTORIES: add},
+                      durable=self.durable)
             report["compacted"].append(TRAJECTORIES)
-        if self.durable:
-            for d in (self.runs_dir, self.traj_dir, self.history_dir):
-                _fsync_dir(d)
+        L.collect_garbage(self.dir)
         return report
 
-    def _needs_compaction(self, directory: Path, schema: pa.Schema) -> bool:
-        live, _ = _listing(directory)
-        if any("-p-" in p.name for p in live) or len(live) > 1:
-            return True
-        for p in live:
-            with _reading(p):
-                if not pq.read_schema(p).remove_metadata().equals(schema.remove_metadata()):
-                    return True
-        return False
+    def _ensure_nonempty(self) -> None:
+        """Every table has a file, so a plain reader sees its columns when empty."""
+        for t in L.TABLE_NAMES:
+            if not self.files(t):
+                write_parquet_atomic(self._schema_of(t).empty_table(), self.table_dir(t),
+                                     part_name("p"), durable=self.durable)
 
-    def _committed_keys(self) -> pa.Array:
-        return _keys_of(self.store.live_files(self.study, RUNS))
+    # -- merging
+    def _writer_of(self, table: str, inputs: list[Path], *, level: int,
+                   keep: pa.Array | None = None, drop_keys: pa.Array | None = None,
+                   dedupe: bool = False):
+        schema = self._schema_of(table)
+        masks = _dedupe_masks(inputs) if dedupe and table != TRAJECTORIES else None
 
-    def _read(self, directory: Path, schema: pa.Schema, files: list[Path]) -> pa.Table:
-        """The rows of ``files``: parts this writer wrote come from memory (reading back
-        a one-row, 60-column Parquet file costs ~1.5 ms), the others from disk."""
-        cache = self._written.get(directory.name, {})
-        if not any(p.name in cache for p in files):
-            return read_table(files, schema)
-        tables, disk = [], []
-        for p in files:
-            if p.name in cache:
-                if disk:
-                    tables.append(read_table(disk, schema))
-                    disk = []
-                tables.append(cache[p.name])
-            else:
-                disk.append(p)
-        if disk:
-            tables.append(read_table(disk, schema))
-        return pa.concat_tables(tables).replace_schema_metadata(schema.metadata)
+        def write(directory: Path) -> Path | None:
+            return stream_merge(inputs, directory, part_name(f"c{level}"), schema,
+                                kind=table, keep=keep, drop_keys=drop_keys, masks=masks,
+                                durable=self.durable)
+        return write
 
-    def _compact(self, directory: Path, schema: pa.Schema, files: list[Path], build,
-                 row_group_size: int | None = None) -> Path:
-        table = build(self._read(directory, schema, files))
-        meta = dict(schema.metadata or {})
-        meta[_REPLACES] = json.dumps([p.name for p in files]).encode()
-        table = table.replace_schema_metadata(meta)
-        out = write_parquet_atomic(table, directory, part_name("c"), durable=self.durable,
-                                   row_group_size=row_group_size)
-        cache = self._written.get(directory.name, {})
-        for p in files:
-            p.unlink(missing_ok=True)
-            cache.pop(p.name, None)
-        if self.durable:
-            _fsync_dir(directory)
-        return out
-
-    def _compact_runs(self, drop_keys: pa.Array | None = None, parts_only: bool = False):
-        files = self.store.live_files(self.study, RUNS)
-        if parts_only:
-            files = [p for p in files if "-p-" in p.name]
-        if not files:
+    def _merge(self, table: str, inputs: list[Path], *, level: int | None = None,
+               dedupe: bool = False) -> None:
+        if not inputs:
             return
+        if level is None:
+            level = max(level_of(p) for p in inputs) + 1
+        L.publish(self.dir, {table: [p.name for p in inputs]},
+                  {table: [self._writer_of(table, inputs, level=level, dedupe=dedupe)]},
+                  durable=self.durable)
 
-        def build(t):
-            t = _dedupe_runs(t)
-            if drop_keys is not None:
-                t = t.filter(pc.invert(pc.is_in(t.column("key"), value_set=drop_keys)))
-            return t
-
-        self._compact(self.runs_dir, self.runs_schema, files, build)
-
-    def _compact_trajectories(self, keep_keys: pa.Array | None = None,
-                              parts_only: bool = False):
-        files = self.store.live_files(self.study, TRAJECTORIES)
-        if parts_only:
-            files = [p for p in files if "-p-" in p.name]
-        if not files:
-            return
-
-        def build(t):
-            t = _dedupe_nodes(t)
-            if keep_keys is not None:
-                t = t.filter(pc.is_in(t.column("key"), value_set=keep_keys))
-            return t.sort_by([("key", "ascending"), ("node", "ascending")])
-
-        self._compact(self.traj_dir, self.traj_schema, files, build, row_group_size=65536)
+    def _tiered(self) -> int:
+        """Merge ``fanout`` files of one level into one of the next, while any level has
+        that many; returns the number of merges."""
+        n = 0
+        for t in (TRAJECTORIES, RUNS, HISTORY):
+            while True:
+                by_level: dict[int, list[Path]] = {}
+                for p in self.files(t):
+                    by_level.setdefault(level_of(p), []).append(p)
+                full = [lv for lv, fs in sorted(by_level.items()) if len(fs) >= self.fanout]
+                if not full:
+                    break
+                lv = full[0]
+                self._merge(t, by_level[lv][: self.fanout], level=lv + 1,
+                            dedupe=t != TRAJECTORIES)
+                n += 1
+        return n
 
     def compact(self, full: bool = True) -> None:
-        """Merge part files: all files into one (``full``) or only the per-job parts."""
-        if full:
-            if self._needs_compaction(self.runs_dir, self.runs_schema):
-                self._compact_runs()
-            if self._needs_compaction(self.traj_dir, self.traj_schema):
-                self._compact_trajectories(keep_keys=self._committed_keys())
-            for d, schema in ((self.runs_dir, self.runs_schema),
-                              (self.traj_dir, self.traj_schema)):
-                if not _listing(d)[0]:  # so that readers see the columns of an empty table
-                    write_parquet_atomic(schema.empty_table(), d, part_name("c"),
-                                         durable=self.durable)
-        else:
-            self._compact_trajectories(parts_only=True)
-            self._compact_runs(parts_only=True)
-            if len(self.store.live_files(self.study, RUNS)) > 8:
-                self.compact(full=True)
-        self._parts = 0
+        """Write the buffered batch, then merge: every file of each table into one
+        (``full``), or by tiers."""
+        self.flush()
+        try:
+            if full:
+                for t in L.TABLE_NAMES:
+                    files = self.files(t)
+                    if len(files) > 1:
+                        self._merge(t, files, dedupe=t != TRAJECTORIES)
+            else:
+                self._tiered()
+        except OSError as exc:
+            raise io_error(exc, self.dir) from None
 
     def maybe_compact(self) -> bool:
-        """Merge the per-job parts once ``compact_every`` of them have accumulated."""
-        if self._parts >= self.compact_every:
-            try:
-                self.compact(full=False)
-            except OSError as exc:
-                raise io_error(exc, self.dir) from None
-            return True
-        return False
+        """Write the buffered batch if it is due (``batch_rows`` rows or ``batch_s``
+        seconds old), then merge full tiers. Cheap when nothing is due."""
+        if not self._rows:
+            return False
+        if len(self._rows) < self.batch_rows and \
+                time.monotonic() - self._t_first < self.batch_s:
+            return False
+        try:
+            self.flush()
+            return self._tiered() > 0
+        except OSError as exc:
+            raise io_error(exc, self.dir) from None
 
     # -- records
     def status_by_key(self) -> dict[str, str]:
+        self.flush()
         return self.store.status_by_key(self.study)
 
     def supersede(self, keys: Iterable[str]) -> int:
         """Move the runs rows of ``keys`` to ``history/`` and drop their trajectories.
 
         Used by ``--retry-failed`` before re-running them, so that a key never has two
-        rows. Crash-safe: history is written first, then one compaction drops the rows.
+        rows. Crash-safe: history is written first, then one version switch drops the
+        rows and their trajectories together.
         """
+        self.flush()
         keys = pa.array(sorted(set(keys)), type=pa.string())
         if len(keys) == 0:
             return 0
@@ -763,25 +928,123 @@ class StudyWriter:
         old = runs.filter(pc.is_in(runs.column("key"), value_set=keys))
         if old.num_rows == 0:
             return 0
-        write_parquet_atomic(old, self.history_dir, part_name("p"), durable=self.durable)
-        self._compact_runs(drop_keys=keys)
-        self._compact_trajectories(keep_keys=self._committed_keys())
+        write_parquet_atomic(align(old, self.runs_schema), self.table_dir(HISTORY),
+                             part_name("p"), durable=self.durable)
+        drop: dict[str, list[str]] = {}
+        add: dict[str, list] = {}
+        for t in (RUNS, TRAJECTORIES):
+            for p in self.files(t):
+                hit = pc.any(pc.is_in(_keys_of([p]), value_set=keys)).as_py()
+                if hit:
+                    drop.setdefault(t, []).append(p.name)
+                    add.setdefault(t, []).append(
+                        self._writer_of(t, [p], level=level_of(p), drop_keys=keys))
+        L.publish(self.dir, drop, add, durable=self.durable)
         return old.num_rows
 
     def write(self, row: dict, trajectory: dict | None = None) -> None:
-        """Record one finished job: its trajectory (if any), then its runs row."""
-        key = row["key"]
+        """Buffer one finished job: its runs row and trajectory (if any). Raises
+        ValueError at once for an invalid trajectory (nothing buffered then)."""
         if trajectory is not None:
-            t = trajectory_table(key, trajectory, self.traj_schema)
-            p = write_parquet_atomic(t, self.traj_dir, part_name("p"), durable=self.durable,
-                                     sync_dir=False, compression=_PART_COMPRESSION)
-            self._written[TRAJECTORIES][p.name] = t
-        row = dict(row, has_trajectory=trajectory is not None)
-        t = rows_to_table([row], self.runs_schema)
-        p = write_parquet_atomic(t, self.runs_dir, part_name("p"), durable=self.durable,
-                                 sync_dir=False, compression=_PART_COMPRESSION)
-        self._written[RUNS][p.name] = t
-        self._parts += 1
+            self._trajs.append(trajectory_table(row["key"], trajectory, self.traj_schema))
+        if not self._rows:
+            self._t_first = time.monotonic()
+        self._rows.append(dict(row, has_trajectory=trajectory is not None))
+
+    def flush(self) -> None:
+        """Write the buffered batch: its trajectories part, then its runs part (the
+        commit). The buffer is emptied even if a write fails (those jobs re-run)."""
+        if not self._rows:
+            return
+        rows, trajs = self._rows, self._trajs
+        self._rows, self._trajs = [], []
+        runs = _dedupe_runs(rows_to_table(rows, self.runs_schema))
+        if trajs:
+            t = _dedupe_nodes(pa.concat_tables(trajs))
+            write_parquet_atomic(t, self.table_dir(TRAJECTORIES), part_name("p"),
+                                 durable=self.durable)
+        write_parquet_atomic(runs, self.table_dir(RUNS), part_name("p"),
+                             durable=self.durable)
+
+
+def _has_duplicates(keys: pa.Array) -> bool:
+    return len(keys) > 0 and pc.count_distinct(keys).as_py() < len(keys)
+
+
+def _dedupe_masks(files: Sequence[Path]) -> dict[str, np.ndarray] | None:
+    """file name → keep-mask over its rows so that each key is kept once (the latest
+    ``finished_at`` wins; ties: the later file/row); None if the keys are unique."""
+    parts = []
+    for i, p in enumerate(files):
+        with _reading(p, RUNS):
+            t = pq.read_table(p, columns=["key", "finished_at"])
+        fin = t.column("finished_at").cast(pa.int64()).fill_null(np.iinfo(np.int64).min)
+        parts.append(pd.DataFrame({"key": t.column("key").cast(pa.string()).to_numpy(
+            zero_copy_only=False), "fin": fin.to_numpy(), "f": i,
+            "r": np.arange(t.num_rows)}))
+    df = pd.concat(parts, ignore_index=True)
+    if df.key.is_unique:
+        return None
+    keep = np.zeros(len(df), bool)
+    keep[df.sort_values(["fin", "f", "r"]).drop_duplicates("key", keep="last").index] = True
+    df["keep"] = keep
+    return {files[i].name: g.sort_values("r").keep.to_numpy() for i, g in df.groupby("f")}
+
+
+def stream_merge(inputs: Sequence[Path], directory: Path, name: str, schema: pa.Schema, *,
+                 kind: str, keep: pa.Array | None = None, drop_keys: pa.Array | None = None,
+                 masks: dict[str, np.ndarray] | None = None, durable: bool = True,
+                 chunk_rows: int = 65536) -> Path:
+    """Merge ``inputs`` into ``directory/name`` row group by row group (bounded memory),
+    migrated and aligned to ``schema``, optionally filtered; atomic like
+    :func:`write_parquet_atomic`."""
+    final = directory / name
+    tmp = directory / f".{name}.{secrets.token_hex(3)}.tmp"
+    try:
+        with open(tmp, "wb") as f:
+            writer = pq.ParquetWriter(f, schema, compression=_COMPRESSION)
+            buf: list[pa.Table] = []
+            n = 0
+            for p in inputs:
+                version = check_file(p, kind)[0]
+                with _reading(p, kind):
+                    pf = pq.ParquetFile(p)
+                    offset = 0
+                    for g in range(pf.num_row_groups):
+                        t = pf.read_row_group(g)
+                        rows = t.num_rows
+                        if version != SCHEMA_VERSION:
+                            t = _migrate(t, kind, version, p)
+                        t = align(t, schema)
+                        if masks is not None and p.name in masks:
+                            t = t.filter(pa.array(masks[p.name][offset: offset + rows]))
+                        offset += rows
+                        if keep is not None:
+                            t = t.filter(pc.is_in(t.column("key"), value_set=keep))
+                        if drop_keys is not None:
+                            t = t.filter(pc.invert(pc.is_in(t.column("key"),
+                                                            value_set=drop_keys)))
+                        buf.append(t)
+                        n += t.num_rows
+                        if n >= chunk_rows:
+                            writer.write_table(pa.concat_tables(buf), row_group_size=n)
+                            buf, n = [], 0
+            if buf:
+                writer.write_table(pa.concat_tables(buf), row_group_size=max(n, 1))
+            writer.close()
+            f.flush()
+            if durable:
+                _sync_file(f.fileno())
+        os.replace(tmp, final)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise io_error(exc, final) from None
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    return final
 
 
 # ---------------------------------------------------------------- queries and display

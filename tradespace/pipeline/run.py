@@ -283,6 +283,7 @@ class _RunState:
         """Write the rows of every queued final outcome (in the order they came)."""
         while self.pending:
             self._write(*self.pending.pop(0))
+        self.writer.maybe_compact()   # writes the buffered batch when it is due (by time)
 
     def _write(self, key: str, out: Outcome, attempts: int, reason: str | None) -> None:
         job = self.job(key)  # the job itself: a large study is never expanded in full

@@ -1,0 +1,227 @@
+"""The store's on-disk layout: versioned table directories behind atomic symlinks.
+
+A study directory (``DIR/NAME``) holds::
+
+    runs         -> current/runs            symlinks that never change
+    trajectories -> current/trajectories
+    history      -> current/history
+    current      -> versions/v000012        replaced atomically (rename of a new symlink)
+    versions/v000012/{runs,trajectories,history}/*.parquet
+    quarantine/                             files moved aside by ``tradespace store repair``
+
+A *version* is a complete set of the three tables' files. New batches of rows are
+written into the current version (each file atomically: temp name, fsync, rename; its
+keys are disjoint from every other file's). A compaction never touches the current
+version: it builds the next one from hard links to the files it keeps plus the merged
+file, fsyncs it, and switches ``current`` with one ``rename(2)``. Every instant on disk
+is therefore a consistent table for any Parquet reader (no duplicate key, nothing
+half-written), also after ``kill -9`` at any point. A retired version is deleted only
+:data:`GRACE_S` seconds after it was retired, so a reader that resolved the path first
+(``os.path.realpath``, as this package's readers do) can always open every file it
+listed. Symlinks are required (POSIX); there is no fallback for file systems without
+them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import secrets
+import shutil
+import signal
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+VERSIONS, CURRENT, QUARANTINE = "versions", "current", "quarantine"
+TABLE_NAMES = ("runs", "trajectories", "history")
+#: Seconds a retired version is kept for readers that listed it.
+GRACE_S = float(os.environ.get("TRADESPACE_STORE_GRACE_S", "120"))
+#: Test hook: SIGKILL this process at the named point of a version switch
+#: ("linked", "merged", "swapped", "gc").
+KILL_ENV = "TRADESPACE_STORE_KILL_AT"
+_VERSION = re.compile(r"^v(\d{6,})$")
+
+
+def kill_point(name: str) -> None:
+    """Kill this process (SIGKILL) if the test hook names ``name``."""
+    if os.environ.get(KILL_ENV) == name:
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def fsync_dir(directory: Path) -> None:
+    fd = os.open(directory, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def version_dir_name(n: int) -> str:
+    return f"v{n:06d}"
+
+
+def is_data_file(p: Path) -> bool:
+    return p.name.endswith(".parquet") and not p.name.startswith((".", "_"))
+
+
+def current_version(study_dir: Path) -> int | None:
+    """The number of the published version (None for a legacy or new study)."""
+    try:
+        target = os.readlink(study_dir / CURRENT)
+    except OSError:
+        return None
+    m = _VERSION.match(Path(target).name)
+    return int(m.group(1)) if m else None
+
+
+def versions(study_dir: Path) -> list[int]:
+    d = study_dir / VERSIONS
+    if not d.is_dir():
+        return []
+    return sorted(int(m.group(1)) for p in d.iterdir() if (m := _VERSION.match(p.name)))
+
+
+def resolved_table_dir(study_dir: Path, table: str) -> Path:
+    """The directory that holds ``table``'s files now, with symlinks resolved (a reader
+    listing it can open every listed file for :data:`GRACE_S` seconds)."""
+    return Path(os.path.realpath(study_dir / table))
+
+
+def _symlink_atomic(target: str, link: Path) -> None:
+    tmp = link.with_name(f".{link.name}.{secrets.token_hex(3)}.tmp")
+    os.symlink(target, tmp)
+    try:
+        os.replace(tmp, link)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+
+
+def ensure_layout(study_dir: Path, durable: bool = True) -> dict:
+    """Create the layout, or convert a legacy one (tables as plain directories), or
+    finish a conversion a crash interrupted; remove unpublished versions. Idempotent.
+    Returns what it did. ``replaced``: a function (dir → names of files replaced by a
+    legacy compacted file) is applied by the caller before; here every data file of a
+    legacy directory is carried over."""
+    report = {"converted": False, "unpublished_versions": 0}
+    study_dir.mkdir(parents=True, exist_ok=True)
+    cur = current_version(study_dir)
+    if cur is None:
+        for n in versions(study_dir):              # a conversion that never published
+            shutil.rmtree(study_dir / VERSIONS / version_dir_name(n))
+            report["unpublished_versions"] += 1
+        vdir = study_dir / VERSIONS / version_dir_name(1)
+        for t in TABLE_NAMES:
+            (vdir / t).mkdir(parents=True, exist_ok=True)
+            legacy = study_dir / t
+            if legacy.is_dir() and not legacy.is_symlink():
+                report["converted"] = True
+                for p in legacy.iterdir():
+                    if is_data_file(p):
+                        os.link(p, vdir / t / p.name)
+            if durable:
+                fsync_dir(vdir / t)
+        if durable:
+            fsync_dir(vdir)
+            fsync_dir(study_dir / VERSIONS)
+        _symlink_atomic(f"{VERSIONS}/{version_dir_name(1)}", study_dir / CURRENT)
+        cur = 1
+    else:
+        for n in versions(study_dir):
+            if n > cur:                            # built by a compaction, never published
+                shutil.rmtree(study_dir / VERSIONS / version_dir_name(n))
+                report["unpublished_versions"] += 1
+    for t in TABLE_NAMES:
+        link = study_dir / t
+        if link.is_symlink():
+            continue
+        if link.is_dir():                           # legacy directory: its files are in v1
+            old = study_dir / f".{t}.legacy-{secrets.token_hex(3)}"
+            os.replace(link, old)
+            _symlink_atomic(f"{CURRENT}/{t}", link)
+            shutil.rmtree(old)
+        else:
+            _symlink_atomic(f"{CURRENT}/{t}", link)
+    for p in study_dir.iterdir():                   # a conversion killed after the swap
+        if p.name.startswith(".") and ".legacy-" in p.name and p.is_dir():
+            shutil.rmtree(p)
+    if durable:
+        fsync_dir(study_dir)
+    return report
+
+
+def table_files(directory: Path) -> list[Path]:
+    """Data files of one table directory, in name (time) order."""
+    try:
+        return sorted(p for p in directory.iterdir() if is_data_file(p))
+    except FileNotFoundError:
+        return []
+
+
+def publish(study_dir: Path, drop: dict[str, Iterable[str]],
+            add: dict[str, list[Callable[[Path], Path | None]]], *,
+            durable: bool = True) -> int:
+    """Build the next version from the current one and switch to it atomically.
+
+    drop : table → names of files not carried over.
+    add : table → functions that each write one new file into the given (new) table
+        directory and return its path (or None for nothing written).
+    Returns the new version number. A crash before the switch leaves the current
+    version untouched (the unpublished one is removed at the next open); after it, the
+    new version is complete.
+    """
+    cur = current_version(study_dir)
+    if cur is None:
+        raise RuntimeError(f"{study_dir}: no published version")
+    new = max([cur, *versions(study_dir)]) + 1
+    src = study_dir / VERSIONS / version_dir_name(cur)
+    dst = study_dir / VERSIONS / version_dir_name(new)
+    dst.mkdir()
+    for t in TABLE_NAMES:
+        (dst / t).mkdir()
+        skip = set(drop.get(t, ()))
+        for p in table_files(src / t):
+            if p.name not in skip:
+                os.link(p, dst / t / p.name)
+    kill_point("linked")
+    for t, writers in add.items():
+        for write in writers:
+            write(dst / t)
+    if durable:
+        for t in TABLE_NAMES:
+            fsync_dir(dst / t)
+        fsync_dir(dst)
+        fsync_dir(study_dir / VERSIONS)
+    kill_point("merged")
+    _symlink_atomic(f"{VERSIONS}/{version_dir_name(new)}", study_dir / CURRENT)
+    if durable:
+        fsync_dir(study_dir)
+    kill_point("swapped")
+    with contextlib.suppress(OSError):
+        os.utime(src)          # its retirement time: kept GRACE_S seconds from now
+    collect_garbage(study_dir)
+    kill_point("gc")
+    return new
+
+
+def collect_garbage(study_dir: Path, grace_s: float | None = None) -> int:
+    """Delete retired versions retired more than ``grace_s`` seconds ago."""
+    grace = GRACE_S if grace_s is None else grace_s
+    cur = current_version(study_dir)
+    if cur is None:
+        return 0
+    now, n = time.time(), 0
+    for v in versions(study_dir):
+        if v >= cur:
+            continue
+        d = study_dir / VERSIONS / version_dir_name(v)
+        try:
+            if now - d.stat().st_mtime >= grace:
+                shutil.rmtree(d)
+                n += 1
+        except FileNotFoundError:
+            continue
+    return n
