@@ -771,7 +771,7 @@ class StudyWriter:
             if compact:
                 self._tiered()
                 if _has_duplicates(_keys_of(self.files(RUNS))):
-                    self._merge(RUNS, self.files(RUNS), dedupe=True)
+                    self._dedupe_all()
                 self._ensure_nonempty()
                 L.collect_garbage(self.dir)
         except OSError as exc:
@@ -809,7 +809,7 @@ class StudyWriter:
                 report["rewritten"] += 1
         keys = _keys_of(self.files(RUNS))
         if _has_duplicates(keys):
-            self._merge(RUNS, self.files(RUNS), dedupe=True)
+            self._dedupe_all()
             report["compacted"].append(RUNS)
             keys = _keys_of(self.files(RUNS))
         committed = pc.unique(keys)
@@ -860,6 +860,23 @@ class StudyWriter:
         L.publish(self.dir, {table: [p.name for p in inputs]},
                   {table: [self._writer_of(table, inputs, level=level, dedupe=dedupe)]},
                   durable=self.durable)
+
+    def _dedupe_all(self) -> None:
+        """A key written twice (only by direct use of the writer: a run never does):
+        merge every runs file keeping the latest row, and every trajectories file
+        keeping the latest copy of each node."""
+        self._merge(RUNS, self.files(RUNS), dedupe=True)
+        files = self.files(TRAJECTORIES)
+        masks = _node_masks(files)
+        if masks is not None:
+            level = max(level_of(p) for p in files) + 1
+
+            def write(directory: Path) -> Path:
+                return stream_merge(files, directory, part_name(f"c{level}"),
+                                    self.traj_schema, kind=TRAJECTORIES, masks=masks,
+                                    durable=self.durable)
+            L.publish(self.dir, {TRAJECTORIES: [p.name for p in files]},
+                      {TRAJECTORIES: [write]}, durable=self.durable)
 
     def _tiered(self) -> int:
         """Merge ``fanout`` files of one level into one of the next, while any level has
@@ -989,6 +1006,23 @@ def _dedupe_masks(files: Sequence[Path]) -> dict[str, np.ndarray] | None:
     keep[df.sort_values(["fin", "f", "r"]).drop_duplicates("key", keep="last").index] = True
     df["keep"] = keep
     return {files[i].name: g.sort_values("r").keep.to_numpy() for i, g in df.groupby("f")}
+
+
+def _node_masks(files: Sequence[Path]) -> dict[str, np.ndarray] | None:
+    """file name → keep-mask keeping the last copy (file order) of each (key, node);
+    None if there is no duplicate."""
+    parts = []
+    for i, p in enumerate(files):
+        with _reading(p, TRAJECTORIES):
+            t = pq.read_table(p, columns=["key", "node"])
+        parts.append(pd.DataFrame({"key": t.column("key").cast(pa.string()).to_numpy(
+            zero_copy_only=False), "node": t.column("node").to_numpy(), "f": i}))
+    df = pd.concat(parts, ignore_index=True)
+    keep = ~df.duplicated(["key", "node"], keep="last").to_numpy()
+    if keep.all():
+        return None
+    df["keep"] = keep
+    return {files[i].name: g.keep.to_numpy() for i, g in df.groupby("f")}
 
 
 def stream_merge(inputs: Sequence[Path], directory: Path, name: str, schema: pa.Schema, *,
