@@ -243,8 +243,9 @@ def run_cmd(
 ):
     """Run a study's jobs that are not in the store yet (resumable: re-run to continue).
 
-    Each result is stored as soon as it is done; Ctrl-C or kill loses nothing finished.
-    Exits 0 when every job of the study is stored and ok, 1 when some failed (unless
+    Results are stored in batches (every 256 jobs or 2 s, whichever first); Ctrl-C,
+    SIGTERM or an error writes the batch before stopping, and kill -9 loses at most the
+    unwritten batch (those jobs simply run again on resume). Exits 0 when every job of the study is stored and ok, 1 when some failed (unless
     --allow-failures), 2 on bad input, 3 on a store fault, 130 when interrupted.
     """
     from .pipeline.executors.base import make_executor
@@ -423,6 +424,47 @@ def query_cmd(
         typer.echo(shown.to_string(index=False) if len(shown) else "(no rows)")
     if len(df) > len(shown):
         typer.echo(f"… {len(df) - len(shown)} more rows (use --limit or --csv)")
+
+
+store_app = typer.Typer(
+    name="store", help="Check a study's files and repair them (quarantine).",
+    no_args_is_help=True, context_settings={"help_option_names": ["-h", "--help"]})
+app.add_typer(store_app, name="store")
+
+
+@store_app.command("check")
+def store_check_cmd(study_file: Path = STUDY_ARG, store: Path = STORE_OPT,
+                    max_jobs: int | None = MAX_JOBS_OPT):
+    """Read every file of a study: readable, keys unique, trajectory nodes 0..n-1 once
+    each, no orphans, nothing left from an interrupted write. Exits 0 when clean, 1 when
+    something needs `tradespace store repair`, 3 when the store cannot be read."""
+    from .store_check import check_study
+
+    with _errors():
+        study = _load(study_file, max_jobs)
+        rep = check_study(_store(store), study.name)
+    typer.echo(rep.format())
+    if not rep.ok:
+        raise typer.Exit(EXIT_FAILED)
+
+
+@store_app.command("repair")
+def store_repair_cmd(study_file: Path = STUDY_ARG, store: Path = STORE_OPT,
+                     max_jobs: int | None = MAX_JOBS_OPT):
+    """Move unreadable files, and the rows that depend on them, to DIR/NAME/quarantine/
+    (with a note each; nothing is deleted); their jobs become pending, so `tradespace
+    run` re-runs exactly them."""
+    from .store_check import check_study, repair_study
+
+    with _errors():
+        study = _load(study_file, max_jobs)
+        st = _store(store)
+        for line in repair_study(st, study.name):
+            typer.echo(line)
+        rep = check_study(st, study.name)
+    typer.echo(rep.format())
+    if not rep.ok:
+        raise typer.Exit(EXIT_FAILED)
 
 
 def main() -> None:  # pragma: no cover

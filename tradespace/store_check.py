@@ -1,0 +1,248 @@
+"""``tradespace store check`` and ``store repair``: verify a study's files, quarantine
+the unreadable ones.
+
+:func:`check_study` reads every file of the study in full and reports: unreadable or
+foreign files, files of a newer schema or with unknown columns, keys stored more than
+once, trajectories whose nodes are not exactly 0 … n−1 once each, orphan trajectories
+(no runs row), runs rows whose trajectory is missing, and files left by an interrupted
+write or compaction. :func:`repair_study` moves unreadable files to
+``DIR/NAME/quarantine/`` (with a note saying what and why) and moves the rows that can no
+longer stand (a runs row whose trajectory is gone or broken, trajectories without a runs
+row) there too, as Parquet files: the jobs concerned are pending again, so ``tradespace
+run`` re-runs exactly them. Nothing is deleted.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from . import store_layout as L
+from .store import (
+    _REQUIRED,
+    RUNS,
+    TRAJECTORIES,
+    Store,
+    StoreError,
+    _short,
+    acquire_lock,
+    check_file,
+    level_of,
+    part_name,
+    release_lock,
+    runs_schema,
+    stream_merge,
+)
+
+
+@dataclass
+class CheckReport:
+    study: str
+    files: int = 0
+    rows: int = 0
+    problems: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    #: (table, path, reason) of each unreadable file
+    unreadable: list[tuple[str, Path, str]] = field(default_factory=list)
+    #: keys whose runs row cannot stand (trajectory missing or inconsistent)
+    broken_keys: set[str] = field(default_factory=set)
+    orphan_keys: set[str] = field(default_factory=set)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+    def format(self) -> str:
+        head = (f"study {self.study}: {self.files} files, {self.rows} runs rows: "
+                + ("ok" if self.ok else f"{len(self.problems)} problem(s)"))
+        lines = [head] + [f"  problem: {p}" for p in self.problems] \
+            + [f"  note: {n}" for n in self.notes]
+        if not self.ok:
+            lines.append("  fix: tradespace store repair STUDY.toml (moves unreadable files "
+                         "and the rows that depend on them to quarantine/; their jobs run "
+                         "again)")
+        return "\n".join(lines)
+
+
+def _read_all(path: Path, kind: str) -> None:
+    """Read every row group of ``path`` (raises on any damage)."""
+    f = pq.ParquetFile(path)
+    for c in _REQUIRED[kind]:
+        if c not in f.schema_arrow.names:
+            raise ValueError(f"no {c!r} column: not a file of this store")
+    for g in range(f.num_row_groups):
+        f.read_row_group(g)
+
+
+def check_study(store: Store, study: str) -> CheckReport:
+    rep = CheckReport(study)
+    sdir = store.study_dir(study)
+    if not (sdir / RUNS).is_dir():
+        raise StoreError(f"no study {study!r} in {store.root}")
+    cur = L.current_version(sdir)
+    if cur is None:
+        rep.notes.append("legacy layout (tables as plain directories): converted to "
+                         "versioned directories at the next write")
+    else:
+        newer = [v for v in L.versions(sdir) if v > cur]
+        if newer:
+            rep.problems.append(f"{len(newer)} unpublished version(s) left by an "
+                                f"interrupted compaction: {', '.join(map(str, newer))}")
+        older = [v for v in L.versions(sdir) if v < cur]
+        if older:
+            rep.notes.append(f"{len(older)} retired version(s) kept for readers (removed "
+                             f"{L.GRACE_S:.0f} s after they were retired)")
+    if any(p.name.startswith(".") and ".legacy-" in p.name for p in sdir.iterdir()):
+        rep.problems.append("a legacy table directory left by an interrupted conversion")
+    runs_keys: list[pa.Array] = []
+    claims: list[pa.Table] = []
+    node_stats: list[pd.DataFrame] = []
+    traj_keys: list[pa.Array] = []
+    for table in L.TABLE_NAMES:
+        d = L.resolved_table_dir(sdir, table)
+        if not d.is_dir():
+            continue
+        temps = [p for p in d.iterdir() if p.name.startswith(".") and p.name.endswith(".tmp")]
+        if temps:
+            rep.problems.append(f"{table}: {len(temps)} temporary file(s) left by an "
+                                "interrupted write: " + ", ".join(p.name for p in temps[:3]))
+        for p in L.table_files(d):
+            rep.files += 1
+            try:
+                check_file(p, table)
+                _read_all(p, table)
+            except StoreError as exc:
+                rep.problems.append(str(exc))
+                continue
+            except (pa.ArrowException, OSError, ValueError) as exc:
+                rep.problems.append(f"{table}/{p.name}: unreadable ({_short(exc)})")
+                rep.unreadable.append((table, p, _short(exc)))
+                continue
+            if table == RUNS:
+                t = pq.read_table(p, columns=["key", "has_trajectory"]) \
+                    if "has_trajectory" in pq.read_schema(p).names \
+                    else pq.read_table(p, columns=["key"])
+                runs_keys.append(t.column("key").cast(pa.string()).combine_chunks())
+                if "has_trajectory" in t.column_names:
+                    claims.append(t.filter(pc.equal(t.column("has_trajectory"), True))
+                                  .select(["key"]))
+            elif table == TRAJECTORIES:
+                t = pq.read_table(p, columns=["key", "node"]).to_pandas()
+                t["node"] = t.node.astype(np.int64)
+                t["sq"] = t.node ** 2
+                g = t.groupby("key").agg(n=("node", "size"), lo=("node", "min"),
+                                         hi=("node", "max"), s=("node", "sum"),
+                                         s2=("sq", "sum"))
+                node_stats.append(g)
+                traj_keys.append(pa.array(g.index.to_numpy(), type=pa.string()))
+    keys = pa.concat_arrays(runs_keys) if runs_keys else pa.array([], pa.string())
+    rep.rows = len(keys)
+    ndistinct = pc.count_distinct(keys).as_py() if len(keys) else 0
+    if ndistinct < len(keys):
+        rep.problems.append(f"runs: {len(keys) - ndistinct} key(s) stored more than once")
+    if node_stats:
+        st = pd.concat(node_stats).groupby(level=0).sum()
+        st["lo"] = pd.concat(node_stats).groupby(level=0).lo.min()
+        st["hi"] = pd.concat(node_stats).groupby(level=0).hi.max()
+        n = st.n
+        good = (st.lo == 0) & (st.hi == n - 1) & (st.s == n * (n - 1) // 2) & \
+            (st.s2 == (n - 1) * n * (2 * n - 1) // 6)
+        bad = st.index[~good.to_numpy()]
+        if len(bad):
+            rep.problems.append(f"trajectories: {len(bad)} key(s) whose nodes are not "
+                                f"0 … n-1 once each (e.g. {bad[0]})")
+            rep.broken_keys.update(bad)
+        have = set(st.index)
+    else:
+        have = set()
+    committed = set(keys.to_pylist())
+    orphans = have - committed
+    if orphans:
+        rep.problems.append(f"trajectories: {len(orphans)} key(s) without a runs row "
+                            f"(orphans, e.g. {sorted(orphans)[0]})")
+        rep.orphan_keys = orphans
+    claimed = set(pa.concat_tables(claims).column("key").to_pylist()) if claims else set()
+    missing = claimed - have
+    if missing:
+        rep.problems.append(f"runs: {len(missing)} row(s) whose stored trajectory is "
+                            f"missing (e.g. {sorted(missing)[0]})")
+        rep.broken_keys.update(missing)
+    rep.broken_keys &= committed
+    return rep
+
+
+def _note(qdir: Path, name: str, text: str) -> None:
+    (qdir / f"{name}.txt").write_text(text + "\n")
+
+
+def repair_study(store: Store, study: str) -> list[str]:
+    """Quarantine what :func:`check_study` finds broken; returns what was done."""
+    sdir = store.study_dir(study)
+    done: list[str] = []
+    stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    lock = acquire_lock(sdir, study, store.root)
+    try:
+        L.ensure_layout(sdir, store.durable)
+        rep = check_study(store, study)
+        qdir = sdir / L.QUARANTINE
+        if rep.unreadable:
+            qdir.mkdir(exist_ok=True)
+            drop: dict[str, list[str]] = {}
+            for table, p, why in rep.unreadable:
+                target = qdir / f"{table}-{p.name}"
+                target.hardlink_to(p)
+                _note(qdir, target.name, f"moved from {table}/ by `tradespace store repair` "
+                      f"at {stamp}: {why}")
+                drop.setdefault(table, []).append(p.name)
+                done.append(f"quarantined {table}/{p.name} ({why})")
+            L.publish(sdir, drop, {}, durable=store.durable)
+        for t in L.TABLE_NAMES:
+            d = L.resolved_table_dir(sdir, t)
+            for p in d.iterdir():
+                if p.name.startswith(".") and p.name.endswith(".tmp"):
+                    qdir.mkdir(exist_ok=True)
+                    p.rename(qdir / f"{t}-{p.name.lstrip('.')}")
+                    done.append(f"quarantined temporary file {t}/{p.name}")
+    finally:
+        release_lock(lock)
+    # the rows that depend on what was removed: re-check the now readable store
+    rep = check_study(store, study)
+    if rep.broken_keys or rep.orphan_keys:
+        with store.open(study) as w:
+            qdir = sdir / L.QUARANTINE
+            qdir.mkdir(exist_ok=True)
+            broken = pa.array(sorted(rep.broken_keys), type=pa.string())
+            both = pa.array(sorted(rep.broken_keys | rep.orphan_keys), type=pa.string())
+            drop, add = {}, {}
+            for table, keys in ((RUNS, broken), (TRAJECTORIES, both)):
+                if len(keys) == 0:
+                    continue
+                schema = runs_schema() if table == RUNS else w.traj_schema
+                for p in w.files(table):
+                    hit = pc.any(pc.is_in(pq.read_table(p, columns=["key"]).column("key")
+                                          .cast(pa.string()), value_set=keys)).as_py()
+                    if not hit:
+                        continue
+                    saved = stream_merge([p], qdir, f"{table}-rows-{stamp}-{p.name}", schema,
+                                         kind=table, keep=keys, durable=store.durable)
+                    _note(qdir, saved.name, f"rows of {table}/{p.name} moved aside by "
+                          f"`tradespace store repair` at {stamp}: their runs row or "
+                          "trajectory was unreadable or inconsistent; the jobs run again")
+                    drop.setdefault(table, []).append(p.name)
+                    add.setdefault(table, []).append(
+                        w._writer_of(table, [p], level=level_of(p), drop_keys=keys))
+            if drop:
+                L.publish(sdir, drop, add, durable=store.durable)
+            done.append(f"moved {len(broken)} runs row(s) whose trajectory was missing or "
+                        f"inconsistent and {len(rep.orphan_keys)} orphan trajectory key(s) "
+                        "to quarantine/ (those jobs are pending again)")
+    else:
+        store.open(study).close()      # the writer's own repair (orphans, schemas)
+    return done or ["nothing to repair"]
