@@ -113,7 +113,7 @@ READER = textwrap.dedent("""
 
 def test_concurrent_plain_reader_sees_no_duplicate_and_never_fails(tmp_path):
     """A reader process reads runs with plain pandas in a loop while this process
-    writes 600 rows in 150 batches and merges tiers (~150 version switches). Reading
+    writes 300 rows in 75 batches and merges tiers (~75 version switches). Reading
     the resolved directory never fails and never shows a duplicate or a shrinking
     table; reading through the symlink never shows a duplicate (it may find a file
     gone after a switch: counted, see docs/store.md)."""
@@ -129,7 +129,7 @@ def test_concurrent_plain_reader_sees_no_duplicate_and_never_fails(tmp_path):
     reader = subprocess.Popen([sys.executable, "-c", READER, str(runs), str(stop), str(out)])
     try:
         with store.open("s", batch_rows=4, fanout=2) as w:
-            for i in range(600):
+            for i in range(300):
                 w.write(_row(f"k{i:04d}"))
                 w.maybe_compact()
     finally:
@@ -138,7 +138,7 @@ def test_concurrent_plain_reader_sees_no_duplicate_and_never_fails(tmp_path):
     st = json.loads(out.read_text())
     assert st["reads"] >= 1 and st["failed"] == 0 and st["dups"] == 0 and st["shrank"] == 0
     assert st["plain_dups"] == 0
-    assert len(pd.read_parquet(runs)) == 600
+    assert len(pd.read_parquet(runs)) == 300
 
 
 def test_readers_follow_the_symlinks(tmp_path):

@@ -30,6 +30,7 @@ from .store import (
     RUNS,
     TRAJECTORIES,
     Store,
+    StoreCorrupt,
     StoreError,
     _short,
     acquire_lock,
@@ -118,6 +119,10 @@ def check_study(store: Store, study: str) -> CheckReport:
             try:
                 check_file(p, table)
                 _read_all(p, table)
+            except StoreCorrupt as exc:
+                rep.problems.append(f"{table}/{p.name}: unreadable ({exc})")
+                rep.unreadable.append((table, p, _short(exc)))
+                continue
             except StoreError as exc:
                 rep.problems.append(str(exc))
                 continue
@@ -210,39 +215,52 @@ def repair_study(store: Store, study: str) -> list[str]:
                     qdir.mkdir(exist_ok=True)
                     p.rename(qdir / f"{t}-{p.name.lstrip('.')}")
                     done.append(f"quarantined temporary file {t}/{p.name}")
+        # the rows that depend on what was removed: re-check the now readable files
+        rep = check_study(store, study)
+        if rep.broken_keys or rep.orphan_keys:
+            done.append(_quarantine_rows(store, study, rep, stamp))
     finally:
         release_lock(lock)
-    # the rows that depend on what was removed: re-check the now readable store
-    rep = check_study(store, study)
-    if rep.broken_keys or rep.orphan_keys:
-        with store.open(study) as w:
-            qdir = sdir / L.QUARANTINE
-            qdir.mkdir(exist_ok=True)
-            broken = pa.array(sorted(rep.broken_keys), type=pa.string())
-            both = pa.array(sorted(rep.broken_keys | rep.orphan_keys), type=pa.string())
-            drop, add = {}, {}
-            for table, keys in ((RUNS, broken), (TRAJECTORIES, both)):
-                if len(keys) == 0:
-                    continue
-                schema = runs_schema() if table == RUNS else w.traj_schema
-                for p in w.files(table):
-                    hit = pc.any(pc.is_in(pq.read_table(p, columns=["key"]).column("key")
-                                          .cast(pa.string()), value_set=keys)).as_py()
-                    if not hit:
-                        continue
-                    saved = stream_merge([p], qdir, f"{table}-rows-{stamp}-{p.name}", schema,
-                                         kind=table, keep=keys, durable=store.durable)
-                    _note(qdir, saved.name, f"rows of {table}/{p.name} moved aside by "
-                          f"`tradespace store repair` at {stamp}: their runs row or "
-                          "trajectory was unreadable or inconsistent; the jobs run again")
-                    drop.setdefault(table, []).append(p.name)
-                    add.setdefault(table, []).append(
-                        w._writer_of(table, [p], level=level_of(p), drop_keys=keys))
-            if drop:
-                L.publish(sdir, drop, add, durable=store.durable)
-            done.append(f"moved {len(broken)} runs row(s) whose trajectory was missing or "
-                        f"inconsistent and {len(rep.orphan_keys)} orphan trajectory key(s) "
-                        "to quarantine/ (those jobs are pending again)")
-    else:
-        store.open(study).close()      # the writer's own repair (orphans, schemas)
+    store.open(study).close()      # the writer's own repair (schemas, duplicates)
     return done or ["nothing to repair"]
+
+
+def _quarantine_rows(store: Store, study: str, rep: CheckReport, stamp: str) -> str:
+    """Move the runs rows of ``rep.broken_keys`` and the trajectories of those and of
+    ``rep.orphan_keys`` to quarantine/ (one version switch)."""
+    sdir = store.study_dir(study)
+    qdir = sdir / L.QUARANTINE
+    qdir.mkdir(exist_ok=True)
+    broken = pa.array(sorted(rep.broken_keys), type=pa.string())
+    both = pa.array(sorted(rep.broken_keys | rep.orphan_keys), type=pa.string())
+    drop: dict[str, list[str]] = {}
+    add: dict[str, list] = {}
+    for table, keys in ((RUNS, broken), (TRAJECTORIES, both)):
+        if len(keys) == 0:
+            continue
+        schema = runs_schema() if table == RUNS else store.trajectory_schema(study)
+        for p in L.table_files(L.resolved_table_dir(sdir, table)):
+            hit = pc.any(pc.is_in(pq.read_table(p, columns=["key"]).column("key")
+                                  .cast(pa.string()), value_set=keys)).as_py()
+            if not hit:
+                continue
+            saved = stream_merge([p], qdir, f"{table}-rows-{stamp}-{p.name}", schema,
+                                 kind=table, keep=keys, durable=store.durable)
+            _note(qdir, saved.name, f"rows of {table}/{p.name} moved aside by `tradespace "
+                  f"store repair` at {stamp}: their runs row or trajectory was unreadable "
+                  "or inconsistent; the jobs run again")
+            drop.setdefault(table, []).append(p.name)
+            add.setdefault(table, []).append(_rewriter(p, schema, table, level_of(p),
+                                                       keys, store.durable))
+    if drop:
+        L.publish(sdir, drop, add, durable=store.durable)
+    return (f"moved {len(broken)} runs row(s) whose trajectory was missing or inconsistent "
+            f"and the trajectories of {len(both)} key(s) to quarantine/ (those jobs are "
+            "pending again)")
+
+
+def _rewriter(p: Path, schema, table: str, level: int, keys, durable: bool):
+    def write(directory: Path) -> Path:
+        return stream_merge([p], directory, part_name(f"c{level}"), schema, kind=table,
+                            drop_keys=keys, durable=durable)
+    return write
