@@ -84,6 +84,7 @@ def writer_bench(rows: int, durable: bool) -> dict:
                 w.write(_synthetic_row(i, schema), tr)
                 w.maybe_compact()
         wall = time.perf_counter() - t0
+        writer_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         runs = Path(d) / "bench" / "runs"
         t1 = time.perf_counter()
         df = pd.read_parquet(runs)
@@ -93,8 +94,9 @@ def writer_bench(rows: int, durable: bool) -> dict:
                    for t in ("runs", "trajectories")}
         return {"bench": "writer", "rows": rows, "durable": durable, "wall_s": round(wall, 2),
                 "ms_per_row": round(1e3 * wall / rows, 4),
-                "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-                                     / 1024, 1),
+                "writer_peak_rss_mb": round(writer_rss, 1),
+                "peak_rss_with_read_mb": round(
+                    resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
                 "store_mb": round(_du(Path(d) / "bench") / 2**20, 1),
                 "files": n_files, "pd_read_parquet_runs_s": round(read_s, 2)}
 
@@ -115,14 +117,14 @@ def run_bench(jobs: int, workers: int) -> dict:
         s = run_study(study, Path(d), executor="local", n_workers=workers,
                       solver="tradespace.testing:closed_form_solve")
         wall = time.perf_counter() - t0
+        main_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         t1 = time.perf_counter()
         n = len(pd.read_parquet(Path(d) / "bench" / "runs"))
         read_s = time.perf_counter() - t1
         return {"bench": "run", "jobs": study.n_jobs, "ok": s.ok, "stored": n,
                 "workers": workers, "wall_s": round(wall, 1),
                 "ms_per_job": round(1e3 * wall / study.n_jobs, 3),
-                "main_peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-                                          / 1024, 1),
+                "main_peak_rss_mb": round(main_rss, 1),
                 "store_mb": round(_du(Path(d) / "bench") / 2**20, 1),
                 "pd_read_parquet_runs_s": round(read_s, 2)}
 
