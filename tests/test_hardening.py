@@ -380,6 +380,7 @@ class _FakeOpen:
 
 
 def test_full_disk_then_resume(tmp_path, monkeypatch):
+    monkeypatch.setenv("TRADESPACE_STORE_BATCH_ROWS", "1")   # a file per job, as counted
     f = write_study(tmp_path)
     store = tmp_path / "store"
     fake = _FakeOpen(errno.ENOSPC, allow=1 + 2 * 2)     # the lock, then two jobs
@@ -634,8 +635,9 @@ def _can_mount() -> bool:
 
 
 @pytest.mark.skipif(not _can_mount(), reason="needs root and mount (tmpfs)")
-def test_real_mounts(tmp_path):
+def test_real_mounts(tmp_path, monkeypatch):
     """A real full disk (a 120 kB tmpfs) and a real read-only file system."""
+    monkeypatch.setenv("TRADESPACE_STORE_BATCH_ROWS", "1")   # fills the disk within 40 jobs
     f = write_study(tmp_path, "delta_i_target_deg = { start = 1, stop = 40, step = 1 }")
     mnt = tmp_path / "mnt"
     mnt.mkdir()

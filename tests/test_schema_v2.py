@@ -271,3 +271,37 @@ def test_an_undefined_mission_budget_says_why(tmp_path, scratch):
     options = json.loads(row.solver_options_json)
     assert options["n_intervals"] == 50 and options["ipopt"]["tol"] == 1e-8
     assert options["ipopt"]["max_iter"] == 1000 and options["substeps"] == 1
+
+
+def test_a_schema_1_store_is_migrated_when_opened_for_writing(tmp_path):
+    """The store written by schema 1 (plain part files) is read migrated, and a run on it
+    converts it: plain pandas then reads schema-2 files with the v1 values renamed."""
+    import shutil
+
+    store_dir = tmp_path / "store"
+    shutil.copytree(V1, store_dir)
+    store = Store(store_dir)
+    before = store.read_runs("tiny_v1").set_index("key")
+    assert len(before) == 4 and "peak_load_factor_g" in before and "max_g" not in before
+    old = _v1("runs").to_pandas().set_index("key")
+    study = load_study(V1 / "tiny.toml")
+    summary = run_study(study, store, executor="serial", solver=closed_form_solve,
+                        retry_failed=True)
+    assert (summary.already_ok, summary.retried_failed, summary.ok) == (2, 2, 2)
+    runs = pd.read_parquet(store_dir / "tiny_v1" / "runs").set_index("key")
+    assert runs.index.is_unique and len(runs) == 4 and "max_g" not in runs
+    for f in (store_dir / "tiny_v1" / "runs").glob("*.parquet"):
+        assert pq.read_schema(f).metadata[b"tradespace.schema_version"] == b"2"
+    kept = old[old.status == "ok"].index
+    np.testing.assert_array_equal(runs.loc[kept, "peak_load_factor_g"],
+                                  old.loc[kept, "max_g"])
+    traj = pd.read_parquet(store_dir / "tiny_v1" / "trajectories")
+    old_traj = _v1("trajectories").to_pandas()
+    k = kept[0]
+    np.testing.assert_allclose(
+        traj[traj.key == k].sort_values("node").alt_km.to_numpy(),
+        old_traj[old_traj.key == k].sort_values("node").alt_m.to_numpy() / 1000.0)
+    # the failed rows moved to history keep their schema-1 values, migrated
+    h = pd.read_parquet(store_dir / "tiny_v1" / "history")
+    assert set(h.key) == set(old[old.status == "failed"].index)
+    assert h.best_iterate_delta_i_deg.max() == 5.1

@@ -80,7 +80,7 @@ class RunSummary:
 def run_study(study: Study, store="data", *, executor: str | Executor = "local",
               n_workers: int | None = None, retry_failed: bool = False,
               solver: str | SolveFn | None = None, progress: Progress | str | bool = False,
-              kill_margin_s: float | None = None, compact_every: int = 64,
+              kill_margin_s: float | None = None,
               executor_options: dict | None = None) -> RunSummary:
     """Run the study's jobs that are not stored yet and store each result.
 
@@ -121,8 +121,7 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
         summary.already_failed = len(stored) - summary.already_ok
         summary.wall_s = time.monotonic() - t0
         return summary
-    with store.open(study.name, n_arm_columns=study.max_n_arms,
-                    compact_every=compact_every) as writer:
+    with store.open(study.name, n_arm_columns=study.max_n_arms) as writer:
         stored = _stored_status(index, writer, summary, retry_failed)
         todo = [k for k in keys if k not in stored]
         summary.pending = len(todo)
@@ -306,6 +305,7 @@ class _RunState:
         """Write the rows of every queued final outcome (in the order they came)."""
         while self.pending:
             self._write(*self.pending.pop(0))
+        self.writer.maybe_compact()   # writes the buffered batch when it is due (by time)
 
     def _write(self, key: str, out: Outcome, attempts: int, reason: str | None) -> None:
         job = self.job(key)  # the job itself: a large study is never expanded in full
