@@ -91,5 +91,8 @@ def test_propose_beats_random_points_on_zdt1():
     assert sum(a > b for a, b in zip(gain_rule, gain_random, strict=True)) >= 4
 
 
-def test_default_objectives():
-    assert R.DEFAULT_OBJECTIVES == ("dv_total_mps", "peak_heat_rate_w_cm2")
+def test_default_objectives_are_runs_columns():
+    from tradespace.design import DEFAULT_OBJECTIVES
+    from tradespace.schema import runs_schema
+
+    assert set(DEFAULT_OBJECTIVES) <= set(runs_schema().names)

@@ -8,7 +8,7 @@ The rule (expected hypervolume improvement with a Kriging-believer batch):
 1. Objectives (minimised) are scaled to [0, 1] by their range over the solved designs;
    the hypervolume reference point is 1.1 in each (10 % beyond the worst solved value).
 2. One Gaussian process per objective (the surrogate of
-   :class:`tradespace.report.indices.GaussianProcess`: anisotropic Matérn 5/2 plus white
+   :class:`tradespace.surrogate.GaussianProcess`: anisotropic Matérn 5/2 plus white
    noise, hyperparameters by maximum marginal likelihood).
 3. Candidates: ``max(1024, 128·d)`` scrambled Sobol points (seeded), or the caller's;
    integer dimensions are rounded to their levels; candidates equal to a solved design
@@ -37,8 +37,7 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 from scipy.stats import norm, qmc
 
-from .design import DEFAULT_OBJECTIVES  # noqa: F401 - re-exported
-from .report.indices import GaussianProcess, one_blas_thread
+from .surrogate import GaussianProcess, one_blas_thread
 
 #: Hypervolume reference point in objectives scaled to [0, 1] by the solved range.
 REF_SCALED = 1.1

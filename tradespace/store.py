@@ -312,6 +312,10 @@ def check_file(path: Path, kind: str) -> tuple[str, tuple[str, ...], int]:
     the file and what to do)."""
     with _reading(path, kind):
         version, names, rows = _file_info(path)
+    missing = [c for c in _REQUIRED.get(kind, ("key",)) if c not in names]
+    if missing:
+        raise corrupt_file_error(path, f"a Parquet file without the {kind} column(s) "
+                                 f"{', '.join(missing)}: not written by tradespace")
     try:
         newer = int(version) > int(SCHEMA_VERSION)
     except ValueError:
@@ -967,6 +971,14 @@ class StudyWriter:
         if not self._rows:
             self._t_first = time.monotonic()
         self._rows.append(dict(row, has_trajectory=trajectory is not None))
+
+    def buffered_trajectory(self, key: str) -> pd.DataFrame | None:
+        """The trajectory of ``key`` if it is in the batch not yet written (as
+        :meth:`Store.read_trajectory` gives it once written), else None."""
+        for t in reversed(self._trajs):
+            if len(t) and t.column("key")[0].as_py() == key:
+                return t.to_pandas().sort_values("node").reset_index(drop=True)
+        return None
 
     def flush(self) -> None:
         """Write the buffered batch: its trajectories part, then its runs part (the

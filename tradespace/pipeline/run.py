@@ -253,10 +253,14 @@ class _RunState:
                     seed if (warm is not None or traj is not None) else None, limit + margin)
 
     def _stored_trajectory(self, key: str):
-        try:
-            df = self.store.read_trajectory(self.study.name, key)
-        except Exception:
-            return None
+        """The trajectory of a solved ``key`` from the writer's unwritten batch or the
+        store (a warm start whose in-memory warm data was dropped)."""
+        df = self.writer.buffered_trajectory(key)
+        if df is None:
+            try:
+                df = self.store.read_trajectory(self.study.name, key)
+            except Exception:
+                return None
         if df.empty:
             return None
         n = self.job(key).params["n_arms"]
