@@ -7,7 +7,7 @@ JOBS ?= 2
 REPORTS ?= reports
 REPORT := $(BIN)/tradespace report
 
-.PHONY: install browser test test-slow lint paper figures sensitivity trade limits morphing bench validate clean
+.PHONY: install browser test test-slow lint paper figures sensitivity trade limits morphing design bench validate clean
 
 install: $(BIN)/tradespace
 
@@ -85,6 +85,16 @@ morphing: install
 	$(REPORT) studies/morphing_value.toml --store $(STORE) --out $(REPORTS)/morphing_value
 	$(BIN)/tradespace run studies/sized_trade.toml --store $(STORE) --jobs $(JOBS)
 	$(REPORT) studies/sized_trade.toml --store $(STORE) --out $(REPORTS)/sized_trade
+
+# A sampled design study: 64 scrambled-Sobol' designs at Δi = 10°, then one round of 16
+# designs added where they most improve the (ΔV, peak heat rate) front (once: later
+# `make design` calls only resume), and its report (Sobol' indices, Pareto front).
+design: install
+	$(BIN)/tradespace run studies/design_sobol.toml --store $(STORE) --jobs $(JOBS)
+	@test -e $(STORE)/design_sobol/designs/refine-0001.json || \
+	  $(BIN)/tradespace refine studies/design_sobol.toml --n 16 --store $(STORE) --jobs $(JOBS)
+	$(BIN)/tradespace run studies/design_sobol.toml --store $(STORE) --jobs $(JOBS)
+	$(REPORT) studies/design_sobol.toml --store $(STORE) --out $(REPORTS)/design_sobol
 
 bench: install
 	$(BIN)/python benchmarks/bench_ocp.py

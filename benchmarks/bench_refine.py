@@ -37,7 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tradespace.refine import DEFAULT_OBJECTIVES, hypervolume_2d
+from tradespace.design import DEFAULT_OBJECTIVES
+from tradespace.refine import hypervolume_2d
 from tradespace.store import Store
 
 BOUNDS = {"arm_length_m": (3.5, 5.5), "nose_radius_m": (0.3, 0.8), "mass_kg": (800.0, 1700.0)}

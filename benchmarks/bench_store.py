@@ -113,6 +113,7 @@ def run_bench(jobs: int, workers: int) -> dict:
             f"arm_length_m = {{start = 1.0, stop = {1.0 + 0.1 * 99 + 0.05}, step = 0.1}}\n")
     study = loads_study(text)
     with tempfile.TemporaryDirectory() as d:
+        (Path(d) / "bench.toml").write_text(text, encoding="utf-8")
         t0 = time.perf_counter()
         s = run_study(study, Path(d), executor="local", n_workers=workers,
                       solver="tradespace.testing:closed_form_solve")
@@ -121,12 +122,20 @@ def run_bench(jobs: int, workers: int) -> dict:
         t1 = time.perf_counter()
         n = len(pd.read_parquet(Path(d) / "bench" / "runs"))
         read_s = time.perf_counter() - t1
+        t2 = time.perf_counter()
+        status = subprocess.run([str(Path(sys.executable).with_name("tradespace")), "status",
+                                 str(Path(d) / "bench.toml"), "--store", d],
+                                capture_output=True, text=True)
+        status_s = time.perf_counter() - t2
+        if status.returncode != 0:
+            raise SystemExit(f"tradespace status failed: {status.stderr}")
         return {"bench": "run", "jobs": study.n_jobs, "ok": s.ok, "stored": n,
                 "workers": workers, "wall_s": round(wall, 1),
                 "ms_per_job": round(1e3 * wall / study.n_jobs, 3),
                 "main_peak_rss_mb": round(main_rss, 1),
                 "store_mb": round(_du(Path(d) / "bench") / 2**20, 1),
-                "pd_read_parquet_runs_s": round(read_s, 2)}
+                "pd_read_parquet_runs_s": round(read_s, 2),
+                "tradespace_status_s": round(status_s, 2)}
 
 
 def main(argv=None) -> None:

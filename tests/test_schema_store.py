@@ -315,6 +315,25 @@ def test_one_row_per_key_whatever_the_sequence(tmp_path_factory, ops):
     assert all(n == 11 for n in tr.groupby("key").size()) and set(tr.key) == set(last)
 
 
+@pytest.mark.parametrize("full", [True, False])
+def test_a_key_written_again_keeps_only_its_latest_trajectory(tmp_path, full):
+    """Found by the property test above: the runs merge kept the latest row of a key
+    written in two sessions, and the trajectory merge kept both copies of its nodes."""
+    store = Store(tmp_path, durable=False)
+    for alt, dv in ((80.0, 1.0), (95.0, 2.0)):
+        with store.open("s") as w:
+            tr = _traj()
+            tr["alt_km"] = np.full(11, alt)
+            w.write(_row("a", dv=dv, t=1e9 + dv), tr)
+            w.write(_row(f"b{alt:g}", dv=dv), _traj())
+            w.compact(full=full)
+    runs = pd.read_parquet(tmp_path / "s" / "runs")
+    assert runs.key.is_unique and runs.set_index("key").dv_total_mps["a"] == 2.0
+    tr = pd.read_parquet(tmp_path / "s" / "trajectories")
+    a = tr[tr.key == "a"]
+    assert len(a) == 11 and (a.alt_km == 95.0).all()
+
+
 # ---------------------------------------------------------------- queries
 
 def test_query_runs(tmp_path):

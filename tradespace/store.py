@@ -202,9 +202,20 @@ def _fsync_dir(directory: Path) -> None:
         os.close(fd)
 
 
-def part_name(kind: str) -> str:
-    """A new file name: time-ordered, unique, ``kind`` "p" (part) or "c" (compacted)."""
-    return f"{time.time_ns():020d}-{kind}-{os.getpid()}-{secrets.token_hex(4)}.parquet"
+def _stamp(path: Path) -> int | None:
+    head = path.name.split("-", 1)[0]
+    return int(head) if head.isdigit() else None
+
+
+def part_name(kind: str, inputs: Sequence[Path] = ()) -> str:
+    """A new file name: unique, ``kind`` "p" (part) or "cN" (merged at level N), led by
+    a time stamp: now for a new batch, the newest input's for a file merged or
+    rewritten from ``inputs``. So name order is the order the rows were written in (the
+    tiers merge a level's oldest files), and "the last copy in name order" is the
+    latest."""
+    stamps = [t for t in map(_stamp, inputs) if t is not None]
+    stamp = max(stamps) if stamps else time.time_ns()
+    return f"{stamp:020d}-{kind}-{os.getpid()}-{secrets.token_hex(4)}.parquet"
 
 
 _sync_file = getattr(os, "fdatasync", os.fsync)
@@ -685,6 +696,7 @@ class StudyWriter:
         del compact_every   # accepted for old callers: the tiers decide when to merge
         self.dir = store.study_dir(study)
         self._rows: list[dict] = []
+        self._nodes_to_dedupe = False   # set when a runs merge dropped a key's older row
         self._trajs: list[pa.Table] = []
         self._t_first = 0.0
         self._lock_file = None
@@ -848,9 +860,13 @@ class StudyWriter:
                    dedupe: bool = False):
         schema = self._schema_of(table)
         masks = _dedupe_masks(inputs) if dedupe and table != TRAJECTORIES else None
+        if masks is not None and table == RUNS:
+            # a key was written twice (direct use of the writer): its older trajectory
+            # nodes go too, once the runs merge is published
+            self._nodes_to_dedupe = True
 
         def write(directory: Path) -> Path | None:
-            return stream_merge(inputs, directory, part_name(f"c{level}"), schema,
+            return stream_merge(inputs, directory, part_name(f"c{level}", inputs), schema,
                                 kind=table, keep=keep, drop_keys=drop_keys, masks=masks,
                                 durable=self.durable)
         return write
@@ -870,13 +886,18 @@ class StudyWriter:
         merge every runs file keeping the latest row, and every trajectories file
         keeping the latest copy of each node."""
         self._merge(RUNS, self.files(RUNS), dedupe=True)
+        self._dedupe_nodes()
+
+    def _dedupe_nodes(self) -> None:
+        """Keep the last copy (name order: the latest written) of each (key, node)."""
+        self._nodes_to_dedupe = False
         files = self.files(TRAJECTORIES)
-        masks = _node_masks(files)
+        masks = _node_masks(files) if files else None
         if masks is not None:
             level = max(level_of(p) for p in files) + 1
 
             def write(directory: Path) -> Path:
-                return stream_merge(files, directory, part_name(f"c{level}"),
+                return stream_merge(files, directory, part_name(f"c{level}", files),
                                     self.traj_schema, kind=TRAJECTORIES, masks=masks,
                                     durable=self.durable)
             L.publish(self.dir, {TRAJECTORIES: [p.name for p in files]},
@@ -898,6 +919,8 @@ class StudyWriter:
                 self._merge(t, by_level[lv][: self.fanout], level=lv + 1,
                             dedupe=t != TRAJECTORIES)
                 n += 1
+        if self._nodes_to_dedupe:
+            self._dedupe_nodes()
         return n
 
     def compact(self, full: bool = True) -> None:
@@ -910,6 +933,8 @@ class StudyWriter:
                     files = self.files(t)
                     if len(files) > 1:
                         self._merge(t, files, dedupe=t != TRAJECTORIES)
+                if self._nodes_to_dedupe:
+                    self._dedupe_nodes()
             else:
                 self._tiered()
         except OSError as exc:

@@ -261,6 +261,6 @@ def _quarantine_rows(store: Store, study: str, rep: CheckReport, stamp: str) -> 
 
 def _rewriter(p: Path, schema, table: str, level: int, keys, durable: bool):
     def write(directory: Path) -> Path:
-        return stream_merge([p], directory, part_name(f"c{level}"), schema, kind=table,
+        return stream_merge([p], directory, part_name(f"c{level}", [p]), schema, kind=table,
                             drop_keys=keys, durable=durable)
     return write
