@@ -10,8 +10,9 @@ The rule (expected hypervolume improvement with a Kriging-believer batch):
 2. One Gaussian process per objective (the surrogate of
    :class:`tradespace.surrogate.GaussianProcess`: anisotropic Matérn 5/2 plus white
    noise, hyperparameters by maximum marginal likelihood).
-3. Candidates: ``max(1024, 128·d)`` scrambled Sobol points (seeded), or the caller's;
-   integer dimensions are rounded to their levels; candidates equal to a solved design
+3. Candidates (:func:`default_candidates`): ``max(1024, 128·d)`` scrambled Sobol
+   points (seeded), a quarter of them again moved onto a face of the box, and the
+   box's corners; or the caller's. Integer dimensions are rounded to their levels; candidates equal to a solved design
    (or to each other) are dropped.
 4. For two objectives, the expected hypervolume improvement (EHVI) of each candidate
    in closed form: for the front sorted by the first objective, the region a new point
@@ -32,6 +33,7 @@ Deterministic for a given seed (Sobol scrambling, GP restarts).
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Iterable, Mapping
 
 import numpy as np
@@ -209,9 +211,7 @@ def _propose(X, Y, n, integer_dims, seed, candidates) -> np.ndarray:
     X, Y = X[ok], Y[ok]
     levels = _integer_levels(integer_dims, X)
     if candidates is None:
-        n_c = max(1024, 128 * d)
-        candidates = qmc.Sobol(d, scramble=True, seed=seed).random(
-            1 << int(np.ceil(np.log2(n_c))))
+        candidates = default_candidates(d, seed)
     C = _round(np.clip(np.asarray(candidates, dtype=float), 0.0, 1.0), levels)
     C = _distinct_from(C, X)
     if len(C) < n:
@@ -245,6 +245,24 @@ def _propose(X, Y, n, integer_dims, seed, candidates) -> np.ndarray:
         both = np.vstack([front, y])
         front = both[non_dominated_mask(both)]
     return np.array(picked)
+
+
+def default_candidates(d: int, seed: int = 0) -> np.ndarray:
+    """Candidate points of :func:`propose` on [0, 1]^d: a scrambled Sobol' set of at
+    least max(1024, 128 d) points, a quarter of them again with one coordinate moved
+    onto a face of the box, and the box's corners (d ≤ 10). The front of a design trade
+    often sits on bounds of the design space (e.g. the longest arms and the lightest
+    vehicle), where interior space-filling points never reach."""
+    base = qmc.Sobol(d, scramble=True, seed=seed).random(
+        1 << int(np.ceil(np.log2(max(1024, 128 * d)))))
+    rng = np.random.default_rng(seed)
+    faces = base[: len(base) // 4].copy()
+    faces[np.arange(len(faces)), rng.integers(d, size=len(faces))] = \
+        rng.integers(2, size=len(faces)).astype(float)
+    parts = [base, faces]
+    if d <= 10:
+        parts.append(np.array(list(itertools.product((0.0, 1.0), repeat=d))))
+    return np.vstack(parts)
 
 
 def _maximin(C: np.ndarray, X: np.ndarray, n: int) -> np.ndarray:
