@@ -12,6 +12,7 @@ import pandas as pd
 
 from ..constants import EARTH
 from ..parameters import PARAMS
+from ..schema import RENAMES
 from ..store import Store
 from ..study import Study
 from . import effects as E
@@ -359,10 +360,11 @@ def _pareto_section(b: _Builder):
 # ---------------------------------------------------------------- paper comparison
 
 def _read_optional(path: Path) -> pd.DataFrame | None:
+    """A CSV the report reads if present (column names of schema 1 renamed)."""
     if not path.is_file():
         return None
     try:
-        return pd.read_csv(path)
+        return pd.read_csv(path).rename(columns=RENAMES["runs"])
     except (OSError, ValueError, pd.errors.ParserError):
         return None
 
