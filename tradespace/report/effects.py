@@ -374,8 +374,11 @@ def fig_pareto_designs(data: StudyData, case: float, costs):
                 edgecolor="black", linewidth=0.7)
     fig.suptitle(f"Pareto fronts at {data.case_label(case)}: {len(g)} designs (both axes "
                  "minimised; front labelled by design id)", fontsize=10.5)
+    # as many columns as fit the figure's width (≈ 0.075 in per character at 8.5 pt)
+    widest = max(len(label) for label in handles)
+    ncol = max(1, min(len(handles), 6, int(FULL_WIDTH_IN // (0.35 + 0.075 * widest))))
     fig.legend(list(handles.values()), list(handles), loc="outside lower center",
-               ncol=min(len(handles), 6), fontsize=8.5, frameon=False)
+               ncol=ncol, fontsize=8.5, frameon=False)
     return fig
 
 
