@@ -22,6 +22,7 @@ import contextlib
 import enum
 import importlib
 import importlib.util
+import inspect
 import json
 import signal
 import sys
@@ -89,8 +90,26 @@ def _load_command(name: str, target: str) -> click.Command:
     return cmd
 
 
+def _reflow(text: str | None) -> str | None:
+    """A help text with each paragraph on one line: the help screen wraps paragraphs to
+    the terminal, and a docstring's own line breaks would break its lines twice.
+    Paragraphs starting with ``\\b`` (click's no-rewrap marker) are kept as written."""
+    if not text:
+        return text
+    paras = inspect.cleandoc(text).split("\n\n")
+    return "\n\n".join(p if p.startswith("\b") else " ".join(p.split()) for p in paras)
+
+
+def _reflowed(cmd: click.Command) -> click.Command:
+    if not getattr(cmd, "_tradespace_reflowed", False):
+        cmd.help = _reflow(cmd.help)
+        cmd._tradespace_reflowed = True
+    return cmd
+
+
 class LazyGroup(TyperGroup):
-    """A typer group that also lists and loads :data:`LAZY_COMMANDS`."""
+    """A typer group that also lists and loads :data:`LAZY_COMMANDS` (help texts
+    reflowed: :func:`_reflow`)."""
 
     def list_commands(self, ctx: click.Context) -> list[str]:
         names = list(super().list_commands(ctx))
@@ -103,7 +122,10 @@ class LazyGroup(TyperGroup):
             target = _lazy_targets().get(cmd_name)
             if target is not None and _module_exists(target):
                 cmd = _load_command(cmd_name, target)
-        return cmd
+        if isinstance(cmd, click.Group):
+            for sub in cmd.commands.values():
+                _reflowed(sub)
+        return None if cmd is None else _reflowed(cmd)
 
 
 #: Exit codes of every command (also in the README's CLI section).
@@ -326,12 +348,15 @@ def refine_cmd(
         False, "--allow-failures",
         help="Exit 0 even if some jobs of the study failed (default: exit 1)."),
 ):
-    """Add n designs to a sampled study where they most improve the front of the
-    objectives, store them with the study (STORE/NAME/designs/) and run them.
+    """Add n designs to a sampled study where they most improve its front, and run them.
 
-    The study must have a [design] section and solved runs. Each call is a new round
-    (the designs keep their keys; `run`, `status` and `report` include them); the runs
-    are resumable as with `run` (Ctrl-C, then `tradespace run STUDY.toml`).
+    The designs are chosen by expected hypervolume improvement of the front of the
+    objectives (Gaussian-process surrogates; docs/analysis.md) and stored with the
+    study in STORE/NAME/designs/.
+
+    The study must have a \\[design] section and solved runs. Each call is a new
+    round: the designs keep their keys, and run, status and report include them.
+    The runs are resumable as with run (Ctrl-C, then tradespace run STUDY.toml).
     """
     from .design import DEFAULT_OBJECTIVES, RefineError, refine_study
     from .pipeline.run import run_study
