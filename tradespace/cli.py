@@ -240,6 +240,30 @@ def _raise_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
+@contextlib.contextmanager
+def _sigterm_interrupts():
+    """SIGTERM stops a run as Ctrl-C does (finished results are kept)."""
+    previous = None
+    with contextlib.suppress(ValueError):  # not in the main thread
+        previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        yield
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _finish_run(summary, allow_failures: bool, retry_hint: str) -> None:
+    """Print a run's summary and exit as documented (130 interrupted, 1 failures)."""
+    typer.echo(summary.format())
+    if summary.interrupted:
+        raise typer.Exit(EXIT_INTERRUPTED)
+    if summary.already_failed + summary.failed and not allow_failures:
+        typer.echo(f"error: {summary.already_failed + summary.failed} jobs of the study "
+                   f"failed (see above or tradespace status); {retry_hint}", err=True)
+        raise typer.Exit(EXIT_FAILED)
+
+
 @app.command("run")
 def run_cmd(
     study_file: Path = STUDY_ARG,
@@ -298,9 +322,6 @@ def run_cmd(
             Store(store).check_writable_root()
             typer.echo(plan_text(study, store, retry_failed=retry_failed, n_workers=jobs))
             return
-        previous = None
-        with contextlib.suppress(ValueError):  # not in the main thread
-            previous = signal.signal(signal.SIGTERM, _raise_interrupt)
         exe, options = executor.value, {}
         if scheduler is not None:
             # a running cluster: sized by it (--jobs caps the jobs at once)
@@ -308,22 +329,13 @@ def run_cmd(
                                 queue_ahead=queue_ahead)
         elif queue_ahead is not None:
             options["queue_ahead"] = queue_ahead
-        try:
+        with _sigterm_interrupts():
             summary = run_study(study, store, executor=exe, n_workers=jobs,
                                 retry_failed=retry_failed, solver=solver,
                                 progress="auto" if progress else False,
                                 kill_margin_s=kill_margin, executor_options=options)
-        finally:
-            if previous is not None:
-                signal.signal(signal.SIGTERM, previous)
-    typer.echo(summary.format())
-    if summary.interrupted:
-        raise typer.Exit(EXIT_INTERRUPTED)
-    if summary.already_failed + summary.failed and not allow_failures:
-        typer.echo(f"error: {summary.already_failed + summary.failed} jobs of the study "
-                   "failed (see above or tradespace status); --retry-failed re-runs them, "
-                   "--allow-failures exits 0", err=True)
-        raise typer.Exit(EXIT_FAILED)
+    _finish_run(summary, allow_failures,
+                "--retry-failed re-runs them, --allow-failures exits 0")
 
 
 @app.command("refine")
@@ -379,23 +391,10 @@ def refine_cmd(
             per = study.n_jobs // study.design.n_designs
             typer.echo(f"refine: added {added} designs ({added * per} jobs) to "
                        f"{study.name}, round file {path}")
-        previous = None
-        with contextlib.suppress(ValueError):  # not in the main thread
-            previous = signal.signal(signal.SIGTERM, _raise_interrupt)
-        try:
+        with _sigterm_interrupts():
             summary = run_study(study, store, executor=executor.value, n_workers=jobs,
                                 solver=solver, progress="auto" if progress else False)
-        finally:
-            if previous is not None:
-                signal.signal(signal.SIGTERM, previous)
-    typer.echo(summary.format())
-    if summary.interrupted:
-        raise typer.Exit(EXIT_INTERRUPTED)
-    if summary.already_failed + summary.failed and not allow_failures:
-        typer.echo(f"error: {summary.already_failed + summary.failed} jobs of the study "
-                   "failed (see above or tradespace status); `tradespace run "
-                   "--retry-failed` re-runs them", err=True)
-        raise typer.Exit(EXIT_FAILED)
+    _finish_run(summary, allow_failures, "`tradespace run --retry-failed` re-runs them")
 
 
 @app.command("status")

@@ -194,14 +194,6 @@ def _reading(files: Sequence[Path] | Path, table: str | None = None):
 
 # ---------------------------------------------------------------- file primitives
 
-def _fsync_dir(directory: Path) -> None:
-    fd = os.open(directory, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 def _stamp(path: Path) -> int | None:
     head = path.name.split("-", 1)[0]
     return int(head) if head.isdigit() else None
@@ -232,11 +224,24 @@ def write_parquet_atomic(table: pa.Table, directory: Path, name: str, *,
     is not there: no partial file is ever visible); a killed process loses nothing.
     """
     directory = Path(directory)
+    with _atomic_file(directory, name, durable) as f:
+        pq.write_table(table, f, compression=compression, row_group_size=row_group_size)
+    if durable and sync_dir:
+        L.fsync_dir(directory)
+    return directory / name
+
+
+@contextlib.contextmanager
+def _atomic_file(directory: Path, name: str, durable: bool):
+    """A binary file to write, under a temporary name starting with ``.`` (which
+    readers ignore); on success flushed, fdatasync'ed (``durable``) and renamed to
+    ``directory/name``; on any failure removed (an OSError becomes a
+    :class:`StoreIOError`)."""
     final = directory / name
     tmp = directory / f".{name}.{secrets.token_hex(3)}.tmp"
     try:
         with open(tmp, "wb") as f:
-            pq.write_table(table, f, compression=compression, row_group_size=row_group_size)
+            yield f
             f.flush()
             if durable:
                 _sync_file(f.fileno())
@@ -249,9 +254,6 @@ def write_parquet_atomic(table: pa.Table, directory: Path, name: str, *,
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise
-    if durable and sync_dir:
-        _fsync_dir(directory)
-    return final
 
 
 @lru_cache(maxsize=4096)
@@ -1069,53 +1071,38 @@ def stream_merge(inputs: Sequence[Path], directory: Path, name: str, schema: pa.
     """Merge ``inputs`` into ``directory/name`` row group by row group (bounded memory),
     migrated and aligned to ``schema``, optionally filtered; atomic like
     :func:`write_parquet_atomic`."""
-    final = directory / name
-    tmp = directory / f".{name}.{secrets.token_hex(3)}.tmp"
-    try:
-        with open(tmp, "wb") as f:
-            writer = pq.ParquetWriter(f, schema, compression=_COMPRESSION)
-            buf: list[pa.Table] = []
-            n = 0
-            for p in inputs:
-                version = check_file(p, kind)[0]
-                with _reading(p, kind):
-                    pf = pq.ParquetFile(p)
-                    offset = 0
-                    for g in range(pf.num_row_groups):
-                        t = pf.read_row_group(g)
-                        rows = t.num_rows
-                        if version != SCHEMA_VERSION:
-                            t = _migrate(t, kind, version, p)
-                        t = align(t, schema)
-                        if masks is not None and p.name in masks:
-                            t = t.filter(pa.array(masks[p.name][offset: offset + rows]))
-                        offset += rows
-                        if keep is not None:
-                            t = t.filter(pc.is_in(t.column("key"), value_set=keep))
-                        if drop_keys is not None:
-                            t = t.filter(pc.invert(pc.is_in(t.column("key"),
-                                                            value_set=drop_keys)))
-                        buf.append(t)
-                        n += t.num_rows
-                        if n >= chunk_rows:
-                            writer.write_table(pa.concat_tables(buf), row_group_size=n)
-                            buf, n = [], 0
-            if buf:
-                writer.write_table(pa.concat_tables(buf), row_group_size=max(n, 1))
-            writer.close()
-            f.flush()
-            if durable:
-                _sync_file(f.fileno())
-        os.replace(tmp, final)
-    except OSError as exc:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise io_error(exc, final) from None
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise
-    return final
+    with _atomic_file(directory, name, durable) as f:
+        writer = pq.ParquetWriter(f, schema, compression=_COMPRESSION)
+        buf: list[pa.Table] = []
+        n = 0
+        for p in inputs:
+            version = check_file(p, kind)[0]
+            with _reading(p, kind):
+                pf = pq.ParquetFile(p)
+                offset = 0
+                for g in range(pf.num_row_groups):
+                    t = pf.read_row_group(g)
+                    rows = t.num_rows
+                    if version != SCHEMA_VERSION:
+                        t = _migrate(t, kind, version, p)
+                    t = align(t, schema)
+                    if masks is not None and p.name in masks:
+                        t = t.filter(pa.array(masks[p.name][offset: offset + rows]))
+                    offset += rows
+                    if keep is not None:
+                        t = t.filter(pc.is_in(t.column("key"), value_set=keep))
+                    if drop_keys is not None:
+                        t = t.filter(pc.invert(pc.is_in(t.column("key"),
+                                                        value_set=drop_keys)))
+                    buf.append(t)
+                    n += t.num_rows
+                    if n >= chunk_rows:
+                        writer.write_table(pa.concat_tables(buf), row_group_size=n)
+                        buf, n = [], 0
+        if buf:
+            writer.write_table(pa.concat_tables(buf), row_group_size=max(n, 1))
+        writer.close()
+    return directory / name
 
 
 # ---------------------------------------------------------------- queries and display
