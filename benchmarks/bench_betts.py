@@ -33,7 +33,7 @@ import tempfile
 import time
 
 from tradespace.betts import problems as betts
-from tradespace.constants import DEG
+from tradespace.model.constants import DEG
 
 
 def log(msg: str) -> None:

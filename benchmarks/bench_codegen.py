@@ -45,8 +45,8 @@ def _child(code: str, env: dict) -> dict:
 
 _BUILD = """
 import json, time
-from tradespace.aero import MorphingAeroshell
-from tradespace.constants import EARTH
+from tradespace.model.aero import MorphingAeroshell
+from tradespace.model.constants import EARTH
 from tradespace.ocp.skip import skip_entry_spec
 from tradespace.ocp.transcription import MultipleShooting
 t = time.perf_counter()
@@ -77,7 +77,7 @@ print(json.dumps({{"plugin_load_s": t0 - t, "build_s": t1 - t0, "build_solve_s":
 
 
 def bench_iteration(repeats: int) -> dict:
-    from tradespace.aero import MorphingAeroshell
+    from tradespace.model.aero import MorphingAeroshell
     from tradespace.ocp import BuildCache, ControlBands, SkipEntrySolver, Target
 
     bands = ControlBands(arm_deg=2.0, alpha_deg=1.0)
@@ -141,10 +141,10 @@ def bench_betts(repeats: int) -> dict:
 def bench_reint(repeats: int) -> dict:
     import numpy as np
 
-    from tradespace.aero import MorphingAeroshell
-    from tradespace.constants import K_SUTTON_GRAVES_PAPER
-    from tradespace.dynamics import density
-    from tradespace.heating import trajectory_metrics
+    from tradespace.model.aero import MorphingAeroshell
+    from tradespace.model.constants import K_SUTTON_GRAVES_PAPER
+    from tradespace.model.dynamics import density
+    from tradespace.model.heating import trajectory_metrics
     from tradespace.ocp import BuildCache, ControlBands, SkipEntrySolver, Target
     from tradespace.ocp.reintegrate import reintegrate
     from tradespace.ocp.skip import STATE_SCALE

@@ -59,7 +59,7 @@ from tradespace.pipeline.executors.base import make_executor  # noqa: E402
 from tradespace.pipeline.run import run_study  # noqa: E402
 from tradespace.study import load_study, loads_study  # noqa: E402
 
-TRIVIAL = "tradespace.testing:closed_form_solve"
+TRIVIAL = "tradespace.pipeline.standin:closed_form_solve"
 
 
 def _timed_executor(name: str, n_workers: int, solver: str | None, **options):

@@ -19,9 +19,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
+from tradespace.pipeline.run import run_study  # noqa: E402
 from tradespace.report.data import load_study_data  # noqa: E402
 from tradespace.report.explorer import write_explorer  # noqa: E402
-from tradespace.runner import run_study  # noqa: E402
 from tradespace.study import loads_study  # noqa: E402
 
 
@@ -54,7 +54,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         study = loads_study(study_text(args.runs))
         t0 = time.perf_counter()
-        run_study(study, Path(tmp) / "store", solver="tradespace.testing:closed_form_solve",
+        run_study(study, Path(tmp) / "store", solver="tradespace.pipeline.standin:closed_form_solve",
                   n_workers=2)
         print(f"study: {study.n_jobs} runs solved (closed form) in {time.perf_counter() - t0:.1f} s")
         data = load_study_data(study, Path(tmp) / "store")

@@ -34,10 +34,10 @@ import pandas as pd
 
 from tradespace.pipeline.executors import serial as serial_executor
 from tradespace.pipeline.run import run_study
-from tradespace.schema import RESULT_FIELDS
+from tradespace.pipeline.standin import closed_form_solve
 from tradespace.store import Store, part_name, rows_to_table, write_parquet_atomic
+from tradespace.store.schema import RESULT_FIELDS
 from tradespace.study import loads_study
-from tradespace.testing import closed_form_solve
 
 SOLVE_S = {"value": 0.5}
 

@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/bench_readers.py [--jobs 20000]
 
 Runs ``tradespace run`` on a grid of ``--jobs`` jobs with the closed-form stand-in solver
-(``tradespace.testing:closed_form_solve``, 2 workers) in a temporary store while this
+(``tradespace.pipeline.standin:closed_form_solve``, 2 workers) in a temporary store while this
 process reads the study's runs table in a loop, two ways: ``pd.read_parquet`` of the
 ``runs`` path (a symlink into the current version; a merge that switches the version
 between a reader's listing and its opening of a file makes that read fail) and of its
@@ -37,7 +37,7 @@ def main(argv=None) -> None:
         'name = "r"\n[solver]\nn_intervals = 10\n[grid]\n'
         f"delta_i_target_deg = {{start = {step}, stop = {50.0 + step / 2}, step = {step}}}\n"
         "arm_length_m = {start = 1.0, stop = 10.95, step = 0.1}\n", encoding="utf-8")
-    env = dict(os.environ, TRADESPACE_SOLVER="tradespace.testing:closed_form_solve")
+    env = dict(os.environ, TRADESPACE_SOLVER="tradespace.pipeline.standin:closed_form_solve")
     exe = str(Path(sys.executable).with_name("tradespace"))
     proc = subprocess.Popen([exe, "run", str(d / "r.toml"), "--store", str(d), "--jobs",
                              "2", "--no-progress"], env=env, stdout=subprocess.DEVNULL)

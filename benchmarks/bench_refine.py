@@ -8,7 +8,7 @@ design space (arm length 3.5–5.5 m, nose radius 0.3–0.8 m, mass 800–1700 k
         ``--batch 16``, two calls of 16).
 
     .venv/bin/python benchmarks/bench_refine.py [--jobs 2] [--batch 32] [--keep DIR]
-    .venv/bin/python benchmarks/bench_refine.py --solver tradespace.testing:closed_form_solve
+    .venv/bin/python benchmarks/bench_refine.py --solver tradespace.pipeline.standin:closed_form_solve
 
 Runs the real CLI (``tradespace run``, ``tradespace refine``) on study files written to a
 temporary directory (``--keep DIR`` keeps them and the store), then reads the store.
@@ -37,8 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tradespace.design import DEFAULT_OBJECTIVES
-from tradespace.refine import hypervolume_2d
+from tradespace.pipeline.refine import DEFAULT_OBJECTIVES, hypervolume_2d
 from tradespace.store import Store
 
 BOUNDS = {"arm_length_m": (3.5, 5.5), "nose_radius_m": (0.3, 0.8), "mass_kg": (800.0, 1700.0)}

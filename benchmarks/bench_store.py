@@ -12,7 +12,7 @@ Prints one JSON object per size (one line each):
   files left, and the time of a plain ``pandas.read_parquet`` of ``runs``. Each size
   runs in its own process so the peak RSS is that size's.
 * ``run``: a full sweep (``tradespace.pipeline.run.run_study``) with the closed-form
-  stand-in solver (``tradespace.testing:closed_form_solve``) on ``--workers`` local
+  stand-in solver (``tradespace.pipeline.standin:closed_form_solve``) on ``--workers`` local
   workers: wall time, per-job cost, peak RSS of the main (writer) process. The scheduler
   cost per job is part of this number (see issue 12), so the writer-only numbers are
   the store's own.
@@ -70,8 +70,8 @@ def _du(path: Path) -> int:
 
 
 def writer_bench(rows: int, durable: bool) -> dict:
-    from tradespace.schema import runs_schema, trajectory_schema
     from tradespace.store import Store
+    from tradespace.store.schema import runs_schema, trajectory_schema
 
     schema = runs_schema()
     traj_names = set(trajectory_schema(8).names)
@@ -116,7 +116,7 @@ def run_bench(jobs: int, workers: int) -> dict:
         (Path(d) / "bench.toml").write_text(text, encoding="utf-8")
         t0 = time.perf_counter()
         s = run_study(study, Path(d), executor="local", n_workers=workers,
-                      solver="tradespace.testing:closed_form_solve")
+                      solver="tradespace.pipeline.standin:closed_form_solve")
         wall = time.perf_counter() - t0
         main_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         t1 = time.perf_counter()

@@ -19,8 +19,8 @@ import tempfile
 import time
 
 from tradespace.pipeline.run import run_study
+from tradespace.pipeline.standin import closed_form_solve
 from tradespace.study import loads_study
-from tradespace.testing import closed_form_solve
 
 LIMIT_S, MARGIN_S = 0.2, 0.2
 

@@ -17,7 +17,7 @@ import argparse
 import json
 import statistics
 
-from tradespace.aero import MorphingAeroshell
+from tradespace.model.aero import MorphingAeroshell
 from tradespace.ocp import BuildCache, ControlBands, SkipEntrySolver, SolveOptions, Target
 
 BANDS = ControlBands(arm_deg=2.0, alpha_deg=1.0)

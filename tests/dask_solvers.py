@@ -19,7 +19,7 @@ import os
 import time
 from pathlib import Path
 
-from tradespace.testing import closed_form_solve
+from tradespace.pipeline.standin import closed_form_solve
 
 
 def _marker(name: str, text: str = "") -> None:

@@ -1,4 +1,4 @@
-"""Tests of tradespace.aero against Newtonian closed forms and published values.
+"""Tests of tradespace.model.aero against Newtonian closed forms and published values.
 
 Reference values are from docs/validation.md §A (Newtonian closed
 forms), §B–C (Betts polars). Every tolerance says where it comes from.
@@ -14,9 +14,15 @@ import numpy as np
 import pytest
 from scipy import integrate, optimize
 
-from tradespace import _backend as B
-from tradespace import aero
-from tradespace.aero import (
+from tradespace.betts.vehicles import (
+    BETTS_PLANE_CHANGE_PLANET,
+    BETTS_SHUTTLE_PLANET,
+    PlaneChangePolar,
+    ShuttlePolar,
+)
+from tradespace.model import aero
+from tradespace.model import backend as B
+from tradespace.model.aero import (
     PRESSURE_RULES,
     MorphingAeroshell,
     aeroshell_coefficients,
@@ -27,15 +33,9 @@ from tradespace.aero import (
     max_lift_to_drag_deflections,
     newtonian_panel_force,
 )
-from tradespace.betts.vehicles import (
-    BETTS_PLANE_CHANGE_PLANET,
-    BETTS_SHUTTLE_PLANET,
-    PlaneChangePolar,
-    ShuttlePolar,
-)
-from tradespace.constants import CP_MAX_MODIFIED_GAMMA_1_4
-from tradespace.validation import InputError
-from tradespace.vehicle import AeroCoefficients, Vehicle
+from tradespace.model.constants import CP_MAX_MODIFIED_GAMMA_1_4
+from tradespace.model.validation import InputError
+from tradespace.model.vehicle import AeroCoefficients, Vehicle
 
 DEG = math.pi / 180.0
 LO, HI = 18.0 * DEG, 70.0 * DEG  # paper problem (28) arm box
@@ -139,7 +139,7 @@ def test_disc_facing_the_flow(n):
 
 def test_hemisphere_nose():
     # docs/validation.md §A: Newtonian hemisphere C_D = 1.000 on π r_n² (0.91969 with the
-    # modified-Newtonian C_p,max = 1.839 = tradespace.constants.CP_MAX_MODIFIED_GAMMA_1_4).
+    # modified-Newtonian C_p,max = 1.839 = tradespace.model.constants.CP_MAX_MODIFIED_GAMMA_1_4).
     # The increment is (C_p,max/2) π r_n²/S by construction, so round-off tolerance;
     # 0.91969 is published to 5 decimals (half-unit 5e-6).
     u = [30 * DEG] * 8

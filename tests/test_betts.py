@@ -34,8 +34,8 @@ from tradespace.betts.vehicles import (
     PlaneChangePolar,
     ShuttlePolar,
 )
-from tradespace.constants import DEG
-from tradespace.dynamics import eom
+from tradespace.model.constants import DEG
+from tradespace.model.dynamics import eom
 
 expected = {  # Betts 2010, Example 6.1 (shuttle) / Table 10.3 (aeroassisted plane change)
     "shuttle_crossrange": {"theta_f_deg": 34.1412, "tf_s": 2008.59},

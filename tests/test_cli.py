@@ -23,7 +23,7 @@ from tradespace.study import load_study
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
-CLOSED_FORM = "tradespace.testing:closed_form_solve"
+CLOSED_FORM = "tradespace.pipeline.standin:closed_form_solve"
 runner = CliRunner()
 
 
@@ -310,7 +310,7 @@ def test_real_solver_tiny_study(tmp_path):
     21-node trajectory."""
     import math
 
-    from tradespace.constants import EARTH
+    from tradespace.model.constants import EARTH
 
     f = write_study(tmp_path, "delta_i_target_deg = [5, 6]", name="real",
                     extra="max_iter = 500\n")

@@ -16,8 +16,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from tradespace.aero import MorphingAeroshell
-from tradespace.constants import EARTH
+from tradespace.model.aero import MorphingAeroshell
+from tradespace.model.constants import EARTH
 from tradespace.ocp import BuildCache, ControlBands, SkipEntrySolver, SolveOptions, Target, codegen
 from tradespace.ocp.skip import skip_entry_spec
 from tradespace.ocp.transcription import MultipleShooting

@@ -11,12 +11,12 @@ import pytest
 from typer.testing import CliRunner
 
 from tradespace.cli import app
+from tradespace.pipeline.run import run_study
+from tradespace.pipeline.standin import closed_form_solve
 from tradespace.report import ReportError
 from tradespace.report.compare import KEY_RESULTS, compare_studies, matching
-from tradespace.runner import run_study
 from tradespace.store import Store
 from tradespace.study import load_study
-from tradespace.testing import closed_form_solve
 
 A_TOML = """
 name = "cmp_rn05"

@@ -254,7 +254,7 @@ def test_resume_and_retry_failed_keep_one_row_per_key(tmp_path, cluster, switch_
 
 def test_executor_interface_and_concurrency_cap(cluster):
     s = study("delta_i_target_deg = [1, 2, 3]\n")
-    with DaskExecutor("tradespace.testing:closed_form_solve", address=cluster,
+    with DaskExecutor("tradespace.pipeline.standin:closed_form_solve", address=cluster,
                       n_workers=1) as exe:
         assert exe.capacity() == 1          # capped below the cluster's 2 threads
         exe.submit(Task(7, s.jobs[0].key, s.jobs[0].params, time_limit_s=30))
@@ -264,7 +264,7 @@ def test_executor_interface_and_concurrency_cap(cluster):
             outs += exe.wait(5)
         assert exe.running() == 0 and exe.capacity() == 1
     assert [(o.task_id, o.ok) for o in outs] == [(7, True)]
-    with DaskExecutor("tradespace.testing:closed_form_solve", address=cluster) as exe:
+    with DaskExecutor("tradespace.pipeline.standin:closed_form_solve", address=cluster) as exe:
         assert exe.capacity() == 2 and exe.n_workers == 2
 
 
@@ -277,7 +277,7 @@ def test_unloadable_solver_stops_the_run(tmp_path, cluster):
 
 def test_unreachable_scheduler_is_a_clean_error(tmp_path):
     s = study("delta_i_target_deg = [1]\n")
-    exe = DaskExecutor("tradespace.testing:closed_form_solve", address="tcp://127.0.0.1:9",
+    exe = DaskExecutor("tradespace.pipeline.standin:closed_form_solve", address="tcp://127.0.0.1:9",
                        startup_timeout_s=2)
     with pytest.raises(RunnerError, match="cannot connect to the Dask scheduler"):
         run_study(s, tmp_path, executor=exe)
@@ -293,7 +293,7 @@ def test_cli_scheduler_option(tmp_path, cluster):
     assert res.exit_code == 2 and "--scheduler needs --executor dask" in res.output
     res = cli.invoke(app, ["run", str(f), "--store", str(tmp_path), "-e", "dask",
                            "--scheduler", cluster.scheduler_address, "--no-progress",
-                           "--solver", "tradespace.testing:closed_form_solve"],
+                           "--solver", "tradespace.pipeline.standin:closed_form_solve"],
                      catch_exceptions=False)
     assert res.exit_code == 0, res.output
     assert "3 ok, 0 failed" in res.output and "2 dask worker(s)" in res.output
@@ -303,7 +303,7 @@ def test_cli_scheduler_option(tmp_path, cluster):
     assert res.exit_code == 2 and "--queue-ahead needs --executor dask" in res.output
     res = cli.invoke(app, ["run", str(f), "--store", str(tmp_path / "q"), "-e", "dask",
                            "--scheduler", cluster.scheduler_address, "--queue-ahead", "0",
-                           "--no-progress", "--solver", "tradespace.testing:closed_form_solve"],
+                           "--no-progress", "--solver", "tradespace.pipeline.standin:closed_form_solve"],
                      catch_exceptions=False)
     assert res.exit_code == 0 and "3 ok, 0 failed" in res.output, res.output
 

@@ -78,7 +78,7 @@ def test_adaptive_local_cluster_grows_from_one_to_two_workers(tmp_path, monkeypa
 
 def test_queue_ahead_submits_only_warm_tasks_beyond_the_threads(tmp_path, cluster):
     s = study()
-    exe = DaskExecutor("tradespace.testing:closed_form_solve", address=cluster)
+    exe = DaskExecutor("tradespace.pipeline.standin:closed_form_solve", address=cluster)
     summary = run_study(s, tmp_path, executor=exe)
     assert (summary.ok, summary.n_workers) == (s.n_jobs, 2)
     assert exe.queue_limit(2) == DaskExecutor.min_queue_ahead == 8
@@ -89,7 +89,7 @@ def test_queue_ahead_submits_only_warm_tasks_beyond_the_threads(tmp_path, cluste
 
 def test_queue_ahead_zero_keeps_one_task_per_thread(tmp_path, cluster):
     s = study()
-    exe = DaskExecutor("tradespace.testing:closed_form_solve", address=cluster,
+    exe = DaskExecutor("tradespace.pipeline.standin:closed_form_solve", address=cluster,
                        queue_ahead=0)
     summary = run_study(s, tmp_path, executor=exe)
     assert summary.ok == s.n_jobs
@@ -101,10 +101,10 @@ def test_a_job_cap_bounds_the_queue_too(tmp_path, cluster):
     """With n_workers (``--jobs``) and a cluster address, queued tasks count toward the
     cap: at most n_workers tasks in flight."""
     s = study()
-    exe = DaskExecutor("tradespace.testing:closed_form_solve", address=cluster,
+    exe = DaskExecutor("tradespace.pipeline.standin:closed_form_solve", address=cluster,
                        n_workers=3)
     run_study(s, tmp_path, executor=exe)
     assert exe.stats["max_in_flight"] == 3 and exe.stats["queued_ahead"] > 0
     check_rows(tmp_path, s)
     with pytest.raises(ValueError, match="queue_ahead"):
-        DaskExecutor("tradespace.testing:closed_form_solve", queue_ahead=-1)
+        DaskExecutor("tradespace.pipeline.standin:closed_form_solve", queue_ahead=-1)

@@ -9,11 +9,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tradespace.design import include_refined, read_refined, refine_study
+from tradespace.pipeline.refine import refine_study
 from tradespace.pipeline.run import run_study
 from tradespace.pipeline.scheduler import Scheduler
+from tradespace.pipeline.standin import closed_form_solve
+from tradespace.store.designs import include_refined, read_refined
 from tradespace.study import StudyError, loads_study
-from tradespace.testing import closed_form_solve
 
 
 def text(n=16, kind="sobol", seed=11, bounds=None, grid="", extra=""):
@@ -241,7 +242,7 @@ def test_refine_adds_exactly_n_keys_and_run_adds_none(tmp_path):
 
 
 def test_refine_needs_a_design_and_results(tmp_path):
-    from tradespace.design import RefineError
+    from tradespace.pipeline.refine import RefineError
 
     grid = loads_study('name = "g"\n[grid]\ndelta_i_target_deg = [1, 2]\n')
     with pytest.raises(RefineError, match=r"no \[design\]"):
@@ -255,7 +256,7 @@ def test_cli_dry_run_lists_samples_and_refine_runs_them(tmp_path, monkeypatch):
 
     from tradespace.cli import app
 
-    monkeypatch.setenv("TRADESPACE_SOLVER", "tradespace.testing:closed_form_solve")
+    monkeypatch.setenv("TRADESPACE_SOLVER", "tradespace.pipeline.standin:closed_form_solve")
     f = tmp_path / "d.toml"
     f.write_text(text(n=8), encoding="utf-8")
     store = str(tmp_path / "store")

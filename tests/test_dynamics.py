@@ -1,4 +1,4 @@
-"""Equations of motion (tradespace.dynamics; paper eqs. (8)-(16)).
+"""Equations of motion (tradespace.model.dynamics; paper eqs. (8)-(16)).
 
 Physics checks that do not reuse the equations under test:
 - circular-orbit equilibrium of eqs. (11)-(12) with g(r) of eq. (14);
@@ -7,10 +7,10 @@ Physics checks that do not reuse the equations under test:
   vehicle whose aerodynamic force does no work (D = 0; lift and side force are
   perpendicular to the Earth-relative velocity);
 - a drag-free trajectory in the rotating variables, mapped to ECI with
-  tradespace.orbit.state_to_eci, against an independent Cartesian two-body
+  tradespace.model.orbit.state_to_eci, against an independent Cartesian two-body
   propagation (validates eqs. (8)-(13) and (17)-(22) together).
 Here μ_g = g_SL R² is the gravitational parameter the dynamics use (eq. (14));
-it differs from planet.mu by 2e-6 relative (see tradespace.constants).
+it differs from planet.mu by 2e-6 relative (see tradespace.model.constants).
 """
 
 from __future__ import annotations
@@ -22,9 +22,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from tradespace import dynamics, orbit
-from tradespace.constants import DEG, EARTH
-from tradespace.vehicle import AeroCoefficients, Vehicle
+from tradespace.model import dynamics, orbit
+from tradespace.model.constants import DEG, EARTH
+from tradespace.model.vehicle import AeroCoefficients, Vehicle
 
 R = EARTH.radius
 MU_G = EARTH.g_sl * R**2
@@ -251,11 +251,11 @@ def test_rotating_frame_trajectory_matches_inertial_two_body():
 
 
 def test_morphing_aeroshell_eom_derivatives():
-    # The paper's vehicle (tradespace.aero) through the same checks: float vs CasADi SX
+    # The paper's vehicle (tradespace.model.aero) through the same checks: float vs CasADi SX
     # values, and the AD Jacobian w.r.t. state, the 8 arms, α and σ vs central
     # differences (same scaling argument and tolerance as above). Asymmetric arms so
     # that the side force and its derivatives are non-zero.
-    from tradespace.aero import MorphingAeroshell
+    from tradespace.model.aero import MorphingAeroshell
 
     veh = MorphingAeroshell()
     n_u = len(veh.control_names)
@@ -334,7 +334,7 @@ def test_side_force_against_vector_geometry(seed):
     sphere written here: V γ̇ = a·n̂ + (V²/r − g) cos γ,
     V cos γ ψ̇ = a·ĥ − (V²/r) cos²γ cos ψ tan φ, V̇ = a·v̂ − g sin γ. Asymmetric arms:
     C_T ≠ 0, so the side force is tested, not only lift and drag."""
-    from tradespace.aero import MorphingAeroshell
+    from tradespace.model.aero import MorphingAeroshell
 
     veh = MorphingAeroshell()
     rng = np.random.default_rng(seed)
@@ -372,7 +372,7 @@ def test_mirrored_shell_and_bank_mirror_the_turn(seed):
     """Mirror the shell through its x-z plane and the bank (σ → −σ) and the state
     through the equator (φ, ψ → −φ, −ψ), non-rotating planet: the side force changes
     sign, the turn rates ψ̇ and φ̇ change sign, V̇, γ̇, ṙ and θ̇ are unchanged."""
-    from tradespace.aero import MorphingAeroshell
+    from tradespace.model.aero import MorphingAeroshell
 
     veh = MorphingAeroshell()
     rng = np.random.default_rng(10 + seed)

@@ -15,13 +15,13 @@ import pandas as pd
 import pytest
 from browser import launch_chromium, require_browser
 
+from tradespace.pipeline.run import run_study
+from tradespace.pipeline.standin import closed_form_solve
 from tradespace.report import build_report
 from tradespace.report import explorer as X
-from tradespace.runner import run_study
-from tradespace.schema import RESULT_FIELDS
 from tradespace.store import Store
+from tradespace.store.schema import RESULT_FIELDS
 from tradespace.study import loads_study
-from tradespace.testing import closed_form_solve
 
 STUDY = """
 name = "explorer_trade"

@@ -28,14 +28,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-from tradespace import store as store_mod
-from tradespace import study as study_mod
 from tradespace.cli import app
-from tradespace.parameters import PARAMS
 from tradespace.pipeline.run import run_study
 from tradespace.pipeline.scheduler import GridNeighbours, Scheduler
+from tradespace.pipeline.standin import closed_form_solve
 from tradespace.pipeline.status import plan_text, study_status
 from tradespace.store import QueryError, run_select, sandboxed_duckdb
+from tradespace.store import files as store_files
+from tradespace.store import writer as store_writer
 from tradespace.study import (
     TOP_LEVEL,
     WARM_INCOMPATIBLE_AXES,
@@ -45,11 +45,12 @@ from tradespace.study import (
     neighbour_graph,
     parse_study,
 )
-from tradespace.testing import closed_form_solve
+from tradespace.study import jobs as study_mod
+from tradespace.study.parameters import PARAMS
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
-CLOSED_FORM = "tradespace.testing:closed_form_solve"
+CLOSED_FORM = "tradespace.pipeline.standin:closed_form_solve"
 runner = CliRunner()
 
 GRID = "delta_i_target_deg = [1, 2, 3]\nn_arms = [6, 8]"
@@ -379,12 +380,18 @@ class _FakeOpen:
         return open(file, mode, *a, **k)
 
 
+def patch_open(monkeypatch, fake):
+    """Every file the store opens for writing goes through ``fake``."""
+    for mod in (store_files, store_writer):
+        monkeypatch.setattr(mod, "open", fake, raising=False)
+
+
 def test_full_disk_then_resume(tmp_path, monkeypatch):
     monkeypatch.setenv("TRADESPACE_STORE_BATCH_ROWS", "1")   # a file per job, as counted
     f = write_study(tmp_path)
     store = tmp_path / "store"
     fake = _FakeOpen(errno.ENOSPC, allow=1 + 2 * 2)     # the lock, then two jobs
-    monkeypatch.setattr(store_mod, "open", fake, raising=False)
+    patch_open(monkeypatch, fake)
     res = invoke("run", f, "--store", store, "--solver", CLOSED_FORM, "-e", "serial",
                  "--no-progress")
     one_line_error(res, 3, "No space left on device", "store", "run again")
@@ -398,7 +405,7 @@ def test_full_disk_then_resume(tmp_path, monkeypatch):
 
 def test_read_only_and_permission_denied(fresh, monkeypatch):
     f, store = fresh
-    monkeypatch.setattr(store_mod, "open", _FakeOpen(errno.EROFS), raising=False)
+    patch_open(monkeypatch, _FakeOpen(errno.EROFS))
     monkeypatch.setattr(Path, "mkdir", lambda *a, **k: (_ for _ in ()).throw(
         OSError(errno.EROFS, "Read-only file system", str(a[0]))))
     run = ("run", f, "--store", store, "--solver", CLOSED_FORM, "-e", "serial",
@@ -409,7 +416,7 @@ def test_read_only_and_permission_denied(fresh, monkeypatch):
     bigger = write_study(store.parent, GRID.replace("[1, 2, 3]", "[1, 2, 3, 4]"))
     one_line_error(invoke("run", bigger, *run[2:]), 3, "Read-only file system",
                    "writable --store")
-    monkeypatch.setattr(store_mod, "open", _FakeOpen(errno.EACCES), raising=False)
+    patch_open(monkeypatch, _FakeOpen(errno.EACCES))
     monkeypatch.setattr(Path, "mkdir", lambda *a, **k: (_ for _ in ()).throw(
         PermissionError(errno.EACCES, "Permission denied", str(a[0]))))
     one_line_error(invoke("run", bigger, *run[2:]), 3, "Permission denied", "permissions")

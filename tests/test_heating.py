@@ -1,4 +1,4 @@
-"""Heating, loads and Table 3 metrics (tradespace.heating; paper eq. (29), Table 3).
+"""Heating, loads and Table 3 metrics (tradespace.model.heating; paper eq. (29), Table 3).
 
 Reference values are worked by hand in the comments; Tauber–Sutton values use the
 Earth constants and Table 1 of Tauber & Sutton, J. Spacecraft Rockets 28(1), 1991.
@@ -12,8 +12,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from tradespace import heating as H
-from tradespace.constants import EARTH, K_SUTTON_GRAVES_1971, K_SUTTON_GRAVES_PAPER
+from tradespace.model import heating as H
+from tradespace.model.constants import EARTH, K_SUTTON_GRAVES_1971, K_SUTTON_GRAVES_PAPER
 
 
 def test_sutton_graves_hand_value():
@@ -141,7 +141,7 @@ def test_trajectory_metrics_on_synthetic_profile():
     # default (trapezoid): relative error (π/2000)²/12 = 2.1e-7
     res_t = H.trajectory_metrics(t, rho, v, forces, m, rn)
     assert res_t.heat_load_kj_cm2 == pytest.approx(res.heat_load_kj_cm2, rel=3e-7)
-    # the Forces NamedTuple of tradespace.dynamics (L, D, Y, q) is accepted as is
-    from tradespace.dynamics import Forces
+    # the Forces NamedTuple of tradespace.model.dynamics (L, D, Y, q) is accepted as is
+    from tradespace.model.dynamics import Forces
     res_f = H.trajectory_metrics(t, rho, v, Forces(*forces, qd), m, rn)
     assert res_f == res_t

@@ -138,7 +138,7 @@ def test_the_graph_sees_relative_deferred_and_from_imports():
     assert "tradespace.pipeline.tasks" in g["tradespace.pipeline.executors.base"]  # ..tasks
     assert "tradespace.store" in g["tradespace.pipeline.run"]          # inside a function
     assert "tradespace.pipeline.tasks" in g["tradespace.cli"]          # from pkg import x
-    assert "tradespace.pipeline.executors.dask" in g["tradespace.dask_executor"]
+    assert "tradespace.store.layout" in g["tradespace.store.check"]    # from . import mod
     assert find_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [
         ["a", "b", "c", "a"]]
     assert find_cycles({"p": {"p.x"}, "p.x": {"q"}, "q": set()}) == []
@@ -150,6 +150,46 @@ def test_no_import_cycles():
         graph[a].discard(b)
     cycles = find_cycles(graph)
     assert not cycles, "import cycles:\n" + "\n".join(" -> ".join(c) for c in cycles)
+
+
+#: The layers, each with the layers it may import (besides itself). The physics and the
+#: solver know nothing of study files, the store, the pipeline or the reports; the study
+#: layer knows no solver; the store no physics beyond the study's parameters.
+LAYERS = {
+    "model": set(),
+    "ocp": {"model"},
+    "betts": {"model", "ocp"},
+    "study": {"model"},
+    "store": {"model", "study"},
+    "pipeline": {"model", "ocp", "study", "store"},
+    "report": {"model", "ocp", "study", "store", "pipeline"},
+    "cli": {"model", "ocp", "betts", "study", "store", "pipeline", "report"},
+}
+
+
+def layer_of(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else "cli"   # the package's own __init__: the top
+
+
+def test_every_module_is_in_a_layer():
+    assert {layer_of(m) for m in module_files()} <= set(LAYERS)
+
+
+def test_layers_import_only_downwards():
+    bad = []
+    for importer, imported in sorted(import_graph().items()):
+        a = layer_of(importer)
+        for b_mod in sorted(imported):
+            b = layer_of(b_mod)
+            if b != a and b not in LAYERS[a]:
+                bad.append(f"{importer} ({a}) imports {b_mod} ({b})")
+    assert not bad, "imports against the layering:\n" + "\n".join(bad)
+
+
+def test_the_layer_check_sees_a_violation():
+    assert layer_of("tradespace.model.aero") == "model"
+    assert "study" not in LAYERS["model"] and "pipeline" not in LAYERS["ocp"]
 
 
 def _modules_after(statement: str) -> set[str]:

@@ -139,7 +139,7 @@ def test_figure_draws(tmp_path):
 
 def _geometry_solver(params, warm=None, *, cache=None):
     """The closed-form stand-in, with ΔV and peak heat depending on the geometry."""
-    from tradespace.testing import closed_form_solve
+    from tradespace.pipeline.standin import closed_form_solve
 
     out = closed_form_solve(params, warm, cache=cache)
     L, r, m = params["arm_length_m"], params["nose_radius_m"], params["mass_kg"]
@@ -149,7 +149,7 @@ def _geometry_solver(params, warm=None, *, cache=None):
 
 
 def _report(tmp_path, text):
-    from tradespace.runner import run_study
+    from tradespace.pipeline.run import run_study
     from tradespace.study import loads_study
 
     study = loads_study(text)

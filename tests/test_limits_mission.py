@@ -15,8 +15,8 @@ Tolerances:
 import numpy as np
 import pytest
 
-from tradespace.aero import MorphingAeroshell
-from tradespace.constants import EARTH
+from tradespace.model.aero import MorphingAeroshell
+from tradespace.model.constants import EARTH
 from tradespace.ocp import ControlBands, Limits, SkipEntrySolver, SolveOptions, Target
 from tradespace.ocp.skip import mission_cost_squared
 
@@ -142,7 +142,7 @@ def _mission_by_propagation(x0, xf, tf, parking_alt_m=500e3):
     from scipy.integrate import solve_ivp
     from test_orbit import _coast_to_radius, _two_body
 
-    from tradespace.orbit import state_to_eci
+    from tradespace.model.orbit import state_to_eci
 
     mu, rp = EARTH.mu, EARTH.radius + parking_alt_m
 

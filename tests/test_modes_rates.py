@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tradespace.aero import MorphingAeroshell
-from tradespace.constants import DEG
+from tradespace.model.aero import MorphingAeroshell
+from tradespace.model.constants import DEG
 from tradespace.ocp import Limits, SkipEntrySolver, SolveOptions, Target
 from tradespace.ocp.skip import make_bounds, max_ld_arm_centers_deg
-from tradespace.parameters import MODES
+from tradespace.study.parameters import MODES
 
 N = 30
 TARGET = Target("delta_i", 10.0)

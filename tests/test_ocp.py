@@ -13,11 +13,11 @@ import math
 import numpy as np
 import pytest
 
-from tradespace.aero import MorphingAeroshell
-from tradespace.constants import DEG, EARTH
+from tradespace.model.aero import MorphingAeroshell
+from tradespace.model.constants import DEG, EARTH
+from tradespace.model.orbit import plane_change_dv
 from tradespace.ocp import ControlBands, SkipBoxes, SkipEntrySolver, SolveOptions, Target
 from tradespace.ocp.skip import make_bounds
-from tradespace.orbit import plane_change_dv
 
 BANDS = ControlBands(arm_deg=2.0, alpha_deg=1.0)
 
@@ -273,8 +273,8 @@ def test_free_mode_records_the_max_ld_seed(solver):
 
 
 def test_limit_constraints_are_the_heating_functions():
-    from tradespace.dynamics import aero_forces, density
-    from tradespace.heating import dynamic_pressure, load_factor, sutton_graves
+    from tradespace.model.dynamics import aero_forces, density
+    from tradespace.model.heating import dynamic_pressure, load_factor, sutton_graves
     from tradespace.ocp.skip import Limits, limit_constraints, vehicle_params
 
     v = MorphingAeroshell()

@@ -1,4 +1,4 @@
-"""Frames, inclination and ΔV budgets (tradespace.orbit; paper eqs. (17)-(27)).
+"""Frames, inclination and ΔV budgets (tradespace.model.orbit; paper eqs. (17)-(27)).
 
 Benchmarks (independent of the code under test):
 - Hohmann transfer burns, Vallado, Fundamentals of Astrodynamics, §6.3:
@@ -19,8 +19,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from tradespace import orbit
-from tradespace.constants import DEG, EARTH, INTERFACE_ALT_M, PARKING_ALT_M
+from tradespace.model import orbit
+from tradespace.model.constants import DEG, EARTH, INTERFACE_ALT_M, PARKING_ALT_M
 
 R = EARTH.radius
 MU = EARTH.mu

@@ -10,10 +10,10 @@ from pathlib import Path
 import pyarrow as pa
 import pytest
 
-from tradespace import parameters as P
-from tradespace import schema as sch
+from tradespace.model.validation import InputError
+from tradespace.store import schema as sch
 from tradespace.study import loads_study
-from tradespace.validation import InputError
+from tradespace.study import parameters as P
 
 ROOT = Path(__file__).resolve().parents[1]
 ARROW = {"double": pa.float64(), "int32": pa.int32(), "bool": pa.bool_(),
@@ -81,7 +81,7 @@ def test_a_parameter_without_column_or_doc_is_caught():
 def test_committed_studies_doc_is_generated():
     committed = (ROOT / "docs" / "studies.md").read_text(encoding="utf-8")
     assert committed == P.studies_markdown(), (
-        "docs/studies.md is stale: run `python -m tradespace.parameters > docs/studies.md`")
+        "docs/studies.md is stale: run `python -m tradespace.study.parameters > docs/studies.md`")
 
 
 @pytest.mark.parametrize("name", list(P.PARAMS))
@@ -122,7 +122,7 @@ def test_study_defaults_are_the_registry_defaults():
 
 def test_model_defaults_come_from_the_registry():
     """The model dataclasses' defaults are the registry's (one place for each value)."""
-    from tradespace.aero import MorphingAeroshell
+    from tradespace.model.aero import MorphingAeroshell
     from tradespace.ocp import ControlBands, SolveOptions
 
     v = MorphingAeroshell()

@@ -1,4 +1,4 @@
-"""The refinement rule (tradespace.refine): exact hypervolume, closed-form EHVI, and
+"""The refinement rule (tradespace.pipeline.refine): exact hypervolume, closed-form EHVI, and
 ``propose``: n distinct in-bounds points, deterministic, better than random on ZDT1."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.stats import qmc
 
-from tradespace import refine as R
+from tradespace.pipeline import refine as R
 
 
 def test_hypervolume_2d_hand_computed():
@@ -92,7 +92,7 @@ def test_propose_beats_random_points_on_zdt1():
 
 
 def test_default_objectives_are_runs_columns():
-    from tradespace.design import DEFAULT_OBJECTIVES
-    from tradespace.schema import runs_schema
+    from tradespace.pipeline.refine import DEFAULT_OBJECTIVES
+    from tradespace.store.schema import runs_schema
 
     assert set(DEFAULT_OBJECTIVES) <= set(runs_schema().names)

@@ -17,10 +17,10 @@ import pytest
 from typer.testing import CliRunner
 
 from tradespace.cli import app
+from tradespace.pipeline.run import run_study
 from tradespace.report import ReportError, build_report, load_study_data, non_dominated
 from tradespace.report.pareto import PARETO_COSTS
 from tradespace.report.style import plt
-from tradespace.runner import run_study
 from tradespace.store import Store
 from tradespace.study import load_study
 

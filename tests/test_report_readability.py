@@ -25,11 +25,11 @@ import pandas as pd
 import pytest
 from browser import launch_chromium, require_browser
 
+from tradespace.pipeline.run import run_study
+from tradespace.pipeline.standin import closed_form_solve
 from tradespace.report import build_report
-from tradespace.runner import run_study
 from tradespace.store import Store
 from tradespace.study import loads_study
-from tradespace.testing import closed_form_solve
 
 #: GitHub's width for README / index.md images (CSS px), and the smallest text allowed.
 PAGE_PX = 880

@@ -12,13 +12,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from tradespace.pipeline.run import run_study
+from tradespace.pipeline.standin import closed_form_solve
 from tradespace.report import build_report, load_study_data
 from tradespace.report import effects as E
-from tradespace.runner import run_study
-from tradespace.schema import RESULT_FIELDS
 from tradespace.store import Store
+from tradespace.store.schema import RESULT_FIELDS
 from tradespace.study import loads_study
-from tradespace.testing import closed_form_solve
 
 NOSE_STUDY = """
 name = "nose_trade"

@@ -23,11 +23,11 @@ from hypothesis import strategies as st
 from tradespace.pipeline.executors.local import LocalExecutor
 from tradespace.pipeline.run import run_study
 from tradespace.pipeline.scheduler import DONE_FAILED, DONE_OK, Scheduler
+from tradespace.pipeline.standin import closed_form_solve
 from tradespace.pipeline.status import plan_text, study_status
 from tradespace.pipeline.tasks import JobResult, RunnerError, Task, execute_task
 from tradespace.store import Store
 from tradespace.study import loads_study
-from tradespace.testing import closed_form_solve
 
 
 def study(grid: str, name: str = "t", solver: str = "max_wall_s = 1.0\n"):
@@ -373,7 +373,7 @@ def test_unloadable_solver_stops_the_run(tmp_path):
 def test_local_executor_interface():
     """submit / capacity / wait, as a Dask executor will offer them."""
     s = study("delta_i_target_deg = [1, 2, 3]\n")
-    with LocalExecutor("tradespace.testing:closed_form_solve", n_workers=2) as exe:
+    with LocalExecutor("tradespace.pipeline.standin:closed_form_solve", n_workers=2) as exe:
         assert exe.capacity() == 2
         for i, j in enumerate(s.jobs[:2]):
             exe.submit(Task(i, j.key, j.params))
@@ -509,30 +509,15 @@ def test_legacy_dict_solver_gives_the_same_rows(tmp_path):
     assert (a.plane_change_alt_km == 130.0).all()
 
 
-def test_old_paths_resolve_to_the_new_objects():
-    import tradespace.dask_executor as old_dask
+def test_pipeline_exports_resolve():
     import tradespace.pipeline as pipeline
-    import tradespace.runner as old
-    from tradespace import testing
-    from tradespace.pipeline import rows, status, tasks
-    from tradespace.pipeline import run as run_mod
-    from tradespace.pipeline.executors import base, dask, serial
+    from tradespace.pipeline import standin, tasks
 
-    assert old.run_study is run_mod.run_study is pipeline.run_study
-    assert old.closed_form_solve is testing.closed_form_solve
-    assert old.Task is tasks.Task and old.Outcome is tasks.Outcome
-    assert old.RunnerError is tasks.RunnerError and old.JobResult is tasks.JobResult
-    assert old.SerialExecutor is serial.SerialExecutor and old.LocalExecutor is LocalExecutor
-    assert old.make_executor is base.make_executor and old.Executor is base.Executor
-    assert old.study_status is status.study_status and old.plan_text is status.plan_text
-    assert old.code_version is rows.code_version and old.build_row is rows.build_row
-    assert old_dask.DaskExecutor is dask.DaskExecutor
     assert set(pipeline.__all__) == set(pipeline._EXPORTS)
     for name in pipeline.__all__:
         assert getattr(pipeline, name) is not None
-    for spec in ("tradespace.runner:closed_form_solve", "tradespace.testing:closed_form_solve"):
-        fn, loader = tasks.resolve_solver(spec)
-        assert fn is testing.closed_form_solve and loader is not None
+    fn, loader = tasks.resolve_solver("tradespace.pipeline.standin:closed_form_solve")
+    assert fn is standin.closed_form_solve and loader is not None
 
 
 def test_executor_registry():

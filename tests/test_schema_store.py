@@ -19,7 +19,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tradespace import schema as sch
 from tradespace.store import (
     QueryError,
     Store,
@@ -30,6 +29,7 @@ from tradespace.store import (
     rows_to_table,
     write_parquet_atomic,
 )
+from tradespace.store import schema as sch
 
 ROOT = Path(__file__).resolve().parents[1]
 UNIT_SUFFIXES = {"_deg": "deg", "_m": "m", "_km": "km", "_kg": "kg", "_mps": "m/s", "_s": "s",
@@ -43,7 +43,7 @@ NO_SUFFIX_WITH_UNIT = {"load_factor_g"}  # the contract's name for the load fact
 def test_docs_are_generated_from_the_registry():
     committed = (ROOT / "docs" / "database.md").read_text(encoding="utf-8")
     assert committed == sch.database_markdown(), (
-        "docs/database.md is stale: run `python -m tradespace.schema > docs/database.md`")
+        "docs/database.md is stale: run `python -m tradespace.store.schema > docs/database.md`")
 
 
 @pytest.mark.parametrize("columns", [sch.RUNS_COLUMNS, sch.trajectory_columns(12)],

@@ -21,15 +21,15 @@ import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
-from tradespace import schema as sch
 from tradespace.cli import app
 from tradespace.ocp.cache import DICT_KEY, BuildCache
 from tradespace.pipeline.config import JobConfig
 from tradespace.pipeline.jobsolve import solve_job
 from tradespace.pipeline.run import run_study
+from tradespace.pipeline.standin import closed_form_solve
 from tradespace.store import Store
+from tradespace.store import schema as sch
 from tradespace.study import job_key, load_study, loads_study
-from tradespace.testing import closed_form_solve
 
 ROOT = Path(__file__).resolve().parent.parent
 V1 = ROOT / "tests" / "data" / "store_v1"

@@ -9,9 +9,9 @@ import math
 import pytest
 
 from tradespace.pipeline.config import JobConfig
+from tradespace.pipeline.run import run_study
 from tradespace.report.data import load_study_data
 from tradespace.report.sensitivity import VARIANTS, measure_sensitivity, variant_config
-from tradespace.runner import run_study
 from tradespace.study import loads_study
 
 #: Δi = 10° with the reference vehicle peaks near 79 W/cm² unconstrained (max-L/D bands);
@@ -60,8 +60,8 @@ def test_no_nose_resolve_raises_the_savings(tmp_path):
     variant's solve succeeds on the same target, costs less ΔV, saves more, and the
     aero table's L/D for it is the shell's alone, C_L / (C_D − ΔC_D_nose), computed
     here from the baseline's coefficients."""
-    from tradespace.aero import aeroshell_coefficients
-    from tradespace.constants import DEG
+    from tradespace.model.aero import aeroshell_coefficients
+    from tradespace.model.constants import DEG
 
     study = loads_study('name = "sens_nose"\n[mission]\ndelta_i_target_deg = 10.0\n')
     assert run_study(study, tmp_path / "store", executor="serial", progress=False).ok == 1

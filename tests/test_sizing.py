@@ -1,4 +1,4 @@
-"""The sized-mass model (tradespace.sizing, docs/model.md §9) and its coupling to the
+"""The sized-mass model (tradespace.model.sizing, docs/model.md §9) and its coupling to the
 solve: component masses by hand, exact closure, monotonicity, consistency with the
 run's heat load, and no key change for the fixed model."""
 
@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from tradespace import sizing as Z
-from tradespace.parameters import job_params
+from tradespace.model import sizing as Z
 from tradespace.study import job_key
+from tradespace.study.parameters import job_params
 
 # the reference design (Table 2 geometry) with a 1000 kg payload and Q = 20 kJ/cm²
 L, N, RN, PAYLOAD, Q = 4.52, 8, 0.5, 1000.0, 20.0
@@ -42,7 +42,7 @@ def test_component_masses_by_hand():
 
 @pytest.mark.closed_form
 def test_fabric_area_is_the_panels_of_the_aero_model_at_full_extent():
-    from tradespace.aero import aeroshell_panels
+    from tradespace.model.aero import aeroshell_panels
 
     u = [math.radians(70.0)] * N
     area = sum(float(p.area) for p in aeroshell_panels(u, L))
@@ -68,7 +68,7 @@ def test_entry_mass_rises_with_arm_length_and_arm_count():
 def test_fixed_mass_model_changes_no_key():
     base = job_params({"delta_i_target_deg": 5.0})
     assert base["mass_model"] is None and base["payload_mass_kg"] is None
-    from tradespace.parameters import PARAMS
+    from tradespace.study.parameters import PARAMS
 
     assert PARAMS["mass_model"].check("vehicle.mass_model", "fixed") is None
     assert job_key(dict(base, mass_model=None)) == job_key(

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tradespace.constants import DEG, EARTH
+from tradespace.model.constants import DEG, EARTH
 from tradespace.ocp.cache import DICT_KEY, BuildCache
 from tradespace.pipeline.config import JobConfig
 from tradespace.pipeline.jobsolve import (
@@ -26,8 +26,8 @@ from tradespace.pipeline.jobsolve import (
     warm_from_trajectory,
 )
 from tradespace.pipeline.run import run_study
-from tradespace.schema import RESULT_FIELDS
 from tradespace.store import Store
+from tradespace.store.schema import RESULT_FIELDS
 from tradespace.study import load_study, loads_study
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 
 from tradespace.cli import app
 
-CLOSED_FORM = "tradespace.testing:closed_form_solve"
+CLOSED_FORM = "tradespace.pipeline.standin:closed_form_solve"
 runner = CliRunner()
 
 

@@ -20,9 +20,9 @@ import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 import pytest
 
-from tradespace import schema as sch
 from tradespace.store import Store, StoreError, part_name, rows_to_table, write_parquet_atomic
-from tradespace.store_layout import KILL_ENV
+from tradespace.store import schema as sch
+from tradespace.store.layout import KILL_ENV
 
 ROOT = Path(__file__).resolve().parents[1]
 

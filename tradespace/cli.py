@@ -10,8 +10,8 @@ signature into options), a ``typer.Typer`` or a click command.
 
 ``run`` has two hidden options, for tests and solver plugins: ``--solver
 module:function`` (also the environment variable ``TRADESPACE_SOLVER``) replaces
-``tradespace.jobsolve:solve_job`` by any function with its signature, e.g.
-``tradespace.testing:closed_form_solve`` to try the pipeline without CasADi; and
+``tradespace.pipeline.jobsolve:solve_job`` by any function with its signature, e.g.
+``tradespace.pipeline.standin:closed_form_solve`` to try the pipeline without CasADi; and
 ``--kill-margin SECONDS`` sets how far beyond a job's ``max_wall_s`` its worker is
 killed.
 """
@@ -221,7 +221,7 @@ def _load(path: Path, max_jobs: int | None = None, store: Path | None = None):
 
     study = load_study(path, max_jobs=max_jobs or MAX_JOBS)
     if store is not None and study.design is not None:
-        from .design import include_refined
+        from .store.designs import include_refined
 
         study = include_refined(study, store)
     return study
@@ -370,7 +370,7 @@ def refine_cmd(
     round: the designs keep their keys, and run, status and report include them.
     The runs are resumable as with run (Ctrl-C, then tradespace run STUDY.toml).
     """
-    from .design import DEFAULT_OBJECTIVES, RefineError, refine_study
+    from .pipeline.refine import DEFAULT_OBJECTIVES, RefineError, refine_study
     from .pipeline.run import run_study
 
     objs = tuple(c.strip() for c in (objectives or "").split(",") if c.strip()) \
@@ -477,7 +477,7 @@ _DEFAULT_COLUMNS = ("key", "status", "dv_total_mps", "savings_pct", "savings_par
 def _refuse_old_names(**options: str | list[str] | None) -> None:
     """Exit with an input error naming the new name when an option uses a runs column
     name of schema 1 (renamed in schema 2, docs/database.md)."""
-    from .schema import renamed_columns_in
+    from .store.schema import renamed_columns_in
 
     for opt, value in options.items():
         text = ",".join(value) if isinstance(value, list) else value
@@ -564,7 +564,7 @@ def store_check_cmd(study_file: Path = STUDY_ARG, store: Path = STORE_OPT,
     """Read every file of a study: readable, keys unique, trajectory nodes 0..n-1 once
     each, no orphans, nothing left from an interrupted write. Exits 0 when clean, 1 when
     something needs `tradespace store repair`, 3 when the store cannot be read."""
-    from .store_check import check_study
+    from .store.check import check_study
 
     with _errors():
         study = _load(study_file, max_jobs)
@@ -580,7 +580,7 @@ def store_repair_cmd(study_file: Path = STUDY_ARG, store: Path = STORE_OPT,
     """Move unreadable files, and the rows that depend on them, to DIR/NAME/quarantine/
     (with a note each; nothing is deleted); their jobs become pending, so `tradespace
     run` re-runs exactly them."""
-    from .store_check import check_study, repair_study
+    from .store.check import check_study, repair_study
 
     with _errors():
         study = _load(study_file, max_jobs)

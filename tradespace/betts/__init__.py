@@ -9,5 +9,5 @@ command that compares them with the published optima.
 - :mod:`~tradespace.betts.validate`: :func:`~tradespace.betts.validate.run_validation`,
   the table and the CLI command.
 
-(Not to be confused with :mod:`tradespace.validation`, the input checks.)
+(Not to be confused with :mod:`tradespace.model.validation`, the input checks.)
 """

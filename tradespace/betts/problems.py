@@ -1,5 +1,5 @@
 r"""The Betts benchmarks, stated as :class:`~tradespace.ocp.spec.OCPSpec` problems and
-flown through *our* dynamics (:func:`tradespace.dynamics.eom`) with ω = 0.
+flown through *our* dynamics (:func:`tradespace.model.dynamics.eom`) with ω = 0.
 
 Three cases (docs/validation.md §B and §C):
 
@@ -62,13 +62,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import _backend as B
-from ..constants import DEG, Planet
-from ..dynamics import density, eom
+from ..model import backend as B
+from ..model.constants import DEG, Planet
+from ..model.dynamics import density, eom
+from ..model.vehicle import FixedCoefficients
 from ..ocp.reintegrate import Reintegration, reintegrate
 from ..ocp.spec import Bounds, Constraint, OCPSpec
 from ..ocp.transcription import MultipleShooting, RawResult
-from ..vehicle import FixedCoefficients
 from .vehicles import (
     BETTS_PLANE_CHANGE_PLANET,
     BETTS_SHUTTLE_PLANET,

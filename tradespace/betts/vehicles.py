@@ -1,7 +1,7 @@
 r"""The Betts benchmark vehicles and planets: fixed drag polars, ft-slug-s units.
 
 :class:`DragPolar` is the base of fixed lift/drag polars with one control (they
-implement the :class:`~tradespace.vehicle.Vehicle` interface, like the morphing
+implement the :class:`~tradespace.model.vehicle.Vehicle` interface, like the morphing
 aeroshell); :class:`ShuttlePolar` (Betts Example 6.1, docs/validation.md §B) and
 :class:`PlaneChangePolar` (the aeroassisted plane change, docs/validation.md §C)
 are Betts' vehicles in SI, and :data:`BETTS_SHUTTLE_PLANET` /
@@ -21,10 +21,10 @@ import math
 from dataclasses import dataclass
 
 # the aeroshell's input checks, shared so both vehicle families report alike
-from ..aero import _bounds, _components, _nonnegative, _positive
-from ..constants import DEG, Planet
-from ..validation import check_finite
-from ..vehicle import AeroCoefficients
+from ..model.aero import _bounds, _components, _nonnegative, _positive
+from ..model.constants import DEG, Planet
+from ..model.validation import check_finite
+from ..model.vehicle import AeroCoefficients
 
 __all__ = [
     "BETTS_NOSE_RADIUS_M", "BETTS_PLANE_CHANGE_PLANET", "BETTS_SHUTTLE_PLANET", "FT_M",

@@ -21,7 +21,7 @@ from __future__ import annotations
 import dataclasses
 import warnings
 
-from ..constants import EARTH, PARKING_ALT_M, Planet
+from ..model.constants import EARTH, PARKING_ALT_M, Planet
 from . import codegen
 from .skip import skip_entry_spec, vehicle_params
 from .transcription import MultipleShooting

@@ -9,10 +9,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..constants import DEG, INTERFACE_ALT_M, Planet
-from ..dynamics import eom
-from ..orbit import interface_dv
-from ..vehicle import AeroCoefficients, FixedCoefficients
+from ..model.constants import DEG, INTERFACE_ALT_M, Planet
+from ..model.dynamics import eom
+from ..model.orbit import interface_dv
+from ..model.vehicle import AeroCoefficients, FixedCoefficients
 from .skip import Target
 
 

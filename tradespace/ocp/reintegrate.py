@@ -2,8 +2,8 @@
 
 The NLP integrates each interval with fixed-step RK4 inside CasADi; here the same
 piecewise-constant controls are flown through the equations of motion written once
-more from :func:`tradespace.dynamics.eom` (coefficients evaluated once per interval
-and frozen, :class:`~tradespace.vehicle.FixedCoefficients`) by an adaptive
+more from :func:`tradespace.model.dynamics.eom` (coefficients evaluated once per interval
+and frozen, :class:`~tradespace.model.vehicle.FixedCoefficients`) by an adaptive
 integrator at tight tolerances. Two numbers prove the solution obeys the dynamics:
 
 - ``max_defect``: the worst per-interval defect |x_{k+1} − Φ(x_k, u_k)| in scaled
@@ -34,8 +34,8 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ..dynamics import eom
-from ..vehicle import FixedCoefficients
+from ..model.dynamics import eom
+from ..model.vehicle import FixedCoefficients
 
 METHODS = ("cvodes", "dop853")
 

@@ -42,19 +42,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import _backend as B
-from ..constants import DEG, EARTH, INTERFACE_ALT_M, K_SUTTON_GRAVES_PAPER, PARKING_ALT_M, Planet
-from ..dynamics import density, eom
-from ..heating import W_PER_M2_PER_W_PER_CM2, dynamic_pressure, load_factor, sutton_graves
-from ..orbit import cos_inclination, dv_to_circular_squared, state_to_eci
-from ..parameters import MODES as _MODES
-from ..parameters import OBJECTIVES as _OBJECTIVES
-from ..parameters import default
-from ..vehicle import FixedCoefficients
+from ..model import backend as B
+from ..model import reference as REF
+from ..model.constants import (
+    DEG,
+    EARTH,
+    INTERFACE_ALT_M,
+    K_SUTTON_GRAVES_PAPER,
+    PARKING_ALT_M,
+    Planet,
+)
+from ..model.dynamics import density, eom
+from ..model.heating import W_PER_M2_PER_W_PER_CM2, dynamic_pressure, load_factor, sutton_graves
+from ..model.orbit import cos_inclination, dv_to_circular_squared, state_to_eci
+from ..model.vehicle import FixedCoefficients
 from .spec import Bounds, Constraint, OCPSpec
 
-#: control modes of :func:`make_bounds` (the registry's list)
-MODES = _MODES
+#: control modes of :func:`make_bounds`
+MODES = REF.MODES
 
 #: vehicle fields that become NLP parameters when the vehicle has them
 PARAMETRIC_FIELDS = ("mass_kg", "arm_length_m", "nose_radius_m")
@@ -136,13 +141,13 @@ def rate_bounds(vehicle, limits: Limits) -> dict[str, tuple[float, float]]:
     return out
 
 
-OBJECTIVES = _OBJECTIVES  # the registry's list (tradespace.parameters)
+OBJECTIVES = REF.OBJECTIVES
 
 
 def mission_cost_squared(x0, xf, tf, planet: Planet, parking_alt_m: float):
     """Sum of squares of the three mission-budget burns, smooth, for the NLP [m²/s²].
 
-    The burns of :func:`tradespace.orbit.mission_dv_eci` in the branch that a skip
+    The burns of :func:`tradespace.model.orbit.mission_dv_eci` in the branch that a skip
     from a lower parking orbit takes: de-orbit where the entry conic crosses r_p;
     at the exit interface a burn (keeping the flight-path angle) that puts the
     apoapsis at r_p; circularisation there. Closed forms (Vallado §6.3):
@@ -176,7 +181,7 @@ def limit_constraints(
     vehicle, planet: Planet, limits: tuple[str, ...], k_heating: float = K_SUTTON_GRAVES_PAPER,
 ) -> tuple[tuple[Constraint, ...], tuple[Constraint, ...]]:
     """(path, integral) constraints of the named :class:`Limits`, written with the
-    functions of :mod:`tradespace.heating` (docs/model.md §7): Sutton–Graves heat rate
+    functions of :mod:`tradespace.model.heating` (docs/model.md §7): Sutton–Graves heat rate
     [W/cm²] and its integral [kJ/cm²], dynamic pressure [kPa], load factor [g]."""
     pnames = vehicle_params(vehicle)
     nctl = len(vehicle.control_names)
@@ -222,7 +227,7 @@ def skip_entry_spec(
     k_heating: float = K_SUTTON_GRAVES_PAPER, objective: str = "interface",
     parking_alt_m: float = PARKING_ALT_M,
 ) -> OCPSpec:
-    """Problem (28) for ``vehicle`` (any :class:`~tradespace.vehicle.Vehicle`).
+    """Problem (28) for ``vehicle`` (any :class:`~tradespace.model.vehicle.Vehicle`).
 
     ``limits`` names which optional limit constraints exist in the NLP (their values
     are bounds given at solve time): any of ``Limits`` field names.
@@ -298,11 +303,11 @@ class ControlBands:
     """Half-widths of the max-L/D bands (paper §III.F.3: arms near the max-L/D
     shape, α close to 9°, bank near 90°). Each band is intersected with the box."""
 
-    arm_deg: float = default("arm_band_deg")
-    alpha_center_deg: float = 9.0
-    alpha_deg: float = default("alpha_band_deg")
-    bank_center_deg: float = 90.0
-    bank_deg: float = default("bank_band_deg")
+    arm_deg: float = REF.ARM_BAND_DEG
+    alpha_center_deg: float = REF.ALPHA_CENTER_DEG
+    alpha_deg: float = REF.ALPHA_BAND_DEG
+    bank_center_deg: float = REF.BANK_CENTER_DEG
+    bank_deg: float = REF.BANK_BAND_DEG
 
 
 @dataclass(frozen=True)
@@ -344,7 +349,7 @@ def max_ld_arm_centers_deg(n_arms: int, lo=18.0, hi=70.0) -> np.ndarray:
 
 
 def make_bounds(
-    vehicle, n_intervals: int, target: Target, mode: str = default("mode"),
+    vehicle, n_intervals: int, target: Target, mode: str = REF.MODE,
     mid_band_km: tuple[float, float] | None = None, bands: ControlBands = ControlBands(),
     boxes: SkipBoxes = SkipBoxes(), planet: Planet = EARTH, limits: Limits = Limits(),
 ) -> Bounds:

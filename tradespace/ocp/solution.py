@@ -12,10 +12,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..constants import DEG, INTERFACE_ALT_M, K_SUTTON_GRAVES_PAPER, Planet
-from ..dynamics import aero_forces, density
-from ..heating import dynamic_pressure, load_factor, sutton_graves, trajectory_metrics
-from ..orbit import interface_dv, mission_dv, plane_change_dv
+from ..model.constants import DEG, INTERFACE_ALT_M, K_SUTTON_GRAVES_PAPER, Planet
+from ..model.dynamics import aero_forces, density
+from ..model.heating import dynamic_pressure, load_factor, sutton_graves, trajectory_metrics
+from ..model.orbit import interface_dv, mission_dv, plane_change_dv
 from .reintegrate import Reintegration, reintegrate
 from .skip import STATE_SCALE, Target
 from .transcription import MultipleShooting, RawResult

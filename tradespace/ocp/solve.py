@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..constants import EARTH, PARKING_ALT_M, Planet
-from ..parameters import default
+from ..model import reference as REF
+from ..model.constants import EARTH, PARKING_ALT_M, Planet
 from .cache import BuildCache, as_build_cache, vehicle_key
 from .skip import ControlBands, Limits, SkipBoxes, Target, make_bounds, vehicle_params
 from .solution import SkipSolution, WarmStart
@@ -22,11 +22,11 @@ from .strategy import SolveJob, solve_problem
 class SolveOptions:
     """Discretisation, IPOPT limits and strategy switches of a SkipEntrySolver."""
 
-    n_intervals: int = default("n_intervals")
+    n_intervals: int = REF.N_INTERVALS
     substeps: int = 1
     multistart: int = 1  # number of simulated guesses to try on a cold solve
-    max_iter: int = default("max_iter")
-    max_wall_s: float | None = default("max_wall_s")
+    max_iter: int = REF.MAX_ITER
+    max_wall_s: float | None = REF.MAX_WALL_S
     warm_duals: bool = False
     smoothing: float = 1e-6
     reintegrate: bool = True
@@ -36,7 +36,7 @@ class SolveOptions:
     #: free mode: also start from the rigid optimum and keep the best (None: only with
     #: the total-ΔV objective "interface_sum", where free ≤ min(rigid, banded) is checked)
     seed_free_from_rigid: bool | None = None
-    objective: str = default("objective")  # one of parameters.OBJECTIVES
+    objective: str = REF.OBJECTIVE  # one of reference.OBJECTIVES
     #: start cold solves, too, with the warm-start IPOPT set-up (zero multipliers), so a
     #: process builds one IPOPT instance; a failure is retried with the cold set-up
     one_solver: bool = False
@@ -68,7 +68,7 @@ class SkipEntrySolver:
                            boxes, self.planet, self.limits)
 
     def solve(
-        self, target: Target, *, vehicle=None, mode: str = default("mode"),
+        self, target: Target, *, vehicle=None, mode: str = REF.MODE,
         mid_band_km: tuple[float, float] | None = None, bands: ControlBands = ControlBands(),
         boxes: SkipBoxes = SkipBoxes(), warm: WarmStart | SkipSolution | dict | None = None,
         multistart: int | None = None,
@@ -90,10 +90,10 @@ class SkipEntrySolver:
 
 
 def solve_skip(target_deg: float, kind: str = "delta_i", vehicle=None, planet: Planet = EARTH,
-               mode: str = default("mode"), options: SolveOptions | None = None,
+               mode: str = REF.MODE, options: SolveOptions | None = None,
                **kw) -> SkipSolution:
     """One-call convenience: build (cached) and solve problem (28) for one target."""
-    from ..aero import MorphingAeroshell
+    from ..model.aero import MorphingAeroshell
 
     vehicle = MorphingAeroshell() if vehicle is None else vehicle
     solver = SkipEntrySolver(vehicle, planet, options)

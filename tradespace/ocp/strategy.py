@@ -33,8 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..constants import DEG, Planet
-from ..orbit import interface_dv
+from ..model.constants import DEG, Planet
+from ..model.orbit import interface_dv
 from .guesses import Guess, fallback_guess, pick_guesses, simulate_guesses
 from .skip import ControlBands, SkipBoxes, Target
 from .solution import SkipSolution, WarmStart, better, failure_message, no_iterate, post_process

@@ -50,7 +50,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..parameters import default
+from ..model import reference as REF
 from . import codegen
 from .spec import Bounds, OCPSpec
 
@@ -58,7 +58,7 @@ IPOPT_DEFAULTS = {
     "ipopt.tol": 1e-8,
     "ipopt.acceptable_tol": 1e-5,
     "ipopt.acceptable_iter": 10,
-    "ipopt.max_iter": default("max_iter"),
+    "ipopt.max_iter": REF.MAX_ITER,
     "ipopt.print_level": 0,
     "ipopt.sb": "yes",
     "ipopt.nlp_scaling_method": "none",

@@ -1,9 +1,9 @@
 """A job's typed configuration, built once from its canonical parameters.
 
 :class:`JobConfig` maps the flat parameters of a study job (the registry of
-:mod:`tradespace.parameters`) onto the objects of the optimal-control layer: the
+:mod:`tradespace.study.parameters`) onto the objects of the optimal-control layer: the
 vehicle, the target, the solve mode and its bands and boxes, the design limits and the
-solver options. It is what the pipeline's solver adapter (:func:`tradespace.jobsolve.solve_job`)
+solver options. It is what the pipeline's solver adapter (:func:`tradespace.pipeline.jobsolve.solve_job`)
 and the report's sensitivity re-solves both use, so a re-solve of a stored job is the
 same problem as the one that produced the row.
 
@@ -17,12 +17,18 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from ..aero import MorphingAeroshell
-from ..constants import CP_MAX_NEWTONIAN, K_SUTTON_GRAVES_PAPER
-from ..heating import SUTTON_GRAVES_K
+from ..model.aero import MorphingAeroshell
+from ..model.constants import CP_MAX_NEWTONIAN, K_SUTTON_GRAVES_PAPER
+from ..model.heating import SUTTON_GRAVES_K
+from ..model.sizing import (
+    DEFAULT_COEFFICIENTS,
+    MASS_TOL,
+    MassBreakdown,
+    SizingCoefficients,
+    size_vehicle,
+)
 from ..ocp import ControlBands, Limits, SkipBoxes, SolveOptions, Target
-from ..parameters import PARAMS
-from ..sizing import DEFAULT_COEFFICIENTS, MASS_TOL, MassBreakdown, SizingCoefficients, size_vehicle
+from ..study.parameters import PARAMS
 
 #: A multistart job tries this many simulated initial guesses on a cold start.
 MULTISTART_GUESSES = 3
@@ -145,7 +151,7 @@ class JobConfig:
     boxes: SkipBoxes
     limits: Limits
     options: SolveOptions
-    #: "fixed" (the vehicle's mass_kg is the entry mass) or "sized" (tradespace.sizing)
+    #: "fixed" (the vehicle's mass_kg is the entry mass) or "sized" (tradespace.model.sizing)
     mass_model: str = "fixed"
     payload_mass_kg: float | None = None
     sizing: SizingCoefficients = DEFAULT_COEFFICIENTS
@@ -191,10 +197,10 @@ class JobConfig:
         SkipSolution or its dict form, or None for a cold start).
 
         With ``mass_model = "sized"`` the entry mass follows from the design and the
-        run's own heat load (:mod:`tradespace.sizing`): solve with the mass sized for
+        run's own heat load (:mod:`tradespace.model.sizing`): solve with the mass sized for
         no heat load, size the nose for the heat load found, re-solve (warm-started;
         mass is an NLP parameter) until the entry mass changes by at most
-        :data:`~tradespace.sizing.MASS_TOL` (0.1 %). The solution carries the breakdown
+        :data:`~tradespace.model.sizing.MASS_TOL` (0.1 %). The solution carries the breakdown
         (``sol.sizing``) sized for its own heat load, whose sum differs from the mass
         it was flown with by at most that tolerance; ``iterations`` and ``solve_s`` are
         summed over the solves."""

@@ -3,15 +3,15 @@
 This is where the pipeline (study, runner, store) meets the optimal-control layer: a
 job's canonical parameters become a :class:`~tradespace.pipeline.config.JobConfig`,
 and the solution (physical arrays and metrics, :class:`~tradespace.ocp.SkipSolution`)
-is mapped here onto the columns of the results database (:mod:`tradespace.schema`).
+is mapped here onto the columns of the results database (:mod:`tradespace.store.schema`).
 It never raises for solver trouble: a failed solve comes back as ``status = "failed"``
 with the reason and the best iterate (which the row builder moves to the
-``best_iterate_*`` diagnostics, :func:`tradespace.schema.failed_row_results`). A null
+``best_iterate_*`` diagnostics, :func:`tradespace.store.schema.failed_row_results`). A null
 result comes with its reason (``null_reasons``, recorded in the ``null_reason``
 column), and each result carries the solver options and library versions it was
 computed with (``solver_options_json``, ``versions_json``).
 
-The runner finds the solver as ``tradespace.jobsolve:solve_job`` (the default of
+The runner finds the solver as ``tradespace.pipeline.jobsolve:solve_job`` (the default of
 ``--solver``) and its companion :func:`warm_from_trajectory` in the same module.
 """
 
@@ -23,11 +23,11 @@ import time
 
 import numpy as np
 
-from ..constants import DEG, EARTH, INTERFACE_ALT_M
+from ..model.constants import DEG, EARTH, INTERFACE_ALT_M
+from ..model.orbit import mission_dv
 from ..ocp.cache import DEFAULT_CACHE, DICT_KEY, BuildCache
 from ..ocp.skip import STATE_SCALE
-from ..orbit import mission_dv
-from ..schema import RESULT_FIELDS
+from ..store.schema import RESULT_FIELDS
 from .config import JobConfig
 from .rows import versions_json
 from .tasks import JobResult

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ..constants import INTERFACE_ALT_M
+from ..model.constants import INTERFACE_ALT_M
 from ..study import Job, Study, canonical_json
 from .tasks import Outcome
 
@@ -116,7 +116,7 @@ def build_row(study: Study, job: Job | str, outcome: Outcome, *, attempts: int =
     ``job`` is the :class:`~tradespace.study.Job` (or its key, looked up in the study);
     ``warm_distance`` the normalised L1 distance to the warm-start source (None: cold).
     """
-    from ..schema import RESULT_FIELDS, RUNS_COLUMNS
+    from ..store.schema import RESULT_FIELDS, RUNS_COLUMNS
 
     if isinstance(job, str):
         job = study.by_key[job]
@@ -183,7 +183,7 @@ def finish_results(row: dict, reasons: dict | None = None) -> dict:
     """The failed-row rule and the null reasons (in place): a failed row's results go
     to the ``best_iterate_*`` diagnostics and are nulled; ``null_reason`` says why each
     null result is null (``reasons``: column → reason, from the solver)."""
-    from ..schema import failed_row_results, null_reason
+    from ..store.schema import failed_row_results, null_reason
 
     failed_row_results(row)
     row["null_reason"] = null_reason(row, reasons)

@@ -92,7 +92,7 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
     n_workers : workers of the local / dask executor (default: all cores; never more
         than jobs).
     retry_failed : also re-run keys whose stored row failed (old rows go to history/).
-    solver : solve function or "module:function" (default: tradespace.jobsolve.solve_job).
+    solver : solve function or "module:function" (default: tradespace.pipeline.jobsolve.solve_job).
     kill_margin_s : hard-kill margin over each job's max_wall_s (default
         :func:`kill_margin`).
     executor_options : keywords for the executor made by name (e.g. the dask
@@ -102,8 +102,8 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
     summary says what is pending. Raises :class:`~tradespace.pipeline.tasks.RunnerError`
     or :class:`tradespace.store.StoreError` for problems that stop the whole run.
     """
-    from ..design import include_refined
     from ..store import Store
+    from ..store.designs import include_refined
 
     store = store if isinstance(store, Store) else Store(store)
     store.check_writable_root()

@@ -74,8 +74,8 @@ def timing_estimate(store, study: Study, n_to_run: int, n_workers: int | None = 
     (median wall time per job), or None if the store holds no timings."""
     import math
 
-    from ..pipeline.executors.local import default_workers
     from ..store import Store
+    from .executors.local import default_workers
 
     store = store if isinstance(store, Store) else Store(store)
     t = store.read_runs_table(study.name, ["wall_s"]).column("wall_s").drop_null()

@@ -4,7 +4,7 @@
 failures: every exception becomes an :class:`Outcome`. Each worker keeps one solver
 ``cache`` dict across its jobs (CasADi objects never cross processes or threads).
 
-The solver is ``tradespace.jobsolve:solve_job`` (see that module's contract), or any
+The solver is ``tradespace.pipeline.jobsolve:solve_job`` (see that module's contract), or any
 function with the same signature given as ``"module:function"`` (``--solver`` or the
 environment variable ``TRADESPACE_SOLVER``; for tests and plugins). It returns a
 :class:`JobResult`, or the equivalent dict ``{"run": {...}, "trajectory": ...,
@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-DEFAULT_SOLVER = "tradespace.jobsolve:solve_job"
+DEFAULT_SOLVER = "tradespace.pipeline.jobsolve:solve_job"
 #: Environment variable naming an alternative solver "module:function" (tests, plugins).
 SOLVER_ENV = "TRADESPACE_SOLVER"
 
@@ -46,7 +46,7 @@ class JobResult:
     """What a solver returns for one job.
 
     run : the runs-row fields (``status``, ``solver_status``, ``message``,
-        ``iterations``, the result fields of :mod:`tradespace.schema`, …).
+        ``iterations``, the result fields of :mod:`tradespace.store.schema`, …).
     trajectory : column name → per-node values, or None.
     warm : the solver's warm-start data for a neighbouring job, or None.
     """

@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..constants import EARTH
-from ..parameters import PARAMS
-from ..schema import RENAMES
+from ..model.constants import EARTH
 from ..store import Store
+from ..store.schema import RENAMES
 from ..study import Study
+from ..study.parameters import PARAMS
 from . import effects as E
 from . import figures as F
 from . import indices as IX

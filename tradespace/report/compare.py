@@ -24,9 +24,9 @@ import numpy as np
 import pandas as pd
 import typer
 
-from ..parameters import PARAMS, canon_float
 from ..store import Store
 from ..study import Job, Study
+from ..study.parameters import PARAMS, canon_float
 from . import tables as T
 from .data import AXIS_LABELS, ReportError, fmt_value
 from .document import Bullets, Figure, Heading, Para, Table, to_html, to_markdown

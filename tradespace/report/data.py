@@ -163,7 +163,7 @@ def load_study_data(study: Study, store: Store | str) -> StudyData:
     Raises :class:`ReportError` when the store holds no successful run of the study's
     grid (nothing stored, all failed, or only rows of another model version).
     """
-    from ..design import include_refined
+    from ..store.designs import include_refined
 
     store = store if isinstance(store, Store) else Store(store)
     study = include_refined(study, store)   # the designs `tradespace refine` added

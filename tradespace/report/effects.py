@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from ..parameters import PARAMS
+from ..study.parameters import PARAMS
 from .data import StudyData, fmt_value, plain_strings
 from .style import FULL_WIDTH_IN, case_color, plt
 

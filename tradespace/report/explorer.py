@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..parameters import PARAMS
+from ..study.parameters import PARAMS
 
 EXPLORER_FILE = "explorer.html"
 

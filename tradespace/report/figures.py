@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pandas as pd
 
-from ..aero import ALPHA_BOUNDS_RAD, side_arm_indices
-from ..constants import DEG, INTERFACE_ALT_M
+from ..model.aero import ALPHA_BOUNDS_RAD, side_arm_indices
+from ..model.constants import DEG, INTERFACE_ALT_M
 from .data import StudyData
 from .paper import PAPER_POINTS, paper_point_for
 from .pareto import DV, PARETO_COSTS, non_dominated

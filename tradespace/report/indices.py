@@ -32,7 +32,7 @@ per parameter; Matérn rather than RBF because optimal-control results have kink
 a constraint becomes active) plus a white-noise term (IPOPT's tolerance and occasional
 neighbouring local optima make results slightly noisy), on inputs normalised to [0, 1]
 and outputs standardised. The hyperparameters are fitted on at most
-:data:`tradespace.surrogate.MAX_FIT_ROWS` runs (a seeded subset: the fit is O(k³) per likelihood evaluation),
+:data:`tradespace.study.surrogate.MAX_FIT_ROWS` runs (a seeded subset: the fit is O(k³) per likelihood evaluation),
 then the GP is conditioned on all runs with them.
 
 * S1, ST: the indices of the GP posterior mean, from a Saltelli design of
@@ -77,8 +77,8 @@ import numpy as np
 import pandas as pd
 from scipy.stats import qmc, sobol_indices
 
-from ..parameters import PARAMS
-from ..surrogate import GaussianProcess, one_blas_thread
+from ..study.parameters import PARAMS
+from ..study.surrogate import GaussianProcess, one_blas_thread
 from .effects import KEY_RESULTS, axis_label
 from .style import FULL_WIDTH_IN, plt
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from ..constants import PARKING_ALT_M
-from ..parameters import default
+from ..model.constants import PARKING_ALT_M
+from ..study.parameters import default
 
 #: Table 3 columns of the runs table, in the paper's order.
 TABLE3_COLUMNS = ("peak_dynamic_pressure_kpa", "peak_load_factor_g", "peak_heat_rate_w_cm2", "heat_load_kj_cm2", "duration_s")

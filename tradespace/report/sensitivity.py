@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from ..constants import DEG, K_SUTTON_GRAVES_1971, K_SUTTON_GRAVES_PAPER
+from ..model.constants import DEG, K_SUTTON_GRAVES_1971, K_SUTTON_GRAVES_PAPER
 from .data import StudyData
 from .paper import paper_point_for
 
@@ -85,7 +85,7 @@ def variant_config(params: dict, variant: Variant):
 def aero_reference(variants=VARIANTS, n_arms: int = 8) -> pd.DataFrame:
     """S, C_D, C_L, L/D and the force areas S·C_D, S·√(C_L²+C_D²) of the max-L/D shape
     (side arms 70°, others 18°) at α = 9° and 10°, for each vehicle variant."""
-    from ..aero import aeroshell_coefficients, max_lift_to_drag_deflections
+    from ..model.aero import aeroshell_coefficients, max_lift_to_drag_deflections
     from ..pipeline.config import vehicle_from_params
 
     rows = []

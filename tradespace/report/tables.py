@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..constants import EARTH
+from ..model.constants import EARTH
 from .paper import PAPER_POINTS, TABLE3_COLUMNS, PaperPoint, paper_point_for
 
 

@@ -1,5 +1,5 @@
 """Closed-form stand-in that fails like IPOPT at one point and raises at another."""
-from tradespace.testing import closed_form_solve as _cf
+from tradespace.pipeline.standin import closed_form_solve as _cf
 
 
 def solve(params, warm=None, *, cache=None):

@@ -6,7 +6,7 @@ or CasADi symbols) to wind-axis force coefficients and the reference area they a
 normalised by. Bank angle σ is not a vehicle control: it is common to every lifting
 vehicle and enters the equations of motion directly (paper eqs. (12)-(13)).
 
-Implementations: :class:`tradespace.aero.MorphingAeroshell` (the paper's N-arm
+Implementations: :class:`tradespace.model.aero.MorphingAeroshell` (the paper's N-arm
 shell) and :class:`tradespace.betts.vehicles.DragPolar` family (fixed lift/drag polars for the
 Betts benchmarks).
 """

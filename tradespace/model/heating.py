@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy import integrate, interpolate
 
-from . import _backend as B
+from . import backend as B
 from .constants import EARTH, K_SUTTON_GRAVES_1971, K_SUTTON_GRAVES_PAPER
 
 W_PER_M2_PER_W_PER_CM2 = 1.0e4
@@ -202,7 +202,7 @@ def trajectory_metrics(
     v : array [m/s]
         Earth-relative speed at each sample.
     forces : sequence (L, D, Y, ...) of arrays [N]
-        Lift, drag and side force at each sample (a :class:`tradespace.dynamics.Forces`
+        Lift, drag and side force at each sample (a :class:`tradespace.model.dynamics.Forces`
         works: extra fields are ignored).
     mass : float [kg]
     nose_radius : float [m]

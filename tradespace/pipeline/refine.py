@@ -8,7 +8,7 @@ The rule (expected hypervolume improvement with a Kriging-believer batch):
 1. Objectives (minimised) are scaled to [0, 1] by their range over the solved designs;
    the hypervolume reference point is 1.1 in each (10 % beyond the worst solved value).
 2. One Gaussian process per objective (the surrogate of
-   :class:`tradespace.surrogate.GaussianProcess`: anisotropic Matérn 5/2 plus white
+   :class:`tradespace.study.surrogate.GaussianProcess`: anisotropic Matérn 5/2 plus white
    noise, hyperparameters by maximum marginal likelihood).
 3. Candidates (:func:`default_candidates`): ``max(1024, 128·d)`` scrambled Sobol
    points (seeded), a quarter of them again moved onto a face of the box, and the
@@ -35,11 +35,15 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Iterable, Mapping
+from typing import Any
 
 import numpy as np
 from scipy.stats import norm, qmc
 
-from .surrogate import GaussianProcess, one_blas_thread
+from ..store import Store
+from ..store.designs import include_refined, read_refined, refine_origin, write_refined
+from ..study.design import from_unit
+from ..study.surrogate import GaussianProcess, one_blas_thread
 
 #: Hypervolume reference point in objectives scaled to [0, 1] by the solved range.
 REF_SCALED = 1.1
@@ -277,3 +281,73 @@ def _maximin(C: np.ndarray, X: np.ndarray, n: int) -> np.ndarray:
         dist = np.minimum(dist, np.linalg.norm(C - C[i], axis=1))
         dist[i] = -np.inf
     return np.array(out)
+
+
+# ---------------------------------------------------------------- the refine command
+
+#: Objectives ``tradespace refine`` minimises by default (runs columns).
+DEFAULT_OBJECTIVES = ("dv_total_mps", "peak_heat_rate_w_cm2")
+
+
+class RefineError(ValueError):
+    """``tradespace refine`` cannot propose designs (no design, nothing solved, …)."""
+
+
+def refine_study(study, store, n: int, objectives=DEFAULT_OBJECTIVES, *,
+                 rule=None) -> tuple[Any, str | None, int]:
+    """Add ``n`` designs to a sampled study: read its ok rows, scale their sampled
+    parameters to [0, 1], ask the refinement rule (:func:`tradespace.pipeline.refine.propose`)
+    for ``n`` points and store them as the next round (``designs/refine-NNNN.json``).
+
+    With grid axes crossed with the designs, a design's objectives are the means over
+    its ok grid points. Returns (the study with the new designs, the round's file,
+    the number of designs added: ``n`` unless some proposals fell on designs the study
+    already has, e.g. when only integer parameters are sampled).
+    """
+    import datetime as _dt
+
+    store = store if isinstance(store, Store) else Store(store)
+    study = include_refined(study, store)
+    if study.design is None:
+        raise RefineError(f"{study.source}: study {study.name} has no [design] section: "
+                          "refine adds sampled designs (give [design] with kind, n and "
+                          "[design.bounds])")
+    d = study.design
+    runs = store.read_runs(study.name) if store.study_dir(study.name).exists() else None
+    if runs is None or not len(runs):
+        raise RefineError(f"no results of study {study.name} in {store.root}: run "
+                          f"`tradespace run {study.source}` first")
+    missing = [c for c in (*objectives, *d.names) if c not in runs.columns]
+    if missing:
+        raise RefineError(f"unknown objective column(s) {missing}; e.g. "
+                          f"{', '.join(DEFAULT_OBJECTIVES)}")
+    keys = set(study.iter_keys())
+    ok = runs[(runs.status == "ok") & runs.key.isin(keys)]
+    ok = ok.dropna(subset=list(objectives))
+    if not len(ok):
+        raise RefineError(f"study {study.name} has no successful run with "
+                          f"{', '.join(objectives)} in {store.root}")
+    per_design = ok.groupby(list(d.names), sort=True)[list(objectives)].mean().reset_index()
+    X = np.column_stack([(per_design[c].to_numpy(float) - lo) / (hi - lo)
+                         for c, (lo, hi) in zip(d.names, d.bounds, strict=True)])
+    Y = per_design[list(objectives)].to_numpy(float)
+    rule = propose if rule is None else rule
+    round_ = 1 + max((int(r["round"]) for r in read_refined(store, study.name)), default=0)
+    U = np.asarray(rule(X, Y, n, integer_dims=d.integer_dims(), seed=d.seed + round_),
+                   dtype=float).reshape(-1, len(d.names))
+    have = set(d.values)
+    rows = []
+    for u in U:
+        t = tuple(from_unit(nm, x, lo, hi) for nm, x, (lo, hi) in zip(d.names, u, d.bounds,
+                                                                      strict=True))
+        if t not in have:
+            have.add(t)
+            rows.append(t)
+    if not rows:
+        return study, None, 0
+    record = dict(round=round_, study=study.name, parameters=list(d.names),
+                  designs=[list(r) for r in rows], objectives=list(objectives),
+                  n_requested=n, n_solved_designs=len(per_design),
+                  created_at=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"))
+    path = write_refined(store, study.name, record)
+    return study.with_designs(rows, refine_origin(round_)), path, len(rows)

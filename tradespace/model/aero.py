@@ -26,7 +26,7 @@ force downstream (drag-like), C_N > 0 is toward +z, which is where positive α
 puts the lift (the flow then moves toward +z and hits the −z side of the shell).
 
 Everything here is written in component arithmetic through
-:mod:`tradespace._backend`, so the same function accepts floats, numpy arrays
+:mod:`tradespace.model.backend`, so the same function accepts floats, numpy arrays
 (vectorised over samples) and CasADi SX/MX scalars.
 
 References
@@ -48,9 +48,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import _backend as B
+from . import backend as B
+from . import reference as REF
 from .constants import CP_MAX_NEWTONIAN, DEG
-from .parameters import default
 from .validation import InputError, check_choice, check_finite, check_int, check_range
 from .vehicle import AeroCoefficients
 
@@ -78,8 +78,8 @@ __all__ = [
 ]
 
 #: Paper defaults (Table 2) [m], from the study-parameter registry.
-ARM_LENGTH_M = default("arm_length_m")
-NOSE_RADIUS_M = default("nose_radius_m")
+ARM_LENGTH_M = REF.ARM_LENGTH_M
+NOSE_RADIUS_M = REF.NOSE_RADIUS_M
 
 #: Limits on arm deflections accepted by the model (not the OCP box): (0°, 90°].
 #: At 0 an arm lies on the axis and its panels have no frontal area; beyond 90° the
@@ -540,7 +540,7 @@ def _components(controls, n: int, who: str):
 
 @dataclass(frozen=True)
 class MorphingAeroshell:
-    r"""The paper's N-arm shape-morphing aeroshell as a :class:`~tradespace.vehicle.Vehicle`.
+    r"""The paper's N-arm shape-morphing aeroshell as a :class:`~tradespace.model.vehicle.Vehicle`.
 
     Controls are (u_1, ..., u_N, α) [rad]; :meth:`coefficients` evaluates
     :func:`aeroshell_coefficients`. Defaults are the paper's Table 2.
@@ -569,10 +569,10 @@ class MorphingAeroshell:
         deflections in (0°, 90°], see :func:`check_deflections`).
     """
 
-    n_arms: int = default("n_arms")
+    n_arms: int = REF.N_ARMS
     arm_length_m: float = ARM_LENGTH_M
     nose_radius_m: float = NOSE_RADIUS_M
-    mass_kg: float = default("mass_kg")
+    mass_kg: float = REF.MASS_KG
     cp_max: float = CP_MAX_NEWTONIAN
     pressure_rule: str = "newtonian"
     nose: bool = True

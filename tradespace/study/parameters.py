@@ -4,13 +4,13 @@ description and whether it enters the job key.
 Everything else is generated from or checked against :data:`PARAMS`:
 
 - study parsing, grid expansion and job keys (:mod:`tradespace.study`);
-- the parameter and effort columns of the ``runs`` table (:mod:`tradespace.schema`);
+- the parameter and effort columns of the ``runs`` table (:mod:`tradespace.store.schema`);
 - the typed job configuration that the solver adapter and the sensitivity re-solves
   build from a job's parameters (:mod:`tradespace.pipeline.config`);
 - the defaults of the model dataclasses (the reference vehicle of
-  :class:`~tradespace.aero.MorphingAeroshell`, :class:`~tradespace.ocp.ControlBands`,
+  :class:`~tradespace.model.aero.MorphingAeroshell`, :class:`~tradespace.ocp.ControlBands`,
   :class:`~tradespace.ocp.SolveOptions`): they read :func:`default`;
-- ``docs/studies.md``, the study-file reference (``python -m tradespace.parameters >
+- ``docs/studies.md``, the study-file reference (``python -m tradespace.study.parameters >
   docs/studies.md``; a test checks the committed file equals :func:`studies_markdown`).
 
 Adding a parameter means adding one :class:`Param` here (and using it where the solver
@@ -28,24 +28,26 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from .constants import INTERFACE_ALT_M, PARKING_ALT_M
-from .validation import InputError, check_choice, check_int, check_range
+from ..model import reference as REF
+from ..model.aero import PRESSURE_RULES
+from ..model.constants import CP_MAX_NEWTONIAN, INTERFACE_ALT_M, PARKING_ALT_M
+from ..model.heating import SUTTON_GRAVES_K
+from ..model.validation import InputError, check_choice, check_int, check_range
 
-#: Solve modes: controls banded around the max-L/D shape, the whole control box, or the
-#: arms fixed at the max-L/D shape (a rigid shell) with α and σ in the whole box.
-MODES = ("max_ld", "free", "rigid")
+#: Solve modes (the model's: tradespace.model.reference).
+MODES = REF.MODES
 #: Costs the optimal-control problem can minimise (docs/model.md §6).
-OBJECTIVES = ("interface", "interface_sum", "mission")
+OBJECTIVES = REF.OBJECTIVES
 #: Largest arm count a study may use (and so of arm columns in the trajectories table).
 MAX_ARMS = 24
 #: Sections of a study file that hold fixed parameter values.
 SECTIONS = ("vehicle", "mission", "solver")
 #: Parameters of which a study sets exactly one.
 TARGETS = ("delta_i_target_deg", "heading_target_deg")
-#: Pressure rules of the Newtonian panels (keys of ``tradespace.aero.PRESSURE_RULES``).
-PRESSURE_RULE_CHOICES = ("newtonian", "paper_literal")
-#: Named Sutton–Graves constants (keys of ``tradespace.heating.SUTTON_GRAVES_K``).
-HEATING_CONSTANT_CHOICES = ("paper", "sutton_graves_1971")
+#: Pressure rules of the Newtonian panels (the keys of the model's PRESSURE_RULES).
+PRESSURE_RULE_CHOICES = tuple(PRESSURE_RULES)
+#: Named Sutton–Graves constants (the keys of the model's SUTTON_GRAVES_K).
+HEATING_CONSTANT_CHOICES = tuple(SUTTON_GRAVES_K)
 #: Midpoint band limits [km]: the band must lie between these altitudes.
 BAND_LIMITS_KM = (20.0, INTERFACE_ALT_M / 1e3)
 
@@ -232,7 +234,7 @@ def _limit(name, unit, hi, what) -> Param:
 
 #: Every study parameter, in canonical order (the order of grid axes and job parameters).
 PARAMS: dict[str, Param] = {p.name: p for p in (
-    Param("mode", "mission", "choice", "", "max_ld", f"one of {list(MODES)}",
+    Param("mode", "mission", "choice", "", REF.MODE, f"one of {list(MODES)}",
           "Solve mode: `max_ld` (controls held in bands around the max-L/D shape), "
           "`free` (full control box) or `rigid` (arms fixed at the max-L/D shape for the "
           "whole skip, α and σ in the full box).", choices=MODES),
@@ -241,12 +243,12 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
     _float("heading_target_deg", "mission", "deg", None, 0, 90, "Target final heading "
            "ψ(t_f), 0 = east, positive toward north (null when the job targets Δi); the "
            "entry heads east, so the skip turns north by this angle.", lo_open=True),
-    Param("n_arms", "vehicle", "int", "", 8, f"an integer in [3, {MAX_ARMS}]",
+    Param("n_arms", "vehicle", "int", "", REF.N_ARMS, f"an integer in [3, {MAX_ARMS}]",
           "Number of aeroshell arms N.", lo=3, hi=MAX_ARMS),
-    _float("arm_length_m", "vehicle", "m", 4.52, 0.5, 20, "Arm length L.", lo_open=True),
-    _float("nose_radius_m", "vehicle", "m", 0.5, 0.05, 3, "Nose (stagnation-point) radius "
+    _float("arm_length_m", "vehicle", "m", REF.ARM_LENGTH_M, 0.5, 20, "Arm length L.", lo_open=True),
+    _float("nose_radius_m", "vehicle", "m", REF.NOSE_RADIUS_M, 0.05, 3, "Nose (stagnation-point) radius "
            "r_n."),
-    _float("mass_kg", "vehicle", "kg", 1250.0, 10, 1e5, "Vehicle mass m (the entry mass; "
+    _float("mass_kg", "vehicle", "kg", REF.MASS_KG, 10, 1e5, "Vehicle mass m (the entry mass; "
            "ignored with `mass_model = \"sized\"`).", lo_open=True),
     Param("mass_model", "vehicle", "choice", "", None, 'one of ["fixed", "sized"]; "fixed" '
           "is stored as null", "How the entry mass is set: `fixed` (unset): `mass_kg`; "
@@ -266,7 +268,7 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
     _float("parking_alt_km", "mission", "km", PARKING_ALT_M / 1e3, INTERFACE_ALT_M / 1e3, 40000,
            "Circular parking-orbit altitude of the mission budget and of the parking-orbit "
            "plane-change baseline.", lo_open=True),
-    Param("objective", "mission", "choice", "", "interface", f"one of {list(OBJECTIVES)}",
+    Param("objective", "mission", "choice", "", REF.OBJECTIVE, f"one of {list(OBJECTIVES)}",
           "Cost minimised: `interface` = ΔV_deorbit² + ΔV_recirc² at the 130 km interface "
           "(paper problem 28); `interface_sum` = ΔV_deorbit + ΔV_recirc; `mission` = sum of "
           "squares of the mission budget's burns from and back to the parking orbit.",
@@ -293,7 +295,7 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
     _float("cp_max", "vehicle", "", None, 1, 2, "Modelling option: the Newtonian pressure "
            "coefficient C_p,max (unset = 2, Table 2; 1.83937 is modified Newtonian for "
            "γ = 1.4); 2 is stored as null.", lo_open=True, optional=True,
-           key_when_unset=False, unset_value=2.0),
+           key_when_unset=False, unset_value=CP_MAX_NEWTONIAN),
     Param("pressure_rule", "vehicle", "choice", "", None,
           f'one of {list(PRESSURE_RULE_CHOICES)}; "newtonian" is stored as null',
           "Modelling option: the panel pressure in eqs. (3)–(5): `newtonian` (unset, "
@@ -306,20 +308,20 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
           "(unset, 1.83e-4) or `sutton_graves_1971` (1.7415e-4). q̇, the heat load and their "
           "limits scale exactly with k.", choices=HEATING_CONSTANT_CHOICES, optional=True,
           key_when_unset=False, unset_value="paper"),
-    Param("n_intervals", "solver", "int", "", 50, "an integer in [10, 200]",
+    Param("n_intervals", "solver", "int", "", REF.N_INTERVALS, "an integer in [10, 200]",
           "Number of multiple-shooting intervals.", lo=10, hi=200),
     Param("multistart", "solver", "bool", "", False, "true or false",
           "Whether the solver tried several (3) initial guesses on a cold start and kept "
           "the best."),
-    _float("arm_band_deg", "solver", "deg", 2.0, 0, 52, "Half-width of the band the arm "
+    _float("arm_band_deg", "solver", "deg", REF.ARM_BAND_DEG, 0, 52, "Half-width of the band the arm "
            "deflections are held in around the max-L/D shape (mode `max_ld`).", lo_open=True),
-    _float("alpha_band_deg", "solver", "deg", 1.0, 0, 20, "Half-width of the angle-of-attack "
+    _float("alpha_band_deg", "solver", "deg", REF.ALPHA_BAND_DEG, 0, 20, "Half-width of the angle-of-attack "
            "band around the max-L/D α (mode `max_ld`).", lo_open=True),
-    _float("bank_band_deg", "solver", "deg", 30.0, 0, 180, "Half-width of the bank-angle band "
+    _float("bank_band_deg", "solver", "deg", REF.BANK_BAND_DEG, 0, 180, "Half-width of the bank-angle band "
            "around 90° (mode `max_ld`).", lo_open=True),
-    Param("max_iter", "solver", "int", "", 1000, "an integer in [1, 100000]",
+    Param("max_iter", "solver", "int", "", REF.MAX_ITER, "an integer in [1, 100000]",
           "IPOPT iteration limit (not part of the key).", lo=1, hi=100000, in_key=False),
-    _float("max_wall_s", "solver", "s", 120.0, 0, 86400, "Per-job wall-time limit given to "
+    _float("max_wall_s", "solver", "s", REF.MAX_WALL_S, 0, 86400, "Per-job wall-time limit given to "
            "the solver; the runner kills a worker that overruns it by a margin (not part of "
            "the key).", lo_open=True, in_key=False),
 )}
@@ -407,8 +409,8 @@ _SECTION_TITLES = {
 _STUDIES_INTRO = (
         "# Study files",
         "",
-        "<!-- Generated by `python -m tradespace.parameters > docs/studies.md` from the",
-        "     parameter registry in tradespace/parameters.py; do not edit by hand. -->",
+        "<!-- Generated by `python -m tradespace.study.parameters > docs/studies.md` from the",
+        "     parameter registry in tradespace/study/parameters.py; do not edit by hand. -->",
         "",
         "A study is a TOML file (the paper's are in `studies/`). It names the study, fixes",
         "parameter values in three sections and lists grid axes; every combination of axis",

@@ -3,7 +3,7 @@
 State x = (r, θ, φ, V, γ, ψ): radius [m], longitude θ [rad], latitude φ [rad],
 Earth-relative speed V [m/s], flight-path angle γ [rad], heading ψ [rad]
 (0 = east, positive toward north). Controls: the vehicle's aerodynamic controls
-(see :mod:`tradespace.vehicle`) and the bank angle σ [rad].
+(see :mod:`tradespace.model.vehicle`) and the bank angle σ [rad].
 
 All functions accept floats, numpy arrays or CasADi symbols (component-wise).
 
@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from . import _backend as B
+from . import backend as B
 from .constants import EARTH, Planet
 from .vehicle import Vehicle
 

@@ -2,7 +2,7 @@
 
 The entry and exit states of a skip are given in the planet-fixed, rotating
 variables of the equations of motion, x = (r, θ, φ, V, γ, ψ) (see
-:mod:`tradespace.dynamics`). This module converts them to the Earth-centred
+:mod:`tradespace.model.dynamics`). This module converts them to the Earth-centred
 inertial frame (eqs. (17)-(22)), computes the orbital inclination (eqs. (23)-(24))
 and the impulsive ΔV budgets:
 
@@ -13,7 +13,7 @@ and the impulsive ΔV budgets:
 * the propulsive baseline, a pure plane change ΔV = 2 V_c sin(Δi/2).
 
 Vectors are tuples of three components and every function written with
-:mod:`tradespace._backend` accepts floats, numpy arrays (vectorised over samples)
+:mod:`tradespace.model.backend` accepts floats, numpy arrays (vectorised over samples)
 or CasADi symbols alike. The exceptions are :func:`mission_dv` and
 :func:`mission_dv_eci`, which branch on the values and are for post-processing only.
 
@@ -43,7 +43,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from . import _backend as B
+from . import backend as B
 from .constants import EARTH, PARKING_ALT_M, Planet
 
 # --- frames (eqs. (17)-(22)) ----------------------------------------------------------

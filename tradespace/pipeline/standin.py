@@ -1,6 +1,6 @@
 """A deterministic stand-in solver for pipeline tests, demos and solver plugins.
 
-``--solver tradespace.testing:closed_form_solve`` (or ``TRADESPACE_SOLVER``) runs the
+``--solver tradespace.pipeline.standin:closed_form_solve`` (or ``TRADESPACE_SOLVER``) runs the
 whole pipeline without CasADi; the old path ``tradespace.runner:closed_form_solve``
 still works.
 """
@@ -11,8 +11,8 @@ import math
 
 import numpy as np
 
-from .constants import EARTH, INTERFACE_ALT_M
-from .pipeline.tasks import JobResult
+from ..model.constants import EARTH, INTERFACE_ALT_M
+from .tasks import JobResult
 
 
 def closed_form_solve(params: dict, warm: dict | None = None, *, cache: dict | None = None
@@ -21,7 +21,7 @@ def closed_form_solve(params: dict, warm: dict | None = None, *, cache: dict | N
 
     Not physics: the "skip-entry" ΔV is a fixed fraction of the pure plane change
     2V sin(Δi/2) at 130 km, nudged by the geometry, so results are checkable in closed
-    form. For pipeline tests, demos (``--solver tradespace.testing:closed_form_solve``)
+    form. For pipeline tests, demos (``--solver tradespace.pipeline.standin:closed_form_solve``)
     and as a template for solver plugins.
     """
     if cache is not None:

@@ -24,23 +24,20 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from . import store_layout as L
-from .store import (
-    _REQUIRED,
+from . import layout as L
+from .files import (
+    REQUIRED_COLUMNS,
     RUNS,
     TRAJECTORIES,
-    Store,
     StoreCorrupt,
     StoreError,
-    _short,
-    acquire_lock,
     check_file,
-    level_of,
     part_name,
-    release_lock,
-    runs_schema,
-    stream_merge,
+    short_error,
 )
+from .schema import runs_schema
+from .store import Store
+from .writer import acquire_lock, level_of, release_lock, stream_merge
 
 
 @dataclass
@@ -75,7 +72,7 @@ class CheckReport:
 def _read_all(path: Path, kind: str) -> None:
     """Read every row group of ``path`` (raises on any damage)."""
     f = pq.ParquetFile(path)
-    for c in _REQUIRED[kind]:
+    for c in REQUIRED_COLUMNS[kind]:
         if c not in f.schema_arrow.names:
             raise ValueError(f"no {c!r} column: not a file of this store")
     for g in range(f.num_row_groups):
@@ -121,14 +118,14 @@ def check_study(store: Store, study: str) -> CheckReport:
                 _read_all(p, table)
             except StoreCorrupt as exc:
                 rep.problems.append(f"{table}/{p.name}: unreadable ({exc})")
-                rep.unreadable.append((table, p, _short(exc)))
+                rep.unreadable.append((table, p, short_error(exc)))
                 continue
             except StoreError as exc:
                 rep.problems.append(str(exc))
                 continue
             except (pa.ArrowException, OSError, ValueError) as exc:
-                rep.problems.append(f"{table}/{p.name}: unreadable ({_short(exc)})")
-                rep.unreadable.append((table, p, _short(exc)))
+                rep.problems.append(f"{table}/{p.name}: unreadable ({short_error(exc)})")
+                rep.unreadable.append((table, p, short_error(exc)))
                 continue
             if table == RUNS:
                 t = pq.read_table(p, columns=["key", "has_trajectory"]) \

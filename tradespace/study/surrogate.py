@@ -1,7 +1,7 @@
 """A Gaussian-process surrogate of study results over normalised parameters.
 
 Used by the report's Sobol' indices (:mod:`tradespace.report.indices`) and by the
-refinement rule of ``tradespace refine`` (:mod:`tradespace.refine`). The kernel's
+refinement rule of ``tradespace refine`` (:mod:`tradespace.pipeline.refine`). The kernel's
 hyperparameters are fitted with scikit-learn; prediction and posterior sampling are
 our own (a Cholesky factor with jitter relative to the prior variance).
 """

@@ -1,0 +1,532 @@
+"""The single writer of a study: the lock, batched writes, tiered streaming merges
+and the versioned switch (the guarantees are listed in :mod:`tradespace.store`)."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import time
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from . import layout as L
+from .files import (
+    BATCH_ROWS,
+    BATCH_S,
+    COMPRESSION,
+    FANOUT,
+    HISTORY,
+    LEVEL_PATTERN,
+    RUNS,
+    TRAJECTORIES,
+    StoreError,
+    StoreLocked,
+    align,
+    atomic_file,
+    check_file,
+    dedupe_nodes,
+    dedupe_runs,
+    file_info,
+    io_error,
+    keys_of,
+    listing,
+    migrate_file,
+    part_name,
+    reading,
+    rows_to_table,
+    trajectory_table,
+    write_parquet_atomic,
+)
+from .schema import (
+    MAX_ARMS,
+    SCHEMA_VERSION,
+    n_arm_columns_of,
+    runs_schema,
+    trajectory_schema,
+)
+
+try:  # POSIX advisory locks; on other platforms the lock is a no-op
+    import fcntl
+except ImportError:  # pragma: no cover
+    fcntl = None
+
+def acquire_lock(study_dir: Path, study: str, root: Path):
+    """Take the study's exclusive writer lock (an open file; close it to release)."""
+    path = study_dir / ".lock"
+    f = open(path, "a+")  # noqa: SIM115 - held for the writer's lifetime
+    if fcntl is not None:
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.seek(0)
+            holder = f.read().strip() or "?"
+            f.close()
+            raise StoreLocked(f"study {study!r} in {root} is being written by another "
+                              f"process (pid {holder}); wait for it to finish or stop "
+                              "it") from None
+    f.seek(0)
+    f.truncate()
+    f.write(f"{os.getpid()}\n")
+    f.flush()
+    return f
+
+
+def release_lock(f) -> None:
+    if f is not None:
+        with contextlib.suppress(OSError):
+            if fcntl is not None:
+                fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+            f.close()
+
+
+def level_of(path: Path, rows: int | None = None) -> int:
+    """Tier of a file: 0 for a batch part, N for a file merged at level N (a legacy
+    compacted file's level follows from its row count)."""
+    m = LEVEL_PATTERN.search(path.name)
+    if m and m.group(1) == "p":
+        return 0
+    if m and m.group(2):
+        return int(m.group(2))
+    if rows is None:
+        rows = file_info(path)[2]
+    return max(1, round(math.log(max(rows, 1) / BATCH_ROWS, FANOUT))) if rows else 0
+
+
+class StudyWriter:
+    """The single writer of one study; use as a context manager.
+
+    Opening takes the study's lock and runs :meth:`repair`. :meth:`write` buffers one
+    finished job; a batch is written every ``batch_rows`` rows or ``batch_s`` seconds
+    (checked by :meth:`maybe_compact`, which the run loop calls often), and always by
+    :meth:`close` -- also when the block exits by an exception or Ctrl-C. A ``kill -9``
+    loses at most the unwritten batch (those jobs run again).
+
+    ``store`` is the :class:`~tradespace.store.Store` that opened it (:meth:`Store.open`).
+    """
+
+    def __init__(self, store, study: str, *, n_arm_columns: int = 8,
+                 compact_every: int | None = None, batch_rows: int | None = None,
+                 batch_s: float | None = None, fanout: int = FANOUT):
+        self.store, self.study = store, study
+        self.durable = store.durable
+        env_rows = os.environ.get("TRADESPACE_STORE_BATCH_ROWS")
+        self.batch_rows = max(1, int(env_rows or batch_rows or BATCH_ROWS))
+        self.batch_s = BATCH_S if batch_s is None else float(batch_s)
+        self.fanout = max(2, int(fanout))
+        del compact_every   # accepted for old callers: the tiers decide when to merge
+        self.dir = store.study_dir(study)
+        self._rows: list[dict] = []
+        self._nodes_to_dedupe = False   # set when a runs merge dropped a key's older row
+        self._trajs: list[pa.Table] = []
+        self._t_first = 0.0
+        self._lock_file = None
+        try:
+            self.dir.mkdir(parents=True, exist_ok=True)
+            self._lock_file = acquire_lock(self.dir, study, store.root)
+        except OSError as exc:
+            raise io_error(exc, self.dir) from None
+        try:
+            legacy = self._legacy_cleanup()
+            self.layout_report = L.ensure_layout(self.dir, self.durable)
+            width = max(int(n_arm_columns), self._stored_width())
+            if not 1 <= width <= MAX_ARMS:
+                raise StoreError(f"n_arm_columns = {width} must be in [1, {MAX_ARMS}]")
+            self.runs_schema = runs_schema()
+            self.traj_schema = trajectory_schema(width)
+            self.last_repair = self.repair()
+            self.last_repair["temp_files"] += legacy["temp_files"]
+            self.last_repair["replaced_files"] += legacy["replaced_files"]
+        except OSError as exc:
+            self._release_lock()
+            raise io_error(exc, self.dir) from None
+        except BaseException:
+            self._release_lock()
+            raise
+
+    # -- paths and files
+    def table_dir(self, table: str) -> Path:
+        """The current version's directory of ``table`` (where batches go)."""
+        return L.resolved_table_dir(self.dir, table)
+
+    def files(self, table: str) -> list[Path]:
+        return L.table_files(self.table_dir(table))
+
+    def _schema_of(self, table: str) -> pa.Schema:
+        return self.traj_schema if table == TRAJECTORIES else self.runs_schema
+
+    def _stored_width(self) -> int:
+        width = 0
+        for p in self.files(TRAJECTORIES):
+            with reading(p, TRAJECTORIES):
+                width = max(width, n_arm_columns_of(pq.read_schema(p)))
+        return width
+
+    def _legacy_cleanup(self) -> dict:
+        """Before a legacy study (tables as plain directories) is converted: remove
+        its temporary files and the files a compacted file already replaced."""
+        report = {"temp_files": 0, "replaced_files": 0}
+        if L.current_version(self.dir) is not None:
+            return report
+        for t in L.TABLE_NAMES:
+            d = self.dir / t
+            if not d.is_dir() or d.is_symlink():
+                continue
+            for p in d.iterdir():
+                if p.name.startswith(".") and p.name.endswith(".tmp"):
+                    p.unlink(missing_ok=True)
+                    report["temp_files"] += 1
+            for p in listing(d)[1]:
+                p.unlink(missing_ok=True)
+                report["replaced_files"] += 1
+        return report
+
+    # -- lock
+    def _release_lock(self):
+        f, self._lock_file = self._lock_file, None
+        release_lock(f)
+
+    def __enter__(self) -> StudyWriter:
+        return self
+
+    def __exit__(self, exc_type, *exc) -> None:
+        # after an error only write the buffered batch and release the lock
+        if exc_type is None:
+            self.close()
+            return
+        try:
+            self.close(compact=False)
+        except Exception:  # noqa: BLE001 - the original error is the one to report
+            self._release_lock()
+
+    def close(self, *, compact: bool = True) -> None:
+        """Write the buffered batch, merge tiers (``compact``) and release the lock."""
+        if self._lock_file is None:
+            return
+        try:
+            self.flush()
+            if compact:
+                self._tiered()
+                if _has_duplicates(keys_of(self.files(RUNS))):
+                    self._dedupe_all()
+                self._ensure_nonempty()
+                L.collect_garbage(self.dir)
+        except OSError as exc:
+            raise io_error(exc, self.dir) from None
+        finally:
+            self._release_lock()
+
+    # -- repair
+    def repair(self) -> dict:
+        """Make the files consistent after any crash; returns what was done.
+
+        Removes temporary files, refuses files of a newer schema or with unknown
+        columns, rewrites files of an older schema (through :func:`schema.migrate`) or a
+        narrower trajectories schema, de-duplicates runs rows and removes orphan
+        trajectories (no runs row). Unpublished versions were removed on open.
+        """
+        report = {"temp_files": 0, "replaced_files": 0, "orphan_trajectories": 0,
+                  "compacted": [], "rewritten": 0,
+                  "unpublished_versions": self.layout_report["unpublished_versions"]}
+        for t in L.TABLE_NAMES:
+            for p in self.table_dir(t).iterdir():
+                if p.name.startswith(".") and p.name.endswith(".tmp"):
+                    p.unlink(missing_ok=True)
+                    report["temp_files"] += 1
+        rewrite: dict[str, list[Path]] = {}
+        for t in L.TABLE_NAMES:
+            target = self._schema_of(t)
+            for p in self.files(t):
+                version, names, _ = check_file(p, t)
+                if version != SCHEMA_VERSION or names != tuple(target.names):
+                    rewrite.setdefault(t, []).append(p)
+        for t, files in rewrite.items():
+            for p in files:
+                self._merge(t, [p], level=level_of(p))
+                report["rewritten"] += 1
+        keys = keys_of(self.files(RUNS))
+        if _has_duplicates(keys):
+            self._dedupe_all()
+            report["compacted"].append(RUNS)
+            keys = keys_of(self.files(RUNS))
+        committed = pc.unique(keys)
+        drop, add = [], []
+        for p in self.files(TRAJECTORIES):
+            if level_of(p) != 0:
+                continue      # merged files never hold orphans: repair ran before
+            tk = pc.unique(keys_of([p]))
+            orphan = pc.invert(pc.is_in(tk, value_set=committed))
+            n = pc.sum(orphan.cast(pa.int64())).as_py() or 0
+            if n:
+                report["orphan_trajectories"] += n
+                drop.append(p.name)
+                add.append(self._writer_of(TRAJECTORIES, [p], level=0, keep=committed))
+        if drop:
+            L.publish(self.dir, {TRAJECTORIES: drop}, {TRAJECTORIES: add},
+                      durable=self.durable)
+            report["compacted"].append(TRAJECTORIES)
+        L.collect_garbage(self.dir)
+        return report
+
+    def _ensure_nonempty(self) -> None:
+        """Every table has a file, so a plain reader sees its columns when empty."""
+        for t in L.TABLE_NAMES:
+            if not self.files(t):
+                write_parquet_atomic(self._schema_of(t).empty_table(), self.table_dir(t),
+                                     part_name("p"), durable=self.durable)
+
+    # -- merging
+    def _writer_of(self, table: str, inputs: list[Path], *, level: int,
+                   keep: pa.Array | None = None, drop_keys: pa.Array | None = None,
+                   dedupe: bool = False):
+        schema = self._schema_of(table)
+        masks = _dedupe_masks(inputs) if dedupe and table != TRAJECTORIES else None
+        if masks is not None and table == RUNS:
+            # a key was written twice (direct use of the writer): its older trajectory
+            # nodes go too, once the runs merge is published
+            self._nodes_to_dedupe = True
+
+        def write(directory: Path) -> Path | None:
+            return stream_merge(inputs, directory, part_name(f"c{level}", inputs), schema,
+                                kind=table, keep=keep, drop_keys=drop_keys, masks=masks,
+                                durable=self.durable)
+        return write
+
+    def _merge(self, table: str, inputs: list[Path], *, level: int | None = None,
+               dedupe: bool = False) -> None:
+        if not inputs:
+            return
+        if level is None:
+            level = max(level_of(p) for p in inputs) + 1
+        L.publish(self.dir, {table: [p.name for p in inputs]},
+                  {table: [self._writer_of(table, inputs, level=level, dedupe=dedupe)]},
+                  durable=self.durable)
+
+    def _dedupe_all(self) -> None:
+        """A key written twice (only by direct use of the writer: a run never does):
+        merge every runs file keeping the latest row, and every trajectories file
+        keeping the latest copy of each node."""
+        self._merge(RUNS, self.files(RUNS), dedupe=True)
+        self._dedupe_nodes()
+
+    def _dedupe_nodes(self) -> None:
+        """Keep the last copy (name order: the latest written) of each (key, node)."""
+        self._nodes_to_dedupe = False
+        files = self.files(TRAJECTORIES)
+        masks = _node_masks(files) if files else None
+        if masks is not None:
+            level = max(level_of(p) for p in files) + 1
+
+            def write(directory: Path) -> Path:
+                return stream_merge(files, directory, part_name(f"c{level}", files),
+                                    self.traj_schema, kind=TRAJECTORIES, masks=masks,
+                                    durable=self.durable)
+            L.publish(self.dir, {TRAJECTORIES: [p.name for p in files]},
+                      {TRAJECTORIES: [write]}, durable=self.durable)
+
+    def _tiered(self) -> int:
+        """Merge ``fanout`` files of one level into one of the next, while any level has
+        that many; returns the number of merges."""
+        n = 0
+        for t in (TRAJECTORIES, RUNS, HISTORY):
+            while True:
+                by_level: dict[int, list[Path]] = {}
+                for p in self.files(t):
+                    by_level.setdefault(level_of(p), []).append(p)
+                full = [lv for lv, fs in sorted(by_level.items()) if len(fs) >= self.fanout]
+                if not full:
+                    break
+                lv = full[0]
+                self._merge(t, by_level[lv][: self.fanout], level=lv + 1,
+                            dedupe=t != TRAJECTORIES)
+                n += 1
+        if self._nodes_to_dedupe:
+            self._dedupe_nodes()
+        return n
+
+    def compact(self, full: bool = True) -> None:
+        """Write the buffered batch, then merge: every file of each table into one
+        (``full``), or by tiers."""
+        self.flush()
+        try:
+            if full:
+                for t in L.TABLE_NAMES:
+                    files = self.files(t)
+                    if len(files) > 1:
+                        self._merge(t, files, dedupe=t != TRAJECTORIES)
+                if self._nodes_to_dedupe:
+                    self._dedupe_nodes()
+            else:
+                self._tiered()
+        except OSError as exc:
+            raise io_error(exc, self.dir) from None
+
+    def maybe_compact(self) -> bool:
+        """Write the buffered batch if it is due (``batch_rows`` rows or ``batch_s``
+        seconds old), then merge full tiers. Cheap when nothing is due."""
+        if not self._rows:
+            return False
+        if len(self._rows) < self.batch_rows and \
+                time.monotonic() - self._t_first < self.batch_s:
+            return False
+        try:
+            self.flush()
+            return self._tiered() > 0
+        except OSError as exc:
+            raise io_error(exc, self.dir) from None
+
+    # -- records
+    def status_by_key(self) -> dict[str, str]:
+        self.flush()
+        return self.store.status_by_key(self.study)
+
+    def supersede(self, keys: Iterable[str]) -> int:
+        """Move the runs rows of ``keys`` to ``history/`` and drop their trajectories.
+
+        Used by ``--retry-failed`` before re-running them, so that a key never has two
+        rows. Crash-safe: history is written first, then one version switch drops the
+        rows and their trajectories together.
+        """
+        self.flush()
+        keys = pa.array(sorted(set(keys)), type=pa.string())
+        if len(keys) == 0:
+            return 0
+        runs = self.store.read_runs_table(self.study)
+        old = runs.filter(pc.is_in(runs.column("key"), value_set=keys))
+        if old.num_rows == 0:
+            return 0
+        write_parquet_atomic(align(old, self.runs_schema), self.table_dir(HISTORY),
+                             part_name("p"), durable=self.durable)
+        drop: dict[str, list[str]] = {}
+        add: dict[str, list] = {}
+        for t in (RUNS, TRAJECTORIES):
+            for p in self.files(t):
+                hit = pc.any(pc.is_in(keys_of([p]), value_set=keys)).as_py()
+                if hit:
+                    drop.setdefault(t, []).append(p.name)
+                    add.setdefault(t, []).append(
+                        self._writer_of(t, [p], level=level_of(p), drop_keys=keys))
+        L.publish(self.dir, drop, add, durable=self.durable)
+        return old.num_rows
+
+    def write(self, row: dict, trajectory: dict | None = None) -> None:
+        """Buffer one finished job: its runs row and trajectory (if any). Raises
+        ValueError at once for an invalid trajectory (nothing buffered then)."""
+        if trajectory is not None:
+            self._trajs.append(trajectory_table(row["key"], trajectory, self.traj_schema))
+        if not self._rows:
+            self._t_first = time.monotonic()
+        self._rows.append(dict(row, has_trajectory=trajectory is not None))
+
+    def buffered_trajectory(self, key: str) -> pd.DataFrame | None:
+        """The trajectory of ``key`` if it is in the batch not yet written (as
+        :meth:`Store.read_trajectory` gives it once written), else None."""
+        for t in reversed(self._trajs):
+            if len(t) and t.column("key")[0].as_py() == key:
+                return t.to_pandas().sort_values("node").reset_index(drop=True)
+        return None
+
+    def flush(self) -> None:
+        """Write the buffered batch: its trajectories part, then its runs part (the
+        commit). The buffer is emptied even if a write fails (those jobs re-run)."""
+        if not self._rows:
+            return
+        rows, trajs = self._rows, self._trajs
+        self._rows, self._trajs = [], []
+        runs = dedupe_runs(rows_to_table(rows, self.runs_schema))
+        if trajs:
+            t = dedupe_nodes(pa.concat_tables(trajs))
+            write_parquet_atomic(t, self.table_dir(TRAJECTORIES), part_name("p"),
+                                 durable=self.durable)
+        write_parquet_atomic(runs, self.table_dir(RUNS), part_name("p"),
+                             durable=self.durable)
+
+
+def _has_duplicates(keys: pa.Array) -> bool:
+    return len(keys) > 0 and pc.count_distinct(keys).as_py() < len(keys)
+
+
+def _dedupe_masks(files: Sequence[Path]) -> dict[str, np.ndarray] | None:
+    """file name → keep-mask over its rows so that each key is kept once (the latest
+    ``finished_at`` wins; ties: the later file/row); None if the keys are unique."""
+    parts = []
+    for i, p in enumerate(files):
+        with reading(p, RUNS):
+            t = pq.read_table(p, columns=["key", "finished_at"])
+        fin = t.column("finished_at").cast(pa.int64()).fill_null(np.iinfo(np.int64).min)
+        parts.append(pd.DataFrame({"key": t.column("key").cast(pa.string()).to_numpy(
+            zero_copy_only=False), "fin": fin.to_numpy(), "f": i,
+            "r": np.arange(t.num_rows)}))
+    df = pd.concat(parts, ignore_index=True)
+    if df.key.is_unique:
+        return None
+    keep = np.zeros(len(df), bool)
+    keep[df.sort_values(["fin", "f", "r"]).drop_duplicates("key", keep="last").index] = True
+    df["keep"] = keep
+    return {files[i].name: g.sort_values("r").keep.to_numpy() for i, g in df.groupby("f")}
+
+
+def _node_masks(files: Sequence[Path]) -> dict[str, np.ndarray] | None:
+    """file name → keep-mask keeping the last copy (file order) of each (key, node);
+    None if there is no duplicate."""
+    parts = []
+    for i, p in enumerate(files):
+        with reading(p, TRAJECTORIES):
+            t = pq.read_table(p, columns=["key", "node"])
+        parts.append(pd.DataFrame({"key": t.column("key").cast(pa.string()).to_numpy(
+            zero_copy_only=False), "node": t.column("node").to_numpy(), "f": i}))
+    df = pd.concat(parts, ignore_index=True)
+    keep = ~df.duplicated(["key", "node"], keep="last").to_numpy()
+    if keep.all():
+        return None
+    df["keep"] = keep
+    return {files[i].name: g.keep.to_numpy() for i, g in df.groupby("f")}
+
+
+def stream_merge(inputs: Sequence[Path], directory: Path, name: str, schema: pa.Schema, *,
+                 kind: str, keep: pa.Array | None = None, drop_keys: pa.Array | None = None,
+                 masks: dict[str, np.ndarray] | None = None, durable: bool = True,
+                 chunk_rows: int = 65536) -> Path:
+    """Merge ``inputs`` into ``directory/name`` row group by row group (bounded memory),
+    migrated and aligned to ``schema``, optionally filtered; atomic like
+    :func:`write_parquet_atomic`."""
+    with atomic_file(directory, name, durable) as f:
+        writer = pq.ParquetWriter(f, schema, compression=COMPRESSION)
+        buf: list[pa.Table] = []
+        n = 0
+        for p in inputs:
+            version = check_file(p, kind)[0]
+            with reading(p, kind):
+                pf = pq.ParquetFile(p)
+                offset = 0
+                for g in range(pf.num_row_groups):
+                    t = pf.read_row_group(g)
+                    rows = t.num_rows
+                    if version != SCHEMA_VERSION:
+                        t = migrate_file(t, kind, version, p)
+                    t = align(t, schema)
+                    if masks is not None and p.name in masks:
+                        t = t.filter(pa.array(masks[p.name][offset: offset + rows]))
+                    offset += rows
+                    if keep is not None:
+                        t = t.filter(pc.is_in(t.column("key"), value_set=keep))
+                    if drop_keys is not None:
+                        t = t.filter(pc.invert(pc.is_in(t.column("key"),
+                                                        value_set=drop_keys)))
+                    buf.append(t)
+                    n += t.num_rows
+                    if n >= chunk_rows:
+                        writer.write_table(pa.concat_tables(buf), row_group_size=n)
+                        buf, n = [], 0
+        if buf:
+            writer.write_table(pa.concat_tables(buf), row_group_size=max(n, 1))
+        writer.close()
+    return directory / name
+
+
