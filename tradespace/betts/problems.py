@@ -135,10 +135,6 @@ DEFAULTS: dict[str, dict[str, int]] = {
 }
 
 
-def case_names() -> tuple[str, ...]:
-    return tuple(CASES)
-
-
 def _check_case(case: str) -> BettsCase:
     if case not in CASES:
         raise KeyError(f"unknown Betts case {case!r}; valid cases: {', '.join(CASES)}")
@@ -591,7 +587,7 @@ def solve_betts(case: str, n_intervals: int | None = None, substeps: int | None 
 
 __all__ = [
     "CASES", "DEFAULTS", "BettsCase", "BettsProblem", "BettsResult", "build_betts",
-    "case_names", "plane_change_bounds", "plane_change_guess", "plane_change_heat_rate",
+    "plane_change_bounds", "plane_change_guess", "plane_change_heat_rate",
     "plane_change_spec", "shuttle_bounds", "shuttle_guess", "shuttle_heat_rate",
     "shuttle_spec", "solve_betts",
 ]

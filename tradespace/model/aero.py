@@ -65,7 +65,6 @@ __all__ = [
     "arm_tips",
     "panel_geometry",
     "aeroshell_panels",
-    "frontal_area",
     "freestream_direction",
     "pressure_coefficient",
     "newtonian_panel_force",
@@ -162,14 +161,6 @@ def aeroshell_panels(u, arm_length=ARM_LENGTH_M) -> tuple[Panel, ...]:
     tips = arm_tips(u, arm_length)
     n = len(tips)
     return tuple(panel_geometry(tips[j], tips[(j + 1) % n]) for j in range(n))
-
-
-def frontal_area(u, arm_length=ARM_LENGTH_M):
-    """Reference area S = Σ_j A_j^ref [m²] (paper eq. (6)); the nose is not included."""
-    s = 0.0
-    for p in aeroshell_panels(u, arm_length):
-        s = s + p.ref_area
-    return s
 
 
 def freestream_direction(alpha, beta=0.0):

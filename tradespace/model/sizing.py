@@ -26,7 +26,7 @@ fixed point (relative change ≤ :data:`MASS_TOL`).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 #: relative change of the entry mass at which the sizing fixed point is converged
 MASS_TOL = 1e-3
@@ -162,10 +162,6 @@ def size_vehicle(payload_mass_kg: float, n_arms: int, arm_length_m: float,
         heat_load_kj_cm2=float(heat_load_kj_cm2),
         iterations=iterations,
     )
-
-
-def coefficients_dict(c: SizingCoefficients = DEFAULT_COEFFICIENTS) -> dict[str, float]:
-    return asdict(c)
 
 
 __all__ = [
