@@ -130,10 +130,10 @@ def test_trajectory_metrics_on_synthetic_profile():
     forces = (qd * S * cl, qd * S * cd, qd * S * cy)
     res = H.trajectory_metrics(t, rho, v, forces, m, rn, heat_load_method="simpson")
     q_peak = K_SUTTON_GRAVES_PAPER * math.sqrt(rho0 / rn) * v0**3
-    assert res.max_q_kpa == pytest.approx(0.5 * rho0 * v0**2 / 1e3, rel=1e-14)
+    assert res.peak_dynamic_pressure_kpa == pytest.approx(0.5 * rho0 * v0**2 / 1e3, rel=1e-14)
     g = 0.5 * rho0 * v0**2 * S * math.sqrt(cl**2 + cd**2 + cy**2) / (m * EARTH.g_sl)
-    assert res.max_g == pytest.approx(g, rel=1e-14)
-    assert res.peak_heat_w_cm2 == pytest.approx(q_peak / 1e4, rel=1e-14)
+    assert res.peak_load_factor_g == pytest.approx(g, rel=1e-14)
+    assert res.peak_heat_rate_w_cm2 == pytest.approx(q_peak / 1e4, rel=1e-14)
     # Simpson on 2000 intervals: (π/2000)^4/180 ≈ 3e-14 relative, so 1e-12 is loose
     # enough for round-off; 1 kJ/cm² = 1e7 J/m².
     assert res.heat_load_kj_cm2 == pytest.approx(2 * q_peak * T / math.pi / 1e7, rel=1e-12)

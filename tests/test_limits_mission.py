@@ -31,14 +31,14 @@ def free_of_limits():
 
 def test_heat_rate_limit_respected_and_costs_dv(free_of_limits):
     a = free_of_limits
-    peak = a.metrics["peak_heat_w_cm2"]
+    peak = a.metrics["peak_heat_rate_w_cm2"]
     limit = 0.85 * peak  # below the unconstrained peak: the limit must bind
     s = SkipEntrySolver(MorphingAeroshell(), limits=Limits(heat_rate_w_cm2=limit))
     b = s.solve(T10, mode="max_ld", bands=BANDS, warm=a)
     assert b.success, b.message
     assert b.delta_i_deg == pytest.approx(10.0, abs=1e-6)
     assert np.max(b.node_loads()["heat_rate_w_m2"]) / 1e4 <= limit * (1 + 1e-6)  # at the nodes
-    assert b.metrics["peak_heat_w_cm2"] <= limit * 1.005  # dense re-integration
+    assert b.metrics["peak_heat_rate_w_cm2"] <= limit * 1.005  # dense re-integration
     assert b.reint.max_defect < 1e-4
     # a binding constraint cannot lower the optimum of (28)'s cost
     assert b.objective > a.objective
@@ -56,14 +56,14 @@ def test_heat_load_limit_respected(free_of_limits):
 
 @pytest.fixture(scope="module")
 def q_limited(free_of_limits):
-    limit = 0.85 * free_of_limits.metrics["max_q_kpa"]
+    limit = 0.85 * free_of_limits.metrics["peak_dynamic_pressure_kpa"]
     s = SkipEntrySolver(MorphingAeroshell(), limits=Limits(dynamic_pressure_kpa=limit))
     return limit, s.solve(T10, mode="max_ld", bands=BANDS, warm=free_of_limits)
 
 
 @pytest.fixture(scope="module")
 def n_limited(free_of_limits):
-    limit = 0.85 * free_of_limits.metrics["max_g"]
+    limit = 0.85 * free_of_limits.metrics["peak_load_factor_g"]
     s = SkipEntrySolver(MorphingAeroshell(), limits=Limits(load_factor_g=limit))
     return limit, s.solve(T10, mode="max_ld", bands=BANDS, warm=free_of_limits)
 
@@ -79,7 +79,7 @@ def test_dynamic_pressure_limit_respected_on_the_dense_trajectory(free_of_limits
     rho = EARTH.rho_sl * np.exp(-(x[:, 0] - EARTH.radius) / EARTH.scale_height)
     q_dense = 0.5 * rho * x[:, 3] ** 2 / 1e3
     assert q_dense.max() <= limit * 1.01
-    assert b.metrics["max_q_kpa"] == pytest.approx(q_dense.max(), rel=1e-9)
+    assert b.metrics["peak_dynamic_pressure_kpa"] == pytest.approx(q_dense.max(), rel=1e-9)
     assert b.objective > free_of_limits.objective
 
 
@@ -113,7 +113,7 @@ def test_load_factor_limit_respected_at_the_nodes(free_of_limits, n_limited):
         rho = EARTH.rho_sl * np.exp(-(xi[0] - EARTH.radius) / EARTH.scale_height)
         cr = np.sqrt(float(c.CA) ** 2 + float(c.CT) ** 2 + float(c.CN) ** 2)
         switch.append(0.5 * rho * xi[3] ** 2 * float(c.S) * cr / (veh.mass_kg * EARTH.g_sl))
-    assert b.metrics["max_g"] == pytest.approx(max(dense.max(), max(switch)), rel=1e-6)
+    assert b.metrics["peak_load_factor_g"] == pytest.approx(max(dense.max(), max(switch)), rel=1e-6)
 
 
 def test_load_factor_limit_respected_between_nodes(n_limited):

@@ -107,8 +107,9 @@ def test_rate_limit_maps_from_the_registry():
     from tradespace.study import job_key
 
     cfg = JobConfig.from_params({"delta_i_target_deg": 5.0, "max_arm_rate_deg_s": 2.0})
-    assert cfg.limits.arm_rate_deg_s == 2.0 and "arm_rate_deg_s" in cfg.limits.active()
-    assert JobConfig.from_params({"delta_i_target_deg": 5.0}).limits.active() == ()
+    lim = cfg.problem.limits
+    assert lim.arm_rate_deg_s == 2.0 and "arm_rate_deg_s" in lim.active()
+    assert JobConfig.from_params({"delta_i_target_deg": 5.0}).problem.limits.active() == ()
     base = {"delta_i_target_deg": 5.0}
     assert job_key({**base, "max_arm_rate_deg_s": None}) == job_key(base)  # unset: no key change
     assert job_key({**base, "max_arm_rate_deg_s": 2.0}) != job_key(base)

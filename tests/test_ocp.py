@@ -8,6 +8,7 @@ Bounds used below and why:
   1e-4 is 10 m of altitude or 0.7 m/s of speed, far below anything the reports show.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -16,7 +17,14 @@ import pytest
 from tradespace.model.aero import MorphingAeroshell
 from tradespace.model.constants import DEG, EARTH
 from tradespace.model.orbit import plane_change_dv
-from tradespace.ocp import ControlBands, SkipBoxes, SkipEntrySolver, SolveOptions, Target
+from tradespace.ocp import (
+    ControlBands,
+    SkipBoxes,
+    SkipEntrySolver,
+    SkipProblem,
+    SolveOptions,
+    Target,
+)
 from tradespace.ocp.skip import make_bounds
 
 BANDS = ControlBands(arm_deg=2.0, alpha_deg=1.0)
@@ -192,11 +200,11 @@ def test_node_loads_are_the_physics_at_every_node(sol10):
         assert loads["load_factor_g"][k] * veh.mass_kg * P.g_sl / q == pytest.approx(
             float(c.S) * cr, rel=1e-12)
     m = s.metrics
-    assert m["peak_heat_w_cm2"] >= np.max(loads["heat_rate_w_m2"]) / 1e4 * (1 - 1e-6)
-    assert m["max_q_kpa"] >= np.max(loads["q_pa"]) / 1e3 * (1 - 1e-6)
+    assert m["peak_heat_rate_w_cm2"] >= np.max(loads["heat_rate_w_m2"]) / 1e4 * (1 - 1e-6)
+    assert m["peak_dynamic_pressure_kpa"] >= np.max(loads["q_pa"]) / 1e3 * (1 - 1e-6)
     # the stored peak is never below a node value (nodes take the control of the
     # interval starting there; the switch side of each node is in the peak)
-    assert m["max_g"] >= np.max(loads["load_factor_g"]) * (1 - 1e-6)
+    assert m["peak_load_factor_g"] >= np.max(loads["load_factor_g"]) * (1 - 1e-6)
     assert not hasattr(s, "summary") and not hasattr(s, "trajectory")
 
 
@@ -234,19 +242,19 @@ def test_build_cache_counts_build_time_and_accepts_a_dict():
 def test_strategy_steps_alone(solver, sol10):
     from tradespace.ocp import strategy as S
 
-    b = solver.bounds(Target("delta_i", 11.0), "max_ld", None, BANDS, SkipBoxes(),
-                      solver.vehicle)
-    job = S.SolveJob(Target("delta_i", 11.0), "max_ld", solver.vehicle, None, BANDS,
-                     SkipBoxes(), b, {})
+    problem = SkipProblem(Target("delta_i", 11.0), solver.vehicle, "max_ld", None, BANDS,
+                          SkipBoxes())
+    b = solver.bounds(problem)
+    job = S.SolveJob(problem, b, {})
     # the warm-start step alone: one attempt labelled "warm", on target
     rec = S.Attempts(solver.ms, job, EARTH, solver.options.target_tol_deg)
     assert S.warm_start_step(solver, rec, sol10.warm)
     assert [a[0] for a in rec.records] == ["warm"] and rec.best.success
-    assert S.on_target(rec.best, job.target, EARTH, 1e-4)
+    assert S.on_target(rec.best, job.problem.target, EARTH, 1e-4)
     assert not S.on_target(rec.best, Target("delta_i", 12.0), EARTH, 1e-4)
     # the max-L/D seed is wanted in free mode on the morphing shell only
     assert not S.wants_max_ld_seed(solver, job)
-    free = S.SolveJob(job.target, "free", solver.vehicle, None, BANDS, SkipBoxes(), b, {})
+    free = S.SolveJob(dataclasses.replace(problem, mode="free"), b, {})
     assert S.wants_max_ld_seed(solver, free)
     # simulated guesses: the picks are dynamically flown skips with labels
     picked = S.picked_guesses(solver, job, 2)

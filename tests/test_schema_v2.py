@@ -217,13 +217,14 @@ def test_modelling_options_at_their_defaults_change_no_key():
     other = loads_study(base + "nose_drag = false\ncp_max = 1.83937\npressure_rule = "
                         '"paper_literal"\nheating_constant = "sutton_graves_1971"\n').jobs[0]
     assert other.key != plain.key
-    v = JobConfig.from_params(other.params)
+    v = JobConfig.from_params(other.params).problem
     assert (v.vehicle.nose, v.vehicle.cp_max, v.vehicle.pressure_rule) == (
         False, 1.83937, "paper_literal")
     assert v.heat_scale == pytest.approx(1.7415 / 1.83, rel=1e-12)
-    limited = JobConfig.from_params(dict(other.params, max_heat_rate_w_cm2=100.0))
-    assert limited.limits.heat_rate_w_cm2 == pytest.approx(100.0 / v.heat_scale, rel=1e-15)
-    d = JobConfig.from_params(plain.params)
+    limited = JobConfig.from_params(dict(other.params, max_heat_rate_w_cm2=100.0)).problem
+    assert limited.nlp_limits().heat_rate_w_cm2 == pytest.approx(100.0 / v.heat_scale,
+                                                                  rel=1e-15)
+    d = JobConfig.from_params(plain.params).problem
     assert (d.vehicle.nose, d.vehicle.cp_max, d.vehicle.pressure_rule, d.heat_scale) == (
         True, 2.0, "newtonian", 1.0)
 

@@ -27,13 +27,13 @@ max_heat_rate_w_cm2 = 72.0
 def test_variant_config_keeps_limits_and_boxes():
     params = loads_study(LIMITED + "interface_alt_max_km = 130\n").jobs[0].params
     base = JobConfig.from_params(params)
-    assert base.limits.heat_rate_w_cm2 == 72.0
-    assert base.boxes.interface_alt_max_m == 130e3
+    assert base.problem.limits.heat_rate_w_cm2 == 72.0
+    assert base.problem.boxes.interface_alt_max_m == 130e3
     no_nose = next(v for v in VARIANTS if v.name == "no_nose")
     cfg = variant_config(params, no_nose)
-    assert cfg.vehicle.nose is False and base.vehicle.nose is True
-    assert cfg.limits == base.limits and cfg.boxes == base.boxes
-    assert cfg.options == base.options and cfg.target == base.target
+    assert cfg.problem.vehicle.nose is False and base.problem.vehicle.nose is True
+    assert cfg.problem.limits == base.problem.limits and cfg.problem.boxes == base.problem.boxes
+    assert cfg.options == base.options and cfg.problem.target == base.problem.target
 
 
 def test_sensitivity_baseline_equals_store_with_a_heat_rate_limit(tmp_path):

@@ -77,7 +77,7 @@ def test_free_mode_case2(case2_free, case2_max_ld):
     a subset of the free one's, and free mode starts from the banded optimum."""
     config, free = case2_free
     _, banded = case2_max_ld
-    assert config.mode == "free" and config.mid_band_km == (50.0, 60.0)
+    assert config.problem.mode == "free" and config.problem.mid_band_km == (50.0, 60.0)
     assert free.success, free.message
     assert banded.success, banded.message
     assert free.delta_i_deg == pytest.approx(28.5, abs=1e-6)
@@ -171,13 +171,13 @@ def test_interface_alt_max_km_bounds_entry_and_exit(scratch):
     params = _case2(mode="max_ld", mid_alt_min_km=None, mid_alt_max_km=None,
                     delta_i_target_deg=10.0, interface_alt_max_km=130.0)
     config = JobConfig.from_params(params)
-    assert config.boxes.interface_alt_max_m == 130e3
-    b = make_bounds(config.vehicle, 50, config.target, mode=config.mode, bands=config.bands,
-                    boxes=config.boxes)
+    assert config.problem.boxes.interface_alt_max_m == 130e3
+    b = make_bounds(config.problem.vehicle, 50, config.problem.target, mode=config.problem.mode, bands=config.problem.bands,
+                    boxes=config.problem.boxes)
     for k in (0, 50):
         assert np.asarray(b.x_ub)[k, 0] == pytest.approx(R + 130e3, abs=1e-6)
         assert np.asarray(b.x_lb)[k, 0] == pytest.approx(R + 130e3, abs=1e-6)
-    assert JobConfig.from_params(dict(params, interface_alt_max_km=None)).boxes \
+    assert JobConfig.from_params(dict(params, interface_alt_max_km=None)).problem.boxes \
         .interface_alt_max_m == 300e3   # the default box
     _, sol = _solve(params, scratch)
     assert sol.success, sol.message

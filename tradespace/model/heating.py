@@ -180,9 +180,9 @@ def cumulative_heat_load(t, qdot):
 class TrajectoryMetrics(NamedTuple):
     """The paper's Table 3 metrics for one trajectory (units in the names)."""
 
-    max_q_kpa: float
-    max_g: float
-    peak_heat_w_cm2: float
+    peak_dynamic_pressure_kpa: float
+    peak_load_factor_g: float
+    peak_heat_rate_w_cm2: float
     heat_load_kj_cm2: float
     duration_s: float
 
@@ -225,9 +225,9 @@ def trajectory_metrics(
     L, D, Y = (np.asarray(f, dtype=float) for f in tuple(forces)[:3])
     qdot = sutton_graves(rho, v, nose_radius, k)
     return TrajectoryMetrics(
-        max_q_kpa=float(np.max(dynamic_pressure(rho, v))) / 1e3,
-        max_g=float(np.max(load_factor(L, D, Y, mass, g_sl))),
-        peak_heat_w_cm2=float(np.max(qdot)) / W_PER_M2_PER_W_PER_CM2,
+        peak_dynamic_pressure_kpa=float(np.max(dynamic_pressure(rho, v))) / 1e3,
+        peak_load_factor_g=float(np.max(load_factor(L, D, Y, mass, g_sl))),
+        peak_heat_rate_w_cm2=float(np.max(qdot)) / W_PER_M2_PER_W_PER_CM2,
         heat_load_kj_cm2=heat_load(t, qdot, heat_load_method) / J_PER_M2_PER_KJ_PER_CM2,
         duration_s=float(t[-1] - t[0]),
     )

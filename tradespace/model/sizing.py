@@ -19,8 +19,8 @@ design: the payload plus four components, each a plain function of floats,
 Every coefficient is a field of :class:`SizingCoefficients` with its assumption stated
 there and in docs/model.md §9. The nose mass depends on the heat load, which depends on
 the trajectory flown with that mass: :func:`size_vehicle` takes the heat load, and
-:class:`~tradespace.pipeline.config.JobConfig` iterates solve → heat load → mass to a
-fixed point (relative change ≤ :data:`MASS_TOL`).
+:func:`tradespace.ocp.solve.solve_sized` iterates solve → heat load → mass to a fixed
+point (relative change ≤ :data:`MASS_TOL`).
 """
 
 from __future__ import annotations

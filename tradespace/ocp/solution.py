@@ -16,9 +16,15 @@ from ..model.constants import DEG, INTERFACE_ALT_M, K_SUTTON_GRAVES_PAPER, Plane
 from ..model.dynamics import aero_forces, density
 from ..model.heating import dynamic_pressure, load_factor, sutton_graves, trajectory_metrics
 from ..model.orbit import interface_dv, mission_dv, plane_change_dv
+from ..model.sizing import MassBreakdown
+from .problem import SkipProblem
 from .reintegrate import Reintegration, reintegrate
 from .skip import STATE_SCALE, Target
 from .transcription import MultipleShooting, RawResult
+
+#: the Table 3 metrics a solution carries (NaN without a re-integration)
+METRICS = ("peak_dynamic_pressure_kpa", "peak_load_factor_g", "peak_heat_rate_w_cm2",
+           "heat_load_kj_cm2")
 
 
 @dataclass
@@ -56,9 +62,23 @@ class WarmStart:
                    d.get("lam_x"), d.get("lam_g"))
 
 
+def as_warm_start(warm) -> WarmStart | None:
+    """A warm start from a WarmStart, a SkipSolution, its dict form or None."""
+    if isinstance(warm, SkipSolution):
+        return warm.warm
+    if isinstance(warm, dict):
+        return WarmStart.from_dict(warm)
+    return warm
+
+
 @dataclass
 class SkipSolution:
-    """One solved (or failed) skip: trajectory, budgets, metrics and solver record."""
+    """One solved (or failed) skip: trajectory, budgets, metrics and solver record.
+
+    ``metrics`` holds the Table 3 peaks and heat load of :data:`METRICS` along the
+    dense re-integration (NaN without one), the heat ones with the Sutton–Graves
+    constant ``k_heating``. ``sizing`` is the mass breakdown of a sized vehicle,
+    sized for this solution's own heat load (None for a fixed mass)."""
 
     target: Target
     mode: str
@@ -93,6 +113,8 @@ class SkipSolution:
     warm: WarmStart | None
     attempts: list = field(default_factory=list)  # (label, status, objective, iterations)
     mid_alt_km: float = math.nan
+    k_heating: float = K_SUTTON_GRAVES_PAPER  # Sutton–Graves k of the heat metrics [kg^0.5/m]
+    sizing: MassBreakdown | None = None
 
     @property
     def control_names(self) -> tuple[str, ...]:
@@ -100,9 +122,9 @@ class SkipSolution:
 
     def node_loads(self) -> dict[str, np.ndarray]:
         """Loads at the N+1 nodes, physical units: ``q_pa`` dynamic pressure [Pa],
-        ``heat_rate_w_m2`` Sutton–Graves stagnation heat flux [W/m²] (the paper's k),
-        ``load_factor_g`` |(L, D, Y)|/(m g_SL) [g]. The last node takes the last
-        interval's controls."""
+        ``heat_rate_w_m2`` Sutton–Graves stagnation heat flux [W/m²] (with
+        ``k_heating``), ``load_factor_g`` |(L, D, Y)|/(m g_SL) [g]. The last node takes
+        the last interval's controls."""
         R = self.planet.radius
         X, U = self.X, self.U
         N = U.shape[0]
@@ -115,7 +137,8 @@ class SkipSolution:
         Y = np.array([float(f.Y) for f in F])
         return {
             "q_pa": dynamic_pressure(rho, X[:, 3]),
-            "heat_rate_w_m2": sutton_graves(rho, X[:, 3], self.vehicle.nose_radius_m),
+            "heat_rate_w_m2": sutton_graves(rho, X[:, 3], self.vehicle.nose_radius_m,
+                                            self.k_heating),
             "load_factor_g": load_factor(L, D, Y, self.vehicle.mass_kg, self.planet.g_sl),
         }
 
@@ -138,47 +161,53 @@ def _pct(saved_from, cost):
     return 100.0 * (1.0 - cost / saved_from) if saved_from > 0 else math.nan
 
 
-def post_process(raw: RawResult, target, mode, vehicle, planet, ms: MultipleShooting,
-                  parking_alt_m, attempts, reint=True, k_heating=K_SUTTON_GRAVES_PAPER,
-                  message="") -> SkipSolution:
+def dense_metrics(ri: Reintegration, vehicle, planet: Planet, k_heating: float) -> dict:
+    """The :data:`METRICS` along a re-integration: peaks over the dense samples (the
+    load factor also on the switching side of each node) and the heat load."""
+    rho = density(ri.x[:, 0] - planet.radius, planet)
+    # coefficients are constant on an interval: the re-integration evaluated them once
+    # per interval, (N, 4): CD, CY, CL, S
+    Ck = ri.coefficients[ri.u_index]
+    qS = 0.5 * rho * ri.x[:, 3] ** 2 * Ck[:, 3]
+    forces = (qS * Ck[:, 2], qS * Ck[:, 0], qS * Ck[:, 1])  # L, D, Y
+    m = trajectory_metrics(ri.t, rho, ri.x[:, 3], forces, vehicle.mass_kg,
+                           vehicle.nose_radius_m, planet.g_sl, k_heating)._asdict()
+    m["peak_load_factor_g"] = max(m["peak_load_factor_g"],
+                                  _switch_load_factor(ri, rho, vehicle, planet))
+    return {k: m[k] for k in METRICS}
+
+
+def _reintegrated(X, U, tf, problem: SkipProblem, planet: Planet, message: str):
+    """(re-integration, metrics, message): the re-integration of the controls and its
+    metrics, or (None, NaN metrics, the message with the reason) if it fails."""
+    try:
+        ri = reintegrate(X, U, tf, problem.vehicle, planet, STATE_SCALE)
+        return ri, dense_metrics(ri, problem.vehicle, planet, problem.k_heating), message
+    except Exception as exc:  # re-integration must never sink a sweep point
+        message = (message + f"; re-integration failed: {exc}").strip("; ")
+        return None, dict.fromkeys(METRICS, math.nan), message
+
+
+def post_process(raw: RawResult, problem: SkipProblem, planet: Planet, ms: MultipleShooting,
+                 parking_alt_m: float, attempts, reint=True, message="") -> SkipSolution:
     """The SkipSolution of the best iterate: interface and mission ΔV budgets, the
     plane-change comparisons, and (``reint``) the adaptive re-integration with the
     Table 3 metrics along it (NaN metrics if it is off or fails)."""
     X, U, tf = raw.X, raw.U, raw.tf
     N = U.shape[0]
-    t = np.linspace(0.0, tf, N + 1)
     d = interface_dv(tuple(X[0]), 0.0, tuple(X[-1]), tf, planet)
     di = float(d.delta_i)
     pc130 = float(plane_change_dv(di, INTERFACE_ALT_M, planet))
     pcp = float(plane_change_dv(di, parking_alt_m, planet))
     mdv = mission_dv(tuple(X[0]), 0.0, tuple(X[-1]), tf, planet, parking_alt_m)
-    ri = None
-    metrics = {}
+    ri, metrics = None, dict.fromkeys(METRICS, math.nan)
     if reint and np.all(np.isfinite(X)) and np.all(np.isfinite(U)):
-        try:
-            ri = reintegrate(X, U, tf, vehicle, planet, STATE_SCALE)
-            rho = density(ri.x[:, 0] - planet.radius, planet)
-            # coefficients are constant on an interval: the re-integration evaluated
-            # them once per interval, (N, 4): CD, CY, CL, S
-            Ck = ri.coefficients[ri.u_index]
-            qS = 0.5 * rho * ri.x[:, 3] ** 2 * Ck[:, 3]
-            forces = (qS * Ck[:, 2], qS * Ck[:, 0], qS * Ck[:, 1])  # L, D, Y
-            m = trajectory_metrics(ri.t, rho, ri.x[:, 3], forces, vehicle.mass_kg,
-                                   vehicle.nose_radius_m, planet.g_sl, k_heating)
-            metrics = m._asdict()
-            metrics["max_g"] = max(metrics["max_g"], _switch_load_factor(ri, rho, vehicle,
-                                                                          planet))
-        except Exception as exc:  # re-integration must never sink a sweep point
-            message = (message + f"; re-integration failed: {exc}").strip("; ")
-    if not metrics:
-        metrics = {k: math.nan for k in
-                   ("max_q_kpa", "max_g", "peak_heat_w_cm2", "heat_load_kj_cm2", "duration_s")}
-    metrics.pop("duration_s", None)
-    ok = raw.success
+        ri, metrics, message = _reintegrated(X, U, tf, problem, planet, message)
     return SkipSolution(
-        target=target, mode=mode, vehicle=vehicle, planet=planet, success=ok,
-        status=raw.status, message=message, iterations=raw.iterations, solve_s=raw.solve_s,
-        build_s=ms.build_s, t=t, X=X, U=U, tf=tf, objective=raw.objective, max_gap=raw.max_gap,
+        target=problem.target, mode=problem.mode, vehicle=problem.vehicle, planet=planet,
+        success=raw.success, status=raw.status, message=message, iterations=raw.iterations,
+        solve_s=raw.solve_s, build_s=ms.build_s, t=np.linspace(0.0, tf, N + 1), X=X, U=U,
+        tf=tf, objective=raw.objective, max_gap=raw.max_gap,
         delta_i_deg=di / DEG, heading_f_deg=float(X[-1, 5]) / DEG,
         dv_deorbit_mps=float(d.dv_deorbit), dv_recirc_mps=float(d.dv_recirc),
         dv_total_mps=float(d.dv_total), dv_plane_change_130_mps=pc130,
@@ -188,6 +217,7 @@ def post_process(raw: RawResult, target, mode, vehicle, planet, ms: MultipleShoo
         metrics=metrics, reint=ri,
         warm=WarmStart(X, U, tf, raw.lam_x, raw.lam_g),
         attempts=attempts, mid_alt_km=float(X[N // 2, 0] - planet.radius) / 1e3,
+        k_heating=problem.k_heating,
     )
 
 
@@ -215,5 +245,5 @@ def no_iterate(n_intervals: int, nu: int, nw: int, wall_s: float) -> RawResult:
                      np.full(nw, np.nan), np.array([]), np.array([]), math.nan)
 
 
-__all__ = ["SkipSolution", "WarmStart", "better", "failure_message", "no_iterate",
-           "post_process"]
+__all__ = ["METRICS", "SkipSolution", "WarmStart", "as_warm_start", "better", "dense_metrics",
+           "failure_message", "no_iterate", "post_process"]

@@ -1,6 +1,8 @@
-"""Solving problem (28): the solver object a sweep keeps, and its options.
+"""Solving problem (28): the solver object a sweep keeps, its options, and the
+sized-mass fixed point.
 
-Entry point: :func:`solve_skip` (or :class:`SkipEntrySolver` to keep a built NLP).
+Entry point: :func:`solve_skip` (or :class:`SkipEntrySolver` to keep a built NLP, and
+:meth:`SkipEntrySolver.solve_problem` for a :class:`~tradespace.ocp.problem.SkipProblem`).
 The order of starts tried is :mod:`tradespace.ocp.strategy`; initial guesses are
 :mod:`tradespace.ocp.guesses`; the result is :class:`~tradespace.ocp.solution.SkipSolution`;
 built NLPs are kept in a :class:`~tradespace.ocp.cache.BuildCache`.
@@ -8,14 +10,21 @@ built NLPs are kept in a :class:`~tradespace.ocp.cache.BuildCache`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from ..model import reference as REF
 from ..model.constants import EARTH, PARKING_ALT_M, Planet
+from ..model.sizing import MASS_TOL
 from .cache import BuildCache, as_build_cache, vehicle_key
+from .problem import SkipProblem
 from .skip import ControlBands, Limits, SkipBoxes, Target, make_bounds, vehicle_params
-from .solution import SkipSolution, WarmStart
-from .strategy import SolveJob, solve_problem
+from .solution import SkipSolution, WarmStart, as_warm_start
+from .spec import Bounds
+from .strategy import SolveJob, run_strategy
+
+#: most solves of the sized-mass fixed point (mass ↔ heat load)
+MAX_SIZING_SOLVES = 8
 
 
 @dataclass
@@ -48,8 +57,9 @@ class SkipEntrySolver:
     def __init__(self, vehicle, planet: Planet = EARTH, options: SolveOptions | None = None,
                  limits: Limits = Limits(), cache: BuildCache | dict | None = None):
         """Build (or fetch from ``cache``, the module's default BuildCache if None) the
-        NLP for this vehicle family. A plain dict as ``cache`` is deprecated: a
-        BuildCache is then kept inside it."""
+        NLP for this vehicle family, with the limit constraints ``limits`` names (their
+        values are those :meth:`solve` imposes; a problem brings its own). A plain dict
+        as ``cache`` is deprecated: a BuildCache is then kept inside it."""
         self.vehicle = vehicle
         self.planet = planet
         self.options = options or SolveOptions()
@@ -63,9 +73,12 @@ class SkipEntrySolver:
                                            limits.active(), o.smoothing, ipopt, o.objective,
                                            o.parking_alt_m)
 
-    def bounds(self, target, mode, mid_band_km, bands, boxes, vehicle):
-        return make_bounds(vehicle, self.options.n_intervals, target, mode, mid_band_km, bands,
-                           boxes, self.planet, self.limits)
+    def bounds(self, problem: SkipProblem) -> Bounds:
+        """The numeric bounds of ``problem`` on this solver's grid, with the heat limits
+        as the NLP sees them (:meth:`~tradespace.ocp.problem.SkipProblem.nlp_limits`)."""
+        return make_bounds(problem.vehicle, self.options.n_intervals, problem.target,
+                           problem.mode, problem.mid_band_km, problem.bands, problem.boxes,
+                           self.planet, problem.nlp_limits())
 
     def solve(
         self, target: Target, *, vehicle=None, mode: str = REF.MODE,
@@ -73,20 +86,68 @@ class SkipEntrySolver:
         boxes: SkipBoxes = SkipBoxes(), warm: WarmStart | SkipSolution | dict | None = None,
         multistart: int | None = None,
     ) -> SkipSolution:
-        """Solve for one target. Never raises for solver trouble: a failed solve returns
+        """Solve for one target: :meth:`solve_problem` of the problem with this solver's
+        vehicle (unless ``vehicle`` is given) and limits."""
+        problem = SkipProblem(target, self.vehicle if vehicle is None else vehicle, mode,
+                              mid_band_km, bands, boxes, self.limits)
+        return self.solve_problem(problem, warm, multistart)
+
+    def solve_problem(self, problem: SkipProblem,
+                      warm: WarmStart | SkipSolution | dict | None = None,
+                      multistart: int | None = None) -> SkipSolution:
+        """Solve one problem (``warm``: a WarmStart, a SkipSolution or its dict form, or
+        None for a cold start). Never raises for solver trouble: a failed solve returns
         a SkipSolution with ``success=False``, its status and the best iterate kept.
-        The starts tried are those of :mod:`tradespace.ocp.strategy`."""
-        vehicle = self.vehicle if vehicle is None else vehicle
-        if vehicle_key(vehicle) != vehicle_key(self.vehicle):
+        A sized mass is solved as the fixed point of :func:`solve_sized`."""
+        if problem.sized_mass is not None:
+            return solve_sized(self, problem, as_warm_start(warm), multistart)
+        return self.solve_at_mass(problem, as_warm_start(warm), multistart)
+
+    def solve_at_mass(self, problem: SkipProblem, warm: WarmStart | None = None,
+                      multistart: int | None = None) -> SkipSolution:
+        """One run of the strategy (:mod:`tradespace.ocp.strategy`) with the vehicle's
+        mass as the entry mass, ``sized_mass`` ignored."""
+        if vehicle_key(problem.vehicle) != vehicle_key(self.vehicle):
             raise ValueError("vehicle differs from the built solver in a non-parametric field")
-        if isinstance(warm, SkipSolution):
-            warm = warm.warm
-        elif isinstance(warm, dict):
-            warm = WarmStart.from_dict(warm)
-        b = self.bounds(target, mode, mid_band_km, bands, boxes, vehicle)
-        job = SolveJob(target, mode, vehicle, mid_band_km, bands, boxes, b,
-                       vehicle_params(vehicle))
-        return solve_problem(self, job, warm, multistart)
+        missing = set(problem.limits.active()) - set(self.limits.active())
+        if missing:
+            raise ValueError(f"limits {sorted(missing)} are not in the built NLP")
+        job = SolveJob(problem, self.bounds(problem), vehicle_params(problem.vehicle))
+        return run_strategy(self, job, warm, multistart)
+
+
+def solve_sized(solver: SkipEntrySolver, problem: SkipProblem, warm: WarmStart | None,
+                multistart: int | None = None) -> SkipSolution:
+    """The sized-mass fixed point of ``problem`` (docs/model.md §9).
+
+    Solve with the mass sized for no heat load, size the nose for the heat load found,
+    re-solve (warm-started; mass is an NLP parameter) until the entry mass changes by at
+    most :data:`~tradespace.model.sizing.MASS_TOL` (0.1 %), at most
+    :data:`MAX_SIZING_SOLVES` solves. The solution carries the breakdown (``sizing``)
+    sized for its own heat load, whose sum differs from the mass it was flown with by
+    at most that tolerance (a failed solve: the breakdown it was flown with);
+    ``iterations`` and ``solve_s`` are summed over the solves."""
+    sized = problem.sized_mass
+    m = sized.breakdown(problem.vehicle, 0.0, 0)
+    total_it, total_s = 0, 0.0
+    for i in range(1, MAX_SIZING_SOLVES + 1):
+        sol = solver.solve_at_mass(problem.at_mass(m.entry_mass_kg), warm, multistart)
+        total_it += int(sol.iterations)
+        total_s += float(sol.solve_s)
+        heat = float(sol.metrics["heat_load_kj_cm2"])
+        if not sol.success or math.isnan(heat):
+            sol.sizing = m
+            break
+        sol.sizing = new = sized.breakdown(problem.vehicle, heat, i)
+        if abs(new.entry_mass_kg - m.entry_mass_kg) <= MASS_TOL * new.entry_mass_kg:
+            break
+        m, warm = new, sol.warm
+    else:
+        sol.success = False
+        sol.message = (f"sizing fixed point not converged to {MASS_TOL:g} in "
+                       f"{MAX_SIZING_SOLVES} solves; " + sol.message)
+    sol.iterations, sol.solve_s = total_it, total_s
+    return sol
 
 
 def solve_skip(target_deg: float, kind: str = "delta_i", vehicle=None, planet: Planet = EARTH,
@@ -98,3 +159,6 @@ def solve_skip(target_deg: float, kind: str = "delta_i", vehicle=None, planet: P
     vehicle = MorphingAeroshell() if vehicle is None else vehicle
     solver = SkipEntrySolver(vehicle, planet, options)
     return solver.solve(Target(kind, target_deg), mode=mode, **kw)
+
+
+__all__ = ["MAX_SIZING_SOLVES", "SkipEntrySolver", "SolveOptions", "solve_sized", "solve_skip"]

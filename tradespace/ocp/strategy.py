@@ -21,12 +21,13 @@ a label, and the best iterate over all of them is kept, see
    target: reach the nearby heading, then impose Δi: ``"…+heading"``,
    ``"…+heading->delta_i"``). Every picked guess is tried.
 
-:func:`solve_problem` composes the steps; a step is a function of the solver, the
+:func:`run_strategy` composes the steps; a step is a function of the solver, the
 :class:`SolveJob` (what is solved) and the :class:`Attempts` record.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -36,7 +37,8 @@ import numpy as np
 from ..model.constants import DEG, Planet
 from ..model.orbit import interface_dv
 from .guesses import Guess, fallback_guess, pick_guesses, simulate_guesses
-from .skip import ControlBands, SkipBoxes, Target
+from .problem import SkipProblem
+from .skip import Target
 from .solution import SkipSolution, WarmStart, better, failure_message, no_iterate, post_process
 from .spec import Bounds
 from .transcription import MultipleShooting, RawResult
@@ -44,14 +46,10 @@ from .transcription import MultipleShooting, RawResult
 
 @dataclass(frozen=True)
 class SolveJob:
-    """What one solve call is about: target, control mode, bounds and parameters."""
+    """What one run of the strategy solves: the problem at a fixed mass, its numeric
+    bounds on the solver's grid and its NLP parameter values."""
 
-    target: Target
-    mode: str
-    vehicle: object
-    mid_band_km: tuple[float, float] | None
-    bands: ControlBands
-    boxes: SkipBoxes
+    problem: SkipProblem
     bounds: Bounds
     params: dict
 
@@ -90,7 +88,7 @@ class Attempts:
         except Exception as exc:  # CasADi/IPOPT error: record, keep going
             self.records.append((label, f"error: {exc}", math.nan, 0))
             return None
-        raw.success = raw.success and on_target(raw, self.job.target, self.planet,
+        raw.success = raw.success and on_target(raw, self.job.problem.target, self.planet,
                                                 self.tol_deg)
         self.records.append((label, raw.status, raw.objective, raw.iterations))
         if self.best is None or better(raw, self.best):
@@ -121,8 +119,8 @@ def warm_start_step(solver, rec: Attempts, warm: WarmStart) -> bool:
 
 def wants_max_ld_seed(solver, job: SolveJob) -> bool:
     """Free mode on a morphing shell, with ``seed_free_from_max_ld`` on."""
-    return (job.mode == "free" and hasattr(job.vehicle, "n_arms")
-            and solver.options.seed_free_from_max_ld)
+    p = job.problem
+    return p.mode == "free" and hasattr(p.vehicle, "n_arms") and solver.options.seed_free_from_max_ld
 
 
 def wants_rigid_seed(solver, job: SolveJob) -> bool:
@@ -132,7 +130,7 @@ def wants_rigid_seed(solver, job: SolveJob) -> bool:
     flag = solver.options.seed_free_from_rigid
     if flag is None:
         flag = solver.options.objective == "interface_sum"
-    return job.mode == "free" and hasattr(job.vehicle, "n_arms") and bool(flag)
+    return job.problem.mode == "free" and hasattr(job.problem.vehicle, "n_arms") and bool(flag)
 
 
 def seed_step(solver, rec: Attempts, multistart: int | None, mode: str) -> bool:
@@ -140,10 +138,8 @@ def seed_step(solver, rec: Attempts, multistart: int | None, mode: str) -> bool:
     reliably; "rigid": the max-L/D shape held) and start the free solve from its
     optimum, which is feasible for the free box, so the free optimum found is not
     worse than it. True if the seeded free solve succeeded."""
-    job = rec.job
-    seed = solver.solve(job.target, vehicle=job.vehicle, mode=mode,
-                        mid_band_km=job.mid_band_km, bands=job.bands, boxes=job.boxes,
-                        multistart=multistart)
+    seed = solver.solve_at_mass(dataclasses.replace(rec.job.problem, mode=mode),
+                                multistart=multistart)
     rec.extend(f"{mode}-seed/", seed.attempts)
     if not seed.success:
         return False
@@ -159,10 +155,10 @@ def max_ld_seed_step(solver, rec: Attempts, multistart: int | None) -> bool:
 def picked_guesses(solver, job: SolveJob, multistart: int | None) -> list[Guess]:
     """The simulated guesses closest to the target, or the fallback guess if no
     constant-control skip exits the atmosphere."""
-    o = solver.options
-    guesses = simulate_guesses(job.vehicle, solver.planet, job.bounds, o.n_intervals)
-    picked = pick_guesses(guesses, job.target, multistart or o.multistart)
-    return picked or [fallback_guess(job.vehicle, job.bounds, o.n_intervals, solver.planet)]
+    o, vehicle = solver.options, job.problem.vehicle
+    guesses = simulate_guesses(vehicle, solver.planet, job.bounds, o.n_intervals)
+    picked = pick_guesses(guesses, job.problem.target, multistart or o.multistart)
+    return picked or [fallback_guess(vehicle, job.bounds, o.n_intervals, solver.planet)]
 
 
 def guess_attempt(rec: Attempts, g: Guess) -> RawResult | None:
@@ -178,9 +174,9 @@ def cold_ipopt_retry(rec: Attempts, g: Guess) -> RawResult | None:
 def heading_continuation(solver, rec: Attempts, g: Guess) -> None:
     """Continuation for a Δi target: reach the heading ψ_f = Δi (clipped to
     [0.5°, 89°]) from the guess, then impose Δi from that point."""
-    job = rec.job
-    hd = Target("heading", float(np.clip(job.target.value_deg, 0.5, 89.0)))
-    bh = solver.bounds(hd, job.mode, job.mid_band_km, job.bands, job.boxes, job.vehicle)
+    problem = rec.job.problem
+    hd = Target("heading", float(np.clip(problem.target.value_deg, 0.5, 89.0)))
+    bh = solver.bounds(dataclasses.replace(problem, target=hd))
     rh = rec.run(rec.ms.pack(g.X, g.U, g.tf), g.label + "+heading", bounds=bh)
     if rh is not None and np.all(np.isfinite(rh.w)):
         rec.run(rh.w, g.label + "+heading->delta_i")
@@ -192,7 +188,7 @@ def simulated_guesses_step(solver, rec: Attempts, multistart: int | None) -> Non
         raw = guess_attempt(rec, g)
         if not _ok(raw) and solver.options.one_solver:
             raw = cold_ipopt_retry(rec, g)
-        if not _ok(raw) and rec.job.target.kind == "delta_i":
+        if not _ok(raw) and rec.job.problem.target.kind == "delta_i":
             heading_continuation(solver, rec, g)
 
 
@@ -218,8 +214,8 @@ def run_steps(solver, rec: Attempts, warm: WarmStart | None, multistart: int | N
     simulated_guesses_step(solver, rec, multistart)
 
 
-def solve_problem(solver, job: SolveJob, warm: WarmStart | None,
-                  multistart: int | None) -> SkipSolution:
+def run_strategy(solver, job: SolveJob, warm: WarmStart | None,
+                 multistart: int | None) -> SkipSolution:
     """Run the strategy for one job and post-process the best iterate.
 
     ``solve_s`` is the wall time of the whole strategy without IPOPT set-ups built
@@ -233,10 +229,10 @@ def solve_problem(solver, job: SolveJob, warm: WarmStart | None,
     run_steps(solver, rec, warm, multistart)
     wall = time.perf_counter() - t_start - (ms.build_s - build0)
     best = rec.best if rec.best is not None else no_iterate(o.n_intervals, ms.nu, ms.nw, wall)
-    sol = post_process(best, job.target, job.mode, job.vehicle, solver.planet, ms,
-                       o.parking_alt_m, rec.records,
+    target = job.problem.target
+    sol = post_process(best, job.problem, solver.planet, ms, o.parking_alt_m, rec.records,
                        reint=o.reintegrate and np.all(np.isfinite(best.X)),
-                       message="" if best.success else failure_message(best, job.target,
+                       message="" if best.success else failure_message(best, target,
                                                                        rec.records))
     sol.solve_s = wall
     sol.iterations = sum(a[3] for a in rec.records)
@@ -245,7 +241,7 @@ def solve_problem(solver, job: SolveJob, warm: WarmStart | None,
 
 __all__ = [
     "Attempts", "SolveJob", "cold_ipopt_retry", "guess_attempt", "heading_continuation",
-    "max_ld_seed_step", "on_target", "picked_guesses", "run_steps", "seed_step",
-    "simulated_guesses_step", "solve_problem", "wants_max_ld_seed", "wants_rigid_seed",
+    "max_ld_seed_step", "on_target", "picked_guesses", "run_steps", "run_strategy",
+    "seed_step", "simulated_guesses_step", "wants_max_ld_seed", "wants_rigid_seed",
     "warm_start_step",
 ]

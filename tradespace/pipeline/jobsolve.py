@@ -89,10 +89,7 @@ def run_columns(sol) -> dict:
         "savings_parking_pct": sol.savings_parking_pct,
         "dv_mission_mps": sol.dv_mission_mps,
         "savings_mission_pct": sol.savings_mission_pct,
-        "peak_dynamic_pressure_kpa": sol.metrics.get("max_q_kpa", math.nan),
-        "peak_load_factor_g": sol.metrics.get("max_g", math.nan),
-        "peak_heat_rate_w_cm2": sol.metrics.get("peak_heat_w_cm2", math.nan),
-        "heat_load_kj_cm2": sol.metrics.get("heat_load_kj_cm2", math.nan),
+        **sol.metrics,
         "duration_s": sol.tf,
         "min_alt_km": float(np.min(sol.X[:, 0]) - R) / 1e3,
         "mid_alt_km": sol.mid_alt_km,
@@ -145,12 +142,10 @@ def null_reasons(sol, run: dict) -> dict:
 
 
 def mass_columns(sol) -> dict:
-    """The entry-mass columns: the sized breakdown (``sol.sizing``, set by
-    :meth:`~tradespace.pipeline.config.JobConfig.solve`) or, for a fixed mass, only
-    ``entry_mass_kg`` = the vehicle's mass (the others null)."""
-    sizing = getattr(sol, "sizing", None)
-    if sizing is not None:
-        return sizing.columns()
+    """The entry-mass columns: the sized breakdown of a sized vehicle (``sol.sizing``)
+    or, for a fixed mass, only ``entry_mass_kg`` = the vehicle's mass (the others null)."""
+    if sol.sizing is not None:
+        return sol.sizing.columns()
     out = {k: math.nan for k in ("payload_fraction", "mass_arms_kg", "mass_fabric_kg",
                                  "mass_nose_tps_kg", "mass_actuators_kg", "sizing_iterations")}
     out["entry_mass_kg"] = float(getattr(sol.vehicle, "mass_kg", math.nan))
@@ -186,7 +181,7 @@ def trajectory_columns(sol) -> dict:
     cols["bank_deg"] = Ue[:, -1] / DEG
     loads = sol.node_loads()
     cols["dynamic_pressure_kpa"] = loads["q_pa"] / 1e3
-    cols["heat_rate_w_cm2"] = loads["heat_rate_w_m2"] / 1e4 * getattr(sol, "heat_scale", 1.0)
+    cols["heat_rate_w_cm2"] = loads["heat_rate_w_m2"] / 1e4
     cols["load_factor_g"] = loads["load_factor_g"]
     return cols
 
