@@ -70,15 +70,12 @@ __all__ = [
     "newtonian_panel_force",
     "body_to_wind",
     "hemisphere_drag_area",
+    "shell_force_area",
     "aeroshell_coefficients",
     "side_arm_indices",
     "max_lift_to_drag_deflections",
     "check_deflections",
 ]
-
-#: Paper defaults (Table 2) [m], from the study-parameter registry.
-ARM_LENGTH_M = REF.ARM_LENGTH_M
-NOSE_RADIUS_M = REF.NOSE_RADIUS_M
 
 #: Limits on arm deflections accepted by the model (not the OCP box): (0°, 90°].
 #: At 0 an arm lies on the axis and its panels have no frontal area; beyond 90° the
@@ -102,7 +99,7 @@ def arm_azimuths(n_arms: int) -> tuple[float, ...]:
     return tuple(2.0 * math.pi * j / n_arms for j in range(n_arms))
 
 
-def arm_tips(u, arm_length=ARM_LENGTH_M):
+def arm_tips(u, arm_length=REF.ARM_LENGTH_M):
     r"""Arm tip positions p_j = L (cos u_j, sin u_j cos φ_j, sin u_j sin φ_j) [m].
 
     Parameters
@@ -156,7 +153,7 @@ def panel_geometry(p, q) -> Panel:
     return Panel(area, normal, -area * normal[0])
 
 
-def aeroshell_panels(u, arm_length=ARM_LENGTH_M) -> tuple[Panel, ...]:
+def aeroshell_panels(u, arm_length=REF.ARM_LENGTH_M) -> tuple[Panel, ...]:
     """The N panels j = (0, p_j, p_{j+1 mod N}) of the shell with deflections u [rad]."""
     tips = arm_tips(u, arm_length)
     n = len(tips)
@@ -340,17 +337,30 @@ class ShellCoefficients(NamedTuple):
     CD_nose: object
 
 
+def shell_force_area(u, vhat, arm_length=REF.ARM_LENGTH_M, cp_max=CP_MAX_NEWTONIAN,
+                     pressure_rule="newtonian"):
+    """The shell's Newtonian force over the dynamic pressure, F/q = −Σ_j C_p,j A_j n̂_j
+    in body axes [m²] (eqs. (2)–(5)), and its frontal area S = Σ_j A_j^ref [m²]
+    (eq. (6)), for deflections u [rad] and the unit freestream vector V̂."""
+    fx = fy = fz = 0.0
+    s_ref = 0.0
+    for p in aeroshell_panels(u, arm_length):
+        f = newtonian_panel_force(p.area, p.normal, vhat, cp_max, pressure_rule)
+        fx, fy, fz = fx + f[0], fy + f[1], fz + f[2]
+        s_ref = s_ref + p.ref_area
+    return (fx, fy, fz), s_ref
+
+
+def _with_nose_drag(CA, CT, CN, CD, CY, CL, s_ref, vhat, dcd) -> ShellCoefficients:
+    """The shell's coefficients with the nose drag increment ΔC_D added: to C_D, and
+    along V̂ to the body coefficients (C_L and C_Y unchanged)."""
+    return ShellCoefficients(CA + dcd * vhat[0], CT + dcd * vhat[1], CN + dcd * vhat[2],
+                             CD + dcd, CY, CL, s_ref, dcd)
+
+
 def aeroshell_coefficients(
-    u,
-    alpha,
-    beta=0.0,
-    *,
-    arm_length=ARM_LENGTH_M,
-    nose_radius=NOSE_RADIUS_M,
-    cp_max=CP_MAX_NEWTONIAN,
-    pressure_rule="newtonian",
-    nose=True,
-    wind_axes="paper_eq7",
+    u, alpha, beta=0.0, *, arm_length=REF.ARM_LENGTH_M, nose_radius=REF.NOSE_RADIUS_M,
+    cp_max=CP_MAX_NEWTONIAN, pressure_rule="newtonian", nose=True, wind_axes="paper_eq7",
 ) -> ShellCoefficients:
     r"""Newtonian coefficients of the N-arm morphing aeroshell (paper eqs. (1)–(7)).
 
@@ -390,28 +400,11 @@ def aeroshell_coefficients(
     default) or ``wind_axes="orthonormal"`` the two are related exactly by eq. (7).
     """
     vhat = freestream_direction(alpha, beta)
-    fx = fy = fz = 0.0
-    s_ref = 0.0
-    for p in aeroshell_panels(u, arm_length):
-        f = newtonian_panel_force(p.area, p.normal, vhat, cp_max, pressure_rule)
-        fx, fy, fz = fx + f[0], fy + f[1], fz + f[2]
-        s_ref = s_ref + p.ref_area
+    (fx, fy, fz), s_ref = shell_force_area(u, vhat, arm_length, cp_max, pressure_rule)
     CA, CT, CN = fx / s_ref, fy / s_ref, fz / s_ref
     CD, CY, CL = body_to_wind(CA, CT, CN, alpha, beta, wind_axes)
-    if nose:
-        dcd = hemisphere_drag_area(nose_radius, cp_max) / s_ref
-    else:
-        dcd = 0.0 * s_ref
-    return ShellCoefficients(
-        CA + dcd * vhat[0],
-        CT + dcd * vhat[1],
-        CN + dcd * vhat[2],
-        CD + dcd,
-        CY,
-        CL,
-        s_ref,
-        dcd,
-    )
+    dcd = hemisphere_drag_area(nose_radius, cp_max) / s_ref if nose else 0.0 * s_ref
+    return _with_nose_drag(CA, CT, CN, CD, CY, CL, s_ref, vhat, dcd)
 
 
 # --------------------------------------------------------------------------------------
@@ -561,8 +554,8 @@ class MorphingAeroshell:
     """
 
     n_arms: int = REF.N_ARMS
-    arm_length_m: float = ARM_LENGTH_M
-    nose_radius_m: float = NOSE_RADIUS_M
+    arm_length_m: float = REF.ARM_LENGTH_M
+    nose_radius_m: float = REF.NOSE_RADIUS_M
     mass_kg: float = REF.MASS_KG
     cp_max: float = CP_MAX_NEWTONIAN
     pressure_rule: str = "newtonian"

@@ -405,43 +405,51 @@ def mission_dv_eci(
     -------
     MissionDV
     """
-    mu = planet.mu
     r_p = planet.radius + float(parking_alt_m)
-    r_entry = tuple(float(c) for c in r_entry)
-    v_entry = tuple(float(c) for c in v_entry)
-    r_exit = tuple(float(c) for c in r_exit)
-    v_exit = tuple(float(c) for c in v_exit)
+    dv_d, why = _deorbit_burn(tuple(float(c) for c in r_entry),
+                              tuple(float(c) for c in v_entry), r_p, planet)
+    if why:
+        return _infeasible(why)
+    dv_raise, dv_c, why = _return_burns(tuple(float(c) for c in r_exit),
+                                        tuple(float(c) for c in v_exit), r_p, planet.mu)
+    if why:
+        return _infeasible(why)
+    return MissionDV(dv_d, dv_raise, dv_c, dv_d + dv_raise + dv_c, True, "")
+
+
+def _infeasible(reason: str) -> MissionDV:
     nan = math.nan
+    return MissionDV(nan, nan, nan, nan, False, reason)
 
-    eps0, h0, _, _, r_apo0 = _conic(r_entry, v_entry, mu)
-    dv_d = _dv_circular_at(eps0, h0, r_p, mu)
+
+def _deorbit_burn(r_entry, v_entry, r_p, planet: Planet) -> tuple[float, str]:
+    """(ΔV [m/s], "") of the de-orbit burn from the circular orbit of radius r_p [m] onto
+    the coasting conic through the entry state, or (NaN, why) if no conic arc does it."""
+    eps0, h0, _, _, r_apo0 = _conic(r_entry, v_entry, planet.mu)
+    dv_d = _dv_circular_at(eps0, h0, r_p, planet.mu)
     if r_apo0 < r_p * (1.0 - 1e-12):
-        return MissionDV(
-            nan, nan, nan, nan, False,
+        return math.nan, (
             f"entry conic apoapsis {(r_apo0 - planet.radius) / 1e3:.1f} km is below the "
-            f"parking orbit {parking_alt_m / 1e3:.1f} km: no coasting arc from it",
-        )
+            f"parking orbit {(r_p - planet.radius) / 1e3:.1f} km: no coasting arc from it")
     if math.isnan(dv_d):
-        return MissionDV(
-            nan, nan, nan, nan, False,
-            "entry conic does not cross the parking radius (periapsis above it)",
-        )
+        return math.nan, "entry conic does not cross the parking radius (periapsis above it)"
+    return dv_d, ""
 
+
+def _return_burns(r_exit, v_exit, r_p, mu) -> tuple[float, float, str]:
+    """(apoapsis raise, circularisation [m/s], "") from the exit state back to the
+    circular orbit of radius r_p [m]; the raise is 0 when the exit conic reaches r_p.
+    (NaN, NaN, why) if the conic cannot be circularised at r_p."""
     eps1, h1, r1, v1, r_apo1 = _conic(r_exit, v_exit, mu)
     if r_apo1 >= r_p:
-        dv_raise = 0.0
         dv_c = _dv_circular_at(eps1, h1, r_p, mu)
         if math.isnan(dv_c):
-            return MissionDV(
-                nan, nan, nan, nan, False,
-                "exit conic does not cross the parking radius (periapsis above it)",
-            )
-    else:
-        cos_gam = h1 / (r1 * v1)  # inertial flight-path angle at the exit point
-        v_new = math.sqrt(2.0 * mu * (1.0 / r1 - 1.0 / r_p) / (1.0 - (r1 * cos_gam / r_p) ** 2))
-        dv_raise = v_new - v1
-        dv_c = math.sqrt(mu / r_p) - r1 * v_new * cos_gam / r_p
-    return MissionDV(dv_d, dv_raise, dv_c, dv_d + dv_raise + dv_c, True, "")
+            return (math.nan, math.nan,
+                    "exit conic does not cross the parking radius (periapsis above it)")
+        return 0.0, dv_c, ""
+    cos_gam = h1 / (r1 * v1)  # inertial flight-path angle at the exit point
+    v_new = math.sqrt(2.0 * mu * (1.0 / r1 - 1.0 / r_p) / (1.0 - (r1 * cos_gam / r_p) ** 2))
+    return v_new - v1, math.sqrt(mu / r_p) - r1 * v_new * cos_gam / r_p, ""
 
 
 def mission_dv(

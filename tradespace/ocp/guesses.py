@@ -51,14 +51,44 @@ def simulate_guesses(
     The shape and α are the middle of the control bounds' box (for ``max_ld`` that is
     the max-L/D shape), unless ``shape`` gives the aerodynamic controls.
     """
+    aero_ctl = _aero_controls(vehicle, bounds, shape)
+    G, S, DVo = _entry_grid(bounds, gammas_deg, banks_deg, speed_offsets)
+    alt0 = bounds.x_lb[0][0] - planet.radius if alt0_m is None else alt0_m
+    x0 = np.array([np.full(G.size, planet.radius + alt0), np.zeros(G.size),
+                   np.zeros(G.size), entry_speed(planet, alt0) + DVo, G, np.zeros(G.size)])
+    r_if = bounds.x_lb[-1][0]
+    H, exited, t_exit = _fly(x0, S, _fixed_vehicle(vehicle, aero_ctl, G.size), planet, r_if,
+                             dt, t_max)
+    out = []
+    for j in np.flatnonzero(exited):
+        tf = t_exit[j]
+        tt = np.arange(H.shape[0]) * dt
+        tn = np.linspace(0.0, tf, n_intervals + 1)
+        Xj = np.stack([np.interp(tn, tt, H[:, s, j]) for s in range(6)], axis=1)
+        Xj[-1, 0] = max(Xj[-1, 0], r_if)
+        Uj = np.tile(np.concatenate([aero_ctl, [S[j]]]), (n_intervals, 1))
+        d = interface_dv(tuple(Xj[0]), 0.0, tuple(Xj[-1]), tf, planet)
+        out.append(Guess(Xj, Uj, float(tf), float(d.delta_i) / DEG, float(Xj[-1, 5]) / DEG,
+                         float(d.dv_total), f"sim(gamma0={G[j] / DEG:.2f},bank={S[j] / DEG:.0f},dv0={DVo[j]:.0f})"))
+    return out
+
+
+def _aero_controls(vehicle, bounds, shape) -> np.ndarray:
+    """The aerodynamic controls flown: ``shape``, else the vehicle's default controls
+    clipped to the first interval's box."""
+    if shape is not None:
+        return np.asarray(shape, float)
     u_lo = np.asarray(bounds.u_lb, float)[0]
     u_hi = np.asarray(bounds.u_ub, float)[0]
-    if shape is None:
-        aero_ctl = tuple(vehicle.default_controls())
-        aero_ctl = np.clip(aero_ctl, u_lo[:-1], u_hi[:-1])
-    else:
-        aero_ctl = np.asarray(shape, float)
-    c = vehicle.coefficients(tuple(float(v) for v in aero_ctl))
+    return np.clip(tuple(vehicle.default_controls()), u_lo[:-1], u_hi[:-1])
+
+
+def _entry_grid(bounds, gammas_deg, banks_deg, speed_offsets):
+    """Flattened grid (γ_0 [rad], σ [rad], speed offset [m/s]) of the simulated skips:
+    by default 12 entry angles in [max(γ_lb, −6°), min(γ_ub, −0.2°)] and 10 banks in
+    [max(σ_lb, 0), σ_ub]."""
+    u_lo = np.asarray(bounds.u_lb, float)[0]
+    u_hi = np.asarray(bounds.u_ub, float)[0]
     if banks_deg is None:
         b_lo, b_hi = u_lo[-1] / DEG, u_hi[-1] / DEG
         banks_deg = np.linspace(max(b_lo, 0.0), b_hi, 10)
@@ -68,28 +98,35 @@ def simulate_guesses(
         gammas_deg = np.linspace(g_hi, g_lo, 12)
     G, S, DVo = np.meshgrid(np.asarray(gammas_deg, float), np.asarray(banks_deg, float),
                             np.asarray(speed_offsets, float))
-    G, S, DVo = G.ravel() * DEG, S.ravel() * DEG, DVo.ravel()
-    n = G.size
-    alt0 = bounds.x_lb[0][0] - planet.radius if alt0_m is None else alt0_m
-    r_if = bounds.x_lb[-1][0]
-    veh = FixedCoefficients(
+    return G.ravel() * DEG, S.ravel() * DEG, DVo.ravel()
+
+
+def _fixed_vehicle(vehicle, aero_ctl, n: int) -> FixedCoefficients:
+    """The vehicle with its coefficients at ``aero_ctl``, repeated for n skips."""
+    c = vehicle.coefficients(tuple(float(v) for v in aero_ctl))
+    return FixedCoefficients(
         AeroCoefficients(np.full(n, float(c.CD)), np.full(n, float(c.CY)), np.full(n, float(c.CL)),
                          np.full(n, float(c.S))),
         float(vehicle.mass_kg),
     )
-    x = np.array([np.full(n, planet.radius + alt0), np.zeros(n), np.zeros(n),
-                  entry_speed(planet, alt0) + DVo, G, np.zeros(n)])
+
+
+def _fly(x, bank, veh, planet: Planet, r_if: float, dt: float, t_max: float):
+    """RK4 with step dt [s] of n skips at once from the states x (6, n) with constant
+    bank angles: (history (steps+1, 6, n), exited (n,), exit time (n,) [s]). A skip
+    exits when it climbs back through r_if after dipping 5 km below it; it stops (dead)
+    below 15 km altitude, under 500 m/s or on a non-finite radius."""
+    n = x.shape[1]
     hist = [x.copy()]
 
     def f(x):
-        return np.array(eom(tuple(x), None, S, veh, planet))
+        return np.array(eom(tuple(x), None, bank, veh, planet))
 
     exited = np.zeros(n, bool)
     dead = np.zeros(n, bool)
     dipped = np.zeros(n, bool)
     t_exit = np.full(n, np.nan)
-    steps = int(t_max / dt)
-    for i in range(steps):
+    for i in range(int(t_max / dt)):
         live = ~(exited | dead)
         if not live.any():
             break
@@ -105,19 +142,7 @@ def simulate_guesses(
         t_exit[just_out] = (i + 1) * dt
         exited |= just_out
         dead |= live & ((x[0] < planet.radius + 15e3) | (x[3] < 500) | ~np.isfinite(x[0]))
-    H = np.array(hist)  # (steps+1, 6, n)
-    out = []
-    for j in np.flatnonzero(exited):
-        tf = t_exit[j]
-        tt = np.arange(H.shape[0]) * dt
-        tn = np.linspace(0.0, tf, n_intervals + 1)
-        Xj = np.stack([np.interp(tn, tt, H[:, s, j]) for s in range(6)], axis=1)
-        Xj[-1, 0] = max(Xj[-1, 0], r_if)
-        Uj = np.tile(np.concatenate([aero_ctl, [S[j]]]), (n_intervals, 1))
-        d = interface_dv(tuple(Xj[0]), 0.0, tuple(Xj[-1]), tf, planet)
-        out.append(Guess(Xj, Uj, float(tf), float(d.delta_i) / DEG, float(Xj[-1, 5]) / DEG,
-                         float(d.dv_total), f"sim(gamma0={G[j] / DEG:.2f},bank={S[j] / DEG:.0f},dv0={DVo[j]:.0f})"))
-    return out
+    return np.array(hist), exited, t_exit
 
 
 def pick_guesses(guesses: list[Guess], target: Target, k: int = 1) -> list[Guess]:

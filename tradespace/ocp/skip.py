@@ -222,6 +222,50 @@ def limit_constraints(
     return tuple(path), tuple(integral)
 
 
+def objective_functions(planet: Planet, parking_alt_m: float = PARKING_ALT_M) -> dict:
+    """The costs of :data:`OBJECTIVES` as ``objective(x0, xf, tf, p)``, O(1):
+    "interface" (28)'s (ΔV_deorbit² + ΔV_recirc²) / (1 km/s)², "interface_sum"
+    (ΔV_deorbit + ΔV_recirc) / (1 km/s), each burn smoothed by (1 m/s)² so the cost stays
+    differentiable when it vanishes, "mission" :func:`mission_cost_squared` / (1 km/s)²."""
+
+    def interface(x0, xf, tf, p):
+        r0, v0 = state_to_eci(x0, 0.0, planet)
+        rf, vf = state_to_eci(xf, tf, planet)
+        return (dv_to_circular_squared(r0, v0, planet)
+                + dv_to_circular_squared(rf, vf, planet)) / DV_SCALE**2
+
+    def interface_sum(x0, xf, tf, p):
+        r0, v0 = state_to_eci(x0, 0.0, planet)
+        rf, vf = state_to_eci(xf, tf, planet)
+        d0 = B.sqrt(dv_to_circular_squared(r0, v0, planet) + 1.0)
+        df = B.sqrt(dv_to_circular_squared(rf, vf, planet) + 1.0)
+        return (d0 + df) / DV_SCALE
+
+    def mission(x0, xf, tf, p):
+        return mission_cost_squared(x0, xf, tf, planet, parking_alt_m) / DV_SCALE**2
+
+    return {"interface": interface, "interface_sum": interface_sum, "mission": mission}
+
+
+def aero_dynamics(vehicle, planet: Planet):
+    """(precompute, dynamics) of the skip for an OCPSpec: the vehicle's aerodynamic
+    coefficients once per interval from the controls and NLP parameters, and eqs.
+    (8)-(16) with them and the bank angle (the last control)."""
+    pnames = vehicle_params(vehicle)
+    nctl = len(vehicle.control_names)
+
+    def veh(p):
+        return symbolic_vehicle(vehicle, {k: p[k] for k in pnames})
+
+    def precompute(u, p):
+        return tuple(veh(p).coefficients(u[:nctl]))
+
+    def dynamics(x, u, p, pre):
+        return eom(x, None, u[nctl], FixedCoefficients(pre, veh(p).mass_kg), planet)
+
+    return precompute, dynamics
+
+
 def skip_entry_spec(
     vehicle, planet: Planet = EARTH, limits: tuple[str, ...] = (),
     k_heating: float = K_SUTTON_GRAVES_PAPER, objective: str = "interface",
@@ -239,35 +283,7 @@ def skip_entry_spec(
     """
     if objective not in OBJECTIVES:
         raise ValueError(f"objective = {objective!r} is not allowed: use one of {OBJECTIVES}")
-    pnames = vehicle_params(vehicle)
-    nctl = len(vehicle.control_names)
-
-    def veh(p):
-        return symbolic_vehicle(vehicle, {k: p[k] for k in pnames})
-
-    def precompute(u, p):
-        return tuple(veh(p).coefficients(u[:nctl]))
-
-    def dynamics(x, u, p, pre):
-        return eom(x, None, u[nctl], FixedCoefficients(pre, veh(p).mass_kg), planet)
-
-    def objective_interface(x0, xf, tf, p):
-        r0, v0 = state_to_eci(x0, 0.0, planet)
-        rf, vf = state_to_eci(xf, tf, planet)
-        return (dv_to_circular_squared(r0, v0, planet)
-                + dv_to_circular_squared(rf, vf, planet)) / DV_SCALE**2
-
-    def objective_interface_sum(x0, xf, tf, p):
-        # ΔV_deorbit + ΔV_recirc itself (what reports show); each norm smoothed by
-        # (1 m/s)² so the cost stays differentiable when a burn vanishes
-        r0, v0 = state_to_eci(x0, 0.0, planet)
-        rf, vf = state_to_eci(xf, tf, planet)
-        d0 = B.sqrt(dv_to_circular_squared(r0, v0, planet) + 1.0)
-        df = B.sqrt(dv_to_circular_squared(rf, vf, planet) + 1.0)
-        return (d0 + df) / DV_SCALE
-
-    def objective_mission(x0, xf, tf, p):
-        return mission_cost_squared(x0, xf, tf, planet, parking_alt_m) / DV_SCALE**2
+    precompute, dynamics = aero_dynamics(vehicle, planet)
 
     def cos_i_f(x0, xf, tf, p):
         rf, vf = state_to_eci(xf, tf, planet)
@@ -275,7 +291,7 @@ def skip_entry_spec(
 
     path, integral = limit_constraints(vehicle, planet, limits, k_heating)
     return OCPSpec(
-        name=f"skip-entry/{type(vehicle).__name__}/{nctl}",
+        name=f"skip-entry/{type(vehicle).__name__}/{len(vehicle.control_names)}",
         state_names=("r", "theta", "phi", "v", "gamma", "psi"),
         control_names=tuple(vehicle.control_names) + ("bank",),
         state_scale=STATE_SCALE,
@@ -283,9 +299,8 @@ def skip_entry_spec(
         control_scale=tuple(vehicle.control_scale) + (1.0,),
         dynamics=dynamics,
         precompute=precompute,
-        objective={"interface": objective_interface, "interface_sum": objective_interface_sum,
-                   "mission": objective_mission}[objective],
-        params=pnames,
+        objective=objective_functions(planet, parking_alt_m)[objective],
+        params=vehicle_params(vehicle),
         end_constraints=(Constraint("cos_i_f", cos_i_f),),
         path_constraints=path,
         integral_constraints=integral,
@@ -355,6 +370,20 @@ def make_bounds(
 ) -> Bounds:
     """Numeric bounds for one solve of problem (28) with the given mode."""
     N = n_intervals
+    x_lb, x_ub, end = state_bounds(N, target, mid_band_km, boxes, planet)
+    lo, hi = control_box(vehicle, mode, bands, boxes)
+    path = {k: (-np.inf, getattr(limits, k)) for k in limits.active() if k in Limits.PATH}
+    integral = {k: (-np.inf, getattr(limits, k)) for k in limits.active() if k in Limits.INTEGRAL}
+    path.update(rate_bounds(vehicle, limits))
+    return Bounds(x_lb=x_lb, x_ub=x_ub, u_lb=np.tile(lo, (N, 1)), u_ub=np.tile(hi, (N, 1)),
+                  tf=boxes.tf_s, end=end, path=path, integral=integral)
+
+
+def state_bounds(N: int, target: Target, mid_band_km: tuple[float, float] | None,
+                 boxes: SkipBoxes, planet: Planet):
+    """(x_lb, x_ub, end): node state bounds (N+1, 6) — the guards on every node, the
+    entry and exit interfaces, the target heading or the Δi end constraint's bounds
+    (``end``), the middle node's altitude band."""
     R = planet.radius
     inf = np.inf
     path_lb = np.array([R + boxes.min_alt_m, -inf, -80 * DEG, boxes.speed_mps[0], -80 * DEG, -np.pi])
@@ -379,8 +408,13 @@ def make_bounds(
         lo, hi = mid_band_km
         x_lb[N // 2, 0] = R + lo * 1e3
         x_ub[N // 2, 0] = R + hi * 1e3
+    return x_lb, x_ub, end
 
-    # controls
+
+def control_box(vehicle, mode: str, bands: ControlBands, boxes: SkipBoxes):
+    """(lo, hi) of the controls (the vehicle's, then bank) [rad] in ``mode``: the Table 2
+    box ("free"), the arms fixed at the max-L/D shape ("rigid") or every control in its
+    max-L/D band intersected with the box ("max_ld")."""
     lo = np.array([b[0] for b in vehicle.control_bounds] + [boxes.bank_deg[0] * DEG])
     hi = np.array([b[1] for b in vehicle.control_bounds] + [boxes.bank_deg[1] * DEG])
     if mode in ("max_ld", "rigid") and not hasattr(vehicle, "n_arms"):
@@ -404,16 +438,12 @@ def make_bounds(
         raise ValueError(f"mode = {mode!r} is not allowed: use one of {list(MODES)}")
     if np.any(lo > hi):
         raise ValueError("control bands are empty after intersecting with the box")
-    path = {k: (-np.inf, getattr(limits, k)) for k in limits.active() if k in Limits.PATH}
-    integral = {k: (-np.inf, getattr(limits, k)) for k in limits.active() if k in Limits.INTEGRAL}
-    path.update(rate_bounds(vehicle, limits))
-    return Bounds(x_lb=x_lb, x_ub=x_ub, u_lb=np.tile(lo, (N, 1)), u_ub=np.tile(hi, (N, 1)),
-                  tf=boxes.tf_s, end=end, path=path, integral=integral)
+    return lo, hi
 
 
 __all__ = [
     "MODES", "STATE_SCALE", "ControlBands", "Limits", "SkipBoxes", "Target",
-    "limit_constraints", "make_bounds", "max_ld_arm_centers_deg", "rate_bounds",
-    "rate_controls", "skip_entry_spec", "symbolic_vehicle",
-    "vehicle_params",
+    "aero_dynamics", "control_box", "limit_constraints", "make_bounds",
+    "max_ld_arm_centers_deg", "objective_functions", "rate_bounds", "rate_controls",
+    "skip_entry_spec", "state_bounds", "symbolic_vehicle", "vehicle_params",
 ]
