@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -101,6 +102,36 @@ class RawResult:
     path_values: dict = field(default_factory=dict)  # path-constraint values (N+1,)
 
 
+class _Decision(NamedTuple):
+    """The NLP's decision vector with its views, and its parameters."""
+
+    W: object  # the decision vector w
+    P: object  # the parameter vector
+    pdict: dict  # parameters by name
+    Xk: object  # (nx, N+1) scaled node states
+    Uk: object  # (nu, N) scaled interval controls
+    tf_s: object  # t_f / tf_scale
+    tf: object  # t_f [s]
+    dt: object  # t_f / N [s]
+    x0: list  # physical entry state
+    xf: list  # physical final state
+
+
+class _MXIntervals(NamedTuple):
+    """MX arguments of IPOPT's functions and the interval views of them."""
+
+    W: object  # decision vector
+    P: object  # parameters
+    X: object  # (nx, N+1) scaled node states
+    Z: object  # (nz, N) interval arguments z_k
+    Prep: object  # parameters repeated over the N intervals
+
+
+def _nonzeros(M):
+    """The nonzeros of M as a dense column (no copy)."""
+    return ca.sparsity_cast(M, ca.Sparsity.dense(M.nnz(), 1))
+
+
 class MultipleShooting:
     """A built NLP for one spec and one discretisation; solve it many times.
 
@@ -122,27 +153,52 @@ class MultipleShooting:
         compiled: bool | None = None,
     ):
         t0 = time.perf_counter()
+        if symbolic not in ("sx", "mx", "mx-expand"):
+            raise ValueError(f"symbolic = {symbolic!r} is not allowed: use 'sx', 'mx' or 'mx-expand'")
         self.spec = spec
         self.N = int(n_intervals)
         self.M = int(substeps)
         self.smoothing = float(smoothing)
-        nx, nu, N = spec.nx, spec.nu, self.N
-        self.nx, self.nu = nx, nu
-        xs = np.asarray(spec.state_scale, float)
-        xo = np.asarray(spec.state_offset, float)
-        us = np.asarray(spec.control_scale, float)
-        self._xs, self._xo, self._us = xs, xo, us
-        names = list(spec.params)
-        self._pnames = names
+        self.symbolic = symbolic
+        self.nx, self.nu = spec.nx, spec.nu
+        self._xs = np.asarray(spec.state_scale, float)
+        self._xo = np.asarray(spec.state_offset, float)
+        self._us = np.asarray(spec.control_scale, float)
+        self._pnames = list(spec.params)
+        P, pdict = self._add_interval_functions()
+        d = self._add_variables(P, pdict)
+        g = self._add_constraints(d)
+        J = self._add_objective(d)
+        self._set_up_nlp(d, J, g, ipopt_options, warm_ipopt_options, compiled)
+        self.build_s = time.perf_counter() - t0
 
-        # --- one interval, scaled: F(xs, us, dtau*tf, p) -> xs_next ------------------
+    # --- construction phases ---------------------------------------------------------
+    def _add_interval_functions(self):
+        """The SX functions of one interval and one node, scaled states and controls in:
+        ``F`` (``substeps`` RK4 steps of the scaled dynamics over a duration dt),
+        ``Fpath`` and ``Fpath_end`` (path constraints, scaled), ``Fint`` (integrands).
+        Returns the SX parameter vector and its dict by name (an SX NLP shares them)."""
+        spec, nx, nu = self.spec, self.nx, self.nu
         Xs = ca.SX.sym("x", nx)
         Us = ca.SX.sym("u", nu)
         DT = ca.SX.sym("dt")  # physical interval duration [s]
-        P = ca.SX.sym("p", len(names))
-        pdict = {n: P[i] for i, n in enumerate(names)}
+        P = ca.SX.sym("p", len(self._pnames))
+        pdict = {n: P[i] for i, n in enumerate(self._pnames)}
+        self.F = ca.Function("F", [Xs, Us, DT, P], [self._rk4(Xs, Us, DT, pdict)],
+                             ["x", "u", "dt", "p"], ["xf"])
+        self.Fpath = self._node_function("path", spec.path_constraints, Xs, Us, P, pdict)
+        # control-dependent path constraints also at each interval's end node
+        self._path_ends = tuple(c for c in spec.path_constraints if c.both_ends)
+        self.Fpath_end = self._node_function("path_end", self._path_ends, Xs, Us, P, pdict)
+        self.Fint = self._node_function("integrand", spec.integral_constraints, Xs, Us, P,
+                                        pdict)
+        return P, pdict
 
-        u_phys = [Us[i] * us[i] for i in range(nu)]
+    def _rk4(self, Xs, Us, DT, pdict):
+        """The scaled state after ``substeps`` classical RK4 steps over DT, the
+        aerodynamic precompute evaluated once for the interval's controls."""
+        spec, nx, xs, xo, us = self.spec, self.nx, self._xs, self._xo, self._us
+        u_phys = [Us[i] * us[i] for i in range(self.nu)]
         pre = spec.precompute(u_phys, pdict) if spec.precompute is not None else None
 
         def f_scaled(z):
@@ -158,97 +214,106 @@ class MultipleShooting:
             k3 = f_scaled(z + h / 2 * k2)
             k4 = f_scaled(z + h * k3)
             z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        self.F = ca.Function("F", [Xs, Us, DT, P], [z], ["x", "u", "dt", "p"], ["xf"])
+        return z
 
-        # path constraints at a node, physical units in, scaled out
-        if spec.path_constraints:
-            x = [Xs[i] * xs[i] + xo[i] for i in range(nx)]
-            u = [Us[i] * us[i] for i in range(nu)]
-            pc = ca.vertcat(*[c.fun(x, u, pdict) / c.scale for c in spec.path_constraints])
-            self.Fpath = ca.Function("path", [Xs, Us, P], [pc])
-        else:
-            self.Fpath = None
-        # control-dependent path constraints also at each interval's end node
-        self._path_ends = tuple(c for c in spec.path_constraints if c.both_ends)
-        if self._path_ends:
-            x = [Xs[i] * xs[i] + xo[i] for i in range(nx)]
-            u = [Us[i] * us[i] for i in range(nu)]
-            pe = ca.vertcat(*[c.fun(x, u, pdict) / c.scale for c in self._path_ends])
-            self.Fpath_end = ca.Function("path_end", [Xs, Us, P], [pe])
-        if spec.integral_constraints:
-            x = [Xs[i] * xs[i] + xo[i] for i in range(nx)]
-            u = [Us[i] * us[i] for i in range(nu)]
-            ic = ca.vertcat(*[c.fun(x, u, pdict) / c.scale for c in spec.integral_constraints])
-            self.Fint = ca.Function("integrand", [Xs, Us, P], [ic])
-        else:
-            self.Fint = None
+    def _node_function(self, name, constraints, Xs, Us, P, pdict) -> ca.Function | None:
+        """The constraints at a node, physical units in, divided by their scales out
+        (None without constraints)."""
+        if not constraints:
+            return None
+        x = [Xs[i] * self._xs[i] + self._xo[i] for i in range(self.nx)]
+        u = [Us[i] * self._us[i] for i in range(self.nu)]
+        return ca.Function(name, [Xs, Us, P],
+                           [ca.vertcat(*[c.fun(x, u, pdict) / c.scale for c in constraints])])
 
-        # --- decision vector ----------------------------------------------------------
-        if symbolic not in ("sx", "mx", "mx-expand"):
-            raise ValueError(f"symbolic = {symbolic!r} is not allowed: use 'sx', 'mx' or 'mx-expand'")
-        self.symbolic = symbolic
-        Sym = ca.SX if symbolic == "sx" else ca.MX
+    def _add_variables(self, P, pdict) -> _Decision:
+        """The decision vector w = (scaled node states, scaled controls, t_f / tf_scale)
+        and its views; the parameters are the SX ones for an SX NLP, new MX otherwise."""
+        nx, nu, N = self.nx, self.nu, self.N
+        Sym = ca.SX if self.symbolic == "sx" else ca.MX
         W = Sym.sym("w", nx * (N + 1) + nu * N + 1)
-        if symbolic != "sx":
-            P = ca.MX.sym("p", len(names))
-            pdict = {n: P[i] for i, n in enumerate(names)}
+        if self.symbolic != "sx":
+            P = ca.MX.sym("p", len(self._pnames))
+            pdict = {n: P[i] for i, n in enumerate(self._pnames)}
         self.nw = W.numel()
         Xk = ca.reshape(W[: nx * (N + 1)], nx, N + 1)
         Uk = ca.reshape(W[nx * (N + 1) : nx * (N + 1) + nu * N], nu, N)
         tf_s = W[-1]
-        tf = tf_s * spec.tf_scale
-        dt = tf / N
-
-        Fmap = self.F.map(N)
-        xnext = Fmap(Xk[:, :N], Uk, ca.repmat(dt, 1, N), ca.repmat(P, 1, N))
-        g = [ca.vec(xnext - Xk[:, 1:])]
-        self._n_gap = nx * N
+        tf = tf_s * self.spec.tf_scale
 
         def unscale(col):
-            return [col[i] * xs[i] + xo[i] for i in range(nx)]
+            return [col[i] * self._xs[i] + self._xo[i] for i in range(nx)]
 
-        x0 = unscale(Xk[:, 0])
-        xf = unscale(Xk[:, N])
-        end = [c.fun(x0, xf, tf, pdict) / c.scale for c in spec.end_constraints]
+        return _Decision(W, P, pdict, Xk, Uk, tf_s, tf, tf / N, unscale(Xk[:, 0]),
+                         unscale(Xk[:, N]))
+
+    def _add_constraints(self, d: _Decision) -> list:
+        """The constraint blocks, in the order of g: shooting gaps, end constraints,
+        path constraints (grouped by constraint, node-major inside), their interval-end
+        values, integrals (trapezoid rule over the nodes), rates between intervals."""
+        N, nx = self.N, self.nx
+        xnext = self.F.map(N)(d.Xk[:, :N], d.Uk, ca.repmat(d.dt, 1, N), ca.repmat(d.P, 1, N))
+        g = [ca.vec(xnext - d.Xk[:, 1:])]
+        self._n_gap = nx * N
+        end = [c.fun(d.x0, d.xf, d.tf, d.pdict) / c.scale for c in self.spec.end_constraints]
         if end:
             g.append(ca.vertcat(*end))
         self._n_end = len(end)
-        if self.Fpath is not None:
-            Uext = ca.horzcat(Uk, Uk[:, N - 1])
-            pv = self.Fpath.map(N + 1)(Xk, Uext, ca.repmat(P, 1, N + 1))
-            g.append(ca.vec(pv.T))  # grouped by constraint, node-major inside
-        self._n_path = len(spec.path_constraints) * (N + 1)
-        if self._path_ends:
-            pe = self.Fpath_end.map(N)(Xk[:, 1:], Uk, ca.repmat(P, 1, N))
-            g.append(ca.vec(pe.T))  # node k+1 with interval k's control, k = 0..N-1
-        self._n_path_end = len(self._path_ends) * N
+        g += self._path_blocks(d)
         if self.Fint is not None:
-            Uext = ca.horzcat(Uk, Uk[:, N - 1])
-            iv = self.Fint.map(N + 1)(Xk, Uext, ca.repmat(P, 1, N + 1))
+            Uext = ca.horzcat(d.Uk, d.Uk[:, N - 1])
+            iv = self.Fint.map(N + 1)(d.Xk, Uext, ca.repmat(d.P, 1, N + 1))
             wts = np.ones(N + 1)
             wts[0] = wts[-1] = 0.5
-            g.append(ca.mtimes(iv, ca.DM(wts)) * dt)  # trapezoid rule over the nodes
-        self._n_int = len(spec.integral_constraints)
-        # rate limits of named controls (spec.rate_controls): the change
-        # between consecutive intervals per interval duration, in scaled control units
-        # per tf_scale seconds: (u_{k+1} − u_k) N / tf_s, bounded by ±rate·tf_scale/u_scale
-        self._rate_idx = tuple(spec.control_names.index(c)
-                               for c in spec.rate_controls)
-        if self._rate_idx and N > 1:
-            rows = [(Uk[j, 1:] - Uk[j, :-1]).T * (N / tf_s) for j in self._rate_idx]
-            g.append(ca.vertcat(*rows))  # grouped by control, interval-major inside
-        else:
+            g.append(ca.mtimes(iv, ca.DM(wts)) * d.dt)  # trapezoid rule over the nodes
+        self._n_int = len(self.spec.integral_constraints)
+        g += self._rate_blocks(d)
+        return g
+
+    def _path_blocks(self, d: _Decision) -> list:
+        """Path constraints at the N+1 nodes (node N with the last interval's control),
+        and the control-dependent ones at nodes k+1 with interval k's control."""
+        N, out = self.N, []
+        if self.Fpath is not None:
+            Uext = ca.horzcat(d.Uk, d.Uk[:, N - 1])
+            pv = self.Fpath.map(N + 1)(d.Xk, Uext, ca.repmat(d.P, 1, N + 1))
+            out.append(ca.vec(pv.T))  # grouped by constraint, node-major inside
+        self._n_path = len(self.spec.path_constraints) * (N + 1)
+        if self._path_ends:
+            pe = self.Fpath_end.map(N)(d.Xk[:, 1:], d.Uk, ca.repmat(d.P, 1, N))
+            out.append(ca.vec(pe.T))  # node k+1 with interval k's control, k = 0..N-1
+        self._n_path_end = len(self._path_ends) * N
+        return out
+
+    def _rate_blocks(self, d: _Decision) -> list:
+        """Rate limits of named controls (spec.rate_controls): the change between
+        consecutive intervals per interval duration, in scaled control units per
+        tf_scale seconds, (u_{k+1} − u_k) N / tf_s, bounded by ±rate·tf_scale/u_scale;
+        grouped by control, interval-major inside."""
+        N = self.N
+        self._rate_idx = tuple(self.spec.control_names.index(c)
+                               for c in self.spec.rate_controls)
+        if not (self._rate_idx and N > 1):
             self._rate_idx = ()
-        G = ca.vertcat(*g)
+            return []
+        rows = [(d.Uk[j, 1:] - d.Uk[j, :-1]).T * (N / d.tf_s) for j in self._rate_idx]
+        return [ca.vertcat(*rows)]
 
-        J = spec.objective(x0, xf, tf, pdict)
-        if self.smoothing > 0 and N > 1:
-            dU = Uk[:, 1:] - Uk[:, :-1]
+    def _add_objective(self, d: _Decision):
+        """The spec's objective plus the control smoothing ε Σ_k |Δu_k / u_scale|²."""
+        J = self.spec.objective(d.x0, d.xf, d.tf, d.pdict)
+        if self.smoothing > 0 and self.N > 1:
+            dU = d.Uk[:, 1:] - d.Uk[:, :-1]
             J = J + self.smoothing * ca.sumsqr(dU)
+        return J
 
-        nlp = {"x": W, "p": P, "f": J, "g": G}
+    def _set_up_nlp(self, d: _Decision, J, g: list, ipopt_options, warm_ipopt_options,
+                    compiled) -> None:
+        """The NLP and the options of its two IPOPT set-ups (cold and primal-dual warm),
+        with the compiled interval derivatives when they are on and can be compiled."""
+        nlp = {"x": d.W, "p": d.P, "f": J, "g": ca.vertcat(*g)}
         opts = dict(IPOPT_DEFAULTS)
-        if symbolic == "mx-expand":
+        if self.symbolic == "mx-expand":
             opts["expand"] = True
         opts.update(ipopt_options or {})
         # compiled interval derivatives: IPOPT's constraint Jacobian and Lagrangian
@@ -256,8 +321,8 @@ class MultipleShooting:
         if compiled is None:
             compiled = codegen.enabled()
         self.compiled = False
-        if compiled and symbolic == "sx":
-            fns = self._compiled_derivatives(W, P, J, g[1:])
+        if compiled and self.symbolic == "sx":
+            fns = self._compiled_derivatives(d.W, d.P, J, g[1:])
             if fns is not None:
                 nlp, opts["jac_g"], opts["hess_lag"] = fns
                 self.compiled = True
@@ -271,7 +336,6 @@ class MultipleShooting:
         # starts with zero multipliers, see solve(use=...)) builds only the second.
         self._solver = None
         self._warm_solver = None
-        self.build_s = time.perf_counter() - t0
 
     def interval_functions(self) -> tuple[ca.Function, ca.Function, ca.Function]:
         """The per-interval pieces, in z = (x_k, u_k, t_f) scaled and p:
@@ -295,7 +359,7 @@ class MultipleShooting:
         summed) by one sparse matrix product each, and the derivatives of the other,
         small terms (objective, smoothing, end/path/integral constraints) come from
         interpreted SX. None if the pieces could not be compiled."""
-        nx, nu, N, nw = self.nx, self.nu, self.N, self.nw
+        nx, nu, N = self.nx, self.nu, self.N
         ivj, ivh, ivf = self.interval_functions()
         # ivf with its Jacobian (jac_ivf, found by the external): first-order reverse
         # mode through the mapped interval function, for CasADi's multiplier function
@@ -304,70 +368,95 @@ class MultipleShooting:
         if comp is None:
             return None
         ivj, ivh, ivf, _ = comp
-        n_gap = self._n_gap
         Gr = ca.vertcat(*g_rest) if g_rest else ca.SX(0, 1)
-        ng = n_gap + Gr.numel()
         zidx = np.array([[k * nx + i for i in range(nx)]
-                         + [nx * (N + 1) + k * nu + j for j in range(nu)] + [nw - 1]
+                         + [nx * (N + 1) + k * nu + j for j in range(nu)] + [self.nw - 1]
                          for k in range(N)])  # (N, nz) positions of z_k in w
+        jac_rest = self._jacobian_rest(W, P, Gr, ivj, zidx)
+        hess_rest = self._hessian_rest(W, P, J, Gr, ivh, zidx)
+        m = self._mx_intervals(P.numel())
+        jac_g = self._mx_jac_g(m, ivj, *jac_rest)
+        hess = self._mx_hess_lag(m, ivh, *hess_rest, Gr.numel())
+        # the NLP itself over the compiled interval map (its set-up is cheaper than
+        # the SX graph's: no SX functions over all intervals to initialise)
+        frest = ca.Function("rest", [W, P], [J, Gr])
+        J_m, gr_m = frest(m.W, m.P)
+        g_m = ca.vertcat(ca.vec(ivf.map(N)(m.Z, m.Prep) - m.X[:, 1:]), gr_m)
+        return {"x": m.W, "p": m.P, "f": J_m, "g": g_m}, jac_g, hess
 
-        def placement(sp_block, rows_of, sp_rest, nrow):
-            """The union sparsity and the 0/1 matrix taking the N blocks' nonzeros
-            (block after block) to its nonzeros."""
-            br, bc = sp_block.get_triplet()
-            br, bc = np.array(br, int), np.array(bc, int)
-            R = np.concatenate([rows_of(k, br) for k in range(N)])
-            C = np.concatenate([zidx[k, bc] for k in range(N)])
-            rr, rc = sp_rest.get_triplet()
-            sp = ca.Sparsity.triplet(nrow, nw, np.concatenate([R, rr]).tolist(),
-                                     np.concatenate([C, rc]).tolist())
-            sr, sc = sp.get_triplet()  # column-major: keys c * nrow + r ascend
-            keys = np.array(sc, int) * nrow + np.array(sr, int)
-            nzi = np.searchsorted(keys, C * nrow + R)
-            A = ca.DM(ca.Sparsity.triplet(sp.nnz(), len(R), nzi.tolist(),
-                                          list(range(len(R)))), 1.0)
-            return sp, A
+    def _placement(self, sp_block, rows_of, sp_rest, nrow: int, zidx):
+        """The union sparsity of the N interval blocks (block k's nonzero (r, c) at row
+        ``rows_of(k, r)``, column ``zidx[k, c]``) and ``sp_rest``, and the 0/1 matrix
+        taking the blocks' nonzeros (block after block) to the union's nonzeros."""
+        N, nw = self.N, self.nw
+        br, bc = sp_block.get_triplet()
+        br, bc = np.array(br, int), np.array(bc, int)
+        R = np.concatenate([rows_of(k, br) for k in range(N)])
+        C = np.concatenate([zidx[k, bc] for k in range(N)])
+        rr, rc = sp_rest.get_triplet()
+        sp = ca.Sparsity.triplet(nrow, nw, np.concatenate([R, rr]).tolist(),
+                                 np.concatenate([C, rc]).tolist())
+        sr, sc = sp.get_triplet()  # column-major: keys c * nrow + r ascend
+        keys = np.array(sc, int) * nrow + np.array(sr, int)
+        nzi = np.searchsorted(keys, C * nrow + R)
+        A = ca.DM(ca.Sparsity.triplet(sp.nnz(), len(R), nzi.tolist(),
+                                      list(range(len(R)))), 1.0)
+        return sp, A
 
-        # Jacobian: gap rows F(z_k) - x_{k+1}, then the other constraints
+    def _jacobian_rest(self, W, P, Gr, ivj, zidx):
+        """(SX function of the other constraints and their Jacobian, the Jacobian's
+        sparsity, the placement of the interval blocks): the gap rows are
+        F(z_k) − x_{k+1}, their −x_{k+1} part is here, F's part comes from ``ivj``."""
+        nx, n_gap, nw = self.nx, self._n_gap, self.nw
+        ng = n_gap + Gr.numel()
         eye_r = np.arange(n_gap)
         eye_c = nx + eye_r  # x_{k+1} of gap row k*nx + i
         Jr = ca.vertcat(ca.SX(n_gap, nw), ca.jacobian(Gr, W))
         Jr = Jr + ca.SX(ca.Sparsity.triplet(ng, nw, eye_r.tolist(), eye_c.tolist()), -1.0)
-        spJ, AJ = placement(ivj.sparsity_out(1), lambda k, r: k * nx + r, Jr.sparsity(), ng)
-        jrest = ca.Function("jac_rest", [W, P], [Gr, ca.project(Jr, spJ)])
-        # Hessian (upper triangle): the interval blocks, then the rest
+        spJ, AJ = self._placement(ivj.sparsity_out(1), lambda k, r: k * nx + r,
+                                  Jr.sparsity(), ng, zidx)
+        return ca.Function("jac_rest", [W, P], [Gr, ca.project(Jr, spJ)]), spJ, AJ
+
+    def _hessian_rest(self, W, P, J, Gr, ivh, zidx):
+        """(SX function of the upper triangle of the Lagrangian Hessian of the objective
+        and the other constraints, the Hessian's sparsity, the placement of the
+        interval blocks of ``ivh``)."""
         lam_f = ca.SX.sym("lam_f")
         lam_r = ca.SX.sym("lam_r", Gr.numel())
         Hr = ca.triu(ca.hessian(lam_f * J + ca.dot(lam_r, Gr), W)[0])
-        spH, AH = placement(ivh.sparsity_out(0), lambda k, r: zidx[k, r], Hr.sparsity(), nw)
-        hrest = ca.Function("hess_rest", [W, P, lam_f, lam_r], [ca.project(Hr, spH)])
-        # the MX functions IPOPT calls
-        Wm, Pm = ca.MX.sym("x", nw), ca.MX.sym("p", P.numel())
+        spH, AH = self._placement(ivh.sparsity_out(0), lambda k, r: zidx[k, r],
+                                  Hr.sparsity(), self.nw, zidx)
+        return ca.Function("hess_rest", [W, P, lam_f, lam_r], [ca.project(Hr, spH)]), spH, AH
+
+    def _mx_intervals(self, n_params: int) -> _MXIntervals:
+        """The MX decision vector and parameters IPOPT's functions take, with the node
+        states and the N interval arguments z_k = (x_k, u_k, t_f / tf_scale)."""
+        nx, nu, N = self.nx, self.nu, self.N
+        Wm, Pm = ca.MX.sym("x", self.nw), ca.MX.sym("p", n_params)
         Xm = ca.reshape(Wm[: nx * (N + 1)], nx, N + 1)
         Um = ca.reshape(Wm[nx * (N + 1) : nx * (N + 1) + nu * N], nu, N)
         Zm = ca.vertcat(Xm[:, :N], Um, ca.repmat(Wm[-1], 1, N))
-        Prep = ca.repmat(Pm, 1, N)
+        return _MXIntervals(Wm, Pm, Xm, Zm, ca.repmat(Pm, 1, N))
 
-        def nonzeros(M):
-            return ca.sparsity_cast(M, ca.Sparsity.dense(M.nnz(), 1))
+    def _mx_jac_g(self, m: _MXIntervals, ivj, jrest, spJ, AJ) -> ca.Function:
+        """IPOPT's constraints and their Jacobian: the mapped compiled ``ivj`` blocks
+        placed by ``AJ``, plus the rest."""
+        xf_m, jb_m = ivj.map(self.N)(m.Z, m.Prep)
+        g_r, j_r = jrest(m.W, m.P)
+        gm = ca.vertcat(ca.vec(xf_m - m.X[:, 1:]), g_r)
+        jm = ca.sparsity_cast(ca.densify(ca.mtimes(AJ, _nonzeros(jb_m))), spJ) + j_r
+        return ca.Function("nlp_jac_g", [m.W, m.P], [gm, jm], ["x", "p"], ["g", "jac_g_x"])
 
-        xf_m, jb_m = ivj.map(N)(Zm, Prep)
-        g_r, j_r = jrest(Wm, Pm)
-        gm = ca.vertcat(ca.vec(xf_m - Xm[:, 1:]), g_r)
-        jm = ca.sparsity_cast(ca.densify(ca.mtimes(AJ, nonzeros(jb_m))), spJ) + j_r
-        jac_g = ca.Function("nlp_jac_g", [Wm, Pm], [gm, jm], ["x", "p"], ["g", "jac_g_x"])
-        lf_m, lg_m = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", ng)
-        hb_m = ivh.map(N)(Zm, Prep, ca.reshape(lg_m[:n_gap], nx, N))
-        hm = ca.sparsity_cast(ca.densify(ca.mtimes(AH, nonzeros(hb_m))), spH) + hrest(Wm, Pm, lf_m,
-                                                                           lg_m[n_gap:])
-        hess = ca.Function("nlp_hess_l", [Wm, Pm, lf_m, lg_m], [hm],
+    def _mx_hess_lag(self, m: _MXIntervals, ivh, hrest, spH, AH, n_rest: int) -> ca.Function:
+        """IPOPT's Lagrangian Hessian (upper triangle): the mapped compiled ``ivh``
+        blocks with the gap multipliers, placed by ``AH``, plus the rest."""
+        n_gap = self._n_gap
+        lf_m, lg_m = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_gap + n_rest)
+        hb_m = ivh.map(self.N)(m.Z, m.Prep, ca.reshape(lg_m[:n_gap], self.nx, self.N))
+        hm = (ca.sparsity_cast(ca.densify(ca.mtimes(AH, _nonzeros(hb_m))), spH)
+              + hrest(m.W, m.P, lf_m, lg_m[n_gap:]))
+        return ca.Function("nlp_hess_l", [m.W, m.P, lf_m, lg_m], [hm],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-        # the NLP itself over the compiled interval map (its set-up is cheaper than
-        # the SX graph's: no SX functions over all intervals to initialise)
-        frest = ca.Function("rest", [W, P], [J, Gr])
-        J_m, gr_m = frest(Wm, Pm)
-        g_m = ca.vertcat(ca.vec(ivf.map(N)(Zm, Prep) - Xm[:, 1:]), gr_m)
-        return {"x": Wm, "p": Pm, "f": J_m, "g": g_m}, jac_g, hess
 
     @property
     def solver(self):
@@ -481,29 +570,14 @@ class MultipleShooting:
         t0 = time.perf_counter()
         sol = solver(**args)
         solve_s = time.perf_counter() - t0
-        st = solver.stats()
+        return self._raw_result(sol, solver.stats(), solve_s)
+
+    def _raw_result(self, sol: dict, st: dict, solve_s: float) -> RawResult:
+        """The RawResult of IPOPT's answer ``sol`` with its stats ``st``."""
         w = np.asarray(sol["x"]).ravel()
         gv = np.asarray(sol["g"]).ravel()
         X, U, tf = self.unpack(w)
-        end_values = {}
-        off = self._n_gap
-        for c in self.spec.end_constraints:
-            end_values[c.name] = float(gv[off]) * c.scale
-            off += 1
-        path_values = {}
-        for c in self.spec.path_constraints:
-            path_values[c.name] = gv[off : off + self.N + 1] * c.scale
-            off += self.N + 1
-        for c in self._path_ends:   # the interval-end values, nodes 1..N
-            path_values[c.name + "@end"] = gv[off : off + self.N] * c.scale
-            off += self.N
-        for c in self.spec.integral_constraints:
-            end_values[c.name] = float(gv[off]) * c.scale
-            off += 1
-        for j in self._rate_idx:  # rates between consecutive intervals [unit/s], N−1
-            path_values[self._rate_name(j)] = (gv[off : off + self.N - 1] * self._us[j]
-                                               / self.spec.tf_scale)
-            off += self.N - 1
+        end_values, path_values = self._constraint_values(gv)
         return RawResult(
             X=X,
             U=U,
@@ -520,3 +594,28 @@ class MultipleShooting:
             end_values=end_values,
             path_values=path_values,
         )
+
+    def _constraint_values(self, gv: np.ndarray) -> tuple[dict, dict]:
+        """(end values, path values) in physical units from the constraint vector g:
+        end constraints and integrals by name; path constraints at the N+1 nodes, their
+        interval-end values (nodes 1..N) as ``name@end``, rates between consecutive
+        intervals [unit/s] (N−1)."""
+        N, off = self.N, self._n_gap
+        end_values, path_values = {}, {}
+        for c in self.spec.end_constraints:
+            end_values[c.name] = float(gv[off]) * c.scale
+            off += 1
+        for c in self.spec.path_constraints:
+            path_values[c.name] = gv[off : off + N + 1] * c.scale
+            off += N + 1
+        for c in self._path_ends:
+            path_values[c.name + "@end"] = gv[off : off + N] * c.scale
+            off += N
+        for c in self.spec.integral_constraints:
+            end_values[c.name] = float(gv[off]) * c.scale
+            off += 1
+        for j in self._rate_idx:
+            path_values[self._rate_name(j)] = (gv[off : off + N - 1] * self._us[j]
+                                               / self.spec.tf_scale)
+            off += N - 1
+        return end_values, path_values
