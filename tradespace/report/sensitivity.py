@@ -118,46 +118,79 @@ def measure_sensitivity(data: StudyData, out_dir: Path, variants=VARIANTS,
 
     Each variant's solve at a Δi starts from the baseline solution at the same Δi,
     which starts from the stored trajectory (so the baseline reproduces the store).
+    A variant with a ``heat_scale`` is the baseline's rows with the heat columns scaled.
     """
-    from ..ocp import BuildCache, WarmStart
-    from ..pipeline.jobsolve import run_columns, warm_from_trajectory
     from ..pipeline.rows import code_version
 
-    pts = sensitivity_points(data).sort_values("case")
-    keys = pts.key.tolist()
-    stored = data.store.read_trajectories(data.study.name, keys)
-    stored = {k: g for k, g in stored.groupby("key")}
-    base_solutions: dict[str, object] = {}
-    rows = []
     t_all = time.perf_counter()
+    pts = sensitivity_points(data).sort_values("case")
+    frame = pd.DataFrame(resolved_rows(data, pts, variants, log))
+    frame = with_heat_scaled_variants(frame, variants)
+    frame["study"] = data.study.name
+    frame["code_version"] = code_version()
+    frame["created_at"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    frame.to_csv(out_dir / SENSITIVITY_FILE, index=False)
+    aero_reference(variants, int(pts.n_arms.iloc[0])).to_csv(out_dir / AERO_FILE, index=False)
+    log(f"wrote {out_dir / SENSITIVITY_FILE} ({len(frame)} rows, "
+        f"{time.perf_counter() - t_all:.0f} s)")
+    return frame
+
+
+def stored_warm_starts(data: StudyData, keys) -> dict:
+    """The warm starts of the stored trajectories of ``keys`` (those stored), by key."""
+    from ..ocp import WarmStart
+    from ..pipeline.jobsolve import warm_from_trajectory
+
+    stored = data.store.read_trajectories(data.study.name, list(keys))
+    return {k: WarmStart.from_dict(warm_from_trajectory(g)) for k, g in stored.groupby("key")}
+
+
+def resolved_rows(data: StudyData, pts: pd.DataFrame, variants, log) -> list[dict]:
+    """One row per re-solved (variant, point): the variant's :data:`METRICS` (NaN for a
+    failed solve), success, status and the solve's wall time. The bands variants are
+    skipped on points not in max-L/D mode (the bands exist only there)."""
+    from ..ocp import BuildCache
+
+    warm_of = stored_warm_starts(data, pts.key)
     cache = BuildCache()  # built NLPs, shared by the variants of one vehicle family
+    rows = []
     for variant in variants:
         if variant.heat_scale is not None:
             continue
         for _, r in pts.iterrows():
             params = dict(data.study.by_key[r.key].params)
             if variant.bands and params.get("mode") != "max_ld":
-                continue  # the control bands exist only in max-L/D mode
-            config = variant_config(params, variant)
-            warm = base_solutions.get(r.key)
-            if warm is None and r.key in stored:
-                warm = WarmStart.from_dict(warm_from_trajectory(stored[r.key]))
-            t0 = time.perf_counter()
-            sol = config.solve(config.solver(cache), warm)
-            dt = time.perf_counter() - t0
+                continue
+            row, sol = resolved_row(variant, r, variant_config(params, variant),
+                                    warm_of.get(r.key), cache)
             if variant.name == "baseline" and sol.success:
-                base_solutions[r.key] = sol
-            s = run_columns(sol)
-            row = {"variant": variant.name, "description": variant.description,
-                   "delta_i_target_deg": r.case, "key": r.key, "success": bool(sol.success),
-                   "solver_status": str(sol.status), "solve_s": dt}
-            row.update({m: float(s.get(m, math.nan)) if sol.success else math.nan
-                        for m in METRICS})
+                warm_of[r.key] = sol
             rows.append(row)
             log(f"  {variant.name:<18} Δi = {r.case:g}°: "
                 + (f"ΔV {row['dv_total_mps']:.1f} m/s, saving {row['savings_parking_pct']:.2f} %"
-                   if sol.success else f"failed ({sol.status})") + f"  [{dt:.1f} s]")
-    frame = pd.DataFrame(rows)
+                   if sol.success else f"failed ({sol.status})") + f"  [{row['solve_s']:.1f} s]")
+    return rows
+
+
+def resolved_row(variant: Variant, r, config, warm, cache) -> tuple[dict, object]:
+    """(row, solution) of one re-solve of point ``r`` under ``variant``."""
+    from ..pipeline.jobsolve import run_columns
+
+    t0 = time.perf_counter()
+    sol = config.solve(config.solver(cache), warm)
+    dt = time.perf_counter() - t0
+    s = run_columns(sol)
+    row = {"variant": variant.name, "description": variant.description,
+           "delta_i_target_deg": r.case, "key": r.key, "success": bool(sol.success),
+           "solver_status": str(sol.status), "solve_s": dt}
+    row.update({m: float(s.get(m, math.nan)) if sol.success else math.nan for m in METRICS})
+    return row, sol
+
+
+def with_heat_scaled_variants(frame: pd.DataFrame, variants) -> pd.DataFrame:
+    """``frame`` with, for each variant with a ``heat_scale``, the baseline's rows with
+    the heat-rate and heat-load columns multiplied by it (exact: q̇ ∝ k)."""
     for variant in variants:
         if variant.heat_scale is None:
             continue
@@ -167,12 +200,4 @@ def measure_sensitivity(data: StudyData, out_dir: Path, variants=VARIANTS,
             scaled[c] = scaled[c] * variant.heat_scale
         scaled["solve_s"] = 0.0
         frame = pd.concat([frame, scaled], ignore_index=True)
-    frame["study"] = data.study.name
-    frame["code_version"] = code_version()
-    frame["created_at"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    frame.to_csv(out_dir / SENSITIVITY_FILE, index=False)
-    aero_reference(variants, int(pts.n_arms.iloc[0])).to_csv(out_dir / AERO_FILE, index=False)
-    log(f"wrote {out_dir / SENSITIVITY_FILE} ({len(frame)} rows, "
-        f"{time.perf_counter() - t_all:.0f} s)")
     return frame
