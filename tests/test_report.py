@@ -1,7 +1,7 @@
 """`tradespace report`: every file from a small stored study, Table 3 and comparison
 numbers equal to the store, Pareto sets equal to a brute-force non-dominated set, a
-clear message (no traceback) for an empty or all-failed study, and one tiny real
-study end to end."""
+clear message (no traceback) for an empty or all-failed study, one tiny real study end
+to end, and the parameter labels the reports read from the registry."""
 
 from __future__ import annotations
 
@@ -19,10 +19,12 @@ from typer.testing import CliRunner
 from tradespace.cli import app
 from tradespace.pipeline.run import run_study
 from tradespace.report import ReportError, build_report, load_study_data, non_dominated
+from tradespace.report.data import axis_label, axis_name, short_label, value_text
 from tradespace.report.pareto import PARETO_COSTS
 from tradespace.report.style import plt
 from tradespace.store import Store
 from tradespace.study import load_study
+from tradespace.study.parameters import PARAMS
 
 STUDY_TOML = """
 name = "mini_trade"
@@ -454,3 +456,18 @@ def test_tiny_real_study_end_to_end(tmp_path):
     assert set(comp.delta_i_target_deg) == {5.0}
     for f in ("dv_vs_di", "trajectories", "heating", "controls"):
         assert (tmp_path / "out" / "figures" / f"{f}.png").is_file()
+
+
+def test_parameter_labels_carry_the_registry_unit():
+    for p in PARAMS.values():
+        unit = p.unit.replace("^2", "²")
+        for text in (p.label, p.short_label):
+            if text:
+                assert text.endswith(f" ({unit})") if unit else "(" not in text, (p.name, text)
+    assert axis_label("arm_length_m") == "arm length L (m)"
+    assert axis_name("arm_length_m") == "arm length L"
+    assert axis_label("max_wall_s") == "max_wall_s (s)"        # no label: name and unit
+    assert short_label("max_heat_rate_w_cm2") == "max_heat_rate_w_cm2"   # no short: name
+    assert axis_label("interactions") == axis_name("interactions") == "interactions"
+    assert value_text("arm_length_m", 4.52) == "L = 4.52 m"
+    assert value_text("mode", "free") == "mode = free"

@@ -19,7 +19,7 @@ from . import effects as E
 from . import figures as F
 from . import indices as IX
 from . import tables as T
-from .data import AXIS_LABELS, StudyData, fmt_value, load_study_data
+from .data import StudyData, axis_label, fmt_value, load_study_data, short_label, value_text
 from .document import Bullets, Figure, Heading, Para, Table, to_html, to_markdown
 from .paper import PAPER_POINTS, PAPER_SOURCE, PAPER_VEHICLE, paper_point_for
 from .pareto import PARETO_COSTS, non_dominated, pareto_table
@@ -74,14 +74,6 @@ def _range(values, decimals: int) -> str:
     return lo if lo == hi else f"{lo}–{hi}"
 
 
-def param_text(name: str, value) -> str:
-    label = AXIS_LABELS.get(name, name)
-    if "(" in label:
-        base, unit = label.split(" (")[0], label[label.find("(") + 1:-1]
-        return f"{base} = {fmt_value(value)} {unit}"
-    return f"{label} = {fmt_value(value)}"
-
-
 def _pct(x) -> str:
     return T.fmt(x, 1)
 
@@ -112,9 +104,9 @@ def _header(b: _Builder):
         "parking_alt_km", "n_intervals") and v is not None}
     if fixed:
         lines.append("Fixed parameters: " + ", ".join(
-            param_text(k, v) for k, v in fixed.items()) + ".")
+            value_text(k, v) for k, v in fixed.items()) + ".")
     if d.design_axes:
-        lines.append(f"Design axes: {', '.join(AXIS_LABELS.get(a, a) for a in d.design_axes)}"
+        lines.append(f"Design axes: {', '.join(short_label(a) for a in d.design_axes)}"
                      f" ({len(d.designs)} designs). Single-design figures show "
                      f"{d.reference_design} ({d.design_label(d.reference_design)}).")
     b.add(Bullets(lines))
@@ -220,8 +212,8 @@ def _effects_sections(b: _Builder):
         frame.to_csv(b.out / TAB_DIR / f"effects_{a}.csv", index=False)
         with style():
             b.figure(E.fig_main_effect(d, a, runs), f"effects_{a}",
-                     f"Key results against {E.axis_label(a)}"
-                     + (f", one line per {E.axis_label(la)}" if (la := E.line_axis(d, a))
+                     f"Key results against {axis_label(a)}"
+                     + (f", one line per {axis_label(la)}" if (la := E.line_axis(d, a))
                         else "") + ".")
         b.add(Para(f"Data: [effects_{a}.csv]({TAB_DIR}/effects_{a}.csv) (the means drawn, "
                    "with the number of runs and of failures at each point)."))
@@ -231,7 +223,7 @@ def _effects_sections(b: _Builder):
         b.add(Para(E.morphing_sentence(modes)))
         modes.to_csv(b.out / TAB_DIR / "modes.csv", index=False)
         cols = [c for c in modes.columns if c in PARAMS]
-        disp = pd.DataFrame({E.axis_label(c): [fmt_value(E._level(v)) for v in modes[c]]
+        disp = pd.DataFrame({axis_label(c): [fmt_value(E._level(v)) for v in modes[c]]
                              for c in cols})
         for m in d.study.axes["mode"]:
             disp[f"ΔV {m} (m/s)"] = [T.fmt(v, 1) for v in modes[f"dv_{m}_mps"]]
@@ -287,7 +279,7 @@ def _pareto_section(b: _Builder):
     designs = d.designs.copy()
     dtab = designs.reset_index()
     dcols = (T.Col("design", "design", "Design", None),) + tuple(
-        T.Col(a, AXIS_LABELS.get(a, a), AXIS_LABELS.get(a, a).replace("_", r"\_"), None)
+        T.Col(a, short_label(a), short_label(a).replace("_", r"\_"), None)
         for a in d.design_axes)
     dtab_disp = pd.DataFrame({c.md: [fmt_value(v) for v in dtab[c.name]] for c in dcols})
     front = pareto_table(d.ok, designs)
@@ -314,8 +306,8 @@ def _pareto_section(b: _Builder):
         b.add(Heading(3, f"{d.case_label(case)} ({len(g)} designs)"))
         c_axis, m_axis = E._encoding_axes(d)
         enc = ", ".join(x for x in (
-            f"colour = {E.axis_label(c_axis)}" if c_axis else "",
-            f"marker = {E.axis_label(m_axis)}" if m_axis else "") if x)
+            f"colour = {axis_label(c_axis)}" if c_axis else "",
+            f"marker = {axis_label(m_axis)}" if m_axis else "") if x)
         with style():
             b.figure(E.fig_pareto_designs(d, case, PARETO_COSTS), name,
                      f"ΔV against peak heat rate, max load factor and heat load at "

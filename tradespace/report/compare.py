@@ -28,7 +28,7 @@ from ..store import Store
 from ..study import Job, Study
 from ..study.parameters import PARAMS, canon_float
 from . import tables as T
-from .data import AXIS_LABELS, ReportError, fmt_value
+from .data import ReportError, fmt_value, short_label
 from .document import Bullets, Figure, Heading, Para, Table, to_html, to_markdown
 from .style import FULL_WIDTH_IN, case_color, plt, save, style
 
@@ -45,14 +45,6 @@ KEY_RESULTS = (
     ("peak_dynamic_pressure_kpa", "max-Q (kPa)", 3),
     ("duration_s", "duration (s)", 1),
 )
-_LABELS = {"delta_i_target_deg": "Δi (deg)", "heading_target_deg": "ψ_f target (deg)",
-           **AXIS_LABELS}
-
-
-def param_label(name: str) -> str:
-    return _LABELS.get(name, name)
-
-
 # ---------------------------------------------------------------- parameter values
 
 def _norm(v):
@@ -192,9 +184,9 @@ def _pairs(ra: pd.DataFrame, rb: pd.DataFrame, m: Matching) -> pd.DataFrame:
 
 def _param_cols(m: Matching) -> list[tuple[str, str]]:
     """(column in the pairs frame, display header) of the parameters of a pair."""
-    return ([(c, param_label(c)) for c in m.on]
-            + [(f"{c} (A)", f"{param_label(c)} (A)") for c in m.only_a]
-            + [(f"{c} (B)", f"{param_label(c)} (B)") for c in m.only_b])
+    return ([(c, short_label(c)) for c in m.on]
+            + [(f"{c} (A)", f"{short_label(c)} (A)") for c in m.only_a]
+            + [(f"{c} (B)", f"{short_label(c)} (B)") for c in m.only_b])
 
 
 def differences_frame(pairs: pd.DataFrame, m: Matching) -> pd.DataFrame:
@@ -270,7 +262,7 @@ def _plot_x(v):
 
 
 def _level_text(names, values) -> str:
-    return ", ".join(f"{param_label(n).split(' (')[0]} = {fmt_value(v)}"
+    return ", ".join(f"{short_label(n).split(' (')[0]} = {fmt_value(v)}"
                      for n, v in zip(names, values, strict=True))
 
 
@@ -318,11 +310,11 @@ def fig_overlay(ra: pd.DataFrame, rb: pd.DataFrame, pairs: pd.DataFrame, m: Matc
                 ax.set_ylabel(label)
             used.setdefault(name, h)
     for ax in axs[-1]:
-        ax.set_xlabel(param_label(x) if x else "")
+        ax.set_xlabel(short_label(x) if x else "")
     fig.legend(list(used.values()), list(used), loc="outside lower center",
                ncol=1 if len(used) > 6 or max(map(len, used)) > 40 else 2,
                title=f"A: {label_a} (solid)   B: {label_b} (dashed)")
-    fig.suptitle("Key results of the matched runs" + (f" against {param_label(x)}" if x
+    fig.suptitle("Key results of the matched runs" + (f" against {short_label(x)}" if x
                                                       else ""))
     return fig
 
@@ -363,7 +355,7 @@ def compare_studies(study_a: Study, study_b: Study, store_a: Store | str | Path 
     rb, fail_b = _ok_runs(study_b, sb, cols)
     pairs = _pairs(ra, rb, m)
     label_a, label_b = _study_label(study_a, sa, study_b), _study_label(study_b, sb, study_a)
-    on_text = ", ".join(param_label(c) for c in m.on) or "nothing (neither study sweeps a "\
+    on_text = ", ".join(short_label(c) for c in m.on) or "nothing (neither study sweeps a "\
         "parameter set in both)"
     if pairs.empty:
         raise ReportError(
@@ -387,8 +379,8 @@ def compare_studies(study_a: Study, study_b: Study, store_a: Store | str | Path 
     ]
     if m.only_a or m.only_b:
         lines.append("Swept in one study only (not set in the other, so not matched on): "
-                     + "; ".join([f"{param_label(c)} in A" for c in m.only_a]
-                                 + [f"{param_label(c)} in B" for c in m.only_b]) + ".")
+                     + "; ".join([f"{short_label(c)} in A" for c in m.only_a]
+                                 + [f"{short_label(c)} in B" for c in m.only_b]) + ".")
     if m.differs:
         lines.append("Differ between the studies: " + "; ".join(
             f"`{n}` {va} vs {vb}" for n, va, vb in m.differs) + ".")

@@ -13,27 +13,10 @@ import pandas as pd
 
 from ..store import Store
 from ..study import Study, job_axis_values
+from ..study.parameters import PARAMS
 from .paper import PAPER_VEHICLE
 
 TARGET_AXES = ("delta_i_target_deg", "heading_target_deg")
-
-#: Display names of grid axes (units in parentheses).
-AXIS_LABELS = {
-    "n_arms": "N arms",
-    "arm_length_m": "L (m)",
-    "nose_radius_m": "r_n (m)",
-    "mass_kg": "m (kg)",
-    "mode": "mode",
-    "mid_alt_band_km": "mid band (km)",
-    "parking_alt_km": "parking alt. (km)",
-    "n_intervals": "intervals",
-    "multistart": "multistart",
-    "arm_band_deg": "arm band (deg)",
-    "alpha_band_deg": "α band (deg)",
-    "bank_band_deg": "σ band (deg)",
-    "objective": "objective",
-}
-_SHORT = {"n_arms": "N", "arm_length_m": "L", "nose_radius_m": "r_n", "mass_kg": "m"}
 
 #: The Δi values of the paper's figures 3–4 (trajectory plots), preferred when present.
 PAPER_TRAJECTORY_DI = (5.0, 10.0, 15.0, 18.0)
@@ -52,6 +35,39 @@ def fmt_value(v) -> str:
     if v is None:
         return "none"
     return str(v)
+
+
+def axis_label(name: str) -> str:
+    """What figures, captions and prose call a parameter, with its unit ("arm length L
+    (m)"): its registry label, else its name with the unit; a column that is no
+    parameter keeps its name."""
+    p = PARAMS.get(name)
+    if p is None:
+        return name
+    if p.label:
+        return p.label
+    unit = p.unit.replace("^2", "²")
+    return f"{name} ({unit})" if unit else name
+
+
+def axis_name(name: str) -> str:
+    """:func:`axis_label` without the unit ("arm length L")."""
+    return axis_label(name).split(" (")[0] if name in PARAMS else name
+
+
+def short_label(name: str) -> str:
+    """The compact form of table headers, design descriptions and comparisons ("L (m)"):
+    the registry's short label, else the name (no unit)."""
+    p = PARAMS.get(name)
+    return p.short_label if p is not None and p.short_label else name
+
+
+def value_text(name: str, value) -> str:
+    """A parameter's short label with a value, the unit after the value ("L = 4.52 m")."""
+    label = short_label(name)
+    if "(" not in label:
+        return f"{label} = {fmt_value(value)}"
+    return f"{label.split(' (')[0]} = {fmt_value(value)} {label[label.find('(') + 1:-1]}"
 
 
 @dataclass
@@ -86,17 +102,14 @@ class StudyData:
         return r[r.case.isin(self.cases)].sort_values("case").reset_index(drop=True)
 
     def design_label(self, design: str, short: bool = False) -> str:
+        """The design's axis values: "L = 4.52 m, ..." (``short``: "L=4.52, ..." for the
+        axes with a symbol)."""
         row = self.designs.loc[design]
         parts = []
         for a in self.design_axes:
-            v = fmt_value(row[a])
-            if short and a in _SHORT:
-                parts.append(f"{_SHORT[a]}={v}")
-            else:
-                name = AXIS_LABELS.get(a, a)
-                unit = name[name.find("(") + 1:-1] if "(" in name else ""
-                base = name.split(" (")[0]
-                parts.append(f"{base} = {v}{(' ' + unit) if unit else ''}")
+            symbol = PARAMS[a].symbol if a in PARAMS else ""
+            parts.append(f"{symbol}={fmt_value(row[a])}" if short and symbol
+                         else value_text(a, row[a]))
         return ", ".join(parts) if parts else "the study's vehicle"
 
     def case_label(self, value: float) -> str:

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from ..study.parameters import PARAMS
-from .data import StudyData, fmt_value, plain_strings
+from .data import StudyData, axis_label, axis_name, fmt_value, plain_strings
 from .style import FULL_WIDTH_IN, case_color, plt
 
 #: Results drawn against every swept axis: column, label.
@@ -39,19 +39,6 @@ MAX_LINES = 8
 MAX_PAIRS = 6
 #: Parameters that are design limits (a result against the limit has a feasibility edge).
 LIMIT_AXES = tuple(n for n, p in PARAMS.items() if n.startswith("max_") and p.optional)
-
-
-def axis_label(axis: str) -> str:
-    p = PARAMS.get(axis)
-    unit = p.unit.replace("^2", "²") if p is not None and p.unit else ""
-    name = {"delta_i_target_deg": "Δi target", "heading_target_deg": "ψ_f target",
-            "n_arms": "N arms", "arm_length_m": "arm length L", "nose_radius_m": "nose radius r_n",
-            "mass_kg": "mass m", "mid_alt_band_km": "midpoint band",
-            "max_heat_rate_w_cm2": "heat-rate limit", "max_dynamic_pressure_kpa": "q limit",
-            "max_load_factor_g": "load-factor limit", "max_heat_load_kj_cm2": "heat-load limit",
-            "parking_alt_km": "parking altitude", "interface_alt_max_km": "interface alt. max",
-            }.get(axis, axis)
-    return f"{name} ({unit})" if unit else name
 
 
 def swept_axes(data: StudyData) -> list[str]:
@@ -196,7 +183,7 @@ def fig_main_effect(data: StudyData, axis: str, runs: pd.DataFrame | None = None
             g = g.assign(_x=[lv.position(v) for v in g[f"@{axis}"]]).sort_values("_x")
             color = case_color(i)
             label = "mean over the other axes" if la is None else \
-                f"{axis_label(la).split(' (')[0]} = {fmt_value(lvl)}"
+                f"{axis_name(la)} = {fmt_value(lvl)}"
             (h,) = ax.plot(g._x, g[col], "-o", color=color, ms=3.5, lw=1.4, label=label)
             handles[label] = h
             dead = g[(g.n_failed == g.n_runs) & (g.n_runs > 0)]
@@ -310,9 +297,9 @@ def bounds_sentence(table: pd.DataFrame) -> str:
     for r in table.itertuples():
         for side, n, v in (("lowest", r.at_low, r.low), ("highest", r.at_high, r.high)):
             if r.n_front and n == r.n_front:
-                parts.append(f"all {n} at the {side} {r.label.split(' (')[0]} ({v})")
+                parts.append(f"all {n} at the {side} {axis_name(r.axis)} ({v})")
             elif r.n_front and n >= 0.75 * r.n_front:
-                parts.append(f"{n} of {r.n_front} at the {side} {r.label.split(' (')[0]} ({v})")
+                parts.append(f"{n} of {r.n_front} at the {side} {axis_name(r.axis)} ({v})")
     if not parts:
         return ""
     return ("**The front sits on bounds of the design space:** " + "; ".join(parts)
@@ -365,11 +352,11 @@ def fig_pareto_designs(data: StudyData, case: float, costs):
     axs[0][0].set_ylabel("skip-entry ΔV total (m/s)")
     if c_axis:
         for i, v in enumerate(c_lv):
-            handles[f"{axis_label(c_axis).split(' (')[0]} = {fmt_value(v)}"] = axs[0][0].scatter(
+            handles[f"{axis_name(c_axis)} = {fmt_value(v)}"] = axs[0][0].scatter(
                 [], [], s=40, color=case_color(i), edgecolor="black", linewidth=0.5)
     if m_axis:
         for i, v in enumerate(m_lv):
-            handles[f"{axis_label(m_axis).split(' (')[0]} = {fmt_value(v)}"] = axs[0][0].scatter(
+            handles[f"{axis_name(m_axis)} = {fmt_value(v)}"] = axs[0][0].scatter(
                 [], [], s=40, color="white", marker=_MARKERS[i % len(_MARKERS)],
                 edgecolor="black", linewidth=0.7)
     fig.suptitle(f"Pareto fronts at {data.case_label(case)}: {len(g)} designs (both axes "
@@ -435,7 +422,7 @@ def morphing_sentence(frame: pd.DataFrame) -> str:
         s, p = both.saving_mps, both.saving_pct
         i = int(np.argmax(s.to_numpy()))
         best = both.iloc[i]
-        where = ", ".join(f"{axis_label(c).split(' (')[0]} = {fmt_value(_level(best[c]))}"
+        where = ", ".join(f"{axis_name(c)} = {fmt_value(_level(best[c]))}"
                           for c in frame.columns if c in PARAMS)
         def num(x, d):
             return f"{0.0 if abs(x) < 0.5 * 10 ** -d else x:.{d}f}"

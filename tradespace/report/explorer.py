@@ -42,15 +42,6 @@ RESULT_DIMENSIONS = (
     ("duration_s", "duration (s)", "duration (s)"),
     ("delta_i_deg", "Δi achieved (deg)", "Δi (deg)"),
 )
-#: Short axis names of swept parameters on the parallel coordinates.
-SHORT = {"delta_i_target_deg": "Δi target", "heading_target_deg": "ψ_f target",
-         "n_arms": "N arms", "arm_length_m": "L (m)", "nose_radius_m": "r_n (m)",
-         "mass_kg": "m (kg)", "mid_alt_min_km": "band min", "mid_alt_max_km": "band max",
-         "max_heat_rate_w_cm2": "q̇ limit", "max_dynamic_pressure_kpa": "q limit",
-         "max_load_factor_g": "n limit", "max_heat_load_kj_cm2": "Q limit",
-         "parking_alt_km": "parking (km)", "interface_alt_max_km": "interface max",
-         "arm_band_deg": "arm band", "alpha_band_deg": "α band", "bank_band_deg": "σ band",
-         "n_intervals": "intervals"}
 #: Columns of the runs table (besides the swept parameters and the results above).
 TABLE_EXTRA = ("key", "status", "solver_status", "iterations", "solve_s", "message")
 #: Trajectory channels embedded per run (controls are null at the last node).
@@ -63,11 +54,23 @@ _NAN_CODE = 65535  # quantised value meaning "null"
 
 
 def _label(name: str) -> str:
+    """A runs column's name with its unit ("arm_length_m (m)"): the scatter's titles."""
     p = PARAMS.get(name)
     if p is None:
         return name
     unit = p.unit.replace("^2", "²")
     return f"{name} ({unit})" if unit else name
+
+
+def _coord_label(column: str) -> str:
+    """The parallel-coordinate title of a parameter's runs column: its registry
+    ``coord_label`` (a band's edges: "band min", "band max"), else the column's name."""
+    for p in PARAMS.values():
+        if column in p.columns and p.coord_label:
+            if p.kind == "band":
+                return f"{p.coord_label} {('min', 'max')[p.columns.index(column)]}"
+            return p.coord_label
+    return column
 
 
 def swept_columns(study, runs: pd.DataFrame) -> list[str]:
@@ -143,7 +146,7 @@ def explorer_payload(study, runs: pd.DataFrame, trajectories: pd.DataFrame | Non
         values = runs[c]
         categorical = values.dtype == object or PARAMS.get(c) is not None and \
             PARAMS[c].kind in ("choice", "bool")
-        dims.append({"column": c, "label": _label(c), "short": SHORT.get(c, c),
+        dims.append({"column": c, "label": _label(c), "short": _coord_label(c),
                      "kind": "parameter", "categorical": bool(categorical)})
     dims += [{"column": c, "label": lab, "short": short, "kind": "result",
               "categorical": False} for c, lab, short in results]

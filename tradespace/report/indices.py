@@ -79,7 +79,8 @@ from scipy.stats import qmc, sobol_indices
 
 from ..study.parameters import PARAMS
 from ..study.surrogate import GaussianProcess, one_blas_thread
-from .effects import KEY_RESULTS, axis_label
+from .data import axis_label, axis_name
+from .effects import KEY_RESULTS
 from .style import FULL_WIDTH_IN, plt
 
 #: Result columns whose indices the report computes (those present and not constant).
@@ -280,9 +281,7 @@ def _metric_label(m: str) -> str:
 
 def _short(p: str) -> str:
     """A parameter's symbol for tick labels (L, r_n, m, N), else its name without unit."""
-    from .data import _SHORT
-
-    return _SHORT.get(p) or (axis_label(p).split(" (")[0] if p in PARAMS else p)
+    return PARAMS[p].symbol if p in PARAMS and PARAMS[p].symbol else axis_name(p)
 
 
 def _err(t: pd.DataFrame, col: str):
@@ -380,10 +379,6 @@ def _cols(group_by: Sequence[str], conf: bool):
     return tuple(cols)
 
 
-def _name(p: str) -> str:
-    return axis_label(p).split(" (")[0] if p in PARAMS else p
-
-
 def _summary(table: pd.DataFrame) -> str:
     """One sentence per metric: the dominant parameter and those that can be fixed."""
     out = []
@@ -391,9 +386,9 @@ def _summary(table: pd.DataFrame) -> str:
         st = pd.to_numeric(g.ST, errors="coerce")
         key = st if st.notna().any() else g.S1
         top = g.parameter.iloc[int(np.nanargmax(key.to_numpy(dtype=float)))]
-        small = [_name(p) for p, v in zip(g.parameter, st, strict=True)
+        small = [axis_name(p) for p, v in zip(g.parameter, st, strict=True)
                  if p != "interactions" and np.isfinite(v) and v < 0.05]
-        out.append(f"{_metric_label(m).split(' (')[0]}: mostly {_name(top)}"
+        out.append(f"{_metric_label(m).split(' (')[0]}: mostly {axis_name(top)}"
                    + (f"; {', '.join(small)} barely matter{'s' if len(small) == 1 else ''}"
                       " (ST < 0.05)" if small else ""))
     return "; ".join(out) + "."
@@ -408,7 +403,7 @@ def _display(table: pd.DataFrame, cols) -> pd.DataFrame:
         v = pd.to_numeric(t[c], errors="coerce")
         t[c] = v.where(~(v.abs() < 5e-4), 0.0)
     t["metric"] = [_metric_label(m) for m in t.metric]
-    t["parameter"] = [axis_label(p) if p in PARAMS else p for p in t.parameter]
+    t["parameter"] = [axis_label(p) for p in t.parameter]
     return display(t, cols)
 
 

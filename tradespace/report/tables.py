@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from ..model.constants import EARTH
+from .data import short_label
 from .paper import PAPER_POINTS, TABLE3_COLUMNS, PaperPoint, paper_point_for
 
 
@@ -25,9 +26,8 @@ class Col:
 
 
 def _di_col(target: str) -> Col:
-    if target == "heading_target_deg":
-        return Col("heading_target_deg", "ψ_f target (deg)", r"$\psi_f$ target (deg)", None)
-    return Col("delta_i_target_deg", "Δi (deg)", r"$\Delta i$ (deg)", None)
+    tex = r"$\psi_f$ target (deg)" if target == "heading_target_deg" else r"$\Delta i$ (deg)"
+    return Col(target, short_label(target), tex, None)
 
 
 TABLE3 = (

@@ -150,6 +150,8 @@ class Param:
         running ``--retry-failed`` re-runs only the failures).
     key_when_unset : False for optional parameters added after keys were first issued:
         while unset they are left out of the key, so adding them changed no key.
+    label, short_label, symbol, coord_label : how reports name it (below; "" where a
+        report shows the bare name).
     """
 
     name: str
@@ -171,6 +173,18 @@ class Param:
     #: the value that means "unset" (choice, bool or float kinds): stored and keyed as
     #: null, so a parameter added later with its old meaning as this value changed no key
     unset_value: Any = None
+    #: what figures, captions and prose call it, with the unit as printed ("arm length L
+    #: (m)"); "": the name with its unit
+    label: str = ""
+    #: the compact form of table headers, design descriptions and comparisons ("L (m)");
+    #: "": the name, without unit
+    short_label: str = ""
+    #: the symbol of compact design labels and tick labels ("L" as in "L=4.52")
+    symbol: str = ""
+    #: the title of its axis in the explorer's parallel coordinates, the shortest form
+    #: ("L (m)"; a band: the stem of its two edges, "band" for "band min" and "band
+    #: max"); "": the name
+    coord_label: str = ""
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -227,9 +241,9 @@ def _float(name, section, unit, default, lo, hi, description, *, lo_open=False,
                  lo_open=lo_open, optional=optional, **kw)
 
 
-def _limit(name, unit, hi, what) -> Param:
+def _limit(name, unit, hi, what, **labels) -> Param:
     return _float(name, "mission", unit, None, 0, hi, f"Design limit on {what} (null = no "
-                  "limit).", lo_open=True, optional=True, key_when_unset=False)
+                  "limit).", lo_open=True, optional=True, key_when_unset=False, **labels)
 
 
 #: Every study parameter, in canonical order (the order of grid axes and job parameters).
@@ -239,17 +253,24 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
           "`free` (full control box) or `rigid` (arms fixed at the max-L/D shape for the "
           "whole skip, α and σ in the full box).", choices=MODES),
     _float("delta_i_target_deg", "mission", "deg", None, 0, 60, "Target inclination change "
-           "at the exit interface (null when the job targets a heading).", lo_open=True),
+           "at the exit interface (null when the job targets a heading).", lo_open=True,
+           label="Δi target (deg)", short_label="Δi (deg)", coord_label="Δi target"),
     _float("heading_target_deg", "mission", "deg", None, 0, 90, "Target final heading "
            "ψ(t_f), 0 = east, positive toward north (null when the job targets Δi); the "
-           "entry heads east, so the skip turns north by this angle.", lo_open=True),
+           "entry heads east, so the skip turns north by this angle.", lo_open=True,
+           label="ψ_f target (deg)", short_label="ψ_f target (deg)",
+           coord_label="ψ_f target"),
     Param("n_arms", "vehicle", "int", "", REF.N_ARMS, f"an integer in [3, {MAX_ARMS}]",
-          "Number of aeroshell arms N.", lo=3, hi=MAX_ARMS),
-    _float("arm_length_m", "vehicle", "m", REF.ARM_LENGTH_M, 0.5, 20, "Arm length L.", lo_open=True),
+          "Number of aeroshell arms N.", lo=3, hi=MAX_ARMS, label="N arms",
+          short_label="N arms", symbol="N", coord_label="N arms"),
+    _float("arm_length_m", "vehicle", "m", REF.ARM_LENGTH_M, 0.5, 20, "Arm length L.", lo_open=True,
+           label="arm length L (m)", short_label="L (m)", symbol="L", coord_label="L (m)"),
     _float("nose_radius_m", "vehicle", "m", REF.NOSE_RADIUS_M, 0.05, 3, "Nose (stagnation-point) radius "
-           "r_n."),
+           "r_n.", label="nose radius r_n (m)", short_label="r_n (m)", symbol="r_n",
+           coord_label="r_n (m)"),
     _float("mass_kg", "vehicle", "kg", REF.MASS_KG, 10, 1e5, "Vehicle mass m (the entry mass; "
-           "ignored with `mass_model = \"sized\"`).", lo_open=True),
+           "ignored with `mass_model = \"sized\"`).", lo_open=True, label="mass m (kg)",
+           short_label="m (kg)", symbol="m", coord_label="m (kg)"),
     Param("mass_model", "vehicle", "choice", "", None, 'one of ["fixed", "sized"]; "fixed" '
           "is stored as null", "How the entry mass is set: `fixed` (unset): `mass_kg`; "
           "`sized`: `payload_mass_kg` plus arms, fabric, nose heat shield and actuators "
@@ -264,10 +285,12 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
           'or "none"', "Altitude band the middle node must lie in (case study 2).",
           optional=True, band_columns=(
               ("mid_alt_min_km", "Lower edge of the midpoint altitude band (null: no band)."),
-              ("mid_alt_max_km", "Upper edge of the midpoint altitude band (null: no band)."))),
+              ("mid_alt_max_km", "Upper edge of the midpoint altitude band (null: no band).")),
+          label="midpoint band (km)", short_label="mid band (km)", coord_label="band"),
     _float("parking_alt_km", "mission", "km", PARKING_ALT_M / 1e3, INTERFACE_ALT_M / 1e3, 40000,
            "Circular parking-orbit altitude of the mission budget and of the parking-orbit "
-           "plane-change baseline.", lo_open=True),
+           "plane-change baseline.", lo_open=True, label="parking altitude (km)",
+           short_label="parking alt. (km)", coord_label="parking (km)"),
     Param("objective", "mission", "choice", "", REF.OBJECTIVE, f"one of {list(OBJECTIVES)}",
           "Cost minimised: `interface` = ΔV_deorbit² + ΔV_recirc² at the 130 km interface "
           "(paper problem 28); `interface_sum` = ΔV_deorbit + ΔV_recirc; `mission` = sum of "
@@ -275,14 +298,16 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
           choices=OBJECTIVES),
     _float("interface_alt_max_km", "mission", "km", None, INTERFACE_ALT_M / 1e3, 300,
            "Upper bound of the entry/exit interface altitude (null = (28)'s ≥ 130 km with a "
-           "300 km guard; 130 = fixed at 130 km).", optional=True, key_when_unset=False),
+           "300 km guard; 130 = fixed at 130 km).", optional=True, key_when_unset=False,
+           label="interface alt. max (km)", coord_label="interface max"),
     _limit("max_heat_rate_w_cm2", "W/cm^2", 1e5, "the Sutton–Graves stagnation heat rate, "
-           "imposed at every node"),
-    _limit("max_dynamic_pressure_kpa", "kPa", 1e4, "the dynamic pressure ½ρV², at every node"),
+           "imposed at every node", label="heat-rate limit (W/cm²)", coord_label="q̇ limit"),
+    _limit("max_dynamic_pressure_kpa", "kPa", 1e4, "the dynamic pressure ½ρV², at every node",
+           label="q limit (kPa)", coord_label="q limit"),
     _limit("max_load_factor_g", "g", 100, "the aerodynamic load factor |L, D, Y|/(m g_SL), "
-           "at every node"),
+           "at every node", label="load-factor limit (g)", coord_label="n limit"),
     _limit("max_heat_load_kj_cm2", "kJ/cm^2", 1e4, "the total heat load ∫q̇ dt (trapezoid "
-           "rule on the nodes)"),
+           "rule on the nodes)", label="heat-load limit (kJ/cm²)", coord_label="Q limit"),
     _float("max_arm_rate_deg_s", "vehicle", "deg/s", None, 0, 1000, "Arm actuator rate "
            "limit: each arm's deflection changes between consecutive intervals by at most "
            "this rate × the interval duration t_f/N (null = no limit).", lo_open=True,
@@ -309,16 +334,20 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
           "limits scale exactly with k.", choices=HEATING_CONSTANT_CHOICES, optional=True,
           key_when_unset=False, unset_value="paper"),
     Param("n_intervals", "solver", "int", "", REF.N_INTERVALS, "an integer in [10, 200]",
-          "Number of multiple-shooting intervals.", lo=10, hi=200),
+          "Number of multiple-shooting intervals.", lo=10, hi=200, short_label="intervals",
+          coord_label="intervals"),
     Param("multistart", "solver", "bool", "", False, "true or false",
           "Whether the solver tried several (3) initial guesses on a cold start and kept "
           "the best."),
     _float("arm_band_deg", "solver", "deg", REF.ARM_BAND_DEG, 0, 52, "Half-width of the band the arm "
-           "deflections are held in around the max-L/D shape (mode `max_ld`).", lo_open=True),
+           "deflections are held in around the max-L/D shape (mode `max_ld`).", lo_open=True,
+           short_label="arm band (deg)", coord_label="arm band"),
     _float("alpha_band_deg", "solver", "deg", REF.ALPHA_BAND_DEG, 0, 20, "Half-width of the angle-of-attack "
-           "band around the max-L/D α (mode `max_ld`).", lo_open=True),
+           "band around the max-L/D α (mode `max_ld`).", lo_open=True,
+           short_label="α band (deg)", coord_label="α band"),
     _float("bank_band_deg", "solver", "deg", REF.BANK_BAND_DEG, 0, 180, "Half-width of the bank-angle band "
-           "around 90° (mode `max_ld`).", lo_open=True),
+           "around 90° (mode `max_ld`).", lo_open=True, short_label="σ band (deg)",
+           coord_label="σ band"),
     Param("max_iter", "solver", "int", "", REF.MAX_ITER, "an integer in [1, 100000]",
           "IPOPT iteration limit (not part of the key).", lo=1, hi=100000, in_key=False),
     _float("max_wall_s", "solver", "s", REF.MAX_WALL_S, 0, 86400, "Per-job wall-time limit given to "
