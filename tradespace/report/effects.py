@@ -317,11 +317,42 @@ def _encoding_axes(data: StudyData) -> tuple[str | None, str | None]:
     return (axes[0] if axes else None), (axes[1] if len(axes) > 1 else None)
 
 
+#: label offsets tried in turn (points), and the label box size (points) assumed
+_LABEL_OFFSETS = ((6, 5), (6, -12), (-30, 5), (-30, -12), (6, 16), (6, -23), (-30, 16),
+                  (-30, -23))
+_LABEL_BOX = (28.0, 9.5)
+
+
+def _label_points(ax, x, y, labels):
+    """Label points with the first offset whose box overlaps no earlier label."""
+    fig = ax.figure
+    fig.canvas.draw()  # fixes the transforms
+    to_px = ax.transData.transform
+    scale = fig.dpi / 72.0
+    placed = []
+    w, h = _LABEL_BOX[0] * scale, _LABEL_BOX[1] * scale
+    pts = to_px(np.column_stack([x, y])) if len(x) else np.empty((0, 2))
+    for (px, py), label, xi, yi in zip(pts, labels, x, y, strict=True):
+        choice = _LABEL_OFFSETS[0]
+        for dx, dy in _LABEL_OFFSETS:
+            bx, by = px + dx * scale, py + dy * scale
+            box = (bx, by, bx + w, by + h)
+            hits_label = any(not (box[2] < b[0] or box[0] > b[2] or box[3] < b[1]
+                                  or box[1] > b[3]) for b in placed)
+            hits_point = any(box[0] - 3 < qx < box[2] + 3 and box[1] - 3 < qy < box[3] + 3
+                             for qx, qy in pts)
+            if not hits_label and not hits_point:
+                choice = (dx, dy)
+                break
+        bx, by = px + choice[0] * scale, py + choice[1] * scale
+        placed.append((bx, by, bx + w, by + h))
+        ax.annotate(label, (xi, yi), textcoords="offset points", xytext=choice, fontsize=8,
+                    color="#7a2a00")
+
+
 def fig_pareto_designs(data: StudyData, case: float, costs):
     """ΔV against each cost at one target value: dominated designs grey; the front's
     designs coloured by one design axis and shaped by another, labelled by design id."""
-    from .figures import _label_points
-
     g = data.ok[data.ok.case == case]
     c_axis, m_axis = _encoding_axes(data)
     c_lv = levels(data, c_axis).values if c_axis else (None,)

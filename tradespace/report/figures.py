@@ -12,7 +12,7 @@ from ..model.aero import ALPHA_BOUNDS_RAD, side_arm_indices
 from ..model.constants import DEG, INTERFACE_ALT_M
 from .data import StudyData
 from .paper import PAPER_POINTS, paper_point_for
-from .pareto import DV, PARETO_COSTS, non_dominated
+from .pareto import DV
 from .style import CASE_COLORS, COLORS, FULL_WIDTH_IN, PAPER_MARKER, case_color, plt
 
 DI_LABEL = "inclination change Δi (deg)"
@@ -280,69 +280,6 @@ def fig_controls(data: StudyData):
     fig.suptitle(f"Controls (piecewise constant per interval) — {data.study.name}"
                  + (f" ({data.design_label(data.reference_design, short=True)})"
                     if data.has_designs else ""))
-    return fig
-
-
-#: label offsets tried in turn (points), and the label box size (points) assumed
-_LABEL_OFFSETS = ((6, 5), (6, -12), (-30, 5), (-30, -12), (6, 16), (6, -23), (-30, 16),
-                  (-30, -23))
-_LABEL_BOX = (28.0, 9.5)
-
-
-def _label_points(ax, x, y, labels):
-    """Label points with the first offset whose box overlaps no earlier label."""
-    fig = ax.figure
-    fig.canvas.draw()  # fixes the transforms
-    to_px = ax.transData.transform
-    scale = fig.dpi / 72.0
-    placed = []
-    w, h = _LABEL_BOX[0] * scale, _LABEL_BOX[1] * scale
-    pts = to_px(np.column_stack([x, y])) if len(x) else np.empty((0, 2))
-    for (px, py), label, xi, yi in zip(pts, labels, x, y, strict=True):
-        choice = _LABEL_OFFSETS[0]
-        for dx, dy in _LABEL_OFFSETS:
-            bx, by = px + dx * scale, py + dy * scale
-            box = (bx, by, bx + w, by + h)
-            hits_label = any(not (box[2] < b[0] or box[0] > b[2] or box[3] < b[1]
-                                  or box[1] > b[3]) for b in placed)
-            hits_point = any(box[0] - 3 < qx < box[2] + 3 and box[1] - 3 < qy < box[3] + 3
-                             for qx, qy in pts)
-            if not hits_label and not hits_point:
-                choice = (dx, dy)
-                break
-        bx, by = px + choice[0] * scale, py + choice[1] * scale
-        placed.append((bx, by, bx + w, by + h))
-        ax.annotate(label, (xi, yi), textcoords="offset points", xytext=choice, fontsize=8,
-                    color="#7a2a00")
-
-
-def fig_pareto(data: StudyData, case: float):
-    g = data.ok[data.ok.case == case]
-    fig, axs = plt.subplots(1, 3, figsize=(FULL_WIDTH_IN, 5.0))
-    for ax, (cost, xlabel, short) in zip(axs, PARETO_COSTS, strict=True):
-        m = non_dominated(g[[DV, cost]].to_numpy())
-        rest, front = g[~m], g[m].sort_values(cost)
-        ax.scatter(rest[cost], rest[DV], s=16, color=COLORS["dominated"],
-                   label=f"dominated ({len(rest)})", zorder=2)
-        ax.step(front[cost], front[DV], where="post", color=COLORS["front"], lw=1.0,
-                alpha=0.7, zorder=3)
-        ax.scatter(front[cost], front[DV], s=34, color=COLORS["front"], edgecolor="black",
-                   linewidth=0.5, label=f"non-dominated ({len(front)})", zorder=4)
-        ref = g[g.design == data.reference_design]
-        if len(ref):
-            ax.scatter(ref[cost], ref[DV], s=110, facecolor="none", edgecolor="black",
-                       linewidth=1.2, label=f"{data.reference_design} (reference design)",
-                       zorder=5)
-        _label_points(ax, front[cost].to_numpy(), front[DV].to_numpy(),
-                      front.design.tolist())
-        ax.set_xlabel(xlabel)
-        ax.set_title(f"ΔV vs {short}")
-        # below the axes: a dense cloud of designs leaves no free corner
-        ax.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=5.0,
-                  fontsize=8)
-    axs[0].set_ylabel("skip-entry ΔV total (m/s)")
-    fig.suptitle(f"Pareto fronts at {data.case_label(case)} — {len(g)} designs of "
-                 f"{data.study.name}\n(both axes minimised; labels = design ids)")
     return fig
 
 

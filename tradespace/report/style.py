@@ -24,22 +24,14 @@ COLORS = {
     "pc_interface": "#D55E00",
     "pc_parking": "#8B0000",
     "paper": "#000000",
-    "dominated": "#B0B0B0",
-    "front": "#D55E00",
 }
 PAPER_MARKER = dict(marker="*", s=130, facecolor="#FFD700", edgecolor="black", linewidth=0.8,
                     zorder=6)
 
-#: Where report figures are shown: GitHub renders README/index.md images about 880 CSS px
-#: wide, ``index.html`` at most 1100 px (:mod:`tradespace.report.document`).
-PAGE_PX = 880
-HTML_PAGE_PX = 1100
-#: CSS pixels per inch: a figure's design size is W inches = 96·W px.
-CSS_PX_PER_IN = 96.0
-#: Smallest text (pt) allowed once a figure is scaled to the page.
-MIN_TEXT_PT = 8.0
-#: Widest figure [in] whose 8 pt text is still >= 8 pt on an 880 px page
-#: (880 / (96 · 8.8) = 1.04); use it for full-width figures.
+#: Widest figure [in] whose 8 pt text is still >= 8 pt where it is shown: GitHub renders
+#: README/index.md images about 880 CSS px wide (``index.html`` at most 1100 px,
+#: :mod:`tradespace.report.document`) and a figure W inches wide is designed for 96·W px,
+#: so 880 / (96 · 8.8) = 1.04; use it for full-width figures.
 FULL_WIDTH_IN = 8.8
 
 RC = {
@@ -63,15 +55,6 @@ RC = {
     "pdf.fonttype": 42,
     "figure.constrained_layout.use": True,
 }
-
-
-def display_scale(width_in: float, page_px: float = PAGE_PX,
-                  dpi: float | None = None) -> float:
-    """How much a figure ``width_in`` inches wide is scaled where it is shown: its PNG
-    (``width_in · dpi`` px) is drawn at ``min(width_in · dpi, page_px)`` CSS px, against
-    its design size of ``width_in · 96`` px. Text of ``f`` pt is seen as ``f · scale`` pt."""
-    dpi = RC["savefig.dpi"] if dpi is None else dpi
-    return min(width_in * dpi, page_px) / (width_in * CSS_PX_PER_IN)
 
 
 def case_color(i: int) -> str:
