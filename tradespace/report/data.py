@@ -1,7 +1,11 @@
 """A study's stored results, arranged for the report: the grid's runs rows, designs
 (combinations of the non-target grid axes), the reference design, the cases whose
 trajectories are plotted, and their trajectory nodes. Reads only the store
-(:class:`tradespace.store.Store`, which de-duplicates rows by key)."""
+(:class:`tradespace.store.Store`, which de-duplicates rows by key).
+
+Also the parameters' names as every report prints them (:func:`axis_label`,
+:func:`short_label`, :func:`value_text`), from the labels of the parameter registry
+(:class:`tradespace.study.parameters.Param`)."""
 
 from __future__ import annotations
 
@@ -13,10 +17,8 @@ import pandas as pd
 
 from ..store import Store
 from ..study import Study, job_axis_values
-from ..study.parameters import PARAMS
+from ..study.parameters import PARAMS, TARGETS
 from .paper import PAPER_VEHICLE
-
-TARGET_AXES = ("delta_i_target_deg", "heading_target_deg")
 
 #: The Δi values of the paper's figures 3–4 (trajectory plots), preferred when present.
 PAPER_TRAJECTORY_DI = (5.0, 10.0, 15.0, 18.0)
@@ -170,6 +172,50 @@ def _reference_design(designs: pd.DataFrame, axes, ok: pd.DataFrame) -> str:
     return max(candidates, key=lambda d: (counts.get(d, 0), -list(designs.index).index(d)))
 
 
+def _grid_runs(study: Study, store: Store) -> tuple[pd.DataFrame, int]:
+    """The stored rows of the study's grid (all statuses) in grid order, and the number
+    of stored rows of other keys (e.g. an older model version)."""
+    all_runs = plain_strings(store.read_runs(study.name))
+    order = {k: i for i, k in enumerate(study.by_key)}
+    in_grid = all_runs.key.isin(order) if len(all_runs) else pd.Series([], dtype=bool)
+    runs = all_runs[in_grid].copy()
+    runs["_order"] = runs.key.map(order)
+    runs = runs.sort_values("_order").drop(columns="_order").reset_index(drop=True)
+    return runs, int(len(all_runs) - len(runs))
+
+
+def _no_success(study: Study, store: Store, runs: pd.DataFrame, n_outside: int) -> ReportError:
+    """Why the store holds no successful run of the study's grid, and what to run."""
+    where = f"{store.root}/{study.name}"
+    if len(runs) + n_outside == 0:
+        return ReportError(f"no results for study {study.name!r} in {where}: the store is "
+                           f"empty. Run `tradespace run {study.source}` first.")
+    if len(runs) == 0:
+        return ReportError(
+            f"no results of study {study.name!r}'s current grid in {where} ({n_outside} "
+            f"stored rows belong to other keys, e.g. an older model version). Run "
+            f"`tradespace run {study.source}` first.")
+    return ReportError(f"study {study.name!r} has no successful runs in {where}: "
+                       f"{len(runs)} of {study.n_jobs} jobs stored, all failed:\n"
+                       + _failure_summary(runs)
+                       + f"\nRetry with `tradespace run {study.source} --retry-failed`.")
+
+
+def _designs(study: Study, design_axes: tuple[str, ...]) -> tuple[pd.DataFrame, dict]:
+    """The designs (ids D1, D2, ... in grid order of first appearance) with their values
+    of the design axes, and each job key's design id."""
+    design_of, design_vals = {}, {}
+    for job in study.jobs:
+        vals = job_axis_values(job)
+        dv = tuple(vals[a] for a in design_axes)
+        if dv not in design_vals:
+            design_vals[dv] = f"D{len(design_vals) + 1}"
+        design_of[job.key] = design_vals[dv]
+    designs = pd.DataFrame([dict(zip(design_axes, dv, strict=True), design=d)
+                            for dv, d in design_vals.items()]).set_index("design")
+    return designs, design_of
+
+
 def load_study_data(study: Study, store: Store | str) -> StudyData:
     """Read a study's runs (and the plotted trajectories) from the store.
 
@@ -180,56 +226,26 @@ def load_study_data(study: Study, store: Store | str) -> StudyData:
 
     store = store if isinstance(store, Store) else Store(store)
     study = include_refined(study, store)   # the designs `tradespace refine` added
-    all_runs = plain_strings(store.read_runs(study.name))
-    order = {k: i for i, k in enumerate(study.by_key)}
-    in_grid = all_runs.key.isin(order) if len(all_runs) else pd.Series([], dtype=bool)
-    runs = all_runs[in_grid].copy()
-    runs["_order"] = runs.key.map(order)
-    runs = runs.sort_values("_order").drop(columns="_order").reset_index(drop=True)
-    n_outside = int(len(all_runs) - len(runs))
-    n_ok = int((runs.status == "ok").sum()) if len(runs) else 0
-    if n_ok == 0:
-        where = f"{store.root}/{study.name}"
-        if len(all_runs) == 0:
-            msg = (f"no results for study {study.name!r} in {where}: the store is empty. "
-                   f"Run `tradespace run {study.source}` first.")
-        elif len(runs) == 0:
-            msg = (f"no results of study {study.name!r}'s current grid in {where} "
-                   f"({n_outside} stored rows belong to other keys, e.g. an older model "
-                   f"version). Run `tradespace run {study.source}` first.")
-        else:
-            msg = (f"study {study.name!r} has no successful runs in {where}: "
-                   f"{len(runs)} of {study.n_jobs} jobs stored, all failed:\n"
-                   + _failure_summary(runs)
-                   + f"\nRetry with `tradespace run {study.source} --retry-failed`.")
-        raise ReportError(msg)
+    runs, n_outside = _grid_runs(study, store)
+    if not len(runs) or not (runs.status == "ok").any():
+        raise _no_success(study, store, runs, n_outside)
 
     target = ("delta_i_target_deg" if study.jobs[0].params.get("delta_i_target_deg")
               is not None else "heading_target_deg")
-    design_axes = tuple(a for a in study.axes if a not in TARGET_AXES)
-    design_of, design_vals = {}, {}
-    for job in study.jobs:
-        vals = job_axis_values(job)
-        dv = tuple(vals[a] for a in design_axes)
-        if dv not in design_vals:
-            design_vals[dv] = f"D{len(design_vals) + 1}"
-        design_of[job.key] = design_vals[dv]
-    designs = pd.DataFrame([dict(zip(design_axes, dv, strict=True), design=d)
-                            for dv, d in design_vals.items()]).set_index("design")
-
+    design_axes = tuple(a for a in study.axes if a not in TARGETS)
+    designs, design_of = _designs(study, design_axes)
     ok = runs[runs.status == "ok"].copy()
     ok["design"] = ok.key.map(design_of)
     ok["case"] = ok[target].astype(float)
     ok = ok.reset_index(drop=True)
     ref = _reference_design(designs, design_axes, ok)
     ref_cases = sorted(ok.loc[ok.design == ref, "case"].unique().tolist())
-    cases = _pick_cases(ref_cases, target)
 
     data = StudyData(
         study=study, store=store, runs=runs, ok=ok, n_jobs=study.n_jobs,
         n_failed=int((runs.status != "ok").sum()), n_pending=study.n_jobs - len(runs),
         n_outside_grid=n_outside, target=target, design_axes=design_axes, designs=designs,
-        reference_design=ref, cases=cases,
+        reference_design=ref, cases=_pick_cases(ref_cases, target),
     )
     keys = data.case_rows().key.tolist()
     if keys:
