@@ -36,41 +36,46 @@ def _paper_rows(data: StudyData) -> list[tuple[pd.Series, object]]:
             if (p := paper_point_for(r)) is not None]
 
 
-def fig_dv(data: StudyData):
-    r = data.reference
-    x = r.delta_i_deg.to_numpy()
-    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(7.6, 8.2), sharex=True,
-                                  gridspec_kw={"height_ratios": [3, 2]})
-    xmax = float(np.nanmax(x)) * 1.04
+def _line(style: str, sweep: bool) -> str:
+    """A sweep is drawn as lines; a few separate points (e.g. case 2) as markers only."""
+    return style if sweep else "none"
+
+
+def _plane_change_curves(ax, r: pd.DataFrame, xmax: float) -> None:
+    """The pure propulsive plane change 2V sin(Δi/2) at 130 km and at the parking
+    altitude [km/s], from 0 to ``xmax`` [deg]."""
     xs = np.linspace(0.0, xmax, 200)
     parking = float(r.parking_alt_km.iloc[0])
-    v130 = _circular_speed(r, "dv_plane_change_mps")
-    vpark = _circular_speed(r, "dv_plane_change_parking_mps")
     sin = 2.0 * np.sin(np.radians(xs) / 2.0)
-    ax.plot(xs, v130 * sin / 1e3, color=COLORS["pc_interface"], lw=1.4,
-            label="pure plane change at 130 km")
-    ax.plot(xs, vpark * sin / 1e3, color=COLORS["pc_parking"], lw=1.4, ls="-.",
+    ax.plot(xs, _circular_speed(r, "dv_plane_change_mps") * sin / 1e3,
+            color=COLORS["pc_interface"], lw=1.4, label="pure plane change at 130 km")
+    ax.plot(xs, _circular_speed(r, "dv_plane_change_parking_mps") * sin / 1e3,
+            color=COLORS["pc_parking"], lw=1.4, ls="-.",
             label=f"pure plane change at {parking:g} km (parking orbit)")
+
+
+def _dv_panel(ax, data: StudyData, r: pd.DataFrame, sweep: bool) -> None:
+    """ΔV [km/s] against Δi: the plane changes, the range over the designs, the
+    reference design's total and its parts, the mission budget and the paper's points."""
+    x = r.delta_i_deg.to_numpy()
+    xmax = float(np.nanmax(x)) * 1.04
+    parking = float(r.parking_alt_km.iloc[0])
+    msz = 4.0 if sweep else 7.0
+    _plane_change_curves(ax, r, xmax)
     if data.has_designs:
         band = data.ok.groupby("case").agg(lo=(DV, "min"), hi=(DV, "max"),
                                            di=("delta_i_deg", "mean"), n=(DV, "size"))
         ax.fill_between(band.di, band.lo / 1e3, band.hi / 1e3, color="#999999", alpha=0.25,
                         lw=0, label=f"skip-entry total, range over {len(data.designs)} designs")
-    # a sweep is drawn as lines; a few separate points (e.g. case 2) as markers only
-    sweep = len(x) >= 4
-    msz = 4.0 if sweep else 7.0
-
-    def ls(style):
-        return style if sweep else "none"
-
-    ax.plot(x, r.dv_total_mps / 1e3, marker="o", ls=ls("-"), color=COLORS["total"], lw=2.0, ms=msz + 0.5,
-            label="skip entry: total (de-orbit + re-circ.)", zorder=5)
-    ax.plot(x, r.dv_deorbit_mps / 1e3, marker="s", ls=ls("--"), color=COLORS["deorbit"], ms=msz,
-            label="skip entry: de-orbit part")
-    ax.plot(x, r.dv_recirc_mps / 1e3, marker="^", ls=ls("--"), color=COLORS["recirc"], ms=msz,
-            label="skip entry: re-circularisation part")
+    ax.plot(x, r.dv_total_mps / 1e3, marker="o", ls=_line("-", sweep), color=COLORS["total"],
+            lw=2.0, ms=msz + 0.5, label="skip entry: total (de-orbit + re-circ.)", zorder=5)
+    ax.plot(x, r.dv_deorbit_mps / 1e3, marker="s", ls=_line("--", sweep),
+            color=COLORS["deorbit"], ms=msz, label="skip entry: de-orbit part")
+    ax.plot(x, r.dv_recirc_mps / 1e3, marker="^", ls=_line("--", sweep),
+            color=COLORS["recirc"], ms=msz, label="skip entry: re-circularisation part")
     if r.dv_mission_mps.notna().any():
-        ax.plot(x, r.dv_mission_mps / 1e3, marker="d", ls=ls(":"), color=COLORS["mission"], ms=msz,
+        ax.plot(x, r.dv_mission_mps / 1e3, marker="d", ls=_line(":", sweep),
+                color=COLORS["mission"], ms=msz,
                 label=f"skip entry: mission budget ({parking:g} km → skip → {parking:g} km)")
     pr = [(row, p) for row, p in _paper_rows(data) if p.dv_total_mps is not None]
     if pr:
@@ -85,30 +90,49 @@ def fig_dv(data: StudyData):
         title += f" (lines: {data.design_label(data.reference_design, short=True)})"
     ax.set_title(title)
 
-    ax2.plot(x, r.savings_pct, marker="o", ls=ls("-"), color=COLORS["pc_interface"], ms=msz,
-             label="vs pure plane change at 130 km")
-    ax2.plot(x, r.savings_parking_pct, marker="s", ls=ls("-."), color=COLORS["pc_parking"], ms=msz,
-             label=f"vs pure plane change at {parking:g} km")
+
+def _savings_panel(ax, data: StudyData, r: pd.DataFrame, sweep: bool) -> None:
+    """The savings [%] against both plane changes and of the mission budget (below
+    :data:`SAVINGS_FLOOR` marked, not drawn to scale), and the paper's savings."""
+    x = r.delta_i_deg.to_numpy()
+    parking = float(r.parking_alt_km.iloc[0])
+    msz = 4.0 if sweep else 7.0
+    ax.plot(x, r.savings_pct, marker="o", ls=_line("-", sweep), color=COLORS["pc_interface"],
+            ms=msz, label="vs pure plane change at 130 km")
+    ax.plot(x, r.savings_parking_pct, marker="s", ls=_line("-.", sweep),
+            color=COLORS["pc_parking"], ms=msz, label=f"vs pure plane change at {parking:g} km")
     low = False
     if r.savings_mission_pct.notna().any():
         sm = r.savings_mission_pct.to_numpy()
         off = sm < SAVINGS_FLOOR
         low = bool(off.any())
-        ax2.plot(x, np.where(off, np.nan, sm), marker="d", ls=ls(":"), color=COLORS["mission"], ms=msz,
-                 label=f"mission budget vs plane change at {parking:g} km")
+        ax.plot(x, np.where(off, np.nan, sm), marker="d", ls=_line(":", sweep),
+                color=COLORS["mission"], ms=msz,
+                label=f"mission budget vs plane change at {parking:g} km")
         if low:
-            ax2.plot(x[off], np.full(off.sum(), SAVINGS_FLOOR), "v", color=COLORS["mission"],
-                     ms=5, label=f"mission budget: below {SAVINGS_FLOOR:g} % (off scale)")
+            ax.plot(x[off], np.full(off.sum(), SAVINGS_FLOOR), "v", color=COLORS["mission"],
+                    ms=5, label=f"mission budget: below {SAVINGS_FLOOR:g} % (off scale)")
     pts = [(row.delta_i_deg, p.savings_pct if p.case == 1 else p.savings_from_dv_pct)
            for row, p in _paper_rows(data)]
     if pts:
-        ax2.scatter(*zip(*pts, strict=True), label="Brown & Chou (paper)", **PAPER_MARKER)
-    ax2.axhline(0.0, color="black", lw=0.8)
-    ax2.set_ylabel("ΔV saving (%)")
-    ax2.set_xlabel(DI_LABEL)
+        ax.scatter(*zip(*pts, strict=True), label="Brown & Chou (paper)", **PAPER_MARKER)
+    ax.axhline(0.0, color="black", lw=0.8)
+    ax.set_ylabel("ΔV saving (%)")
+    ax.set_xlabel(DI_LABEL)
     if low:
-        ax2.set_ylim(bottom=SAVINGS_FLOOR - 4)
-    ax2.legend(loc="upper center", bbox_to_anchor=(0.5, -0.22), ncol=2)
+        ax.set_ylim(bottom=SAVINGS_FLOOR - 4)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.22), ncol=2)
+
+
+def fig_dv(data: StudyData):
+    """The paper's Fig. 2 analogue: ΔV against Δi (above) and the savings (below) of the
+    reference design."""
+    r = data.reference
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(7.6, 8.2), sharex=True,
+                                  gridspec_kw={"height_ratios": [3, 2]})
+    sweep = len(r) >= 4
+    _dv_panel(ax, data, r, sweep)
+    _savings_panel(ax2, data, r, sweep)
     return fig
 
 
