@@ -271,26 +271,85 @@ def _front_keys(d: StudyData, case) -> list[str]:
     return sorted(keys)
 
 
+def _pareto_files(b: _Builder, dtab: pd.DataFrame):
+    """``tables/pareto.csv`` (every front), ``designs.csv`` (the design ids' axis values)
+    and ``all_designs.csv`` (every successful run's key results with its design)."""
+    d = b.data
+    pareto_table(d.ok, d.designs).to_csv(b.out / TAB_DIR / "pareto.csv", index=False)
+    dtab.to_csv(b.out / TAB_DIR / "designs.csv", index=False)
+    summary = d.ok.merge(dtab, on="design", how="left", suffixes=("", "_design"))
+    keep = ["design", *d.design_axes, "case", "key", "dv_total_mps", "savings_parking_pct",
+            "peak_dynamic_pressure_kpa", "peak_load_factor_g", "peak_heat_rate_w_cm2",
+            "heat_load_kj_cm2", "duration_s"]
+    summary[[c for c in keep if c in summary]].to_csv(b.out / TAB_DIR / "all_designs.csv",
+                                                      index=False)
+
+
+def _pareto_case(b: _Builder, case: float):
+    """The fronts at one target value: the figure and the table of the non-dominated
+    designs (with the costs each is non-dominated in)."""
+    d = b.data
+    g = d.ok[d.ok.case == case]
+    name = f"pareto_{d.case_label(case).split('=')[0].strip().replace('Δi', 'di')}" \
+           f"{case:g}".replace(".", "p").replace("ψ_f", "psi")
+    b.add(Heading(3, f"{d.case_label(case)} ({len(g)} designs)"))
+    c_axis, m_axis = E._encoding_axes(d)
+    enc = ", ".join(x for x in (
+        f"colour = {axis_label(c_axis)}" if c_axis else "",
+        f"marker = {axis_label(m_axis)}" if m_axis else "") if x)
+    with style():
+        b.figure(E.fig_pareto_designs(d, case, PARETO_COSTS), name,
+                 f"ΔV against peak heat rate, max load factor and heat load at "
+                 f"{d.case_label(case)}; grey: dominated designs; the non-dominated "
+                 f"front's designs" + (f" by {enc}" if enc else "")
+                 + ", labelled with their design ids (parameters in the table below).")
+    on = {}
+    for cost, _, short in PARETO_COSTS:
+        m = non_dominated(g[["dv_total_mps", cost]].to_numpy())
+        for k in g.key[m]:
+            on.setdefault(k, []).append(short)
+    rows = g[g.key.isin(on)].sort_values("dv_total_mps")
+    disp = pd.DataFrame({
+        "design": rows.design,
+        "parameters": [d.design_label(x, short=True) for x in rows.design],
+        "ΔV (m/s)": [T.fmt(v, 1) for v in rows.dv_total_mps],
+        "saving vs 500 km (%)": [T.fmt(v, 1) for v in rows.savings_parking_pct],
+        "q̇_max (W/cm²)": [T.fmt(v, 1) for v in rows.peak_heat_rate_w_cm2],
+        "n_max (g)": [T.fmt(v, 2) for v in rows.peak_load_factor_g],
+        "heat load (kJ/cm²)": [T.fmt(v, 2) for v in rows.heat_load_kj_cm2],
+        "non-dominated in ΔV vs": [", ".join(on[k]) for k in rows.key],
+    })
+    b.add(Table(disp, f"Non-dominated designs at {d.case_label(case)}",
+                {"CSV": "tables/pareto.csv"}))
+
+
+def _front_bounds(b: _Builder):
+    """Where the fronts (all targets, all costs) sit on the bounds of the design axes."""
+    d = b.data
+    front_keys = {k for case in d.ok.case.unique() for k in _front_keys(d, case)}
+    bounds = E.front_bounds(d, sorted(front_keys))
+    if not len(bounds):
+        return
+    sentence = E.bounds_sentence(bounds)
+    if sentence:
+        b.add(Para(sentence))
+    b.add(Table(pd.DataFrame({
+        "design axis": bounds.label, "range": bounds.low + " – " + bounds.high,
+        "front entries": bounds.n_front, "at the lowest": bounds.at_low,
+        "at the highest": bounds.at_high}),
+        "Where the non-dominated designs (all targets, all three costs) sit in the "
+        "design space"))
+
+
 def _pareto_section(b: _Builder):
+    """The Pareto fronts of a study with several designs: per target value a figure and
+    the front's designs, where the fronts sit in the design space, and the design ids."""
     d = b.data
     if not d.has_designs:
         return
     b.add(Heading(2, "Pareto fronts of the design trade"))
-    designs = d.designs.copy()
-    dtab = designs.reset_index()
-    dcols = (T.Col("design", "design", "Design", None),) + tuple(
-        T.Col(a, short_label(a), short_label(a).replace("_", r"\_"), None)
-        for a in d.design_axes)
-    dtab_disp = pd.DataFrame({c.md: [fmt_value(v) for v in dtab[c.name]] for c in dcols})
-    front = pareto_table(d.ok, designs)
-    front.to_csv(b.out / TAB_DIR / "pareto.csv", index=False)
-    designs_csv = b.out / TAB_DIR / "designs.csv"
-    dtab.to_csv(designs_csv, index=False)
-    summary = d.ok.merge(dtab, on="design", how="left", suffixes=("", "_design"))
-    keep = ["design", *d.design_axes, "case", "key", "dv_total_mps", "savings_parking_pct",
-            "peak_dynamic_pressure_kpa", "peak_load_factor_g", "peak_heat_rate_w_cm2", "heat_load_kj_cm2", "duration_s"]
-    summary[[c for c in keep if c in summary]].to_csv(b.out / TAB_DIR / "all_designs.csv",
-                                                      index=False)
+    dtab = d.designs.reset_index()
+    _pareto_files(b, dtab)
     b.add(Para(
         f"At each {('Δi' if d.target == 'delta_i_target_deg' else 'target')}, every design "
         "is a point (ΔV, cost) for three costs: peak heat rate, max load factor and heat "
@@ -300,53 +359,12 @@ def _pareto_section(b: _Builder):
         "[pareto.csv](tables/pareto.csv); every design's results: "
         "[all_designs.csv](tables/all_designs.csv)."))
     for case in sorted(d.ok.case.unique()):
-        g = d.ok[d.ok.case == case]
-        name = f"pareto_{d.case_label(case).split('=')[0].strip().replace('Δi', 'di')}" \
-               f"{case:g}".replace(".", "p").replace("ψ_f", "psi")
-        b.add(Heading(3, f"{d.case_label(case)} ({len(g)} designs)"))
-        c_axis, m_axis = E._encoding_axes(d)
-        enc = ", ".join(x for x in (
-            f"colour = {axis_label(c_axis)}" if c_axis else "",
-            f"marker = {axis_label(m_axis)}" if m_axis else "") if x)
-        with style():
-            b.figure(E.fig_pareto_designs(d, case, PARETO_COSTS), name,
-                     f"ΔV against peak heat rate, max load factor and heat load at "
-                     f"{d.case_label(case)}; grey: dominated designs; the non-dominated "
-                     f"front's designs" + (f" by {enc}" if enc else "")
-                     + ", labelled with their design ids (parameters in the table below).")
-        on = {}
-        for cost, _, short in PARETO_COSTS:
-            m = non_dominated(g[["dv_total_mps", cost]].to_numpy())
-            for k in g.key[m]:
-                on.setdefault(k, []).append(short)
-        rows = g[g.key.isin(on)].sort_values("dv_total_mps")
-        disp = pd.DataFrame({
-            "design": rows.design,
-            "parameters": [d.design_label(x, short=True) for x in rows.design],
-            "ΔV (m/s)": [T.fmt(v, 1) for v in rows.dv_total_mps],
-            "saving vs 500 km (%)": [T.fmt(v, 1) for v in rows.savings_parking_pct],
-            "q̇_max (W/cm²)": [T.fmt(v, 1) for v in rows.peak_heat_rate_w_cm2],
-            "n_max (g)": [T.fmt(v, 2) for v in rows.peak_load_factor_g],
-            "heat load (kJ/cm²)": [T.fmt(v, 2) for v in rows.heat_load_kj_cm2],
-            "non-dominated in ΔV vs": [", ".join(on[k]) for k in rows.key],
-        })
-        b.add(Table(disp, f"Non-dominated designs at {d.case_label(case)}",
-                    {"CSV": "tables/pareto.csv"}))
-    front_keys = {k for case in d.ok.case.unique() for k in _front_keys(d, case)}
-    bounds = E.front_bounds(d, sorted(front_keys))
-    if len(bounds):
-        sentence = E.bounds_sentence(bounds)
-        if sentence:
-            b.add(Para(sentence))
-        b.add(Table(pd.DataFrame({
-            "design axis": bounds.label, "range": bounds.low + " – " + bounds.high,
-            "front entries": bounds.n_front, "at the lowest": bounds.at_low,
-            "at the highest": bounds.at_high}),
-            "Where the non-dominated designs (all targets, all three costs) sit in the "
-            "design space"))
+        _pareto_case(b, case)
+    _front_bounds(b)
+    ids = pd.DataFrame({"design": dtab.design, **{
+        short_label(a): [fmt_value(v) for v in dtab[a]] for a in d.design_axes}})
     b.add(Heading(3, "Design ids"))
-    b.add(Table(dtab_disp, "Designs of the grid and their parameters",
-                {"CSV": "tables/designs.csv"}))
+    b.add(Table(ids, "Designs of the grid and their parameters", {"CSV": "tables/designs.csv"}))
 
 
 # ---------------------------------------------------------------- paper comparison
@@ -618,47 +636,36 @@ def _load_factor_note(lf: pd.DataFrame, aero) -> str:
     return txt
 
 
-def _comparison_section(b: _Builder):
-    d = b.data
-    comp = T.comparison_frame(d.reference)
-    if comp.empty:
-        return
-    b.add(Heading(2, "Comparison with the paper"))
-    b.add(Para(f"Source of the paper's values: {PAPER_SOURCE}. Ours are the stored runs of "
-               "the Table 2 vehicle at the same Δi (savings against a pure plane change at "
-               "500 km, the paper's stated baseline for case 2; case 2's paper saving is "
-               "computed from its own ΔV numbers). Difference (%) = (ours − paper)/paper."))
-    files = T.write_comparison(comp, b.out / TAB_DIR)
-    b.result.tables.append("comparison")
-    b.add(Table(T.display(comp, T.COMPARISON_COLS), "Ours vs Brown & Chou", files))
-    lf = T.load_factor_check(d.reference)
-    if len(lf):
-        b.table(lf, T.LOAD_CHECK_COLS, "load_factor_check",
-                "Self-consistency of n_max and max-Q: n_max·m·g₀/max-Q is the force area "
-                "S·C_R (m²) at the bottom of the skip")
+def _read_sensitivity(b: _Builder) -> tuple[pd.DataFrame | None, pd.DataFrame | None]:
+    """``sensitivity.csv`` and ``aero_reference.csv`` of the report directory, each None
+    when missing; the sensitivities also when unreadable or another study's."""
     sens = _read_optional(b.out / SENSITIVITY_FILE)
     aero = _read_optional(b.out / AERO_FILE)
     if sens is not None and not {"variant", "delta_i_target_deg"} <= set(sens.columns):
         sens = None
-    if sens is not None and "study" in sens and set(sens.study.dropna()) - {d.study.name}:
+    if sens is not None and "study" in sens and set(sens.study.dropna()) - {b.data.study.name}:
         sens = None  # another study's file
+    return sens, aero
+
+
+def _stale_baseline(d: StudyData, sens: pd.DataFrame) -> list[str]:
+    """The paper's points where the re-solved baseline of ``sensitivity.csv`` differs
+    from the stored run (by more than 0.1 % in ΔV), in words."""
     stale = []
-    if sens is not None:
-        base = sens[sens.variant == "baseline"]
-        for _, s_row in base.iterrows():
-            r = d.reference[np.isclose(d.reference.case, s_row.delta_i_target_deg)]
-            if len(r) and not np.isclose(s_row.dv_total_mps, r.dv_total_mps.iloc[0],
-                                         rtol=1e-3):
-                stale.append(f"Δi = {s_row.delta_i_target_deg:g}°: {s_row.dv_total_mps:.1f} "
-                             f"vs {r.dv_total_mps.iloc[0]:.1f} m/s in the store")
-    b.add(Heading(3, "Which modelling choices differ, and how much each matters"))
-    b.add(Bullets(_modelling_notes(d, comp, sens, aero, lf)))
-    if sens is None:
-        b.add(Para(f"The measured effects are not in this report yet: run "
-                   f"`{_report_command(d, ' --sensitivity')}` (re-solves the paper's points under "
-                   f"each model variant, about a minute) to write `{SENSITIVITY_FILE}`."))
-        return
+    base = sens[sens.variant == "baseline"]
+    for _, s_row in base.iterrows():
+        r = d.reference[np.isclose(d.reference.case, s_row.delta_i_target_deg)]
+        if len(r) and not np.isclose(s_row.dv_total_mps, r.dv_total_mps.iloc[0], rtol=1e-3):
+            stale.append(f"Δi = {s_row.delta_i_target_deg:g}°: {s_row.dv_total_mps:.1f} "
+                         f"vs {r.dv_total_mps.iloc[0]:.1f} m/s in the store")
+    return stale
+
+
+def _sensitivity_results(b: _Builder, sens: pd.DataFrame):
+    """The measured effect of each modelling variant: figure, summary and every point."""
+    d = b.data
     b.result.sensitivity = True
+    stale = _stale_baseline(d, sens)
     if stale:
         b.add(Para("**Warning: `sensitivity.csv` is out of date** (its re-solved baseline "
                    "differs from the stored runs: " + "; ".join(stale) + "). Re-run "
@@ -683,6 +690,37 @@ def _comparison_section(b: _Builder):
     order = {v: i for i, v in enumerate(dict.fromkeys(sens.variant))}
     long = long.iloc[np.argsort(long.variant.map(order).to_numpy(), kind="stable")]
     b.table(long, T.SENS_LONG_COLS, "sensitivity_runs", "Every re-solved point")
+
+
+def _comparison_section(b: _Builder):
+    """Ours against the paper's published values, the load-factor check, the modelling
+    notes and (from ``sensitivity.csv``) the measured effect of each modelling choice."""
+    d = b.data
+    comp = T.comparison_frame(d.reference)
+    if comp.empty:
+        return
+    b.add(Heading(2, "Comparison with the paper"))
+    b.add(Para(f"Source of the paper's values: {PAPER_SOURCE}. Ours are the stored runs of "
+               "the Table 2 vehicle at the same Δi (savings against a pure plane change at "
+               "500 km, the paper's stated baseline for case 2; case 2's paper saving is "
+               "computed from its own ΔV numbers). Difference (%) = (ours − paper)/paper."))
+    files = T.write_comparison(comp, b.out / TAB_DIR)
+    b.result.tables.append("comparison")
+    b.add(Table(T.display(comp, T.COMPARISON_COLS), "Ours vs Brown & Chou", files))
+    lf = T.load_factor_check(d.reference)
+    if len(lf):
+        b.table(lf, T.LOAD_CHECK_COLS, "load_factor_check",
+                "Self-consistency of n_max and max-Q: n_max·m·g₀/max-Q is the force area "
+                "S·C_R (m²) at the bottom of the skip")
+    sens, aero = _read_sensitivity(b)
+    b.add(Heading(3, "Which modelling choices differ, and how much each matters"))
+    b.add(Bullets(_modelling_notes(d, comp, sens, aero, lf)))
+    if sens is None:
+        b.add(Para(f"The measured effects are not in this report yet: run "
+                   f"`{_report_command(d, ' --sensitivity')}` (re-solves the paper's points under "
+                   f"each model variant, about a minute) to write `{SENSITIVITY_FILE}`."))
+        return
+    _sensitivity_results(b, sens)
 
 
 def _failures_section(b: _Builder):
