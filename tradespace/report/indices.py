@@ -407,49 +407,54 @@ def _display(table: pd.DataFrame, cols) -> pd.DataFrame:
     return display(t, cols)
 
 
-def which_parameters_matter(b) -> None:
-    """The report's "Which parameters matter" section (``b``: the report builder):
-    Sobol indices for a sampled study, variance shares for a grid with ≥ 2 swept axes."""
+def _sobol_section(b, sampled: tuple[str, ...]) -> None:
+    """Sobol indices of each result over a sampled study's box (at each level of its
+    swept grid axes), with the table and the figure of the first grid point."""
     from .document import Heading, Para
     from .style import style
 
     d = b.data
     study = d.study
-    sampled = _sampled(study)
-    if sampled:
-        group_by = _swept(study, exclude=sampled)
-        table = sensitivity_table(d.ok, sampled, _metrics(d.ok), group_by=group_by)
-        if table.empty:
-            return
-        b.add(Heading(2, "Which parameters matter"))
-        b.add(Para(
-            f"First-order (S1: what a parameter explains alone) and total (ST: including "
-            f"its interactions) Sobol indices of each result over the sampled box of "
-            f"{', '.join(axis_label(p) for p in sampled)}, from the {len(d.ok)} successful "
-            f"runs of the {study.design.kind} sample: a Gaussian-process surrogate is fitted "
-            "to the runs and its indices computed with a Saltelli design (docs/analysis.md)."
-            " ± is the half-width of a 95 % interval over realisations of the surrogate's "
-            "posterior. ST ≈ 0: the parameter can be fixed; ST − S1: interactions."
-            + (f" Computed at each level of {', '.join(axis_label(g) for g in group_by)}."
-               if group_by else "") + " " + _summary(table)))
-        b.table(table, _cols(group_by, True), INDICES_FILE,
-                "Sobol indices of each result with respect to each sampled parameter",
-                display=_display(table, _cols(group_by, True)))
-        first = table
-        if group_by:
-            k0 = table[group_by].iloc[0]
-            first = table[(table[group_by] == k0).all(axis=1)]
-        with style():
-            b.figure(fig_indices(first), "sensitivity_indices",
-                     "S1 (filled) and ST (hatched) per sampled parameter, with 95 % "
-                     "intervals" + (" at " + ", ".join(f"{axis_label(g)} = {k0[g]:g}"
-                                                      for g in group_by) if group_by else "")
-                     + ".")
+    group_by = _swept(study, exclude=sampled)
+    table = sensitivity_table(d.ok, sampled, _metrics(d.ok), group_by=group_by)
+    if table.empty:
         return
-    axes = _swept(study)
+    b.add(Heading(2, "Which parameters matter"))
+    b.add(Para(
+        f"First-order (S1: what a parameter explains alone) and total (ST: including "
+        f"its interactions) Sobol indices of each result over the sampled box of "
+        f"{', '.join(axis_label(p) for p in sampled)}, from the {len(d.ok)} successful "
+        f"runs of the {study.design.kind} sample: a Gaussian-process surrogate is fitted "
+        "to the runs and its indices computed with a Saltelli design (docs/analysis.md)."
+        " ± is the half-width of a 95 % interval over realisations of the surrogate's "
+        "posterior. ST ≈ 0: the parameter can be fixed; ST − S1: interactions."
+        + (f" Computed at each level of {', '.join(axis_label(g) for g in group_by)}."
+           if group_by else "") + " " + _summary(table)))
+    b.table(table, _cols(group_by, True), INDICES_FILE,
+            "Sobol indices of each result with respect to each sampled parameter",
+            display=_display(table, _cols(group_by, True)))
+    first = table
+    if group_by:
+        k0 = table[group_by].iloc[0]
+        first = table[(table[group_by] == k0).all(axis=1)]
+    with style():
+        b.figure(fig_indices(first), "sensitivity_indices",
+                 "S1 (filled) and ST (hatched) per sampled parameter, with 95 % "
+                 "intervals" + (" at " + ", ".join(f"{axis_label(g)} = {k0[g]:g}"
+                                                  for g in group_by) if group_by else "")
+                 + ".")
+
+
+def _shares_section(b) -> None:
+    """Variance shares of each result over a grid with at least two swept axes."""
+    from .document import Heading, Para
+    from .style import style
+
+    d = b.data
+    axes = _swept(d.study)
     if len(axes) < 2:
         return
-    coords, shape = grid_coords(study, axes)
+    coords, shape = grid_coords(d.study, axes)
     table = variance_shares_table(d.ok, coords, axes, shape, _metrics(d.ok))
     if table.empty:
         return
@@ -469,3 +474,13 @@ def which_parameters_matter(b) -> None:
                              total=bool(table.ST.notna().any())), "variance_shares",
                  "Variance share of each swept axis alone (S1, filled) and with its "
                  "interactions (ST, hatched) for each result.")
+
+
+def which_parameters_matter(b) -> None:
+    """The report's "Which parameters matter" section (``b``: the report builder):
+    Sobol indices for a sampled study, variance shares for a grid with ≥ 2 swept axes."""
+    sampled = _sampled(b.data.study)
+    if sampled:
+        _sobol_section(b, sampled)
+    else:
+        _shares_section(b)
