@@ -332,23 +332,36 @@ def default_out(a: Study, b: Study) -> Path:
     return Path("reports") / f"compare_{na}_vs_{nb}"
 
 
-def _unmatched(ra, rb, pairs) -> pd.DataFrame:
+def _unmatched(ra, rb, pairs) -> tuple[pd.DataFrame, pd.DataFrame]:
     ua = ra[~ra.index.isin(set(pairs._ia))] if len(pairs) else ra
     ub = rb[~rb.index.isin(set(pairs._ib))] if len(pairs) else rb
     return ua, ub
 
 
-def compare_studies(study_a: Study, study_b: Study, store_a: Store | str | Path = "data",
-                    store_b: Store | str | Path = "data", out: Path | str | None = None,
-                    ) -> CompareResult:
-    """Write the comparison of ``study_a`` (in ``store_a``) and ``study_b`` (in
-    ``store_b``) to ``out`` (default ``reports/compare_A_vs_B``).
+@dataclass
+class _Compared:
+    """Two studies' successful runs, matched: what the report shows."""
 
-    Raises :class:`~tradespace.report.data.ReportError` if a study has no successful
-    run, or no run of A matches one of B.
-    """
-    sa = store_a if isinstance(store_a, Store) else Store(store_a)
-    sb = store_b if isinstance(store_b, Store) else Store(store_b)
+    a: Study
+    b: Study
+    store_a: Store
+    store_b: Store
+    m: Matching
+    ra: pd.DataFrame                    # successful runs of A (p: columns of the match)
+    rb: pd.DataFrame
+    fail_a: int                         # failed stored grid runs of A
+    fail_b: int
+    pairs: pd.DataFrame                 # with the row indices _ia, _ib into ra, rb
+    ua: pd.DataFrame                    # runs without a partner
+    ub: pd.DataFrame
+    label_a: str
+    label_b: str
+    on_text: str                        # the match parameters in words
+
+
+def _compare(study_a: Study, study_b: Study, sa: Store, sb: Store) -> _Compared:
+    """Read both studies' successful runs and pair them; raises :class:`ReportError`
+    when no run of A matches one of B."""
     m = matching(study_a, study_b)
     cols = tuple(dict.fromkeys(m.on + m.only_a + m.only_b))
     ra, fail_a = _ok_runs(study_a, sa, cols)
@@ -362,77 +375,114 @@ def compare_studies(study_a: Study, study_b: Study, store_a: Store | str | Path 
             f"no matching successful runs: {len(ra)} ok runs of {label_a} and {len(rb)} of "
             f"{label_b} agree on no value of the match parameters ({on_text})")
     ua, ub = _unmatched(ra, rb, pairs)
-    out = Path(out) if out is not None else default_out(study_a, study_b)
-    (out / FIG_DIR).mkdir(parents=True, exist_ok=True)
-    (out / TAB_DIR).mkdir(parents=True, exist_ok=True)
-    result = CompareResult(out, m, pairs.drop(columns=["_ia", "_ib"]), ua, ub)
+    return _Compared(study_a, study_b, sa, sb, m, ra, rb, fail_a, fail_b, pairs, ua, ub,
+                     label_a, label_b, on_text)
 
-    blocks: list = [Heading(1, f"Comparison: {label_a} (A) vs {label_b} (B)")]
+
+def _summary_lines(c: _Compared) -> list[str]:
+    """The two studies, what their runs are matched on and what else differs."""
+    a, b, m = c.a, c.b, c.m
     lines = [
-        f"A: `{study_a.source}` ({study_a.n_jobs} jobs; {len(ra)} ok, {fail_a} failed in "
-        f"the store `{sa.root}`)" + (f": {study_a.description}" if study_a.description else ""),
-        f"B: `{study_b.source}` ({study_b.n_jobs} jobs; {len(rb)} ok, {fail_b} failed in "
-        f"the store `{sb.root}`)" + (f": {study_b.description}" if study_b.description else ""),
-        f"Matched on: **{on_text}** (parameters swept in either study and set in both): "
-        f"**{len(pairs)} matched pairs**; {len(ua)} ok runs of A and {len(ub)} of B "
+        f"A: `{a.source}` ({a.n_jobs} jobs; {len(c.ra)} ok, {c.fail_a} failed in "
+        f"the store `{c.store_a.root}`)" + (f": {a.description}" if a.description else ""),
+        f"B: `{b.source}` ({b.n_jobs} jobs; {len(c.rb)} ok, {c.fail_b} failed in "
+        f"the store `{c.store_b.root}`)" + (f": {b.description}" if b.description else ""),
+        f"Matched on: **{c.on_text}** (parameters swept in either study and set in both): "
+        f"**{len(c.pairs)} matched pairs**; {len(c.ua)} ok runs of A and {len(c.ub)} of B "
         "without a partner.",
     ]
     if m.only_a or m.only_b:
         lines.append("Swept in one study only (not set in the other, so not matched on): "
-                     + "; ".join([f"{short_label(c)} in A" for c in m.only_a]
-                                 + [f"{short_label(c)} in B" for c in m.only_b]) + ".")
+                     + "; ".join([f"{short_label(n)} in A" for n in m.only_a]
+                                 + [f"{short_label(n)} in B" for n in m.only_b]) + ".")
     if m.differs:
         lines.append("Differ between the studies: " + "; ".join(
             f"`{n}` {va} vs {vb}" for n, va, vb in m.differs) + ".")
     else:
         lines.append("No other parameter differs between the studies.")
-    blocks.append(Bullets(lines))
+    return lines
 
-    blocks.append(Heading(2, "Key results overlaid"))
+
+def _overlay_blocks(c: _Compared, result: CompareResult) -> list:
+    """figures/overlay.png|pdf and its place in the report."""
+    out = result.out
     with style():
-        png, pdf = save(fig_overlay(ra, rb, pairs, m, label_a, label_b), out / FIG_DIR,
-                        "overlay")
+        png, pdf = save(fig_overlay(c.ra, c.rb, c.pairs, c.m, c.label_a, c.label_b),
+                        out / FIG_DIR, "overlay")
     result.figures.append("overlay")
-    blocks.append(Figure("overlay", f"Key results of the matched runs of A ({label_a}, "
-                         f"solid) and B ({label_b}, dashed).", f"{FIG_DIR}/{png}",
-                         f"{FIG_DIR}/{pdf}"))
+    return [Heading(2, "Key results overlaid"),
+            Figure("overlay", f"Key results of the matched runs of A ({c.label_a}, "
+                   f"solid) and B ({c.label_b}, dashed).", f"{FIG_DIR}/{png}",
+                   f"{FIG_DIR}/{pdf}")]
 
-    blocks.append(Heading(2, "Matched runs side by side"))
+
+def _pairs_blocks(c: _Compared, result: CompareResult) -> list:
+    """tables/pairs.csv (every key result of both runs of a pair) and the side-by-side
+    table of the headline results."""
     wide = result.pairs.copy()
-    for c in wide.columns:
-        if wide[c].map(lambda v: isinstance(v, tuple)).any():
-            wide[c] = wide[c].map(fmt_value)
-    wide.to_csv(out / TAB_DIR / "pairs.csv", index=False)
+    for col in wide.columns:
+        if wide[col].map(lambda v: isinstance(v, tuple)).any():
+            wide[col] = wide[col].map(fmt_value)
+    wide.to_csv(result.out / TAB_DIR / "pairs.csv", index=False)
     result.tables.append("pairs")
-    blocks.append(Table(_side_by_side(pairs, m), f"{len(pairs)} matched pairs: run keys "
-                        "and headline results (every key result of A and B: pairs.csv)",
-                        {"CSV": f"{TAB_DIR}/pairs.csv"}))
+    return [Heading(2, "Matched runs side by side"),
+            Table(_side_by_side(c.pairs, c.m), f"{len(c.pairs)} matched pairs: run keys "
+                  "and headline results (every key result of A and B: pairs.csv)",
+                  {"CSV": f"{TAB_DIR}/pairs.csv"})]
 
-    blocks.append(Heading(2, "Differences"))
+
+def _differences_blocks(c: _Compared, result: CompareResult) -> list:
+    """tables/differences.csv|md|tex and their table."""
     caption = "Key results of each matched pair: A, B, B − A and (B − A)/A"
-    files, disp = _write_differences(differences_frame(pairs, m), m, out / TAB_DIR, caption)
+    files, disp = _write_differences(differences_frame(c.pairs, c.m), c.m,
+                                     result.out / TAB_DIR, caption)
     result.tables.append("differences")
-    blocks.append(Table(disp, caption, files))
+    return [Heading(2, "Differences"), Table(disp, caption, files)]
 
-    if len(ua) or len(ub):
-        blocks.append(Heading(2, "Unmatched runs"))
-        blocks.append(Para(f"{len(ua)} successful runs of A and {len(ub)} of B have no "
-                           f"partner with the same {on_text}."))
-        un = pd.concat([pd.DataFrame({"study": "A", "key": ua.key, "run": ua.label}),
-                        pd.DataFrame({"study": "B", "key": ub.key, "run": ub.label})])
-        un.to_csv(out / TAB_DIR / "unmatched.csv", index=False)
-        result.tables.append("unmatched")
-        blocks.append(Table(un.assign(key=[f"`{k}`" for k in un.key]), "Unmatched runs",
-                            {"CSV": f"{TAB_DIR}/unmatched.csv"}))
-    blocks.append(Heading(2, "Files"))
-    blocks.append(Para(
-        "Tables in `tables/` (CSV at full precision, as stored), figures in `figures/` "
-        "(PNG, PDF). Regenerate with `tradespace compare "
-        f"{study_a.source} {study_b.source} --store-a {sa.root} --store-b {sb.root}` "
-        "(reads the stores only)."))
+
+def _unmatched_blocks(c: _Compared, result: CompareResult) -> list:
+    """tables/unmatched.csv and its table, when some successful runs have no partner."""
+    ua, ub = c.ua, c.ub
+    if not (len(ua) or len(ub)):
+        return []
+    un = pd.concat([pd.DataFrame({"study": "A", "key": ua.key, "run": ua.label}),
+                    pd.DataFrame({"study": "B", "key": ub.key, "run": ub.label})])
+    un.to_csv(result.out / TAB_DIR / "unmatched.csv", index=False)
+    result.tables.append("unmatched")
+    return [Heading(2, "Unmatched runs"),
+            Para(f"{len(ua)} successful runs of A and {len(ub)} of B have no "
+                 f"partner with the same {c.on_text}."),
+            Table(un.assign(key=[f"`{k}`" for k in un.key]), "Unmatched runs",
+                  {"CSV": f"{TAB_DIR}/unmatched.csv"})]
+
+
+def compare_studies(study_a: Study, study_b: Study, store_a: Store | str | Path = "data",
+                    store_b: Store | str | Path = "data", out: Path | str | None = None,
+                    ) -> CompareResult:
+    """Write the comparison of ``study_a`` (in ``store_a``) and ``study_b`` (in
+    ``store_b``) to ``out`` (default ``reports/compare_A_vs_B``).
+
+    Raises :class:`~tradespace.report.data.ReportError` if a study has no successful
+    run, or no run of A matches one of B.
+    """
+    sa = store_a if isinstance(store_a, Store) else Store(store_a)
+    sb = store_b if isinstance(store_b, Store) else Store(store_b)
+    c = _compare(study_a, study_b, sa, sb)
+    out = Path(out) if out is not None else default_out(study_a, study_b)
+    (out / FIG_DIR).mkdir(parents=True, exist_ok=True)
+    (out / TAB_DIR).mkdir(parents=True, exist_ok=True)
+    result = CompareResult(out, c.m, c.pairs.drop(columns=["_ia", "_ib"]), c.ua, c.ub)
+    blocks = [Heading(1, f"Comparison: {c.label_a} (A) vs {c.label_b} (B)"),
+              Bullets(_summary_lines(c)), *_overlay_blocks(c, result),
+              *_pairs_blocks(c, result), *_differences_blocks(c, result),
+              *_unmatched_blocks(c, result), Heading(2, "Files"), Para(
+                  "Tables in `tables/` (CSV at full precision, as stored), figures in "
+                  "`figures/` (PNG, PDF). Regenerate with `tradespace compare "
+                  f"{study_a.source} {study_b.source} --store-a {sa.root} --store-b "
+                  f"{sb.root}` (reads the stores only).")]
     (out / "index.md").write_text(to_markdown(blocks), encoding="utf-8")
     (out / "index.html").write_text(
-        to_html(blocks, out, f"Comparison: {label_a} vs {label_b}"), encoding="utf-8")
+        to_html(blocks, out, f"Comparison: {c.label_a} vs {c.label_b}"), encoding="utf-8")
     return result
 
 
