@@ -1,7 +1,9 @@
 """Reports of a study, drawn from its Parquet store: the paper's Fig. 2–4 analogues,
-controls and loads, Table 3 (Markdown, CSV, LaTeX), Pareto fronts of design trades, the
-comparison with the paper's published values, and an ``index.md`` / self-contained
-``index.html`` under ``reports/NAME/``.
+controls and loads, Table 3 (Markdown, CSV, LaTeX), results against every swept
+parameter, Pareto fronts of design trades, which parameters matter, the comparison with
+the paper's published values, an offline explorer, and an ``index.md`` / self-contained
+``index.html`` under ``reports/NAME/`` (:mod:`.build`); and the comparison of two
+studies (``tradespace compare``, :mod:`.compare`).
 
     tradespace report studies/paper_case1.toml [--store data] [--out reports/paper_case1]
     tradespace report studies/paper_case1.toml --sensitivity   # also re-solve variants

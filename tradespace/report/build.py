@@ -1,5 +1,8 @@
-"""Assemble a study's report from the store: figures, tables, the paper comparison and
-the index (``index.md``, ``index.html``) under ``reports/NAME/``."""
+"""Assemble a study's report from the store, section by section (header, results against
+the swept parameters, ΔV, trajectories, Table 3 or the results table, Pareto fronts,
+which parameters matter, the paper comparison, failed runs, the explorer), into
+``index.md`` and ``index.html`` with ``figures/`` and ``tables/`` under
+``reports/NAME/``."""
 
 from __future__ import annotations
 

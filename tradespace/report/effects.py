@@ -1,6 +1,7 @@
 """Results against the study's own axes: main effects of every swept parameter,
-two-axis interaction maps, design limits with their feasibility boundary, where a
-Pareto front sits in the design space, and failures by reason.
+two-axis interaction maps, design limits with their feasibility boundary, what free
+morphing buys against the fixed shapes, the Pareto-front figure of a design trade and
+where its front sits in the design space, and failures by reason.
 
 A *main effect* of axis A on a result is the result at each level of A, averaged over
 the levels of the other swept axes (classical design-of-experiments main effect); when

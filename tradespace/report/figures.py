@@ -1,5 +1,9 @@
-"""The report's figures, drawn from stored results only (runs rows and trajectory
-nodes); every figure is saved as PNG and PDF by :func:`tradespace.report.style.save`."""
+"""The report's figures of the reference design: ΔV and savings against Δi,
+trajectories, heating, loads and controls of the plotted cases, and the re-solved
+sensitivity of the paper's points. Drawn from stored results only (runs rows, trajectory
+nodes, ``sensitivity.csv``); every figure is saved as PNG and PDF by
+:func:`tradespace.report.style.save`. The figures against the swept axes are in
+:mod:`tradespace.report.effects`."""
 
 from __future__ import annotations
 
