@@ -1,6 +1,7 @@
 """Results against the study's own axes: main effects of every swept parameter,
-two-axis interaction maps, design limits with their feasibility boundary, where a
-Pareto front sits in the design space, and failures by reason.
+two-axis interaction maps, design limits with their feasibility boundary, what free
+morphing buys against the fixed shapes, the Pareto-front figure of a design trade and
+where its front sits in the design space, and failures by reason.
 
 A *main effect* of axis A on a result is the result at each level of A, averaged over
 the levels of the other swept axes (classical design-of-experiments main effect); when
@@ -19,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from ..study.parameters import PARAMS
-from .data import StudyData, fmt_value, plain_strings
+from .data import StudyData, axis_label, axis_name, fmt_value, plain_strings
 from .style import FULL_WIDTH_IN, case_color, plt
 
 #: Results drawn against every swept axis: column, label.
@@ -39,19 +40,6 @@ MAX_LINES = 8
 MAX_PAIRS = 6
 #: Parameters that are design limits (a result against the limit has a feasibility edge).
 LIMIT_AXES = tuple(n for n, p in PARAMS.items() if n.startswith("max_") and p.optional)
-
-
-def axis_label(axis: str) -> str:
-    p = PARAMS.get(axis)
-    unit = p.unit.replace("^2", "²") if p is not None and p.unit else ""
-    name = {"delta_i_target_deg": "Δi target", "heading_target_deg": "ψ_f target",
-            "n_arms": "N arms", "arm_length_m": "arm length L", "nose_radius_m": "nose radius r_n",
-            "mass_kg": "mass m", "mid_alt_band_km": "midpoint band",
-            "max_heat_rate_w_cm2": "heat-rate limit", "max_dynamic_pressure_kpa": "q limit",
-            "max_load_factor_g": "load-factor limit", "max_heat_load_kj_cm2": "heat-load limit",
-            "parking_alt_km": "parking altitude", "interface_alt_max_km": "interface alt. max",
-            }.get(axis, axis)
-    return f"{name} ({unit})" if unit else name
 
 
 def swept_axes(data: StudyData) -> list[str]:
@@ -196,7 +184,7 @@ def fig_main_effect(data: StudyData, axis: str, runs: pd.DataFrame | None = None
             g = g.assign(_x=[lv.position(v) for v in g[f"@{axis}"]]).sort_values("_x")
             color = case_color(i)
             label = "mean over the other axes" if la is None else \
-                f"{axis_label(la).split(' (')[0]} = {fmt_value(lvl)}"
+                f"{axis_name(la)} = {fmt_value(lvl)}"
             (h,) = ax.plot(g._x, g[col], "-o", color=color, ms=3.5, lw=1.4, label=label)
             handles[label] = h
             dead = g[(g.n_failed == g.n_runs) & (g.n_runs > 0)]
@@ -310,9 +298,9 @@ def bounds_sentence(table: pd.DataFrame) -> str:
     for r in table.itertuples():
         for side, n, v in (("lowest", r.at_low, r.low), ("highest", r.at_high, r.high)):
             if r.n_front and n == r.n_front:
-                parts.append(f"all {n} at the {side} {r.label.split(' (')[0]} ({v})")
+                parts.append(f"all {n} at the {side} {axis_name(r.axis)} ({v})")
             elif r.n_front and n >= 0.75 * r.n_front:
-                parts.append(f"{n} of {r.n_front} at the {side} {r.label.split(' (')[0]} ({v})")
+                parts.append(f"{n} of {r.n_front} at the {side} {axis_name(r.axis)} ({v})")
     if not parts:
         return ""
     return ("**The front sits on bounds of the design space:** " + "; ".join(parts)
@@ -330,11 +318,42 @@ def _encoding_axes(data: StudyData) -> tuple[str | None, str | None]:
     return (axes[0] if axes else None), (axes[1] if len(axes) > 1 else None)
 
 
+#: label offsets tried in turn (points), and the label box size (points) assumed
+_LABEL_OFFSETS = ((6, 5), (6, -12), (-30, 5), (-30, -12), (6, 16), (6, -23), (-30, 16),
+                  (-30, -23))
+_LABEL_BOX = (28.0, 9.5)
+
+
+def _label_points(ax, x, y, labels):
+    """Label points with the first offset whose box overlaps no earlier label."""
+    fig = ax.figure
+    fig.canvas.draw()  # fixes the transforms
+    to_px = ax.transData.transform
+    scale = fig.dpi / 72.0
+    placed = []
+    w, h = _LABEL_BOX[0] * scale, _LABEL_BOX[1] * scale
+    pts = to_px(np.column_stack([x, y])) if len(x) else np.empty((0, 2))
+    for (px, py), label, xi, yi in zip(pts, labels, x, y, strict=True):
+        choice = _LABEL_OFFSETS[0]
+        for dx, dy in _LABEL_OFFSETS:
+            bx, by = px + dx * scale, py + dy * scale
+            box = (bx, by, bx + w, by + h)
+            hits_label = any(not (box[2] < b[0] or box[0] > b[2] or box[3] < b[1]
+                                  or box[1] > b[3]) for b in placed)
+            hits_point = any(box[0] - 3 < qx < box[2] + 3 and box[1] - 3 < qy < box[3] + 3
+                             for qx, qy in pts)
+            if not hits_label and not hits_point:
+                choice = (dx, dy)
+                break
+        bx, by = px + choice[0] * scale, py + choice[1] * scale
+        placed.append((bx, by, bx + w, by + h))
+        ax.annotate(label, (xi, yi), textcoords="offset points", xytext=choice, fontsize=8,
+                    color="#7a2a00")
+
+
 def fig_pareto_designs(data: StudyData, case: float, costs):
     """ΔV against each cost at one target value: dominated designs grey; the front's
     designs coloured by one design axis and shaped by another, labelled by design id."""
-    from .figures import _label_points
-
     g = data.ok[data.ok.case == case]
     c_axis, m_axis = _encoding_axes(data)
     c_lv = levels(data, c_axis).values if c_axis else (None,)
@@ -365,11 +384,11 @@ def fig_pareto_designs(data: StudyData, case: float, costs):
     axs[0][0].set_ylabel("skip-entry ΔV total (m/s)")
     if c_axis:
         for i, v in enumerate(c_lv):
-            handles[f"{axis_label(c_axis).split(' (')[0]} = {fmt_value(v)}"] = axs[0][0].scatter(
+            handles[f"{axis_name(c_axis)} = {fmt_value(v)}"] = axs[0][0].scatter(
                 [], [], s=40, color=case_color(i), edgecolor="black", linewidth=0.5)
     if m_axis:
         for i, v in enumerate(m_lv):
-            handles[f"{axis_label(m_axis).split(' (')[0]} = {fmt_value(v)}"] = axs[0][0].scatter(
+            handles[f"{axis_name(m_axis)} = {fmt_value(v)}"] = axs[0][0].scatter(
                 [], [], s=40, color="white", marker=_MARKERS[i % len(_MARKERS)],
                 edgecolor="black", linewidth=0.7)
     fig.suptitle(f"Pareto fronts at {data.case_label(case)}: {len(g)} designs (both axes "
@@ -435,7 +454,7 @@ def morphing_sentence(frame: pd.DataFrame) -> str:
         s, p = both.saving_mps, both.saving_pct
         i = int(np.argmax(s.to_numpy()))
         best = both.iloc[i]
-        where = ", ".join(f"{axis_label(c).split(' (')[0]} = {fmt_value(_level(best[c]))}"
+        where = ", ".join(f"{axis_name(c)} = {fmt_value(_level(best[c]))}"
                           for c in frame.columns if c in PARAMS)
         def num(x, d):
             return f"{0.0 if abs(x) < 0.5 * 10 ** -d else x:.{d}f}"

@@ -1,5 +1,9 @@
-"""The report's figures, drawn from stored results only (runs rows and trajectory
-nodes); every figure is saved as PNG and PDF by :func:`tradespace.report.style.save`."""
+"""The report's figures of the reference design: ΔV and savings against Δi,
+trajectories, heating, loads and controls of the plotted cases, and the re-solved
+sensitivity of the paper's points. Drawn from stored results only (runs rows, trajectory
+nodes, ``sensitivity.csv``); every figure is saved as PNG and PDF by
+:func:`tradespace.report.style.save`. The figures against the swept axes are in
+:mod:`tradespace.report.effects`."""
 
 from __future__ import annotations
 
@@ -12,7 +16,7 @@ from ..model.aero import ALPHA_BOUNDS_RAD, side_arm_indices
 from ..model.constants import DEG, INTERFACE_ALT_M
 from .data import StudyData
 from .paper import PAPER_POINTS, paper_point_for
-from .pareto import DV, PARETO_COSTS, non_dominated
+from .pareto import DV
 from .style import CASE_COLORS, COLORS, FULL_WIDTH_IN, PAPER_MARKER, case_color, plt
 
 DI_LABEL = "inclination change Δi (deg)"
@@ -36,41 +40,46 @@ def _paper_rows(data: StudyData) -> list[tuple[pd.Series, object]]:
             if (p := paper_point_for(r)) is not None]
 
 
-def fig_dv(data: StudyData):
-    r = data.reference
-    x = r.delta_i_deg.to_numpy()
-    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(7.6, 8.2), sharex=True,
-                                  gridspec_kw={"height_ratios": [3, 2]})
-    xmax = float(np.nanmax(x)) * 1.04
+def _line(style: str, sweep: bool) -> str:
+    """A sweep is drawn as lines; a few separate points (e.g. case 2) as markers only."""
+    return style if sweep else "none"
+
+
+def _plane_change_curves(ax, r: pd.DataFrame, xmax: float) -> None:
+    """The pure propulsive plane change 2V sin(Δi/2) at 130 km and at the parking
+    altitude [km/s], from 0 to ``xmax`` [deg]."""
     xs = np.linspace(0.0, xmax, 200)
     parking = float(r.parking_alt_km.iloc[0])
-    v130 = _circular_speed(r, "dv_plane_change_mps")
-    vpark = _circular_speed(r, "dv_plane_change_parking_mps")
     sin = 2.0 * np.sin(np.radians(xs) / 2.0)
-    ax.plot(xs, v130 * sin / 1e3, color=COLORS["pc_interface"], lw=1.4,
-            label="pure plane change at 130 km")
-    ax.plot(xs, vpark * sin / 1e3, color=COLORS["pc_parking"], lw=1.4, ls="-.",
+    ax.plot(xs, _circular_speed(r, "dv_plane_change_mps") * sin / 1e3,
+            color=COLORS["pc_interface"], lw=1.4, label="pure plane change at 130 km")
+    ax.plot(xs, _circular_speed(r, "dv_plane_change_parking_mps") * sin / 1e3,
+            color=COLORS["pc_parking"], lw=1.4, ls="-.",
             label=f"pure plane change at {parking:g} km (parking orbit)")
+
+
+def _dv_panel(ax, data: StudyData, r: pd.DataFrame, sweep: bool) -> None:
+    """ΔV [km/s] against Δi: the plane changes, the range over the designs, the
+    reference design's total and its parts, the mission budget and the paper's points."""
+    x = r.delta_i_deg.to_numpy()
+    xmax = float(np.nanmax(x)) * 1.04
+    parking = float(r.parking_alt_km.iloc[0])
+    msz = 4.0 if sweep else 7.0
+    _plane_change_curves(ax, r, xmax)
     if data.has_designs:
         band = data.ok.groupby("case").agg(lo=(DV, "min"), hi=(DV, "max"),
                                            di=("delta_i_deg", "mean"), n=(DV, "size"))
         ax.fill_between(band.di, band.lo / 1e3, band.hi / 1e3, color="#999999", alpha=0.25,
                         lw=0, label=f"skip-entry total, range over {len(data.designs)} designs")
-    # a sweep is drawn as lines; a few separate points (e.g. case 2) as markers only
-    sweep = len(x) >= 4
-    msz = 4.0 if sweep else 7.0
-
-    def ls(style):
-        return style if sweep else "none"
-
-    ax.plot(x, r.dv_total_mps / 1e3, marker="o", ls=ls("-"), color=COLORS["total"], lw=2.0, ms=msz + 0.5,
-            label="skip entry: total (de-orbit + re-circ.)", zorder=5)
-    ax.plot(x, r.dv_deorbit_mps / 1e3, marker="s", ls=ls("--"), color=COLORS["deorbit"], ms=msz,
-            label="skip entry: de-orbit part")
-    ax.plot(x, r.dv_recirc_mps / 1e3, marker="^", ls=ls("--"), color=COLORS["recirc"], ms=msz,
-            label="skip entry: re-circularisation part")
+    ax.plot(x, r.dv_total_mps / 1e3, marker="o", ls=_line("-", sweep), color=COLORS["total"],
+            lw=2.0, ms=msz + 0.5, label="skip entry: total (de-orbit + re-circ.)", zorder=5)
+    ax.plot(x, r.dv_deorbit_mps / 1e3, marker="s", ls=_line("--", sweep),
+            color=COLORS["deorbit"], ms=msz, label="skip entry: de-orbit part")
+    ax.plot(x, r.dv_recirc_mps / 1e3, marker="^", ls=_line("--", sweep),
+            color=COLORS["recirc"], ms=msz, label="skip entry: re-circularisation part")
     if r.dv_mission_mps.notna().any():
-        ax.plot(x, r.dv_mission_mps / 1e3, marker="d", ls=ls(":"), color=COLORS["mission"], ms=msz,
+        ax.plot(x, r.dv_mission_mps / 1e3, marker="d", ls=_line(":", sweep),
+                color=COLORS["mission"], ms=msz,
                 label=f"skip entry: mission budget ({parking:g} km → skip → {parking:g} km)")
     pr = [(row, p) for row, p in _paper_rows(data) if p.dv_total_mps is not None]
     if pr:
@@ -85,30 +94,49 @@ def fig_dv(data: StudyData):
         title += f" (lines: {data.design_label(data.reference_design, short=True)})"
     ax.set_title(title)
 
-    ax2.plot(x, r.savings_pct, marker="o", ls=ls("-"), color=COLORS["pc_interface"], ms=msz,
-             label="vs pure plane change at 130 km")
-    ax2.plot(x, r.savings_parking_pct, marker="s", ls=ls("-."), color=COLORS["pc_parking"], ms=msz,
-             label=f"vs pure plane change at {parking:g} km")
+
+def _savings_panel(ax, data: StudyData, r: pd.DataFrame, sweep: bool) -> None:
+    """The savings [%] against both plane changes and of the mission budget (below
+    :data:`SAVINGS_FLOOR` marked, not drawn to scale), and the paper's savings."""
+    x = r.delta_i_deg.to_numpy()
+    parking = float(r.parking_alt_km.iloc[0])
+    msz = 4.0 if sweep else 7.0
+    ax.plot(x, r.savings_pct, marker="o", ls=_line("-", sweep), color=COLORS["pc_interface"],
+            ms=msz, label="vs pure plane change at 130 km")
+    ax.plot(x, r.savings_parking_pct, marker="s", ls=_line("-.", sweep),
+            color=COLORS["pc_parking"], ms=msz, label=f"vs pure plane change at {parking:g} km")
     low = False
     if r.savings_mission_pct.notna().any():
         sm = r.savings_mission_pct.to_numpy()
         off = sm < SAVINGS_FLOOR
         low = bool(off.any())
-        ax2.plot(x, np.where(off, np.nan, sm), marker="d", ls=ls(":"), color=COLORS["mission"], ms=msz,
-                 label=f"mission budget vs plane change at {parking:g} km")
+        ax.plot(x, np.where(off, np.nan, sm), marker="d", ls=_line(":", sweep),
+                color=COLORS["mission"], ms=msz,
+                label=f"mission budget vs plane change at {parking:g} km")
         if low:
-            ax2.plot(x[off], np.full(off.sum(), SAVINGS_FLOOR), "v", color=COLORS["mission"],
-                     ms=5, label=f"mission budget: below {SAVINGS_FLOOR:g} % (off scale)")
+            ax.plot(x[off], np.full(off.sum(), SAVINGS_FLOOR), "v", color=COLORS["mission"],
+                    ms=5, label=f"mission budget: below {SAVINGS_FLOOR:g} % (off scale)")
     pts = [(row.delta_i_deg, p.savings_pct if p.case == 1 else p.savings_from_dv_pct)
            for row, p in _paper_rows(data)]
     if pts:
-        ax2.scatter(*zip(*pts, strict=True), label="Brown & Chou (paper)", **PAPER_MARKER)
-    ax2.axhline(0.0, color="black", lw=0.8)
-    ax2.set_ylabel("ΔV saving (%)")
-    ax2.set_xlabel(DI_LABEL)
+        ax.scatter(*zip(*pts, strict=True), label="Brown & Chou (paper)", **PAPER_MARKER)
+    ax.axhline(0.0, color="black", lw=0.8)
+    ax.set_ylabel("ΔV saving (%)")
+    ax.set_xlabel(DI_LABEL)
     if low:
-        ax2.set_ylim(bottom=SAVINGS_FLOOR - 4)
-    ax2.legend(loc="upper center", bbox_to_anchor=(0.5, -0.22), ncol=2)
+        ax.set_ylim(bottom=SAVINGS_FLOOR - 4)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.22), ncol=2)
+
+
+def fig_dv(data: StudyData):
+    """The paper's Fig. 2 analogue: ΔV against Δi (above) and the savings (below) of the
+    reference design."""
+    r = data.reference
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(7.6, 8.2), sharex=True,
+                                  gridspec_kw={"height_ratios": [3, 2]})
+    sweep = len(r) >= 4
+    _dv_panel(ax, data, r, sweep)
+    _savings_panel(ax2, data, r, sweep)
     return fig
 
 
@@ -280,69 +308,6 @@ def fig_controls(data: StudyData):
     fig.suptitle(f"Controls (piecewise constant per interval) — {data.study.name}"
                  + (f" ({data.design_label(data.reference_design, short=True)})"
                     if data.has_designs else ""))
-    return fig
-
-
-#: label offsets tried in turn (points), and the label box size (points) assumed
-_LABEL_OFFSETS = ((6, 5), (6, -12), (-30, 5), (-30, -12), (6, 16), (6, -23), (-30, 16),
-                  (-30, -23))
-_LABEL_BOX = (28.0, 9.5)
-
-
-def _label_points(ax, x, y, labels):
-    """Label points with the first offset whose box overlaps no earlier label."""
-    fig = ax.figure
-    fig.canvas.draw()  # fixes the transforms
-    to_px = ax.transData.transform
-    scale = fig.dpi / 72.0
-    placed = []
-    w, h = _LABEL_BOX[0] * scale, _LABEL_BOX[1] * scale
-    pts = to_px(np.column_stack([x, y])) if len(x) else np.empty((0, 2))
-    for (px, py), label, xi, yi in zip(pts, labels, x, y, strict=True):
-        choice = _LABEL_OFFSETS[0]
-        for dx, dy in _LABEL_OFFSETS:
-            bx, by = px + dx * scale, py + dy * scale
-            box = (bx, by, bx + w, by + h)
-            hits_label = any(not (box[2] < b[0] or box[0] > b[2] or box[3] < b[1]
-                                  or box[1] > b[3]) for b in placed)
-            hits_point = any(box[0] - 3 < qx < box[2] + 3 and box[1] - 3 < qy < box[3] + 3
-                             for qx, qy in pts)
-            if not hits_label and not hits_point:
-                choice = (dx, dy)
-                break
-        bx, by = px + choice[0] * scale, py + choice[1] * scale
-        placed.append((bx, by, bx + w, by + h))
-        ax.annotate(label, (xi, yi), textcoords="offset points", xytext=choice, fontsize=8,
-                    color="#7a2a00")
-
-
-def fig_pareto(data: StudyData, case: float):
-    g = data.ok[data.ok.case == case]
-    fig, axs = plt.subplots(1, 3, figsize=(FULL_WIDTH_IN, 5.0))
-    for ax, (cost, xlabel, short) in zip(axs, PARETO_COSTS, strict=True):
-        m = non_dominated(g[[DV, cost]].to_numpy())
-        rest, front = g[~m], g[m].sort_values(cost)
-        ax.scatter(rest[cost], rest[DV], s=16, color=COLORS["dominated"],
-                   label=f"dominated ({len(rest)})", zorder=2)
-        ax.step(front[cost], front[DV], where="post", color=COLORS["front"], lw=1.0,
-                alpha=0.7, zorder=3)
-        ax.scatter(front[cost], front[DV], s=34, color=COLORS["front"], edgecolor="black",
-                   linewidth=0.5, label=f"non-dominated ({len(front)})", zorder=4)
-        ref = g[g.design == data.reference_design]
-        if len(ref):
-            ax.scatter(ref[cost], ref[DV], s=110, facecolor="none", edgecolor="black",
-                       linewidth=1.2, label=f"{data.reference_design} (reference design)",
-                       zorder=5)
-        _label_points(ax, front[cost].to_numpy(), front[DV].to_numpy(),
-                      front.design.tolist())
-        ax.set_xlabel(xlabel)
-        ax.set_title(f"ΔV vs {short}")
-        # below the axes: a dense cloud of designs leaves no free corner
-        ax.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=5.0,
-                  fontsize=8)
-    axs[0].set_ylabel("skip-entry ΔV total (m/s)")
-    fig.suptitle(f"Pareto fronts at {data.case_label(case)} — {len(g)} designs of "
-                 f"{data.study.name}\n(both axes minimised; labels = design ids)")
     return fig
 
 

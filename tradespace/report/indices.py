@@ -79,7 +79,8 @@ from scipy.stats import qmc, sobol_indices
 
 from ..study.parameters import PARAMS
 from ..study.surrogate import GaussianProcess, one_blas_thread
-from .effects import KEY_RESULTS, axis_label
+from .data import axis_label, axis_name
+from .effects import KEY_RESULTS
 from .style import FULL_WIDTH_IN, plt
 
 #: Result columns whose indices the report computes (those present and not constant).
@@ -280,9 +281,7 @@ def _metric_label(m: str) -> str:
 
 def _short(p: str) -> str:
     """A parameter's symbol for tick labels (L, r_n, m, N), else its name without unit."""
-    from .data import _SHORT
-
-    return _SHORT.get(p) or (axis_label(p).split(" (")[0] if p in PARAMS else p)
+    return PARAMS[p].symbol if p in PARAMS and PARAMS[p].symbol else axis_name(p)
 
 
 def _err(t: pd.DataFrame, col: str):
@@ -380,10 +379,6 @@ def _cols(group_by: Sequence[str], conf: bool):
     return tuple(cols)
 
 
-def _name(p: str) -> str:
-    return axis_label(p).split(" (")[0] if p in PARAMS else p
-
-
 def _summary(table: pd.DataFrame) -> str:
     """One sentence per metric: the dominant parameter and those that can be fixed."""
     out = []
@@ -391,9 +386,9 @@ def _summary(table: pd.DataFrame) -> str:
         st = pd.to_numeric(g.ST, errors="coerce")
         key = st if st.notna().any() else g.S1
         top = g.parameter.iloc[int(np.nanargmax(key.to_numpy(dtype=float)))]
-        small = [_name(p) for p, v in zip(g.parameter, st, strict=True)
+        small = [axis_name(p) for p, v in zip(g.parameter, st, strict=True)
                  if p != "interactions" and np.isfinite(v) and v < 0.05]
-        out.append(f"{_metric_label(m).split(' (')[0]}: mostly {_name(top)}"
+        out.append(f"{_metric_label(m).split(' (')[0]}: mostly {axis_name(top)}"
                    + (f"; {', '.join(small)} barely matter{'s' if len(small) == 1 else ''}"
                       " (ST < 0.05)" if small else ""))
     return "; ".join(out) + "."
@@ -408,53 +403,58 @@ def _display(table: pd.DataFrame, cols) -> pd.DataFrame:
         v = pd.to_numeric(t[c], errors="coerce")
         t[c] = v.where(~(v.abs() < 5e-4), 0.0)
     t["metric"] = [_metric_label(m) for m in t.metric]
-    t["parameter"] = [axis_label(p) if p in PARAMS else p for p in t.parameter]
+    t["parameter"] = [axis_label(p) for p in t.parameter]
     return display(t, cols)
 
 
-def which_parameters_matter(b) -> None:
-    """The report's "Which parameters matter" section (``b``: the report builder):
-    Sobol indices for a sampled study, variance shares for a grid with ≥ 2 swept axes."""
+def _sobol_section(b, sampled: tuple[str, ...]) -> None:
+    """Sobol indices of each result over a sampled study's box (at each level of its
+    swept grid axes), with the table and the figure of the first grid point."""
     from .document import Heading, Para
     from .style import style
 
     d = b.data
     study = d.study
-    sampled = _sampled(study)
-    if sampled:
-        group_by = _swept(study, exclude=sampled)
-        table = sensitivity_table(d.ok, sampled, _metrics(d.ok), group_by=group_by)
-        if table.empty:
-            return
-        b.add(Heading(2, "Which parameters matter"))
-        b.add(Para(
-            f"First-order (S1: what a parameter explains alone) and total (ST: including "
-            f"its interactions) Sobol indices of each result over the sampled box of "
-            f"{', '.join(axis_label(p) for p in sampled)}, from the {len(d.ok)} successful "
-            f"runs of the {study.design.kind} sample: a Gaussian-process surrogate is fitted "
-            "to the runs and its indices computed with a Saltelli design (docs/analysis.md)."
-            " ± is the half-width of a 95 % interval over realisations of the surrogate's "
-            "posterior. ST ≈ 0: the parameter can be fixed; ST − S1: interactions."
-            + (f" Computed at each level of {', '.join(axis_label(g) for g in group_by)}."
-               if group_by else "") + " " + _summary(table)))
-        b.table(table, _cols(group_by, True), INDICES_FILE,
-                "Sobol indices of each result with respect to each sampled parameter",
-                display=_display(table, _cols(group_by, True)))
-        first = table
-        if group_by:
-            k0 = table[group_by].iloc[0]
-            first = table[(table[group_by] == k0).all(axis=1)]
-        with style():
-            b.figure(fig_indices(first), "sensitivity_indices",
-                     "S1 (filled) and ST (hatched) per sampled parameter, with 95 % "
-                     "intervals" + (" at " + ", ".join(f"{axis_label(g)} = {k0[g]:g}"
-                                                      for g in group_by) if group_by else "")
-                     + ".")
+    group_by = _swept(study, exclude=sampled)
+    table = sensitivity_table(d.ok, sampled, _metrics(d.ok), group_by=group_by)
+    if table.empty:
         return
-    axes = _swept(study)
+    b.add(Heading(2, "Which parameters matter"))
+    b.add(Para(
+        f"First-order (S1: what a parameter explains alone) and total (ST: including "
+        f"its interactions) Sobol indices of each result over the sampled box of "
+        f"{', '.join(axis_label(p) for p in sampled)}, from the {len(d.ok)} successful "
+        f"runs of the {study.design.kind} sample: a Gaussian-process surrogate is fitted "
+        "to the runs and its indices computed with a Saltelli design (docs/analysis.md)."
+        " ± is the half-width of a 95 % interval over realisations of the surrogate's "
+        "posterior. ST ≈ 0: the parameter can be fixed; ST − S1: interactions."
+        + (f" Computed at each level of {', '.join(axis_label(g) for g in group_by)}."
+           if group_by else "") + " " + _summary(table)))
+    b.table(table, _cols(group_by, True), INDICES_FILE,
+            "Sobol indices of each result with respect to each sampled parameter",
+            display=_display(table, _cols(group_by, True)))
+    first = table
+    if group_by:
+        k0 = table[group_by].iloc[0]
+        first = table[(table[group_by] == k0).all(axis=1)]
+    with style():
+        b.figure(fig_indices(first), "sensitivity_indices",
+                 "S1 (filled) and ST (hatched) per sampled parameter, with 95 % "
+                 "intervals" + (" at " + ", ".join(f"{axis_label(g)} = {k0[g]:g}"
+                                                  for g in group_by) if group_by else "")
+                 + ".")
+
+
+def _shares_section(b) -> None:
+    """Variance shares of each result over a grid with at least two swept axes."""
+    from .document import Heading, Para
+    from .style import style
+
+    d = b.data
+    axes = _swept(d.study)
     if len(axes) < 2:
         return
-    coords, shape = grid_coords(study, axes)
+    coords, shape = grid_coords(d.study, axes)
     table = variance_shares_table(d.ok, coords, axes, shape, _metrics(d.ok))
     if table.empty:
         return
@@ -474,3 +474,13 @@ def which_parameters_matter(b) -> None:
                              total=bool(table.ST.notna().any())), "variance_shares",
                  "Variance share of each swept axis alone (S1, filled) and with its "
                  "interactions (ST, hatched) for each result.")
+
+
+def which_parameters_matter(b) -> None:
+    """The report's "Which parameters matter" section (``b``: the report builder):
+    Sobol indices for a sampled study, variance shares for a grid with ≥ 2 swept axes."""
+    sampled = _sampled(b.data.study)
+    if sampled:
+        _sobol_section(b, sampled)
+    else:
+        _shares_section(b)
