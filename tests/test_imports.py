@@ -154,7 +154,8 @@ def test_no_import_cycles():
 
 #: The layers, each with the layers it may import (besides itself). The physics and the
 #: solver know nothing of study files, the store, the pipeline or the reports; the study
-#: layer knows no solver; the store no physics beyond the study's parameters.
+#: layer knows no solver; the store no physics beyond the study's parameters; the docs
+#: generator reads the study and store registries.
 LAYERS = {
     "model": set(),
     "ocp": {"model"},
@@ -163,6 +164,7 @@ LAYERS = {
     "store": {"model", "study"},
     "pipeline": {"model", "ocp", "study", "store"},
     "report": {"model", "ocp", "study", "store", "pipeline"},
+    "docgen": {"model", "study", "store"},
     "cli": {"model", "ocp", "betts", "study", "store", "pipeline", "report"},
 }
 

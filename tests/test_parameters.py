@@ -78,12 +78,6 @@ def test_a_parameter_without_column_or_doc_is_caught():
     assert problems == ["n_arms: column type int32 for a float parameter"]
 
 
-def test_committed_studies_doc_is_generated():
-    committed = (ROOT / "docs" / "studies.md").read_text(encoding="utf-8")
-    assert committed == P.studies_markdown(), (
-        "docs/studies.md is stale: run `python -m tradespace.study.parameters > docs/studies.md`")
-
-
 @pytest.mark.parametrize("name", list(P.PARAMS))
 def test_each_check_accepts_its_default_and_names_the_field(name):
     p = P.PARAMS[name]

@@ -8,7 +8,6 @@ import datetime as dt
 import json
 import os
 import time
-from pathlib import Path
 
 import duckdb
 import numpy as np
@@ -31,20 +30,13 @@ from tradespace.store import (
 )
 from tradespace.store import schema as sch
 
-ROOT = Path(__file__).resolve().parents[1]
 UNIT_SUFFIXES = {"_deg": "deg", "_m": "m", "_km": "km", "_kg": "kg", "_mps": "m/s", "_s": "s",
                  "_kpa": "kPa", "_w_cm2": "W/cm^2", "_kj_cm2": "kJ/cm^2", "_pct": "%",
                  "_g": "g", "_deg_s": "deg/s"}
 NO_SUFFIX_WITH_UNIT = {"load_factor_g"}  # the contract's name for the load factor [g]
 
 
-# ---------------------------------------------------------------- registry and docs
-
-def test_docs_are_generated_from_the_registry():
-    committed = (ROOT / "docs" / "database.md").read_text(encoding="utf-8")
-    assert committed == sch.database_markdown(), (
-        "docs/database.md is stale: run `python -m tradespace.store.schema > docs/database.md`")
-
+# ---------------------------------------------------------------- registry
 
 @pytest.mark.parametrize("columns", [sch.RUNS_COLUMNS, sch.trajectory_columns(12)],
                          ids=["runs", "trajectories"])

@@ -1,19 +1,17 @@
 """The results-database schema: one definition of every stored column.
 
 Each column of the two tables of a study's store (``runs`` and ``trajectories``,
-described in ``docs/database.md``) is defined once here: name (with its unit in the name, e.g.
-``peak_heat_rate_w_cm2``), Arrow type, unit and description. The Parquet schemas, the
-Parquet field metadata (``unit``, ``description``) and ``docs/database.md`` are all
-generated from this registry, so they cannot drift apart. The parameter and effort
-columns come from the study-parameter registry (:mod:`tradespace.study.parameters`).
+described in ``docs/database.md``) is defined once here: name (with its unit in the name,
+e.g. ``peak_heat_rate_w_cm2``), Arrow type, unit and description. The Parquet schemas, the
+Parquet field metadata (``unit``, ``description``) and ``docs/database.md``
+(:mod:`tradespace.docgen`) are all generated from this registry, so they cannot drift
+apart. The parameter and effort columns come from the study-parameter registry
+(:mod:`tradespace.study.parameters`).
 
 Naming rule (schema 2): a trajectory node quantity is ``Q``, its peak in ``runs`` is
 ``peak_Q``, its minimum ``min_Q``, and a design-limit parameter on it ``max_Q``. Tables
 written by an older schema are brought to this one by :func:`migrate` (the renames are
 :data:`RENAMES`).
-
-Regenerate the docs with ``python -m tradespace.store.schema > docs/database.md`` (a test
-checks that the committed file equals :func:`database_markdown`).
 """
 
 from __future__ import annotations
@@ -280,14 +278,15 @@ _TRAJ_TAIL: tuple[Column, ...] = (
     _c("load_factor_g", F64, "g", "Aerodynamic load factor |L, D, Y| / (m g_SL).",
        "trajectory"),
 )
-_ARM_DESCRIPTION = ("Deflection u_{j} of arm {j} from the shell axis on the interval starting "
-                    "at the node (null at the last node, and for arms beyond the job's "
-                    "n_arms).")
+#: Description of the column of arm ``{j}``.
+ARM_DESCRIPTION = ("Deflection u_{j} of arm {j} from the shell axis on the interval starting "
+                   "at the node (null at the last node, and for arms beyond the job's "
+                   "n_arms).")
 
 
 def arm_column(j: int) -> Column:
     """The column of arm ``j`` (1-based) deflection."""
-    return _c(f"arm{j}_deg", F64, "deg", _ARM_DESCRIPTION.format(j=j), "trajectory")
+    return _c(f"arm{j}_deg", F64, "deg", ARM_DESCRIPTION.format(j=j), "trajectory")
 
 
 def trajectory_columns(n_arm_columns: int) -> tuple[Column, ...]:
@@ -383,7 +382,7 @@ RENAMES: dict[str, dict[str, str]] = {
 RENAMES["history"] = RENAMES["runs"]
 
 #: Columns a schema-1 table may hold (arm columns ``armN_deg`` besides, for trajectories).
-_V1_COLUMNS: dict[str, tuple[str, ...]] = {
+V1_COLUMNS: dict[str, tuple[str, ...]] = {
     "runs": (
         "key", "study", "mode", "delta_i_target_deg", "heading_target_deg", "n_arms",
         "arm_length_m", "nose_radius_m", "mass_kg", "mid_alt_min_km", "mid_alt_max_km",
@@ -405,23 +404,7 @@ _V1_COLUMNS: dict[str, tuple[str, ...]] = {
         "key", "node", "t_s", "alt_m", "lon_deg", "lat_deg", "speed_mps", "fpa_deg",
         "heading_deg", "alpha_deg", "bank_deg", "q_kpa", "heat_w_cm2", "g_load"),
 }
-_V1_COLUMNS["history"] = _V1_COLUMNS["runs"]
-
-#: Why each schema-1 name changed (docs/database.md, "Changes in schema 2").
-_RENAME_WHY = {
-    "max_q_kpa": "a peak in runs is `peak_Q` of its trajectory quantity `Q`; `max_Q` is "
-                 "the limit parameter",
-    "max_g": "one name per quantity: it was `max_g` here, `g_load` in trajectories and "
-             "`max_load_factor_g` as a limit",
-    "peak_heat_w_cm2": "the quantity is the heat *rate* (the limit was already "
-                       "`max_heat_rate_w_cm2`)",
-    "q_kpa": "spelled out like its limit `max_dynamic_pressure_kpa`",
-    "heat_w_cm2": "the quantity is the heat rate, as in `max_heat_rate_w_cm2`",
-    "g_load": "named like its limit `max_load_factor_g`",
-    "alt_m": "altitudes are in km everywhere else (`min_alt_km`, `mid_alt_km`, "
-             "`parking_alt_km`); values divided by 1000",
-}
-
+V1_COLUMNS["history"] = V1_COLUMNS["runs"]
 
 def _is_arm(name: str) -> bool:
     return name.startswith("arm") and name.endswith("_deg") and name[3:-4].isdigit()
@@ -479,7 +462,7 @@ def migrate(table: pa.Table, kind: str, from_version) -> pa.Table:
         raise ValueError(f"kind = {kind!r}: must be one of {sorted(RENAMES)}")
     v = _version(from_version)
     if v == 1:
-        known = set(_V1_COLUMNS[kind])
+        known = set(V1_COLUMNS[kind])
         unknown = [c for c in table.column_names if c not in known and not
                    (kind == "trajectories" and _is_arm(c))]
         if unknown:
@@ -536,171 +519,3 @@ def renamed_columns_in(text: str) -> list[tuple[str, str]]:
     code = re.sub(r"'(?:[^']|'')*'", "''", text or "")
     return [(old, new) for old, new in OLD_RUNS_NAMES.items()
             if re.search(rf"(?<![\w.]){re.escape(old)}(?!\w)", code)]
-
-
-# ---------------------------------------------------------------- docs generator
-
-def _md_escape(text: str) -> str:
-    return text.replace("|", "\\|")
-
-
-def _type_name(t: pa.DataType) -> str:
-    if pa.types.is_dictionary(t):
-        return f"dictionary<{t.index_type}, {t.value_type}>"
-    return str(t)
-
-
-def _md_table(columns) -> list[str]:
-    lines = ["| column | type | unit | description |", "|---|---|---|---|"]
-    for c in columns:
-        unit = c.unit.replace("^2", "²") if c.unit else ""
-        lines.append(f"| `{c.name}` | {_type_name(c.type)} | {unit} | "
-                     f"{_md_escape(c.description)} |")
-    return lines
-
-
-def _changes_markdown() -> list[str]:
-    """The "Changes in schema 2" section: renames, types, new columns, migration."""
-    out = [
-        "## Changes in schema 2",
-        "",
-        "One name per quantity: a trajectory node quantity is `Q`, its peak in `runs` is",
-        "`peak_Q`, its minimum `min_Q`, and a design-limit parameter on it `max_Q` (the",
-        "limit parameters kept their names, so no job key changed).",
-        "",
-        "| table | schema 1 | schema 2 | why |",
-        "|---|---|---|---|",
-    ]
-    for kind in ("runs", "trajectories"):
-        for old, new in RENAMES[kind].items():
-            out.append(f"| {kind} | `{old}` | `{new}` | {_md_escape(_RENAME_WHY[old])} |")
-    choice = [c.name for c in RUNS_COLUMNS if pa.types.is_dictionary(c.type)]
-    new_cols = [c.name for c in RUNS_COLUMNS
-                if c.name not in _V1_COLUMNS["runs"] and c.name not in RENAMES["runs"].values()]
-    out += [
-        "",
-        "- Fixed-choice columns are `dictionary<int32, string>` (pandas reads them as",
-        "  categoricals; compare them with strings as before): " +
-        ", ".join(f"`{n}`" for n in choice) + ".",
-        "- A failed row's result columns are null. In schema 1 they held the solver's best",
-        "  iterate (e.g. `delta_i_deg` 8.46 for a 10° target); its few telling values are",
-        "  now in the `best_iterate_*` columns, and `null_reason` says why results are null.",
-        "- New columns: " + ", ".join(f"`{n}`" for n in new_cols) + " (in migrated rows",
-        "  the migration fills `null_reason` and `best_iterate_*`; the others are null).",
-        "",
-        "Migration: `tradespace.store.schema.migrate(table, kind, from_version)` brings a table",
-        "written by schema 1 to schema 2 (renames, `alt_m` / 1000 → `alt_km`, dictionary",
-        "types, new columns null, failed rows' results moved to `best_iterate_*` and",
-        "nulled, `null_reason` filled: a schema-1 ok row's null result gets \"not recorded",
-        "(row written by schema 1)\"). The store applies it to older files when it opens or",
-        "reads them. A file of a newer schema, or with a column this version does not",
-        "know, raises `tradespace.store.schema.SchemaError` and is never rewritten. Old names",
-        "given to `tradespace query --where/--sort/--columns` are an error naming the new",
-        "name.",
-        "",
-    ]
-    return out
-
-
-def database_markdown() -> str:
-    """The text of ``docs/database.md``: layout, query examples and every column."""
-    out = [
-        "# The results database",
-        "",
-        "<!-- Generated by `python -m tradespace.store.schema > docs/database.md` from the column",
-        "     registry in tradespace/store/schema.py; do not edit by hand. -->",
-        "",
-        "A study named NAME is stored under `STORE/NAME/` (`STORE` is `--store`, default",
-        "`data/`) as two tables, each a directory of Parquet part files:",
-        "",
-        "```",
-        "STORE/NAME/runs/*.parquet          one row per job key",
-        "STORE/NAME/trajectories/*.parquet  one row per (key, node)",
-        "STORE/NAME/history/*.parquet       failed rows replaced by `run --retry-failed`",
-        "```",
-        "",
-        "Both tables are read directly by pandas and DuckDB, without this package:",
-        "",
-        "```python",
-        "import pandas as pd",
-        "runs = pd.read_parquet(\"data/paper_case1/runs\")",
-        "ok = runs[runs.status == \"ok\"].sort_values(\"delta_i_target_deg\")",
-        "print(ok[[\"delta_i_deg\", \"dv_total_mps\", \"savings_parking_pct\"]])",
-        "traj = pd.read_parquet(\"data/paper_case1/trajectories\",",
-        "                       filters=[(\"key\", \"==\", ok.key.iloc[0])])",
-        "```",
-        "",
-        "```sql",
-        "-- duckdb",
-        "SELECT n_arms, arm_length_m, min(dv_total_mps) AS best_dv_mps,",
-        "       max(peak_heat_rate_w_cm2)",
-        "FROM read_parquet('data/geometry_trade/runs/*.parquet')",
-        "WHERE status = 'ok' GROUP BY ALL ORDER BY best_dv_mps;",
-        "",
-        "SELECT r.delta_i_deg, t.t_s, t.alt_km",
-        "FROM read_parquet('data/paper_case1/runs/*.parquet') r",
-        "JOIN read_parquet('data/paper_case1/trajectories/*.parquet') t USING (key)",
-        "WHERE r.status = 'ok' ORDER BY r.delta_i_deg, t.node;",
-        "```",
-        "",
-        "The same filters from the command line: `tradespace query STUDY.toml --where",
-        "\"status = 'ok' AND savings_pct > 30\" --columns key,dv_total_mps --csv out.csv`.",
-        "",
-        "Guarantees (details, and how they are kept, in docs/store.md): rows are written",
-        "in batches (every 256 jobs or 2 s, and when a run ends or is interrupted), each",
-        "file under a temporary name and renamed into place, so a reader never sees a",
-        "partial file; `kill -9` loses at most the batch not yet written, whose jobs re-run.",
-        "`runs`, `trajectories` and `history` are symlinks into a versioned directory that",
-        "a merge of files replaces atomically, so a key is never seen twice. A plain reader",
-        "that lists a table just before such a switch can find a listed file gone; read",
-        "`os.path.realpath(\"data/NAME/runs\")` while a run is writing and that cannot",
-        "happen (a replaced version is kept 120 s). `tradespace store check STUDY.toml` verifies a store, `tradespace store repair",
-        "STUDY.toml` quarantines unreadable files and re-queues their jobs. Missing",
-        "values (failed results, controls at the last node) are stored as nulls (NaN in",
-        "pandas). Units are in the column names and in each Parquet field's metadata",
-        "(`unit`, `description`).",
-        "",
-        "Failed rows: a job that failed is a row with `status = 'failed'`, its reason in",
-        "`message`, and every result column null; the best iterate the solver returned,",
-        "where it kept one, is in the `best_iterate_*` columns (a diagnostic, not a result)",
-        "and its trajectory in `trajectories` (reports never plot it). Every null result",
-        "carries its reason in `null_reason`, also in ok rows (e.g. `dv_mission_mps` when",
-        "no coasting arc joins the parking orbit and the entry state).",
-        "",
-        "Provenance: each row records the library versions that solved it",
-        "(`versions_json`), the solver options that shape the answer",
-        "(`solver_options_json`), the modelling options (parameter columns `nose_drag`,",
-        "`cp_max`, `pressure_rule`, `heating_constant`; docs/model.md §8), the code",
-        "version and the study file's hash (`study_hash`).",
-        "",
-        f"Schema version {SCHEMA_VERSION}.",
-        "",
-        "## `runs`",
-        "",
-    ]
-    for group, title in GROUPS.items():
-        cols = [c for c in RUNS_COLUMNS if c.group == group]
-        if not cols:
-            continue
-        out += [f"### {title}", ""] + _md_table(cols) + [""]
-    arms = (arm_column(1), arm_column(2))
-    out += [
-        "## `trajectories`",
-        "",
-        "Long format, one row per node. Controls are those applied on the interval that",
-        "starts at the node (piecewise constant), so they are null at the last node. There",
-        "are as many arm columns as the largest `n_arms` of the study; a job with fewer",
-        "arms has nulls in the others.",
-        "",
-    ]
-    out += _md_table(_TRAJ_HEAD + arms) + [
-        f"| … `armN_deg` | double | deg | {_md_escape(_ARM_DESCRIPTION.format(j='N'))} |"
-    ] + _md_table(_TRAJ_TAIL)[2:] + [""]
-    out += _changes_markdown()
-    return "\n".join(out)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    import sys
-
-    sys.stdout.write(database_markdown())
