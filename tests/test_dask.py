@@ -28,7 +28,7 @@ from tradespace.pipeline.executors.dask import DaskExecutor
 from tradespace.pipeline.run import run_study
 from tradespace.pipeline.status import study_status
 from tradespace.pipeline.tasks import RunnerError, Task
-from tradespace.study import load_study, loads_study
+from tradespace.study import WARM_INCOMPATIBLE_AXES, GridNeighbours, load_study, loads_study
 
 distributed = pytest.importorskip("distributed")
 
@@ -218,8 +218,9 @@ def test_warm_starts_and_one_solver_cache_per_worker(tmp_path, cluster):
     assert exe.stats["submitted"] == 20 and exe.stats["timeouts"] == 0
     runs = runs_of(tmp_path)
     assert len(runs) == 20 and runs.key.is_unique and set(runs.key) == set(s.by_key)
+    warm_neighbours = GridNeighbours(s, WARM_INCOMPATIBLE_AXES)
     for seed, key in zip(runs.warm_start_from, runs.key, strict=True):
-        assert pd.isna(seed) or seed in s.warm_neighbours[key]
+        assert pd.isna(seed) or seed in warm_neighbours[key]
     assert runs.warm_start_from.notna().sum() >= 16
     per_pid: dict[str, list[int]] = {}
     for msg in runs.message:

@@ -15,7 +15,7 @@ import pytest
 
 from tradespace.pipeline.executors.dask import DaskExecutor
 from tradespace.pipeline.run import run_study
-from tradespace.study import loads_study
+from tradespace.study import WARM_INCOMPATIBLE_AXES, GridNeighbours, loads_study
 
 distributed = pytest.importorskip("distributed")
 
@@ -36,8 +36,9 @@ def check_rows(store, s) -> pd.DataFrame:
     assert len(runs) == s.n_jobs and runs.key.is_unique and set(runs.key) == set(s.by_key)
     assert (runs.status == "ok").all()
     warm = runs.warm_start_from.notna()
+    warm_neighbours = GridNeighbours(s, WARM_INCOMPATIBLE_AXES)
     for seed, key in zip(runs.warm_start_from[warm], runs.key[warm], strict=True):
-        assert seed in s.warm_neighbours[key]
+        assert seed in warm_neighbours[key]
     assert (runs.iterations[warm] == 8).all() and (runs.iterations[~warm] == 30).all()
     return runs
 

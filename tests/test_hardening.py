@@ -30,19 +30,20 @@ from typer.testing import CliRunner
 
 from tradespace.cli import app
 from tradespace.pipeline.run import run_study
-from tradespace.pipeline.scheduler import GridNeighbours, Scheduler
+from tradespace.pipeline.scheduler import Scheduler
 from tradespace.pipeline.standin import closed_form_solve
 from tradespace.pipeline.status import plan_text, study_status
 from tradespace.store import QueryError, run_select, sandboxed_duckdb
 from tradespace.store import files as store_files
 from tradespace.store import writer as store_writer
 from tradespace.study import (
+    DESIGN_DIM,
     TOP_LEVEL,
     WARM_INCOMPATIBLE_AXES,
+    GridNeighbours,
     StudyError,
     load_study,
     loads_study,
-    neighbour_graph,
     parse_study,
 )
 from tradespace.study import jobs as study_mod
@@ -269,13 +270,34 @@ def test_large_study_lazy():
     assert "jobs" not in study.__dict__           # never expanded
     assert [j.index for j in first] == [0, 1, 2] and last.coords == (99, 99, 99)
     assert study.job_at(1).key == first[1].key
-    assert study.index_of(study.coords_of(123456)) == 123456
-    assert study.neighbour_indices(0) == [10000, 100, 1]
-    assert study.neighbour_indices(10101) == [101, 20101, 10001, 10201, 10100, 10102]
+    neighbours = GridNeighbours(study)
+    assert neighbours.indices(0) == [10000, 100, 1]
+    assert neighbours.indices(10101) == [101, 20101, 10001, 10201, 10100, 10102]
+    assert "keys" not in neighbours.__dict__      # index arithmetic: no key listed
 
 
 MULTI = ('name = "multi"\n[grid]\ndelta_i_target_deg = [1, 2, 3, 4]\nn_arms = [6, 8]\n'
          'mode = ["free", "max_ld"]\nmid_alt_band_km = [[50, 60], "none", [60, 70]]\n')
+
+
+def _neighbours_by_coordinates(study, exclude_axes) -> dict[str, tuple[str, ...]]:
+    """The grid-neighbour graph from the expanded jobs' coordinates: the jobs whose
+    coordinates differ by 1 on exactly one grid axis, axis by axis, -1 before +1."""
+    by_coords = {j.coords: j.key for j in study.jobs}
+    out = {}
+    for j in study.jobs:
+        nbrs = []
+        for a, name in enumerate(study.dims):
+            if name in exclude_axes or name == DESIGN_DIM:
+                continue
+            for step in (-1, 1):
+                c = list(j.coords)
+                c[a] += step
+                k = by_coords.get(tuple(c))
+                if k is not None:
+                    nbrs.append(k)
+        out[j.key] = tuple(nbrs)
+    return out
 
 
 def test_lazy_neighbours_and_positions_match_the_expanded_grid():
@@ -283,9 +305,10 @@ def test_lazy_neighbours_and_positions_match_the_expanded_grid():
     keys = [j.key for j in study.jobs]
     index = {k: i for i, k in enumerate(keys)}
     for exclude in ((), WARM_INCOMPATIBLE_AXES):
-        graph = neighbour_graph(study, exclude)
-        lazy = GridNeighbours(study, keys, index, exclude)
+        graph = _neighbours_by_coordinates(study, exclude)
+        lazy = GridNeighbours(study, exclude, keys=keys, index=index)
         assert {k: lazy[k] for k in keys} == graph
+        assert GridNeighbours(loads_study(MULTI), exclude) == graph   # keys listed lazily
     fresh = loads_study(MULTI)
     assert [j.key for j in fresh.iter_jobs()] == keys and "jobs" not in fresh.__dict__
     assert [fresh.job_at(i).params for i in range(len(keys))] == [j.params for j in

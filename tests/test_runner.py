@@ -27,7 +27,7 @@ from tradespace.pipeline.standin import closed_form_solve
 from tradespace.pipeline.status import plan_text, study_status
 from tradespace.pipeline.tasks import JobResult, RunnerError, Task, execute_task
 from tradespace.store import Store
-from tradespace.study import loads_study
+from tradespace.study import WARM_INCOMPATIBLE_AXES, GridNeighbours, loads_study
 
 
 def study(grid: str, name: str = "t", solver: str = "max_wall_s = 1.0\n"):
@@ -150,9 +150,10 @@ def test_every_warm_seed_is_a_solved_grid_neighbour():
     keys = [j.key for j in s.jobs]
     sched = Scheduler(s, keys)
     solved = set()
+    warm_neighbours = GridNeighbours(s, WARM_INCOMPATIBLE_AXES)
     for key, seed in _drive(sched, slots=2):
         if seed is not None:
-            assert seed in s.warm_neighbours[key] and seed in sched.solved
+            assert seed in warm_neighbours[key] and seed in sched.solved
         solved.add(key)
     assert solved == set(keys)
     assert all(v == DONE_OK for v in sched.state.values())
@@ -196,12 +197,13 @@ def test_scheduler_terminates_with_every_job_resolved(fail, slots):
     assert set(sched.state.values()) <= {DONE_OK, DONE_FAILED}
     assert max(Counter(k for k, _ in starts).values()) <= 3
     seen = Counter()
+    warm_neighbours = GridNeighbours(s, WARM_INCOMPATIBLE_AXES)
     for k, seed in starts:
         if seed is not None:
             seen[k] += 1
             assert seed in sched.solved
             if seen[k] == 1 and sched.attempts[k][0] == "warm":
-                assert seed in s.warm_neighbours[k]
+                assert seed in warm_neighbours[k]
     for seeds in sched.seeds.values():
         assert len(seeds) == len(set(seeds))   # a fallback never repeats the failed seed
 
@@ -230,8 +232,9 @@ def test_serial_run_stores_every_job_once(tmp_path):
     np.testing.assert_allclose(runs.dv_plane_change_mps, expected, rtol=1e-12)
     warm = runs[runs.warm_start_from.notna()]
     assert len(warm) == 19 and runs.iterations[runs.warm_start_from.isna()].tolist() == [30]
+    neighbours = GridNeighbours(s)
     for key, seed in zip(warm.key, warm.warm_start_from, strict=True):
-        assert seed in s.neighbours()[key]
+        assert seed in neighbours[key]
     traj = pd.read_parquet(tmp_path / "t" / "trajectories")
     assert traj.groupby("key").size().eq(11).all() and len(traj) == 220
     # a second run has nothing to do
@@ -279,8 +282,9 @@ def test_local_pool_records_failures_and_finishes_the_rest(tmp_path):
     # of Δi 5, one after the kill of the hung Δi 3), 6 ok jobs must share a process
     assert len(per_pid) <= 4 and sum(map(len, per_pid.values())) == 6
     assert max(max(ns) for ns in per_pid.values()) > 1
+    warm_neighbours = GridNeighbours(s, WARM_INCOMPATIBLE_AXES)
     for seed, key in zip(ok.warm_start_from, ok.key, strict=True):
-        assert pd.isna(seed) or seed in s.warm_neighbours[key]
+        assert pd.isna(seed) or seed in warm_neighbours[key]
     status = study_status(s, tmp_path)
     assert (status.ok, status.failed, status.pending) == (6, 4, 0)
     assert "timeout" in status.format() and "crashed" in status.format()

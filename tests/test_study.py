@@ -11,6 +11,8 @@ from hypothesis import strategies as st
 from tradespace import study as S
 from tradespace.study import (
     KEY_PARAMS,
+    WARM_INCOMPATIBLE_AXES,
+    GridNeighbours,
     StudyError,
     StudySyntaxError,
     job_key,
@@ -235,17 +237,17 @@ def test_heading_target_and_categorical_axis_order():
 def test_neighbours_chain():
     s = _study(BASE + "[grid]\ndelta_i_target_deg = [10, 1, 5]")
     k = [j.key for j in s.jobs]   # sorted: 1, 5, 10
-    g = s.neighbours()
+    g = GridNeighbours(s)
     assert g == {k[0]: (k[1],), k[1]: (k[0], k[2]), k[2]: (k[1],)}
 
 
 def test_neighbours_grid_and_warm_exclusion():
     s = _study(BASE + "[grid]\nn_arms = [6, 8, 10]\ndelta_i_target_deg = [1, 2, 3, 4]")
     by = {(j.params["n_arms"], j.params["delta_i_target_deg"]): j.key for j in s.jobs}
-    g = s.neighbours()
+    g = GridNeighbours(s)
     assert set(g[by[8, 2.0]]) == {by[6, 2.0], by[10, 2.0], by[8, 1.0], by[8, 3.0]}
     assert set(g[by[6, 1.0]]) == {by[8, 1.0], by[6, 2.0]}
-    w = s.warm_neighbours  # n_arms changes the number of controls: no warm start across
+    w = GridNeighbours(s, WARM_INCOMPATIBLE_AXES)  # n_arms changes the number of controls: no warm start across
     assert set(w[by[8, 2.0]]) == {by[8, 1.0], by[8, 3.0]}
 
 
@@ -257,7 +259,7 @@ def test_neighbour_graph_properties(sizes):
             "nose_radius_m": [0.1, 0.2, 0.3, 0.4], "mass_kg": [100, 200, 300, 400]}
     text = BASE + "[grid]\n" + "".join(f"{a} = {vals[a][:n]}\n" for a, n in zip(axes, sizes, strict=False))
     s = _study(text)
-    g = s.neighbours()
+    g = GridNeighbours(s)
     by_key = s.by_key
     assert len(g) == s.n_jobs == len(s.jobs)
     n_edges = sum(len(v) for v in g.values())

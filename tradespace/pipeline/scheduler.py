@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..study import DESIGN_DIM, WARM_INCOMPATIBLE_AXES
+from ..study import WARM_INCOMPATIBLE_AXES, GridNeighbours
 
 if TYPE_CHECKING:
     from ..study import Study
@@ -61,46 +61,6 @@ class Decision:
 
     action: str
     release: list[str] = field(default_factory=list)
-
-
-class GridNeighbours(Mapping):
-    """The neighbour graph of a study's grid (key → keys one step away along one axis,
-    ``exclude_axes`` left out), computed from grid coordinates by index arithmetic
-    instead of being stored: the same keys, in the same order, as
-    :func:`tradespace.study.neighbour_graph`."""
-
-    def __init__(self, study: Study, keys: list[str], index: dict[str, int],
-                 exclude_axes=()):
-        self.study, self.keys, self.index = study, keys, index
-        self.exclude = frozenset(exclude_axes)
-        shape = study.shape
-        strides, stride = [], 1
-        for n in reversed(shape):
-            strides.append(stride)
-            stride *= n
-        strides.reverse()
-        # (stride, length) of each axis a neighbour may differ along (as
-        # Study.neighbour_indices: the design coordinate and excluded axes never)
-        self._steps = [(strides[a], shape[a]) for a, name in enumerate(study.dims)
-                       if name not in self.exclude and name != DESIGN_DIM
-                       and shape[a] > 1]
-
-    def __getitem__(self, key: str) -> tuple[str, ...]:
-        i = self.index[key]
-        out = []
-        for stride, n in self._steps:
-            c = (i // stride) % n
-            if c > 0:
-                out.append(self.keys[i - stride])
-            if c < n - 1:
-                out.append(self.keys[i + stride])
-        return tuple(out)
-
-    def __iter__(self):
-        return iter(self.keys)
-
-    def __len__(self) -> int:
-        return len(self.keys)
 
 
 class IndexGraph(Mapping):
@@ -253,11 +213,13 @@ class Scheduler:
     """Which job runs next, and from which solved design it starts (pure logic, no I/O).
 
     ``todo`` are the keys to run; ``solved`` the keys already solved (status ok), which
-    seed warm starts. See the module docstring for the rules.
+    seed warm starts; ``keys`` the study's keys in grid order, when the caller has them.
+    ``graph`` is the readiness graph: the grid neighbours
+    (:class:`~tradespace.study.GridNeighbours`) of a grid study, the kNN graph
+    (:func:`knn_graph`) of a sampled one. See the module docstring for the rules.
     """
 
     def __init__(self, study: Study, todo: Iterable[str], solved: Iterable[str] = (),
-                 graph: Mapping[str, tuple[str, ...]] | None = None,
                  keys: list[str] | None = None):
         self.study = study
         # keys only (given, or computed lazily): jobs are built on demand
@@ -267,14 +229,12 @@ class Scheduler:
         self.group = self._groups(study)
         self.sampled = study.design is not None
         self._near = None
-        if graph is not None:
-            self.graph = graph
-        elif self.sampled:
+        if self.sampled:
             indptr, indices, self._near = knn_graph(self.pos, self.group)
             self.graph = IndexGraph(self.keys, self.index, indptr, indices)
         else:
-            self.graph = GridNeighbours(study, self.keys, self.index,
-                                        WARM_INCOMPATIBLE_AXES)
+            self.graph = GridNeighbours(study, WARM_INCOMPATIBLE_AXES, keys=self.keys,
+                                        index=self.index)
         self.solved = set()
         self._solved_index: dict[int, SolvedIndex] = {}
         self.state: dict[str, str] = {}

@@ -16,6 +16,7 @@ from .jobs import (
     MODEL_VERSION,
     TOP_LEVEL,
     WARM_INCOMPATIBLE_AXES,
+    GridNeighbours,
     Job,
     Study,
     StudyError,
@@ -24,7 +25,6 @@ from .jobs import (
     expand_grid,
     job_axis_values,
     job_key,
-    neighbour_graph,
 )
 from .parameters import (
     JOB_PARAMS,
@@ -42,8 +42,7 @@ from .studyfile import design_lines, load_study, loads_study, parse_study, study
 __all__ = [
     "DESIGN_DIM", "JOB_PARAMS", "KEY_LENGTH", "KEY_PARAMS", "MAX_JOBS", "MODEL_VERSION",
     "MODES", "OBJECTIVES", "PARAMS", "SECTIONS", "TARGETS", "TOP_LEVEL",
-    "WARM_INCOMPATIBLE_AXES", "Job", "Param", "Study", "StudyError", "StudySyntaxError",
-    "canonical_json", "design_lines", "expand_grid", "job_axis_values", "job_key",
-    "job_params", "load_study", "loads_study", "neighbour_graph", "parse_study",
-    "study_summary",
+    "WARM_INCOMPATIBLE_AXES", "GridNeighbours", "Job", "Param", "Study", "StudyError",
+    "StudySyntaxError", "canonical_json", "design_lines", "expand_grid", "job_axis_values",
+    "job_key", "job_params", "load_study", "loads_study", "parse_study", "study_summary",
 ]

@@ -1,5 +1,5 @@
-"""Jobs of a study: keys, the expanded grid crossed with sampled designs, and the
-neighbours a warm start may come from.
+"""Jobs of a study: keys, the expanded grid crossed with sampled designs, and the grid
+neighbours a warm start may come from (:class:`GridNeighbours`).
 
 Each job has a stable key (:func:`job_key`): the first 16 hex digits of the SHA-256
 of the canonical JSON of its problem parameters and :data:`MODEL_VERSION`. The
@@ -15,7 +15,7 @@ import itertools
 import json
 import math
 import re
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -209,13 +209,6 @@ class Study:
             coords.append(c)
         return tuple(reversed(coords))
 
-    def index_of(self, coords: Sequence[int]) -> int:
-        """Grid index of the job at ``coords`` (inverse of :meth:`coords_of`)."""
-        index = 0
-        for c, n in zip(coords, self.shape, strict=True):
-            index = index * n + c
-        return index
-
     def job_at(self, index: int) -> Job:
         """The job at grid ``index``, built on demand (no expansion of the grid)."""
         if "jobs" in self.__dict__:
@@ -252,37 +245,6 @@ class Study:
         if "n_arms" in self.axes:
             return max(self.axes["n_arms"])
         return job_params(self.fixed)["n_arms"]
-
-    def neighbour_indices(self, index: int, exclude_axes=()) -> list[int]:
-        """Grid indices one step away along one grid axis (index arithmetic; order: axis
-        by axis, -1 then +1, as in :func:`neighbour_graph`). Designs of a sampled study
-        are not ordered: only jobs of the same design are grid neighbours."""
-        shape = self.shape
-        out = []
-        stride = 1
-        strides = []
-        for n in reversed(shape):
-            strides.append(stride)
-            stride *= n
-        strides.reverse()
-        coords = self.coords_of(index)
-        for a, name in enumerate(self.dims):
-            if name in exclude_axes or name == DESIGN_DIM:
-                continue
-            if coords[a] > 0:
-                out.append(index - strides[a])
-            if coords[a] < shape[a] - 1:
-                out.append(index + strides[a])
-        return out
-
-    def neighbours(self, exclude_axes=()) -> dict[str, tuple[str, ...]]:
-        """Neighbour graph: key → keys of jobs one step away along one axis."""
-        return neighbour_graph(self, exclude_axes)
-
-    @cached_property
-    def warm_neighbours(self) -> dict[str, tuple[str, ...]]:
-        """Neighbours whose solution can seed a warm start (same NLP dimensions)."""
-        return neighbour_graph(self, WARM_INCOMPATIBLE_AXES)
 
     def with_designs(self, rows: Sequence[Sequence], origin: str) -> Study:
         """This study with designs added (values of :attr:`sampled`, in order); designs
@@ -358,22 +320,62 @@ def expand_grid(study: Study) -> tuple[Job, ...]:
     return tuple(jobs)
 
 
-def neighbour_graph(study: Study, exclude_axes=()) -> dict[str, tuple[str, ...]]:
-    """Adjacency along each grid axis: jobs whose coordinates differ by 1 on exactly one
-    grid axis (a sampled study's designs are not ordered: never neighbours)."""
-    names = tuple(study.dims)
-    by_coords = {j.coords: j.key for j in study.jobs}
-    out = {}
-    for j in study.jobs:
-        nbrs = []
-        for a, name in enumerate(names):
-            if name in exclude_axes or name == DESIGN_DIM:
-                continue
-            for step in (-1, 1):
-                c = list(j.coords)
-                c[a] += step
-                k = by_coords.get(tuple(c))
-                if k is not None:
-                    nbrs.append(k)
-        out[j.key] = tuple(nbrs)
-    return out
+class GridNeighbours(Mapping):
+    """The grid-neighbour graph of a study: key → the keys of the jobs one step away
+    along one grid axis, axis by axis in :attr:`Study.dims` order, the step −1 before
+    +1. The axes ``exclude_axes`` are left out, and so is a sampled study's design
+    coordinate (designs are not ordered: only jobs of the same design are grid
+    neighbours).
+
+    Computed on demand from grid indices by stride arithmetic, never stored: the cost
+    does not grow with the study. ``keys`` (the study's keys in grid order) and
+    ``index`` (key → grid index) are listed on first use unless the caller has them.
+    """
+
+    def __init__(self, study: Study, exclude_axes=(), *, keys: Sequence[str] | None = None,
+                 index: dict[str, int] | None = None):
+        self.study = study
+        exclude = frozenset(exclude_axes)
+        shape = study.shape
+        strides, stride = [], 1
+        for n in reversed(shape):
+            strides.append(stride)
+            stride *= n
+        strides.reverse()
+        #: (stride, length) of each axis a neighbour may differ along
+        self._steps = [(strides[a], shape[a]) for a, name in enumerate(study.dims)
+                       if name not in exclude and name != DESIGN_DIM and shape[a] > 1]
+        if keys is not None:
+            self.keys = keys
+        if index is not None:
+            self.index = index
+
+    @cached_property
+    def keys(self) -> Sequence[str]:
+        """The study's keys in grid order."""
+        return list(self.study.iter_keys())
+
+    @cached_property
+    def index(self) -> dict[str, int]:
+        """Key → grid index."""
+        return {k: i for i, k in enumerate(self.keys)}
+
+    def indices(self, index: int) -> list[int]:
+        """Grid indices of the neighbours of the job at grid ``index``, in graph order."""
+        out = []
+        for stride, n in self._steps:
+            c = (index // stride) % n
+            if c > 0:
+                out.append(index - stride)
+            if c < n - 1:
+                out.append(index + stride)
+        return out
+
+    def __getitem__(self, key: str) -> tuple[str, ...]:
+        return tuple(self.keys[i] for i in self.indices(self.index[key]))
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.keys)
+
+    def __len__(self) -> int:
+        return self.study.n_jobs
