@@ -42,6 +42,10 @@ from .writer import acquire_lock, level_of, release_lock, stream_merge
 
 @dataclass
 class CheckReport:
+    """What :func:`check_study` found in one study: the problems (``ok`` when there are
+    none), notes, and what :func:`repair_study` acts on (the unreadable files, the runs
+    rows that cannot stand and the orphan trajectories)."""
+
     study: str
     files: int = 0
     rows: int = 0
@@ -80,10 +84,40 @@ def _read_all(path: Path, kind: str) -> None:
 
 
 def check_study(store: Store, study: str) -> CheckReport:
-    rep = CheckReport(study)
+    """Read every file of ``study`` in full and report what is wrong with it (the list
+    in the module docstring); raises :class:`StoreError` if the study has no runs
+    table. Changes nothing."""
     sdir = store.study_dir(study)
     if not (sdir / RUNS).is_dir():
         raise StoreError(f"no study {study!r} in {store.root}")
+    rep = CheckReport(study)
+    _check_versions(rep, sdir)
+    scan = _Scan()
+    for table in L.TABLE_NAMES:
+        d = L.resolved_table_dir(sdir, table)
+        if d.is_dir():
+            _scan_table(rep, scan, table, d)
+    committed = _check_runs_keys(rep, scan)
+    have = _check_nodes(rep, scan)
+    _check_links(rep, scan, committed, have)
+    return rep
+
+
+@dataclass
+class _Scan:
+    """What :func:`check_study` keeps of the readable files."""
+
+    #: the key column of each runs file
+    runs_keys: list[pa.Array] = field(default_factory=list)
+    #: the keys of each runs file whose row says it has a trajectory
+    claims: list[pa.Table] = field(default_factory=list)
+    #: per trajectories file, per key: node count, min, max, sum and sum of squares
+    node_stats: list[pd.DataFrame] = field(default_factory=list)
+
+
+def _check_versions(rep: CheckReport, sdir: Path) -> None:
+    """The layout: unpublished versions and a half-converted legacy table are problems;
+    a legacy layout and retired versions are notes."""
     cur = L.current_version(sdir)
     if cur is None:
         rep.notes.append("legacy layout (tables as plain directories): converted to "
@@ -99,85 +133,103 @@ def check_study(store: Store, study: str) -> CheckReport:
                              f"{L.GRACE_S:.0f} s after they were retired)")
     if any(p.name.startswith(".") and ".legacy-" in p.name for p in sdir.iterdir()):
         rep.problems.append("a legacy table directory left by an interrupted conversion")
-    runs_keys: list[pa.Array] = []
-    claims: list[pa.Table] = []
-    node_stats: list[pd.DataFrame] = []
-    traj_keys: list[pa.Array] = []
-    for table in L.TABLE_NAMES:
-        d = L.resolved_table_dir(sdir, table)
-        if not d.is_dir():
+
+
+def _scan_table(rep: CheckReport, scan: _Scan, table: str, d: Path) -> None:
+    """Check every file of one table directory and collect the keys of the readable
+    ones into ``scan``."""
+    temps = [p for p in d.iterdir() if p.name.startswith(".") and p.name.endswith(".tmp")]
+    if temps:
+        rep.problems.append(f"{table}: {len(temps)} temporary file(s) left by an "
+                            "interrupted write: " + ", ".join(p.name for p in temps[:3]))
+    for p in L.table_files(d):
+        rep.files += 1
+        if not _readable(rep, table, p):
             continue
-        temps = [p for p in d.iterdir() if p.name.startswith(".") and p.name.endswith(".tmp")]
-        if temps:
-            rep.problems.append(f"{table}: {len(temps)} temporary file(s) left by an "
-                                "interrupted write: " + ", ".join(p.name for p in temps[:3]))
-        for p in L.table_files(d):
-            rep.files += 1
-            try:
-                check_file(p, table)
-                _read_all(p, table)
-            except StoreCorrupt as exc:
-                rep.problems.append(f"{table}/{p.name}: unreadable ({exc})")
-                rep.unreadable.append((table, p, short_error(exc)))
-                continue
-            except StoreError as exc:
-                rep.problems.append(str(exc))
-                continue
-            except (pa.ArrowException, OSError, ValueError) as exc:
-                rep.problems.append(f"{table}/{p.name}: unreadable ({short_error(exc)})")
-                rep.unreadable.append((table, p, short_error(exc)))
-                continue
-            if table == RUNS:
-                t = pq.read_table(p, columns=["key", "has_trajectory"]) \
-                    if "has_trajectory" in pq.read_schema(p).names \
-                    else pq.read_table(p, columns=["key"])
-                runs_keys.append(t.column("key").cast(pa.string()).combine_chunks())
-                if "has_trajectory" in t.column_names:
-                    claims.append(t.filter(pc.equal(t.column("has_trajectory"), True))
-                                  .select(["key"]))
-            elif table == TRAJECTORIES:
-                t = pq.read_table(p, columns=["key", "node"]).to_pandas()
-                t["node"] = t.node.astype(np.int64)
-                t["sq"] = t.node ** 2
-                g = t.groupby("key").agg(n=("node", "size"), lo=("node", "min"),
-                                         hi=("node", "max"), s=("node", "sum"),
-                                         s2=("sq", "sum"))
-                node_stats.append(g)
-                traj_keys.append(pa.array(g.index.to_numpy(), type=pa.string()))
-    keys = pa.concat_arrays(runs_keys) if runs_keys else pa.array([], pa.string())
+        if table == RUNS:
+            t = pq.read_table(p, columns=["key", "has_trajectory"]) \
+                if "has_trajectory" in pq.read_schema(p).names \
+                else pq.read_table(p, columns=["key"])
+            scan.runs_keys.append(t.column("key").cast(pa.string()).combine_chunks())
+            if "has_trajectory" in t.column_names:
+                scan.claims.append(t.filter(pc.equal(t.column("has_trajectory"), True))
+                                   .select(["key"]))
+        elif table == TRAJECTORIES:
+            t = pq.read_table(p, columns=["key", "node"]).to_pandas()
+            t["node"] = t.node.astype(np.int64)
+            t["sq"] = t.node ** 2
+            scan.node_stats.append(t.groupby("key").agg(
+                n=("node", "size"), lo=("node", "min"), hi=("node", "max"),
+                s=("node", "sum"), s2=("sq", "sum")))
+
+
+def _readable(rep: CheckReport, table: str, p: Path) -> bool:
+    """Whether file ``p`` of ``table`` reads in full as a file of this schema; if not,
+    the problem is reported (and the file listed as unreadable unless it is only of a
+    newer schema)."""
+    try:
+        check_file(p, table)
+        _read_all(p, table)
+    except StoreCorrupt as exc:
+        rep.problems.append(f"{table}/{p.name}: unreadable ({exc})")
+        rep.unreadable.append((table, p, short_error(exc)))
+        return False
+    except StoreError as exc:
+        rep.problems.append(str(exc))
+        return False
+    except (pa.ArrowException, OSError, ValueError) as exc:
+        rep.problems.append(f"{table}/{p.name}: unreadable ({short_error(exc)})")
+        rep.unreadable.append((table, p, short_error(exc)))
+        return False
+    return True
+
+
+def _check_runs_keys(rep: CheckReport, scan: _Scan) -> set[str]:
+    """Count the runs rows and report keys stored twice; returns the committed keys."""
+    keys = pa.concat_arrays(scan.runs_keys) if scan.runs_keys else pa.array([], pa.string())
     rep.rows = len(keys)
     ndistinct = pc.count_distinct(keys).as_py() if len(keys) else 0
     if ndistinct < len(keys):
         rep.problems.append(f"runs: {len(keys) - ndistinct} key(s) stored more than once")
-    if node_stats:
-        st = pd.concat(node_stats).groupby(level=0).sum()
-        st["lo"] = pd.concat(node_stats).groupby(level=0).lo.min()
-        st["hi"] = pd.concat(node_stats).groupby(level=0).hi.max()
-        n = st.n
-        good = (st.lo == 0) & (st.hi == n - 1) & (st.s == n * (n - 1) // 2) & \
-            (st.s2 == (n - 1) * n * (2 * n - 1) // 6)
-        bad = st.index[~good.to_numpy()]
-        if len(bad):
-            rep.problems.append(f"trajectories: {len(bad)} key(s) whose nodes are not "
-                                f"0 … n-1 once each (e.g. {bad[0]})")
-            rep.broken_keys.update(bad)
-        have = set(st.index)
-    else:
-        have = set()
-    committed = set(keys.to_pylist())
+    return set(keys.to_pylist())
+
+
+def _check_nodes(rep: CheckReport, scan: _Scan) -> set[str]:
+    """Report keys whose trajectory nodes are not exactly 0 … n−1 once each (from the
+    per-file sums: a key's nodes are right if their count, range, sum and sum of squares
+    are those of 0 … n−1); returns the keys that have trajectory nodes."""
+    if not scan.node_stats:
+        return set()
+    st = pd.concat(scan.node_stats).groupby(level=0).sum()
+    st["lo"] = pd.concat(scan.node_stats).groupby(level=0).lo.min()
+    st["hi"] = pd.concat(scan.node_stats).groupby(level=0).hi.max()
+    n = st.n
+    good = (st.lo == 0) & (st.hi == n - 1) & (st.s == n * (n - 1) // 2) & \
+        (st.s2 == (n - 1) * n * (2 * n - 1) // 6)
+    bad = st.index[~good.to_numpy()]
+    if len(bad):
+        rep.problems.append(f"trajectories: {len(bad)} key(s) whose nodes are not "
+                            f"0 … n-1 once each (e.g. {bad[0]})")
+        rep.broken_keys.update(bad)
+    return set(st.index)
+
+
+def _check_links(rep: CheckReport, scan: _Scan, committed: set[str], have: set[str]) -> None:
+    """Report trajectories without a runs row (orphans) and runs rows whose claimed
+    trajectory is missing; only committed keys stay in ``rep.broken_keys``."""
     orphans = have - committed
     if orphans:
         rep.problems.append(f"trajectories: {len(orphans)} key(s) without a runs row "
                             f"(orphans, e.g. {sorted(orphans)[0]})")
         rep.orphan_keys = orphans
-    claimed = set(pa.concat_tables(claims).column("key").to_pylist()) if claims else set()
+    claimed = set(pa.concat_tables(scan.claims).column("key").to_pylist()) \
+        if scan.claims else set()
     missing = claimed - have
     if missing:
         rep.problems.append(f"runs: {len(missing)} row(s) whose stored trajectory is "
                             f"missing (e.g. {sorted(missing)[0]})")
         rep.broken_keys.update(missing)
     rep.broken_keys &= committed
-    return rep
 
 
 def _note(qdir: Path, name: str, text: str) -> None:

@@ -12,15 +12,11 @@ of the optimal-control solver, the store, the pipeline or the reports.
 from .jobs import (
     DESIGN_DIM,
     KEY_LENGTH,
-    MAX_JOBS,
     MODEL_VERSION,
-    TOP_LEVEL,
     WARM_INCOMPATIBLE_AXES,
     GridNeighbours,
     Job,
     Study,
-    StudyError,
-    StudySyntaxError,
     canonical_json,
     expand_grid,
     job_axis_values,
@@ -37,7 +33,17 @@ from .parameters import (
     Param,
     job_params,
 )
-from .studyfile import design_lines, load_study, loads_study, parse_study, study_summary
+from .studyfile import (
+    MAX_JOBS,
+    TOP_LEVEL,
+    StudyError,
+    StudySyntaxError,
+    design_lines,
+    load_study,
+    loads_study,
+    parse_study,
+    study_summary,
+)
 
 __all__ = [
     "DESIGN_DIM", "JOB_PARAMS", "KEY_LENGTH", "KEY_PARAMS", "MAX_JOBS", "MODEL_VERSION",

@@ -14,20 +14,13 @@ import hashlib
 import itertools
 import json
 import math
-import re
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
 
-from ..model.validation import InputError
 from .design import Design, round_value
-from .parameters import (
-    PARAMS,
-    SECTIONS,
-    job_params,
-    key_params,
-)
+from .parameters import PARAMS, job_params, key_params
 
 #: Version of the physical model and solver formulation. Part of every job key: bump it
 #: when a change to the physics or the solver changes results, so that stored results
@@ -37,44 +30,6 @@ MODEL_VERSION = "1"
 
 #: Number of hex digits of a job key (64 bits: collisions are negligible below 10^8 jobs).
 KEY_LENGTH = 16
-
-#: A study name (its store directory), matched in full (``re.fullmatch``: no trailing
-#: newline).
-NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
-
-#: Default cap on the number of jobs of a study (the product of its axis lengths); a
-#: larger study is refused before anything is expanded (``--max-jobs`` raises it).
-MAX_JOBS = 1_000_000
-
-#: At most this many values per grid axis.
-MAX_AXIS_VALUES = 100_000
-
-
-
-class StudyError(InputError):
-    """An invalid study file: names the file, the key, the value and what is allowed."""
-
-    def __init__(self, source: str, field: str, value: Any, allowed: str):
-        super().__init__(field, value, allowed)
-        self.source = str(source)
-        self.args = (f"{self.source}: {self.args[0]}",)
-
-    def __str__(self) -> str:
-        return self.args[0]
-
-
-class StudySyntaxError(StudyError):
-    """The file is not valid TOML."""
-
-    def __init__(self, source: str, detail: str):
-        super().__init__(source, "<file>", None, f"not valid TOML: {detail}")
-        self.args = (f"{self.source}: not valid TOML: {detail}",)
-
-
-# ---------------------------------------------------------------- parameters
-
-#: Top-level keys of a study file.
-TOP_LEVEL = ("name", "description", *SECTIONS, "grid", "design", "report")
 
 #: Keys of the optional ``[report]`` table: how ``tradespace report`` presents the study
 #: (not job parameters: they change no key). ``compare = "paper"`` adds the paper's
@@ -87,8 +42,11 @@ REPORT_KEYS = {"compare": ("none", "paper")}
 WARM_INCOMPATIBLE_AXES = frozenset({"n_arms", "n_intervals"})
 
 
+# ---------------------------------------------------------------- keys
 
 def canonical_json(obj) -> str:
+    """``obj`` as JSON with sorted keys and no spaces (NaN refused): the text keys and
+    hashes are computed from."""
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 

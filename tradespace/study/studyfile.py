@@ -1,4 +1,6 @@
-"""Study files: a TOML description of a trade study, expanded into solver jobs.
+"""Study files: a TOML description of a trade study, read and validated into a
+:class:`~tradespace.study.jobs.Study` (its jobs and their keys: :mod:`tradespace.study.jobs`),
+and the summary ``run --dry-run`` prints of it.
 
 A study file names the study, fixes the base vehicle, mission and solver options,
 and lists grid axes; every combination of axis values is one job::
@@ -22,16 +24,12 @@ and lists grid axes; every combination of axis values is one job::
     # n_arms = [6, 8, 10]
     # mid_alt_band_km = [[50, 60], [60, 70], "none"]
 
+A ``[design]`` table samples numeric parameters instead (:mod:`tradespace.study.design`).
 Every parameter is defined once, with its default, unit and allowed range, in the
-registry :data:`tradespace.study.parameters.PARAMS` (reference: ``docs/studies.md``); a value is given either once in its
-section or as a ``[grid]`` axis, never both. Exactly one of ``delta_i_target_deg``
-and ``heading_target_deg`` must be set. Errors (:class:`StudyError`) name the file,
-the key, the value and what is allowed.
-
-Each job has a stable key (:func:`job_key`): the first 16 hex digits of the SHA-256
-of the canonical JSON of its problem parameters and :data:`MODEL_VERSION`. The
-effort limits ``max_iter`` and ``max_wall_s`` are not part of the key, so raising
-them and running ``--retry-failed`` re-runs only the failures.
+registry :data:`tradespace.study.parameters.PARAMS` (reference: ``docs/studies.md``); a
+value is given either once in its section or as a ``[grid]`` axis, never both. Exactly
+one of ``delta_i_target_deg`` and ``heading_target_deg`` must be set. Errors
+(:class:`StudyError`) name the file, the key, the value and what is allowed.
 """
 
 from __future__ import annotations
@@ -41,6 +39,7 @@ import difflib
 import hashlib
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -50,19 +49,8 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10: the backport
     import tomli as tomllib
 
 from ..model.validation import InputError
-from .design import Design
-from .jobs import (
-    MAX_AXIS_VALUES,
-    MAX_JOBS,
-    NAME_RE,
-    REPORT_KEYS,
-    TOP_LEVEL,
-    Study,
-    StudyError,
-    StudySyntaxError,
-    format_value,
-    swept_axes,
-)
+from . import design as dz
+from .jobs import REPORT_KEYS, Study, format_value, swept_axes
 from .parameters import (
     PARAMS,
     SECTIONS,
@@ -70,6 +58,42 @@ from .parameters import (
     Param,
     job_params,
 )
+
+#: A study name (its store directory), matched in full (``re.fullmatch``: no trailing
+#: newline).
+NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
+
+#: Default cap on the number of jobs of a study (the product of its axis lengths); a
+#: larger study is refused before anything is expanded (``--max-jobs`` raises it).
+MAX_JOBS = 1_000_000
+
+#: At most this many values per grid axis.
+MAX_AXIS_VALUES = 100_000
+
+
+class StudyError(InputError):
+    """An invalid study file: names the file, the key, the value and what is allowed."""
+
+    def __init__(self, source: str, field: str, value: Any, allowed: str):
+        super().__init__(field, value, allowed)
+        self.source = str(source)
+        self.args = (f"{self.source}: {self.args[0]}",)
+
+    def __str__(self) -> str:
+        return self.args[0]
+
+
+class StudySyntaxError(StudyError):
+    """The file is not valid TOML."""
+
+    def __init__(self, source: str, detail: str):
+        super().__init__(source, "<file>", None, f"not valid TOML: {detail}")
+        self.args = (f"{self.source}: not valid TOML: {detail}",)
+
+
+#: Top-level keys of a study file.
+TOP_LEVEL = ("name", "description", *SECTIONS, "grid", "design", "report")
+
 
 # ---------------------------------------------------------------- parsing
 
@@ -164,6 +188,28 @@ def parse_study(data: dict, source: str = "<dict>", *,
 def _parse_study(data: dict, source: str, max_jobs: int | None) -> Study:
     if not isinstance(data, dict):
         raise StudyError(source, "<file>", None, "must be a TOML table")
+    name, description = _name_and_description(source, data)
+    fixed = _fixed_values(source, data)
+    axes = _grid_axes(source, data.get("grid", {}), fixed)
+    design = None
+    if "design" in data:
+        design, design_axes = _parse_design(source, data["design"], fixed, axes)
+        axes.update(design_axes)
+    _check_target(source, fixed, axes, design)
+    # canonical order of axes, independent of the order in the file
+    ordered = {n: axes[n] for n in PARAMS if n in axes}
+    _check_size(source, ordered, design, max_jobs)
+    report = _report_options(source, data.get("report", {}))
+    if design is None:
+        return Study(name=name, fixed=fixed, axes=ordered, description=description,
+                     source=source, report=report)
+    return Study(name=name, fixed=fixed, axes=swept_axes(ordered, design),
+                 description=description, source=source, report=report, design=design,
+                 grid_axes=ordered)
+
+
+def _name_and_description(source: str, data: dict) -> tuple[str, str]:
+    """The study's ``name`` and ``description``, after refusing unknown top-level keys."""
     for k, v in data.items():
         if k not in TOP_LEVEL:
             raise _unknown(source, k, v, TOP_LEVEL, k)
@@ -177,7 +223,12 @@ def _parse_study(data: dict, source: str, max_jobs: int | None) -> Study:
     description = data.get("description", "")
     if not isinstance(description, str):
         raise StudyError(source, "description", description, "must be a string")
+    return name, description
 
+
+def _fixed_values(source: str, data: dict) -> dict[str, Any]:
+    """The checked values of the ``[vehicle]``, ``[mission]`` and ``[solver]`` tables,
+    each key in its own section."""
     fixed: dict[str, Any] = {}
     for section in SECTIONS:
         table = data.get(section, {})
@@ -192,8 +243,11 @@ def _parse_study(data: dict, source: str, max_jobs: int | None) -> Study:
                                      f"[{PARAMS[k].section}] (or [grid])")
                 raise _unknown(source, field_name, v, allowed, k)
             fixed[k] = _check(source, field_name, PARAMS[k].check, v)
+    return fixed
 
-    grid = data.get("grid", {})
+
+def _grid_axes(source: str, grid, fixed: dict[str, Any]) -> dict[str, tuple]:
+    """The ``[grid]`` axes (file order), none of them also a fixed value."""
     if not isinstance(grid, dict):
         raise StudyError(source, "grid", grid, "must be a table [grid] of axes")
     axes: dict[str, tuple] = {}
@@ -205,42 +259,53 @@ def _parse_study(data: dict, source: str, max_jobs: int | None) -> Study:
             raise StudyError(source, field_name, spec, f"duplicate axis: {k} is also set in "
                              f"[{PARAMS[k].section}]; give it in one place")
         axes[k] = _axis_values(source, field_name, PARAMS[k], spec)
+    return axes
 
-    design = None
-    if "design" in data:
-        design, design_axes = _parse_design(source, data["design"], fixed, axes)
-        axes.update(design_axes)
 
+def _check_target(source: str, fixed: dict, axes: dict, design: dz.Design | None) -> None:
+    """Exactly one of the targets (Δi or heading) is set, fixed, swept or sampled."""
     given = [t for t in TARGETS if fixed.get(t) is not None or t in axes
              or (design is not None and t in design.names)]
     if len(given) != 1:
         raise StudyError(source, "mission.delta_i_target_deg", None if not given else given,
                          "give exactly one of delta_i_target_deg / heading_target_deg "
                          "(in [mission], as a [grid] axis or in [design.bounds])")
-    # canonical order of axes, independent of the order in the file
-    ordered = {n: axes[n] for n in PARAMS if n in axes}
-    n_jobs = math.prod(len(v) for v in ordered.values()) * (
+
+
+def _check_size(source: str, axes: dict[str, tuple], design: dz.Design | None,
+                max_jobs: int | None) -> None:
+    """Refuse a study of more than ``max_jobs`` jobs (None: no cap), before expanding it."""
+    n_jobs = math.prod(len(v) for v in axes.values()) * (
         design.n_designs if design is not None else 1)
     if max_jobs is not None and n_jobs > max_jobs:
         sizes = " × ".join(([f"{design.n_designs} designs"] if design is not None else [])
-                           + [f"{a} {len(v)}" for a, v in ordered.items()])
+                           + [f"{a} {len(v)}" for a, v in axes.items()])
         raise StudyError(source, "grid", f"{n_jobs} jobs ({sizes})",
                          f"at most {max_jobs} jobs; shrink the grid or raise the cap "
                          "with --max-jobs")
-    report = _report_options(source, data.get("report", {}))
-    if design is None:
-        return Study(name=name, fixed=fixed, axes=ordered, description=description,
-                     source=source, report=report)
-    return Study(name=name, fixed=fixed, axes=swept_axes(ordered, design),
-                 description=description, source=source, report=report, design=design,
-                 grid_axes=ordered)
 
 
-def _parse_design(source, table, fixed, axes) -> tuple[Design | None, dict[str, tuple]]:
+def _parse_design(source, table, fixed, axes) -> tuple[dz.Design | None, dict[str, tuple]]:
     """The ``[design]`` table: a sampled :class:`~tradespace.study.design.Design`, or for
     ``kind = "grid"`` the grid axes it expands into."""
-    from . import design as dz
+    kind, n, seed = _design_header(source, table)
+    bounds = _design_bounds(source, table.get("bounds"), fixed, axes)
+    names = tuple(n for n in PARAMS if n in bounds)
+    bnds = tuple(bounds[n] for n in names)
+    if kind == "grid":
+        return None, _grid_design_axes(source, n, names, bnds)
+    values = dz.sample_values(kind, n, seed, names, bnds)
+    if len(set(values)) != len(values):
+        raise StudyError(source, "design.n", n, "some sampled designs coincide (only "
+                         "integer parameters are sampled and n exceeds their "
+                         "combinations, or the bounds are too narrow): lower n, or use "
+                         'kind = "grid"')
+    return dz.Design(kind, n, seed, names, bnds, tuple(values), (kind,) * n), {}
 
+
+def _design_header(source: str, table) -> tuple[str, int, int]:
+    """``kind``, ``n`` and ``seed`` of the ``[design]`` table, after refusing unknown
+    keys."""
     if not isinstance(table, dict):
         raise StudyError(source, "design", table, "must be a table [design]")
     for k, v in table.items():
@@ -257,7 +322,12 @@ def _parse_design(source, table, fixed, axes) -> tuple[Design | None, dict[str, 
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
         raise StudyError(source, "design.seed", _clip(seed), "must be an integer >= 0 "
                          "(default 0)")
-    bounds_t = table.get("bounds")
+    return kind, n, seed
+
+
+def _design_bounds(source: str, bounds_t, fixed: dict, axes: dict) -> dict[str, tuple]:
+    """The ``[design.bounds]`` table: name → (lo, hi) of each sampled parameter, a
+    numeric one given nowhere else, lo < hi both in its allowed range."""
     if not isinstance(bounds_t, dict) or not bounds_t:
         raise StudyError(source, "design.bounds", bounds_t, "required: a table "
                          "[design.bounds] of name = [lo, hi] for the sampled parameters")
@@ -287,29 +357,26 @@ def _parse_design(source, table, fixed, axes) -> tuple[Design | None, dict[str, 
         if not lo < hi:
             raise StudyError(source, f, spec, "needs lo < hi")
         bounds[k] = (lo, hi)
-    names = tuple(n for n in PARAMS if n in bounds)
-    bnds = tuple(bounds[n] for n in names)
-    if kind == "grid":
-        k = dz.grid_k(n, len(names))
-        if k is None:
-            raise StudyError(source, "design.n", n, f"a grid design of {len(names)} "
-                             f"parameters needs n = k^{len(names)} (k levels each)")
-        out = {}
-        for name, (lo, hi) in zip(names, bnds, strict=True):
-            levels = dz.grid_levels(name, lo, hi, k)
-            if len(set(levels)) != len(levels):
-                raise StudyError(source, f"design.bounds.{name}", list(bounds[name]),
-                                 f"{k} integer levels do not fit in [{lo}, {hi}]")
-            out[name] = tuple(_check(source, f"design.bounds.{name}", PARAMS[name].check, v)
-                              for v in levels)
-        return None, out
-    values = dz.sample_values(kind, n, seed, names, bnds)
-    if len(set(values)) != len(values):
-        raise StudyError(source, "design.n", n, "some sampled designs coincide (only "
-                         "integer parameters are sampled and n exceeds their "
-                         "combinations, or the bounds are too narrow): lower n, or use "
-                         'kind = "grid"')
-    return dz.Design(kind, n, seed, names, bnds, tuple(values), (kind,) * n), {}
+    return bounds
+
+
+def _grid_design_axes(source: str, n: int, names: tuple[str, ...],
+                      bnds: tuple[tuple, ...]) -> dict[str, tuple]:
+    """The grid axes of a ``kind = "grid"`` design: ``k`` levels of each bounded
+    parameter, ``n = k^d``."""
+    k = dz.grid_k(n, len(names))
+    if k is None:
+        raise StudyError(source, "design.n", n, f"a grid design of {len(names)} "
+                         f"parameters needs n = k^{len(names)} (k levels each)")
+    out = {}
+    for name, (lo, hi) in zip(names, bnds, strict=True):
+        levels = dz.grid_levels(name, lo, hi, k)
+        if len(set(levels)) != len(levels):
+            raise StudyError(source, f"design.bounds.{name}", [lo, hi],
+                             f"{k} integer levels do not fit in [{lo}, {hi}]")
+        out[name] = tuple(_check(source, f"design.bounds.{name}", PARAMS[name].check, v)
+                          for v in levels)
+    return out
 
 
 def _report_options(source: str, table) -> dict:
