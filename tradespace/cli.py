@@ -3,9 +3,8 @@ library functions (:mod:`tradespace.study`, :mod:`tradespace.pipeline`,
 :mod:`tradespace.store`).
 
 Commands defined in other modules are loaded lazily, only when invoked or listed:
-add ``"name": "module:attribute"`` to :data:`LAZY_COMMANDS` (or call
-:func:`register_lazy_command`, or declare an entry point in the group
-``tradespace.commands``). The attribute may be a plain function (typer turns its
+add ``"name": "module:attribute"`` to :data:`LAZY_COMMANDS` (or declare an entry point
+in the group ``tradespace.commands``). The attribute may be a plain function (typer turns its
 signature into options), a ``typer.Typer`` or a click command.
 
 ``run`` has two hidden options, for tests and solver plugins: ``--solver
@@ -43,11 +42,6 @@ LAZY_COMMANDS: dict[str, str] = {
     "compare": "tradespace.report.compare:compare_cmd",
 }
 ENTRY_POINT_GROUP = "tradespace.commands"
-
-
-def register_lazy_command(name: str, target: str) -> None:
-    """Make ``tradespace NAME`` run ``target`` ("module:attribute"), imported on use."""
-    LAZY_COMMANDS[name] = target
 
 
 def _lazy_targets() -> dict[str, str]:
@@ -185,6 +179,14 @@ STORE_OPT = typer.Option(Path("data"), "--store", "-s", metavar="DIR",
 MAX_JOBS_OPT = typer.Option(
     None, "--max-jobs", min=1, metavar="N",
     help="Refuse studies of more than N jobs (default 1000000), before expanding them.")
+PROGRESS_OPT = typer.Option(True, "--progress/--no-progress",
+                            help="Show a progress bar on stderr.")
+SOLVER_OPT = typer.Option(
+    None, "--solver", hidden=True, envvar=SOLVER_ENV,
+    help="Solve function as module:function (for testing and plugins).")
+ALLOW_FAILURES_OPT = typer.Option(
+    False, "--allow-failures",
+    help="Exit 0 even if some jobs of the study failed (default: exit 1).")
 
 
 def _fail(message: str, code: int = 1):
@@ -264,51 +266,53 @@ def _finish_run(summary, allow_failures: bool, retry_hint: str) -> None:
         raise typer.Exit(EXIT_FAILED)
 
 
+RUN_JOBS_OPT = typer.Option(
+    None, "--jobs", "-j", min=1,
+    help="Worker processes of the local executor or of the Dask LocalCluster "
+         "(default: all cores); with --scheduler, at most this many jobs at once.")
+SCHEDULER_OPT = typer.Option(
+    None, "--scheduler", metavar="tcp://HOST:PORT",
+    help="With --executor dask: the address of a running Dask scheduler to use "
+         "(default: start a LocalCluster).")
+QUEUE_AHEAD_OPT = typer.Option(
+    None, "--queue-ahead", min=0, metavar="N",
+    help="With --executor dask: warm-startable jobs queued on the Dask scheduler "
+         "beyond the running ones, so that an adaptive cluster (cluster.adapt()) "
+         "grows; 0: none (default: max(2 x worker threads, 8)).")
+KILL_MARGIN_OPT = typer.Option(
+    None, "--kill-margin", hidden=True, min=0.0,
+    help="Seconds beyond a job's max_wall_s before its worker is killed.")
+
+
 @app.command("run")
 def run_cmd(
     study_file: Path = STUDY_ARG,
     store: Path = STORE_OPT,
-    jobs: int | None = typer.Option(
-        None, "--jobs", "-j", min=1,
-        help="Worker processes of the local executor or of the Dask LocalCluster "
-             "(default: all cores); with --scheduler, at most this many jobs at once."),
+    jobs: int | None = RUN_JOBS_OPT,
     executor: ExecutorName = EXECUTOR_OPT,
-    scheduler: str | None = typer.Option(
-        None, "--scheduler", metavar="tcp://HOST:PORT",
-        help="With --executor dask: the address of a running Dask scheduler to use "
-             "(default: start a LocalCluster)."),
-    queue_ahead: int | None = typer.Option(
-        None, "--queue-ahead", min=0, metavar="N",
-        help="With --executor dask: warm-startable jobs queued on the Dask scheduler "
-             "beyond the running ones, so that an adaptive cluster (cluster.adapt()) "
-             "grows; 0: none (default: max(2 x worker threads, 8))."),
+    scheduler: str | None = SCHEDULER_OPT,
+    queue_ahead: int | None = QUEUE_AHEAD_OPT,
     retry_failed: bool = typer.Option(
         False, "--retry-failed", help="Also re-run jobs whose stored result failed."),
     dry_run: bool = typer.Option(
         False, "--dry-run", help="Print the grid size and a sample of jobs; run nothing."),
-    progress: bool = typer.Option(True, "--progress/--no-progress",
-                                  help="Show a progress bar on stderr."),
-    solver: str | None = typer.Option(
-        None, "--solver", hidden=True, envvar=SOLVER_ENV,
-        help="Solve function as module:function (for testing and plugins)."),
-    kill_margin: float | None = typer.Option(
-        None, "--kill-margin", hidden=True, min=0.0,
-        help="Seconds beyond a job's max_wall_s before its worker is killed."),
+    progress: bool = PROGRESS_OPT,
+    solver: str | None = SOLVER_OPT,
+    kill_margin: float | None = KILL_MARGIN_OPT,
     max_jobs: int | None = MAX_JOBS_OPT,
-    allow_failures: bool = typer.Option(
-        False, "--allow-failures",
-        help="Exit 0 even if some jobs of the study failed (default: exit 1)."),
+    allow_failures: bool = ALLOW_FAILURES_OPT,
 ):
     """Run a study's jobs that are not in the store yet (resumable: re-run to continue).
 
     Results are stored in batches (every 256 jobs or 2 s, whichever first); Ctrl-C,
     SIGTERM or an error writes the batch before stopping, and kill -9 loses at most the
-    unwritten batch (those jobs simply run again on resume). Exits 0 when every job of the study is stored and ok, 1 when some failed (unless
-    --allow-failures), 2 on bad input, 3 on a store fault, 130 when interrupted.
+    unwritten batch (those jobs simply run again on resume). Exits 0 when every job of
+    the study is stored and ok, 1 when some failed (unless --allow-failures), 2 on bad
+    input, 3 on a store fault, 130 when interrupted.
     """
-    from .pipeline.executors.base import make_executor
     from .pipeline.run import run_study
     from .pipeline.status import plan_text
+    from .store import Store
 
     if scheduler is not None and executor.value != "dask":
         _fail("--scheduler needs --executor dask", 2)
@@ -317,18 +321,10 @@ def run_cmd(
     with _errors():
         study = _load(study_file, max_jobs, store)
         if dry_run:
-            from .store import Store
-
             Store(store).check_writable_root()
             typer.echo(plan_text(study, store, retry_failed=retry_failed, n_workers=jobs))
             return
-        exe, options = executor.value, {}
-        if scheduler is not None:
-            # a running cluster: sized by it (--jobs caps the jobs at once)
-            exe = make_executor("dask", solver=solver, n_workers=jobs, address=scheduler,
-                                queue_ahead=queue_ahead)
-        elif queue_ahead is not None:
-            options["queue_ahead"] = queue_ahead
+        exe, options = _run_executor(executor.value, scheduler, queue_ahead, solver, jobs)
         with _sigterm_interrupts():
             summary = run_study(study, store, executor=exe, n_workers=jobs,
                                 retry_failed=retry_failed, solver=solver,
@@ -336,6 +332,19 @@ def run_cmd(
                                 kill_margin_s=kill_margin, executor_options=options)
     _finish_run(summary, allow_failures,
                 "--retry-failed re-runs them, --allow-failures exits 0")
+
+
+def _run_executor(name: str, scheduler: str | None, queue_ahead: int | None,
+                  solver: str | None, jobs: int | None):
+    """What ``run`` executes on: the executor's name and its options, or, with
+    ``--scheduler``, the dask executor on that running cluster (sized by it: ``--jobs``
+    caps the jobs at once)."""
+    from .pipeline.executors.base import make_executor
+
+    if scheduler is not None:
+        return make_executor("dask", solver=solver, n_workers=jobs, address=scheduler,
+                             queue_ahead=queue_ahead), {}
+    return name, ({} if queue_ahead is None else {"queue_ahead": queue_ahead})
 
 
 @app.command("refine")
@@ -350,15 +359,10 @@ def refine_cmd(
     jobs: int | None = typer.Option(
         None, "--jobs", "-j", min=1, help="Worker processes (default: all cores)."),
     executor: ExecutorName = EXECUTOR_OPT,
-    progress: bool = typer.Option(True, "--progress/--no-progress",
-                                  help="Show a progress bar on stderr."),
-    solver: str | None = typer.Option(
-        None, "--solver", hidden=True, envvar=SOLVER_ENV,
-        help="Solve function as module:function (for testing and plugins)."),
+    progress: bool = PROGRESS_OPT,
+    solver: str | None = SOLVER_OPT,
     max_jobs: int | None = MAX_JOBS_OPT,
-    allow_failures: bool = typer.Option(
-        False, "--allow-failures",
-        help="Exit 0 even if some jobs of the study failed (default: exit 1)."),
+    allow_failures: bool = ALLOW_FAILURES_OPT,
 ):
     """Add n designs to a sampled study where they most improve its front, and run them.
 
@@ -509,30 +513,14 @@ def query_cmd(
     max_jobs: int | None = MAX_JOBS_OPT,
 ):
     """Query a study's runs (DuckDB SQL filters); print them or write CSV."""
-    import pandas as pd
-
     from .store import query_runs
 
     if csv is not None:
-        parent = csv.parent if str(csv.parent) else Path(".")
-        if csv.is_dir():
-            _fail(f"--csv {csv}: is a directory; give a file name", EXIT_INPUT)
-        if not parent.is_dir():
-            _fail(f"--csv {csv}: directory {parent} does not exist; create it or give "
-                  "another path", EXIT_INPUT)
+        _check_csv_path(csv)
     _refuse_old_names(where=where, sort=sort, columns=columns)
     with _errors():
         study = _load(study_file, max_jobs, store)
-        cols = [c.strip() for item in (columns or []) for c in item.split(",") if c.strip()]
-        if cols == ["all"]:
-            cols = []
-        elif not cols and csv is None:
-            axes = [a for a in study.axes if a != "mid_alt_band_km"]
-            if "mid_alt_band_km" in study.axes:
-                axes += ["mid_alt_min_km", "mid_alt_max_km"]
-            cols = list(dict.fromkeys([_DEFAULT_COLUMNS[0], _DEFAULT_COLUMNS[1], *axes,
-                                       *_DEFAULT_COLUMNS[2:]]))
-        display_limit = limit if limit is not None or csv is not None else 50
+        cols = _query_columns(study, columns, default=csv is None)
         grid = list(study.iter_keys())
         df = query_runs(_store(store), study.name, where=where, columns=cols or None,
                         keys=None if all_rows else grid, order_by=sort, limit=limit,
@@ -544,7 +532,41 @@ def query_cmd(
             _fail(f"--csv {csv}: cannot write: {exc.strerror or exc}", EXIT_INPUT)
         typer.echo(f"wrote {len(df)} rows to {csv}")
         return
-    shown = df if display_limit is None else df.head(display_limit)
+    _print_rows(df, 50 if limit is None else limit)
+
+
+def _check_csv_path(csv: Path) -> None:
+    """Exit with an input error unless ``csv`` can be a new file in an existing
+    directory."""
+    parent = csv.parent if str(csv.parent) else Path(".")
+    if csv.is_dir():
+        _fail(f"--csv {csv}: is a directory; give a file name", EXIT_INPUT)
+    if not parent.is_dir():
+        _fail(f"--csv {csv}: directory {parent} does not exist; create it or give "
+              "another path", EXIT_INPUT)
+
+
+def _query_columns(study, columns: list[str] | None, *, default: bool) -> list[str]:
+    """The ``--columns`` asked for (comma-separated or repeated); none (every column)
+    for ``all``, or when none is given and not ``default``; else, with ``default``, the
+    key, the status, the study's axes and the main results."""
+    cols = [c.strip() for item in (columns or []) for c in item.split(",") if c.strip()]
+    if cols == ["all"]:
+        return []
+    if cols or not default:
+        return cols
+    axes = [a for a in study.axes if a != "mid_alt_band_km"]
+    if "mid_alt_band_km" in study.axes:
+        axes += ["mid_alt_min_km", "mid_alt_max_km"]
+    return list(dict.fromkeys([_DEFAULT_COLUMNS[0], _DEFAULT_COLUMNS[1], *axes,
+                               *_DEFAULT_COLUMNS[2:]]))
+
+
+def _print_rows(df, limit: int) -> None:
+    """The first ``limit`` rows as a table, and how many more there are."""
+    import pandas as pd
+
+    shown = df.head(limit)
     with pd.option_context("display.max_columns", None, "display.width", 200,
                            "display.max_colwidth", 40):
         typer.echo(shown.to_string(index=False) if len(shown) else "(no rows)")

@@ -113,42 +113,35 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
     reporter = progress if isinstance(progress, Progress) else make_progress(progress)
     keys = list(study.iter_keys())      # keys only: each job is built when it starts
     index = {k: i for i, k in enumerate(keys)}
-    # Nothing to do? Then only read (a read-only store, or one another process reads,
-    # is fine): no lock, no repair.
-    stored = {k: s for k, s in store.status_by_key(study.name).items() if k in index}
-    if len(stored) == len(keys) and not (retry_failed and "failed" in stored.values()):
-        summary.already_ok = sum(s == "ok" for s in stored.values())
-        summary.already_failed = len(stored) - summary.already_ok
+    if _all_stored(store, study.name, index, retry_failed, summary):
         summary.wall_s = time.monotonic() - t0
         return summary
     with store.open(study.name, n_arm_columns=study.max_n_arms) as writer:
         stored = _stored_status(index, writer, summary, retry_failed)
         todo = [k for k in keys if k not in stored]
         summary.pending = len(todo)
-        if not todo:
-            summary.wall_s = time.monotonic() - t0
-            return summary
-        sched = Scheduler(study, todo, [k for k, s in stored.items() if s == "ok"],
-                          keys=keys)
-        del keys, index
-        exe = _executor(executor, solver, n_workers, len(todo), executor_options or {})
-        summary.executor, summary.n_workers = exe.name, exe.n_workers
-        state = _RunState(study, store, writer, sched, summary, kill_margin_s)
-        reporter.start(study.n_jobs, summary.already_ok, summary.already_failed)
-        try:
-            with exe:
-                summary.n_workers = exe.n_workers   # known once started (e.g. a cluster)
-                _drive(exe, sched, state, reporter)
-        except KeyboardInterrupt:
-            summary.interrupted = True
-            state.release(sched.drain())
-        finally:
-            state.flush()   # every finished job's row, also when interrupted
-            _show(reporter, summary, 0)
-            reporter.stop()
-            summary.pending = summary.n_jobs - summary.resolved
-            summary.wall_s = time.monotonic() - t0
+        if todo:
+            sched = Scheduler(study, todo, [k for k, s in stored.items() if s == "ok"],
+                              keys=keys)
+            del keys, index
+            exe = _executor(executor, solver, n_workers, len(todo), executor_options or {})
+            state = _RunState(study, store, writer, sched, summary, kill_margin_s)
+            _execute(exe, state, reporter)
+        summary.wall_s = time.monotonic() - t0
     return summary
+
+
+def _all_stored(store, study_name: str, index, retry_failed: bool,
+                summary: RunSummary) -> bool:
+    """Whether every job of the study has a stored row (and no failure is to be re-run;
+    ``index``: the study's keys), counted in ``summary``. Such a run only reads: a
+    read-only store, or one another process is writing, is fine (no lock, no repair)."""
+    stored = {k: s for k, s in store.status_by_key(study_name).items() if k in index}
+    if len(stored) < len(index) or (retry_failed and "failed" in stored.values()):
+        return False
+    summary.already_ok = sum(s == "ok" for s in stored.values())
+    summary.already_failed = len(stored) - summary.already_ok
+    return True
 
 
 def _stored_status(index, writer, summary: RunSummary,
@@ -174,6 +167,27 @@ def _executor(executor: str | Executor, solver, n_workers: int | None,
         return executor
     n = min(n_workers or default_workers(), n_todo)
     return make_executor(executor, solver=solver, n_workers=n, **options)
+
+
+def _execute(exe: Executor, state: _RunState, reporter: Progress) -> None:
+    """Run the scheduled jobs on ``exe`` until every one is resolved or Ctrl-C
+    (``summary.interrupted``, held failures recorded as they are); every finished job's
+    row is written in either case, and ``summary`` says what is still pending."""
+    summary, sched = state.summary, state.sched
+    summary.executor, summary.n_workers = exe.name, exe.n_workers
+    reporter.start(summary.n_jobs, summary.already_ok, summary.already_failed)
+    try:
+        with exe:
+            summary.n_workers = exe.n_workers   # known once started (e.g. a cluster)
+            _drive(exe, sched, state, reporter)
+    except KeyboardInterrupt:
+        summary.interrupted = True
+        state.release(sched.drain())
+    finally:
+        state.flush()   # every finished job's row, also when interrupted
+        _show(reporter, summary, 0)
+        reporter.stop()
+        summary.pending = summary.n_jobs - summary.resolved
 
 
 def _drive(exe: Executor, sched: Scheduler, state: _RunState, reporter: Progress) -> None:
