@@ -438,44 +438,6 @@ def json_loads(text):
     return json.loads(text)
 
 
-def cache_probe_solve(params, warm=None, *, cache=None):
-    import threading
-
-    cache["n"] = cache.get("n", 0) + 1
-    out = closed_form_solve(params, warm)
-    out.run["message"] = f"{threading.current_thread().name}|{id(cache)}|{cache['n']}"
-    return out
-
-
-def test_thread_executor_helper_keeps_one_cache_per_thread():
-    import threading
-
-    from tradespace.pipeline.tasks import execute_in_thread
-
-    s = study("delta_i_target_deg = [1, 2, 3, 4]\n")
-    outs = []
-
-    def work(jobs):
-        for j in jobs:
-            outs.append(execute_in_thread(Task(j.index, j.key, j.params),
-                                          "test_runner:cache_probe_solve"))
-
-    threads = [threading.Thread(target=work, args=(s.jobs[i::2],)) for i in range(2)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    assert len(outs) == 4 and all(o.ok for o in outs)
-    seen = [o.result.run["message"].split("|") for o in outs]
-    by_thread: dict[str, set] = {}
-    for tid, cid, n in seen:
-        by_thread.setdefault(tid, set()).add((cid, n))
-    assert len(by_thread) == 2
-    caches = [{c for c, _ in v} for v in by_thread.values()]
-    assert all(len(c) == 1 for c in caches) and caches[0] != caches[1]   # one cache each
-    assert all(sorted(n for _, n in v) == ["1", "2"] for v in by_thread.values())
-
-
 # ---------------------------------------------------------------- job results, old paths
 
 def legacy_dict_solve(params, warm=None, *, cache=None):

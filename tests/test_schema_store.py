@@ -284,7 +284,7 @@ def test_trajectory_wider_than_store_is_rejected(tmp_path):
 def test_one_row_per_key_whatever_the_sequence(tmp_path_factory, ops):
     root = tmp_path_factory.mktemp("h")
     store = Store(root, durable=False)
-    w = store.open("s", compact_every=3)
+    w = store.open("s")
     last, t = {}, 1e9
     for op, arg in ops:
         if op == "w":
@@ -296,7 +296,7 @@ def test_one_row_per_key_whatever_the_sequence(tmp_path_factory, ops):
             w.compact(full=arg)
         else:
             w.close()
-            w = store.open("s", compact_every=3)
+            w = store.open("s")
     w.flush()                                  # readers see written batches only
     got = store.read_runs("s").set_index("key").dv_total_mps.to_dict()
     assert got == last

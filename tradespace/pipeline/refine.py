@@ -1,7 +1,10 @@
-"""Where to solve next: the rule behind ``tradespace refine``.
+"""Where to solve next: the rule behind ``tradespace refine``, and the command's work.
 
 :func:`propose` picks ``n`` new designs in the normalised design box [0, 1]^d where
-they are expected to improve the Pareto front of the designs solved so far the most.
+they are expected to improve the Pareto front of the designs solved so far the most;
+:func:`refine_study` reads a sampled study's solved designs from the store, asks
+:func:`propose` and stores the picks as the study's next round
+(:mod:`tradespace.store.designs`).
 
 The rule (expected hypervolume improvement with a Kriging-believer batch):
 
@@ -296,8 +299,8 @@ class RefineError(ValueError):
 def refine_study(study, store, n: int, objectives=DEFAULT_OBJECTIVES, *,
                  rule=None) -> tuple[Any, str | None, int]:
     """Add ``n`` designs to a sampled study: read its ok rows, scale their sampled
-    parameters to [0, 1], ask the refinement rule (:func:`tradespace.pipeline.refine.propose`)
-    for ``n`` points and store them as the next round (``designs/refine-NNNN.json``).
+    parameters to [0, 1], ask the refinement rule (:func:`propose`) for ``n`` points and
+    store them as the next round (``designs/refine-NNNN.json``).
 
     With grid axes crossed with the designs, a design's objectives are the means over
     its ok grid points. Returns (the study with the new designs, the round's file,

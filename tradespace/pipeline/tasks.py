@@ -22,7 +22,6 @@ import math
 import os
 import socket
 import sys
-import threading
 import time
 import traceback
 from collections.abc import Callable, Mapping
@@ -193,20 +192,3 @@ def execute_task(task: Task, solve: SolveFn, warm_loader: Callable | None,
         result, kind, error = None, "exception", f"{type(exc).__name__}: {exc}{where}"
     return Outcome(task.task_id, task.key, kind, result, error, started, time.time(),
                    worker_label(), task.warm_from, warm is not None)
-
-
-_THREAD = threading.local()
-
-
-def execute_in_thread(task: Task, solver: str | SolveFn | None = None) -> Outcome:
-    """Run a task with the calling thread's own solver and cache.
-
-    For executors whose workers run tasks on thread pools (e.g. Dask): each thread
-    resolves the solver once and keeps its own cache, so no CasADi object is ever
-    shared between threads or processes.
-    """
-    fns = getattr(_THREAD, "fns", None)
-    if fns is None or _THREAD.spec != solver:
-        _THREAD.fns, _THREAD.spec, _THREAD.cache = resolve_solver(solver), solver, {}
-    solve, loader = _THREAD.fns
-    return execute_task(task, solve, loader, _THREAD.cache)

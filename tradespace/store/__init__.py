@@ -2,6 +2,15 @@
 writes, tiered merges), its schema, check/repair, stored design rounds and the query
 sandbox. It knows the study layer (job parameters) and nothing of the physics.
 
+- :mod:`~tradespace.store.schema`: the column registry, failed-row rules, migration;
+- :mod:`~tradespace.store.layout`: versioned table directories behind atomic symlinks;
+- :mod:`~tradespace.store.files`: the Parquet file pieces the others share;
+- :mod:`~tradespace.store.store`: :class:`Store`, the store as readers see it;
+- :mod:`~tradespace.store.writer`: :class:`StudyWriter`, the single writer of a study;
+- :mod:`~tradespace.store.query`: queries in a DuckDB sandbox, the text of one run;
+- :mod:`~tradespace.store.check`: ``tradespace store check`` and ``store repair``;
+- :mod:`~tradespace.store.designs`: the design rounds ``tradespace refine`` added.
+
 Layout of a store directory (``--store DIR``, default ``data/``)::
 
     DIR/NAME/runs/*.parquet          one row per job key (schema: tradespace.store.schema)
@@ -33,7 +42,7 @@ How the guarantees are kept
   the files it keeps plus the merged file) and switches ``current`` with one atomic
   rename; the files it replaced stay in the retired version for a grace period. So at
   every instant, and after ``kill -9`` at any point, the tables on disk hold each key
-  once. A reader that resolves the path first (``os.path.realpath``, as this module's
+  once. A reader that resolves the path first (``os.path.realpath``, as this package's
   readers do) never fails either; a reader that lists ``DIR/NAME/runs`` and opens its
   files after a switch may find one gone (FileNotFoundError: read again) -- no file
   layout can prevent that for readers that re-resolve the path per file.

@@ -1,5 +1,6 @@
-"""Parquet files of the store: names, atomic writes, checked reads, schema alignment and
-de-duplication (the pieces the reader, the writer and check/repair share)."""
+"""Parquet files of the store: errors, names, atomic writes, checked reads (a one-line
+error naming a bad file; older schema versions migrated), tables from records and
+de-duplication: the pieces the reader, the writer and check/repair share."""
 
 from __future__ import annotations
 
@@ -22,10 +23,11 @@ import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 from . import layout as L
-from . import schema as _schema
 from .schema import (
     MAX_ARMS,
     SCHEMA_VERSION,
+    align,
+    migrate,
     n_arm_columns_of,
     runs_schema,
     trajectory_schema,
@@ -33,17 +35,15 @@ from .schema import (
 
 RUNS, TRAJECTORIES, HISTORY = "runs", "trajectories", "history"
 DEFAULT_STORE = Path("data")
-REPLACES_KEY = b"tradespace.replaces"
-#: Compression of compacted files; per-job parts use snappy (zstd's per-column set-up
-#: costs ~3 ms on a one-row file with 70 columns).
+_REPLACES_KEY = b"tradespace.replaces"
+#: Compression of every file the store writes.
 COMPRESSION = "zstd"
-PART_COMPRESSION = "snappy"
 #: A batch is written every BATCH_ROWS finished jobs or BATCH_S seconds, whichever first.
 BATCH_ROWS, BATCH_S = 256, 2.0
 #: Files of one level merged into one file of the next level.
 FANOUT = 8
 LEVEL_PATTERN = re.compile(r"-(p|c(\d*))-")
-VERSION_KEY = b"tradespace.schema_version"
+_VERSION_KEY = b"tradespace.schema_version"
 
 
 class StoreError(RuntimeError):
@@ -72,7 +72,7 @@ def short_error(exc: BaseException) -> str:
     return (text[0] if text else type(exc).__name__)[:200]
 
 
-def corrupt_file_error(path: Path, detail: str) -> StoreCorrupt:
+def _corrupt_file_error(path: Path, detail: str) -> StoreCorrupt:
     """The one-line error for an unreadable or foreign file of the store."""
     return StoreCorrupt(f"{path}: not a readable results file ({detail}); move it out of "
                         "the store (`tradespace store repair STUDY.toml` does, and the "
@@ -97,7 +97,7 @@ def io_error(exc: OSError, path: str | os.PathLike | None = None) -> StoreIOErro
     return StoreIOError(f"{where}: {what}; {hint}")
 
 
-def diagnose(files: Sequence[Path], table: str | None = None) -> StoreError | None:
+def _diagnose(files: Sequence[Path], table: str | None = None) -> StoreError | None:
     """The first file among ``files`` that cannot be read in full or lacks a required
     column of its table, as a one-line error (None if all are fine)."""
     for p in files:
@@ -107,7 +107,7 @@ def diagnose(files: Sequence[Path], table: str | None = None) -> StoreError | No
             names = f.schema_arrow.names
             for c in required:
                 if c not in names:
-                    return corrupt_file_error(p, f"no {c!r} column: not a file of this "
+                    return _corrupt_file_error(p, f"no {c!r} column: not a file of this "
                                               "store")
             f.read()
         except FileNotFoundError:
@@ -115,12 +115,12 @@ def diagnose(files: Sequence[Path], table: str | None = None) -> StoreError | No
         except PermissionError as exc:
             return io_error(exc, p)
         except (pa.ArrowException, OSError, ValueError) as exc:
-            return corrupt_file_error(p, short_error(exc))
+            return _corrupt_file_error(p, short_error(exc))
     return None
 
 
 @contextlib.contextmanager
-def reading(files: Sequence[Path] | Path, table: str | None = None):
+def read_errors(files: Sequence[Path] | Path, table: str | None = None):
     """Turn an Arrow or OS error while reading ``files`` into a one-line store error
     naming the bad file (a vanished file, FileNotFoundError, passes: callers retry)."""
     try:
@@ -131,17 +131,17 @@ def reading(files: Sequence[Path] | Path, table: str | None = None):
         raise io_error(exc, files if isinstance(files, Path) else None) from None
     except (pa.ArrowException, OSError, ValueError, KeyError) as exc:
         files = [files] if isinstance(files, Path) else list(files)
-        err = diagnose(files, table)
+        err = _diagnose(files, table)
         if err is not None:
             raise err from None
         if len(files) == 1:
-            raise corrupt_file_error(files[0], short_error(exc)) from None
+            raise _corrupt_file_error(files[0], short_error(exc)) from None
         raise
 
 
 # ---------------------------------------------------------------- file primitives
 
-def file_stamp(path: Path) -> int | None:
+def _file_stamp(path: Path) -> int | None:
     head = path.name.split("-", 1)[0]
     return int(head) if head.isdigit() else None
 
@@ -152,18 +152,17 @@ def part_name(kind: str, inputs: Sequence[Path] = ()) -> str:
     rewritten from ``inputs``. So name order is the order the rows were written in (the
     tiers merge a level's oldest files), and "the last copy in name order" is the
     latest."""
-    stamps = [t for t in map(file_stamp, inputs) if t is not None]
+    stamps = [t for t in map(_file_stamp, inputs) if t is not None]
     stamp = max(stamps) if stamps else time.time_ns()
     return f"{stamp:020d}-{kind}-{os.getpid()}-{secrets.token_hex(4)}.parquet"
 
 
-sync_file = getattr(os, "fdatasync", os.fsync)
+_sync_file = getattr(os, "fdatasync", os.fsync)
 
 
 def write_parquet_atomic(table: pa.Table, directory: Path, name: str, *,
                          durable: bool = True, sync_dir: bool = True,
-                         row_group_size: int | None = None,
-                         compression: str = COMPRESSION) -> Path:
+                         row_group_size: int | None = None) -> Path:
     """Write ``table`` to ``directory/name`` atomically: temp file, flush, fdatasync
     (``durable``), rename, and fsync of the directory (``durable`` and ``sync_dir``).
 
@@ -172,7 +171,7 @@ def write_parquet_atomic(table: pa.Table, directory: Path, name: str, *,
     """
     directory = Path(directory)
     with atomic_file(directory, name, durable) as f:
-        pq.write_table(table, f, compression=compression, row_group_size=row_group_size)
+        pq.write_table(table, f, compression=COMPRESSION, row_group_size=row_group_size)
     if durable and sync_dir:
         L.fsync_dir(directory)
     return directory / name
@@ -191,7 +190,7 @@ def atomic_file(directory: Path, name: str, durable: bool):
             yield f
             f.flush()
             if durable:
-                sync_file(f.fileno())
+                _sync_file(f.fileno())
         os.replace(tmp, final)
     except OSError as exc:
         with contextlib.suppress(OSError):
@@ -204,14 +203,14 @@ def atomic_file(directory: Path, name: str, durable: bool):
 
 
 @lru_cache(maxsize=4096)
-def replaced_by(path: str) -> tuple[str, ...]:
+def _replaced_by(path: str) -> tuple[str, ...]:
     """Names of the files a compacted file replaces (from its Parquet metadata)."""
     meta = pq.read_schema(path).metadata or {}
-    raw = meta.get(REPLACES_KEY)
+    raw = meta.get(_REPLACES_KEY)
     return tuple(json.loads(raw)) if raw else ()
 
 
-def listing(directory: Path) -> tuple[list[Path], list[Path]]:
+def live_and_replaced(directory: Path) -> tuple[list[Path], list[Path]]:
     """(live files in time order, files replaced by a compacted file that still exist)."""
     try:
         if not directory.is_dir():
@@ -222,43 +221,29 @@ def listing(directory: Path) -> tuple[list[Path], list[Path]]:
     replaced = set()
     for p in files:
         if "-c-" in p.name:
-            with contextlib.suppress(FileNotFoundError), reading(p):
-                replaced.update(replaced_by(str(p)))
+            with contextlib.suppress(FileNotFoundError), read_errors(p):
+                replaced.update(_replaced_by(str(p)))
     live = [p for p in files if p.name not in replaced]
     return live, [p for p in files if p.name in replaced]
-
-
-def align(table: pa.Table, schema: pa.Schema) -> pa.Table:
-    """``table`` with exactly ``schema``'s columns (missing ones null, types cast)."""
-    cols = []
-    for f in schema:
-        if f.name in table.column_names:
-            col = table.column(f.name)
-            if col.type != f.type:
-                col = col.cast(f.type)
-        else:
-            col = pa.nulls(table.num_rows, f.type)
-        cols.append(col)
-    return pa.Table.from_arrays(cols, schema=schema)
 
 
 def file_info(path: Path) -> tuple[str, tuple[str, ...], int]:
     """(schema version, column names, rows) of a data file, from its footer (cached:
     files are immutable once renamed into place)."""
     st = os.stat(path)
-    return file_info_cached(str(path), st.st_size, st.st_mtime_ns, st.st_ino)
+    return _file_info_cached(str(path), st.st_size, st.st_mtime_ns, st.st_ino)
 
 
 @lru_cache(maxsize=8192)
-def file_info_cached(path: str, size: int, mtime_ns: int, ino: int):
+def _file_info_cached(path: str, size: int, mtime_ns: int, ino: int):
     md = pq.read_metadata(path)
     sch = md.schema.to_arrow_schema()
     meta = sch.metadata or {}
-    version = meta.get(VERSION_KEY, b"1").decode()
+    version = meta.get(_VERSION_KEY, b"1").decode()
     return version, tuple(sch.names), md.num_rows
 
 
-def known_columns(kind: str) -> set[str]:
+def _known_columns(kind: str) -> set[str]:
     return set((trajectory_schema(MAX_ARMS) if kind == TRAJECTORIES else runs_schema()).names)
 
 
@@ -266,11 +251,11 @@ def check_file(path: Path, kind: str) -> tuple[str, tuple[str, ...], int]:
     """:func:`file_info` of a file of table ``kind``, refusing a file of a newer schema
     version or with columns this version does not know (a :class:`StoreError` naming
     the file and what to do)."""
-    with reading(path, kind):
+    with read_errors(path, kind):
         version, names, rows = file_info(path)
     missing = [c for c in REQUIRED_COLUMNS.get(kind, ("key",)) if c not in names]
     if missing:
-        raise corrupt_file_error(path, f"a Parquet file without the {kind} column(s) "
+        raise _corrupt_file_error(path, f"a Parquet file without the {kind} column(s) "
                                  f"{', '.join(missing)}: not written by tradespace")
     try:
         newer = int(version) > int(SCHEMA_VERSION)
@@ -281,7 +266,7 @@ def check_file(path: Path, kind: str) -> tuple[str, tuple[str, ...], int]:
                          f"tradespace's {SCHEMA_VERSION}; use a newer tradespace for this "
                          "store (this version never rewrites it)")
     if version == SCHEMA_VERSION:
-        unknown = [c for c in names if c not in known_columns(kind)]
+        unknown = [c for c in names if c not in _known_columns(kind)]
         if unknown:
             raise StoreError(f"{path}: column(s) {', '.join(unknown)} unknown to this "
                              f"tradespace (schema version {SCHEMA_VERSION}); it was "
@@ -293,7 +278,7 @@ def check_file(path: Path, kind: str) -> tuple[str, tuple[str, ...], int]:
 
 def migrate_file(table: pa.Table, kind: str, version: str, path: Path) -> pa.Table:
     try:
-        return _schema.migrate(table, kind, version)
+        return migrate(table, kind, version)
     except ValueError as exc:     # schema.SchemaError
         raise StoreError(f"{path}: {exc}; use a newer tradespace for this store") from None
 
@@ -323,14 +308,14 @@ def read_table(files: Sequence[Path], schema: pa.Schema, filter=None, *,
     if old:
         tables = []
         for p in files:
-            with reading(p, kind):
+            with read_errors(p, kind):
                 t = pq.read_table(p)
             if p in old:
                 t = migrate_file(t, kind, check_file(p, kind)[0], p)
             tables.append(align(t, schema))
         t = pa.concat_tables(tables)
         return t if filter is None else t.filter(filter)
-    with reading(files):
+    with read_errors(files):
         try:
             t = ds.dataset([str(p) for p in files], schema=schema,
                            format="parquet").to_table(filter=filter)
@@ -338,18 +323,18 @@ def read_table(files: Sequence[Path], schema: pa.Schema, filter=None, *,
         except (pa.ArrowInvalid, pa.ArrowTypeError, pa.ArrowNotImplementedError):
             tables = []
             for p in files:
-                with reading(p):
+                with read_errors(p):
                     tables.append(align(pq.read_table(p), schema))
             t = pa.concat_tables(tables)
             t = t if filter is None else t.filter(filter)
     if "key" in t.column_names and t.column("key").null_count:   # a foreign file
-        err = diagnose(files)
+        err = _diagnose(files)
         if err is not None:
             raise err
     return t
 
 
-def retrying(fn, attempts: int = 5):
+def retry_if_vanished(fn, attempts: int = 5):
     """Call ``fn``; retry if a file vanished (a concurrent compaction)."""
     for i in range(attempts):
         try:
@@ -439,7 +424,7 @@ def keys_of(files: Sequence[Path]) -> pa.Array:
     """The key column of some files, as one flat string array."""
     chunks = []
     for p in files:
-        with reading(p):
+        with read_errors(p):
             chunks += [c.cast(pa.string())
                        for c in pq.read_table(p, columns=["key"]).column("key").chunks]
     return pa.concat_arrays(chunks) if chunks else pa.array([], type=pa.string())

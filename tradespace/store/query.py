@@ -12,9 +12,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from .files import StoreError, short_error
-from .schema import (
-    RUNS_COLUMNS,
-)
+from .schema import RUNS_COLUMNS
 from .store import Store
 
 # ---------------------------------------------------------------- queries and display

@@ -417,7 +417,7 @@ def _target_schema(kind: str, table: pa.Table) -> pa.Schema:
     return trajectory_schema(min(max(n, 1), MAX_ARMS))
 
 
-def _align(table: pa.Table, schema: pa.Schema) -> pa.Table:
+def align(table: pa.Table, schema: pa.Schema) -> pa.Table:
     """``table`` with exactly ``schema``'s columns (missing ones null, types cast)."""
     cols = []
     for f in schema:
@@ -474,7 +474,7 @@ def migrate(table: pa.Table, kind: str, from_version) -> pa.Table:
     if unknown:
         raise SchemaError(f"{kind} table of schema {v} has columns this code does not know: "
                           f"{', '.join(unknown)} (written by a newer version?)")
-    return _align(table, target)
+    return align(table, target)
 
 
 def _v1_to_v2(table: pa.Table, kind: str) -> pa.Table:

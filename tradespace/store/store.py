@@ -22,10 +22,10 @@ from .files import (
     dedupe_nodes,
     dedupe_runs,
     io_error,
-    listing,
+    live_and_replaced,
+    read_errors,
     read_table,
-    reading,
-    retrying,
+    retry_if_vanished,
 )
 from .schema import (
     MAX_ARMS,
@@ -66,9 +66,6 @@ class Store:
             raise StoreIOError(f"store {self.root} is not a directory: give the results "
                                "directory with --store DIR")
 
-    def table_dir(self, study: str, table: str) -> Path:
-        return self.root / study / table
-
     def studies(self) -> list[str]:
         """Names of the studies that have a runs table."""
         if not self.root.is_dir():
@@ -85,7 +82,7 @@ class Store:
                 return L.table_files(d)
             except PermissionError as exc:
                 raise io_error(exc, d) from None
-        return listing(d)[0]
+        return live_and_replaced(d)[0]
 
     # -- reading
     def read_runs_table(self, study: str, columns: Sequence[str] | None = None) -> pa.Table:
@@ -100,7 +97,7 @@ class Store:
             files = self.live_files(study, RUNS)
             return dedupe_runs(read_table(files, schema, kind=RUNS))
 
-        table = retrying(read)
+        table = retry_if_vanished(read)
         return table.select(list(columns)) if columns else table
 
     def read_runs(self, study: str, columns: Sequence[str] | None = None) -> pd.DataFrame:
@@ -117,7 +114,7 @@ class Store:
         """The widest trajectories schema among the study's files (8 arms if none)."""
         width = 0
         for p in self.live_files(study, TRAJECTORIES):
-            with contextlib.suppress(FileNotFoundError), reading(p):
+            with contextlib.suppress(FileNotFoundError), read_errors(p):
                 width = max(width, n_arm_columns_of(pq.read_schema(p)))
         return trajectory_schema(min(max(width, 1), MAX_ARMS) if width else 8)
 
@@ -137,7 +134,7 @@ class Store:
             return dedupe_nodes(read_table(self.live_files(study, TRAJECTORIES), schema,
                                             filter=flt, kind=TRAJECTORIES))
 
-        t = retrying(read)
+        t = retry_if_vanished(read)
         t = t.filter(pc.is_in(t.column("key"), value_set=committed))
         return t.sort_by([("key", "ascending"), ("node", "ascending")]).to_pandas()
 
@@ -158,12 +155,10 @@ class Store:
         return out
 
     # -- writing
-    def open(self, study: str, *, n_arm_columns: int = 8, compact_every: int | None = None,
-             batch_rows: int | None = None, batch_s: float | None = None,
-             fanout: int = FANOUT) -> StudyWriter:
+    def open(self, study: str, *, n_arm_columns: int = 8, batch_rows: int | None = None,
+             batch_s: float | None = None, fanout: int = FANOUT) -> StudyWriter:
         """Open a study for writing: lock it and repair it (see :class:`StudyWriter`)."""
-        return StudyWriter(self, study, n_arm_columns=n_arm_columns,
-                           compact_every=compact_every, batch_rows=batch_rows,
+        return StudyWriter(self, study, n_arm_columns=n_arm_columns, batch_rows=batch_rows,
                            batch_s=batch_s, fanout=fanout)
 
 

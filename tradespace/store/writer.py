@@ -28,7 +28,6 @@ from .files import (
     TRAJECTORIES,
     StoreError,
     StoreLocked,
-    align,
     atomic_file,
     check_file,
     dedupe_nodes,
@@ -36,10 +35,10 @@ from .files import (
     file_info,
     io_error,
     keys_of,
-    listing,
+    live_and_replaced,
     migrate_file,
     part_name,
-    reading,
+    read_errors,
     rows_to_table,
     trajectory_table,
     write_parquet_atomic,
@@ -47,6 +46,7 @@ from .files import (
 from .schema import (
     MAX_ARMS,
     SCHEMA_VERSION,
+    align,
     n_arm_columns_of,
     runs_schema,
     trajectory_schema,
@@ -112,15 +112,14 @@ class StudyWriter:
     """
 
     def __init__(self, store, study: str, *, n_arm_columns: int = 8,
-                 compact_every: int | None = None, batch_rows: int | None = None,
-                 batch_s: float | None = None, fanout: int = FANOUT):
+                 batch_rows: int | None = None, batch_s: float | None = None,
+                 fanout: int = FANOUT):
         self.store, self.study = store, study
         self.durable = store.durable
         env_rows = os.environ.get("TRADESPACE_STORE_BATCH_ROWS")
         self.batch_rows = max(1, int(env_rows or batch_rows or BATCH_ROWS))
         self.batch_s = BATCH_S if batch_s is None else float(batch_s)
         self.fanout = max(2, int(fanout))
-        del compact_every   # accepted for old callers: the tiers decide when to merge
         self.dir = store.study_dir(study)
         self._rows: list[dict] = []
         self._nodes_to_dedupe = False   # set when a runs merge dropped a key's older row
@@ -164,7 +163,7 @@ class StudyWriter:
     def _stored_width(self) -> int:
         width = 0
         for p in self.files(TRAJECTORIES):
-            with reading(p, TRAJECTORIES):
+            with read_errors(p, TRAJECTORIES):
                 width = max(width, n_arm_columns_of(pq.read_schema(p)))
         return width
 
@@ -182,7 +181,7 @@ class StudyWriter:
                 if p.name.startswith(".") and p.name.endswith(".tmp"):
                     p.unlink(missing_ok=True)
                     report["temp_files"] += 1
-            for p in listing(d)[1]:
+            for p in live_and_replaced(d)[1]:
                 p.unlink(missing_ok=True)
                 report["replaced_files"] += 1
         return report
@@ -457,7 +456,7 @@ def _dedupe_masks(files: Sequence[Path]) -> dict[str, np.ndarray] | None:
     ``finished_at`` wins; ties: the later file/row); None if the keys are unique."""
     parts = []
     for i, p in enumerate(files):
-        with reading(p, RUNS):
+        with read_errors(p, RUNS):
             t = pq.read_table(p, columns=["key", "finished_at"])
         fin = t.column("finished_at").cast(pa.int64()).fill_null(np.iinfo(np.int64).min)
         parts.append(pd.DataFrame({"key": t.column("key").cast(pa.string()).to_numpy(
@@ -477,7 +476,7 @@ def _node_masks(files: Sequence[Path]) -> dict[str, np.ndarray] | None:
     None if there is no duplicate."""
     parts = []
     for i, p in enumerate(files):
-        with reading(p, TRAJECTORIES):
+        with read_errors(p, TRAJECTORIES):
             t = pq.read_table(p, columns=["key", "node"])
         parts.append(pd.DataFrame({"key": t.column("key").cast(pa.string()).to_numpy(
             zero_copy_only=False), "node": t.column("node").to_numpy(), "f": i}))
@@ -502,7 +501,7 @@ def stream_merge(inputs: Sequence[Path], directory: Path, name: str, schema: pa.
         n = 0
         for p in inputs:
             version = check_file(p, kind)[0]
-            with reading(p, kind):
+            with read_errors(p, kind):
                 pf = pq.ParquetFile(p)
                 offset = 0
                 for g in range(pf.num_row_groups):
