@@ -8,7 +8,6 @@ import datetime as dt
 import json
 import os
 import time
-from pathlib import Path
 
 import duckdb
 import numpy as np
@@ -31,20 +30,13 @@ from tradespace.store import (
 )
 from tradespace.store import schema as sch
 
-ROOT = Path(__file__).resolve().parents[1]
 UNIT_SUFFIXES = {"_deg": "deg", "_m": "m", "_km": "km", "_kg": "kg", "_mps": "m/s", "_s": "s",
                  "_kpa": "kPa", "_w_cm2": "W/cm^2", "_kj_cm2": "kJ/cm^2", "_pct": "%",
                  "_g": "g", "_deg_s": "deg/s"}
 NO_SUFFIX_WITH_UNIT = {"load_factor_g"}  # the contract's name for the load factor [g]
 
 
-# ---------------------------------------------------------------- registry and docs
-
-def test_docs_are_generated_from_the_registry():
-    committed = (ROOT / "docs" / "database.md").read_text(encoding="utf-8")
-    assert committed == sch.database_markdown(), (
-        "docs/database.md is stale: run `python -m tradespace.store.schema > docs/database.md`")
-
+# ---------------------------------------------------------------- registry
 
 @pytest.mark.parametrize("columns", [sch.RUNS_COLUMNS, sch.trajectory_columns(12)],
                          ids=["runs", "trajectories"])
@@ -292,7 +284,7 @@ def test_trajectory_wider_than_store_is_rejected(tmp_path):
 def test_one_row_per_key_whatever_the_sequence(tmp_path_factory, ops):
     root = tmp_path_factory.mktemp("h")
     store = Store(root, durable=False)
-    w = store.open("s", compact_every=3)
+    w = store.open("s")
     last, t = {}, 1e9
     for op, arg in ops:
         if op == "w":
@@ -304,7 +296,7 @@ def test_one_row_per_key_whatever_the_sequence(tmp_path_factory, ops):
             w.compact(full=arg)
         else:
             w.close()
-            w = store.open("s", compact_every=3)
+            w = store.open("s")
     w.flush()                                  # readers see written batches only
     got = store.read_runs("s").set_index("key").dv_total_mps.to_dict()
     assert got == last

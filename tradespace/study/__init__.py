@@ -12,19 +12,15 @@ of the optimal-control solver, the store, the pipeline or the reports.
 from .jobs import (
     DESIGN_DIM,
     KEY_LENGTH,
-    MAX_JOBS,
     MODEL_VERSION,
-    TOP_LEVEL,
     WARM_INCOMPATIBLE_AXES,
+    GridNeighbours,
     Job,
     Study,
-    StudyError,
-    StudySyntaxError,
     canonical_json,
     expand_grid,
     job_axis_values,
     job_key,
-    neighbour_graph,
 )
 from .parameters import (
     JOB_PARAMS,
@@ -37,13 +33,22 @@ from .parameters import (
     Param,
     job_params,
 )
-from .studyfile import design_lines, load_study, loads_study, parse_study, study_summary
+from .studyfile import (
+    MAX_JOBS,
+    TOP_LEVEL,
+    StudyError,
+    StudySyntaxError,
+    design_lines,
+    load_study,
+    loads_study,
+    parse_study,
+    study_summary,
+)
 
 __all__ = [
     "DESIGN_DIM", "JOB_PARAMS", "KEY_LENGTH", "KEY_PARAMS", "MAX_JOBS", "MODEL_VERSION",
     "MODES", "OBJECTIVES", "PARAMS", "SECTIONS", "TARGETS", "TOP_LEVEL",
-    "WARM_INCOMPATIBLE_AXES", "Job", "Param", "Study", "StudyError", "StudySyntaxError",
-    "canonical_json", "design_lines", "expand_grid", "job_axis_values", "job_key",
-    "job_params", "load_study", "loads_study", "neighbour_graph", "parse_study",
-    "study_summary",
+    "WARM_INCOMPATIBLE_AXES", "GridNeighbours", "Job", "Param", "Study", "StudyError",
+    "StudySyntaxError", "canonical_json", "design_lines", "expand_grid", "job_axis_values",
+    "job_key", "job_params", "load_study", "loads_study", "parse_study", "study_summary",
 ]
