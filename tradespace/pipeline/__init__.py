@@ -14,7 +14,10 @@ One concern per module:
 * :mod:`.config`: a job's typed configuration (:class:`~.config.JobConfig`) from its
   parameters, shared by the solver adapter and the report's re-solves;
 * :mod:`.jobsolve`: the default solver (:func:`~.jobsolve.solve_job`): a job's
-  configuration → one problem-(28) solve → runs and trajectory columns.
+  configuration → one problem-(28) solve → runs and trajectory columns;
+* :mod:`.refine`: the refinement rule (expected hypervolume improvement) and
+  ``tradespace refine`` (:func:`~.refine.refine_study`);
+* :mod:`.standin`: a closed-form stand-in solver, to exercise the pipeline without CasADi.
 
 The names below are imported on first use, so ``import tradespace.pipeline`` stays
 light (no CasADi, no Dask, no optimal-control layer).
