@@ -6,7 +6,9 @@ once), so the compile time is paid once: about 3-5 s for the 8-arm interval piec
 
 from __future__ import annotations
 
+import json
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -134,7 +136,7 @@ def test_two_processes_building_the_same_artifact_both_get_a_valid_one(cache_dir
     files = sorted(f.name for f in (tmp_path / "codegen").iterdir())
     libs = [f for f in files if f.endswith(".so")]
     assert len(libs) == 1 and libs[0].startswith("race-")  # one library, no temporaries
-    assert all(f.endswith((".so", ".lock")) for f in files), files
+    assert all(f.endswith((".so", ".lock", ".json")) for f in files), files
 
 
 def test_no_compiler_falls_back_to_interpreted_and_says_so(cache_dir, monkeypatch):
@@ -164,3 +166,118 @@ def test_cache_dir_default(monkeypatch, tmp_path):
     assert codegen.cache_dir() == tmp_path / "tradespace"
     monkeypatch.delenv("XDG_CACHE_HOME")
     assert codegen.cache_dir() == codegen.Path.home() / ".cache" / "tradespace"
+
+
+# ------------------------------------------------- a damaged cache is rebuilt, never loaded
+
+_SOLVE_ONE = textwrap.dedent("""
+    import json
+    import warnings
+    from tradespace.model.aero import MorphingAeroshell
+    from tradespace.ocp import (BuildCache, ControlBands, SkipEntrySolver, SolveOptions,
+                                Target, codegen)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", codegen.CodegenWarning)
+        s = SkipEntrySolver(MorphingAeroshell(), options=SolveOptions(n_intervals=30),
+                            cache=BuildCache())
+        sol = s.solve(Target("delta_i", 10.0), mode="max_ld",
+                      bands=ControlBands(arm_deg=2.0, alpha_deg=1.0))
+    print(json.dumps({"success": bool(sol.success), "compiled": s.ms.compiled,
+                      "warnings": [str(w.message) for w in caught
+                                   if issubclass(w.category, codegen.CodegenWarning)]}))
+""")
+
+HEALTHY = {"success": True, "compiled": True, "warnings": []}
+
+
+def _solve_in_subprocess(cache, **env) -> dict:
+    """One case-1 solve in a fresh interpreter on ``cache`` (a crash while loading a
+    library, e.g. SIGBUS, shows as a negative exit code instead of killing pytest)."""
+    p = subprocess.run([sys.executable, "-c", _SOLVE_ONE], capture_output=True, text=True,
+                       env=dict(os.environ, TRADESPACE_CACHE=str(cache), **env), timeout=600)
+    assert p.returncode == 0, f"exit code {p.returncode}: {p.stderr[-3000:]}"
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def clean_build(tmp_path_factory):
+    """A cache filled by one solve, and the bytes of its compiled libraries."""
+    if codegen.compiler() is None:
+        pytest.skip("no C compiler")
+    cache = tmp_path_factory.mktemp("clean-cache")
+    assert _solve_in_subprocess(cache, TRADESPACE_CODEGEN="1") == HEALTHY
+    libs = {f.name: f.read_bytes() for f in (cache / "codegen").glob("*.so")}
+    assert libs
+    return cache, libs
+
+
+_CONSTRUCTOR_C = """
+#include <fcntl.h>
+#include <unistd.h>
+__attribute__((constructor)) static void loaded(void) {
+    int fd = open(MARKER, O_CREAT | O_WRONLY, 0644);
+    if (fd >= 0) close(fd);
+}
+"""
+
+
+def _foreign_library(tmp_path) -> bytes:
+    """A valid shared library of other code that, once loaded, leaves a marker file."""
+    src = tmp_path / "foreign.c"
+    src.write_text(_CONSTRUCTOR_C)
+    marker = tmp_path / "loaded-marker"
+    subprocess.run([*codegen.compiler(), f'-DMARKER="{marker}"', "-fPIC", "-shared",
+                    str(src), "-o", str(tmp_path / "foreign.so")], check=True)
+    return (tmp_path / "foreign.so").read_bytes()
+
+
+@pytest.mark.parametrize("damage", ["truncated", "empty", "random", "unrecorded"])
+def test_a_damaged_cached_library_is_rebuilt_and_the_solve_runs_compiled(
+        clean_build, tmp_path, damage):
+    """A cached library cut short (the crash case: loading it is a SIGBUS), emptied,
+    overwritten with random bytes of its own size, or replaced by a library the cache has
+    no record of: the next solve rebuilds it whole, without loading the bad file, and
+    runs compiled with no warning."""
+    src, libs = clean_build
+    cache = tmp_path / "cache"
+    shutil.copytree(src, cache)
+    lib_dir = cache / "codegen"
+    for name, good in libs.items():
+        bad = {"truncated": lambda b: b[: len(b) // 2],
+               "empty": lambda b: b"",
+               "random": lambda b: np.random.default_rng(7).bytes(len(b)),
+               "unrecorded": lambda b: _foreign_library(tmp_path)}[damage](good)
+        (lib_dir / name).write_bytes(bad)
+    if damage == "unrecorded":  # no record of any library: none is trusted
+        for f in lib_dir.iterdir():
+            if f.suffix not in (".so", ".lock"):
+                f.unlink()
+    assert _solve_in_subprocess(cache, TRADESPACE_CODEGEN="1") == HEALTHY
+    for name, good in libs.items():
+        assert (lib_dir / name).read_bytes() == good
+    assert not (tmp_path / "loaded-marker").exists()  # the foreign library was never loaded
+    assert _solve_in_subprocess(cache, TRADESPACE_CODEGEN="1") == HEALTHY  # and it stays
+
+
+_BROKEN_CC = {
+    # a compiler that fails, with a message over several lines
+    "fails": "#!/bin/sh\necho 'error: one' >&2\necho 'error: two' >&2\nexit 1\n",
+    # a compiler that "succeeds" but writes garbage where the library should be
+    "writes garbage": ('#!/bin/sh\nwhile [ "$#" -gt 0 ]; do\n'
+                       '  if [ "$1" = -o ]; then head -c 4096 /dev/urandom > "$2"; fi\n'
+                       '  shift\ndone\n'),
+}
+
+
+@pytest.mark.parametrize("broken", sorted(_BROKEN_CC))
+def test_a_broken_compiler_costs_one_warning_line_and_the_solve_runs_interpreted(
+        tmp_path, broken):
+    cc = tmp_path / "cc"
+    cc.write_text(_BROKEN_CC[broken])
+    cc.chmod(0o755)
+    cache = tmp_path / "cache"
+    out = _solve_in_subprocess(cache, TRADESPACE_CODEGEN="1", TRADESPACE_CC=str(cc))
+    assert out["success"] and not out["compiled"]
+    (msg,) = out["warnings"]
+    assert "\n" not in msg and "interpreted" in msg, msg
+    assert msg.count(str(cache)) == 1, msg  # the library named once
