@@ -1,13 +1,12 @@
 """Headless Chromium for the browser tests: Debian's ``chromium`` driven by Playwright.
 
-Locally the browser tests skip when no Chromium is installed (``make browser`` installs
-it); in CI (``CI`` set) a missing browser is an error, so the tests never silently skip.
+The browser tests skip when no Chromium is installed (``make browser`` installs it); in
+CI that skip is a failure, like every skip (``tests/conftest.py``).
 """
 
 from __future__ import annotations
 
 import contextlib
-import os
 import shutil
 
 #: Flags for a root, offline, headless run (no sandbox, no background networking).
@@ -25,7 +24,8 @@ def chromium_path() -> str | None:
 
 
 def require_browser():
-    """Skip (locally) or fail (in CI) when Chromium or Playwright is missing."""
+    """Skip, naming what to install, when Chromium or Playwright is missing (in CI the
+    skip fails: ``tests/conftest.py``)."""
     import pytest
 
     missing = []
@@ -36,10 +36,7 @@ def require_browser():
     except ImportError:
         missing.append("playwright (make install)")
     if missing:
-        msg = "browser tests need " + " and ".join(missing)
-        if os.environ.get("CI"):
-            pytest.fail(msg)
-        pytest.skip(msg)
+        pytest.skip("browser tests need " + " and ".join(missing))
 
 
 @contextlib.contextmanager

@@ -98,6 +98,53 @@ TEST_KIND = {
 }
 
 
+#: Tests that may skip in CI too (by function name), and why a CI runner may lack what
+#: they need.
+MAY_SKIP_IN_CI = {
+    "test_real_mounts": "mounts a tmpfs, which needs root (a CI runner need not be root)",
+}
+
+
+def in_ci() -> bool:
+    """Whether the tests run in CI: ``CI`` set, and not empty, 0, false or no."""
+    return os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no")
+
+
+def _skip_reason(longrepr) -> str:
+    """The reason of a skip report (pytest keeps it as (path, line, "Skipped: why"))."""
+    reason = longrepr[2] if isinstance(longrepr, tuple) else str(longrepr)
+    return reason.removeprefix("Skipped: ")
+
+
+def _failed_in_ci(report):
+    """``report`` (a skip) made a failure that says why."""
+    report.outcome = "failed"
+    report.longrepr = (f"skipped, and in CI (CI={os.environ.get('CI')}) a skip fails: "
+                       f"{_skip_reason(report.longrepr)}")
+    return report
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item, call):
+    """In CI, a test that skips (in its set-up or its body) fails instead, unless it
+    is one of ``MAY_SKIP_IN_CI``."""
+    report = yield
+    if (report.skipped and not hasattr(report, "wasxfail") and in_ci()
+            and item.originalname not in MAY_SKIP_IN_CI):
+        return _failed_in_ci(report)
+    return report
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_make_collect_report(collector):
+    """In CI, a test module skipped as a whole (``importorskip`` of a missing
+    dependency) is a collection error instead."""
+    report = yield
+    if report.skipped and in_ci():
+        return _failed_in_ci(report)
+    return report
+
+
 def pytest_configure(config):
     for name, text in KINDS.items():
         config.addinivalue_line("markers", f"{name}: {text}")
