@@ -9,7 +9,21 @@ REPORT := $(BIN)/tradespace report
 
 .PHONY: install browser test test-slow lint paper figures sensitivity trade limits morphing design bench validate clean
 
+# A C compiler for the compiled derivatives (the one tradespace.ocp.codegen.compiler picks:
+# TRADESPACE_CC, else cc, else gcc): without one the package runs interpreted (slower) and
+# says so here; CI (CI set) needs one, so there it is an error.
+HAS_CC := from tradespace.ocp.codegen import compiler; print(compiler() is not None)
+NO_CC := make install: no C compiler found (cc or gcc on PATH, or TRADESPACE_CC): \
+  tradespace will use interpreted derivatives (slower) and the tests of compiled ones \
+  skip; install one (Debian: apt-get install gcc)
+
 install: $(BIN)/tradespace
+	@has_cc="$$($(BIN)/python -c '$(HAS_CC)')" || exit 1; \
+	if [ "$$has_cc" != True ]; then \
+	  echo "$(NO_CC)" >&2; \
+	  case "$${CI:-0}" in 0|false|False|FALSE|no|No|NO) ;; \
+	    *) echo "make install: CI (CI=$$CI) needs a C compiler" >&2; exit 1;; esac; \
+	fi
 
 $(BIN)/tradespace: pyproject.toml
 	$(PY) -m venv $(VENV)

@@ -1,7 +1,9 @@
-"""In CI (``CI`` set, as ``.ci/run`` does) a skipped test is a failed one, so a missing
-Chromium, C compiler or Dask cannot pass unnoticed. Checked on a small test tree that
-uses this suite's ``conftest.py`` and ``browser.py``, in a pytest run of its own whose
-PATH holds neither Chromium nor a C compiler."""
+"""What CI (``CI`` set, as ``.ci/run`` does) demands of the machine.
+
+A skipped test is a failed one, so a missing Chromium, C compiler or Dask cannot pass
+unnoticed: checked on a small test tree that uses this suite's ``conftest.py`` and
+``browser.py``, in a pytest run of its own whose PATH holds neither Chromium nor a C
+compiler. And ``make install`` says when there is no C compiler (and stops, in CI)."""
 
 from __future__ import annotations
 
@@ -116,3 +118,43 @@ def test_in_ci_a_module_that_cannot_import_dask_is_an_error(tmp_path):
     assert code != 0, out
     assert _counts(out).get("error") == 1, out
     assert re.search(r"^ERROR .*test_needs_dask\.py.*CI.*distributed", out, re.M), out
+
+
+ROOT = TESTS.parent
+
+
+def _make_install(tmp_path, **env):
+    """``make install`` on an installed venv (nothing to reinstall), the exit code and
+    stderr."""
+    venv_bin = tmp_path / "venv" / "bin"
+    venv_bin.mkdir(parents=True)
+    (venv_bin / "python").write_text(f'#!/bin/sh\nexec "{sys.executable}" "$@"\n')
+    (venv_bin / "python").chmod(0o755)
+    (venv_bin / "tradespace").touch()  # newer than pyproject.toml: installed
+    run_env = {k: v for k, v in os.environ.items() if k not in ("CI", "TRADESPACE_CC")}
+    run_env.update(PYTHONPATH=str(ROOT), **env)
+    p = subprocess.run([shutil.which("make") or "make", "--no-print-directory", "-C", str(ROOT),
+                        "install", f"VENV={tmp_path / 'venv'}"],
+                       env=run_env, capture_output=True, text=True, timeout=120)
+    return p.returncode, p.stderr
+
+
+def test_make_install_says_when_there_is_no_c_compiler(tmp_path):
+    code, err = _make_install(tmp_path, TRADESPACE_CC=str(tmp_path / "no-such-cc"))
+    assert code == 0, err  # the package works without one, interpreted
+    (line,) = err.splitlines()
+    assert "no C compiler" in line and "interpreted" in line and "gcc" in line, line
+
+
+def test_make_install_in_ci_stops_when_there_is_no_c_compiler(tmp_path):
+    code, err = _make_install(tmp_path, TRADESPACE_CC=str(tmp_path / "no-such-cc"), CI="1")
+    assert code != 0, err
+    assert "no C compiler" in err and "CI" in err and "Traceback" not in err, err
+
+
+def test_make_install_is_quiet_with_a_c_compiler(tmp_path):
+    if shutil.which("cc") is None and shutil.which("gcc") is None:
+        pytest.skip("no C compiler")
+    code, err = _make_install(tmp_path, CI="1")
+    assert code == 0 and err == "", err
+
