@@ -7,7 +7,7 @@ JOBS ?= 2
 REPORTS ?= reports
 REPORT := $(BIN)/tradespace report
 
-.PHONY: install browser test test-slow lint paper figures sensitivity trade limits morphing design bench validate clean
+.PHONY: install browser test lint paper figures sensitivity trade limits morphing design bench validate clean
 
 # A C compiler for the compiled derivatives (the one tradespace.ocp.codegen.compiler picks:
 # TRADESPACE_CC, else cc, else gcc): without one the package runs interpreted (slower) and
@@ -41,9 +41,6 @@ browser:
 
 test: install
 	$(BIN)/pytest -q
-
-test-slow: install
-	$(BIN)/pytest -q -m slow || [ $$? -eq 5 ]  # 5: no test is marked slow
 
 lint: install
 	$(BIN)/ruff check tradespace tests benchmarks

@@ -17,6 +17,11 @@ from pathlib import Path
 
 import pytest
 
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
 TESTS = Path(__file__).resolve().parent
 
 #: the ways the suite's tests skip for a missing dependency, a skip of a kind no test
@@ -158,3 +163,18 @@ def test_make_install_is_quiet_with_a_c_compiler(tmp_path):
     code, err = _make_install(tmp_path, CI="1")
     assert code == 0 and err == "", err
 
+
+def _marks_a_test(marker: str) -> bool:
+    """Whether some test in tests/ is marked ``marker`` in its source."""
+    return any(re.search(rf"\bpytest\.mark\.{marker}\b", f.read_text())
+               for f in TESTS.glob("test_*.py"))
+
+
+def test_every_marker_a_make_target_or_pyproject_selects_marks_a_test():
+    """A target like ``pytest -m slow`` with no test marked slow runs nothing and passes:
+    every marker the Makefile selects by, or pyproject.toml registers, marks a test."""
+    ini = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["pytest"]["ini_options"]
+    names = {m.split(":", 1)[0].strip() for m in ini.get("markers", [])}
+    names |= set(re.findall(r"pytest\b.*?-m\s+'?(\w+)", (ROOT / "Makefile").read_text()))
+    unused = sorted(n for n in names if not _marks_a_test(n))
+    assert not unused, f"markers no test carries: {unused}"
