@@ -43,6 +43,7 @@ KINDS = {
 MODULE_KIND = {
     "test_aero": "closed_form",
     "test_betts": "published",
+    "test_ci": "end_to_end",
     "test_cli": "end_to_end",
     "test_dask": "fault",
     "test_dynamics": "closed_form",
