@@ -35,8 +35,9 @@ Environment:
 - ``TRADESPACE_CACHE`` the cache directory.
 
 When compilation is off, no compiler is found, the build fails or the library does not
-load, :func:`compile_functions` returns None (after one warning line naming the library,
-except when switched off) and the caller keeps the interpreted functions.
+load, :func:`compile_functions` returns None (silently when switched off, else after one
+warning line: the compiler it looked for, or the library and why) and the caller keeps
+the interpreted functions.
 """
 
 from __future__ import annotations
