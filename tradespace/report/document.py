@@ -2,7 +2,11 @@
 self-contained HTML file (``index.html``, figures embedded as base64 PNG).
 
 Blocks carry display-ready text; the inline markup understood in text is a small
-subset of Markdown: ``code``, **bold**, *italic* and [links](url).
+subset of Markdown: ``code``, **bold**, *italic* and [links](url), a link only to a
+relative, ``http(s):`` or ``mailto:`` URL (:func:`safe_url`). Everything else in a text,
+e.g. a study's description or a solver's message, reaches both outputs as the
+characters it is made of: escaped for HTML (quotes included) and backslash-escaped for
+Markdown, so neither carries markup, a script or a ``javascript:`` link from it.
 """
 
 from __future__ import annotations
@@ -53,11 +57,63 @@ class Table:
 
 Block = Heading | Para | Bullets | Figure | Table
 
+_CODE = re.compile(r"`([^`]+)`")
+_LINK = re.compile(r"\[([^\]]+)\]\(([^)\s]+)\)")
+#: URL schemes a link may use; a URL without a scheme (relative) is always allowed.
+SAFE_SCHEMES = ("http", "https", "mailto")
+_SCHEME = re.compile(r"([A-Za-z][A-Za-z0-9+.-]*):")
+
+
+def safe_url(url: str) -> bool:
+    """Whether a link may point at ``url``: relative or of a :data:`SAFE_SCHEMES` scheme
+    (never ``javascript:``, ``data:``, ``vbscript:``, ...), and free of the characters
+    that could end an attribute or that browsers drop before reading the scheme
+    (quotes, angle brackets, backslash, backtick, control characters)."""
+    if any(c in "\"'<>\\`" or ord(c) < 0x20 or ord(c) == 0x7F for c in url):
+        return False
+    m = _SCHEME.match(url)
+    return m is None or m.group(1).lower() in SAFE_SCHEMES
+
 
 # ---------------------------------------------------------------- Markdown
 
+_MD_SPECIAL = re.compile(r"[\\`<>&\[\]!]")
+
+
+def _md_escape(text: str) -> str:
+    """``text`` with every character Markdown could read as markup or raw HTML
+    backslash-escaped: a viewer shows exactly these characters."""
+    return _MD_SPECIAL.sub(lambda m: "\\" + m.group(0), text)
+
+
+def _md_code_and_text(text: str) -> str:
+    """Code spans kept (their content is literal in Markdown), the rest escaped."""
+    out, pos = [], 0
+    for m in _CODE.finditer(text):
+        out += [_md_escape(text[pos:m.start()]), m.group(0)]
+        pos = m.end()
+    return "".join(out) + _md_escape(text[pos:])
+
+
+def md_inline(text: str) -> str:
+    """Inline text as Markdown: its code spans, **bold**, *italic* and links to a
+    :func:`safe_url`; any other link, raw HTML, entity or reference syntax is shown as
+    the characters it is made of."""
+    out, pos = [], 0
+    for m in _LINK.finditer(text):
+        label, url = m.groups()
+        out.append(_md_code_and_text(text[pos:m.start()]))
+        if safe_url(url):
+            url_md = _md_escape(url).replace("(", "\\(").replace(")", "\\)")
+            out.append(f"[{_md_code_and_text(label)}]({url_md})")
+        else:
+            out.append(_md_code_and_text(m.group(0)))
+        pos = m.end()
+    return "".join(out) + _md_code_and_text(text[pos:])
+
+
 def _md_cell(v) -> str:
-    return str(v).replace("|", "\\|").replace("\n", " ")
+    return md_inline(str(v)).replace("|", "\\|").replace("\n", " ")
 
 
 def markdown_table(frame: pd.DataFrame) -> str:
@@ -77,18 +133,19 @@ def to_markdown(blocks: list[Block]) -> str:
     out: list[str] = []
     for b in blocks:
         if isinstance(b, Heading):
-            out += ["#" * b.level + " " + b.text, ""]
+            out += ["#" * b.level + " " + md_inline(b.text), ""]
         elif isinstance(b, Para):
-            out += [b.text, ""]
+            out += [md_inline(b.text), ""]
         elif isinstance(b, Bullets):
-            out += [f"- {it}" for it in b.items] + [""]
+            out += [f"- {md_inline(it)}" for it in b.items] + [""]
         elif isinstance(b, Figure):
-            out += [f"![{b.caption}]({b.png})", "",
-                    f"*{b.caption}* ([PNG]({b.png}), [PDF]({b.pdf}))", ""]
+            caption = md_inline(b.caption)
+            out += [f"![{caption}]({b.png})", "",
+                    f"*{caption}* ([PNG]({b.png}), [PDF]({b.pdf}))", ""]
         elif isinstance(b, Table):
             if b.caption:
-                out += [f"*{b.caption}*" + (f" ({_files_line(b.files)})" if b.files else ""),
-                        ""]
+                out += [f"*{md_inline(b.caption)}*"
+                        + (f" ({_files_line(b.files)})" if b.files else ""), ""]
             elif b.files:
                 out += [f"({_files_line(b.files)})", ""]
             out += [markdown_table(b.frame), ""]
@@ -117,13 +174,20 @@ a.file { font-style: normal; }
 """
 
 
+def _html_link(m: re.Match) -> str:
+    """A link of escaped text as ``<a>``, or as its text when its URL is not safe."""
+    label, url = m.groups()
+    return f'<a href="{url}">{label}</a>' if safe_url(html.unescape(url)) else m.group(0)
+
+
 def _inline(text: str) -> str:
-    s = html.escape(text, quote=False)
-    s = re.sub(r"`([^`]+)`", r"<code>\1</code>", s)
+    """Inline text as HTML: every character escaped (quotes included, so the result is
+    safe in an attribute too), then the markup of the subset made into tags."""
+    s = html.escape(text, quote=True)
+    s = _CODE.sub(r"<code>\1</code>", s)
     s = re.sub(r"\*\*([^*]+)\*\*", r"<strong>\1</strong>", s)
     s = re.sub(r"(?<![\w*])\*([^*\s][^*]*)\*(?![\w*])", r"<em>\1</em>", s)
-    s = re.sub(r"\[([^\]]+)\]\(([^)\s]+)\)", r'<a href="\2">\1</a>', s)
-    return s
+    return _LINK.sub(_html_link, s)
 
 
 def html_table(frame: pd.DataFrame) -> str:

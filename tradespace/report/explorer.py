@@ -18,6 +18,7 @@ tests and scripting.
 from __future__ import annotations
 
 import base64
+import html
 import json
 import math
 from importlib import resources
@@ -174,24 +175,35 @@ def _plotly_js() -> str:
     return get_plotlyjs().replace(".dirty", ".dir\\u0074y")
 
 
+#: Characters written as JSON escapes inside the data ``<script>``: with no ``<`` the
+#: block holds no ``</script>``, ``<!--`` or ``<script`` whatever the text of a study
+#: or a solver message (which would end the block early or hide its end tag).
+_SCRIPT_JSON_ESCAPES = {"<": "\\u003c", ">": "\\u003e", "&": "\\u0026",
+                        "\u2028": "\\u2028", "\u2029": "\\u2029"}
+
+
+def script_json(value) -> str:
+    """``value`` as JSON that is safe as the content of a ``<script>`` element and
+    parses (``JSON.parse``) back to the same value."""
+    text = json.dumps(value, allow_nan=False, separators=(",", ":"))
+    for char, escape in _SCRIPT_JSON_ESCAPES.items():
+        text = text.replace(char, escape)
+    return text
+
+
 def explorer_html(study, runs: pd.DataFrame, trajectories: pd.DataFrame | None) -> str:
     """The self-contained page (Plotly.js, data and the explorer's own script inline)."""
-    payload = json.dumps(explorer_payload(study, runs, trajectories), allow_nan=False,
-                         separators=(",", ":")).replace("</", "<\\/")
+    payload = script_json(explorer_payload(study, runs, trajectories))
     title = f"Explorer: {study.name}"
     return (
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n"
         f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
-        f"<title>{_escape(title)}</title>\n<style>{_asset('explorer.css')}</style>\n"
+        f"<title>{html.escape(title)}</title>\n<style>{_asset('explorer.css')}</style>\n"
         f"<script>{_plotly_js()}</script>\n</head><body>\n"
         f"<script id=\"tradespace-data\" type=\"application/json\">{payload}</script>\n"
         f"{_asset('explorer_body.html')}\n"
         f"<script>{_asset('explorer.js')}</script>\n</body></html>\n"
     )
-
-
-def _escape(text: str) -> str:
-    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
 
 
 def write_explorer(data, out: Path) -> Path:
