@@ -1,6 +1,7 @@
 """`tradespace compare A.toml B.toml`: runs matched on the parameters swept in either
 study and set in both, differences equal to the stores' values, overlaid figure, the
-unmatched runs counted and listed, and one-line errors with the report's exit codes."""
+unmatched runs counted and listed, and one-line errors with the report's exit codes (a
+missing store, an ``--out`` that is no directory)."""
 
 from __future__ import annotations
 
@@ -154,6 +155,7 @@ def test_compare_cli(stores, tmp_path):
 def _one_line_error(res, code, *needles):
     assert res.exit_code == code, res.output
     assert "Traceback" not in res.output
+    assert res.exception is None or isinstance(res.exception, SystemExit), res.exception
     err = res.output.strip()
     assert err.startswith("error:") and err.count("\n") == 0, err
     for n in needles:
@@ -182,6 +184,11 @@ def test_compare_errors(stores, tmp_path):
     # nothing stored for B in A's store
     _one_line_error(invoke(f["a"], f["b"], root / "store_a", root / "store_a"), 1,
                     "no successful runs of study 'cmp_rn03'")
+    # a missing store, or a file given as one, is a store fault (exit 3)
+    _one_line_error(invoke(f["a"], f["b"], tmp_path / "nowhere", root / "store_b"), 3,
+                    str(tmp_path / "nowhere"), "does not exist")
+    _one_line_error(invoke(f["a"], f["b"], root / "store_a", bad), 3, str(bad),
+                    "is not a directory")
     # a damaged store file is named (exit 3)
     broken = tmp_path / "broken"
     import shutil
@@ -193,6 +200,19 @@ def test_compare_errors(stores, tmp_path):
     with pytest.raises(ReportError):
         compare_studies(st["a"], load_study(other), root / "store_a", tmp_path / "sf",
                         tmp_path / "o2")
+
+
+def test_compare_out_that_is_no_directory_is_bad_input(stores, tmp_path):
+    """``--out`` onto a file is refused (exit 2) and the file is left as it was."""
+    root, f, _ = stores
+    taken = tmp_path / "taken.txt"
+    taken.write_text("keep me\n", encoding="utf-8")
+    for out in (taken, taken / "cmp"):
+        res = CliRunner().invoke(app, ["compare", str(f["a"]), str(f["b"]), "--store-a",
+                                       str(root / "store_a"), "--store-b",
+                                       str(root / "store_b"), "--out", str(out)])
+        _one_line_error(res, 2, f"--out {out}", "not a directory")
+    assert taken.read_text(encoding="utf-8") == "keep me\n"
 
 
 def test_overlay_figure_readable(stores, tmp_path, monkeypatch):

@@ -1,15 +1,22 @@
 """`tradespace report`: every file from a small stored study, Table 3 and comparison
 numbers equal to the store, Pareto sets equal to a brute-force non-dominated set, a
-clear message (no traceback) for an empty or all-failed study, one tiny real study end
-to end, and the parameter labels the reports read from the registry."""
+clear message (no traceback) and the documented exit code for an empty or all-failed
+study, a missing store and an ``--out`` that is no directory or cannot be written, one
+tiny real study end to end, and the parameter labels the reports read from the
+registry."""
 
 from __future__ import annotations
 
 import base64
+import contextlib
 import hashlib
 import itertools
 import math
+import os
 import re
+import shutil
+import subprocess
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -386,8 +393,21 @@ def _cli(*args):
     return CliRunner().invoke(app, list(map(str, args)))
 
 
+def _one_line_error(res, code, *needles):
+    """The command failed with ``code`` and one line naming what is wrong."""
+    assert res.exit_code == code, res.output
+    assert "Traceback" not in res.output, res.output
+    assert res.exception is None or isinstance(res.exception, SystemExit), res.exception
+    err = res.output.strip()
+    assert err.startswith("error:") and err.count("\n") == 0, err
+    for n in needles:
+        assert n in err, err
+    return err
+
+
 def test_empty_study_gives_a_clear_message(tmp_path):
     (tmp_path / "s.toml").write_text(SINGLE_TOML, encoding="utf-8")
+    (tmp_path / "nothing").mkdir()
     res = _cli("report", tmp_path / "s.toml", "--store", tmp_path / "nothing",
                "--out", tmp_path / "out")
     assert res.exit_code == 1
@@ -407,6 +427,83 @@ def test_all_failed_study_gives_a_clear_message(tmp_path):
     assert "no successful runs" in res.output and "all failed" in res.output
     assert "synthetic failure" in res.output and "--retry-failed" in res.output
     assert "Traceback" not in res.output
+
+
+def test_missing_store_is_a_store_fault(tmp_path):
+    (tmp_path / "s.toml").write_text(SINGLE_TOML, encoding="utf-8")
+    (tmp_path / "a_file").write_text("not a store\n")
+    for store, what in ((tmp_path / "missing", "does not exist"),
+                        (tmp_path / "a_file", "is not a directory")):
+        res = _cli("report", tmp_path / "s.toml", "--store", store, "--out", tmp_path / "out")
+        _one_line_error(res, 3, str(store), what)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.fixture
+def stored_single(tmp_path):
+    """SINGLE_TOML's study file and a store holding its three successful runs."""
+    study = _study(tmp_path, SINGLE_TOML, "s.toml")
+    run_study(study, Store(tmp_path / "store"), executor="serial", solver=fake_solve)
+    return tmp_path / "s.toml", tmp_path / "store"
+
+
+@pytest.mark.parametrize("where", ["a regular file", "/dev/null", "under a regular file"])
+def test_out_that_is_no_directory_is_bad_input(stored_single, tmp_path, where):
+    f, store = stored_single
+    taken = tmp_path / "taken.txt"
+    taken.write_text("keep me\n", encoding="utf-8")
+    out = {"a regular file": taken, "/dev/null": Path("/dev/null"),
+           "under a regular file": taken / "report"}[where]
+    res = _cli("report", f, "--store", store, "--out", out)
+    _one_line_error(res, 2, f"--out {out}", "not a directory")
+    assert taken.read_text(encoding="utf-8") == "keep me\n"
+    assert Path("/dev/null").is_char_device()
+
+
+def _can_mount() -> bool:
+    return (hasattr(os, "geteuid") and os.geteuid() == 0 and shutil.which("mount")
+            is not None)
+
+
+@contextlib.contextmanager
+def _read_only_directory(path: Path):
+    """``path`` as a directory nobody may write to: a read-only tmpfs when run as root
+    (root writes through permission bits), else a directory without write permission."""
+    path.mkdir()
+    if not _can_mount():
+        if hasattr(os, "geteuid") and os.geteuid() == 0:
+            pytest.skip("as root a read-only directory needs mount (tmpfs)")
+        path.chmod(0o555)
+        try:
+            yield path
+        finally:
+            path.chmod(0o755)
+        return
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k,ro", "tmpfs", str(path)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a read-only tmpfs")
+    try:
+        yield path
+    finally:
+        subprocess.run(["umount", str(path)], check=False)
+
+
+def test_out_on_a_read_only_directory_is_a_file_system_fault(stored_single, tmp_path,
+                                                             monkeypatch):
+    """Exit 3 naming the directory, also before (not after) the re-solves of
+    ``--sensitivity``."""
+    from tradespace.report import sensitivity
+
+    f, store = stored_single
+    solved = []
+    monkeypatch.setattr(sensitivity, "measure_sensitivity", lambda *a, **k: solved.append(a))
+    with _read_only_directory(tmp_path / "ro") as ro:
+        for out, extra in ((ro, ()), (ro / "report", ()), (ro, ("--sensitivity",))):
+            res = _cli("report", f, "--store", store, "--out", out, *extra)
+            err = _one_line_error(res, 3, str(ro))
+            assert "Read-only file system" in err or "Permission denied" in err, err
+            assert list(ro.iterdir()) == []
+    assert solved == []
 
 
 def test_missing_study_file_is_a_usage_error(tmp_path):

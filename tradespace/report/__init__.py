@@ -32,7 +32,7 @@ _STUDY_ARG = typer.Argument(..., metavar="STUDY.toml", help="Study file (TOML)."
 _STORE_OPT = typer.Option(Path("data"), "--store", "-s", metavar="DIR",
                           help="Results store directory; the study lives in DIR/NAME/.")
 _OUT_OPT = typer.Option(None, "--out", "-o", metavar="DIR",
-                        help="Report directory (default: reports/NAME).")
+                        help="Report directory, created if missing (default: reports/NAME).")
 _SENS_OPT = typer.Option(
     False, "--sensitivity",
     help="First re-solve the paper's points of the study under model variants (nose off, "
@@ -50,19 +50,21 @@ def report_cmd(
 
     Writes OUT/index.md, OUT/index.html (self-contained), OUT/explorer.html (interactive,
     offline), OUT/figures/*.png|pdf and OUT/tables/*.csv|md|tex. Exits with 1 and a
-    message if the store holds no successful run of the study, 2 on a bad study file,
-    3 on a store fault.
+    message if the store holds no successful run of the study, 2 on a bad study file or
+    an OUT that is not a directory (a file, /dev/null), 3 on a store fault (missing,
+    unreadable) or when OUT cannot be written (read-only, full).
     """
-    from .cli_common import load_study_or_exit, report_errors
+    from .cli_common import check_writable, load_study_or_exit, out_dir_or_exit, report_errors
 
     t0 = time.perf_counter()
     study = load_study_or_exit(study_file)
-    out_dir = out if out is not None else Path("reports") / study.name
-    with report_errors():
+    out_dir = out_dir_or_exit(out if out is not None else Path("reports") / study.name)
+    with report_errors(out_dir):
         if sensitivity:
             from .sensitivity import measure_sensitivity
 
             data = load_study_data(study, store)
+            check_writable(out_dir)   # before the re-solves, not after them
             typer.echo(f"re-solving {study.name}'s paper points under model variants …",
                        err=True)
             measure_sensitivity(data, out_dir, log=lambda m: typer.echo(m, err=True))

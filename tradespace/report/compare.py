@@ -462,11 +462,14 @@ def compare_studies(study_a: Study, study_b: Study, store_a: Store | str | Path 
     """Write the comparison of ``study_a`` (in ``store_a``) and ``study_b`` (in
     ``store_b``) to ``out`` (default ``reports/compare_A_vs_B``).
 
-    Raises :class:`~tradespace.report.data.ReportError` if a study has no successful
+    Raises :class:`~tradespace.store.StoreError` if a store directory is missing or not a
+    directory, :class:`~tradespace.report.data.ReportError` if a study has no successful
     run, or no run of A matches one of B.
     """
     sa = store_a if isinstance(store_a, Store) else Store(store_a)
     sb = store_b if isinstance(store_b, Store) else Store(store_b)
+    for st in (sa, sb):
+        st.check_readable()
     c = _compare(study_a, study_b, sa, sb)
     out = Path(out) if out is not None else default_out(study_a, study_b)
     (out / FIG_DIR).mkdir(parents=True, exist_ok=True)
@@ -495,7 +498,8 @@ _STORE_A = typer.Option(Path("data"), "--store-a", metavar="DIR",
 _STORE_B = typer.Option(Path("data"), "--store-b", metavar="DIR",
                         help="Results store of B (B lives in DIR/NAME/).")
 _OUT = typer.Option(None, "--out", "-o", metavar="DIR",
-                    help="Report directory (default: reports/compare_A_vs_B).")
+                    help="Report directory, created if missing (default: "
+                         "reports/compare_A_vs_B).")
 
 
 def compare_cmd(study_a: Path = _A_ARG, study_b: Path = _B_ARG, store_a: Path = _STORE_A,
@@ -506,13 +510,16 @@ def compare_cmd(study_a: Path = _A_ARG, study_b: Path = _B_ARG, store_a: Path = 
     Runs match when they agree on every parameter swept in either study and set in both.
     Writes OUT/index.md, OUT/index.html, OUT/figures/overlay.png|pdf and
     OUT/tables/differences.csv|md|tex, pairs.csv, unmatched.csv. Exits with 1 if no
-    successful runs match, 2 on a bad study file, 3 on a store fault.
+    successful runs match, 2 on a bad study file or an OUT that is not a directory (a
+    file, /dev/null), 3 on a store fault (missing, unreadable) or when OUT cannot be
+    written (read-only, full).
     """
-    from .cli_common import load_study_or_exit, report_errors
+    from .cli_common import load_study_or_exit, out_dir_or_exit, report_errors
 
     studies = [load_study_or_exit(f) for f in (study_a, study_b)]
-    with report_errors():
-        result = compare_studies(studies[0], studies[1], store_a, store_b, out)
+    out_dir = out_dir_or_exit(out if out is not None else default_out(*studies))
+    with report_errors(out_dir):
+        result = compare_studies(studies[0], studies[1], store_a, store_b, out_dir)
     typer.echo(f"wrote {result.out}/index.md and index.html: {len(result.pairs)} matched "
                f"pairs on {', '.join(result.matching.on) or 'no parameter'}, "
                f"{len(result.unmatched_a)} + {len(result.unmatched_b)} unmatched runs")

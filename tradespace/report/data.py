@@ -219,12 +219,14 @@ def _designs(study: Study, design_axes: tuple[str, ...]) -> tuple[pd.DataFrame, 
 def load_study_data(study: Study, store: Store | str) -> StudyData:
     """Read a study's runs (and the plotted trajectories) from the store.
 
-    Raises :class:`ReportError` when the store holds no successful run of the study's
+    Raises :class:`~tradespace.store.StoreError` when the store directory is missing or
+    not a directory, :class:`ReportError` when it holds no successful run of the study's
     grid (nothing stored, all failed, or only rows of another model version).
     """
     from ..store.designs import include_refined
 
     store = store if isinstance(store, Store) else Store(store)
+    store.check_readable()
     study = include_refined(study, store)   # the designs `tradespace refine` added
     runs, n_outside = _grid_runs(study, store)
     if not len(runs) or not (runs.status == "ok").any():
