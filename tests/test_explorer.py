@@ -1,7 +1,8 @@
 """``explorer.html`` as a person uses it, in a real headless Chromium: it loads offline
 with no console errors, plots exactly the store's successful runs, a mouse drag along a
 parallel-coordinates axis filters the table to exactly the matching rows, a click on a
-run draws its stored trajectory, and the CSV download is the selection. Plus the
+run draws its stored trajectory, and the CSV download is the selection. Each browser
+test has a tab of its own and waits for what it checks (no fixed sleeps). Plus the
 encoding: trajectories survive the 16-bit quantisation within its stated resolution."""
 
 from __future__ import annotations
@@ -67,8 +68,10 @@ def browser():
         yield b
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def page(report, browser):
+    """A tab of its own on ``explorer.html``, once the explorer says it is ready, with
+    its console errors, page errors and requests recorded."""
     pg = browser.new_page(viewport={"width": 1400, "height": 1600})
     errors = []
     pg.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
@@ -81,6 +84,16 @@ def page(report, browser):
     pg.errors = errors
     pg.requests = requests
     yield pg
+    pg.close()
+
+
+def expect(target):
+    """Playwright's auto-retrying assertions (imported once a browser test runs), given
+    20 s, not 5, to hold on a loaded machine."""
+    from playwright.sync_api import expect as playwright_expect
+
+    playwright_expect.set_options(timeout=20_000)
+    return playwright_expect(target)
 
 
 # ---------------------------------------------------------------- no browser needed
@@ -155,6 +168,8 @@ def test_loads_without_errors_and_plots_every_successful_run(page, report):
 
 
 def _drag_axis(page, col, frac0, frac1):
+    """A mouse drag along an axis, from ``frac0`` to ``frac1`` of its height; returns
+    once the explorer holds a range on that axis."""
     box = page.locator(f"#parcoords .pc-axis[data-col='{col}'] .pc-hit").bounding_box()
     x, y, w, h = box["x"], box["y"], box["width"], box["height"]
     page.mouse.move(x + w / 2, y + frac0 * h)
@@ -162,18 +177,22 @@ def _drag_axis(page, col, frac0, frac1):
     page.mouse.move(x + w / 2, y + (frac0 + frac1) / 2 * h, steps=6)
     page.mouse.move(x + w / 2, y + frac1 * h, steps=6)
     page.mouse.up()
-    page.wait_for_timeout(300)
+    page.wait_for_function("c => c in tradespaceExplorer.state.brush", arg=col)
+
+
+def _shown_keys(page) -> set[str]:
+    return set(page.eval_on_selector_all("#runs tbody tr", "rs => rs.map(r => r.dataset.key)"))
 
 
 def test_brushing_filters_the_table_to_exactly_the_matching_rows(page, report):
     _drag_axis(page, "dv_total_mps", 0.25, 0.65)     # a real mouse drag along the ΔV axis
     ((lo, hi),) = page.evaluate("tradespaceExplorer.state.brush")["dv_total_mps"]
-    assert page.locator("#parcoords .pc-brush").count() == 1
+    expect(page.locator("#parcoords .pc-brush")).to_have_count(1)
     runs = report["runs"]
     expected = set(runs.key[(runs.status == "ok") & runs.dv_total_mps.between(lo, hi)])
     assert 0 < len(expected) < 15
-    shown = set(page.eval_on_selector_all("#runs tbody tr", "rs => rs.map(r => r.dataset.key)"))
-    assert shown == expected
+    expect(page.locator("#runs tbody tr")).to_have_count(len(expected))
+    assert _shown_keys(page) == expected
     assert set(page.evaluate("tradespaceExplorer.filteredKeys()")) == expected
     # the download is the selection: header plus one line per row, keys equal
     csv = page.evaluate("tradespaceExplorer.csv()").strip().splitlines()
@@ -183,9 +202,9 @@ def test_brushing_filters_the_table_to_exactly_the_matching_rows(page, report):
     # a click on the axis (no drag) clears its range
     box = page.locator("#parcoords .pc-axis[data-col='dv_total_mps'] .pc-hit").bounding_box()
     page.mouse.click(box["x"] + box["width"] / 2, box["y"] + 0.5 * box["height"])
-    page.wait_for_timeout(200)
-    assert page.evaluate("tradespaceExplorer.state.brush") == {}
-    assert page.locator("#runs tbody tr").count() == len(runs)
+    page.wait_for_function("Object.keys(tradespaceExplorer.state.brush).length === 0")
+    expect(page.locator("#parcoords .pc-brush")).to_have_count(0)
+    expect(page.locator("#runs tbody tr")).to_have_count(len(runs))
 
 
 def test_two_brushes_combine(page, report):
@@ -199,29 +218,39 @@ def test_two_brushes_combine(page, report):
     expected = set(runs.key[runs.arm_length_m.between(l_lo, l_hi)
                             & runs.n_arms.between(n_lo, n_hi)])
     assert len(expected) == 6 and int((runs.status[runs.key.isin(expected)] != "ok").sum()) == 2
-    assert expected and set(page.evaluate("tradespaceExplorer.filteredKeys()")) == expected
+    expect(page.locator("#runs tbody tr")).to_have_count(len(expected))
+    assert _shown_keys(page) == expected
+    assert set(page.evaluate("tradespaceExplorer.filteredKeys()")) == expected
     page.click("#clear")
-    page.wait_for_timeout(200)
-    assert page.locator("#runs tbody tr").count() == len(runs)
-    assert page.locator("#parcoords .pc-brush").count() == 0
+    expect(page.locator("#parcoords .pc-brush")).to_have_count(0)
+    expect(page.locator("#runs tbody tr")).to_have_count(len(runs))
+    assert page.evaluate("tradespaceExplorer.state.brush") == {}
 
 
 def test_text_filter_by_column(page, report):
-    page.fill("#filter", "n_arms = 8, arm_length_m >= 4.5")
-    page.wait_for_timeout(500)
     runs = report["runs"]
     expected = set(runs.key[(runs.n_arms == 8) & (runs.arm_length_m >= 4.5)])
+    assert len(expected) == 6
+    page.fill("#filter", "n_arms = 8, arm_length_m >= 4.5")
+    expect(page.locator("#runs tbody tr")).to_have_count(len(expected))
+    assert _shown_keys(page) == expected
     assert set(page.evaluate("tradespaceExplorer.filteredKeys()")) == expected
-    assert page.locator("#runs tbody tr").count() == len(expected) == 6
     page.click("#clear")
-    page.wait_for_timeout(200)
+    expect(page.locator("#runs tbody tr")).to_have_count(len(runs))
+    expect(page.locator("#filter")).to_have_value("")
+
+
+def _show_run(page, key):
+    """Click a run's row; returns once the explorer shows that run."""
+    page.click(f"#runs tbody tr[data-key='{key}']")
+    page.wait_for_function("k => tradespaceExplorer.state.selected === k", arg=key)
+    expect(page.locator("#run-title")).to_contain_text(key)
 
 
 def test_clicking_a_run_draws_its_trajectory(page, report):
     runs = report["runs"]
     row = runs[(runs.status == "ok") & (runs.n_arms == 6)].iloc[0]
-    page.click(f"#runs tbody tr[data-key='{row.key}']")
-    page.wait_for_timeout(300)
+    _show_run(page, row.key)
     nodes = report["traj"][report["traj"].key == row.key].sort_values("node")
     assert page.evaluate("tradespaceExplorer.state.trajectoryPoints") == len(nodes) == 21
     alt = page.evaluate("document.getElementById('trajectory').data[0].y")
@@ -230,18 +259,20 @@ def test_clicking_a_run_draws_its_trajectory(page, report):
     # the controls panel has one line per arm of this 6-arm design, plus α and σ
     names = page.evaluate("document.getElementById('controls').data.map(t => t.name)")
     assert names == [f"arm{j}" for j in range(1, 7)] + ["α", "σ"]
-    assert row.key in page.inner_text("#run-title")
-    # a failed run says why and draws nothing
+
+
+def test_clicking_a_failed_run_says_why_and_draws_nothing(page, report):
+    runs = report["runs"]
     failed = runs[runs.status == "failed"].iloc[0]
-    page.click(f"#runs tbody tr[data-key='{failed.key}']")
-    page.wait_for_timeout(200)
-    assert "infeasible by construction" in page.inner_text("#run-title")
+    _show_run(page, failed.key)
+    expect(page.locator("#run-title")).to_contain_text("infeasible by construction")
     assert page.evaluate("tradespaceExplorer.state.trajectoryPoints") == 0
+    assert page.evaluate("document.getElementById('trajectory').data.length") == 0
 
 
 def test_sorting_by_a_column(page, report):
     page.click("#runs thead th[data-col='dv_total_mps']")
-    page.wait_for_timeout(200)
+    page.wait_for_function("tradespaceExplorer.state.sortCol === 'dv_total_mps'")
     keys = page.eval_on_selector_all("#runs tbody tr", "rs => rs.map(r => r.dataset.key)")
     runs = report["runs"].set_index("key")
     dv = [runs.dv_total_mps[k] for k in keys]
@@ -255,11 +286,14 @@ def test_index_html_loads_without_errors(report, browser):
     errors = []
     pg.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
     pg.on("pageerror", lambda e: errors.append(str(e)))
-    pg.goto((report["out"] / "index.html").as_uri())
-    pg.wait_for_load_state("load")
-    assert errors == []
-    assert pg.locator("img").count() >= 1
-    assert pg.locator("a[href='explorer.html']").count() == 1
+    try:
+        pg.goto((report["out"] / "index.html").as_uri())
+        pg.wait_for_load_state("load")
+        assert errors == []
+        assert pg.locator("img").count() >= 1
+        assert pg.locator("a[href='explorer.html']").count() == 1
+    finally:
+        pg.close()
 
 
 def test_store_rows_equal_the_study(report):
