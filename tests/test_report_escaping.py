@@ -36,6 +36,8 @@ PAYLOADS = {
 }
 #: Δi of the ok runs; the failed runs are at 10°, 20°, … one per payload.
 OK_DI = (4.0, 6.0)
+#: The solver status of the ok runs (a plugin solver's words: markup and an entity).
+OK_STATUS = "Solve_Succeeded <b>x</b> &amp; <i>y</i>"
 FAILED_DI = {10.0 * (i + 1): name for i, name in enumerate(PAYLOADS)}
 DESCRIPTION = " ".join(PAYLOADS.values())
 NAME = "escaping"
@@ -44,8 +46,9 @@ BAD_PROTOCOLS = ("javascript:", "data:", "vbscript:")
 
 def payload_solve(params, warm=None, *, cache=None):
     """The stand-in solver, failing the job at each Δi of :data:`FAILED_DI` with that
-    payload as its message."""
+    payload as its message; the others succeed with :data:`OK_STATUS`."""
     out = closed_form_solve(params, warm, cache=cache)
+    out.run["solver_status"] = OK_STATUS
     name = FAILED_DI.get(params["delta_i_target_deg"])
     if name is not None:
         out.run.update({k: math.nan for k in RESULT_FIELDS if k in out.run})
@@ -84,7 +87,7 @@ class Visit:
     """A page opened in its own tab, with every dialog it opened recorded."""
 
     def __init__(self, browser, path):
-        self.page = browser.new_page()
+        self.page = browser.new_page(viewport={"width": 1400, "height": 1600})
         self.dialogs = []
         self.errors = []
         self.page.on("dialog", lambda d: (self.dialogs.append(d.message), d.dismiss()))
@@ -162,6 +165,23 @@ def test_explorer_starts_and_shows_the_payloads_as_text(reports, visit):
     for name, text in PAYLOADS.items():
         assert text in cells, name
     assert v.errors == []
+
+
+def test_explorer_hover_label_shows_the_solver_status_as_text(reports, visit):
+    """The scatter's hover label of an ok run (Plotly reads <b>, <i>, &amp; in it)."""
+    v = visit(reports / "report" / "explorer.html")
+    v.page.wait_for_function("window.tradespaceExplorer && tradespaceExplorer.state.ready",
+                             timeout=20_000)
+    x, y = v.page.evaluate("""() => {
+        const g = document.getElementById('scatter'), L = g._fullLayout;
+        const t = g.data.find(d => d.x.length), r = g.getBoundingClientRect();
+        return [r.left + L._size.l + L.xaxis.l2p(t.x[0]),
+                r.top + L._size.t + L.yaxis.l2p(t.y[0])]; }""")
+    v.page.mouse.move(x - 4, y - 4)
+    v.page.mouse.move(x, y, steps=4)
+    label = v.page.locator("#scatter .hoverlayer .hovertext")
+    label.wait_for()
+    assert f"solver_status = {OK_STATUS}" in label.text_content()
 
 
 # ---------------------------------------------------------------- compare

@@ -104,9 +104,13 @@
   sx.value = (firstParam || dims[0] || {}).column || "";
   sy.value = R.dv_total_mps ? "dv_total_mps" : (dims[1] || dims[0] || {}).column || "";
   const scDiv = document.getElementById("scatter");
+  // Plotly reads tags (<b>, <br>, <a>, ...) and entities in hover text: every value is
+  // escaped, so a solver's words are shown as written
+  const hoverEscape = (v) => String(v).replace(/&/g, "&amp;").replace(/</g, "&lt;")
+    .replace(/>/g, "&gt;");
   function hoverText(i) {
-    return "<b>" + R.key[i] + "</b><br>" + COLS.filter((c) => c !== "key" && c !== "message")
-      .map((c) => c + " = " + fmt(R[c][i])).join("<br>");
+    return "<b>" + hoverEscape(R.key[i]) + "</b><br>" + COLS.filter((c) => c !== "key" &&
+      c !== "message").map((c) => hoverEscape(c + " = " + fmt(R[c][i]))).join("<br>");
   }
   function drawScatter() {
     const dx = dimByCol[sx.value], dy = dimByCol[sy.value];
