@@ -129,6 +129,7 @@ def visit(browser):
 
 
 def assert_no_script_ran(v: Visit, title: str):
+    """The page kept its title, opened no dialog and holds no link that runs script."""
     assert v.page.title() == title
     assert v.dialogs == []
     assert v.bad_links() == []
