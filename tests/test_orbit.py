@@ -181,10 +181,27 @@ def test_interface_dv_hand_values():
     assert res.dv_total == pytest.approx(vp - vc + ref_f, rel=1e-10)
 
 
-def test_dv_squared_is_square_of_dv():
-    r, v = orbit.state_to_eci((R_IF, 0.1, 0.2, 7300.0, -0.03, 0.4), 0.0, EARTH)
-    assert orbit.dv_to_circular_squared(r, v) == pytest.approx(orbit.dv_to_circular(r, v) ** 2,
-                                                               rel=1e-12)
+def _dv_to_circular_numpy(r, v, mu=MU) -> float:
+    """Independent |v − V_c ĉ|: V_c = √(μ/|r|), ĉ the unit of h × r (h = r × v), the
+    prograde circular direction in the plane of (r, v); numpy only."""
+    r, v = np.asarray(r, float), np.asarray(v, float)
+    c = np.cross(np.cross(r, v), r)
+    return float(np.linalg.norm(v - math.sqrt(mu / np.linalg.norm(r)) * c / np.linalg.norm(c)))
+
+
+@pytest.mark.parametrize("incl, raan", [(0.0, 0.0), (51.6 * DEG, 20 * DEG), (97 * DEG, -30 * DEG)])
+def test_dv_to_circular_by_hand(incl, raan):
+    """At r = r_IF on the x axis with v = (−150, 7700, 0) m/s: h is along +z, so the
+    circular direction is +y and V_c = √(3.986e14 / 6 508 137 m) = 7826.008 m/s; the burn
+    is (150, 7826.008 − 7700) = (150, 126.008) m/s, |ΔV|² = 22 500 + 15 878.09 =
+    38 378.09 m²/s², |ΔV| = 195.903 m/s; the same in any plane (the state rotated)."""
+    rot = _rotation(incl, raan)
+    r, v = rot @ np.array([R_IF, 0.0, 0.0]), rot @ np.array([-150.0, 7700.0, 0.0])
+    assert math.sqrt(MU / R_IF) == pytest.approx(7826.008, abs=1e-3)
+    assert orbit.dv_to_circular_squared(tuple(r), tuple(v)) == pytest.approx(38378.09,
+                                                                             abs=1e-2)
+    assert orbit.dv_to_circular(tuple(r), tuple(v)) == pytest.approx(195.9033, abs=1e-4)
+    assert _dv_to_circular_numpy(r, v) == pytest.approx(195.9033, abs=1e-4)
 
 
 # --- plane change ----------------------------------------------------------------------
@@ -276,8 +293,8 @@ def test_mission_dv_matches_numerical_coast_to_parking_radius():
     assert m.feasible and m.dv_exit_raise == 0.0
     rb, vb = _coast_to_radius(np.array(r0), np.array(v0), R_P, -1.0)
     ra, va = _coast_to_radius(np.array(rf), np.array(vf), R_P, +1.0)
-    ref_d = orbit.dv_to_circular(tuple(rb), tuple(vb), EARTH)
-    ref_c = orbit.dv_to_circular(tuple(ra), tuple(va), EARTH)
+    ref_d = _dv_to_circular_numpy(rb, vb)
+    ref_c = _dv_to_circular_numpy(ra, va)
     # integrator tolerance 1e-12 over ~1000 s: ~1e-5 m/s on the crossing velocity
     assert m.dv_deorbit == pytest.approx(ref_d, abs=1e-4)
     assert m.dv_circularize == pytest.approx(ref_c, abs=1e-4)
@@ -441,7 +458,7 @@ def test_mission_dv_eci_hohmann_in_any_plane(incl, raan):
     assert m.dv_deorbit == pytest.approx(hohmann_b, rel=1e-9)
     assert m.dv_circularize == pytest.approx(hohmann_b, rel=1e-6)
     assert m.dv_exit_raise == pytest.approx(0.0, abs=1e-6)
-    assert m.dv_total == pytest.approx(m.dv_deorbit + m.dv_exit_raise + m.dv_circularize)
+    assert m.dv_total == pytest.approx(2 * hohmann_b, rel=1e-6)
 
 
 def test_mission_dv_eci_raise_burn_in_an_inclined_plane():
@@ -461,4 +478,10 @@ def test_mission_dv_eci_raise_burn_in_an_inclined_plane():
     assert m.dv_exit_raise == pytest.approx(vc * (math.sqrt(2 * R_P / s) - 1), rel=1e-9)
     assert m.dv_circularize == pytest.approx(
         math.sqrt(MU / R_P) * (1 - math.sqrt(2 * R_IF / s)), rel=1e-9)
-    assert m.dv_deorbit == pytest.approx(m.dv_circularize, rel=1e-9)
+    # the entry is the periapsis of that same Hohmann ellipse: the de-orbit burn is its
+    # second burn again, taken at r_p off the circular parking orbit
+    assert m.dv_deorbit == pytest.approx(
+        math.sqrt(MU / R_P) * (1 - math.sqrt(2 * R_IF / s)), rel=1e-9)
+    assert m.dv_total == pytest.approx(
+        vc * (math.sqrt(2 * R_P / s) - 1) + 2 * math.sqrt(MU / R_P) * (1 - math.sqrt(2 * R_IF / s)),
+        rel=1e-9)

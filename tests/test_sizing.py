@@ -49,12 +49,25 @@ def test_fabric_area_is_the_panels_of_the_aero_model_at_full_extent():
     assert Z.fabric_area_m2(L, N) == pytest.approx(area, rel=1e-12)
 
 
-def test_mass_sum_closes_exactly():
-    m = Z.size_vehicle(PAYLOAD, N, L, RN, Q)
-    assert m.entry_mass_kg == PAYLOAD + m.arms + m.fabric + m.nose_tps + m.actuators
+@pytest.mark.closed_form
+def test_another_design_by_hand_and_its_exact_closure():
+    """N = 6, L = 3.5 m, r_n = 0.3 m, Q = 35 kJ/cm², an 800 kg payload, by hand:
+    arms 6 · 2.0 kg/m · 3.5 m = 42 kg; the angle θ between neighbouring arms at 70°:
+    cos θ = cos²70° + sin²70° cos 60° = 0.116978 + 0.883022 · 0.5 = 0.558489, sin θ =
+    0.829512, so the fabric is 6 · ½ · 3.5² · 0.829512 · 1.0 kg/m² = 30.4846 kg; the nose
+    σ = 5 + 2 · (35 · 1e7 J/m²) / (50e6 J/kg) = 19 kg/m² over 2π · 0.3² = 0.565487 m²:
+    10.7442 kg; actuators 6 · 3 = 18 kg; entry 800 + 42 + 30.4846 + 10.7442 + 18 =
+    901.2288 kg. The stored columns add up to the stored entry mass exactly."""
+    m = Z.size_vehicle(800.0, 6, 3.5, 0.3, 35.0)
+    assert m.arms == pytest.approx(42.0, rel=1e-12)
+    assert m.fabric == pytest.approx(30.4846, abs=1e-4)
+    assert m.nose_tps == pytest.approx(19.0 * 2 * math.pi * 0.09, rel=1e-12)
+    assert m.nose_tps == pytest.approx(10.7442, abs=1e-4)
+    assert m.actuators == 18.0
+    assert m.entry_mass_kg == pytest.approx(901.2288, abs=1e-4)
     c = m.columns()
-    assert c["entry_mass_kg"] == _sum(PAYLOAD, c)
-    assert c["payload_fraction"] == PAYLOAD / c["entry_mass_kg"]
+    assert c["entry_mass_kg"] == _sum(800.0, c)
+    assert c["payload_fraction"] == pytest.approx(800.0 / 901.2288, rel=1e-6)
 
 
 def test_entry_mass_rises_with_arm_length_and_arm_count():
@@ -97,11 +110,17 @@ def test_sized_run_is_consistent_with_its_heat_load():
     assert sol.success, sol.message
     run = solution_result(sol).run
     q = run["heat_load_kj_cm2"]
-    # the nose was sized for this run's own heat load, and the sum closes exactly
-    assert run["mass_nose_tps_kg"] == Z.nose_tps_mass_kg(RN, q)
+    # the nose was sized for this run's own heat load, σ = 5 + 2 Q / (50 MJ/kg) over the
+    # cap 2π r_n²; the heat-load-free components are the reference design's (by hand in
+    # test_component_masses_by_hand), and the sum closes exactly
+    assert run["mass_nose_tps_kg"] == pytest.approx(
+        (5.0 + 2.0 * q * 1e7 / 50e6) * 2 * math.pi * RN**2, rel=1e-12)
+    assert run["mass_arms_kg"] == pytest.approx(72.32, rel=1e-12)
+    assert run["mass_fabric_kg"] == pytest.approx(54.843, abs=1e-3)
+    assert run["mass_actuators_kg"] == 24.0
     assert run["entry_mass_kg"] == _sum(PAYLOAD, run)
-    # the trajectory was flown with that mass, to the fixed point's tolerance
-    assert abs(sol.vehicle.mass_kg - run["entry_mass_kg"]) <= Z.MASS_TOL * run["entry_mass_kg"]
+    # the trajectory was flown with that mass, to the fixed point's tolerance (0.1 %)
+    assert abs(sol.vehicle.mass_kg - run["entry_mass_kg"]) <= 1e-3 * run["entry_mass_kg"]
     assert run["sizing_iterations"] >= 2
     # the fixed model stores the given mass as the entry mass
     fixed = JobConfig.from_params(job_params({"delta_i_target_deg": 10.0, "n_intervals": 30}))
