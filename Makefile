@@ -7,7 +7,7 @@ JOBS ?= 2
 REPORTS ?= reports
 REPORT := $(BIN)/tradespace report
 
-.PHONY: install browser test test-slow lint paper figures sensitivity trade limits morphing design bench validate clean
+.PHONY: install browser test test-slow lint paper figures sensitivity trade limits morphing design bench mutation validate clean
 
 install: $(BIN)/tradespace
 
@@ -99,6 +99,13 @@ design: install
 bench: install
 	$(BIN)/python benchmarks/bench_ocp.py
 	$(BIN)/python benchmarks/bench_pipeline.py
+
+# Mutation testing: realistic one-line bugs applied one at a time to a temporary copy of
+# the repository, each against the tests that cover it; prints killed/survived per bug
+# and the kill rate (CPU-heavy: ~20 min on 2 cores). E.g. MUTATION_ARGS="--list" or
+# MUTATION_ARGS="--only aero-normal-y-sign".
+mutation: install
+	nice -n 10 $(BIN)/python benchmarks/mutation.py $(MUTATION_ARGS)
 
 clean:
 	rm -rf build *.egg-info .pytest_cache
