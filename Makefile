@@ -102,7 +102,7 @@ bench: install
 
 # Mutation testing: realistic one-line bugs applied one at a time to a temporary copy of
 # the repository, each against the tests that cover it; prints killed/survived per bug
-# and the kill rate (CPU-heavy: ~20 min on 2 cores). E.g. MUTATION_ARGS="--list" or
+# and the kill rate (CPU-heavy: ~7 min on 2 cores). E.g. MUTATION_ARGS="--list" or
 # MUTATION_ARGS="--only aero-normal-y-sign".
 mutation: install
 	nice -n 10 $(BIN)/python benchmarks/mutation.py $(MUTATION_ARGS)
