@@ -7,7 +7,7 @@ JOBS ?= 2
 REPORTS ?= reports
 REPORT := $(BIN)/tradespace report
 
-.PHONY: install browser test lint paper figures sensitivity trade limits morphing design bench validate clean
+.PHONY: install browser test lint paper figures sensitivity trade limits morphing design bench mutation validate clean
 
 # A C compiler for the compiled derivatives (the one tradespace.ocp.codegen.compiler picks:
 # TRADESPACE_CC, else cc, else gcc): without one the package runs interpreted (slower) and
@@ -110,6 +110,13 @@ design: install
 bench: install
 	$(BIN)/python benchmarks/bench_ocp.py
 	$(BIN)/python benchmarks/bench_pipeline.py
+
+# Mutation testing: realistic one-line bugs applied one at a time to a temporary copy of
+# the repository, each against the tests that cover it; prints killed/survived per bug
+# and the kill rate (CPU-heavy: ~7 min on 2 cores). E.g. MUTATION_ARGS="--list" or
+# MUTATION_ARGS="--only aero-normal-y-sign".
+mutation: install
+	nice -n 10 $(BIN)/python benchmarks/mutation.py $(MUTATION_ARGS)
 
 clean:
 	rm -rf build *.egg-info .pytest_cache
