@@ -481,6 +481,78 @@ def test_csv_paths(solved, tmp_path):
     assert invoke("query", f, "--store", store, "--csv", tmp_path / "x.csv").exit_code == 0
 
 
+def _query_csv(f, store, csv, *more):
+    return invoke("query", f, "--store", store, "--csv", csv, *more)
+
+
+def test_csv_never_overwrites_without_force(solved, tmp_path):
+    """An existing file, or a symlink to one elsewhere, is left untouched unless
+    --force is given; with it, the file (or the link itself) is replaced."""
+    f, store, _ = solved
+    old = tmp_path / "old.csv"
+    old.write_text("precious\n")
+    one_line_error(_query_csv(f, store, old), 2, str(old), "exists", "--force")
+    assert old.read_text() == "precious\n"
+    outside = tmp_path / "outside.txt"
+    outside.write_text("outside\n")
+    link = tmp_path / "link.csv"
+    link.symlink_to(outside)
+    one_line_error(_query_csv(f, store, link), 2, str(link), "--force")
+    assert outside.read_text() == "outside\n" and link.is_symlink()
+    assert _query_csv(f, store, old, "--force").exit_code == 0
+    assert len(pd.read_csv(old)) == 6
+    assert _query_csv(f, store, link, "--force").exit_code == 0
+    assert outside.read_text() == "outside\n" and not link.is_symlink()
+    assert len(pd.read_csv(link)) == 6
+
+
+def test_csv_never_the_study_file_or_the_store(solved, tmp_path):
+    """The study file and any file inside the store are refused even with --force (a
+    CSV inside the store would be a foreign file there)."""
+    f, store, _ = solved
+    text = f.read_text()
+    for target in (f, store / "mini" / "runs" / "x.csv", store / "x.csv"):
+        one_line_error(_query_csv(f, store, target, "--force"), 2, str(target))
+        assert not (target.exists() and target != f)
+    link = tmp_path / "to_study.csv"
+    link.symlink_to(f)
+    one_line_error(_query_csv(f, store, link, "--force"), 2, str(link), "study file")
+    assert f.read_text() == text
+    assert invoke("status", f, "--store", store).exit_code == 0
+
+
+def test_csv_name_too_long(solved, tmp_path):
+    f, store, _ = solved
+    one_line_error(_query_csv(f, store, tmp_path / ("x" * 300 + ".csv")), 2,
+                   "file name too long")
+
+
+def test_csv_written_atomically_on_a_full_disk(solved, tmp_path):
+    """A write that fails midway (here the file-size limit of the process, a real
+    EFBIG from the kernel) leaves the old file intact and no partial file, and ends in
+    one line and exit 3."""
+    import resource
+    import signal as sig
+
+    f, store, _ = solved
+    old = tmp_path / "old.csv"
+    old.write_text("precious\n")
+
+    def small_files():
+        sig.signal(sig.SIGXFSZ, sig.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (200, 200))
+
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(TESTS), str(ROOT)]))
+    p = subprocess.run([sys.executable, "-m", "tradespace.cli", "query", str(f), "--store",
+                        str(store), "--csv", str(old), "--force"], env=env,
+                       capture_output=True, text=True, timeout=120, preexec_fn=small_files)
+    assert p.returncode == 3, p.stderr
+    assert "Traceback" not in p.stderr and p.stderr.count("\n") == 1, p.stderr
+    assert str(old) in p.stderr and "File too large" in p.stderr
+    assert old.read_text() == "precious\n"
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["old.csv"]
+
+
 # ---------------------------------------------------------------- study files
 
 BASE = 'name = "s"\n[solver]\nn_intervals = 10\n'

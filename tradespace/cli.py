@@ -19,11 +19,14 @@ from __future__ import annotations
 
 import contextlib
 import enum
+import errno
 import importlib
 import importlib.util
 import inspect
 import json
+import os
 import signal
+import stat
 import sys
 from pathlib import Path
 
@@ -461,7 +464,12 @@ COLUMNS_OPT = typer.Option(
     None, "--columns", "-c",
     help="Columns to show, comma-separated or repeated; 'all' for every column "
          "(default: key, status, the grid axes and the main results; CSV: all).")
-CSV_OPT = typer.Option(None, "--csv", metavar="FILE", help="Write the rows to a CSV file.")
+CSV_OPT = typer.Option(
+    None, "--csv", metavar="FILE",
+    help="Write the rows to a CSV file, atomically (a failed write leaves no partial "
+         "file and an old file intact). An existing file is replaced only with --force; "
+         "the study file and files inside the store never are.")
+FORCE_OPT = typer.Option(False, "--force", help="With --csv: replace an existing file.")
 
 def _plain(v):
     """A JSON-ready value: timestamps as ISO text, numpy scalars as Python, NaN as null."""
@@ -508,6 +516,7 @@ def query_cmd(
     limit: int | None = typer.Option(
         None, "--limit", "-n", min=0, help="At most this many rows (terminal default 50)."),
     csv: Path | None = CSV_OPT,
+    force: bool = FORCE_OPT,
     all_rows: bool = typer.Option(
         False, "--all", help="Include stored rows whose keys are not in the study's grid."),
     max_jobs: int | None = MAX_JOBS_OPT,
@@ -515,8 +524,9 @@ def query_cmd(
     """Query a study's runs (DuckDB SQL filters); print them or write CSV."""
     from .store import query_runs
 
+    existed = False
     if csv is not None:
-        _check_csv_path(csv)
+        existed = _check_csv_path(csv, force=force, study_file=study_file, store=store)
     _refuse_old_names(where=where, sort=sort, columns=columns)
     with _errors():
         study = _load(study_file, max_jobs, store)
@@ -526,24 +536,89 @@ def query_cmd(
                         keys=None if all_rows else grid, order_by=sort, limit=limit,
                         grid_order=grid)
     if csv is not None:
-        try:
-            df.to_csv(csv, index=False)
-        except OSError as exc:
-            _fail(f"--csv {csv}: cannot write: {exc.strerror or exc}", EXIT_INPUT)
+        _write_csv(df, csv, existed)
         typer.echo(f"wrote {len(df)} rows to {csv}")
         return
     _print_rows(df, 50 if limit is None else limit)
 
 
-def _check_csv_path(csv: Path) -> None:
-    """Exit with an input error unless ``csv`` can be a new file in an existing
-    directory."""
+def _check_csv_path(csv: Path, *, force: bool, study_file: Path, store: Path) -> bool:
+    """Exit with an input error unless ``--csv`` may write ``csv``: a new file in an
+    existing directory or, with ``force``, an existing regular file (a symlink is
+    replaced itself, never what it points to). The study file and anything inside the
+    store are refused even with ``force``. Returns whether ``csv`` exists."""
+    try:
+        problem, exists = _csv_problem(csv, force, study_file, store)
+    except OSError as exc:
+        problem, exists = _os_problem(exc), False
+    if problem:
+        _fail(f"--csv {csv}: {problem}", EXIT_INPUT)
+    return exists
+
+
+#: OS errors that say a path the user gave is wrong (bad input, not a fault).
+_BAD_PATH = (errno.ENAMETOOLONG, errno.ENOTDIR, errno.EISDIR)
+
+
+def _os_problem(exc: OSError) -> str:
+    """What is wrong with a path the user gave, from the OS error it raised."""
+    if exc.errno == errno.ENAMETOOLONG:
+        return "file name too long; give a shorter name"
+    if exc.errno == errno.ENOTDIR:
+        return "a part of the path is not a directory"
+    return f"cannot be used: {exc.strerror or exc}"
+
+
+def _csv_problem(csv: Path, force: bool, study_file: Path,
+                 store: Path) -> tuple[str | None, bool]:
+    """Why ``csv`` may not be written (None: it may), and whether it exists. Raises
+    OSError for a path the OS refuses (e.g. a name too long)."""
     parent = csv.parent if str(csv.parent) else Path(".")
-    if csv.is_dir():
-        _fail(f"--csv {csv}: is a directory; give a file name", EXIT_INPUT)
     if not parent.is_dir():
-        _fail(f"--csv {csv}: directory {parent} does not exist; create it or give "
-              "another path", EXIT_INPUT)
+        return (f"directory {parent} does not exist; create it or give another path",
+                False)
+    here = Path(os.path.realpath(parent)) / csv.name     # the path itself (a link: the link)
+    try:
+        st = os.lstat(csv)
+    except FileNotFoundError:
+        st = None
+    target = Path(os.path.realpath(csv))                  # what it points to
+    root = Path(os.path.realpath(store))
+    if any(p.is_relative_to(root) for p in (here, target)):
+        return f"is inside the store {store}; write the CSV elsewhere", st is not None
+    if study_file.exists() and any(p == Path(os.path.realpath(study_file))
+                                   for p in (here, target)):
+        return "is the study file; give another path", True
+    if st is None:
+        return None, False
+    if stat.S_ISDIR(st.st_mode) or target.is_dir():
+        return "is a directory; give a file name", True
+    if stat.S_ISLNK(st.st_mode) and target.exists():
+        st = os.stat(target)
+    if not (stat.S_ISREG(st.st_mode) or stat.S_ISLNK(st.st_mode)):
+        return "exists and is not a regular file; give another path", True
+    if not force:
+        return "exists; give --force to replace it, or another path", True
+    return None, True
+
+
+def _write_csv(df, csv: Path, existed: bool) -> None:
+    """Write ``df`` to ``csv`` atomically (a temporary file beside it, then a rename):
+    on failure one line, exit 3 (2 for a name the OS refuses), and no partial file."""
+    from .store import StoreError
+    from .store.files import atomic_file
+
+    parent = csv.parent if str(csv.parent) else Path(".")
+    try:
+        with atomic_file(parent, csv.name, durable=True) as fh:
+            df.to_csv(fh, index=False)
+    except StoreError as exc:
+        cause = exc.__cause__ or exc.__context__
+        what = cause.strerror if isinstance(cause, OSError) and cause.strerror else exc
+        kept = "the old file is unchanged" if existed else "nothing was written"
+        code = EXIT_INPUT if isinstance(cause, OSError) and cause.errno in _BAD_PATH \
+            else EXIT_STORE
+        _fail(f"--csv {csv}: cannot write: {what} ({kept})", code)
 
 
 def _query_columns(study, columns: list[str] | None, *, default: bool) -> list[str]:
