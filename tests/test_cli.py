@@ -224,7 +224,8 @@ def test_kill_and_resume_for_real(tmp_path):
                     name="killme").resolve()
     f.write_text(f.read_text().replace("max_wall_s = 5", "max_wall_s = 600"))
     store = tmp_path / "store"
-    args = ("run", f, "--store", store, "--jobs", "2", "--solver", GATED, "--no-progress")
+    args = ("run", f, "--store", store, "--jobs", "2", "--oversubscribe", "--solver", GATED,
+            "--no-progress")
 
     env = _gated(tmp_path, "1", 6)
     proc = _cli(*args, extra_env=env)
@@ -272,7 +273,8 @@ def test_sigterm_stops_the_sweep_like_ctrl_c(tmp_path):
                     name="term").resolve()
     f.write_text(f.read_text().replace("max_wall_s = 5", "max_wall_s = 600"))
     store = tmp_path / "store"
-    args = ("run", f, "--store", store, "--jobs", "2", "--solver", GATED, "--no-progress")
+    args = ("run", f, "--store", store, "--jobs", "2", "--oversubscribe", "--solver", GATED,
+            "--no-progress")
     env = _gated(tmp_path, "t", 3)
     proc = _cli(*args, extra_env=env)
     _wait_until_held(store, "term", 3, Path(env["TRADESPACE_TEST_DIR"]), proc)
@@ -291,7 +293,8 @@ def test_sigterm_stops_the_sweep_like_ctrl_c(tmp_path):
 def test_subprocess_end_to_end_local_pool(tmp_path):
     f = write_study(tmp_path, "delta_i_target_deg = [3, 6, 9, 12]\nnose_radius_m = [0.3, 0.5]")
     store = tmp_path / "store"
-    proc = _cli("run", f, "--store", store, "--jobs", "2", "--solver", CLOSED_FORM)
+    proc = _cli("run", f, "--store", store, "--jobs", "2", "--oversubscribe", "--solver",
+                CLOSED_FORM)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err
     assert "8 jobs (8 ok, 0 failed" in out and "on 2 local worker(s)" in out
@@ -410,3 +413,23 @@ def test_run_retry_failed_through_the_cli(tmp_path, monkeypatch):
     assert sorted(hist.delta_i_target_deg) == [2.0, 3.0] and (hist.status == "failed").all()
     st = json.loads(invoke("status", f, "--store", store, "--json").output)
     assert (st["ok"], st["failed"], st["pending"]) == (4, 0, 0)
+
+
+def test_jobs_capped_at_the_cores(tmp_path):
+    """`--jobs` above the machine's cores starts one worker per core, with a one-line
+    note; --oversubscribe starts as many as asked (never more than pending jobs)."""
+    cores = len(os.sched_getaffinity(0))
+    values = ", ".join(str(i) for i in range(1, cores + 4))
+    f = write_study(tmp_path, f"delta_i_target_deg = [{values}]")
+    run = ("run", f, "--solver", CLOSED_FORM, "--no-progress")
+    res = invoke(*run, "--store", tmp_path / "a", "--jobs", "10000")
+    assert res.exit_code == 0, res.output
+    assert f"on {cores} local worker(s)" in res.stdout
+    (note,) = res.stderr.splitlines()
+    assert "--jobs 10000" in note and f"{cores} cores" in note and "--oversubscribe" in note
+    res = invoke(*run, "--store", tmp_path / "b", "--jobs", str(cores + 1),
+                 "--oversubscribe")
+    assert res.exit_code == 0, res.output
+    assert f"on {cores + 1} local worker(s)" in res.stdout and res.stderr == ""
+    res = invoke(*run, "--store", tmp_path / "c", "--jobs", "10000", "--dry-run")
+    assert res.exit_code == 0 and f"{cores} cores" in res.stderr

@@ -247,7 +247,7 @@ def test_local_pool_records_failures_and_finishes_the_rest(tmp_path):
     row with its reason; the others finish; each worker reuses its solver cache."""
     s = study(CHAIN, solver="max_wall_s = 0.5\n")
     summary = run_study(s, tmp_path, executor="local", n_workers=2, solver=faulty_solve,
-                        kill_margin_s=0.5)
+                        kill_margin_s=0.5, executor_options={"oversubscribe": True})
     runs = pd.read_parquet(tmp_path / "t" / "runs").set_index("delta_i_target_deg")
     assert len(runs) == 10 and runs.key.is_unique
     assert (summary.ok, summary.failed) == (6, 4)
@@ -377,7 +377,8 @@ def test_unloadable_solver_stops_the_run(tmp_path):
 def test_local_executor_interface():
     """submit / capacity / wait, as a Dask executor will offer them."""
     s = study("delta_i_target_deg = [1, 2, 3]\n")
-    with LocalExecutor("tradespace.pipeline.standin:closed_form_solve", n_workers=2) as exe:
+    with LocalExecutor("tradespace.pipeline.standin:closed_form_solve", n_workers=2,
+                       oversubscribe=True) as exe:
         assert exe.capacity() == 2
         for i, j in enumerate(s.jobs[:2]):
             exe.submit(Task(i, j.key, j.params))
@@ -391,6 +392,17 @@ def test_local_executor_interface():
     for o in outs:
         host, pid = o.worker.rsplit(":", 1)
         assert host and int(pid) > 0 and not o.worker.endswith(me)
+
+
+def test_local_executor_at_most_one_worker_per_core():
+    """However many workers are asked for, the pool starts at most one per core,
+    unless oversubscribing is asked for too (nothing is started here)."""
+    cores = len(os.sched_getaffinity(0))
+    solver = "tradespace.pipeline.standin:closed_form_solve"
+    assert LocalExecutor(solver, n_workers=10_000).n_workers == cores
+    assert LocalExecutor(solver).n_workers == cores
+    assert LocalExecutor(solver, n_workers=cores + 3, oversubscribe=True).n_workers \
+        == cores + 3
 
 
 def test_plan_text(tmp_path):

@@ -272,7 +272,11 @@ def _finish_run(summary, allow_failures: bool, retry_hint: str) -> None:
 RUN_JOBS_OPT = typer.Option(
     None, "--jobs", "-j", min=1,
     help="Worker processes of the local executor or of the Dask LocalCluster "
-         "(default: all cores); with --scheduler, at most this many jobs at once.")
+         "(default: all cores; more than the cores only with --oversubscribe, else "
+         "clamped to them with a note); with --scheduler, at most this many jobs at once.")
+OVERSUBSCRIBE_OPT = typer.Option(
+    False, "--oversubscribe",
+    help="Start as many workers as --jobs asks even beyond the cores of this machine.")
 SCHEDULER_OPT = typer.Option(
     None, "--scheduler", metavar="tcp://HOST:PORT",
     help="With --executor dask: the address of a running Dask scheduler to use "
@@ -292,6 +296,7 @@ def run_cmd(
     study_file: Path = STUDY_ARG,
     store: Path = STORE_OPT,
     jobs: int | None = RUN_JOBS_OPT,
+    oversubscribe: bool = OVERSUBSCRIBE_OPT,
     executor: ExecutorName = EXECUTOR_OPT,
     scheduler: str | None = SCHEDULER_OPT,
     queue_ahead: int | None = QUEUE_AHEAD_OPT,
@@ -321,6 +326,8 @@ def run_cmd(
         _fail("--scheduler needs --executor dask", 2)
     if queue_ahead is not None and executor.value != "dask":
         _fail("--queue-ahead needs --executor dask", 2)
+    if scheduler is None:
+        jobs = _local_workers(jobs, oversubscribe)
     with _errors():
         study = _load(study_file, max_jobs, store)
         if dry_run:
@@ -328,6 +335,8 @@ def run_cmd(
             typer.echo(plan_text(study, store, retry_failed=retry_failed, n_workers=jobs))
             return
         exe, options = _run_executor(executor.value, scheduler, queue_ahead, solver, jobs)
+        if oversubscribe:
+            options["oversubscribe"] = True
         with _sigterm_interrupts():
             summary = run_study(study, store, executor=exe, n_workers=jobs,
                                 retry_failed=retry_failed, solver=solver,
@@ -335,6 +344,20 @@ def run_cmd(
                                 kill_margin_s=kill_margin, executor_options=options)
     _finish_run(summary, allow_failures,
                 "--retry-failed re-runs them, --allow-failures exits 0")
+
+
+def _local_workers(jobs: int | None, oversubscribe: bool) -> int | None:
+    """``--jobs`` for workers on this machine: clamped to its cores, with a one-line
+    note on stderr, unless ``--oversubscribe``."""
+    from .pipeline.executors.local import default_workers, worker_count
+
+    if jobs is None:
+        return None
+    n = worker_count(jobs, oversubscribe=oversubscribe)
+    if n < jobs:
+        typer.echo(f"note: --jobs {jobs} is more than the {default_workers()} cores of this "
+                   f"machine; starting {n} workers (--oversubscribe starts {jobs})", err=True)
+    return n
 
 
 def _run_executor(name: str, scheduler: str | None, queue_ahead: int | None,

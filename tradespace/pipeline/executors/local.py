@@ -107,6 +107,13 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
+def worker_count(requested: int | None, *, oversubscribe: bool = False) -> int:
+    """The worker processes to start for ``requested`` (None: one per core): at least
+    1 and at most the cores this process may use, unless ``oversubscribe``."""
+    n = max(1, int(requested or default_workers()))
+    return n if oversubscribe else min(n, default_workers())
+
+
 @dataclass
 class _Worker:
     proc: Any
@@ -129,7 +136,8 @@ def _exit_description(code: int | None) -> str:
 
 
 class LocalExecutor(Executor):
-    """A pool of ``n_workers`` spawned worker processes (default: all cores).
+    """A pool of ``n_workers`` spawned worker processes (default and at most: all
+    cores; more only with ``oversubscribe=True``).
 
     Each worker loads the solver once and keeps its solver cache across jobs. A task
     overrunning ``task.time_limit_s`` gets its worker killed (SIGKILL) and replaced; a
@@ -141,9 +149,9 @@ class LocalExecutor(Executor):
     startup_timeout_s = 120.0
 
     def __init__(self, solver: str | SolveFn | None = None, n_workers: int | None = None,
-                 **_ignored):
+                 *, oversubscribe: bool = False, **_ignored):
         self.solver = solver_spec(solver)
-        self.n_workers = max(1, int(n_workers or default_workers()))
+        self.n_workers = worker_count(n_workers, oversubscribe=oversubscribe)
         self._ctx = mp.get_context("spawn")
         self._workers: list[_Worker] = []
         self._out: list[Outcome] = []
