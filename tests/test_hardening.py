@@ -17,6 +17,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import duckdb
@@ -36,6 +37,7 @@ from tradespace.pipeline.status import plan_text, study_status
 from tradespace.store import QueryError, run_select, sandboxed_duckdb
 from tradespace.store import files as store_files
 from tradespace.store import writer as store_writer
+from tradespace.store.query import QUERY_TIMEOUT_S
 from tradespace.study import (
     DESIGN_DIM,
     TOP_LEVEL,
@@ -234,6 +236,77 @@ def test_legitimate_queries(solved):
     assert res.exit_code == 0 and "savings_pct" in res.output
     res = invoke("query", f, "--store", store, "--sort", "savngs_pct")
     one_line_error(res, 2, "did you mean 'savings_pct'")
+
+
+def test_query_time_limit(solved):
+    """A filter that would run for 10 minutes (100 s per row) ends at the time limit
+    with one line and exit 2."""
+    f, store, _ = solved
+    t0 = time.monotonic()
+    res = invoke("query", f, "--store", store, "--where", "sleep_ms(100000) IS NULL",
+                 "--timeout", "1")
+    one_line_error(res, 2, "time limit of 1 s", "--timeout")
+    assert time.monotonic() - t0 < 300
+    assert f"default {QUERY_TIMEOUT_S:g}" in invoke("query", "--help").output
+
+
+def test_query_memory_limit(solved, tmp_path):
+    """A filter building a 1.6 GB list on a 6-row table ends in one line and exit 2,
+    and the process never holds the list. The CLI runs under a 4 GB address-space
+    limit, so the test cannot exhaust the machine whatever the sandbox does."""
+    import resource
+    import threading
+
+    f, store, _ = solved
+
+    def at_most_4_gb():
+        resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))
+
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(TESTS), str(ROOT)]))
+    with open(tmp_path / "err", "w") as err:
+        proc = subprocess.Popen([sys.executable, "-m", "tradespace.cli", "query", str(f),
+                                 "--store", str(store), "--where",
+                                 "len(range(200000000)) > 0"], env=env,
+                                stdout=subprocess.DEVNULL, stderr=err,
+                                preexec_fn=at_most_4_gb)
+    watchdog = threading.Timer(300, proc.kill)   # a hang fails the test, not the session
+    watchdog.start()
+    _, status, usage = os.wait4(proc.pid, 0)
+    watchdog.cancel()
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    text = (tmp_path / "err").read_text()
+    assert proc.returncode == 2, text
+    assert "Traceback" not in text and text.count("\n") == 1, text
+    assert "memory limit of" in text, text
+    assert usage.ru_maxrss < 1 << 20, usage.ru_maxrss   # kB: less than 1 GB resident
+
+
+def test_ctrl_c_interrupts_a_running_query(solved):
+    """Ctrl-C during a long query stops it: exit 130 with one line, within seconds
+    rather than the 10 minutes the filter would sleep."""
+    import signal
+    import threading
+
+    f, store, _ = solved
+    stop = threading.Event()
+
+    def press_ctrl_c():
+        stop.wait(2.0)                     # the query is running by then
+        while not stop.is_set():
+            os.kill(os.getpid(), signal.SIGINT)
+            stop.wait(0.5)
+
+    helper = threading.Thread(target=press_ctrl_c)
+    helper.start()
+    t0 = time.monotonic()
+    try:
+        res = invoke("query", f, "--store", store, "--where", "sleep_ms(100000) IS NULL",
+                     "--timeout", "1000")
+    finally:
+        stop.set()
+        helper.join()
+    one_line_error(res, 130, "interrupted")
+    assert time.monotonic() - t0 < 300
 
 
 # ---------------------------------------------------------------- bounded, lazy grids
@@ -662,7 +735,7 @@ def test_version():
 
 def test_help_documents_exit_codes():
     out = invoke("--help").output
-    assert "Exit codes" in out and "3 store fault" in " ".join(out.split())
+    assert "Exit codes" in out and "3 store or file-system fault" in " ".join(out.split())
     assert "--allow-failures" in invoke("run", "--help").output
     assert "--max-jobs" in invoke("status", "--help").output
 

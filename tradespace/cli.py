@@ -129,9 +129,10 @@ class LazyGroup(TyperGroup):
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_STORE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 EXIT_CODES_HELP = (
     "Exit codes: 0 all done and ok; 1 some jobs failed (run: --allow-failures exits 0), "
-    "or a report has nothing to show; 2 bad input (study file, options, query); "
-    "3 store fault (missing or not a directory, unreadable or foreign file, permissions, "
-    "disk full); 130 interrupted (run again to resume).")
+    "or a report has nothing to show; 2 bad input (study file, options, a query refused "
+    "or over its time or memory limit, a --csv path); 3 store or file-system fault "
+    "(missing or not a directory, unreadable or foreign file, permissions, disk full); "
+    "130 interrupted (Ctrl-C, SIGTERM; run again to resume).")
 
 app = typer.Typer(
     name="tradespace",
@@ -200,7 +201,7 @@ def _fail(message: str, code: int = 1):
 @contextlib.contextmanager
 def _errors():
     """Turn library errors into a one-line message and an exit code (2: bad input,
-    3: store fault)."""
+    3: store fault, 130: Ctrl-C)."""
     from .pipeline.tasks import RunnerError
     from .store import QueryError, StoreError, io_error
     from .study import StudyError
@@ -217,6 +218,8 @@ def _errors():
         _fail(str(exc), EXIT_FAILED)
     except OSError as exc:   # anything the store did not name itself
         _fail(str(io_error(exc)), EXIT_STORE)
+    except KeyboardInterrupt:
+        _fail("interrupted", EXIT_INTERRUPTED)
 
 
 def _load(path: Path, max_jobs: int | None = None, store: Path | None = None):
@@ -542,9 +545,17 @@ def query_cmd(
     force: bool = FORCE_OPT,
     all_rows: bool = typer.Option(
         False, "--all", help="Include stored rows whose keys are not in the study's grid."),
+    timeout: float | None = typer.Option(
+        None, "--timeout", min=0.1, max=86400.0, metavar="SECONDS",
+        help="Stop the query after this many seconds (default 60; exit 2)."),
     max_jobs: int | None = MAX_JOBS_OPT,
 ):
-    """Query a study's runs (DuckDB SQL filters); print them or write CSV."""
+    """Query a study's runs (DuckDB SQL filters); print them or write CSV.
+
+    A query runs in a sandbox with limits: --timeout seconds and 1 GiB of memory beyond
+    three times the runs table; a query over a limit stops with one line and exit 2,
+    and Ctrl-C stops a running query (exit 130).
+    """
     from .store import query_runs
 
     existed = False
@@ -557,7 +568,7 @@ def query_cmd(
         grid = list(study.iter_keys())
         df = query_runs(_store(store), study.name, where=where, columns=cols or None,
                         keys=None if all_rows else grid, order_by=sort, limit=limit,
-                        grid_order=grid)
+                        grid_order=grid, **({} if timeout is None else {"timeout_s": timeout}))
     if csv is not None:
         _write_csv(df, csv, existed)
         typer.echo(f"wrote {len(df)} rows to {csv}")

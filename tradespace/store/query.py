@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import difflib
+import os
 import re
-from collections.abc import Iterable, Sequence
+import threading
+from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -18,7 +21,18 @@ from .store import Store
 # ---------------------------------------------------------------- queries and display
 
 class QueryError(StoreError):
-    """A bad column name or SQL filter."""
+    """A bad column name or SQL filter, or a query over its time or memory limit."""
+
+
+#: Wall-time limit of one query [s] (``tradespace query --timeout``).
+QUERY_TIMEOUT_S = 60.0
+#: Memory one query may take [bytes], beyond three times the size of the runs table
+#: (the table is copied into DuckDB, and a result may be as large).
+QUERY_MEMORY_BYTES = 1 << 30
+#: DuckDB threads of one query.
+QUERY_THREADS = 1
+#: Seconds a query has to stop once interrupted (at its time limit or by Ctrl-C).
+_STOP_GRACE_S = 10.0
 
 
 #: Keywords refused in ``--where``: a filter is an expression over the runs columns, not
@@ -83,10 +97,17 @@ def parse_sort(order_by: str, names: Sequence[str]) -> str:
     return ", ".join(items)
 
 
+def query_memory(tables: dict[str, pa.Table]) -> int:
+    """The memory a query over ``tables`` may take [bytes]: :data:`QUERY_MEMORY_BYTES`
+    beyond three times their size."""
+    return QUERY_MEMORY_BYTES + 3 * sum(t.nbytes for t in tables.values())
+
+
 def sandboxed_duckdb(tables: dict[str, pa.Table]):
     """An in-memory DuckDB connection holding ``tables`` (copied in), then locked down:
     no file system or network access (``enable_external_access = false``), no
-    extension auto-loading or installing, and the configuration locked
+    extension auto-loading or installing, :data:`QUERY_THREADS` threads and a
+    ``memory_limit`` of :func:`query_memory`, and the configuration locked
     (``lock_configuration = true``) so that no statement can undo it."""
     import duckdb
 
@@ -98,6 +119,8 @@ def sandboxed_duckdb(tables: dict[str, pa.Table]):
             con.register(src, table)
             con.execute(f'CREATE TABLE "{name}" AS SELECT * FROM "{src}"')
             con.unregister(src)
+        con.execute(f"SET threads = {QUERY_THREADS}")
+        con.execute(f"SET memory_limit = '{query_memory(tables)}B'")
         con.execute("SET enable_external_access = false")
         con.execute("SET lock_configuration = true")
     except BaseException:
@@ -106,8 +129,15 @@ def sandboxed_duckdb(tables: dict[str, pa.Table]):
     return con
 
 
-def run_select(con, sql: str):
-    """Execute ``sql`` on a sandboxed connection if it is exactly one SELECT statement."""
+def run_select(con, sql: str, *, timeout_s: float | None = QUERY_TIMEOUT_S,
+               memory_bytes: int | None = QUERY_MEMORY_BYTES):
+    """Execute ``sql`` on a sandboxed connection if it is exactly one SELECT statement,
+    as a DataFrame.
+
+    The query is stopped (:class:`QueryError`) after ``timeout_s`` seconds or when it
+    needs more than ``memory_bytes`` of new memory (None: no limit); Ctrl-C
+    (KeyboardInterrupt) stops it too, and is raised again.
+    """
     import duckdb
 
     try:
@@ -117,9 +147,85 @@ def run_select(con, sql: str):
     if len(statements) != 1 or statements[0].type != duckdb.StatementType.SELECT:
         raise QueryError("invalid query: one SELECT statement only")
     try:
-        return con.execute(sql).df()
+        return _bounded(lambda: con.execute(sql).df(), con, timeout_s, memory_bytes)
+    except duckdb.OutOfMemoryException:
+        raise QueryError(f"the query needs more than its memory limit of "
+                         f"{_size(memory_bytes)}; simplify the filter") from None
     except duckdb.Error as exc:
         raise QueryError(f"invalid query: {short_error(exc)}") from None
+
+
+def _size(n: int | None) -> str:
+    return "?" if n is None else f"{n / 2**30:.3g} GiB"
+
+
+def _bounded(fn: Callable, con, timeout_s: float | None, memory_bytes: int | None):
+    """``fn()`` (a query on ``con``) in a thread of its own, so that this thread can
+    stop it: after ``timeout_s`` (then :class:`QueryError`) or at Ctrl-C (then
+    KeyboardInterrupt), with ``con.interrupt()``. While it runs, the process may map
+    at most ``memory_bytes`` more memory (:func:`_address_space_cap`): DuckDB's own
+    ``memory_limit`` does not cover every allocation (e.g. a huge list)."""
+    outcome: dict = {}
+    done = threading.Event()
+
+    def work():
+        try:
+            with _address_space_cap(memory_bytes):
+                outcome["value"] = fn()
+        except BaseException as exc:  # noqa: BLE001 - handed to the waiting thread
+            outcome["error"] = exc
+        finally:
+            done.set()
+
+    threading.Thread(target=work, name="tradespace-query", daemon=True).start()
+    try:
+        finished = done.wait(timeout_s)
+    except KeyboardInterrupt:
+        con.interrupt()
+        done.wait(_STOP_GRACE_S)
+        raise
+    if not finished:
+        con.interrupt()
+        done.wait(_STOP_GRACE_S)
+        raise QueryError(f"the query ran into its time limit of {timeout_s:g} s; simplify "
+                         "the filter or raise --timeout")
+    if "error" in outcome:
+        raise outcome["error"]
+    return outcome["value"]
+
+
+def _mapped_bytes() -> int | None:
+    """The address space this process maps now [bytes] (None where unknown)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+@contextlib.contextmanager
+def _address_space_cap(extra: int | None):
+    """While inside, the process may map at most ``extra`` more bytes (the soft
+    ``RLIMIT_AS``; never raised above what it was); a larger allocation fails, which
+    DuckDB reports as out of memory. No cap where the limit or the size is unknown."""
+    try:
+        import resource
+    except ImportError:  # pragma: no cover - not POSIX
+        resource = None
+    now = _mapped_bytes()
+    if extra is None or resource is None or now is None:
+        yield
+        return
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    cap = now + extra
+    for limit in (soft, hard):
+        if limit != resource.RLIM_INFINITY:
+            cap = min(cap, limit)
+    resource.setrlimit(resource.RLIMIT_AS, (cap, hard))
+    try:
+        yield
+    finally:
+        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
 
 
 _GRID_INDEX = "__grid_index"
@@ -128,7 +234,8 @@ _GRID_INDEX = "__grid_index"
 def query_runs(store: Store, study: str, *, where: str | None = None,
                columns: Sequence[str] | None = None, keys: Iterable[str] | None = None,
                order_by: str | None = None, limit: int | None = None,
-               grid_order: Sequence[str] | None = None) -> pd.DataFrame:
+               grid_order: Sequence[str] | None = None,
+               timeout_s: float | None = QUERY_TIMEOUT_S) -> pd.DataFrame:
     """Runs of a study filtered with a DuckDB SQL expression, in a sandbox.
 
     where : a SQL boolean expression over runs columns, e.g.
@@ -138,9 +245,12 @@ def query_runs(store: Store, study: str, *, where: str | None = None,
     order_by : runs columns, each optionally ASC/DESC, e.g. ``"dv_total_mps DESC"``.
     grid_order : keys in the study's grid order: without ``order_by`` the rows come in
         this order (rows whose keys are not in it last, by key).
+    timeout_s : the query's time limit (None: none).
 
     The query runs in an in-memory DuckDB without file or network access
-    (:func:`sandboxed_duckdb`), as exactly one SELECT statement.
+    (:func:`sandboxed_duckdb`), as exactly one SELECT statement, within ``timeout_s``
+    and :func:`query_memory` (:func:`run_select`); a query over a limit raises
+    :class:`QueryError`, Ctrl-C stops it (KeyboardInterrupt).
     """
     table = store.read_runs_table(study)
     if keys is not None:
@@ -163,9 +273,10 @@ def query_runs(store: Store, study: str, *, where: str | None = None,
         sql += f' ORDER BY "{_GRID_INDEX}" NULLS LAST, "key"'
     if limit is not None:
         sql += f" LIMIT {int(limit)}"
-    con = sandboxed_duckdb({"runs": table})
+    tables = {"runs": table}
+    con = sandboxed_duckdb(tables)
     try:
-        return run_select(con, sql)
+        return run_select(con, sql, timeout_s=timeout_s, memory_bytes=query_memory(tables))
     finally:
         con.close()
 
