@@ -238,6 +238,17 @@ def test_legitimate_queries(solved):
     one_line_error(res, 2, "did you mean 'savings_pct'")
 
 
+@pytest.mark.parametrize("where", ["dv_total > 1", '"dv_total" > 1', "runs.dv_total > 1",
+                                   "abs(dv_total) > 0 AND status = 'ok'"])
+def test_unknown_column_in_the_filter_named(solved, where):
+    """A filter naming a column the runs table lacks says so and suggests the closest
+    one, as --sort does (not DuckDB's binder message)."""
+    f, store, _ = solved
+    line = one_line_error(invoke("query", f, "--store", store, "--where", where), 2,
+                          "unknown column 'dv_total'", "did you mean 'dv_total_mps'?")
+    assert "Binder" not in line
+
+
 def test_query_time_limit(solved):
     """A filter that would run for 10 minutes (100 s per row) ends at the time limit
     with one line and exit 2."""

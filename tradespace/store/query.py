@@ -55,6 +55,21 @@ def _unknown_column(c: str, names: Sequence[str], what: str = "column") -> Query
                                                 else "") + " (see docs/database.md)")
 
 
+#: DuckDB's words for a column the query names but the table lacks.
+_MISSING_COLUMN = re.compile(r'Referenced column "([^"]+)" not found'
+                             r'|does not have a column named "([^"]+)"')
+
+
+def _filter_error(exc: QueryError, where: str, names: Sequence[str]) -> QueryError:
+    """``exc`` from the query of a ``--where`` filter, said in the filter's terms: a
+    column the runs table lacks is named, with the closest runs column (as --sort)."""
+    m = _MISSING_COLUMN.search(str(exc))
+    if m is None:
+        return exc
+    col = m.group(1) or m.group(2)
+    return QueryError(f"--where {where!r}: {_unknown_column(col, names)}")
+
+
 def check_filter(where: str) -> str:
     """``where`` if it is a plain SQL expression (no comment, no ``;``, no subquery or
     statement keyword); raises :class:`QueryError` otherwise."""
@@ -277,6 +292,8 @@ def query_runs(store: Store, study: str, *, where: str | None = None,
     con = sandboxed_duckdb(tables)
     try:
         return run_select(con, sql, timeout_s=timeout_s, memory_bytes=query_memory(tables))
+    except QueryError as exc:
+        raise (_filter_error(exc, where, names) if where else exc) from None
     finally:
         con.close()
 
