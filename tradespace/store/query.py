@@ -67,7 +67,7 @@ def _filter_error(exc: QueryError, where: str, names: Sequence[str]) -> QueryErr
     if m is None:
         return exc
     col = m.group(1) or m.group(2)
-    return QueryError(f"--where {where!r}: {_unknown_column(col, names)}")
+    return QueryError(f"--where {where!r}: invalid query: {_unknown_column(col, names)}")
 
 
 def check_filter(where: str) -> str:
