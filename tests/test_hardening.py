@@ -50,6 +50,7 @@ from tradespace.study import (
 )
 from tradespace.study import jobs as study_mod
 from tradespace.study.parameters import PARAMS
+from tradespace.study.studyfile import MAX_KEY_PARTS, MAX_STUDY_BYTES
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
@@ -666,6 +667,65 @@ def test_bad_study_files(tmp_path, content, needle):
     for cmd in ("run", "status"):
         one_line_error(invoke(cmd, f, "--store", tmp_path / "s"), 2, str(f), needle)
     assert not (tmp_path / "s").exists()
+
+
+def _cli_bounded(*args, timeout: float = 120):
+    """The CLI in a process of its own, under a 4 GB address-space limit and a time
+    limit: a test of an unbounded read cannot exhaust the machine or hang the session."""
+    import resource
+
+    def at_most_4_gb():
+        resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))
+
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(TESTS), str(ROOT)]))
+    return subprocess.run([sys.executable, "-m", "tradespace.cli", *map(str, args)],
+                          env=env, capture_output=True, text=True, timeout=timeout,
+                          preexec_fn=at_most_4_gb)
+
+
+@pytest.mark.parametrize("kind", ["/dev/zero", "/dev/urandom", "fifo", "directory"])
+def test_study_file_must_be_a_regular_file(tmp_path, kind):
+    """A device, a FIFO (which would block forever) or a directory as the study file:
+    one line naming it, exit 2, at once."""
+    path = Path(kind)
+    if kind == "fifo":
+        path = tmp_path / "study.toml"
+        os.mkfifo(path)
+    elif kind == "directory":
+        path = tmp_path / "study.toml"
+        path.mkdir()
+    p = _cli_bounded("status", path, "--store", tmp_path / "s")
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.count("\n") == 1 and "Traceback" not in p.stderr, p.stderr
+    assert str(path) in p.stderr and "not a regular file" in p.stderr, p.stderr
+
+
+def test_study_file_size_capped(tmp_path):
+    """A study file above the size cap is refused before it is parsed, naming the cap."""
+    f = tmp_path / "big.toml"
+    f.write_text('name = "big"\n[mission]\ndelta_i_target_deg = 5\n'
+                 + "# padding\n" * (MAX_STUDY_BYTES // 10 + 1))
+    one_line_error(invoke("status", f, "--store", tmp_path / "s"), 2, str(f),
+                   f"at most {MAX_STUDY_BYTES} bytes")
+    with pytest.raises(StudyError, match="at most"):
+        loads_study(f.read_text())
+
+
+@pytest.mark.parametrize("shape", ["a{} = 1", "[a{}]", "x = {{ a{} = 1 }}"])
+def test_pathologically_dotted_keys_refused(tmp_path, shape):
+    """A dotted key of 20,000 parts (40 kB; the TOML parser would take a minute and
+    gigabytes) is refused before parsing, naming the line and the depth allowed."""
+    f = tmp_path / "deep.toml"
+    f.write_text('name = "deep"\n' + shape.format(".a" * 20_000) + "\n")
+    p = _cli_bounded("status", f, "--store", tmp_path / "s")
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.count("\n") == 1 and "Traceback" not in p.stderr, p.stderr
+    assert str(f) in p.stderr and "line 2" in p.stderr, p.stderr
+    assert f"at most {MAX_KEY_PARTS} parts" in p.stderr, p.stderr
+    ok = 'name = "ok"\ndescription = "v1.2.3.4.5.6.7.8.9.10.11.12"\n[mission]\n' \
+         'delta_i_target_deg = 5.5\n[design]\n'
+    with pytest.raises(StudyError, match="design.kind"):   # a deep dot in a string is fine
+        loads_study(ok)
 
 
 def test_bom_tolerated_and_names_in_full(tmp_path):

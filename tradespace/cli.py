@@ -172,8 +172,7 @@ def _main(
 #: ``--executor`` choices: the runner's executor registry.
 ExecutorName = enum.Enum("ExecutorName", {k: k for k in sorted(EXECUTORS)}, type=str)
 
-STUDY_ARG = typer.Argument(..., metavar="STUDY.toml", help="Study file (TOML).",
-                           dir_okay=False)
+STUDY_ARG = typer.Argument(..., metavar="STUDY.toml", help="Study file (TOML).")
 EXECUTOR_OPT = typer.Option(
     "local", "--executor", "-e",
     help="serial: in this process; local: a pool of worker processes; dask: a Dask "

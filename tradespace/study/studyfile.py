@@ -39,7 +39,9 @@ import difflib
 import hashlib
 import json
 import math
+import os
 import re
+import stat
 from pathlib import Path
 from typing import Any
 
@@ -69,6 +71,15 @@ MAX_JOBS = 1_000_000
 
 #: At most this many values per grid axis.
 MAX_AXIS_VALUES = 100_000
+
+#: Largest study file read [bytes] (a study file is a few kB; an axis of many values is
+#: a {start, stop, step} range).
+MAX_STUDY_BYTES = 1 << 20
+
+#: At most this many parts in a dotted key or table header (a study file needs 3:
+#: ``design.bounds.NAME``); deeper keys are refused before the TOML parser, whose time
+#: grows with the square of a key's parts.
+MAX_KEY_PARTS = 8
 
 
 class StudyError(InputError):
@@ -100,15 +111,13 @@ TOP_LEVEL = ("name", "description", *SECTIONS, "grid", "design", "report")
 def load_study(path: str | Path, *, max_jobs: int | None = MAX_JOBS) -> Study:
     """Read and validate a study file (raises :class:`StudyError`).
 
-    The file must be UTF-8 text (a byte-order mark is allowed). A study of more than
-    ``max_jobs`` jobs is refused before anything is expanded (None: no cap).
+    The file must be a regular file (not a device, FIFO or directory) of at most
+    :data:`MAX_STUDY_BYTES` bytes of UTF-8 text (a byte-order mark is allowed). A study
+    of more than ``max_jobs`` jobs is refused before anything is expanded (None: no
+    cap).
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise StudyError(str(path), "<file>", str(path),
-                         f"cannot be read: {exc.strerror or exc}") from None
+    raw = _read_study_bytes(path)
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -119,11 +128,65 @@ def load_study(path: str | Path, *, max_jobs: int | None = MAX_JOBS) -> Study:
     return dataclasses.replace(study, source_hash=hashlib.sha256(raw).hexdigest())
 
 
+def _read_study_bytes(path: Path) -> bytes:
+    """The bytes of the study file ``path``, which must be a regular file of at most
+    :data:`MAX_STUDY_BYTES` bytes (a device or FIFO is refused without reading from it
+    or waiting for it); any other problem is a :class:`StudyError`."""
+    def refuse(why: str) -> StudyError:
+        return StudyError(str(path), "<file>", str(path), why)
+
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except OSError as exc:
+        raise refuse(f"cannot be read: {exc.strerror or exc}") from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            what = "a directory" if stat.S_ISDIR(mode) else "a device, FIFO or socket"
+            raise refuse(f"not a regular file ({what}); give a study file (TOML)")
+        with os.fdopen(fd, "rb", closefd=False) as f:
+            raw = f.read(MAX_STUDY_BYTES + 1)
+    except OSError as exc:
+        raise refuse(f"cannot be read: {exc.strerror or exc}") from None
+    finally:
+        os.close(fd)
+    if len(raw) > MAX_STUDY_BYTES:
+        raise refuse(_too_large())
+    return raw
+
+
+def _too_large() -> str:
+    return (f"too large: a study file may have at most {MAX_STUDY_BYTES} bytes (give long "
+            "axes as {start, stop, step} ranges)")
+
+
+def _check_key_depth(text: str, source: str) -> None:
+    """Refuse a dotted key or table header of more than :data:`MAX_KEY_PARTS` parts,
+    before the TOML parser sees it (linear in the text; it may also count a key-like
+    text in a comment or string)."""
+    for n, line in enumerate(text.splitlines(), 1):
+        if line.count(".") < MAX_KEY_PARTS - 1:
+            continue
+        head = line.lstrip()
+        keys = [head.split("]", 1)[0]] if head.startswith("[") else []
+        keys += [seg.rpartition("{")[2].rpartition(",")[2] for seg in line.split("=")[:-1]]
+        parts = max((k.count(".") + 1 for k in keys), default=0)
+        if parts > MAX_KEY_PARTS:
+            raise StudyError(source, f"<line {n}>", f"a dotted key of {parts} parts",
+                             f"a key may have at most {MAX_KEY_PARTS} parts (a study file "
+                             "needs at most 3: design.bounds.NAME)")
+
+
 def loads_study(text: str, source: str = "<string>", *,
                 max_jobs: int | None = MAX_JOBS) -> Study:
-    """Parse and validate study TOML text; ``source`` names it in errors."""
+    """Parse and validate study TOML text; ``source`` names it in errors. Text of more
+    than :data:`MAX_STUDY_BYTES` bytes, or with a dotted key of more than
+    :data:`MAX_KEY_PARTS` parts, is refused before it is parsed."""
     if text.startswith("\ufeff"):   # a UTF-8 byte-order mark
         text = text[1:]
+    if len(text) > MAX_STUDY_BYTES or len(text.encode("utf-8", "replace")) > MAX_STUDY_BYTES:
+        raise StudyError(source, "<file>", f"{len(text)} characters", _too_large())
+    _check_key_depth(text, source)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
