@@ -660,6 +660,9 @@ BASE = 'name = "s"\n[solver]\nn_intervals = 10\n'
     (BASE.encode() + b"[grid]\ndelta_i_target_deg = {start = 1, stop = 5, num = "
      + b"9" * 30 + b"}\n", "at most 100000"),
     (BASE.encode() + b"[mission]\ndelta_i_target_deg = " + b"9" * 400 + b"\n", "delta_i"),
+    (BASE.encode() + b'[mission]\ndelta_i_target_deg = 5\n[design]\nkind = "sobol"\n'
+     b"n = 1000000\n[design.bounds]\nmass_kg = [900, 1300]\n", "design.n"),
+    (b'name = "s.."\n[mission]\ndelta_i_target_deg = 5\n', "must not end in '.'"),
 ])
 def test_bad_study_files(tmp_path, content, needle):
     f = tmp_path / "bad.toml"

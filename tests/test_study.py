@@ -118,6 +118,12 @@ ERRORS = [
      "exactly one of"),
     ("no name", "[mission]\ndelta_i_target_deg = 5", "name", "required"),
     ("bad name", 'name = "../x"\n[mission]\ndelta_i_target_deg = 5', "name", "letters"),
+    ("name ending in dots", 'name = "a.."\n[mission]\ndelta_i_target_deg = 5', "name",
+     "must not end in '.'"),
+    ("name ending in a dot", 'name = "case1."\n[mission]\ndelta_i_target_deg = 5', "name",
+     "must not end in '.'"),
+    ("too many designs", BASE + '[mission]\ndelta_i_target_deg = 5\n[design]\nkind = "sobol"\n'
+     "n = 1000000\n[design.bounds]\nmass_kg = [900, 1300]", "design.n", "[1, 10000]"),
 ]
 
 

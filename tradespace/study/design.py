@@ -50,8 +50,9 @@ KINDS = ("sobol", "lhs", "random", "grid")
 DESIGN_KEYS = ("kind", "n", "seed", "bounds")
 #: Significant digits kept of each sampled float value.
 SAMPLE_DIGITS = 6
-#: At most this many sampled designs.
-MAX_SAMPLES = 1_000_000
+#: At most this many sampled designs (``n``): each is a solve, and drawing, keying
+#: and checking every design is what ``status`` and ``run --dry-run`` cost.
+MAX_SAMPLES = 10_000
 
 
 @dataclass(frozen=True)

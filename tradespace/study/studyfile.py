@@ -62,7 +62,7 @@ from .parameters import (
 )
 
 #: A study name (its store directory), matched in full (``re.fullmatch``: no trailing
-#: newline).
+#: newline); it must not end in a dot either.
 NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
 
 #: Default cap on the number of jobs of a study (the product of its axis lengths); a
@@ -283,6 +283,9 @@ def _name_and_description(source: str, data: dict) -> tuple[str, str]:
     if not isinstance(name, str) or not NAME_RE.fullmatch(name):
         raise StudyError(source, "name", name, "must be a string of letters, digits, '_', "
                          "'-' or '.', starting with a letter or digit")
+    if name.endswith("."):
+        raise StudyError(source, "name", name, "must not end in '.' (it names the store "
+                         "directory, and some file systems drop trailing dots)")
     description = data.get("description", "")
     if not isinstance(description, str):
         raise StudyError(source, "description", description, "must be a string")
