@@ -70,6 +70,22 @@ def failing_solve(params, warm=None, *, cache=None):
     return res
 
 
+LONG_MESSAGE = ("IPOPT restoration phase failed after 312 iterations: the constraint "
+                "violation stayed at 3.2e-2 because the heading constraint and the "
+                "heat-rate limit cannot both be met near the lower altitude band; try a "
+                "wider band or a looser heat-rate limit")
+
+
+def long_message_solve(params, warm=None, *, cache=None):
+    """The closed-form stand-in, failing with a long message for Δi ≥ 2°."""
+    res = closed_form_solve(params, warm, cache=cache)
+    if params["delta_i_target_deg"] >= 2:
+        res = dataclasses.replace(res, run=dict(res.run, status="failed",
+                                                solver_status="Restoration_Failed",
+                                                message=LONG_MESSAGE))
+    return res
+
+
 def write_study(directory: Path, grid: str = GRID, name: str = "mini") -> Path:
     f = directory / f"{name}.toml"
     f.write_text(f'name = "{name}"\n[solver]\nn_intervals = 10\nmax_wall_s = 5\n'
@@ -839,6 +855,30 @@ def test_show_study_option(tmp_path):
     res = invoke("show", key, "--store", store, "--study", "b")
     assert res.exit_code == 0 and "(study b)" in res.output and "(study a)" not in res.output
     one_line_error(invoke("show", key, "--store", store, "--study", "zz"), 2, "no study")
+
+
+def test_status_and_show_wrap_long_messages_at_words(tmp_path, monkeypatch):
+    """A failure message longer than the terminal is wrapped at word boundaries (the
+    terminal would cut it mid-word): no line is wider than the terminal unless it is a
+    single unbreakable value, and the message reads in full."""
+    monkeypatch.chdir(tmp_path)
+    f = write_study(tmp_path)
+    run = ("run", f.name, "--store", "s", "--solver", "test_hardening:long_message_solve",
+           "-e", "serial", "--no-progress")
+    assert invoke(*run).exit_code == 1
+    runs = pd.read_parquet(tmp_path / "s" / "mini" / "runs")
+    key = runs[runs.status == "failed"].key.iloc[0]
+
+    def wrapped(*args):
+        res = runner.invoke(app, list(args), env={"COLUMNS": "80"}, catch_exceptions=False)
+        assert res.exit_code == 0, res.output
+        for line in res.output.splitlines():
+            assert len(line) <= 80 or len(line.split()) <= 2, line
+        assert " ".join(LONG_MESSAGE.split()) in " ".join(res.output.split())
+        return res.output
+
+    assert "4 × Restoration_Failed" in wrapped("status", f.name, "--store", "s")
+    wrapped("show", key, "--store", "s")
 
 
 def test_dry_run_estimates_time(tmp_path):

@@ -22,7 +22,12 @@ class StudyStatus:
     def to_dict(self) -> dict:
         return dict(self.__dict__)
 
-    def format(self, max_groups: int = 20) -> str:
+    def format(self, max_groups: int = 20, width: int | None = None) -> str:
+        """The counts, then the failures grouped by reason (the largest groups first,
+        at most ``max_groups``), each with up to three keys; reasons and keys wrapped at
+        words to ``width`` (:func:`~tradespace.store.query.wrap_text`)."""
+        from ..store.query import wrap_text
+
         lines = [f"study {self.study} in {self.store}: {self.n_jobs} jobs: {self.ok} ok, "
                  f"{self.failed} failed, {self.pending} pending"]
         if self.not_in_study:
@@ -36,7 +41,9 @@ class StudyStatus:
         for reason, fs in sorted(groups.items(), key=lambda kv: -len(kv[1]))[:max_groups]:
             sample = ", ".join(f"{f['key']} ({f['label']})" for f in fs[:3])
             more = f", … {len(fs) - 3} more" if len(fs) > 3 else ""
-            lines.append(f"    {len(fs)} × {reason}\n      {sample}{more}")
+            head = f"    {len(fs)} × "
+            lines += wrap_text(reason, head, " " * len(head), width)
+            lines += wrap_text(f"{sample}{more}", " " * 6, " " * 6, width)
         return "\n".join(lines)
 
 

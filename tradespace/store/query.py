@@ -298,8 +298,23 @@ def query_runs(store: Store, study: str, *, where: str | None = None,
         con.close()
 
 
-def format_run(study: str, row: pd.Series | dict, trajectory_nodes: int | None = None) -> str:
-    """One run's parameters, solver record and results, grouped, with units."""
+def wrap_text(text: str, indent: str, hanging: str, width: int | None = None) -> list[str]:
+    """``text`` as lines of at most ``width`` characters (default: the terminal's, 80
+    when it is unknown), broken only between words: the first line starts with
+    ``indent``, the others with ``hanging``. A word longer than a line keeps its own
+    line whole."""
+    import shutil
+    import textwrap
+
+    width = max(40, width or shutil.get_terminal_size((80, 24)).columns)
+    return textwrap.wrap(text, width, initial_indent=indent, subsequent_indent=hanging,
+                         break_long_words=False, break_on_hyphens=False) or [indent.rstrip()]
+
+
+def format_run(study: str, row: pd.Series | dict, trajectory_nodes: int | None = None,
+               width: int | None = None) -> str:
+    """One run's parameters, solver record and results, grouped, with units; a long
+    value wrapped at words to ``width`` (:func:`wrap_text`)."""
     row = dict(row)
     lines = [f"run {row.get('key')}  (study {study})"]
     titles = {"parameter": "parameters", "effort": "effort limits", "solver": "solver record",
@@ -319,7 +334,8 @@ def format_run(study: str, row: pd.Series | dict, trajectory_nodes: int | None =
             else:
                 txt = str(v)
             unit = f" {c.unit}" if c.unit and txt != "—" else ""
-            lines.append(f"    {c.name:<28} {txt}{unit}")
+            label = f"    {c.name:<28} "
+            lines += wrap_text(f"{txt}{unit}", label, " " * len(label), width)
     if trajectory_nodes is not None:
         lines.append(f"  trajectory: {trajectory_nodes} nodes")
     return "\n".join(lines)
