@@ -433,3 +433,31 @@ def test_jobs_capped_at_the_cores(tmp_path):
     assert f"on {cores + 1} local worker(s)" in res.stdout and res.stderr == ""
     res = invoke(*run, "--store", tmp_path / "c", "--jobs", "10000", "--dry-run")
     assert res.exit_code == 0 and f"{cores} cores" in res.stderr
+
+
+def test_a_burst_of_interrupts_stops_the_run_cleanly(tmp_path):
+    """Four Ctrl-C within 0.2 s mid-sweep (an impatient user): the run still stops
+    cleanly, keeps the finished rows, prints its summary, says so on stderr too, and
+    exits 130; the resume completes the sweep."""
+    f = write_study(tmp_path, "delta_i_target_deg = [1, 2, 3, 4, 5, 6, 7, 8]",
+                    name="burst").resolve()
+    f.write_text(f.read_text().replace("max_wall_s = 5", "max_wall_s = 600"))
+    store = tmp_path / "store"
+    args = ("run", f, "--store", store, "--jobs", "2", "--oversubscribe", "--solver", GATED,
+            "--no-progress")
+    env = _gated(tmp_path, "b", 3)
+    proc = _cli(*args, extra_env=env)
+    _wait_until_held(store, "burst", 3, Path(env["TRADESPACE_TEST_DIR"]), proc)
+    for _ in range(4):
+        proc.send_signal(signal.SIGINT)
+        time.sleep(0.05)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, (out, err)
+    assert "Traceback" not in err, err
+    assert "this run: 3 jobs (3 ok, 0 failed" in out and "pending: 5" in out, out
+    assert "interrupted: run again to resume" in out
+    (line,) = err.splitlines()
+    assert "interrupted" in line and "5 jobs pending" in line, err
+    assert len(pd.read_parquet(store / "burst" / "runs")) == 3
+    out, err = _cli(*args).communicate(timeout=120)
+    assert len(pd.read_parquet(store / "burst" / "runs")) == 8

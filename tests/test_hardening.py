@@ -910,6 +910,73 @@ def test_exit_codes_in_a_real_process(tmp_path):
     assert p.returncode == 2 and "not UTF-8" in p.stderr and p.stderr.count("\n") == 1
 
 
+def _cli_process(*args, stdout=subprocess.PIPE, env: dict | None = None):
+    """The CLI in a process of its own; its stdout goes to ``stdout``."""
+    full_env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(TESTS), str(ROOT)]),
+                    **(env or {}))
+    return subprocess.run([sys.executable, "-m", "tradespace.cli", *map(str, args)],
+                          env=full_env, stdout=stdout, stderr=subprocess.PIPE, text=True,
+                          timeout=120)
+
+
+@pytest.mark.parametrize("cmd", ["show", "query", "status"])
+def test_closed_stdout_ends_quietly(solved, cmd):
+    """Output into a pipe nobody reads any more (`show KEY | head -1` once head has
+    gone) is not a store fault: no message, and the exit code of a tool ended by
+    SIGPIPE (141)."""
+    f, store, _ = solved
+    key = pd.read_parquet(store / "mini" / "runs").key.iloc[0]
+    args = {"show": ("show", key), "query": ("query", f), "status": ("status", f)}[cmd]
+    r, w = os.pipe()
+    os.close(r)                           # the reader is gone before anything is written
+    try:
+        p = _cli_process(*args, "--store", store, stdout=w)
+    finally:
+        os.close(w)
+    assert (p.returncode, p.stderr) == (141, "")
+
+
+def test_full_stdout_is_one_line(solved):
+    """`query > /dev/full`: one line naming the cause, exit 3, no traceback."""
+    f, store, _ = solved
+    with open("/dev/full", "w") as full:
+        p = _cli_process("query", f, "--store", store, stdout=full)
+    assert p.returncode == 3, p.stderr
+    assert p.stderr.count("\n") == 1 and "Traceback" not in p.stderr, p.stderr
+    assert "No space left on device" in p.stderr and "output" in p.stderr
+
+
+def test_ascii_terminal(solved):
+    """A terminal that cannot show '×', 'Δ' or '…' (PYTHONIOENCODING=ascii) gets them
+    replaced, not a UnicodeEncodeError."""
+    f, store, _ = solved
+    for args in (("--help",), ("run", "--help"), ("status", f, "--store", store)):
+        p = _cli_process(*args, env={"PYTHONIOENCODING": "ascii"})
+        assert p.returncode == 0, p.stderr
+        assert "Traceback" not in p.stderr and "Error" not in p.stderr, p.stderr
+        assert p.stdout.isascii() and p.stdout.strip()
+
+
+def interrupted_solve(params, warm=None, *, cache=None):
+    """Like Ctrl-C arriving during the solve of Δi 2."""
+    if params["delta_i_target_deg"] == 2:
+        raise KeyboardInterrupt
+    return closed_form_solve(params, warm, cache=cache)
+
+
+def test_interrupted_run_says_so_on_stderr(tmp_path):
+    """An interrupted run prints its summary on stdout and one line on stderr, and
+    exits 130."""
+    f = write_study(tmp_path)
+    res = invoke("run", f, "--store", tmp_path / "s", "--solver",
+                 "test_hardening:interrupted_solve", "-e", "serial", "--no-progress")
+    assert res.exit_code == 130
+    pending = 6 - len(pd.read_parquet(tmp_path / "s" / "mini" / "runs"))
+    assert f"pending: {pending}  (interrupted: run again to resume)" in res.stdout
+    (line,) = res.stderr.splitlines()
+    assert line.startswith("error: interrupted") and f"{pending} jobs pending" in line
+
+
 # ---------------------------------------------------------------- real mounts (root)
 
 def _can_mount() -> bool:

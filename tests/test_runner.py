@@ -323,6 +323,28 @@ def test_interrupt_then_resume(tmp_path):
     assert len(runs) == 10 and runs.key.is_unique
 
 
+def test_interrupt_before_the_first_job_still_summarised(tmp_path, monkeypatch):
+    """Ctrl-C while the run is still preparing (here: while its scheduler is built)
+    returns an interrupted summary with every job pending, like one mid-sweep, and
+    leaves the store usable."""
+    import tradespace.pipeline.run as run_mod
+
+    s = study(CHAIN)
+    run_study(study("delta_i_target_deg = [1, 2]\n"), tmp_path, executor="serial",
+              solver=closed_form_solve)
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(run_mod, "Scheduler", interrupted)
+    summary = run_study(s, tmp_path, executor="serial", solver=closed_form_solve)
+    assert summary.interrupted and (summary.already_ok, summary.pending) == (2, 8)
+    assert "interrupted: run again to resume" in summary.format()
+    monkeypatch.undo()
+    again = run_study(s, tmp_path, executor="serial", solver=closed_form_solve)
+    assert (again.already_ok, again.ok, again.pending) == (2, 8, 0)
+
+
 def test_resume_warm_starts_from_stored_trajectories(tmp_path):
     """A resumed sweep seeds its first jobs from results already in the store."""
     first = study("delta_i_target_deg = [1, 2, 3]\n")

@@ -106,7 +106,19 @@ def _reflowed(cmd: click.Command) -> click.Command:
 
 class LazyGroup(TyperGroup):
     """A typer group that also lists and loads :data:`LAZY_COMMANDS` (help texts
-    reflowed: :func:`_reflow`)."""
+    reflowed: :func:`_reflow`), writes on a terminal of any encoding
+    (:func:`_encodable_output`) and ends a failed write of the output in one line
+    (:func:`_output_failed`)."""
+
+    def main(self, *args, **kwargs):
+        _encodable_output()
+        return super().main(*args, **kwargs)
+
+    def invoke(self, ctx: click.Context):
+        try:
+            return super().invoke(ctx)
+        except OSError as exc:   # what no command caught: a write of the output
+            _output_failed(exc)
 
     def list_commands(self, ctx: click.Context) -> list[str]:
         names = list(super().list_commands(ctx))
@@ -127,12 +139,16 @@ class LazyGroup(TyperGroup):
 
 #: Exit codes of every command (also in the README's CLI section).
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_STORE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+#: Exit code when stdout is closed before the output is written (e.g. ``| head``), as
+#: for a Unix tool ended by SIGPIPE.
+EXIT_PIPE = 141
 EXIT_CODES_HELP = (
     "Exit codes: 0 all done and ok; 1 some jobs failed (run: --allow-failures exits 0), "
     "or a report has nothing to show; 2 bad input (study file, options, a query refused "
     "or over its time or memory limit, a --csv path); 3 store or file-system fault "
-    "(missing or not a directory, unreadable or foreign file, permissions, disk full); "
-    "130 interrupted (Ctrl-C, SIGTERM; run again to resume).")
+    "(missing or not a directory, unreadable or foreign file, permissions, disk full, "
+    "output that cannot be written); 130 interrupted (Ctrl-C, SIGTERM; run again to "
+    "resume); 141 the reader of the output went away (e.g. | head).")
 
 app = typer.Typer(
     name="tradespace",
@@ -157,7 +173,7 @@ def _version() -> str:
 
 def _version_callback(value: bool):
     if value:
-        typer.echo(f"tradespace {_version()}")
+        _echo(f"tradespace {_version()}")
         raise typer.Exit()
 
 
@@ -197,6 +213,43 @@ def _fail(message: str, code: int = 1):
     raise typer.Exit(code)
 
 
+def _encodable_output() -> None:
+    """Make stdout and stderr replace what their encoding cannot show (e.g. '×' or
+    'Δ' with PYTHONIOENCODING=ascii) instead of failing on it."""
+    for stream in (sys.stdout, sys.stderr):
+        encoding = getattr(stream, "encoding", None) or "utf-8"
+        try:
+            "×Δ…−—²".encode(encoding)
+        except UnicodeEncodeError:
+            with contextlib.suppress(AttributeError, ValueError):
+                stream.reconfigure(errors="replace")
+        except LookupError:
+            pass
+
+
+def _echo(text: str = "") -> None:
+    """Print ``text`` on stdout; a write that fails ends the command
+    (:func:`_output_failed`)."""
+    try:
+        typer.echo(text)
+    except OSError as exc:
+        _output_failed(exc)
+
+
+def _output_failed(exc: OSError):
+    """End the command after a failed write of its output: quietly with
+    :data:`EXIT_PIPE` when the reader went away (a closed pipe, e.g. ``| head``),
+    else in one line with exit 3 (e.g. a full disk). Stdout then points at /dev/null,
+    so that the final flush of what could not be written raises nothing more."""
+    with contextlib.suppress(Exception):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    if isinstance(exc, BrokenPipeError) or exc.errno == errno.EPIPE:
+        raise typer.Exit(EXIT_PIPE)
+    _fail(f"cannot write the output: {exc.strerror or exc}", EXIT_STORE)
+
+
 @contextlib.contextmanager
 def _errors():
     """Turn library errors into a one-line message and an exit code (2: bad input,
@@ -215,6 +268,8 @@ def _errors():
         _fail(str(exc), EXIT_STORE)
     except RunnerError as exc:
         _fail(str(exc), EXIT_FAILED)
+    except BrokenPipeError as exc:   # the reader of the output went away
+        _output_failed(exc)
     except OSError as exc:   # anything the store did not name itself
         _fail(str(io_error(exc)), EXIT_STORE)
     except KeyboardInterrupt:
@@ -243,28 +298,46 @@ def _store(path: Path):
     return st
 
 
-def _raise_interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
 @contextlib.contextmanager
-def _sigterm_interrupts():
-    """SIGTERM stops a run as Ctrl-C does (finished results are kept)."""
-    previous = None
-    with contextlib.suppress(ValueError):  # not in the main thread
-        previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+def _interrupts():
+    """Ctrl-C (SIGINT) and SIGTERM stop a run: the first one raises KeyboardInterrupt
+    (the run writes what finished and returns its summary); every later one is ignored
+    (SIG_IGN, which also holds during the interpreter's exit), so that a burst of them
+    cannot cut the clean-up, the summary or the exit short. After an interruption they
+    stay ignored until the process exits; otherwise the previous handlers come back."""
+    fired: list[int] = []
+
+    def first_only(signum, frame):
+        if not fired:
+            fired.append(signum)
+            for sig in previous:
+                signal.signal(sig, signal.SIG_IGN)
+            raise KeyboardInterrupt
+
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(ValueError):  # not in the main thread
+            previous[sig] = signal.signal(sig, first_only)
     try:
         yield
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        if not fired:
+            for sig, handler in previous.items():
+                if handler is not None:   # None: a handler not installed from Python
+                    signal.signal(sig, handler)
+
+
+#: The name ``refine`` uses for :func:`_interrupts`.
+_sigterm_interrupts = _interrupts
 
 
 def _finish_run(summary, allow_failures: bool, retry_hint: str) -> None:
-    """Print a run's summary and exit as documented (130 interrupted, 1 failures)."""
-    typer.echo(summary.format())
+    """Print a run's summary and exit as documented (130 interrupted, also said on
+    stderr; 1 failures)."""
+    _echo(summary.format())
     if summary.interrupted:
-        raise typer.Exit(EXIT_INTERRUPTED)
+        _fail(f"interrupted: {summary.pending} jobs pending; run again to resume "
+              "(finished results are kept)", EXIT_INTERRUPTED)
     if summary.already_failed + summary.failed and not allow_failures:
         typer.echo(f"error: {summary.already_failed + summary.failed} jobs of the study "
                    f"failed (see above or tradespace status); {retry_hint}", err=True)
@@ -330,22 +403,23 @@ def run_cmd(
         _fail("--queue-ahead needs --executor dask", 2)
     if scheduler is None:
         jobs = _local_workers(jobs, oversubscribe)
-    with _errors():
-        study = _load(study_file, max_jobs, store)
-        if dry_run:
-            Store(store).check_writable_root()
-            typer.echo(plan_text(study, store, retry_failed=retry_failed, n_workers=jobs))
-            return
-        exe, options = _run_executor(executor.value, scheduler, queue_ahead, solver, jobs)
-        if oversubscribe:
-            options["oversubscribe"] = True
-        with _sigterm_interrupts():
+    with _interrupts():
+        with _errors():
+            study = _load(study_file, max_jobs, store)
+            if dry_run:
+                Store(store).check_writable_root()
+                _echo(plan_text(study, store, retry_failed=retry_failed, n_workers=jobs))
+                return
+            exe, options = _run_executor(executor.value, scheduler, queue_ahead, solver,
+                                         jobs)
+            if oversubscribe:
+                options["oversubscribe"] = True
             summary = run_study(study, store, executor=exe, n_workers=jobs,
                                 retry_failed=retry_failed, solver=solver,
                                 progress="auto" if progress else False,
                                 kill_margin_s=kill_margin, executor_options=options)
-    _finish_run(summary, allow_failures,
-                "--retry-failed re-runs them, --allow-failures exits 0")
+        _finish_run(summary, allow_failures,
+                    "--retry-failed re-runs them, --allow-failures exits 0")
 
 
 def _local_workers(jobs: int | None, oversubscribe: bool) -> int | None:
@@ -442,7 +516,7 @@ def status_cmd(
     with _errors():
         study = _load(study_file, max_jobs, store)
         st = study_status(study, _store(store))
-    typer.echo(json.dumps(st.to_dict(), indent=2) if as_json else st.format())
+    _echo(json.dumps(st.to_dict(), indent=2) if as_json else st.format())
 
 
 @app.command("show")
@@ -478,11 +552,11 @@ def show_cmd(
             traj = st.read_trajectory(study, row["key"])
             if as_json:
                 rec = {k: _plain(v) for k, v in row.to_dict().items()}
-                typer.echo(json.dumps(dict(rec, study=study), indent=2, default=str))
+                _echo(json.dumps(dict(rec, study=study), indent=2, default=str))
             else:
-                typer.echo(format_run(study, row, len(traj)))
+                _echo(format_run(study, row, len(traj)))
             if trajectory and not traj.empty:
-                typer.echo(traj.dropna(axis=1, how="all").to_string(index=False))
+                _echo(traj.dropna(axis=1, how="all").to_string(index=False))
 
 
 COLUMNS_OPT = typer.Option(
@@ -570,7 +644,7 @@ def query_cmd(
                         grid_order=grid, **({} if timeout is None else {"timeout_s": timeout}))
     if csv is not None:
         _write_csv(df, csv, existed)
-        typer.echo(f"wrote {len(df)} rows to {csv}")
+        _echo(f"wrote {len(df)} rows to {csv}")
         return
     _print_rows(df, 50 if limit is None else limit)
 
@@ -677,9 +751,9 @@ def _print_rows(df, limit: int) -> None:
     shown = df.head(limit)
     with pd.option_context("display.max_columns", None, "display.width", 200,
                            "display.max_colwidth", 40):
-        typer.echo(shown.to_string(index=False) if len(shown) else "(no rows)")
+        _echo(shown.to_string(index=False) if len(shown) else "(no rows)")
     if len(df) > len(shown):
-        typer.echo(f"… {len(df) - len(shown)} more rows (use --limit or --csv)")
+        _echo(f"… {len(df) - len(shown)} more rows (use --limit or --csv)")
 
 
 store_app = typer.Typer(

@@ -98,9 +98,10 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
     executor_options : keywords for the executor made by name (e.g. the dask
         executor's ``address`` and ``queue_ahead``).
 
-    Ctrl-C (KeyboardInterrupt) stops the run cleanly: finished results are kept and the
-    summary says what is pending. Raises :class:`~tradespace.pipeline.tasks.RunnerError`
-    or :class:`tradespace.store.StoreError` for problems that stop the whole run.
+    Ctrl-C (KeyboardInterrupt) stops the run cleanly, also before the first job
+    started: finished results are kept and the summary (``interrupted``) says what is
+    pending. Raises :class:`~tradespace.pipeline.tasks.RunnerError` or
+    :class:`tradespace.store.StoreError` for problems that stop the whole run.
     """
     from ..store import Store
     from ..store.designs import include_refined
@@ -111,11 +112,25 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
     t0 = time.monotonic()
     summary = RunSummary(study.name, str(store.root), study.n_jobs)
     reporter = progress if isinstance(progress, Progress) else make_progress(progress)
+    try:
+        _run(study, store, summary, reporter, executor=executor, n_workers=n_workers,
+             retry_failed=retry_failed, solver=solver, kill_margin_s=kill_margin_s,
+             executor_options=executor_options or {})
+    except KeyboardInterrupt:   # before the executor ran (it handles its own)
+        summary.interrupted = True
+        summary.pending = summary.n_jobs - summary.resolved
+    summary.wall_s = time.monotonic() - t0
+    return summary
+
+
+def _run(study: Study, store, summary: RunSummary, reporter: Progress, *, executor,
+         n_workers, retry_failed, solver, kill_margin_s, executor_options) -> None:
+    """The body of :func:`run_study`: skip what is stored, schedule and execute the
+    rest, counting everything in ``summary``."""
     keys = list(study.iter_keys())      # keys only: each job is built when it starts
     index = {k: i for i, k in enumerate(keys)}
     if _all_stored(store, study.name, index, retry_failed, summary):
-        summary.wall_s = time.monotonic() - t0
-        return summary
+        return
     with store.open(study.name, n_arm_columns=study.max_n_arms) as writer:
         stored = _stored_status(index, writer, summary, retry_failed)
         todo = [k for k in keys if k not in stored]
@@ -124,11 +139,9 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
             sched = Scheduler(study, todo, [k for k, s in stored.items() if s == "ok"],
                               keys=keys)
             del keys, index
-            exe = _executor(executor, solver, n_workers, len(todo), executor_options or {})
+            exe = _executor(executor, solver, n_workers, len(todo), executor_options)
             state = _RunState(study, store, writer, sched, summary, kill_margin_s)
             _execute(exe, state, reporter)
-        summary.wall_s = time.monotonic() - t0
-    return summary
 
 
 def _all_stored(store, study_name: str, index, retry_failed: bool,
