@@ -263,7 +263,8 @@ def test_kill_and_resume_for_real(tmp_path):
     assert n == n_keys == 20
     traj = pd.read_parquet(store / "killme" / "trajectories")
     assert set(traj.key) == set(after.key) and traj.groupby("key").size().eq(11).all()
-    assert "12 skipped (already stored)" in out or "skipped (already stored)" in out
+    assert "skipped (already stored): 12 ok, 0 failed" in out
+    assert "this run: 8 jobs (8 ok, 0 failed" in out
 
 
 def test_sigterm_stops_the_sweep_like_ctrl_c(tmp_path):

@@ -311,16 +311,19 @@ def test_cli_scheduler_option(tmp_path, cluster):
 
 def test_hard_time_limit_cancels_the_job_and_restarts_its_worker(tmp_path):
     """Δi 2 hangs: after max_wall_s + margin it is a timeout row, its worker is
-    restarted by its nanny, and the other jobs finish."""
+    restarted by its nanny, and the other jobs finish. The hard limit (3 s) is far
+    above a healthy job's time with Dask's overhead, so a loaded machine does not turn
+    a healthy job into a timeout."""
     s = study("delta_i_target_deg = [1, 2, 3, 4, 5, 6]\n", solver="max_wall_s = 0.5\n")
     exe = DaskExecutor("dask_solvers:hanging_solve", n_workers=2)
     # without the limit the hang (60 s) would end and Δi 2 would be an "ok" row
-    summary = run_study(s, tmp_path, executor=exe, kill_margin_s=1.0)
+    summary = run_study(s, tmp_path, executor=exe, kill_margin_s=2.5)
     runs = runs_of(tmp_path).set_index("delta_i_target_deg")
     assert len(runs) == 6 and runs.key.is_unique
     r = runs.loc[2.0]
     assert r.status == "failed" and r.solver_status == "timeout"
-    assert "exceeded the hard time limit of 1.5 s" in r.message
+    assert "exceeded the hard time limit of 3 s" in r.message
+    assert r.wall_s >= 3.0                         # cancelled at the limit, never before
     assert (runs.drop(index=2.0).status == "ok").all()
     assert summary.failed == 1 and r.attempts == 2 and exe.stats["timeouts"] == 2
 

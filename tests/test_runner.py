@@ -244,15 +244,19 @@ def test_serial_run_stores_every_job_once(tmp_path):
 
 def test_local_pool_records_failures_and_finishes_the_rest(tmp_path):
     """Exceptions, failed solves, a crashed worker and a hung one each become a failed
-    row with its reason; the others finish; each worker reuses its solver cache."""
-    s = study(CHAIN, solver="max_wall_s = 0.5\n")
+    row with its reason; the others finish; each worker reuses its solver cache.
+
+    The hard limit (3 s) is a thousand times a healthy job's time, so a loaded machine
+    does not turn a healthy job into a timeout; the hung job would take 60 s."""
+    s = study(CHAIN, solver="max_wall_s = 1.0\n")
     summary = run_study(s, tmp_path, executor="local", n_workers=2, solver=faulty_solve,
-                        kill_margin_s=0.5, executor_options={"oversubscribe": True})
+                        kill_margin_s=2.0, executor_options={"oversubscribe": True})
     runs = pd.read_parquet(tmp_path / "t" / "runs").set_index("delta_i_target_deg")
     assert len(runs) == 10 and runs.key.is_unique
     assert (summary.ok, summary.failed) == (6, 4)
     assert runs.loc[3.0, "solver_status"] == "timeout"
-    assert "hard time limit of 1 s" in runs.loc[3.0, "message"]
+    assert "hard time limit of 3 s" in runs.loc[3.0, "message"]
+    assert runs.loc[3.0, "wall_s"] >= 3.0          # killed at the limit, never before
     assert runs.loc[5.0, "solver_status"] == "crashed"
     assert "exit code 7" in runs.loc[5.0, "message"]
     assert runs.loc[7.0, "solver_status"] == "exception"
@@ -381,11 +385,15 @@ def test_retry_failed_reruns_only_failures_with_one_row_per_key(tmp_path):
 
 
 def test_serial_time_limit(tmp_path):
-    s = study("delta_i_target_deg = [1, 2]\n", solver="max_wall_s = 0.2\n")
+    """A job past its hard limit (2 s: a thousand times a healthy job's time, so a
+    loaded machine does not fail Δi 1) is stopped there and recorded as a timeout."""
+    s = study("delta_i_target_deg = [1, 2]\n", solver="max_wall_s = 0.5\n")
     # without the limit Δi 2 would sleep 30 s and then come back "ok"
-    run_study(s, tmp_path, executor="serial", solver=sleepy_serial_solve, kill_margin_s=0.2)
+    run_study(s, tmp_path, executor="serial", solver=sleepy_serial_solve, kill_margin_s=1.5)
     runs = pd.read_parquet(tmp_path / "t" / "runs").set_index("delta_i_target_deg")
     assert runs.loc[2.0, "solver_status"] == "timeout" and runs.loc[1.0, "status"] == "ok"
+    assert "hard time limit of 2 s" in runs.loc[2.0, "message"]
+    assert 2.0 <= runs.loc[2.0, "wall_s"] < 30     # stopped at the limit, not before
 
 
 def test_unloadable_solver_stops_the_run(tmp_path):
