@@ -25,7 +25,9 @@ from .store.schema import (
     V1_COLUMNS,
     trajectory_columns,
 )
+from .study.design import MAX_SAMPLES
 from .study.parameters import PARAMS, SECTIONS, Param
+from .study.studyfile import MAX_KEY_PARTS, MAX_STUDY_BYTES
 
 
 def _esc(text: str) -> str:
@@ -83,7 +85,8 @@ _STUDIES_INTRO = (
     "values is one job, solved once and stored under `STORE/NAME/` (docs/database.md).",
     "",
     "```toml",
-    'name = "nose_trade"               # required: letters, digits, _ - . (the store directory)',
+    'name = "nose_trade"               # required: letters, digits, _ - . (the store directory;',
+    "                                  # not ending in .)",
     'description = "ΔV against nose radius at Δi = 10°"   # optional',
     "",
     "[vehicle]",
@@ -116,6 +119,9 @@ _STUDIES_INTRO = (
     "  the file's order. An axis of midpoint bands is a list of bands:",
     "  `mid_alt_band_km = [[50, 60], [60, 70], \"none\"]`.",
     "- Optional parameters take `\"none\"` for unset.",
+    f"- A study file is a regular file of at most {MAX_STUDY_BYTES} bytes of UTF-8 text (a",
+    "  device, FIFO or directory is refused without being read); a dotted key or table",
+    f"  header has at most {MAX_KEY_PARTS} parts.",
     "- Each job has a stable key: the first 16 hex digits of the SHA-256 of the",
     "  canonical JSON of its key parameters (column *in key* below) and the model",
     "  version. The effort limits `max_iter` and `max_wall_s` are not in the key, so",
@@ -144,7 +150,7 @@ _STUDIES_DESIGN = (
     "```toml",
     "[design]",
     'kind = "sobol"      # "sobol" | "lhs" | "random" | "grid"',
-    "n = 64              # sampled designs",
+    f"n = 64              # sampled designs (at most {MAX_SAMPLES})",
     "seed = 11           # default 0",
     "[design.bounds]",
     "arm_length_m = [3.5, 5.5]",
