@@ -1,5 +1,6 @@
-"""Hardening (issue 14): a sandboxed query, bounded and lazily expanded grids, every
-fault a one-line message with a documented exit code, and the CLI conventions.
+"""Hardening: a sandboxed and bounded query, bounded and lazily expanded grids, bounded
+study files, output files that are never clobbered and written atomically, every fault
+a one-line message with a documented exit code, and the CLI conventions.
 
 Stores are small and solved with the closed-form stand-in solver. Faults that need the
 operating system (a full disk, a read-only file system) are simulated by patching the

@@ -117,7 +117,7 @@ class LazyGroup(TyperGroup):
     def invoke(self, ctx: click.Context):
         try:
             return super().invoke(ctx)
-        except OSError as exc:   # what no command caught: a write of the output
+        except OSError as exc:   # what no command caught, e.g. a write of the output
             _output_failed(exc)
 
     def list_commands(self, ctx: click.Context) -> list[str]:
@@ -247,7 +247,8 @@ def _output_failed(exc: OSError):
         os.close(devnull)
     if isinstance(exc, BrokenPipeError) or exc.errno == errno.EPIPE:
         raise typer.Exit(EXIT_PIPE)
-    _fail(f"cannot write the output: {exc.strerror or exc}", EXIT_STORE)
+    what = f"{exc.filename}" if exc.filename else "cannot write the output"
+    _fail(f"{what}: {exc.strerror or exc}", EXIT_STORE)
 
 
 @contextlib.contextmanager
@@ -388,10 +389,11 @@ def run_cmd(
     """Run a study's jobs that are not in the store yet (resumable: re-run to continue).
 
     Results are stored in batches (every 256 jobs or 2 s, whichever first); Ctrl-C,
-    SIGTERM or an error writes the batch before stopping, and kill -9 loses at most the
-    unwritten batch (those jobs simply run again on resume). Exits 0 when every job of
-    the study is stored and ok, 1 when some failed (unless --allow-failures), 2 on bad
-    input, 3 on a store fault, 130 when interrupted.
+    SIGTERM or an error writes the batch before stopping (further Ctrl-C are ignored
+    while it stops), and kill -9 loses at most the unwritten batch (those jobs simply
+    run again on resume). Exits 0 when every job of the study is stored and ok, 1 when
+    some failed (unless --allow-failures), 2 on bad input, 3 on a store fault, 130 when
+    interrupted.
     """
     from .pipeline.run import run_study
     from .pipeline.status import plan_text
