@@ -137,7 +137,7 @@ def test_batches_and_tiers_bound_the_files(tmp_path):
     _fill(store, "s", [f"k{i}" for i in range(20)])          # one batch: one file each
     assert len(list((tmp_path / "s" / "runs").glob("*.parquet"))) == 1
     assert len(list((tmp_path / "s" / "trajectories").glob("*.parquet"))) == 1
-    with store.open("s", batch_rows=5, fanout=4) as w:
+    with store.open("s", batch_rows=5, fanout=4, merge_s=0) as w:     # merge when full
         for i in range(100):
             w.write(_row(f"n{i}"), _traj())
             w.maybe_compact()

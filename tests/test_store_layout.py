@@ -26,7 +26,8 @@ from tradespace.store.layout import KILL_ENV
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: A writer process: batches of 4 rows, fanout 2, so the first merge comes after 8 rows.
+#: A writer process: batches of 4 rows, fanout 2, merges as soon as a tier is full (no
+#: merge interval), so the first merge comes after 8 rows.
 WRITER = textwrap.dedent("""
     import sys
     sys.path.insert(0, {tests!r})
@@ -34,7 +35,7 @@ WRITER = textwrap.dedent("""
     from tradespace.store import Store
     store = Store({root!r})
     n, traj = int(sys.argv[1]), sys.argv[2] == "1"
-    with store.open("s", batch_rows=4, fanout=2) as w:
+    with store.open("s", batch_rows=4, fanout=2, merge_s=0) as w:
         for i in range(n):
             w.write(_row(f"k{{i:04d}}", dv=float(i)), _traj() if traj else None)
             w.maybe_compact()
@@ -128,7 +129,7 @@ def test_concurrent_plain_reader_sees_no_duplicate_and_never_fails(tmp_path):
     stop, out = tmp_path / "stop", tmp_path / "stats.json"
     reader = subprocess.Popen([sys.executable, "-c", READER, str(runs), str(stop), str(out)])
     try:
-        with store.open("s", batch_rows=4, fanout=2) as w:
+        with store.open("s", batch_rows=4, fanout=2, merge_s=0) as w:
             for i in range(300):
                 w.write(_row(f"k{i:04d}"))
                 w.maybe_compact()

@@ -65,6 +65,7 @@ from .files import (
     TRAJECTORIES,
     StoreCorrupt,
     StoreError,
+    StoreForeign,
     StoreIOError,
     StoreLocked,
     io_error,
@@ -74,13 +75,14 @@ from .files import (
     trajectory_table,
     write_parquet_atomic,
 )
+from .merge import stream_merge
 from .query import QueryError, format_run, query_runs, run_select, sandboxed_duckdb
 from .store import Store
-from .writer import StudyWriter, stream_merge
+from .writer import StudyWriter
 
 __all__ = [
     "DEFAULT_STORE", "HISTORY", "RUNS", "TRAJECTORIES", "CheckReport", "QueryError", "Store",
-    "StoreCorrupt", "StoreError", "StoreIOError", "StoreLocked", "StudyWriter",
+    "StoreCorrupt", "StoreError", "StoreForeign", "StoreIOError", "StoreLocked", "StudyWriter",
     "check_study", "format_run", "io_error", "part_name", "query_runs", "read_table",
     "repair_study", "rows_to_table", "run_select", "sandboxed_duckdb", "stream_merge",
     "trajectory_table", "write_parquet_atomic",

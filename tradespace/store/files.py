@@ -42,6 +42,9 @@ COMPRESSION = "zstd"
 BATCH_ROWS, BATCH_S = 256, 2.0
 #: Files of one level merged into one file of the next level.
 FANOUT = 8
+#: During a run, merges (each a version switch) happen at most every MERGE_S seconds;
+#: batch files accumulate meanwhile (the merge when the writer closes is not delayed).
+MERGE_S = float(os.environ.get("TRADESPACE_STORE_MERGE_S", "30"))
 LEVEL_PATTERN = re.compile(r"-(p|c(\d*))-")
 _VERSION_KEY = b"tradespace.schema_version"
 
@@ -56,6 +59,12 @@ class StoreLocked(StoreError):
 
 class StoreCorrupt(StoreError):
     """A file in the store is not a readable Parquet file of this store's tables."""
+
+
+class StoreForeign(StoreCorrupt):
+    """A readable Parquet file in a table directory that this store did not write (other
+    columns, no or a non-text ``key`` column, null keys, wrong types): never merged,
+    moved to ``quarantine/`` by the next writer or ``tradespace store repair``."""
 
 
 class StoreIOError(StoreError):
@@ -73,10 +82,29 @@ def short_error(exc: BaseException) -> str:
 
 
 def _corrupt_file_error(path: Path, detail: str) -> StoreCorrupt:
-    """The one-line error for an unreadable or foreign file of the store."""
+    """The one-line error for an unreadable file of the store."""
     return StoreCorrupt(f"{path}: not a readable results file ({detail}); move it out of "
                         "the store (`tradespace store repair STUDY.toml` does, and the "
                         "jobs it held simply run again) and retry")
+
+
+def _foreign_file_error(path: Path, detail: str) -> StoreForeign:
+    """The one-line error for a Parquet file this store did not write."""
+    return StoreForeign(f"{path}: not a file of this store ({detail}), never merged; move "
+                        "it out of the store (`tradespace store repair STUDY.toml` moves it "
+                        "to quarantine/) and retry")
+
+
+def refuse_escapes(study_dir: Path) -> None:
+    """Raise :class:`StoreIOError` if an entry of the study directory (a table, ``current``,
+    ``versions`` or one of them, ``quarantine``, ``designs``, ``.lock``) resolves outside
+    it: the store never reads or writes through such a symlink."""
+    bad = L.escaping_entry(study_dir)
+    if bad is not None:
+        entry, target = bad
+        raise StoreIOError(f"{entry}: a symlink to {target}, outside the study directory "
+                           f"{study_dir}; the store never reads or writes through it: "
+                           "restore the entry inside the study directory and retry")
 
 
 def io_error(exc: OSError, path: str | os.PathLike | None = None) -> StoreIOError:
@@ -215,7 +243,7 @@ def live_and_replaced(directory: Path) -> tuple[list[Path], list[Path]]:
     try:
         if not directory.is_dir():
             return [], []
-        files = sorted(p for p in directory.iterdir() if L.is_data_file(p))
+        files = L.table_files(directory)
     except PermissionError as exc:
         raise io_error(exc, directory) from None
     replaced = set()
@@ -247,21 +275,93 @@ def _known_columns(kind: str) -> set[str]:
     return set((trajectory_schema(MAX_ARMS) if kind == TRAJECTORIES else runs_schema()).names)
 
 
+def _text(t: pa.DataType) -> bool:
+    return pa.types.is_string(t) or pa.types.is_large_string(t)
+
+
+def _compatible(actual: pa.DataType, expected: pa.DataType) -> bool:
+    """Whether a stored column of type ``actual`` holds values of a column of type
+    ``expected`` (text as text, dictionary or not; integers as integers or floats)."""
+    a = actual.value_type if pa.types.is_dictionary(actual) else actual
+    e = expected.value_type if pa.types.is_dictionary(expected) else expected
+    if a == e or pa.types.is_null(a):
+        return True
+    for kind in (_text, pa.types.is_integer, pa.types.is_timestamp, pa.types.is_boolean):
+        if kind(e):
+            return kind(a)
+    if pa.types.is_floating(e):
+        return pa.types.is_floating(a) or pa.types.is_integer(a)
+    return False
+
+
+def _null_count(md: pq.FileMetaData, path: str, column: str) -> int:
+    """Nulls in ``column`` of a file, from its row-group statistics (the column is read
+    only if a row group has none)."""
+    i = md.schema.to_arrow_schema().get_field_index(column)
+    total = 0
+    for g in range(md.num_row_groups):
+        st = md.row_group(g).column(i).statistics
+        if st is None or not st.has_null_count:
+            return pq.read_table(path, columns=[column]).column(column).null_count
+        total += st.null_count
+    return total
+
+
+@lru_cache(maxsize=8192)
+def _foreign_cached(path: str, kind: str, size: int, mtime_ns: int, ino: int) -> str | None:
+    md = pq.read_metadata(path)
+    sch = md.schema.to_arrow_schema()
+    meta = sch.metadata or {}
+    version = meta.get(_VERSION_KEY, b"1").decode(errors="replace")
+    for c in REQUIRED_COLUMNS.get(kind, ("key",)):
+        if c not in sch.names:
+            return f"no {c!r} column"
+    if not _text(sch.field("key").type) and not (
+            pa.types.is_dictionary(sch.field("key").type)
+            and _text(sch.field("key").type.value_type)):
+        return f"its key column is {sch.field('key').type}, not text"
+    if not version.isdigit() or int(version) < 1:
+        return f"schema version {version!r} is not a version of this store"
+    if int(version) > int(SCHEMA_VERSION):
+        return None                     # a newer tradespace's file: check_file refuses it
+    target = trajectory_schema(MAX_ARMS) if kind == TRAJECTORIES else runs_schema()
+    for f in sch:
+        if f.name in target.names and not _compatible(f.type, target.field(f.name).type):
+            return f"column {f.name} is {f.type}, not {target.field(f.name).type}"
+    if version != SCHEMA_VERSION or _VERSION_KEY not in meta:
+        try:                            # the columns of the version it says it is of
+            migrate(sch.empty_table(), kind, version)
+        except ValueError as exc:       # schema.SchemaError
+            said = "says it is of" if _VERSION_KEY in meta else "without a version, so of"
+            return f"{said} schema version {version} but {short_error(exc)}"
+    for c in ("key", "node") if kind == TRAJECTORIES else ("key",):
+        n = _null_count(md, path, c)
+        if n:
+            return f"{n} null value(s) in its {c} column"
+    return None
+
+
+def foreign_reason(path: Path, kind: str) -> str | None:
+    """Why a readable Parquet file of table ``kind`` is not one this store wrote (no or
+    a non-text key column, a required column missing, null keys or nodes, a column of
+    another type than the schema's, columns that are not those of the schema version it
+    says it is of), or None. From the footer and the key's statistics; cached (files are
+    immutable once renamed into place)."""
+    st = os.stat(path)
+    return _foreign_cached(str(path), kind, st.st_size, st.st_mtime_ns, st.st_ino)
+
+
 def check_file(path: Path, kind: str) -> tuple[str, tuple[str, ...], int]:
-    """:func:`file_info` of a file of table ``kind``, refusing a file of a newer schema
-    version or with columns this version does not know (a :class:`StoreError` naming
+    """:func:`file_info` of a file of table ``kind``, refusing a file this store did not
+    write (:class:`StoreForeign`, see :func:`foreign_reason`), of a newer schema
+    version, or with columns this version does not know (a :class:`StoreError` naming
     the file and what to do)."""
     with read_errors(path, kind):
         version, names, rows = file_info(path)
-    missing = [c for c in REQUIRED_COLUMNS.get(kind, ("key",)) if c not in names]
-    if missing:
-        raise _corrupt_file_error(path, f"a Parquet file without the {kind} column(s) "
-                                 f"{', '.join(missing)}: not written by tradespace")
-    try:
-        newer = int(version) > int(SCHEMA_VERSION)
-    except ValueError:
-        newer = True
-    if newer:
+        why = foreign_reason(path, kind) if kind in REQUIRED_COLUMNS else None
+    if why is not None:
+        raise _foreign_file_error(path, why)
+    if int(version) > int(SCHEMA_VERSION):
         raise StoreError(f"{path}: written with schema version {version}, newer than this "
                          f"tradespace's {SCHEMA_VERSION}; use a newer tradespace for this "
                          "store (this version never rewrites it)")

@@ -62,8 +62,75 @@ def version_dir_name(n: int) -> str:
     return f"v{n:06d}"
 
 
+def is_data_name(name: str) -> bool:
+    """Whether ``name`` is the name of a data file (``*.parquet``, not hidden)."""
+    return name.endswith(".parquet") and not name.startswith((".", "_"))
+
+
 def is_data_file(p: Path) -> bool:
-    return p.name.endswith(".parquet") and not p.name.startswith((".", "_"))
+    return is_data_name(p.name)
+
+
+def _inside(path: str, base: str) -> bool:
+    return path == base or path.startswith(base.rstrip(os.sep) + os.sep)
+
+
+#: Entries of a study directory that must stay inside it (besides each version).
+_ENTRIES = (*TABLE_NAMES, CURRENT, VERSIONS, QUARANTINE, "designs", ".lock")
+
+
+def escaping_entry(study_dir: Path) -> tuple[Path, str] | None:
+    """The first entry of the study directory (a table, ``current``, ``versions``, each
+    ``versions/vNNNNNN`` and its tables, ``quarantine``, ``designs``, ``.lock``) whose
+    resolved path lies outside the (resolved) study directory, with that path; None
+    if every one stays inside. Reads no file: only links are resolved."""
+    base = os.path.realpath(study_dir)
+    entries = [study_dir / n for n in _ENTRIES]
+    for e in entries:
+        if os.path.lexists(e) and not _inside(real := os.path.realpath(e), base):
+            return e, real
+    vdir = study_dir / VERSIONS
+    names = sorted(os.listdir(vdir)) if vdir.is_dir() else []
+    for n in names:
+        if _VERSION.match(n):
+            for e in (vdir / n, *(vdir / n / t for t in TABLE_NAMES)):
+                if os.path.lexists(e) and not _inside(real := os.path.realpath(e), base):
+                    return e, real
+    return None
+
+
+def legacy_tables(study_dir: Path) -> list[str]:
+    """Tables stored as plain directories (the layout before versioned directories)."""
+    return [t for t in TABLE_NAMES
+            if (study_dir / t).is_dir() and not (study_dir / t).is_symlink()]
+
+
+def pointer_problem(study_dir: Path) -> str | None:
+    """What is wrong with the study's ``current`` pointer, or None (a valid pointer, or
+    a new or legacy study without one): missing while versions exist, not a symlink,
+    pointing at something that is not a version, at a version that does not exist or
+    at one without its table directories."""
+    link = study_dir / CURRENT
+    have = versions(study_dir)
+    if not os.path.lexists(link):
+        if not have or legacy_tables(study_dir):
+            return None
+        return (f"its `current` pointer is missing ({len(have)} version(s) present: "
+                f"{', '.join(version_dir_name(v) for v in have)})")
+    if not link.is_symlink():
+        return "its `current` entry is not a symlink to a version"
+    target = os.readlink(link)
+    real = Path(os.path.realpath(link))
+    if not _VERSION.match(real.name) or \
+            real.parent != Path(os.path.realpath(study_dir / VERSIONS)):
+        return f"its `current` pointer points at {target!r}, not at a version (versions/vNNNNNN)"
+    if not real.is_dir():
+        return f"its `current` pointer points at {target!r}, which does not exist"
+    missing = [t for t in TABLE_NAMES if not (real / t).is_dir()]
+    if missing:
+        return (f"its current version {target!r} has no {', '.join(missing)} "
+                "directory")
+    return None
 
 
 def current_version(study_dir: Path) -> int | None:
@@ -102,38 +169,30 @@ def _symlink_atomic(target: str, link: Path) -> None:
 
 def ensure_layout(study_dir: Path, durable: bool = True) -> dict:
     """Create the layout, or convert a legacy one (tables as plain directories), or
-    finish a conversion a crash interrupted; remove unpublished versions. Idempotent.
-    Returns what it did. ``replaced``: a function (dir → names of files replaced by a
-    legacy compacted file) is applied by the caller before; here every data file of a
-    legacy directory is carried over."""
-    report = {"converted": False, "unpublished_versions": 0}
+    finish a conversion a crash interrupted. Idempotent; deletes no version (the caller,
+    :func:`tradespace.store.recover.prepare_layout`, first removes the unpublished ones
+    it proved superseded and rebuilds a broken pointer). Returns what it did. Files a
+    legacy compacted file replaced are removed by the caller before; here every data
+    file of a legacy directory is carried over."""
+    report = {"converted": False}
     study_dir.mkdir(parents=True, exist_ok=True)
     cur = current_version(study_dir)
     if cur is None:
-        for n in versions(study_dir):              # a conversion that never published
-            shutil.rmtree(study_dir / VERSIONS / version_dir_name(n))
-            report["unpublished_versions"] += 1
-        vdir = study_dir / VERSIONS / version_dir_name(1)
+        n = max(versions(study_dir), default=0) + 1
+        vdir = study_dir / VERSIONS / version_dir_name(n)
         for t in TABLE_NAMES:
             (vdir / t).mkdir(parents=True, exist_ok=True)
             legacy = study_dir / t
             if legacy.is_dir() and not legacy.is_symlink():
                 report["converted"] = True
-                for p in legacy.iterdir():
-                    if is_data_file(p):
-                        os.link(p, vdir / t / p.name)
+                for p in table_files(legacy):
+                    os.link(p, vdir / t / p.name)
             if durable:
                 fsync_dir(vdir / t)
         if durable:
             fsync_dir(vdir)
             fsync_dir(study_dir / VERSIONS)
-        _symlink_atomic(f"{VERSIONS}/{version_dir_name(1)}", study_dir / CURRENT)
-        cur = 1
-    else:
-        for n in versions(study_dir):
-            if n > cur:                            # built by a compaction, never published
-                shutil.rmtree(study_dir / VERSIONS / version_dir_name(n))
-                report["unpublished_versions"] += 1
+        _symlink_atomic(f"{VERSIONS}/{version_dir_name(n)}", study_dir / CURRENT)
     for t in TABLE_NAMES:
         link = study_dir / t
         if link.is_symlink():
@@ -154,9 +213,23 @@ def ensure_layout(study_dir: Path, durable: bool = True) -> dict:
 
 
 def table_files(directory: Path) -> list[Path]:
-    """Data files of one table directory, in name (time) order."""
+    """Data files of one table directory, in name (time) order: regular files with a
+    data file's name (anything else of that name is a :func:`stray_entries`)."""
     try:
-        return sorted(p for p in directory.iterdir() if is_data_file(p))
+        with os.scandir(directory) as it:
+            return sorted(Path(e.path) for e in it
+                          if is_data_name(e.name) and e.is_file(follow_symlinks=False))
+    except FileNotFoundError:
+        return []
+
+
+def stray_entries(directory: Path) -> list[Path]:
+    """Entries of a table directory with a data file's name that are not regular files
+    (a directory, a symlink, …): never read as data, moved aside by repair."""
+    try:
+        with os.scandir(directory) as it:
+            return sorted(Path(e.path) for e in it
+                          if is_data_name(e.name) and not e.is_file(follow_symlinks=False))
     except FileNotFoundError:
         return []
 
@@ -180,6 +253,37 @@ def publish(study_dir: Path, drop: dict[str, Iterable[str]],
     src = study_dir / VERSIONS / version_dir_name(cur)
     dst = study_dir / VERSIONS / version_dir_name(new)
     dst.mkdir()
+    try:
+        _build_version(src, dst, drop, add)
+        if durable:
+            for t in TABLE_NAMES:
+                fsync_dir(dst / t)
+            fsync_dir(dst)
+            fsync_dir(study_dir / VERSIONS)
+    except BaseException:       # an error or Ctrl-C: the unpublished version goes
+        shutil.rmtree(dst, ignore_errors=True)
+        raise
+    kill_point("merged")
+    switch_current(study_dir, new, durable)
+    kill_point("swapped")
+    with contextlib.suppress(OSError):
+        os.utime(src)          # its retirement time: kept GRACE_S seconds from now
+    collect_garbage(study_dir)
+    kill_point("gc")
+    return new
+
+
+def switch_current(study_dir: Path, n: int, durable: bool = True) -> None:
+    """Point ``current`` at version ``n`` (one atomic rename of a new symlink)."""
+    _symlink_atomic(f"{VERSIONS}/{version_dir_name(n)}", study_dir / CURRENT)
+    if durable:
+        fsync_dir(study_dir)
+
+
+def _build_version(src: Path, dst: Path, drop: dict[str, Iterable[str]],
+                   add: dict[str, list[Callable[[Path], Path | None]]]) -> None:
+    """Fill the new version ``dst``: hard links to the files of ``src`` not dropped,
+    then the files the ``add`` functions write."""
     for t in TABLE_NAMES:
         (dst / t).mkdir()
         skip = set(drop.get(t, ()))
@@ -190,21 +294,6 @@ def publish(study_dir: Path, drop: dict[str, Iterable[str]],
     for t, writers in add.items():
         for write in writers:
             write(dst / t)
-    if durable:
-        for t in TABLE_NAMES:
-            fsync_dir(dst / t)
-        fsync_dir(dst)
-        fsync_dir(study_dir / VERSIONS)
-    kill_point("merged")
-    _symlink_atomic(f"{VERSIONS}/{version_dir_name(new)}", study_dir / CURRENT)
-    if durable:
-        fsync_dir(study_dir)
-    kill_point("swapped")
-    with contextlib.suppress(OSError):
-        os.utime(src)          # its retirement time: kept GRACE_S seconds from now
-    collect_garbage(study_dir)
-    kill_point("gc")
-    return new
 
 
 def collect_garbage(study_dir: Path, grace_s: float | None = None) -> int:

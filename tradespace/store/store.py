@@ -18,6 +18,7 @@ from .files import (
     FANOUT,
     RUNS,
     TRAJECTORIES,
+    StoreError,
     StoreIOError,
     dedupe_nodes,
     dedupe_runs,
@@ -25,6 +26,7 @@ from .files import (
     live_and_replaced,
     read_errors,
     read_table,
+    refuse_escapes,
     retry_if_vanished,
 )
 from .schema import (
@@ -72,10 +74,24 @@ class Store:
             return []
         return sorted(p.name for p in self.root.iterdir() if (p / RUNS).is_dir())
 
+    def check_layout(self, study: str) -> None:
+        """Raise a one-line :class:`StoreError` (saying how to fix it) if the study's
+        layout cannot be read as it is: an entry that resolves outside the study
+        directory (nothing is read through it), or a broken ``current`` pointer (which
+        ``tradespace store repair`` rebuilds from the versions present)."""
+        sdir = self.study_dir(study)
+        refuse_escapes(sdir)
+        problem = L.pointer_problem(sdir)
+        if problem is not None:
+            raise StoreError(f"study {study!r} in {self.root}: {problem}; `tradespace store "
+                             "repair STUDY.toml` rebuilds its current version from the "
+                             "versions present (no row is lost)")
+
     def live_files(self, study: str, table: str) -> list[Path]:
         """The data files of a table now (symlinks resolved: every listed file stays
-        readable for the layout's grace period)."""
+        readable for the layout's grace period), after :meth:`check_layout`."""
         sdir = self.study_dir(study)
+        self.check_layout(study)
         d = L.resolved_table_dir(sdir, table)
         if L.current_version(sdir) is not None:
             try:
@@ -156,9 +172,10 @@ class Store:
 
     # -- writing
     def open(self, study: str, *, n_arm_columns: int = 8, batch_rows: int | None = None,
-             batch_s: float | None = None, fanout: int = FANOUT) -> StudyWriter:
+             batch_s: float | None = None, fanout: int = FANOUT,
+             merge_s: float | None = None) -> StudyWriter:
         """Open a study for writing: lock it and repair it (see :class:`StudyWriter`)."""
         return StudyWriter(self, study, n_arm_columns=n_arm_columns, batch_rows=batch_rows,
-                           batch_s=batch_s, fanout=fanout)
+                           batch_s=batch_s, fanout=fanout, merge_s=merge_s)
 
 

@@ -4,13 +4,11 @@ and the versioned switch (the guarantees are listed in :mod:`tradespace.store`).
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -20,29 +18,29 @@ from . import layout as L
 from .files import (
     BATCH_ROWS,
     BATCH_S,
-    COMPRESSION,
     FANOUT,
     HISTORY,
-    LEVEL_PATTERN,
+    MERGE_S,
     RUNS,
     TRAJECTORIES,
     StoreError,
     StoreLocked,
-    atomic_file,
     check_file,
     dedupe_nodes,
     dedupe_runs,
-    file_info,
     io_error,
     keys_of,
     live_and_replaced,
-    migrate_file,
     part_name,
     read_errors,
+    refuse_escapes,
     rows_to_table,
     trajectory_table,
     write_parquet_atomic,
 )
+from .index import TrajectoryIndex
+from .merge import dedupe_masks, has_duplicates, level_of, node_masks, stream_merge
+from .recover import prepare_layout, quarantine_foreign, stamp_now
 from .schema import (
     MAX_ARMS,
     SCHEMA_VERSION,
@@ -51,6 +49,9 @@ from .schema import (
     runs_schema,
     trajectory_schema,
 )
+
+__all__ = ["StudyWriter", "acquire_lock", "level_of", "lock_holder", "release_lock",
+           "stream_merge"]
 
 try:  # POSIX advisory locks; on other platforms the lock is a no-op
     import fcntl
@@ -78,25 +79,33 @@ def acquire_lock(study_dir: Path, study: str, root: Path):
     return f
 
 
+def lock_holder(study_dir: Path) -> str | None:
+    """The pid (as written in ``.lock``) of the process writing the study now, or None
+    if no writer holds its lock. Only probes the lock (a shared lock taken and dropped
+    at once); creates nothing."""
+    if fcntl is None:  # pragma: no cover
+        return None
+    try:
+        fd = os.open(study_dir / ".lock", os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+    except OSError:
+        return None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError:
+            return os.read(fd, 64).decode(errors="replace").strip() or "?"
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return None
+    finally:
+        os.close(fd)
+
+
 def release_lock(f) -> None:
     if f is not None:
         with contextlib.suppress(OSError):
             if fcntl is not None:
                 fcntl.flock(f.fileno(), fcntl.LOCK_UN)
             f.close()
-
-
-def level_of(path: Path, rows: int | None = None) -> int:
-    """Tier of a file: 0 for a batch part, N for a file merged at level N (a legacy
-    compacted file's level follows from its row count)."""
-    m = LEVEL_PATTERN.search(path.name)
-    if m and m.group(1) == "p":
-        return 0
-    if m and m.group(2):
-        return int(m.group(2))
-    if rows is None:
-        rows = file_info(path)[2]
-    return max(1, round(math.log(max(rows, 1) / BATCH_ROWS, FANOUT))) if rows else 0
 
 
 class StudyWriter:
@@ -113,27 +122,30 @@ class StudyWriter:
 
     def __init__(self, store, study: str, *, n_arm_columns: int = 8,
                  batch_rows: int | None = None, batch_s: float | None = None,
-                 fanout: int = FANOUT):
+                 fanout: int = FANOUT, merge_s: float | None = None):
         self.store, self.study = store, study
         self.durable = store.durable
         env_rows = os.environ.get("TRADESPACE_STORE_BATCH_ROWS")
         self.batch_rows = max(1, int(env_rows or batch_rows or BATCH_ROWS))
         self.batch_s = BATCH_S if batch_s is None else float(batch_s)
         self.fanout = max(2, int(fanout))
+        self.merge_s = MERGE_S if merge_s is None else max(0.0, float(merge_s))
         self.dir = store.study_dir(study)
         self._rows: list[dict] = []
         self._nodes_to_dedupe = False   # set when a runs merge dropped a key's older row
         self._trajs: list[pa.Table] = []
         self._t_first = 0.0
+        self._last_merge = time.monotonic()
         self._lock_file = None
         try:
             self.dir.mkdir(parents=True, exist_ok=True)
+            refuse_escapes(self.dir)
             self._lock_file = acquire_lock(self.dir, study, store.root)
         except OSError as exc:
             raise io_error(exc, self.dir) from None
         try:
             legacy = self._legacy_cleanup()
-            self.layout_report = L.ensure_layout(self.dir, self.durable)
+            self.layout_notes = prepare_layout(self.dir, self.durable)
             width = max(int(n_arm_columns), self._stored_width())
             if not 1 <= width <= MAX_ARMS:
                 raise StoreError(f"n_arm_columns = {width} must be in [1, {MAX_ARMS}]")
@@ -142,6 +154,8 @@ class StudyWriter:
             self.last_repair = self.repair()
             self.last_repair["temp_files"] += legacy["temp_files"]
             self.last_repair["replaced_files"] += legacy["replaced_files"]
+            self._trajectories = TrajectoryIndex(lambda: self.files(TRAJECTORIES),
+                                                 self.traj_schema)
         except OSError as exc:
             self._release_lock()
             raise io_error(exc, self.dir) from None
@@ -165,7 +179,7 @@ class StudyWriter:
         for p in self.files(TRAJECTORIES):
             with read_errors(p, TRAJECTORIES):
                 width = max(width, n_arm_columns_of(pq.read_schema(p)))
-        return width
+        return min(width, MAX_ARMS)
 
     def _legacy_cleanup(self) -> dict:
         """Before a legacy study (tables as plain directories) is converted: remove
@@ -212,7 +226,7 @@ class StudyWriter:
             self.flush()
             if compact:
                 self._tiered()
-                if _has_duplicates(keys_of(self.files(RUNS))):
+                if has_duplicates(keys_of(self.files(RUNS))):
                     self._dedupe_all()
                 self._ensure_nonempty()
                 L.collect_garbage(self.dir)
@@ -225,14 +239,19 @@ class StudyWriter:
     def repair(self) -> dict:
         """Make the files consistent after any crash; returns what was done.
 
-        Removes temporary files, refuses files of a newer schema or with unknown
-        columns, rewrites files of an older schema (through :func:`schema.migrate`) or a
-        narrower trajectories schema, de-duplicates runs rows and removes orphan
-        trajectories (no runs row). Unpublished versions were removed on open.
+        Moves files this store did not write, and entries that are not data files, to
+        ``quarantine/``; removes temporary files; refuses files of a newer schema or
+        with unknown columns; rewrites files of an older schema (through
+        :func:`schema.migrate`) or a narrower trajectories schema, de-duplicates runs rows
+        and removes orphan trajectories (no runs row: never committed). The layout was
+        made consistent on open (``layout_notes``: a rebuilt pointer, unpublished versions
+        removed once proven superseded). ``notes`` in the result: what was done, one
+        line each.
         """
         report = {"temp_files": 0, "replaced_files": 0, "orphan_trajectories": 0,
                   "compacted": [], "rewritten": 0,
-                  "unpublished_versions": self.layout_report["unpublished_versions"]}
+                  "notes": self.layout_notes + quarantine_foreign(self.dir, self.durable,
+                                                                  stamp_now())}
         for t in L.TABLE_NAMES:
             for p in self.table_dir(t).iterdir():
                 if p.name.startswith(".") and p.name.endswith(".tmp"):
@@ -250,7 +269,7 @@ class StudyWriter:
                 self._merge(t, [p], level=level_of(p))
                 report["rewritten"] += 1
         keys = keys_of(self.files(RUNS))
-        if _has_duplicates(keys):
+        if has_duplicates(keys):
             self._dedupe_all()
             report["compacted"].append(RUNS)
             keys = keys_of(self.files(RUNS))
@@ -285,7 +304,8 @@ class StudyWriter:
                    keep: pa.Array | None = None, drop_keys: pa.Array | None = None,
                    dedupe: bool = False):
         schema = self._schema_of(table)
-        masks = _dedupe_masks(inputs) if dedupe and table != TRAJECTORIES else None
+        masks = dedupe_masks(inputs, exact=table == HISTORY) \
+            if dedupe and table != TRAJECTORIES else None
         if masks is not None and table == RUNS:
             # a key was written twice (direct use of the writer): its older trajectory
             # nodes go too, once the runs merge is published
@@ -318,7 +338,7 @@ class StudyWriter:
         """Keep the last copy (name order: the latest written) of each (key, node)."""
         self._nodes_to_dedupe = False
         files = self.files(TRAJECTORIES)
-        masks = _node_masks(files) if files else None
+        masks = node_masks(files) if files else None
         if masks is not None:
             level = max(level_of(p) for p in files) + 1
 
@@ -329,22 +349,28 @@ class StudyWriter:
             L.publish(self.dir, {TRAJECTORIES: [p.name for p in files]},
                       {TRAJECTORIES: [write]}, durable=self.durable)
 
+    def _full_level(self, table: str) -> tuple[int, list[Path]] | None:
+        """The lowest level of ``table`` with at least ``fanout`` files, and its files."""
+        by_level: dict[int, list[Path]] = {}
+        for p in self.files(table):
+            by_level.setdefault(level_of(p), []).append(p)
+        full = [lv for lv, fs in sorted(by_level.items()) if len(fs) >= self.fanout]
+        return (full[0], by_level[full[0]]) if full else None
+
     def _tiered(self) -> int:
-        """Merge ``fanout`` files of one level into one of the next, while any level has
-        that many; returns the number of merges."""
+        """While some level of a table has ``fanout`` files or more, merge all files of
+        the lowest such level into one of the next level, for every table at once (one
+        version switch per round); returns the number of switches."""
         n = 0
-        for t in (TRAJECTORIES, RUNS, HISTORY):
-            while True:
-                by_level: dict[int, list[Path]] = {}
-                for p in self.files(t):
-                    by_level.setdefault(level_of(p), []).append(p)
-                full = [lv for lv, fs in sorted(by_level.items()) if len(fs) >= self.fanout]
-                if not full:
-                    break
-                lv = full[0]
-                self._merge(t, by_level[lv][: self.fanout], level=lv + 1,
-                            dedupe=t != TRAJECTORIES)
-                n += 1
+        while True:
+            plan = {t: lv for t in (TRAJECTORIES, RUNS, HISTORY)
+                    if (lv := self._full_level(t)) is not None}
+            if not plan:
+                break
+            L.publish(self.dir, {t: [p.name for p in fs] for t, (_, fs) in plan.items()},
+                      {t: [self._writer_of(t, fs, level=lv + 1, dedupe=t != TRAJECTORIES)]
+                       for t, (lv, fs) in plan.items()}, durable=self.durable)
+            n += 1
         if self._nodes_to_dedupe:
             self._dedupe_nodes()
         return n
@@ -368,7 +394,9 @@ class StudyWriter:
 
     def maybe_compact(self) -> bool:
         """Write the buffered batch if it is due (``batch_rows`` rows or ``batch_s``
-        seconds old), then merge full tiers. Cheap when nothing is due."""
+        seconds old), then merge full tiers if the last merge is ``merge_s`` seconds
+        old (so a plain reader of the table sees a version switch at most that often;
+        batch files accumulate meanwhile). Cheap when nothing is due."""
         if not self._rows:
             return False
         if len(self._rows) < self.batch_rows and \
@@ -376,7 +404,12 @@ class StudyWriter:
             return False
         try:
             self.flush()
-            return self._tiered() > 0
+            if time.monotonic() - self._last_merge < self.merge_s:
+                return False
+            merged = self._tiered() > 0
+            if merged:
+                self._last_merge = time.monotonic()
+            return merged
         except OSError as exc:
             raise io_error(exc, self.dir) from None
 
@@ -431,6 +464,14 @@ class StudyWriter:
                 return t.to_pandas().sort_values("node").reset_index(drop=True)
         return None
 
+    def stored_trajectory(self, key: str) -> pd.DataFrame | None:
+        """The trajectory of a solved ``key`` (as :meth:`Store.read_trajectory` gives
+        it), from the batch not yet written or from the current version's files through
+        an index key → row group (each file's keys are read once), so its cost does not
+        grow with the store; None if it has none."""
+        df = self.buffered_trajectory(key)
+        return df if df is not None else self._trajectories.read(key)
+
     def flush(self) -> None:
         """Write the buffered batch: its trajectories part, then its runs part (the
         commit). The buffer is emptied even if a write fails (those jobs re-run)."""
@@ -445,87 +486,3 @@ class StudyWriter:
                                  durable=self.durable)
         write_parquet_atomic(runs, self.table_dir(RUNS), part_name("p"),
                              durable=self.durable)
-
-
-def _has_duplicates(keys: pa.Array) -> bool:
-    return len(keys) > 0 and pc.count_distinct(keys).as_py() < len(keys)
-
-
-def _dedupe_masks(files: Sequence[Path]) -> dict[str, np.ndarray] | None:
-    """file name → keep-mask over its rows so that each key is kept once (the latest
-    ``finished_at`` wins; ties: the later file/row); None if the keys are unique."""
-    parts = []
-    for i, p in enumerate(files):
-        with read_errors(p, RUNS):
-            t = pq.read_table(p, columns=["key", "finished_at"])
-        fin = t.column("finished_at").cast(pa.int64()).fill_null(np.iinfo(np.int64).min)
-        parts.append(pd.DataFrame({"key": t.column("key").cast(pa.string()).to_numpy(
-            zero_copy_only=False), "fin": fin.to_numpy(), "f": i,
-            "r": np.arange(t.num_rows)}))
-    df = pd.concat(parts, ignore_index=True)
-    if df.key.is_unique:
-        return None
-    keep = np.zeros(len(df), bool)
-    keep[df.sort_values(["fin", "f", "r"]).drop_duplicates("key", keep="last").index] = True
-    df["keep"] = keep
-    return {files[i].name: g.sort_values("r").keep.to_numpy() for i, g in df.groupby("f")}
-
-
-def _node_masks(files: Sequence[Path]) -> dict[str, np.ndarray] | None:
-    """file name → keep-mask keeping the last copy (file order) of each (key, node);
-    None if there is no duplicate."""
-    parts = []
-    for i, p in enumerate(files):
-        with read_errors(p, TRAJECTORIES):
-            t = pq.read_table(p, columns=["key", "node"])
-        parts.append(pd.DataFrame({"key": t.column("key").cast(pa.string()).to_numpy(
-            zero_copy_only=False), "node": t.column("node").to_numpy(), "f": i}))
-    df = pd.concat(parts, ignore_index=True)
-    keep = ~df.duplicated(["key", "node"], keep="last").to_numpy()
-    if keep.all():
-        return None
-    df["keep"] = keep
-    return {files[i].name: g.keep.to_numpy() for i, g in df.groupby("f")}
-
-
-def stream_merge(inputs: Sequence[Path], directory: Path, name: str, schema: pa.Schema, *,
-                 kind: str, keep: pa.Array | None = None, drop_keys: pa.Array | None = None,
-                 masks: dict[str, np.ndarray] | None = None, durable: bool = True,
-                 chunk_rows: int = 65536) -> Path:
-    """Merge ``inputs`` into ``directory/name`` row group by row group (bounded memory),
-    migrated and aligned to ``schema``, optionally filtered; atomic like
-    :func:`write_parquet_atomic`."""
-    with atomic_file(directory, name, durable) as f:
-        writer = pq.ParquetWriter(f, schema, compression=COMPRESSION)
-        buf: list[pa.Table] = []
-        n = 0
-        for p in inputs:
-            version = check_file(p, kind)[0]
-            with read_errors(p, kind):
-                pf = pq.ParquetFile(p)
-                offset = 0
-                for g in range(pf.num_row_groups):
-                    t = pf.read_row_group(g)
-                    rows = t.num_rows
-                    if version != SCHEMA_VERSION:
-                        t = migrate_file(t, kind, version, p)
-                    t = align(t, schema)
-                    if masks is not None and p.name in masks:
-                        t = t.filter(pa.array(masks[p.name][offset: offset + rows]))
-                    offset += rows
-                    if keep is not None:
-                        t = t.filter(pc.is_in(t.column("key"), value_set=keep))
-                    if drop_keys is not None:
-                        t = t.filter(pc.invert(pc.is_in(t.column("key"),
-                                                        value_set=drop_keys)))
-                    buf.append(t)
-                    n += t.num_rows
-                    if n >= chunk_rows:
-                        writer.write_table(pa.concat_tables(buf), row_group_size=n)
-                        buf, n = [], 0
-        if buf:
-            writer.write_table(pa.concat_tables(buf), row_group_size=max(n, 1))
-        writer.close()
-    return directory / name
-
-
