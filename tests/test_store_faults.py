@@ -367,3 +367,25 @@ def test_a_run_switches_versions_at_most_once_per_merge_interval(tmp_path):
     assert len(df) == 40 and df.key.is_unique
     assert len(store.live_files("s", "runs")) <= 2
 
+
+def test_a_resumed_run_reads_stored_warm_starts_by_index(tmp_path, monkeypatch):
+    """A resumed run warm-starts from neighbours solved by the run before (their
+    trajectories only in the store): each is read from the row group that holds it,
+    never by a read of the study's whole runs and trajectories tables, so a warm start
+    costs the same whatever the store's size."""
+    from tradespace.store.store import Store as StoreClass
+
+    store = tmp_path / "store"
+    f = tmp_path / "w.toml"
+    grid = 'name = "w"\n[solver]\nn_intervals = 10\n[grid]\narm_length_m = [4, 5]\n'
+    f.write_text(grid + "delta_i_target_deg = [1, 2, 3]\n")
+    assert _run(f, store).exit_code == 0
+    whole = []
+    real = StoreClass.read_trajectories
+    monkeypatch.setattr(StoreClass, "read_trajectories",
+                        lambda self, *a, **kw: whole.append(a) or real(self, *a, **kw))
+    f.write_text(grid + "delta_i_target_deg = [1, 2, 3, 4, 5, 6]\n")
+    res = _run(f, store)
+    assert res.exit_code == 0 and "6 jobs (6 ok" in res.output, res.output
+    assert "6 warm-started" in res.output, res.output
+    assert whole == []

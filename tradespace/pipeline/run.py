@@ -268,14 +268,13 @@ class _RunState:
 
     def _stored_trajectory(self, key: str):
         """The trajectory of a solved ``key`` from the writer's unwritten batch or the
-        store (a warm start whose in-memory warm data was dropped)."""
-        df = self.writer.buffered_trajectory(key)
-        if df is None:
-            try:
-                df = self.store.read_trajectory(self.study.name, key)
-            except Exception:
-                return None
-        if df.empty:
+        store (a warm start whose in-memory warm data was dropped, e.g. on resume): one
+        indexed row-group read, whatever the store's size."""
+        try:
+            df = self.writer.stored_trajectory(key)
+        except Exception:
+            return None
+        if df is None or df.empty:
             return None
         n = self.job(key).params["n_arms"]
         drop = [c for c in df.columns if c.startswith("arm") and c.endswith("_deg")
