@@ -278,4 +278,85 @@ def test_cli_dry_run_lists_samples_and_refine_runs_them(tmp_path, monkeypatch):
     assert "+ 3 refined" in out.output and "(refine-0001)" in out.output
     out = r.invoke(app, ["refine", str(f), "--n", "2", "--store", store, "--objectives",
                          "no_such_column", "--no-progress"])
-    assert out.exit_code == 1 and "unknown objective" in out.output
+    assert out.exit_code == 2 and "--objectives" in out.output and "no_such_column" in out.output
+
+
+# ---------------------------------------------------------------- stored rounds and refine errors
+
+def _cli_design_study(tmp_path, monkeypatch, bounds=None, n=4):
+    """A sampled study run once (closed-form solver) through the CLI: (file, store)."""
+    from typer.testing import CliRunner
+
+    from tradespace.cli import app
+
+    monkeypatch.setenv("TRADESPACE_SOLVER", "tradespace.pipeline.standin:closed_form_solve")
+    f = tmp_path / "d.toml"
+    f.write_text(text(n=n, bounds=bounds), encoding="utf-8")
+    store = tmp_path / "store"
+    res = CliRunner().invoke(app, ["run", str(f), "--store", str(store), "--jobs", "1",
+                                   "-e", "serial", "--no-progress"])
+    assert res.exit_code == 0, res.output
+    return f, store
+
+
+def _cli(*args):
+    from typer.testing import CliRunner
+
+    from tradespace.cli import app
+
+    return CliRunner().invoke(app, [str(a) for a in args], catch_exceptions=False)
+
+
+def _one_line(res, code, *words):
+    out = res.output.strip()
+    assert res.exit_code == code, res.output
+    assert "Traceback" not in out and out.startswith("error:") and "\n" not in out, out
+    for w in words:
+        assert w in out, out
+
+
+ROUND = {"round": 1, "study": "d", "parameters": ["n_arms", "arm_length_m", "nose_radius_m"],
+         "designs": [[8, 4.0, 0.5]], "objectives": ["dv_total_mps"]}
+
+
+@pytest.mark.parametrize("content, words", [
+    ("garbage{", ("refine-0001.json", "JSON")),
+    (json.dumps(dict(ROUND, designs=[["eight", 4.0, 0.5]])),
+     ("refine-0001.json", "designs[0].n_arms", "integer")),
+    (json.dumps(dict(ROUND, designs=[[8, -50, 0.5]])),
+     ("refine-0001.json", "designs[0].arm_length_m", "[3.5, 5.5]")),
+    (json.dumps(dict(ROUND, designs=[[8, 9.0, 0.5]])),             # allowed, not sampled
+     ("refine-0001.json", "designs[0].arm_length_m", "[3.5, 5.5]")),
+    (json.dumps(dict(ROUND, designs=[[8, 4.0]])),
+     ("refine-0001.json", "designs[0]", "3 values")),
+    (json.dumps(dict(ROUND, round="one")), ("refine-0001.json", "round", "1")),
+    (json.dumps([1, 2]), ("refine-0001.json", "JSON object")),
+], ids=["garbage", "string", "negative", "outside-bounds", "short", "round", "list"])
+def test_a_bad_stored_round_is_refused_in_one_line(tmp_path, monkeypatch, content, words):
+    f, store = _cli_design_study(tmp_path, monkeypatch)
+    d = store / "d" / "designs"
+    d.mkdir()
+    (d / "refine-0001.json").write_text(content, encoding="utf-8")
+    for args in (("status", f), ("query", f),
+                 ("run", f, "-e", "serial", "--no-progress"),
+                 ("refine", f, "--n", "1", "-e", "serial", "--no-progress")):
+        _one_line(_cli(*args, "--store", store), 2, *words)
+    assert len(pd.read_parquet(store / "d" / "runs")) == 4       # nothing was run
+
+
+def test_refine_refuses_bad_input_with_exit_2(tmp_path, monkeypatch):
+    # only an integer parameter is sampled: 7 levels, 4 of them solved
+    f, store = _cli_design_study(tmp_path, monkeypatch, bounds="n_arms = [6, 12]\n", n=4)
+    base = ("--store", store, "-e", "serial", "--no-progress")
+    _one_line(_cli("refine", f, "--n", "100000", *base), 2, "--n", "[1, 3]")
+    _one_line(_cli("refine", f, "--n", "2", "--objectives", "status,message", *base), 2,
+              "--objectives", "status", "dv_total_mps")
+    _one_line(_cli("refine", f, "--n", "2", "--objectives", "nope", *base), 2,
+              "--objectives", "nope", "dv_total_mps")
+    g = tmp_path / "g.toml"
+    g.write_text('name = "g"\n[grid]\ndelta_i_target_deg = [1, 2]\n', encoding="utf-8")
+    _one_line(_cli("refine", g, "--n", "2", *base), 2, "[design]")
+    assert len(pd.read_parquet(store / "d" / "runs")) == 4
+    assert not (store / "d" / "designs").exists()
+    res = _cli("refine", f, "--n", "3", *base)                   # the whole range is fine
+    assert res.exit_code == 0 and "added 3 designs" in res.output, res.output

@@ -373,21 +373,33 @@ def refine_cmd(
     The study must have a \\[design] section and solved runs. Each call is a new
     round: the designs keep their keys, and run, status and report include them.
     The runs are resumable as with run (Ctrl-C, then tradespace run STUDY.toml).
+    Exits 2 on bad input (no \\[design], objectives that are not numeric runs columns,
+    more designs than new candidate points: the message gives the allowed range) and
+    on a damaged round file in STORE/NAME/designs/ (move it out to drop the round).
     """
-    from .pipeline.refine import DEFAULT_OBJECTIVES, RefineError, refine_study
+    from .pipeline.refine import (
+        DEFAULT_OBJECTIVES,
+        RefineError,
+        RefineInputError,
+        check_objectives,
+        refine_study,
+    )
     from .pipeline.run import run_study
 
     objs = tuple(c.strip() for c in (objectives or "").split(",") if c.strip()) \
         or DEFAULT_OBJECTIVES
     with _errors():
-        study = _load(study_file, max_jobs, store)
-        from .store import Store
-
-        Store(store).check_writable_root()
         try:
+            check_objectives(objs)
+            study = _load(study_file, max_jobs, store)
+            from .store import Store
+
+            Store(store).check_writable_root()
             study, path, added = refine_study(study, store, n, objs)
+        except RefineInputError as exc:
+            _fail(str(exc), EXIT_INPUT)
         except RefineError as exc:
-            _fail(str(exc), 1)
+            _fail(str(exc), EXIT_FAILED)
         if path is None:
             typer.echo("refine: every proposed design is in the study already; nothing "
                        "added")

@@ -41,10 +41,12 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 from scipy.stats import norm, qmc
 
 from ..store import Store
 from ..store.designs import include_refined, read_refined, refine_origin, write_refined
+from ..store.schema import RUNS_COLUMNS
 from ..study.design import from_unit
 from ..study.surrogate import GaussianProcess, one_blas_thread
 
@@ -194,14 +196,22 @@ def _distinct_from(C: np.ndarray, X: np.ndarray, tol: float = 1e-9) -> np.ndarra
     return C
 
 
+class TooFewCandidates(ValueError):
+    """Fewer distinct new candidate points than designs asked for (``available``)."""
+
+    def __init__(self, available: int, n: int):
+        self.available, self.n = available, n
+        super().__init__(f"only {available} distinct new candidate points for n = {n}")
+
+
 def propose(X, Y, n: int, *, integer_dims=(), seed: int = 0, candidates=None) -> np.ndarray:
     """``n`` new points (n × d, in [0, 1]^d) where they most improve the Pareto front.
 
     ``X`` (k × d): normalised designs that solved; ``Y`` (k × m): their objectives, all
     minimised. ``integer_dims``: see :func:`_integer_levels`. ``candidates`` (c × d):
     the points to choose from (default: a seeded scrambled Sobol set). The rule is in
-    the module docstring. Raises ValueError when fewer than ``n`` distinct new
-    candidates exist.
+    the module docstring. Raises :class:`TooFewCandidates` (a ValueError) when fewer
+    than ``n`` distinct new candidates exist.
     """
     with one_blas_thread():
         return _propose(X, Y, n, integer_dims, seed, candidates)
@@ -222,7 +232,7 @@ def _propose(X, Y, n, integer_dims, seed, candidates) -> np.ndarray:
     C = _round(np.clip(np.asarray(candidates, dtype=float), 0.0, 1.0), levels)
     C = _distinct_from(C, X)
     if len(C) < n:
-        raise ValueError(f"only {len(C)} distinct new candidate points for n = {n}")
+        raise TooFewCandidates(len(C), n)
     if len(X) < 2:  # no surrogate: space-filling choice
         return _maximin(C, X, n)
     lo, hi = Y.min(axis=0), Y.max(axis=0)
@@ -293,7 +303,36 @@ DEFAULT_OBJECTIVES = ("dv_total_mps", "peak_heat_rate_w_cm2")
 
 
 class RefineError(ValueError):
-    """``tradespace refine`` cannot propose designs (no design, nothing solved, …)."""
+    """``tradespace refine`` cannot propose designs (nothing solved yet, …)."""
+
+
+class RefineInputError(RefineError):
+    """``tradespace refine`` was given bad input (a study without ``[design]``, objectives
+    that are not numeric runs columns, more designs than there are new candidates):
+    the message names the option or section and what is allowed."""
+
+
+def numeric_runs_columns(group: str | None = None) -> list[str]:
+    """The runs columns that can be minimised (float or integer), in schema order; of
+    one schema group (e.g. "result") if given."""
+    return [c.name for c in RUNS_COLUMNS if (group is None or c.group == group)
+            and (pa.types.is_floating(c.type) or pa.types.is_integer(c.type))]
+
+
+def check_objectives(objectives) -> tuple[str, ...]:
+    """``objectives`` if each is a numeric runs column (once), else a
+    :class:`RefineInputError` naming them and the allowed columns."""
+    objectives = tuple(objectives)
+    allowed = set(numeric_runs_columns())
+    bad = [o for o in objectives if o not in allowed]
+    if bad or not objectives or len(set(objectives)) < len(objectives):
+        why = (f"{', '.join(bad)} {'is' if len(bad) == 1 else 'are'} not numeric runs "
+               "column(s)" if bad else "each objective once")
+        raise RefineInputError(
+            f"--objectives {','.join(objectives)} is not allowed: {why}; objectives must be "
+            f"numeric runs columns, e.g. the results {', '.join(numeric_runs_columns('result'))}"
+            " (or a numeric parameter or solver column: docs/database.md)")
+    return objectives
 
 
 def refine_study(study, store, n: int, objectives=DEFAULT_OBJECTIVES, *,
@@ -310,11 +349,12 @@ def refine_study(study, store, n: int, objectives=DEFAULT_OBJECTIVES, *,
     import datetime as _dt
 
     store = store if isinstance(store, Store) else Store(store)
-    study = include_refined(study, store)
+    objectives = check_objectives(objectives)
     if study.design is None:
-        raise RefineError(f"{study.source}: study {study.name} has no [design] section: "
-                          "refine adds sampled designs (give [design] with kind, n and "
-                          "[design.bounds])")
+        raise RefineInputError(f"{study.source}: study {study.name} has no [design] "
+                               "section: refine adds sampled designs (give [design] with "
+                               "kind, n and [design.bounds])")
+    study = include_refined(study, store)
     d = study.design
     runs = store.read_runs(study.name) if store.study_dir(study.name).exists() else None
     if runs is None or not len(runs):
@@ -322,8 +362,8 @@ def refine_study(study, store, n: int, objectives=DEFAULT_OBJECTIVES, *,
                           f"`tradespace run {study.source}` first")
     missing = [c for c in (*objectives, *d.names) if c not in runs.columns]
     if missing:
-        raise RefineError(f"unknown objective column(s) {missing}; e.g. "
-                          f"{', '.join(DEFAULT_OBJECTIVES)}")
+        raise RefineError(f"the stored runs of {study.name} lack the column(s) "
+                          f"{', '.join(missing)}: run `tradespace run {study.source}` first")
     keys = set(study.iter_keys())
     ok = runs[(runs.status == "ok") & runs.key.isin(keys)]
     ok = ok.dropna(subset=list(objectives))
@@ -336,8 +376,16 @@ def refine_study(study, store, n: int, objectives=DEFAULT_OBJECTIVES, *,
     Y = per_design[list(objectives)].to_numpy(float)
     rule = propose if rule is None else rule
     round_ = 1 + max((int(r["round"]) for r in read_refined(store, study.name)), default=0)
-    U = np.asarray(rule(X, Y, n, integer_dims=d.integer_dims(), seed=d.seed + round_),
-                   dtype=float).reshape(-1, len(d.names))
+    try:
+        U = np.asarray(rule(X, Y, n, integer_dims=d.integer_dims(), seed=d.seed + round_),
+                       dtype=float).reshape(-1, len(d.names))
+    except TooFewCandidates as exc:
+        if not exc.available:
+            raise RefineError(f"no new design of {study.name} is left to propose "
+                              "(every candidate point is in the study already)") from None
+        raise RefineInputError(f"--n {n} is not allowed: must be in [1, {exc.available}] "
+                               f"(the distinct new designs among the candidate points of "
+                               f"{study.name}'s [design.bounds])") from None
     have = set(d.values)
     rows = []
     for u in U:
