@@ -111,6 +111,24 @@ def test_broken_current_pointer_is_reported_then_rebuilt_never_deleted(solved, h
     assert _invoke("store", "check", f, "--store", store).exit_code == 0
 
 
+def test_a_copy_that_followed_the_symlinks_is_read_and_written_whole(solved, tmp_path):
+    """`shutil.copytree` (or `cp -rL`) of a study turns its symlinks into directories:
+    readers read it as it is, and the next run carries every row over."""
+    f, store, keys = solved
+    copy = tmp_path / "copy"
+    shutil.copytree(store, copy)
+    assert not (copy / "flt" / "current").is_symlink()
+    res = _invoke("status", f, "--store", copy)
+    assert res.exit_code == 0 and "6 ok" in res.output, res.output
+    bigger = _study(tmp_path, 7)
+    res = _run(bigger, copy)
+    assert res.exit_code == 0 and "skipped (already stored): 6 ok" in res.output, res.output
+    assert (copy / "flt" / "current").is_symlink()
+    assert keys < set(_stored(copy).key) and len(_stored(copy)) == 7
+    assert _stored(copy).key.is_unique
+    assert _invoke("store", "check", bigger, "--store", copy).exit_code == 0
+
+
 def test_rebuilt_version_keeps_each_keys_newest_copy(tmp_path):
     """A key re-run after a failure (its failed row moved to history) has two copies in
     the versions present; the rebuilt version keeps the newer, once, and every other
@@ -292,6 +310,25 @@ def test_a_directory_with_a_data_file_name_is_named_and_moved_aside(solved):
     assert set(_stored(store).key) == keys
 
 
+def test_an_entry_that_is_not_the_stores_outlives_its_retired_version(tmp_path):
+    """A directory with a data file's name made during a run: merges leave it out of
+    the next version, and when its version is deleted it is moved to quarantine/."""
+    store = Store(tmp_path)
+    with store.open("s", batch_rows=1, fanout=2) as w:
+        w.write(_row("a"), _traj())
+        w.maybe_compact()
+        (w.table_dir("runs") / "x.parquet").mkdir()
+        (w.table_dir("runs") / "x.parquet" / "notes.txt").write_text("mine")
+        for k in "bcdefghijk":                   # enough batch files for merges
+            w.write(_row(k), _traj())
+            w.maybe_compact()
+    L.collect_garbage(tmp_path / "s", grace_s=0)
+    assert len(L.versions(tmp_path / "s")) == 1
+    (kept,) = (tmp_path / "s" / "quarantine").glob("runs-*x.parquet")
+    assert (kept / "notes.txt").read_text() == "mine"
+    assert sorted(store.read_runs("s").key) == list("abcdefghijk")
+
+
 # ---------------------------------------------------------------- interrupted and live writers
 
 def test_ctrl_c_during_the_final_merge_leaves_a_clean_store(tmp_path, monkeypatch):
@@ -352,12 +389,12 @@ def test_check_while_a_writer_holds_the_lock_reports_only_real_problems(tmp_path
 
 
 def test_a_run_switches_versions_at_most_once_per_merge_interval(tmp_path):
-    """Batches every row, a tier full every two: within one merge interval the current
-    version changes at most once (plain readers listing the table meanwhile keep their
-    files), and the close merges everything."""
+    """Batches every row, a tier full every eight: within one merge interval the current
+    version changes at most once (when 32 batch files wait; plain readers listing the
+    table meanwhile keep their files), and the close merges everything."""
     store = Store(tmp_path, durable=False)
     seen = set()
-    with store.open("s", batch_rows=1, fanout=2) as w:
+    with store.open("s", batch_rows=1, fanout=8) as w:
         for i in range(40):
             w.write(_row(f"k{i:03d}"), _traj())
             w.maybe_compact()

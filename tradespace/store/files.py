@@ -42,8 +42,9 @@ COMPRESSION = "zstd"
 BATCH_ROWS, BATCH_S = 256, 2.0
 #: Files of one level merged into one file of the next level.
 FANOUT = 8
-#: During a run, merges (each a version switch) happen at most every MERGE_S seconds;
-#: batch files accumulate meanwhile (the merge when the writer closes is not delayed).
+#: During a run, merges (each a version switch) happen at most every MERGE_S seconds
+#: (or when many batch files wait: writer.WAITING_BATCHES); batch files accumulate
+#: meanwhile (the merge when the writer closes is not delayed).
 MERGE_S = float(os.environ.get("TRADESPACE_STORE_MERGE_S", "30"))
 LEVEL_PATTERN = re.compile(r"-(p|c(\d*))-")
 _VERSION_KEY = b"tradespace.schema_version"

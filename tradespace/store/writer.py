@@ -53,6 +53,10 @@ from .schema import (
 __all__ = ["StudyWriter", "acquire_lock", "level_of", "lock_holder", "release_lock",
            "stream_merge"]
 
+#: Batch files waiting for a merge that make one due before the merge interval ends
+#: (times the fanout): bounds the files a plain reader opens during a run.
+WAITING_BATCHES = 4
+
 try:  # POSIX advisory locks; on other platforms the lock is a no-op
     import fcntl
 except ImportError:  # pragma: no cover
@@ -349,26 +353,38 @@ class StudyWriter:
             L.publish(self.dir, {TRAJECTORIES: [p.name for p in files]},
                       {TRAJECTORIES: [write]}, durable=self.durable)
 
-    def _full_level(self, table: str) -> tuple[int, list[Path]] | None:
-        """The lowest level of ``table`` with at least ``fanout`` files, and its files."""
+    def _batch_files(self) -> int:
+        """Batch files (level 0) of the runs table waiting to be merged."""
+        return sum(1 for p in self.files(RUNS) if level_of(p) == 0)
+
+    def _merge_plan(self, table: str) -> tuple[int, list[Path]] | None:
+        """What one merge of ``table`` does: the lowest level with at least ``fanout``
+        files and every level above it that the merged file would fill in turn, merged
+        at once into one file of the level above them (each row written once), as (that
+        level, the files); None if no level is full."""
         by_level: dict[int, list[Path]] = {}
         for p in self.files(table):
             by_level.setdefault(level_of(p), []).append(p)
         full = [lv for lv, fs in sorted(by_level.items()) if len(fs) >= self.fanout]
-        return (full[0], by_level[full[0]]) if full else None
+        if not full:
+            return None
+        top = full[0]
+        while len(by_level.get(top + 1, ())) + 1 >= self.fanout:
+            top += 1
+        return top + 1, [p for lv in range(full[0], top + 1) for p in by_level.get(lv, ())]
 
     def _tiered(self) -> int:
-        """While some level of a table has ``fanout`` files or more, merge all files of
-        the lowest such level into one of the next level, for every table at once (one
-        version switch per round); returns the number of switches."""
+        """While some level of a table has ``fanout`` files or more, merge (see
+        :meth:`_merge_plan`), every table at once: one version switch per round, and
+        usually one round. Returns the number of switches."""
         n = 0
         while True:
             plan = {t: lv for t in (TRAJECTORIES, RUNS, HISTORY)
-                    if (lv := self._full_level(t)) is not None}
+                    if (lv := self._merge_plan(t)) is not None}
             if not plan:
                 break
             L.publish(self.dir, {t: [p.name for p in fs] for t, (_, fs) in plan.items()},
-                      {t: [self._writer_of(t, fs, level=lv + 1, dedupe=t != TRAJECTORIES)]
+                      {t: [self._writer_of(t, fs, level=lv, dedupe=t != TRAJECTORIES)]
                        for t, (lv, fs) in plan.items()}, durable=self.durable)
             n += 1
         if self._nodes_to_dedupe:
@@ -395,8 +411,9 @@ class StudyWriter:
     def maybe_compact(self) -> bool:
         """Write the buffered batch if it is due (``batch_rows`` rows or ``batch_s``
         seconds old), then merge full tiers if the last merge is ``merge_s`` seconds
-        old (so a plain reader of the table sees a version switch at most that often;
-        batch files accumulate meanwhile). Cheap when nothing is due."""
+        old, or if ``WAITING_BATCHES × fanout`` batch files wait (so a plain reader of
+        the table sees few version switches, and reads a bounded number of files). Cheap
+        when nothing is due."""
         if not self._rows:
             return False
         if len(self._rows) < self.batch_rows and \
@@ -404,7 +421,8 @@ class StudyWriter:
             return False
         try:
             self.flush()
-            if time.monotonic() - self._last_merge < self.merge_s:
+            if time.monotonic() - self._last_merge < self.merge_s and \
+                    self._batch_files() < WAITING_BATCHES * self.fanout:
                 return False
             merged = self._tiered() > 0
             if merged:
