@@ -167,7 +167,7 @@ def _check_versions(rep: CheckReport, sdir: Path) -> dict[str, Path] | None:
     directory of each table to scan (all of one version, resolved once), or None when
     the pointer is broken (nothing to scan until repair rebuilds it)."""
     problem, unpublished = layout_problems(sdir)
-    if problem is not None and L.pointer_problem(sdir) is not None:
+    if problem is not None and L.current_problem(sdir) is not None:
         rep.problems.append(f"{problem}: repair rebuilds the current version from the "
                             "versions present (each key once, its newest copy)")
         return None

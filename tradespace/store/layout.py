@@ -7,7 +7,7 @@ A study directory (``DIR/NAME``) holds::
     history      -> current/history
     current      -> versions/v000012        replaced atomically (rename of a new symlink)
     versions/v000012/{runs,trajectories,history}/*.parquet
-    quarantine/                             files moved aside by ``tradespace store repair``
+    quarantine/                             what repair (or the writer) moved aside
 
 A *version* is a complete set of the three tables' files. New batches of rows are
 written into the current version (each file atomically: temp name, fsync, rename; its
@@ -67,10 +67,6 @@ def is_data_name(name: str) -> bool:
     return name.endswith(".parquet") and not name.startswith((".", "_"))
 
 
-def is_data_file(p: Path) -> bool:
-    return is_data_name(p.name)
-
-
 def _inside(path: str, base: str) -> bool:
     return path == base or path.startswith(base.rstrip(os.sep) + os.sep)
 
@@ -106,10 +102,20 @@ def legacy_tables(study_dir: Path) -> list[str]:
 
 
 def pointer_problem(study_dir: Path) -> str | None:
-    """What is wrong with the study's ``current`` pointer, or None (a valid pointer, or
-    a new or legacy study without one): missing while versions exist, not a symlink,
-    pointing at something that is not a version, at a version that does not exist or
-    at one without its table directories."""
+    """What is wrong with the study's ``current`` pointer for a reader, or None (a valid
+    pointer; a new study; a legacy one, whose tables are plain directories, read as
+    they are): missing while versions exist, not a symlink, pointing at something that
+    is not a version, at a version that does not exist or at one without its table
+    directories."""
+    if legacy_tables(study_dir):
+        return None
+    return current_problem(study_dir)
+
+
+def current_problem(study_dir: Path) -> str | None:
+    """What is wrong with the ``current`` entry itself, or None (a symlink to a
+    complete version, or none and no version); also for a legacy layout (e.g. a copy
+    of a study that followed its symlinks has a plain ``current`` directory)."""
     link = study_dir / CURRENT
     have = versions(study_dir)
     if not os.path.lexists(link):
@@ -118,7 +124,8 @@ def pointer_problem(study_dir: Path) -> str | None:
         return (f"its `current` pointer is missing ({len(have)} version(s) present: "
                 f"{', '.join(version_dir_name(v) for v in have)})")
     if not link.is_symlink():
-        return "its `current` entry is not a symlink to a version"
+        return ("its `current` entry is not a symlink to a version (a copy of the study "
+                "that followed its symlinks?)")
     target = os.readlink(link)
     real = Path(os.path.realpath(link))
     if not _VERSION.match(real.name) or \
@@ -201,12 +208,12 @@ def ensure_layout(study_dir: Path, durable: bool = True) -> dict:
             old = study_dir / f".{t}.legacy-{secrets.token_hex(3)}"
             os.replace(link, old)
             _symlink_atomic(f"{CURRENT}/{t}", link)
-            shutil.rmtree(old)
+            remove_superseded(study_dir, old, t)
         else:
             _symlink_atomic(f"{CURRENT}/{t}", link)
     for p in study_dir.iterdir():                   # a conversion killed after the swap
         if p.name.startswith(".") and ".legacy-" in p.name and p.is_dir():
-            shutil.rmtree(p)
+            remove_superseded(study_dir, p, p.name[1:].split(".")[0])
     if durable:
         fsync_dir(study_dir)
     return report
@@ -296,8 +303,22 @@ def _build_version(src: Path, dst: Path, drop: dict[str, Iterable[str]],
             write(dst / t)
 
 
+def remove_superseded(study_dir: Path, directory: Path, table: str | None = None) -> None:
+    """Delete ``directory`` (a retired version, or a converted legacy table), whose data
+    files are all in the current version, after moving anything else in it with a data
+    file's name (a directory, a symlink: not the store's) to ``quarantine/``."""
+    tables = [directory] if table is not None else [directory / t for t in TABLE_NAMES]
+    for d, t in zip(tables, [table] if table is not None else TABLE_NAMES, strict=True):
+        for p in stray_entries(d):
+            qdir = study_dir / QUARANTINE
+            qdir.mkdir(exist_ok=True)
+            os.rename(p, qdir / f"{t}-{directory.name.lstrip('.')}-{p.name}")
+    shutil.rmtree(directory)
+
+
 def collect_garbage(study_dir: Path, grace_s: float | None = None) -> int:
-    """Delete retired versions retired more than ``grace_s`` seconds ago."""
+    """Delete retired versions retired more than ``grace_s`` seconds ago (anything in
+    them that is not the store's is moved to quarantine/ first)."""
     grace = GRACE_S if grace_s is None else grace_s
     cur = current_version(study_dir)
     if cur is None:
@@ -309,7 +330,7 @@ def collect_garbage(study_dir: Path, grace_s: float | None = None) -> int:
         d = study_dir / VERSIONS / version_dir_name(v)
         try:
             if now - d.stat().st_mtime >= grace:
-                shutil.rmtree(d)
+                remove_superseded(study_dir, d)
                 n += 1
         except FileNotFoundError:
             continue

@@ -145,7 +145,7 @@ def layout_problems(study_dir: Path) -> tuple[str | None, list[int]]:
     current (a compaction killed before its switch) or, without a pointer, one left by
     an interrupted conversion of a legacy layout; one holding a row the current
     version (or the legacy tables) lacks makes the layout one to rebuild."""
-    problem = L.pointer_problem(study_dir)
+    problem = L.current_problem(study_dir)
     if problem is not None:
         return problem, []
     cur = L.current_version(study_dir)
@@ -190,6 +190,8 @@ def _sources(study_dir: Path, stamp: str, done: list[str]) -> dict[str, list[Pat
     per table, in name (time) order; entries that are not data files are moved to
     quarantine/ (``done`` says so)."""
     dirs = [study_dir / L.VERSIONS / L.version_dir_name(v) for v in L.versions(study_dir)]
+    if _plain_current(study_dir):
+        dirs.append(study_dir / L.CURRENT)
     out: dict[str, list[Path]] = {t: [] for t in L.TABLE_NAMES}
     seen: set[tuple[int, int]] = set()
     for t in L.TABLE_NAMES:
@@ -204,6 +206,12 @@ def _sources(study_dir: Path, stamp: str, done: list[str]) -> dict[str, list[Pat
                     out[t].append(p)
         out[t].sort(key=lambda p: p.name)
     return out
+
+
+def _plain_current(study_dir: Path) -> bool:
+    """Whether ``current`` is a directory of its own (not a symlink to a version)."""
+    cur = study_dir / L.CURRENT
+    return cur.is_dir() and not cur.is_symlink()
 
 
 def _usable(study_dir: Path, table: str, p: Path, stamp: str, done: list[str]) -> bool:
@@ -272,6 +280,8 @@ def rebuild_current(study_dir: Path, durable: bool, why: str, stamp: str) -> lis
     except BaseException:
         shutil.rmtree(dst, ignore_errors=True)
         raise
+    if _plain_current(study_dir):       # its files are in the new version now
+        L.remove_superseded(study_dir, study_dir / L.CURRENT)
     L.switch_current(study_dir, new, durable)
     rows = len(keys_of(L.table_files(dst / RUNS)))
     return [f"rebuilt the current version as {L.version_dir_name(new)} from "
