@@ -595,9 +595,12 @@ app.add_typer(store_app, name="store")
 @store_app.command("check")
 def store_check_cmd(study_file: Path = STUDY_ARG, store: Path = STORE_OPT,
                     max_jobs: int | None = MAX_JOBS_OPT):
-    """Read every file of a study: readable, keys unique, trajectory nodes 0..n-1 once
-    each, no orphans, nothing left from an interrupted write. Exits 0 when clean, 1 when
-    something needs `tradespace store repair`, 3 when the store cannot be read."""
+    """Read every file of a study: a valid current pointer, every file readable and of
+    this store (not foreign), keys unique, trajectory nodes 0..n-1 once each, no
+    orphans, nothing left from an interrupted write. While a run writes the study, only
+    what is wrong whatever the run does is reported. Exits 0 when clean, 1 when
+    something needs `tradespace store repair`, 3 when the store cannot be read (or an
+    entry of the study is a symlink out of it)."""
     from .store.check import check_study
 
     with _errors():
@@ -611,9 +614,12 @@ def store_check_cmd(study_file: Path = STUDY_ARG, store: Path = STORE_OPT,
 @store_app.command("repair")
 def store_repair_cmd(study_file: Path = STUDY_ARG, store: Path = STORE_OPT,
                      max_jobs: int | None = MAX_JOBS_OPT):
-    """Move unreadable files, and the rows that depend on them, to DIR/NAME/quarantine/
-    (with a note each; nothing is deleted); their jobs become pending, so `tradespace
-    run` re-runs exactly them."""
+    """Rebuild a broken current pointer from the versions present, remove the versions
+    an interrupted compaction left (once every row of them is in the current one), and
+    move unreadable and foreign files, entries that are not data files, and the rows
+    that depend on them, to DIR/NAME/quarantine/ (with a note each; no row is deleted);
+    their jobs become pending, so `tradespace run` re-runs exactly them. Prints what was
+    done, then the check."""
     from .store.check import check_study, repair_study
 
     with _errors():

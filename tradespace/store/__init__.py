@@ -4,7 +4,12 @@ sandbox. It knows the study layer (job parameters) and nothing of the physics.
 
 - :mod:`~tradespace.store.schema`: the column registry, failed-row rules, migration;
 - :mod:`~tradespace.store.layout`: versioned table directories behind atomic symlinks;
-- :mod:`~tradespace.store.files`: the Parquet file pieces the others share;
+- :mod:`~tradespace.store.files`: the Parquet file pieces the others share (atomic
+  writes, checked reads, which files are the store's own);
+- :mod:`~tradespace.store.merge`: streamed merges of a table's files, one row per key;
+- :mod:`~tradespace.store.recover`: an unexpected layout made consistent without losing
+  a row (quarantine, a rebuilt ``current`` pointer);
+- :mod:`~tradespace.store.index`: key → row group of the trajectories (warm starts);
 - :mod:`~tradespace.store.store`: :class:`Store`, the store as readers see it;
 - :mod:`~tradespace.store.writer`: :class:`StudyWriter`, the single writer of a study;
 - :mod:`~tradespace.store.query`: queries in a DuckDB sandbox, the text of one run;
@@ -37,7 +42,9 @@ How the guarantees are kept
 * **Tiered compaction, constant cost per job.** Batch parts are level 0; when
   ``fanout`` files of one level exist they are merged (streamed row group by row group,
   never the whole table in memory) into one file of the next level, so each row is
-  rewritten O(log N) times and the number of files stays O(fanout × log N).
+  rewritten O(log N) times and the number of files stays O(fanout × log N). During a
+  run merges happen at most every ``merge_s`` seconds (30), so plain readers see few
+  version switches; batch parts accumulate meanwhile.
 * **Readers never see a duplicate.** A merge builds the *next version* (hard links to
   the files it keeps plus the merged file) and switches ``current`` with one atomic
   rename; the files it replaced stay in the retired version for a grace period. So at
@@ -53,8 +60,14 @@ How the guarantees are kept
 * **Single writer.** Opening a study for writing takes an exclusive ``flock`` on
   ``DIR/NAME/.lock``; the OS releases it when the process dies, even by ``kill -9``.
 
+* **Nothing lost, nothing foreign, nothing outside.** Only files of the store's own
+  schema and key are merged (a foreign file is moved to ``quarantine/``); data is
+  deleted only when proven superseded (a broken ``current`` pointer is rebuilt from the
+  versions present); no entry that resolves outside ``DIR/NAME`` is read or written
+  through.
+
 ``tradespace store check`` / ``store repair`` (:mod:`tradespace.store.check`) verify a
-study and quarantine unreadable files (their jobs become pending again).
+study and quarantine unreadable and foreign files (their jobs become pending again).
 """
 
 from .check import CheckReport, check_study, repair_study
