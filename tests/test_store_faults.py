@@ -388,6 +388,20 @@ def test_check_while_a_writer_holds_the_lock_reports_only_real_problems(tmp_path
         w.close()
 
 
+def test_a_check_probing_the_lock_does_not_make_a_writer_fail(tmp_path):
+    """`store check` probes the writer's lock for an instant; a writer opening then
+    still gets it."""
+    import fcntl
+    import threading
+
+    store = Store(tmp_path)
+    store.open("s").close()
+    fd = os.open(tmp_path / "s" / ".lock", os.O_RDONLY)
+    fcntl.flock(fd, fcntl.LOCK_SH)
+    threading.Timer(0.03, lambda: (fcntl.flock(fd, fcntl.LOCK_UN), os.close(fd))).start()
+    store.open("s").close()
+
+
 def test_a_run_switches_versions_at_most_once_per_merge_interval(tmp_path):
     """Batches every row, a tier full every eight: within one merge interval the current
     version changes at most once (when 32 batch files wait; plain readers listing the

@@ -62,14 +62,25 @@ try:  # POSIX advisory locks; on other platforms the lock is a no-op
 except ImportError:  # pragma: no cover
     fcntl = None
 
+def _flock_exclusive(fd: int, attempts: int = 5) -> bool:
+    """Take an exclusive lock without blocking; a few quick retries, so that the
+    instant :func:`lock_holder` of a ``store check`` holds it is no failure."""
+    for i in range(attempts):
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return True
+        except OSError:
+            if i < attempts - 1:
+                time.sleep(0.02)
+    return False
+
+
 def acquire_lock(study_dir: Path, study: str, root: Path):
     """Take the study's exclusive writer lock (an open file; close it to release)."""
     path = study_dir / ".lock"
     f = open(path, "a+")  # noqa: SIM115 - held for the writer's lifetime
     if fcntl is not None:
-        try:
-            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
+        if not _flock_exclusive(f.fileno()):
             f.seek(0)
             holder = f.read().strip() or "?"
             f.close()
