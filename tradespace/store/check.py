@@ -54,6 +54,7 @@ from .recover import (
     prepare_layout,
     quarantine_copy,
     quarantine_foreign,
+    quarantine_move,
     stamp_now,
 )
 from .schema import runs_schema
@@ -356,9 +357,8 @@ def _quarantine_temp_files(sdir: Path, stamp: str) -> list[str]:
     for t in L.TABLE_NAMES:
         for p in L.resolved_table_dir(sdir, t).iterdir():
             if p.name.startswith(".") and p.name.endswith(".tmp"):
-                qdir = sdir / L.QUARANTINE
-                qdir.mkdir(exist_ok=True)
-                p.rename(qdir / f"{t}-{p.name.lstrip('.')}")
+                quarantine_move(sdir, t, p, "a temporary file left by an interrupted "
+                                "write", stamp)
                 done.append(f"quarantined temporary file {t}/{p.name}")
     return done
 

@@ -76,14 +76,21 @@ def entry_kind(path: Path) -> str:
     return "not a regular file"
 
 
-def move_stray(study_dir: Path, table: str, path: Path, stamp: str) -> str:
-    """Move an entry with a data file's name that is not a regular file (a directory,
-    a symlink, …) from a table directory to ``quarantine/`` (a rename: its contents are
-    untouched). Returns what was done, in one line."""
-    why = entry_kind(path)
-    target = _free_name(_quarantine_dir(study_dir), f"{table}-{path.name}")
+def quarantine_move(study_dir: Path, table: str, path: Path, why: str, stamp: str) -> Path:
+    """Move ``path`` (an entry of a table directory) to ``quarantine/`` under a name not
+    taken, with a note saying why (a rename: its contents are untouched)."""
+    target = _free_name(_quarantine_dir(study_dir), f"{table}-{path.name.lstrip('.')}")
     os.rename(path, target)
     _note(target, f"moved from {table}/ at {stamp}: {why}")
+    return target
+
+
+def move_stray(study_dir: Path, table: str, path: Path, stamp: str) -> str:
+    """Move an entry with a data file's name that is not a regular file (a directory,
+    a symlink, …) from a table directory to ``quarantine/``. Returns what was done, in
+    one line."""
+    why = entry_kind(path)
+    quarantine_move(study_dir, table, path, why, stamp)
     return f"moved {table}/{path.name} ({why}) to quarantine/"
 
 
