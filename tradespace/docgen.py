@@ -182,6 +182,12 @@ _STUDIES_DESIGN = (
     "objectives, time) and runs them like `run` (resumable; failures are rows). `run`,",
     "`status` and `query` with that store include the stored designs (a re-run of `run`",
     "adds none); each row's `design_origin` says `sobol`, … or `refine-0001`, ….",
+    "The objectives must be numeric runs columns, and `--n` at most the number of",
+    "distinct new candidate designs (the error says how many: exit 2). A stored round",
+    "is checked whenever it is read: each value must pass its parameter's check and lie",
+    "within the study's `[design.bounds]`; a bad round file stops `run`, `status`,",
+    "`query`, `report` and `refine` with one line naming the file and the field",
+    "(exit 2), and is never changed: move it out of `designs/` to drop the round.",
     "",
 )
 
