@@ -477,21 +477,33 @@ def refine_cmd(
     The study must have a \\[design] section and solved runs. Each call is a new
     round: the designs keep their keys, and run, status and report include them.
     The runs are resumable as with run (Ctrl-C, then tradespace run STUDY.toml).
+    Exits 2 on bad input (no \\[design], objectives that are not numeric runs columns,
+    more designs than new candidate points: the message gives the allowed range) and
+    on a damaged round file in STORE/NAME/designs/ (move it out to drop the round).
     """
-    from .pipeline.refine import DEFAULT_OBJECTIVES, RefineError, refine_study
+    from .pipeline.refine import (
+        DEFAULT_OBJECTIVES,
+        RefineError,
+        RefineInputError,
+        check_objectives,
+        refine_study,
+    )
     from .pipeline.run import run_study
 
     objs = tuple(c.strip() for c in (objectives or "").split(",") if c.strip()) \
         or DEFAULT_OBJECTIVES
     with _errors():
-        study = _load(study_file, max_jobs, store)
-        from .store import Store
-
-        Store(store).check_writable_root()
         try:
+            check_objectives(objs)
+            study = _load(study_file, max_jobs, store)
+            from .store import Store
+
+            Store(store).check_writable_root()
             study, path, added = refine_study(study, store, n, objs)
+        except RefineInputError as exc:
+            _fail(str(exc), EXIT_INPUT)
         except RefineError as exc:
-            _fail(str(exc), 1)
+            _fail(str(exc), EXIT_FAILED)
         if path is None:
             typer.echo("refine: every proposed design is in the study already; nothing "
                        "added")
@@ -767,9 +779,12 @@ app.add_typer(store_app, name="store")
 @store_app.command("check")
 def store_check_cmd(study_file: Path = STUDY_ARG, store: Path = STORE_OPT,
                     max_jobs: int | None = MAX_JOBS_OPT):
-    """Read every file of a study: readable, keys unique, trajectory nodes 0..n-1 once
-    each, no orphans, nothing left from an interrupted write. Exits 0 when clean, 1 when
-    something needs `tradespace store repair`, 3 when the store cannot be read."""
+    """Read every file of a study: a valid current pointer, every file readable and of
+    this store (not foreign), keys unique, trajectory nodes 0..n-1 once each, no
+    orphans, nothing left from an interrupted write. While a run writes the study, only
+    what is wrong whatever the run does is reported. Exits 0 when clean, 1 when
+    something needs `tradespace store repair`, 3 when the store cannot be read (or an
+    entry of the study is a symlink out of it)."""
     from .store.check import check_study
 
     with _errors():
@@ -783,9 +798,12 @@ def store_check_cmd(study_file: Path = STUDY_ARG, store: Path = STORE_OPT,
 @store_app.command("repair")
 def store_repair_cmd(study_file: Path = STUDY_ARG, store: Path = STORE_OPT,
                      max_jobs: int | None = MAX_JOBS_OPT):
-    """Move unreadable files, and the rows that depend on them, to DIR/NAME/quarantine/
-    (with a note each; nothing is deleted); their jobs become pending, so `tradespace
-    run` re-runs exactly them."""
+    """Rebuild a broken current pointer from the versions present, remove the versions
+    an interrupted compaction left (once every row of them is in the current one), and
+    move unreadable and foreign files, entries that are not data files, and the rows
+    that depend on them, to DIR/NAME/quarantine/ (with a note each; no row is deleted);
+    their jobs become pending, so `tradespace run` re-runs exactly them. Prints what was
+    done, then the check."""
     from .store.check import check_study, repair_study
 
     with _errors():
