@@ -1,5 +1,5 @@
 """The rigid mode, free ≤ min(rigid, banded) with the total-ΔV objective, and the
-actuator rate limits (issue 17)."""
+actuator rate limits."""
 
 from __future__ import annotations
 
