@@ -44,7 +44,8 @@ def failing_at_12(params, warm=None, *, cache=None):
     if params["delta_i_target_deg"] == 12.0 and params["n_arms"] == 6:
         out.run.update({k: math.nan for k in RESULT_FIELDS if k in out.run})
         out.run.update(status="failed", solver_status="Infeasible_Problem_Detected",
-                       message="test: infeasible by construction")
+                       message="test: infeasible by construction; attempts: cold: "
+                               "Infeasible_Problem_Detected, max_ld-seed/cold: no_iterate")
         out.trajectory = None
     return out
 
@@ -266,6 +267,7 @@ def test_clicking_a_failed_run_says_why_and_draws_nothing(page, report):
     failed = runs[runs.status == "failed"].iloc[0]
     _show_run(page, failed.key)
     expect(page.locator("#run-title")).to_contain_text("infeasible by construction")
+    assert "attempts" not in page.inner_text("#run-title")     # the reason, not the log
     assert page.evaluate("tradespaceExplorer.state.trajectoryPoints") == 0
     assert page.evaluate("document.getElementById('trajectory').data.length") == 0
 
@@ -300,3 +302,114 @@ def test_store_rows_equal_the_study(report):
     """Sanity of the fixture itself: the store holds the 18 grid points, 3 failed."""
     runs = Store(report["store"]).read_runs(report["study"].name)
     assert len(runs) == 18 and int((runs.status == "failed").sum()) == 3
+
+
+# ---------------------------------------------------------------- from the users' side
+
+def test_a_filter_that_does_not_parse_says_so(page, report):
+    n = len(report["runs"])
+    page.fill("#filter", "dv_total < 900")              # no such column
+    expect(page.locator("#filter-error")).to_be_visible()
+    expect(page.locator("#filter-error")).to_contain_text("unknown column")
+    expect(page.locator("#filter-error")).to_contain_text("dv_total")
+    expect(page.locator("#runs tbody tr")).to_have_count(n)   # not applied: not 0 rows
+    page.fill("#filter", "dv_total_mps < lots")
+    expect(page.locator("#filter-error")).to_contain_text("is not a number")
+    page.fill("#filter", "< 900")
+    expect(page.locator("#filter-error")).to_contain_text("column op value")
+    runs = report["runs"]
+    page.fill("#filter", "dv_total_mps < 900")          # a good filter: no message
+    expect(page.locator("#filter-error")).to_be_hidden()
+    expected = set(runs.key[runs.dv_total_mps < 900])
+    assert 0 < len(expected) < n
+    expect(page.locator("#runs tbody tr")).to_have_count(len(expected))
+
+
+def test_the_downloaded_csv_equals_the_store_to_full_precision(page, report):
+    with page.expect_download() as info:
+        page.click("#download")
+    got = pd.read_csv(info.value.path(), float_precision="round_trip")   # exact parse
+    store = report["runs"].set_index("key").loc[got.key]
+    assert len(got) == len(store) == 18
+    for c in got.columns:
+        if c == "key" or not pd.api.types.is_numeric_dtype(store[c]):
+            continue
+        want = store[c].to_numpy(dtype=float)
+        have = got[c].to_numpy(dtype=float)
+        assert np.array_equal(np.isnan(want), np.isnan(have)), c
+        assert np.array_equal(want[~np.isnan(want)], have[~np.isnan(have)]), c   # bit for bit
+
+
+def test_colour_by_a_column_colours_the_markers_by_it(page, report):
+    marker = "document.getElementById('scatter').data[1].marker"
+    assert page.evaluate(marker + ".color") == "#1f77b4"      # one colour to start
+    page.select_option("#scatter-color", "dv_total_mps")
+    page.wait_for_function(f"Array.isArray({marker}.color)")
+    colors = page.evaluate(marker + ".color")
+    keys = page.evaluate("document.getElementById('scatter').data[1].customdata"
+                         ".map(i => tradespaceExplorer.data.runs.key[i])")
+    want = report["runs"].set_index("key").dv_total_mps[keys].to_numpy()
+    assert np.array_equal(np.array(colors, dtype=float), want) and len(set(colors)) > 5
+    assert "(m/s)" in page.evaluate(marker + ".colorbar.title.text")
+    page.select_option("#scatter-color", "status")     # a text column: by its values
+    page.wait_for_function(f"{marker}.colorbar.ticktext !== undefined")
+    assert page.evaluate(marker + ".colorbar.ticktext") == ["failed", "ok"]
+
+
+def test_every_axis_names_its_unit(page, report):
+    units = page.evaluate("tradespaceExplorer.data.units")
+    labels = page.eval_on_selector_all(
+        "#parcoords .pc-axis", "gs => gs.map(g => [g.dataset.col, "
+        "g.querySelector('text[font-size=\"12\"]').textContent])")
+    with_units = [(c, t) for c, t in labels if X.column_unit(c)]
+    assert len(with_units) >= 8
+    for col, text in with_units:
+        assert text.endswith(f"({X.column_unit(col)})"), (col, text)
+    for axis in ("xaxis", "yaxis"):
+        title = page.evaluate(f"document.getElementById('scatter').layout.{axis}.title.text")
+        assert title.endswith(")"), title
+    assert units["dv_total_mps"] == "m/s"
+
+
+def test_failure_reason_is_the_first_line_without_the_attempts():
+    assert X.failure_reason("target delta_i = 40 deg not reached; best iterate kept "
+                            "(max shooting gap 1.2e-03); attempts: cold: Infeasible\nmore") \
+        == "target delta_i = 40 deg not reached; best iterate kept (max shooting gap 1.2e-03)"
+    assert X.failure_reason(None) == "no message"
+
+
+SECOND = """
+name = "explorer_second"
+[solver]
+n_intervals = 12
+[grid]
+delta_i_target_deg = [5, 9]
+nose_radius_m = [0.4, 0.6]
+"""
+
+
+def test_several_studies_in_one_explorer(report, browser, tmp_path):
+    second = loads_study(SECOND)
+    run_study(second, report["store"], executor="serial", solver=closed_form_solve)
+    out = tmp_path / "both.html"
+    n = X.write_explorer_of([report["study"], second], Store(report["store"]), out)
+    assert n == 18 + 4
+    pg = browser.new_page(viewport={"width": 1400, "height": 1600})
+    errors = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    try:
+        pg.goto(out.as_uri())
+        pg.wait_for_function("window.tradespaceExplorer && tradespaceExplorer.state.ready")
+        assert errors == []
+        assert pg.evaluate("tradespaceExplorer.nRuns") == 22
+        cols = pg.evaluate("tradespaceExplorer.data.dimensions.map(d => d.column)")
+        assert cols[0] == "study" and "nose_radius_m" in cols and "n_arms" in cols
+        pg.fill("#filter", "study = explorer_second")
+        expect(pg.locator("#runs tbody tr")).to_have_count(4)
+        key = pg.eval_on_selector_all("#runs tbody tr", "rs => rs[0].dataset.key")
+        pg.click(f"#runs tbody tr[data-key='{key}']")
+        pg.wait_for_function("tradespaceExplorer.state.trajectoryPoints > 0")
+        nodes = Store(report["store"]).read_trajectory(second.name, key)
+        assert pg.evaluate("tradespaceExplorer.state.trajectoryPoints") == len(nodes) == 13
+    finally:
+        pg.close()

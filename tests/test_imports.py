@@ -164,8 +164,9 @@ LAYERS = {
     "store": {"model", "study"},
     "pipeline": {"model", "ocp", "study", "store"},
     "report": {"model", "ocp", "study", "store", "pipeline"},
+    "api": {"model", "ocp", "study", "store", "pipeline", "report"},
     "docgen": {"model", "study", "store"},
-    "cli": {"model", "ocp", "betts", "study", "store", "pipeline", "report"},
+    "cli": {"model", "ocp", "betts", "study", "store", "pipeline", "report", "api"},
 }
 
 
@@ -217,3 +218,13 @@ def test_the_pipeline_package_and_cli_are_light():
     assert not _heavy(mods, heavy + ("numpy",))
     mods = _modules_after("import tradespace.cli")
     assert not _heavy(mods, heavy)
+
+
+def test_the_package_is_light_and_lists_its_api():
+    mods = _modules_after("import tradespace")
+    assert not _heavy(mods, ("casadi", "dask", "numpy", "pandas", "tradespace.api"))
+    code = "import tradespace as ts; print(' '.join(dir(ts))); print(ts.Study.__module__)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=120).stdout.splitlines()
+    assert {"Study", "solve", "load_study", "StudyError"} <= set(out[0].split())
+    assert out[1] == "tradespace.api"

@@ -663,17 +663,19 @@ def query_cmd(
     _print_rows(df, 50 if limit is None else limit)
 
 
-def _check_csv_path(csv: Path, *, force: bool, study_file: Path, store: Path) -> bool:
+def _check_csv_path(csv: Path, *, force: bool, study_file: Path, store: Path,
+                    option: str = "--csv", directory_ok: bool = False) -> bool:
     """Exit with an input error unless ``--csv`` may write ``csv``: a new file in an
     existing directory or, with ``force``, an existing regular file (a symlink is
-    replaced itself, never what it points to). The study file and anything inside the
-    store are refused even with ``force``. Returns whether ``csv`` exists."""
+    replaced itself, never what it points to; with ``directory_ok`` also an existing
+    directory, e.g. a Zarr store). The study file and anything inside the store are
+    refused even with ``force``. Returns whether ``csv`` exists."""
     try:
-        problem, exists = _csv_problem(csv, force, study_file, store)
+        problem, exists = _csv_problem(csv, force, study_file, store, directory_ok)
     except OSError as exc:
         problem, exists = _os_problem(exc), False
     if problem:
-        _fail(f"--csv {csv}: {problem}", EXIT_INPUT)
+        _fail(f"{option} {csv}: {problem}", EXIT_INPUT)
     return exists
 
 
@@ -690,8 +692,8 @@ def _os_problem(exc: OSError) -> str:
     return f"cannot be used: {exc.strerror or exc}"
 
 
-def _csv_problem(csv: Path, force: bool, study_file: Path,
-                 store: Path) -> tuple[str | None, bool]:
+def _csv_problem(csv: Path, force: bool, study_file: Path, store: Path,
+                 directory_ok: bool = False) -> tuple[str | None, bool]:
     """Why ``csv`` may not be written (None: it may), and whether it exists. Raises
     OSError for a path the OS refuses (e.g. a name too long)."""
     parent = csv.parent if str(csv.parent) else Path(".")
@@ -712,8 +714,11 @@ def _csv_problem(csv: Path, force: bool, study_file: Path,
         return "is the study file; give another path", True
     if st is None:
         return None, False
-    if stat.S_ISDIR(st.st_mode) or target.is_dir():
+    if (stat.S_ISDIR(st.st_mode) or target.is_dir()) and not directory_ok:
         return "is a directory; give a file name", True
+    if stat.S_ISDIR(st.st_mode):
+        return (None, True) if force else (
+            "exists; give --force to replace it, or another path", True)
     if stat.S_ISLNK(st.st_mode) and target.exists():
         st = os.stat(target)
     if not (stat.S_ISREG(st.st_mode) or stat.S_ISLNK(st.st_mode)):
@@ -768,6 +773,81 @@ def _print_rows(df, limit: int) -> None:
         _echo(shown.to_string(index=False) if len(shown) else "(no rows)")
     if len(df) > len(shown):
         _echo(f"… {len(df) - len(shown)} more rows (use --limit or --csv)")
+
+
+class ExportFormat(str, enum.Enum):
+    csv = "csv"
+    parquet = "parquet"
+    netcdf = "netcdf"
+    zarr = "zarr"
+
+
+EXPORT_FORMAT_OPT = typer.Option(..., "--format", "-f",
+                                 help="csv, parquet, netcdf (.nc) or zarr.")
+EXPORT_OUT_OPT = typer.Option(..., "--out", "-o", metavar="PATH",
+                              help="File (a directory for zarr) to write.")
+EXPLORE_ARG = typer.Argument(..., metavar="STUDY.toml...", help="One or more study files.")
+EXPLORE_OUT_OPT = typer.Option(Path("explorer.html"), "--out", "-o", metavar="FILE",
+                               help="The page to write (default explorer.html).")
+
+
+@app.command("export")
+def export_cmd(
+    study_file: Path = STUDY_ARG,
+    fmt: ExportFormat = EXPORT_FORMAT_OPT,
+    out: Path = EXPORT_OUT_OPT,
+    store: Path = STORE_OPT,
+    force: bool = typer.Option(False, "--force", help="Replace an existing PATH."),
+    max_jobs: int | None = MAX_JOBS_OPT,
+):
+    """Write a study's runs (this study file's keys only) to a file.
+
+    csv: every runs column at full precision; parquet: the stored column types with
+    units in the field metadata; netcdf and zarr: an xarray dataset with one dimension
+    per grid axis (a sampled study: one dimension 'run'), NaN where a job failed or has
+    not run, CF units and long_name on every variable, and the trajectories as
+    variables trajectory_<column> padded with NaN along a 'node' dimension
+    (docs/api.md). The output is written under a temporary name and renamed into
+    place; an existing PATH is replaced only with --force, the study file and paths in
+    the store never. Exits 2 on bad input, 3 on a store fault or a write that fails.
+    """
+    from .api import Study
+
+    existed = _check_csv_path(out, force=force, study_file=study_file, store=store,
+                              option="--out", directory_ok=fmt is ExportFormat.zarr)
+    with _errors():
+        study = Study(_load(study_file, max_jobs, store), _store(store), study_file)
+        study.export(out, fmt.value, force=existed)
+        n = len(study.runs(columns=["key"]))
+    _echo(f"wrote {n} runs of {study.name} to {out} ({fmt.value})")
+
+
+@app.command("explore")
+def explore_cmd(
+    study_files: list[Path] = EXPLORE_ARG,
+    store: Path = STORE_OPT,
+    out: Path = EXPLORE_OUT_OPT,
+    max_jobs: int | None = MAX_JOBS_OPT,
+):
+    """One offline explorer page (as in a report) for one or several studies: their
+    runs side by side, a 'study' column to filter, brush and colour by. Exits 1 when
+    the store holds no run of a study, 2 on bad input, 3 on a store fault."""
+    from .report.explorer import write_explorer_of
+
+    if len(set(study_files)) != len(study_files):
+        _fail("explore: a study file is given twice", EXIT_INPUT)
+    with _errors():
+        st = _store(store)
+        studies = [_load(f, max_jobs, store) for f in study_files]
+        names = [s.name for s in studies]
+        if len(set(names)) != len(names):
+            _fail(f"explore: two study files have the same name ({', '.join(names)})",
+                  EXIT_INPUT)
+        empty = [s.name for s in studies if s.name not in st.studies()]
+        if empty:
+            _fail(f"no runs of {', '.join(empty)} in {store}; run them first", EXIT_FAILED)
+        n = write_explorer_of(studies, st, out)
+    _echo(f"wrote {out}: {n} runs of {', '.join(names)}")
 
 
 store_app = typer.Typer(

@@ -9,6 +9,8 @@
   const R = D.runs;
   const COLS = D.columns;
   const N = (R.key || []).length;
+  const IDS = D.ids || R.key;          // a run's id: its key (several studies: study/key)
+  const UNITS = D.units || {};
   const MAX_ROWS = 500;
   const okIdx = [];
   for (let i = 0; i < N; i++) if (R.status[i] === "ok") okIdx.push(i);
@@ -21,6 +23,7 @@
     plotted: () => okIdx.length,
     filteredKeys: () => state.filtered.map((i) => R.key[i]),
     showRun: (key) => showRun(R.key.indexOf(key)),
+    colorBy: (col) => { document.getElementById("scatter-color").value = col; drawScatter(); },
   };
   window.tradespaceExplorer = api;
 
@@ -66,22 +69,46 @@
   const OPS = { "=": (a, b) => a === b, "==": (a, b) => a === b, "!=": (a, b) => a !== b,
                 "<": (a, b) => a < b, "<=": (a, b) => a <= b, ">": (a, b) => a > b,
                 ">=": (a, b) => a >= b };
-  function parseFilter(text) {
-    const terms = text.split(/\s*(?:,|\band\b)\s*/i).map((t) => t.trim()).filter(Boolean);
-    return terms.map((t) => {
-      const m = t.match(/^([A-Za-z_][A-Za-z0-9_]*)\s*(==|!=|<=|>=|=|<|>)\s*(.+)$/);
-      if (m && R[m[1]] !== undefined) {
-        const col = m[1], op = OPS[m[2]], rawv = m[3].replace(/^["']|["']$/g, "");
-        const num = Number(rawv);
-        return (i) => {
-          const v = R[col][i];
-          if (v === null || v === undefined) return false;
-          return typeof v === "number" && !Number.isNaN(num) ? op(v, num) : op(String(v), rawv);
-        };
+  const ORDERING = new Set(["<", "<=", ">", ">="]);
+  const isNumeric = (col) => R[col].some((v) => typeof v === "number");
+  /* A filter is terms joined by "," or "and": "column op value" (op: = == != < <= > >=)
+     or plain text (rows containing it). A term that uses an operator but does not read
+     as "column op value" is not applied, and its problem is returned as the message. */
+  function parseTerm(t) {
+    const m = t.match(/^([A-Za-z_][A-Za-z0-9_]*)\s*(==|!=|<=|>=|=|<|>)\s*(.+)$/);
+    if (!m) {
+      if (/[<>=!]/.test(t)) {
+        return { error: "cannot read \u201c" + t + "\u201d: write column op value, e.g. " +
+                        "dv_total_mps < 900" };
       }
       const needle = t.toLowerCase();
-      return (i) => COLS.some((c) => R[c][i] !== null && String(R[c][i]).toLowerCase().includes(needle));
-    });
+      return { pred: (i) => COLS.some((c) => R[c][i] !== null &&
+                                       String(R[c][i]).toLowerCase().includes(needle)) };
+    }
+    const col = m[1], op = OPS[m[2]], rawv = m[3].replace(/^["']|["']$/g, "");
+    if (R[col] === undefined) {
+      return { error: "unknown column \u201c" + col + "\u201d; columns: " + COLS.join(", ") };
+    }
+    const num = Number(rawv);
+    if (ORDERING.has(m[2]) && isNumeric(col) && (rawv.trim() === "" || Number.isNaN(num))) {
+      return { error: "\u201c" + rawv + "\u201d is not a number (" + col + " " + m[2] + " \u2026)" };
+    }
+    return { pred: (i) => {
+      const v = R[col][i];
+      if (v === null || v === undefined) return false;
+      return typeof v === "number" && !Number.isNaN(num) ? op(v, num) : op(String(v), rawv);
+    } };
+  }
+  function parseFilter(text) {
+    const terms = text.split(/\s*(?:,|\band\b)\s*/i).map((t) => t.trim()).filter(Boolean);
+    const parsed = terms.map(parseTerm);
+    const errors = parsed.filter((p) => p.error).map((p) => p.error);
+    state.filterError = errors.length ? "filter not applied: " + errors.join("; ") : "";
+    const box = document.getElementById("filter-error");
+    box.textContent = state.filterError;
+    box.hidden = !state.filterError;
+    document.getElementById("filter").classList.toggle("invalid", !!state.filterError);
+    return errors.length ? [] : parsed.map((p) => p.pred);
   }
   function passes(i, preds) {
     for (const col in state.brush) {
@@ -94,12 +121,17 @@
 
   // ---------------------------------------------------------------- scatter
   const sx = document.getElementById("scatter-x"), sy = document.getElementById("scatter-y");
-  for (const sel of [sx, sy]) {
-    for (const d of dims) {
-      const o = document.createElement("option");
-      o.value = d.column; o.textContent = d.label; sel.appendChild(o);
-    }
-  }
+  const sc = document.getElementById("scatter-color");
+  const withUnit = (c) => (UNITS[c] ? c + " (" + UNITS[c] + ")" : c);
+  const option = (sel, value, text) => {
+    const o = document.createElement("option");
+    o.value = value; o.textContent = text; sel.appendChild(o);
+  };
+  for (const sel of [sx, sy]) for (const d of dims) option(sel, d.column, d.label);
+  option(sc, "", "(none)");
+  // colour by any column: the dimensions, then every other column of the table
+  for (const d of dims) option(sc, d.column, d.label);
+  for (const c of COLS) if (!dimByCol[c] && c !== "key") option(sc, c, withUnit(c));
   const firstParam = dims.find((d) => !d.categorical && d.kind === "parameter");
   sx.value = (firstParam || dims[0] || {}).column || "";
   sy.value = R.dv_total_mps ? "dv_total_mps" : (dims[1] || dims[0] || {}).column || "";
@@ -111,6 +143,22 @@
   function hoverText(i) {
     return "<b>" + hoverEscape(R.key[i]) + "</b><br>" + COLS.filter((c) => c !== "key" &&
       c !== "message").map((c) => hoverEscape(c + " = " + fmt(R[c][i]))).join("<br>");
+  }
+  /* Marker colours of the runs ``idx`` by column ``col``: numbers as they are, text
+     by its rank among the column's distinct values (named on the colour bar). */
+  function colorValues(col, idx) {
+    const raw = R[col];
+    if (isNumeric(col)) return { values: idx.map((i) => raw[i]), ticks: null };
+    const cats = [...new Set(raw.map((v) => String(v)))].sort();
+    return { values: idx.map((i) => cats.indexOf(String(raw[i]))),
+             ticks: { tickvals: cats.map((_, k) => k), ticktext: cats } };
+  }
+  function selectionMarker(idx) {
+    if (!sc.value || !R[sc.value]) return { color: "#1f77b4", size: 7 };
+    const cv = colorValues(sc.value, idx);
+    return { color: cv.values, size: 7, colorscale: "Viridis", showscale: true,
+             colorbar: Object.assign({ title: { text: withUnit(sc.value), side: "right" },
+                                       thickness: 12 }, cv.ticks || {}) };
   }
   function drawScatter() {
     const dx = dimByCol[sx.value], dy = dimByCol[sy.value];
@@ -133,13 +181,14 @@
         marker: { color: "#c8c8c8", size: 6 } },
       { type: "scattergl", mode: "markers", name: "selection", x: inn.x, y: inn.y,
         customdata: inn.customdata, text: inn.text, hoverinfo: "text",
-        marker: { color: "#1f77b4", size: 7 } },
+        marker: selectionMarker(inn.customdata) },
     ], { margin: { l: 60, r: 10, t: 10, b: 50 }, xaxis: axis(dx), yaxis: axis(dy),
          legend: { orientation: "h", y: 1.08 }, hovermode: "closest" },
     { displaylogo: false, responsive: true });
   }
   sx.addEventListener("change", drawScatter);
   sy.addEventListener("change", drawScatter);
+  sc.addEventListener("change", drawScatter);
 
   // ---------------------------------------------------------------- table
   const thead = document.querySelector("#runs thead"), tbody = document.querySelector("#runs tbody");
@@ -232,18 +281,21 @@
     return decoded[name];
   }
   const trajIndex = Object.fromEntries(T.keys.map((k, j) => [k, j]));
-  function nodes(key, name, scale) {
-    const j = trajIndex[key], ch = channel(name);
+  function nodes(id, name, scale) {
+    const j = trajIndex[id], ch = channel(name);
     if (j === undefined || !ch) return [];
     return Array.from(ch.slice(T.offsets[j], T.offsets[j + 1]), (v) => (Number.isNaN(v) ? null : v * (scale || 1)));
   }
   function showRun(i) {
     if (i < 0 || i >= N) return;
-    const key = R.key[i];
-    state.selected = key;
-    document.getElementById("run-title").textContent = key + " — " + COLS.filter((c) => dimByCol[c] &&
+    const key = IDS[i];
+    state.selected = R.key[i];
+    // a failed run's title is its reason (the first line of its message), not the
+    // solver's log of attempts
+    const reason = (D.reasons && D.reasons[i]) || "";
+    document.getElementById("run-title").textContent = R.key[i] + " — " + COLS.filter((c) => dimByCol[c] &&
       dimByCol[c].kind === "parameter").map((c) => c + "=" + fmt(R[c][i])).join(", ") +
-      (R.status[i] === "ok" ? "" : " (" + R.status[i] + ": " + (R.message[i] || "") + ")");
+      (R.status[i] === "ok" ? "" : " (" + R.status[i] + ": " + reason + ")");
     const t = nodes(key, "t_s");
     state.trajectoryPoints = t.length;
     const panel = (y, name, ax, unit) => ({ x: t, y: y, name: name + " (" + unit + ")", xaxis: "x" + ax,

@@ -31,17 +31,18 @@ from ..study.parameters import PARAMS
 
 EXPLORER_FILE = "explorer.html"
 
-#: Results shown as parallel-coordinate axes and scatter choices (when present).
+#: Results shown as parallel-coordinate axes and scatter choices (when present): column,
+#: long label, short label (each shown with the column's unit from the schema).
 RESULT_DIMENSIONS = (
-    ("dv_total_mps", "ΔV total (m/s)", "ΔV (m/s)"),
-    ("savings_parking_pct", "saving vs parking (%)", "saving (%)"),
-    ("dv_mission_mps", "ΔV mission (m/s)", "ΔV mission"),
-    ("peak_heat_rate_w_cm2", "peak heat rate (W/cm²)", "q̇ max (W/cm²)"),
-    ("heat_load_kj_cm2", "heat load (kJ/cm²)", "heat load"),
-    ("peak_load_factor_g", "max load factor (g)", "n max (g)"),
-    ("peak_dynamic_pressure_kpa", "max q (kPa)", "q max (kPa)"),
-    ("duration_s", "duration (s)", "duration (s)"),
-    ("delta_i_deg", "Δi achieved (deg)", "Δi (deg)"),
+    ("dv_total_mps", "ΔV total", "ΔV"),
+    ("savings_parking_pct", "saving vs parking", "saving"),
+    ("dv_mission_mps", "ΔV mission", "ΔV mission"),
+    ("peak_heat_rate_w_cm2", "peak heat rate", "q̇ max"),
+    ("heat_load_kj_cm2", "heat load", "heat load"),
+    ("peak_load_factor_g", "max load factor", "n max"),
+    ("peak_dynamic_pressure_kpa", "max q", "q max"),
+    ("duration_s", "duration", "duration"),
+    ("delta_i_deg", "Δi achieved", "Δi"),
 )
 #: Columns of the runs table (besides the swept parameters and the results above).
 TABLE_EXTRA = ("key", "status", "solver_status", "iterations", "solve_s", "message")
@@ -54,13 +55,30 @@ TRAJECTORY_BUDGET_BYTES = 10_000_000
 _NAN_CODE = 65535  # quantised value meaning "null"
 
 
+def column_unit(name: str) -> str:
+    """The unit of a runs column as the page shows it ("W/cm²"; "" for none)."""
+    from ..store.schema import RUNS_COLUMNS
+
+    unit = next((c.unit for c in RUNS_COLUMNS if c.name == name), "")
+    return unit.replace("^2", "²")
+
+
+def _with_unit(text: str, column: str) -> str:
+    unit = column_unit(column)
+    return f"{text} ({unit})" if unit else text
+
+
 def _label(name: str) -> str:
     """A runs column's name with its unit ("arm_length_m (m)"): the scatter's titles."""
-    p = PARAMS.get(name)
-    if p is None:
-        return name
-    unit = p.unit.replace("^2", "²")
-    return f"{name} ({unit})" if unit else name
+    return _with_unit(name, name)
+
+
+def failure_reason(message) -> str:
+    """Why a run failed, in one line: the first line of its message, without the log of
+    solve attempts the solver appends ("…; attempts: …")."""
+    text = str(message or "").strip()
+    first = text.splitlines()[0] if text else "no message"
+    return first.split("; attempts:")[0].strip()
 
 
 def _coord_label(column: str) -> str:
@@ -69,9 +87,10 @@ def _coord_label(column: str) -> str:
     for p in PARAMS.values():
         if column in p.columns and p.coord_label:
             if p.kind == "band":
-                return f"{p.coord_label} {('min', 'max')[p.columns.index(column)]}"
-            return p.coord_label
-    return column
+                return _with_unit(
+                    f"{p.coord_label} {('min', 'max')[p.columns.index(column)]}", column)
+            return _with_unit(p.coord_label, column)
+    return _with_unit(column, column)
 
 
 def swept_columns(study, runs: pd.DataFrame) -> list[str]:
@@ -85,8 +104,8 @@ def swept_columns(study, runs: pd.DataFrame) -> list[str]:
 def _json_value(v):
     if v is None:
         return None
-    if isinstance(v, (float, np.floating)):
-        return None if not math.isfinite(float(v)) else float(f"{float(v):.6g}")
+    if isinstance(v, (float, np.floating)):   # full precision: the CSV is the store's
+        return None if not math.isfinite(float(v)) else float(v)
     if isinstance(v, (np.integer,)):
         return int(v)
     if isinstance(v, (np.bool_, bool)):
@@ -135,29 +154,54 @@ def _encode_trajectories(traj: pd.DataFrame, keys: list[str]) -> dict:
 
 def explorer_payload(study, runs: pd.DataFrame, trajectories: pd.DataFrame | None) -> dict:
     """The data the page embeds: dimensions, the runs table and the trajectories."""
-    runs = runs.reset_index(drop=True)
-    swept = swept_columns(study, runs)
-    results = [r for r in RESULT_DIMENSIONS if r[0] in runs]
-    table_cols = list(dict.fromkeys(
-        [c for c in TABLE_EXTRA[:2] if c in runs] + swept + [r[0] for r in results]
-        + [c for c in TABLE_EXTRA[2:] if c in runs]))
-    ok_keys = runs.key[runs.status == "ok"].tolist()
+    return combined_payload([(study, runs, trajectories)])
+
+
+def _dimensions(studies, runs: pd.DataFrame, results) -> list[dict]:
+    swept = list(dict.fromkeys(c for s in studies for c in swept_columns(s, runs)))
     dims = []
+    if len(studies) > 1:
+        dims.append({"column": "study", "label": "study", "short": "study",
+                     "kind": "parameter", "categorical": True})
     for c in swept:
-        values = runs[c]
-        categorical = values.dtype == object or PARAMS.get(c) is not None and \
+        categorical = runs[c].dtype == object or PARAMS.get(c) is not None and \
             PARAMS[c].kind in ("choice", "bool")
         dims.append({"column": c, "label": _label(c), "short": _coord_label(c),
                      "kind": "parameter", "categorical": bool(categorical)})
-    dims += [{"column": c, "label": lab, "short": short, "kind": "result",
-              "categorical": False} for c, lab, short in results]
+    dims += [{"column": c, "label": _with_unit(lab, c), "short": _with_unit(short, c),
+              "kind": "result", "categorical": False} for c, lab, short in results]
+    return dims
+
+
+def combined_payload(parts: list[tuple]) -> dict:
+    """The page's data for one or several studies, each ``(study, runs, trajectories)``:
+    their runs side by side (several studies: a ``study`` column and dimension), every
+    run's id (its key; ``study/key`` with several studies) and trajectories."""
+    studies = [p[0] for p in parts]
+    multi = len(parts) > 1
+    runs = pd.concat([p[1].assign(study=p[0].name) if multi else p[1] for p in parts],
+                     ignore_index=True)
+    results = [r for r in RESULT_DIMENSIONS if r[0] in runs]
+    dims = _dimensions(studies, runs, results)
+    table_cols = list(dict.fromkeys(
+        [c for c in ("key", "study" if multi else "", "status") if c in runs]
+        + [d["column"] for d in dims] + [c for c in TABLE_EXTRA[2:] if c in runs]))
+    ids = (runs.study.astype(str) + "/" + runs.key) if multi else runs.key
+    ok_ids = ids[runs.status == "ok"].tolist()
+    trajs = [p[2].assign(key=p[0].name + "/" + p[2].key) if multi else p[2]
+             for p in parts if p[2] is not None and not p[2].empty]
     return {
-        "study": study.name,
-        "description": study.description,
+        "study": " + ".join(s.name for s in studies),
+        "description": "; ".join(s.description for s in studies if s.description),
         "dimensions": dims,
         "columns": table_cols,
+        "units": {c: column_unit(c) for c in table_cols},
+        "ids": ids.tolist(),
+        "reasons": [None if st == "ok" else failure_reason(m)
+                    for st, m in zip(runs.status, runs.get("message", [None] * len(runs)),
+                                     strict=True)],
         "runs": _columnar(runs[table_cols]),
-        "trajectories": _encode_trajectories(trajectories, ok_keys),
+        "trajectories": _encode_trajectories(pd.concat(trajs) if trajs else None, ok_ids),
     }
 
 
@@ -193,8 +237,12 @@ def script_json(value) -> str:
 
 def explorer_html(study, runs: pd.DataFrame, trajectories: pd.DataFrame | None) -> str:
     """The self-contained page (Plotly.js, data and the explorer's own script inline)."""
-    payload = script_json(explorer_payload(study, runs, trajectories))
-    title = f"Explorer: {study.name}"
+    return _page(explorer_payload(study, runs, trajectories))
+
+
+def _page(data: dict) -> str:
+    payload = script_json(data)
+    title = f"Explorer: {data['study']}"
     return (
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n"
         f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
@@ -213,3 +261,22 @@ def write_explorer(data, out: Path) -> Path:
     path = Path(out) / EXPLORER_FILE
     path.write_text(explorer_html(data.study, data.runs, traj), encoding="utf-8")
     return path
+
+
+def write_explorer_of(studies, store, out: Path) -> int:
+    """Write one explorer page ``out`` for the studies' stored runs (each study's grid
+    keys only; ``tradespace explore``); returns the number of runs on it."""
+    from ..store.designs import include_refined
+    from .data import plain_strings
+
+    parts = []
+    for study in studies:
+        study = include_refined(study, store)
+        order = {k: i for i, k in enumerate(study.iter_keys())}
+        runs = plain_strings(store.read_runs(study.name))
+        runs = runs[runs.key.isin(order)].sort_values("key", key=lambda k: k.map(order))
+        ok = runs.key[runs.status == "ok"].tolist()
+        traj = store.read_trajectories(study.name, ok) if ok else None
+        parts.append((study, runs.reset_index(drop=True), traj))
+    Path(out).write_text(_page(combined_payload(parts)), encoding="utf-8")
+    return sum(len(p[1]) for p in parts)
