@@ -20,7 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from ..pipeline.run import RunSummary
-from ..store import Store
+from ..store import Store, StoreError
+from ..study import PARAMS
 from ..study import Study as StudySpec
 
 __all__ = ["Study", "column_units", "point_job", "solve"]
@@ -225,32 +226,53 @@ class Study:
 
         return {**self.spec.fixed, **job_axis_values(self._job(key))}
 
-    def solve(self, key: str, **changes):
-        """Re-solve one job of this study (cold start), optionally with parameters
-        changed, e.g. ``study.solve(key, n_intervals=40)``; see :func:`solve`."""
-        return solve(**{**self.params(key), **changes})
+    def solve(self, key: str, *, warm_from: str | None = None, **changes):
+        """Re-solve one job of this study, optionally with parameters changed (e.g.
+        ``study.solve(key, n_intervals=40)``; see :func:`solve`). Cold by default;
+        ``warm_from``: the key of a stored run whose trajectory starts the solve (the
+        job's own key, or its ``warm_start_from``, repeats the stored solve: a cold
+        start may end in another local optimum than the stored warm-started one)."""
+        warm = None
+        if warm_from is not None:
+            from ..pipeline.jobsolve import warm_from_trajectory
+
+            nodes = self.trajectory(warm_from)
+            if nodes.empty:
+                raise StoreError(f"run {warm_from} of {self.name} has no stored "
+                                 "trajectory to start from (failed or not run)")
+            n = int(self.params(warm_from).get("n_arms") or PARAMS["n_arms"].default)
+            arms = [c for c in nodes if c.startswith("arm") and c.endswith("_deg")
+                    and int(c[3:-4]) > n]
+            warm = warm_from_trajectory(nodes.drop(columns=[*arms, "key"]))
+        return solve(**{**self.params(key), **changes}, warm=warm)
 
 
-def solve(problem=None, **params):
+def solve(problem=None, *, options=None, warm=None, **params):
     """Solve one point and return its :class:`~tradespace.ocp.SkipSolution`.
 
-    Either ``solve(problem)`` with a :class:`~tradespace.ocp.SkipProblem` (as
+    Either ``solve(problem, options=None)`` with a :class:`~tradespace.ocp.SkipProblem`
+    and optionally :class:`~tradespace.ocp.SolveOptions` (as
     ``SkipEntrySolver.solve_problem``, README "Solving one point"), or
     ``solve(**params)`` with study parameters by their study-file names
     (docs/studies.md), e.g. ``solve(delta_i_target_deg=10, n_arms=8,
     n_intervals=20)``: unset ones take their defaults, and the point is solved exactly
     as a job of a study with these values. A bad name or value raises
-    :class:`tradespace.study.StudyError` naming it and the allowed range."""
+    :class:`tradespace.study.StudyError` naming it and the allowed range. ``warm``: a
+    warm start (a SkipSolution, a WarmStart or its dict form); default cold."""
     if problem is not None:
         if params:
             raise TypeError("solve: give a SkipProblem or study parameters, not both")
         from ..ocp import SkipEntrySolver
 
-        return SkipEntrySolver(problem.vehicle, limits=problem.limits).solve_problem(problem)
+        return SkipEntrySolver(problem.vehicle, options=options,
+                               limits=problem.limits).solve_problem(problem, warm)
+    if options is not None:
+        raise TypeError("solve: options go with a SkipProblem; give study parameters "
+                        "such as n_intervals instead")
     from ..pipeline.config import JobConfig
 
     config = JobConfig.from_params(point_job(**params).params)
-    return config.solve(config.solver())
+    return config.solve(config.solver(), warm)
 
 
 def point_job(**params):
