@@ -1,6 +1,6 @@
 """The ``tradespace`` command line (typer). Commands only parse arguments and call
 library functions (:mod:`tradespace.study`, :mod:`tradespace.pipeline`,
-:mod:`tradespace.store`).
+:mod:`tradespace.store`, the Python API :mod:`tradespace.api`).
 
 Commands defined in other modules are loaded lazily, only when invoked or listed:
 add ``"name": "module:attribute"`` to :data:`LAZY_COMMANDS` (or declare an entry point
