@@ -42,6 +42,9 @@ KINDS = {
 
 MODULE_KIND = {
     "test_aero": "closed_form",
+    "test_api": "end_to_end",
+    "test_api_docs": "end_to_end",
+    "test_notebook": "end_to_end",
     "test_betts": "published",
     "test_ci": "end_to_end",
     "test_cli": "end_to_end",
