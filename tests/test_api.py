@@ -205,3 +205,53 @@ def test_bad_input_names_the_field(env):
         ts.solve(n_arms=99)
     with pytest.raises(ts.StudyError, match="key"):
         env["study"].trajectory("zzzz")
+
+
+SAMPLED = """
+name = "api_sampled"
+[solver]
+n_intervals = 10
+[mission]
+delta_i_target_deg = 10.0
+[design]
+kind = "sobol"
+n = 8
+seed = 1
+[design.bounds]
+arm_length_m = [3.5, 5.5]
+mass_kg = [800.0, 1700.0]
+"""
+BANDED = """
+name = "api_banded"
+[solver]
+n_intervals = 10
+[grid]
+delta_i_target_deg = [5, 10]
+mid_alt_band_km = [[50, 60], [55, 65]]
+"""
+
+
+@pytest.mark.parametrize("text", [SAMPLED, BANDED], ids=["sampled", "band-axis"])
+def test_sampled_and_band_layouts_hold_the_store_rows(tmp_path, text):
+    """The closed-form stand-in solver (no CasADi) fills the store: only the layout is
+    under test here."""
+    (tmp_path / "s.toml").write_text(text)
+    study = ts.Study.load(tmp_path / "s.toml", store=tmp_path / "store")
+    study.run(executor="serial", solver="tradespace.pipeline.standin:closed_form_solve",
+              progress=False)
+    ds = study.to_xarray()
+    store = pd.read_parquet(tmp_path / "store" / study.name / "runs").set_index("key")
+    if "design" in text:
+        assert ds.dv_total_mps.dims == ("run",) and ds.sizes["run"] == 8
+        keys = [str(k) for k in ds.key.values]
+        assert keys == study.keys()
+        assert np.array_equal(ds.arm_length_m.values, store.arm_length_m[keys].to_numpy())
+        assert np.array_equal(ds.dv_total_mps.values, store.dv_total_mps[keys].to_numpy())
+    else:
+        assert ds.dv_total_mps.dims == ("delta_i_target_deg", "mid_alt_band_km")
+        assert [str(v) for v in ds.mid_alt_band_km.values] == ["50-60", "55-65"]
+        assert ds.mid_alt_min_km.values.tolist() == [50.0, 55.0]
+        for key, row in store.iterrows():
+            label = f"{row.mid_alt_min_km:g}-{row.mid_alt_max_km:g}"
+            cell = ds.sel(delta_i_target_deg=row.delta_i_target_deg, mid_alt_band_km=label)
+            assert str(cell.key.values) == key and float(cell.dv_total_mps) == row.dv_total_mps
