@@ -255,3 +255,16 @@ def test_sampled_and_band_layouts_hold_the_store_rows(tmp_path, text):
             label = f"{row.mid_alt_min_km:g}-{row.mid_alt_max_km:g}"
             cell = ds.sel(delta_i_target_deg=row.delta_i_target_deg, mid_alt_band_km=label)
             assert str(cell.key.values) == key and float(cell.dv_total_mps) == row.dv_total_mps
+
+
+def test_the_report_is_the_cli_reports_builder(env, tmp_path, monkeypatch):
+    """``study.report`` hands the study file's jobs, its store and the directory to the
+    builder ``tradespace report`` uses (the report itself: tests/test_report.py)."""
+    import tradespace.report as report
+
+    calls = []
+    monkeypatch.setattr(report, "build_report", lambda *a: calls.append(a) or "built")
+    assert env["study"].report(out=tmp_path / "rep") == "built"
+    ((spec, store, out),) = calls
+    assert spec is env["study"].spec and store is env["study"].store
+    assert out == tmp_path / "rep" and out.is_dir()

@@ -389,11 +389,21 @@ nose_radius_m = [0.4, 0.6]
 
 
 def test_several_studies_in_one_explorer(report, browser, tmp_path):
+    from typer.testing import CliRunner
+
+    from tradespace.cli import app
+
     second = loads_study(SECOND)
     run_study(second, report["store"], executor="serial", solver=closed_form_solve)
+    files = [tmp_path / "first.toml", tmp_path / "second.toml"]
+    files[0].write_text(STUDY)
+    files[1].write_text(SECOND)
     out = tmp_path / "both.html"
-    n = X.write_explorer_of([report["study"], second], Store(report["store"]), out)
-    assert n == 18 + 4
+    args = ["explore", *map(str, files), "--store", str(report["store"]), "--out", str(out)]
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0 and "22 runs of explorer_trade, explorer_second" in res.output
+    res = CliRunner().invoke(app, ["explore", str(files[0]), str(files[0])])
+    assert res.exit_code == 2 and "given twice" in res.output
     pg = browser.new_page(viewport={"width": 1400, "height": 1600})
     errors = []
     pg.on("pageerror", lambda e: errors.append(str(e)))

@@ -643,19 +643,17 @@ def query_cmd(
     three times the runs table; a query over a limit stops with one line and exit 2,
     and Ctrl-C stops a running query (exit 130).
     """
-    from .store import query_runs
+    from .api import Study
 
     existed = False
     if csv is not None:
         existed = _check_csv_path(csv, force=force, study_file=study_file, store=store)
     _refuse_old_names(where=where, sort=sort, columns=columns)
     with _errors():
-        study = _load(study_file, max_jobs, store)
-        cols = _query_columns(study, columns, default=csv is None)
-        grid = list(study.iter_keys())
-        df = query_runs(_store(store), study.name, where=where, columns=cols or None,
-                        keys=None if all_rows else grid, order_by=sort, limit=limit,
-                        grid_order=grid, **({} if timeout is None else {"timeout_s": timeout}))
+        study = Study(_load(study_file, max_jobs, store), _store(store), study_file)
+        cols = _query_columns(study.spec, columns, default=csv is None)
+        df = study.runs(where, columns=cols or None, sort=sort, limit=limit,
+                        all_rows=all_rows, timeout_s=timeout)
     if csv is not None:
         _write_csv(df, csv, existed)
         _echo(f"wrote {len(df)} rows to {csv}")

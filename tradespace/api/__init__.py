@@ -144,6 +144,7 @@ class Study:
             filter raises :class:`tradespace.store.QueryError` naming the problem.
         columns, sort, limit : as ``query --columns``, ``--sort``, ``--limit``.
         all_rows : also stored rows whose keys are not in this study file.
+        timeout_s : the query's time limit (default 60 s, as ``query --timeout``).
 
         Choice columns are categoricals, as pandas reads the store;
         ``df.attrs["units"]`` and ``df.attrs["descriptions"]`` hold each column's unit
