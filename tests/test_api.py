@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pandas as pd
+import pyarrow.parquet as pq
 import pytest
 import xarray as xr
 from typer.testing import CliRunner
@@ -176,6 +177,14 @@ def test_the_cli_export_writes_what_the_api_reads(env, tmp_path):
     assert z.identical(env["study"].to_xarray(trajectories=True))
     res = CliRunner().invoke(app, [*args, "--format", "csv", "--out", str(out)])
     assert res.exit_code == 2 and "--force" in res.output
+    res = CliRunner().invoke(app, [*args, "--format", "parquet", "--out", str(tmp_path / "r.pq")])
+    assert res.exit_code == 0, res.output
+    table = pq.read_table(tmp_path / "r.pq")
+    assert table.schema.field("dv_total_mps").metadata[b"unit"] == b"m/s"
+    assert table.column("key").to_pylist() == env["study"].keys()
+    stored = pq.read_schema(next((env["store"] / "api_trade" / "runs").glob("*.parquet")))
+    for c in ("status", "dv_total_mps", "iterations", "finished_at"):
+        assert table.schema.field(c).type == stored.field(c).type, c
     res = CliRunner().invoke(app, [*args, "--format", "parquet", "--out",
                                    str(env["store"] / "x.parquet")])
     assert res.exit_code == 2 and "inside the store" in res.output

@@ -827,9 +827,12 @@ def explore_cmd(
     out: Path = EXPLORE_OUT_OPT,
     max_jobs: int | None = MAX_JOBS_OPT,
 ):
-    """One offline explorer page (as in a report) for one or several studies: their
-    runs side by side, a 'study' column to filter, brush and colour by. Exits 1 when
-    the store holds no run of a study, 2 on bad input, 3 on a store fault."""
+    """One offline explorer page for one or several studies.
+
+    The page of a report (explorer.html) over the stored runs of every study file
+    given (each file's keys only), side by side: with several studies a 'study' column
+    and axis to filter, brush and colour by. Exits 1 when the store holds no run of a
+    study, 2 on bad input, 3 on a store fault."""
     from .report.explorer import write_explorer_of
 
     if len(set(study_files)) != len(study_files):
