@@ -19,7 +19,8 @@ ROOT = Path(__file__).resolve().parents[1]
 ARROW = {"double": pa.float64(), "int32": pa.int32(), "bool": pa.bool_(),
          "string": pa.string(), "dictionary": pa.dictionary(pa.int32(), pa.string())}
 #: a value no parameter accepts, per kind
-BAD = {"float": "text", "int": 2.5, "bool": "yes", "choice": 3, "band": [1, 2, 3]}
+BAD = {"float": "text", "int": 2.5, "bool": "yes", "choice": 3, "band": [1, 2, 3],
+       "datetime": "2024-13-01"}
 
 
 def registry_problems(params: dict, columns, studies_md: str, database_md: str) -> list[str]:

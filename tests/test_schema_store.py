@@ -32,7 +32,7 @@ from tradespace.store import schema as sch
 
 UNIT_SUFFIXES = {"_deg": "deg", "_m": "m", "_km": "km", "_kg": "kg", "_mps": "m/s", "_s": "s",
                  "_kpa": "kPa", "_w_cm2": "W/cm^2", "_kj_cm2": "kJ/cm^2", "_pct": "%",
-                 "_g": "g", "_deg_s": "deg/s"}
+                 "_g": "g", "_deg_s": "deg/s", "_kg_m3": "kg/m^3"}
 NO_SUFFIX_WITH_UNIT = {"load_factor_g"}  # the contract's name for the load factor [g]
 
 
@@ -67,7 +67,8 @@ def test_contract_columns_present():
     assert traj[:11] == ["key", "node", "t_s", "alt_km", "lon_deg", "lat_deg", "speed_mps",
                          "fpa_deg", "heading_deg", "alpha_deg", "bank_deg"]
     assert traj[11:19] == [f"arm{j}_deg" for j in range(1, 9)]
-    assert traj[19:] == ["dynamic_pressure_kpa", "heat_rate_w_cm2", "load_factor_g"]
+    assert traj[19:] == ["dynamic_pressure_kpa", "heat_rate_w_cm2", "load_factor_g",
+                         "density_kg_m3"]
 
 
 def test_field_metadata():
@@ -129,7 +130,7 @@ def test_pandas_and_duckdb_read_the_store_directly(tmp_path):
 def test_empty_study_reads_with_all_columns(tmp_path):
     Store(tmp_path).open("s").close()
     assert list(pd.read_parquet(tmp_path / "s" / "runs").columns) == sch.runs_schema().names
-    assert len(pd.read_parquet(tmp_path / "s" / "trajectories").columns) == 11 + 8 + 3
+    assert len(pd.read_parquet(tmp_path / "s" / "trajectories").columns) == 11 + 8 + 4
 
 
 def test_batches_and_tiers_bound_the_files(tmp_path):

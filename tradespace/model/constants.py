@@ -32,6 +32,10 @@ class Planet:
         Density scale height H [m] (eq. 15: ρ = ρ_SL exp(-h/H)).
     name : str
         Label used in reports.
+    atmosphere : model or None
+        None: the exponential atmosphere of eq. (15) from ``rho_sl`` and
+        ``scale_height``; else a model of :mod:`tradespace.model.atmosphere`
+        (``US76()``, ``NRLMSIS(...)``) that gives the density instead.
 
     Note
     ----
@@ -47,6 +51,7 @@ class Planet:
     g_sl: float = 9.798
     scale_height: float = 8500.0
     name: str = "Earth (Brown & Chou Table 2)"
+    atmosphere: object = None
 
     def __post_init__(self):
         for f in ("radius", "mu", "rho_sl", "g_sl", "scale_height"):

@@ -34,7 +34,11 @@ def gravity(r, planet: Planet = EARTH):
 
 
 def density(h, planet: Planet = EARTH):
-    """Exponential atmosphere ρ(h) = ρ_SL exp(-h/H) [kg/m^3], h altitude [m] (eq. (15))."""
+    """Density ρ(h) [kg/m^3] at altitude h [m]: the exponential atmosphere
+    ρ_SL exp(-h/H) of eq. (15), or the planet's atmosphere model if it has one
+    (:mod:`tradespace.model.atmosphere`)."""
+    if planet.atmosphere is not None:
+        return planet.atmosphere.density(h)
     return planet.rho_sl * B.exp(-h / planet.scale_height)
 
 

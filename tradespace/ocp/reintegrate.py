@@ -22,7 +22,8 @@ Integrators (``method``):
   reference implementation (about 80 ms).
 
 Both integrate the same frozen-coefficient right-hand side; neither shares code with
-the transcription's RK4.
+the transcription's RK4. A tabulated atmosphere (US76, NRLMSIS) is evaluated on its exact
+table (:func:`tradespace.model.atmosphere.exact`), not the NLP's fit of it.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ..model.atmosphere import exact as exact_atmosphere
 from ..model.dynamics import eom
 from ..model.vehicle import FixedCoefficients
 
@@ -105,6 +107,8 @@ def reintegrate(
     scale = np.asarray(state_scale, float)
     C = interval_coefficients(vehicle, U) if coefficients is None else np.asarray(coefficients)
     S = samples_per_interval
+    if planet.atmosphere is not None:
+        planet = planet.replace(atmosphere=exact_atmosphere(planet.atmosphere))
     if method == "dop853":
         return _dop853(X, U, tf, vehicle, planet, scale, rtol, atol_scaled, S, C)
     defect_fn, dense_fn = _cvodes_functions(planet, tuple(float(s) for s in scale), float(rtol),

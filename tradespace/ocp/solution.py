@@ -123,8 +123,9 @@ class SkipSolution:
     def node_loads(self) -> dict[str, np.ndarray]:
         """Loads at the N+1 nodes, physical units: ``q_pa`` dynamic pressure [Pa],
         ``heat_rate_w_m2`` Sutton–Graves stagnation heat flux [W/m²] (with
-        ``k_heating``), ``load_factor_g`` |(L, D, Y)|/(m g_SL) [g]. The last node takes
-        the last interval's controls."""
+        ``k_heating``), ``load_factor_g`` |(L, D, Y)|/(m g_SL) [g], ``density_kg_m3``
+        the free-stream density [kg/m³]. The last node takes the last interval's
+        controls."""
         R = self.planet.radius
         X, U = self.X, self.U
         N = U.shape[0]
@@ -140,6 +141,7 @@ class SkipSolution:
             "heat_rate_w_m2": sutton_graves(rho, X[:, 3], self.vehicle.nose_radius_m,
                                             self.k_heating),
             "load_factor_g": load_factor(L, D, Y, self.vehicle.mass_kg, self.planet.g_sl),
+            "density_kg_m3": np.asarray(rho, dtype=float),
         }
 
 

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..model.aero import MorphingAeroshell
+from ..model.atmosphere import MSIS_KEYS, atmosphere_model
+from ..model.constants import EARTH, Planet
 from ..model.heating import SUTTON_GRAVES_K
 from ..ocp import (
     ControlBands,
@@ -38,7 +40,8 @@ from ..study.parameters import PARAM_OF
 MULTISTART_GUESSES = 3
 
 #: the Python type of a parameter's values, by its registry kind
-_TYPES = {"float": float, "int": int, "bool": bool, "choice": str, "band": float}
+_TYPES = {"float": float, "int": int, "bool": bool, "choice": str, "band": float,
+          "datetime": str}
 
 
 def param_value(params: Mapping[str, Any], name: str) -> Any:
@@ -113,6 +116,18 @@ def mid_band_from_params(params: Mapping[str, Any]) -> tuple[float, float] | Non
     return None if lo is None or hi is None else (lo, hi)
 
 
+def planet_from_params(params: Mapping[str, Any]) -> Planet:
+    """The paper's Earth with the job's ``atmosphere`` (unset: eq. 15, the planet itself);
+    the NRLMSIS inputs go to an ``nrlmsis`` atmosphere (``f107a`` unset: ``f107``)."""
+    name = param_value(params, "atmosphere")
+    if name != "nrlmsis":
+        return EARTH if name == "exponential" else EARTH.replace(atmosphere=atmosphere_model(name))
+    msis = {k: param_value(params, k) for k in MSIS_KEYS}
+    if msis["f107a"] is None:
+        msis["f107a"] = msis["f107"]
+    return EARTH.replace(atmosphere=atmosphere_model(name, **msis))
+
+
 def problem_from_params(params: Mapping[str, Any]) -> SkipProblem:
     """The problem a job solves."""
     return SkipProblem(
@@ -150,11 +165,13 @@ class JobConfig:
 
     problem: SkipProblem
     options: SolveOptions
+    planet: Planet = EARTH
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> JobConfig:
         """The configuration of a job from its canonical parameters (``Job.params``)."""
-        return cls(problem_from_params(params), options_from_params(params))
+        return cls(problem_from_params(params), options_from_params(params),
+                   planet_from_params(params))
 
     def with_changes(self, *, vehicle: Mapping | None = None, options: Mapping | None = None,
                      bands: Mapping | None = None) -> JobConfig:
@@ -163,12 +180,13 @@ class JobConfig:
         problem = dataclasses.replace(
             p, vehicle=dataclasses.replace(p.vehicle, **(vehicle or {})),
             bands=dataclasses.replace(p.bands, **(bands or {})))
-        return JobConfig(problem, dataclasses.replace(self.options, **(options or {})))
+        return JobConfig(problem, dataclasses.replace(self.options, **(options or {})),
+                         self.planet)
 
     def solver(self, cache=None) -> SkipEntrySolver:
         """A :class:`~tradespace.ocp.SkipEntrySolver` for this job's vehicle family and
         limits, from ``cache`` (built NLPs are reused across jobs of one family)."""
-        return SkipEntrySolver(self.problem.vehicle, options=self.options,
+        return SkipEntrySolver(self.problem.vehicle, self.planet, options=self.options,
                                limits=self.problem.limits, cache=cache)
 
     def solve(self, solver: SkipEntrySolver, warm=None):

@@ -183,6 +183,7 @@ def trajectory_columns(sol) -> dict:
     cols["dynamic_pressure_kpa"] = loads["q_pa"] / 1e3
     cols["heat_rate_w_cm2"] = loads["heat_rate_w_m2"] / 1e4
     cols["load_factor_g"] = loads["load_factor_g"]
+    cols["density_kg_m3"] = loads["density_kg_m3"]
     return cols
 
 

@@ -277,6 +277,9 @@ _TRAJ_TAIL: tuple[Column, ...] = (
        "trajectory"),
     _c("load_factor_g", F64, "g", "Aerodynamic load factor |L, D, Y| / (m g_SL).",
        "trajectory"),
+    _c("density_kg_m3", F64, "kg/m^3", "Free-stream density ρ at the node from the job's "
+       "atmosphere (exact table of a tabulated one): ½ρV² and k√(ρ/r_n)V³ give "
+       "dynamic_pressure_kpa and heat_rate_w_cm2.", "trajectory"),
 )
 #: Description of the column of arm ``{j}``.
 ARM_DESCRIPTION = ("Deflection u_{j} of arm {j} from the shell axis on the interval starting "

@@ -27,6 +27,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from ..model import atmosphere as ATM
 from ..model import reference as REF
 from ..model.aero import PRESSURE_RULES
 from ..model.constants import CP_MAX_NEWTONIAN, INTERFACE_ALT_M, PARKING_ALT_M
@@ -107,6 +108,11 @@ def _unset_as_null(check, unset_value):
     return wrapped
 
 
+def _datetime_check(field, value):
+    """An ISO date-time (UTC) in its canonical form, or "none" (unset)."""
+    return None if _is_unset(value) else ATM.parse_epoch(field, value)
+
+
 def _band_check(field, value):
     """A midpoint altitude band [min_km, max_km] inside BAND_LIMITS_KM, or "none"."""
     if _is_unset(value):
@@ -127,7 +133,7 @@ def _band_check(field, value):
 #: Value kinds and the Arrow type of their runs column(s) ("dictionary": dictionary<int32,
 #: string>, schema 2).
 KINDS = {"float": "double", "int": "int32", "bool": "bool", "choice": "dictionary",
-         "band": "double"}
+         "band": "double", "datetime": "dictionary"}
 
 
 @dataclass(frozen=True)
@@ -136,8 +142,9 @@ class Param:
 
     name : key in the study file and column of the runs table (unit suffix in the name).
     section : the study-file table it belongs in: "vehicle", "mission" or "solver".
-    kind : "float", "int", "bool", "choice" or "band" (a [min, max] pair stored as
-        two columns, :attr:`columns`).
+    kind : "float", "int", "bool", "choice", "band" (a [min, max] pair stored as
+        two columns, :attr:`columns`) or "datetime" (an ISO date-time string, UTC,
+        stored in its canonical form).
     unit : unit string ("" if none), as in the Parquet field metadata.
     default : value when the study does not set it (None = unset).
     allowed : the allowed values, in words (used in errors and docs).
@@ -207,6 +214,8 @@ class Param:
         if self.kind == "bool":
             return _bool_check if self.unset_value is None else _unset_as_null(
                 _bool_check, self.unset_value)
+        if self.kind == "datetime":
+            return _datetime_check
         return _band_check
 
     @property
@@ -243,6 +252,11 @@ def _float(name, section, unit, default, lo, hi, description, *, lo_open=False,
 def _limit(name, unit, hi, what, **labels) -> Param:
     return _float(name, "mission", unit, None, 0, hi, f"Design limit on {what} (null = no "
                   "limit).", lo_open=True, optional=True, key_when_unset=False, **labels)
+
+
+def _msis(name, unit, lo, hi, what) -> Param:
+    return _float(name, "mission", unit, None, lo, hi, "NRLMSIS input (used only with "
+                  f'`atmosphere = "nrlmsis"`): {what}', optional=True, key_when_unset=False)
 
 
 #: Every study parameter, in canonical order (the order of grid axes and job parameters).
@@ -332,6 +346,25 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
           "(unset, 1.83e-4) or `sutton_graves_1971` (1.7415e-4). q̇, the heat load and their "
           "limits scale exactly with k.", choices=HEATING_CONSTANT_CHOICES, optional=True,
           key_when_unset=False, unset_value="paper"),
+    Param("atmosphere", "mission", "choice", "", None,
+          f'one of {list(ATM.ATMOSPHERES)}; "exponential" is stored as null',
+          "Atmosphere model: `exponential` (unset, the paper's eq. 15, ρ_SL = 1.225 kg/m³, "
+          "H = 8.5 km), `us76` (the 1976 U.S. Standard Atmosphere, 0–1000 km) or `nrlmsis` "
+          "(NRLMSIS 2.1 at `epoch`, `entry_lat_deg`, `entry_lon_deg` with `f107`, `f107a`, "
+          "`ap`) (docs/model.md §10).", choices=ATM.ATMOSPHERES, optional=True,
+          key_when_unset=False, unset_value="exponential", short_label="atmosphere",
+          coord_label="atmosphere"),
+    _msis("f107", "", *ATM.F107_RANGE, "Daily F10.7 solar radio flux of the previous day, "
+          f"in solar flux units (1e-22 W m⁻² Hz⁻¹; unset = {ATM.NRLMSIS.f107:g})."),
+    _msis("f107a", "", *ATM.F107_RANGE, "81-day mean F10.7 in solar flux units (unset = "
+          f"`f107` when that is set, else {ATM.NRLMSIS.f107a:g})."),
+    _msis("ap", "", *ATM.AP_RANGE, f"Daily geomagnetic Ap index (unset = {ATM.NRLMSIS.ap:g})."),
+    Param("epoch", "mission", "datetime", "", None, f"an ISO date-time (UTC) in the years "
+          f"[{ATM.EPOCH_YEARS[0]}, {ATM.EPOCH_YEARS[1]}], or \"none\"", "NRLMSIS input "
+          f"(used only with `atmosphere = \"nrlmsis\"`): the date and time of the profile "
+          f"(unset = {ATM.NRLMSIS.epoch}).", optional=True, key_when_unset=False),
+    _msis("entry_lat_deg", "deg", -90, 90, "Geographic latitude of the profile (unset = 0)."),
+    _msis("entry_lon_deg", "deg", -180, 360, "Geographic longitude of the profile (unset = 0)."),
     Param("n_intervals", "solver", "int", "", REF.N_INTERVALS, "an integer in [10, 200]",
           "Number of multiple-shooting intervals.", lo=10, hi=200, short_label="intervals",
           coord_label="intervals"),
