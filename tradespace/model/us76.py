@@ -104,7 +104,7 @@ def lower(z_km) -> Profile:
     """0–86 km: molecular-scale temperature and pressure in the layer of each altitude.
     Temperature is the molecular-scale T_M (equal to the kinetic one below 80 km; the
     standard's M/M0 correction of 80–86 km changes T by at most 0.04 %, not ρ)."""
-    z = np.asarray(z_km, dtype=float)
+    z = np.atleast_1d(np.asarray(z_km, dtype=float))
     h = geopotential_km(z)
     tb, pb = _layer_bases()
     i = np.clip(np.searchsorted(np.array(H_BASE_KM), h, side="right") - 1, 0, 6)
@@ -181,7 +181,7 @@ def _rhs(z_km: float, integral: np.ndarray) -> np.ndarray:
 def _upper_solution():
     """The dense solution of the diffusion equations, one per segment of BREAKS_KM."""
     pieces, y = [], np.zeros(5)
-    for a, b in zip(BREAKS_KM[:-1], BREAKS_KM[1:]):
+    for a, b in zip(BREAKS_KM[:-1], BREAKS_KM[1:], strict=True):
         sol = integrate.solve_ivp(_rhs, (a, b), y, method="DOP853", rtol=1e-10, atol=1e-12,
                                   dense_output=True)
         if not sol.success:  # pragma: no cover - the standard's equations are well posed
