@@ -7,7 +7,7 @@ JOBS ?= 2
 REPORTS ?= reports
 REPORT := $(BIN)/tradespace report
 
-.PHONY: install browser test lint paper figures sensitivity trade limits morphing design bench mutation validate clean
+.PHONY: install browser test lint paper figures sensitivity trade atmosphere limits morphing design bench mutation validate clean
 
 # A C compiler for the compiled derivatives (the one tradespace.ocp.codegen.compiler picks:
 # TRADESPACE_CC, else cc, else gcc): without one the package runs interpreted (slower) and
@@ -81,6 +81,11 @@ trade: install
 	$(BIN)/tradespace run studies/geometry_trade.toml --store $(STORE) --jobs $(JOBS)
 	$(BIN)/tradespace status studies/geometry_trade.toml --store $(STORE)
 	$(REPORT) studies/geometry_trade.toml --store $(STORE) --out $(REPORTS)/geometry_trade
+
+# The paper's exponential atmosphere against US 1976 and NRLMSIS (36 solves) and its report.
+atmosphere: install
+	$(BIN)/tradespace run studies/atmosphere_trade.toml --store $(STORE) --jobs $(JOBS)
+	$(REPORT) studies/atmosphere_trade.toml --store $(STORE) --out $(REPORTS)/atmosphere_trade
 
 # ΔV against the allowed peak heat rate (design limit as a constraint, issue 7).
 limits: install
