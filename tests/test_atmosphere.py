@@ -24,6 +24,9 @@ from tradespace.ocp.reintegrate import reintegrate
 from tradespace.ocp.skip import STATE_SCALE
 from tradespace.ocp.solve import SolveOptions, solve_skip
 from tradespace.pipeline.config import JobConfig
+from tradespace.pipeline.run import run_study
+from tradespace.pipeline.status import plan_text
+from tradespace.study import GridNeighbours, StudyError, loads_study
 from tradespace.study.parameters import PARAMS
 
 # U.S. Standard Atmosphere, 1976 (NOAA-S/T 76-1562), Table I (SI units), geometric
@@ -158,3 +161,47 @@ def test_bad_inputs_name_the_field():
     assert PARAMS["epoch"].check("mission.epoch", "2024-03-20T12:00:00Z") == "2024-03-20T12:00:00"
     with pytest.raises(InputError, match="f107"):
         atmosphere_model("us76", f107=100.0)
+
+
+# ------------------------------------------------- NRLMSIS inputs only where they apply
+
+def _study(body: str):
+    return loads_study(f'name = "a"\n[solver]\nn_intervals = 10\n{body}', "a.toml")
+
+
+@pytest.mark.parametrize("body, field", [
+    ("[mission]\ndelta_i_target_deg = 5\nf107 = 100\n", "mission.f107"),
+    ('[mission]\ndelta_i_target_deg = 5\natmosphere = "us76"\nepoch = "2020-01-01"\n',
+     "mission.epoch"),
+    ('[mission]\natmosphere = "us76"\n[grid]\ndelta_i_target_deg = [5]\nap = [4, 9]\n',
+     "grid.ap"),
+    ('[mission]\ndelta_i_target_deg = 5\n[grid]\natmosphere = ["us76", "exponential"]\n'
+     'entry_lat_deg = [0, 30]\n', "grid.entry_lat_deg"),
+])
+def test_nrlmsis_inputs_with_another_atmosphere_are_refused(body, field):
+    with pytest.raises(StudyError, match=f'{field}.*applies only with atmosphere = "nrlmsis"'):
+        _study(body)
+
+
+def test_nrlmsis_inputs_crossed_with_atmospheres_are_solved_once(tmp_path):
+    crossed = _study('[mission]\nap = 4\n[grid]\ndelta_i_target_deg = [5, 6]\n'
+                     'atmosphere = ["exponential", "us76", "nrlmsis"]\nf107 = [70, 250]\n')
+    # by hand: per Δi one exponential, one us76 and two nrlmsis problems
+    assert crossed.grid_size == 12 and crossed.n_jobs == len(crossed.jobs) == 8
+    assert len({j.key for j in crossed.jobs}) == 8
+    plain = _study('[grid]\ndelta_i_target_deg = [5, 6]\natmosphere = ["exponential", "us76"]\n')
+    msis = _study('[mission]\natmosphere = "nrlmsis"\nap = 4\n[grid]\n'
+                  'delta_i_target_deg = [5, 6]\nf107 = [70, 250]\n')
+    # the other atmospheres' jobs are those of a study that never names NRLMSIS inputs
+    assert {j.key for j in crossed.jobs} == {j.key for j in plain.jobs + msis.jobs}
+    for j in crossed.jobs:
+        if j.params["atmosphere"] != "nrlmsis":
+            assert all(j.params[k] is None for k in ("f107", "ap"))
+    assert [crossed.job_at(i).key for i in range(8)] == [j.key for j in crossed.jobs]
+    assert "8 jobs" in plan_text(crossed, tmp_path)
+    summary = run_study(crossed, tmp_path, executor="serial",
+                        solver="tradespace.pipeline.standin:closed_form_solve")
+    assert summary.ok == 8 and summary.failed == 0
+    graph = GridNeighbours(crossed)
+    for k, near in graph.items():
+        assert k not in near and len(set(near)) == len(near) and set(near) <= crossed.by_key.keys()

@@ -284,7 +284,7 @@ class Scheduler:
             cols.append(np.asarray(scaled, dtype=float))
         out = np.zeros((study.n_jobs, len(cols)))
         if cols:
-            coords = np.unravel_index(np.arange(study.n_jobs), study.shape)
+            coords = np.unravel_index(np.asarray(study.grid_indices()), study.shape)
             if study.design is not None:   # the design coordinate indexes every sampled col
                 coords = (coords[0],) * study.design.unit_matrix().shape[1] + coords[1:]
             for a, col in enumerate(cols):
@@ -301,13 +301,13 @@ class Scheduler:
         for a, name in enumerate(study.dims):
             if name in WARM_INCOMPATIBLE_AXES:
                 coords = coords if coords is not None else np.unravel_index(
-                    np.arange(n), study.shape)
+                    np.asarray(study.grid_indices()), study.shape)
                 parts.append(coords[a])
         if study.design is not None:
             for a, name in enumerate(study.design.names):
                 if name in WARM_INCOMPATIBLE_AXES:
                     coords = coords if coords is not None else np.unravel_index(
-                        np.arange(n), study.shape)
+                        np.asarray(study.grid_indices()), study.shape)
                     vals = np.asarray([v[a] for v in study.design.values])
                     parts.append(vals[coords[0]])
         if not parts:

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
 
+from ..model.atmosphere import MSIS_KEYS
 from .design import Design, round_value
 from .parameters import PARAMS, job_params, key_params
 
@@ -36,6 +37,10 @@ KEY_LENGTH = 16
 #: framing (Fig. 2–4 headings, Table 3, the comparison with Brown & Chou and the measured
 #: modelling sensitivities); the default "none" reports the study on its own axes.
 REPORT_KEYS = {"compare": ("none", "paper")}
+
+#: The parameters that apply only with ``atmosphere = "nrlmsis"``: in a job of another
+#: atmosphere they are unset (:func:`applicable_params`), so they do not enter its key.
+MSIS_ONLY = tuple(MSIS_KEYS)
 
 #: Axes along which a neighbour's solution cannot seed a warm start, because the NLP's
 #: dimensions differ (number of arm controls, number of intervals).
@@ -151,7 +156,44 @@ class Study:
 
     @property
     def n_jobs(self) -> int:
+        """Number of distinct jobs (grid points that pose the same problem count once)."""
+        return self.grid_size if self._collapsed is None else len(self._collapsed[0])
+
+    @property
+    def grid_size(self) -> int:
+        """Number of grid points (designs × grid axes): :attr:`n_jobs` or more."""
         return math.prod(self.shape)
+
+    @cached_property
+    def _collapsed(self) -> tuple[tuple[int, ...], tuple[int, ...]] | None:
+        """None when every grid point is its own job; else, when NRLMSIS inputs are
+        crossed with an ``atmosphere`` axis (so the grid points of another atmosphere
+        that differ only in them pose one problem), the grid indices of the distinct
+        jobs (first occurrences, grid order) and the job index of every grid point."""
+        if "atmosphere" not in self.grid or not any(k in self.grid for k in MSIS_ONLY):
+            return None
+        first: dict[str, int] = {}
+        kept, of_grid = [], []
+        ranges = [range(n) for n in self.shape]
+        for g, coords in enumerate(itertools.product(*ranges)):
+            key = _make_job(self, g, coords).key
+            if key not in first:
+                first[key] = len(kept)
+                kept.append(g)
+            of_grid.append(first[key])
+        return tuple(kept), tuple(of_grid)
+
+    def grid_index(self, index: int) -> int:
+        """Grid index of the job at ``index`` (the same unless grid points collapse)."""
+        return index if self._collapsed is None else self._collapsed[0][index]
+
+    def job_of_grid(self, grid_index: int) -> int:
+        """Index of the job the grid point ``grid_index`` poses."""
+        return grid_index if self._collapsed is None else self._collapsed[1][grid_index]
+
+    def grid_indices(self) -> Sequence[int]:
+        """Grid index of every job, in job order."""
+        return range(self.grid_size) if self._collapsed is None else self._collapsed[0]
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -161,6 +203,7 @@ class Study:
 
     def coords_of(self, index: int) -> tuple[int, ...]:
         """Coordinates (:attr:`dims`) of the job at ``index`` (the last varies fastest)."""
+        index = self.grid_index(index)
         coords = []
         for n in reversed(self.shape):
             index, c = divmod(index, n)
@@ -179,6 +222,10 @@ class Study:
         """Every job in grid order, one at a time (lazy: never all in memory)."""
         if "jobs" in self.__dict__:
             yield from self.jobs
+            return
+        if self._collapsed is not None:
+            for index in range(self.n_jobs):
+                yield _make_job(self, index, self.coords_of(index))
             return
         ranges = [range(n) for n in self.shape]
         for index, coords in enumerate(itertools.product(*ranges)):
@@ -263,15 +310,28 @@ def _make_job(study: Study, index: int, coords: tuple[int, ...]) -> Job:
             params[lo_col], params[hi_col] = (None, None) if v is None else v
         else:
             params[a] = v
+    params = applicable_params(params)
     return Job(job_key(params, study.model_version), index, coords, params,
                tuple(study.axes), origin)
 
 
+def applicable_params(params: dict[str, Any]) -> dict[str, Any]:
+    """``params`` with the NRLMSIS inputs unset unless ``atmosphere`` is "nrlmsis"
+    (they do not apply to another atmosphere, so they must not make its key)."""
+    if params.get("atmosphere") == "nrlmsis" or all(params.get(k) is None
+                                                    for k in MSIS_ONLY):
+        return params
+    return {**params, **dict.fromkeys(MSIS_ONLY)}
+
+
 def expand_grid(study: Study) -> tuple[Job, ...]:
-    """Every combination of axis values (and design), as jobs with stable keys."""
-    ranges = [range(n) for n in study.shape]
-    jobs = [_make_job(study, index, coords)
-            for index, coords in enumerate(itertools.product(*ranges))]
+    """Every distinct job (combination of axis values and design), with stable keys."""
+    if study._collapsed is None:
+        ranges = [range(n) for n in study.shape]
+        jobs = [_make_job(study, index, coords)
+                for index, coords in enumerate(itertools.product(*ranges))]
+    else:
+        jobs = list(study.iter_jobs())
     keys = [j.key for j in jobs]
     if len(set(keys)) != len(keys):  # pragma: no cover - would need a hash collision
         raise RuntimeError(f"{study.source}: two jobs share a key")
@@ -319,15 +379,21 @@ class GridNeighbours(Mapping):
         return {k: i for i, k in enumerate(self.keys)}
 
     def indices(self, index: int) -> list[int]:
-        """Grid indices of the neighbours of the job at grid ``index``, in graph order."""
+        """Indices of the neighbours of the job at ``index``, in graph order (where grid
+        points collapse into one job, the jobs of the grid neighbours of its first
+        point, itself left out)."""
+        g = self.study.grid_index(index)
         out = []
         for stride, n in self._steps:
-            c = (index // stride) % n
+            c = (g // stride) % n
             if c > 0:
-                out.append(index - stride)
+                out.append(g - stride)
             if c < n - 1:
-                out.append(index + stride)
-        return out
+                out.append(g + stride)
+        if self.study._collapsed is None:
+            return out
+        jobs = dict.fromkeys(self.study.job_of_grid(i) for i in out)
+        return [j for j in jobs if j != index]
 
     def __getitem__(self, key: str) -> tuple[str, ...]:
         return tuple(self.keys[i] for i in self.indices(self.index[key]))

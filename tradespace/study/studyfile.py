@@ -52,7 +52,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10: the backport
 
 from ..model.validation import InputError
 from . import design as dz
-from .jobs import REPORT_KEYS, Study, format_value, swept_axes
+from .jobs import MSIS_ONLY, REPORT_KEYS, Study, format_value, swept_axes
 from .parameters import (
     PARAMS,
     SECTIONS,
@@ -259,6 +259,7 @@ def _parse_study(data: dict, source: str, max_jobs: int | None) -> Study:
         design, design_axes = _parse_design(source, data["design"], fixed, axes)
         axes.update(design_axes)
     _check_target(source, fixed, axes, design)
+    _check_msis_applies(source, fixed, axes, design)
     # canonical order of axes, independent of the order in the file
     ordered = {n: axes[n] for n in PARAMS if n in axes}
     _check_size(source, ordered, design, max_jobs)
@@ -336,6 +337,35 @@ def _check_target(source: str, fixed: dict, axes: dict, design: dz.Design | None
         raise StudyError(source, "mission.delta_i_target_deg", None if not given else given,
                          "give exactly one of delta_i_target_deg / heading_target_deg "
                          "(in [mission], as a [grid] axis or in [design.bounds])")
+
+
+def _check_msis_applies(source: str, fixed: dict, axes: dict,
+                        design: dz.Design | None) -> None:
+    """The NRLMSIS inputs are given only where they apply: with ``atmosphere =
+    "nrlmsis"`` fixed, or beside an ``atmosphere`` [grid] axis that has "nrlmsis" (its
+    other atmospheres' jobs leave them unset); never sampled beside an atmosphere axis."""
+    sampled = design.names if design is not None else ()
+    given = [(f"{PARAMS[k].section}.{k}", fixed[k]) for k in MSIS_ONLY
+             if fixed.get(k) is not None]
+    given += [(f"grid.{k}", list(axes[k])) for k in MSIS_ONLY if k in axes]
+    given += [(f"design.bounds.{k}", None) for k in MSIS_ONLY if k in sampled]
+    if not given:
+        return
+    field_name, value = given[0]
+    rule = 'applies only with atmosphere = "nrlmsis"'
+    if "atmosphere" in axes:
+        if "nrlmsis" not in axes["atmosphere"]:
+            names = [a or "exponential" for a in axes["atmosphere"]]
+            raise StudyError(source, field_name, value, f"{rule}, which the atmosphere "
+                             f"axis {names} does not have")
+        if any(k in sampled for k in MSIS_ONLY):
+            raise StudyError(source, field_name, value, f"{rule}: sample it with "
+                             'atmosphere = "nrlmsis" fixed, not beside an atmosphere axis')
+        return
+    atmosphere = fixed.get("atmosphere") or "exponential"
+    if atmosphere != "nrlmsis":
+        raise StudyError(source, field_name, value, f"{rule} (this study's atmosphere is "
+                         f'"{atmosphere}"): remove it, or set atmosphere = "nrlmsis"')
 
 
 def _check_size(source: str, axes: dict[str, tuple], design: dz.Design | None,
@@ -544,6 +574,9 @@ def _range_values(source, field, param: Param, spec: dict) -> list:
 def study_summary(study: Study) -> str:
     """A few lines describing the study's grid (for --dry-run)."""
     lines = [f"study {study.name} ({study.source}): {study.n_jobs} jobs"]
+    if study.n_jobs < study.grid_size:
+        lines.append(f"  ({study.grid_size} grid points; those of another atmosphere than "
+                     "nrlmsis differ only in unset NRLMSIS inputs and are solved once)")
     if study.description:
         lines.append(f"  {study.description}")
     for a, vals in study.grid.items():
