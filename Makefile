@@ -82,10 +82,13 @@ trade: install
 	$(BIN)/tradespace status studies/geometry_trade.toml --store $(STORE)
 	$(REPORT) studies/geometry_trade.toml --store $(STORE) --out $(REPORTS)/geometry_trade
 
-# The paper's exponential atmosphere against US 1976 and NRLMSIS (36 solves) and its report.
+# The paper's exponential atmosphere against US 1976 and NRLMSIS: case 1's Δi sweep
+# (20 solves) and case 2's band (8 solves), and their reports.
 atmosphere: install
 	$(BIN)/tradespace run studies/atmosphere_trade.toml --store $(STORE) --jobs $(JOBS)
 	$(REPORT) studies/atmosphere_trade.toml --store $(STORE) --out $(REPORTS)/atmosphere_trade
+	$(BIN)/tradespace run studies/atmosphere_band.toml --store $(STORE) --jobs $(JOBS)
+	$(REPORT) studies/atmosphere_band.toml --store $(STORE) --out $(REPORTS)/atmosphere_band
 
 # ΔV against the allowed peak heat rate (design limit as a constraint, issue 7).
 limits: install
