@@ -8,6 +8,7 @@ them from this module by name.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -547,3 +548,30 @@ def test_executor_registry():
         for name in ("mine", "broken"):
             base._REGISTRY.pop(name, None)
         base.EXECUTORS = tuple(base._REGISTRY)
+
+
+def test_warm_start_false_runs_every_job_cold(tmp_path):
+    """``warm_start = false``: no job starts from a neighbour, with or without a design;
+    it is a study-wide value, refused as an axis."""
+    s = study(CHAIN, solver="max_wall_s = 1.0\nwarm_start = false\n")
+    assert s.jobs[0].key != study(CHAIN).jobs[0].key                 # another procedure
+    assert study(CHAIN, solver="warm_start = true\n").jobs[0].key == study(CHAIN).jobs[0].key
+    run_study(s, tmp_path, executor="serial", solver="tradespace.pipeline.standin:closed_form_solve")
+    runs = Store(tmp_path).read_runs("t")
+    assert len(runs) == 10 and runs.warm_start_from.isna().all()
+    assert (runs.iterations == 30).all()                             # the stand-in's cold count
+    sampled = loads_study('name = "t"\n[solver]\nn_intervals = 10\nwarm_start = false\n'
+                          "[mission]\ndelta_i_target_deg = 5\n[design]\nkind = \"sobol\"\n"
+                          "n = 8\nseed = 1\n[design.bounds]\narm_length_m = [3.5, 5.5]\n",
+                          "t.toml")
+    for sd, warm in ((sampled, False), (dataclasses.replace(sampled, fixed={
+            k: v for k, v in sampled.fixed.items() if k != "warm_start"}), True)):
+        sched = Scheduler(sd, [j.key for j in sd.jobs])
+        seeds = []
+        while sched.has_work():
+            key, seed = sched.next_task()
+            seeds.append(seed)
+            sched.report(key, True)
+        assert len(seeds) == 8 and any(s is not None for s in seeds) == warm
+    with pytest.raises(Exception, match="grid.warm_start.*not an axis"):
+        study("warm_start = [true, false]\ndelta_i_target_deg = [1]\n")

@@ -231,10 +231,14 @@ class Scheduler:
         self._near = None
         if self.sampled:
             indptr, indices, self._near = knn_graph(self.pos, self.group)
+            if study.fixed.get("warm_start") is False:
+                indptr = np.zeros_like(indptr)
             self.graph = IndexGraph(self.keys, self.index, indptr, indices)
         else:
-            self.graph = GridNeighbours(study, WARM_INCOMPATIBLE_AXES, keys=self.keys,
-                                        index=self.index)
+            # warm_start = false: no neighbours, so no job is ever ready warm (all cold)
+            exclude = study.dims if study.fixed.get("warm_start") is False \
+                else WARM_INCOMPATIBLE_AXES
+            self.graph = GridNeighbours(study, exclude, keys=self.keys, index=self.index)
         self.solved = set()
         self._solved_index: dict[int, SolvedIndex] = {}
         self.state: dict[str, str] = {}

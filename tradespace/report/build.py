@@ -22,6 +22,7 @@ from . import effects as E
 from . import figures as F
 from . import indices as IX
 from . import tables as T
+from .atmospheres import atmospheres_section
 from .data import StudyData, axis_label, fmt_value, load_study_data, short_label, value_text
 from .document import Bullets, Figure, Heading, Para, Table, to_html, to_markdown
 from .paper import PAPER_POINTS, PAPER_SOURCE, PAPER_VEHICLE, paper_point_for
@@ -764,6 +765,7 @@ def build_report(study: Study, store: Store | str = "data", out: Path | str | No
         _effects_sections(b)
     if paper or len(study.axes.get(data.target, ())) >= 3:
         _dv_section(b)
+    atmospheres_section(b)
     _trajectory_sections(b)
     if paper:
         _table3_section(b)

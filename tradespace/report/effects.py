@@ -68,9 +68,17 @@ def _bins(data: StudyData, axis: str) -> tuple[np.ndarray, tuple] | None:
 
 def axis_levels(data: StudyData, axis: str) -> tuple:
     """The levels the report shows for an axis: its grid values, or the bin centres of
-    a sampled parameter (:data:`SAMPLE_BINS` equal-width bins of its bounds)."""
+    a sampled parameter (:data:`SAMPLE_BINS` equal-width bins of its bounds). A grid
+    axis some jobs leave unset (an NRLMSIS input beside an atmosphere axis: the other
+    atmospheres' jobs) has the level None ("none") after its values."""
     b = _bins(data, axis)
-    return tuple(data.study.axes[axis]) if b is None else b[1]
+    if b is not None:
+        return b[1]
+    values = tuple(data.study.axes[axis])
+    if (data.study.n_jobs < data.study.grid_size or "atmosphere" in data.study.axes) and any(
+            j.params.get(axis) is None for j in data.study.jobs) and None not in values:
+        values += (None,)
+    return values
 
 
 def _binned(data: StudyData, axis: str, values: list) -> list:

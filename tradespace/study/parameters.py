@@ -371,6 +371,12 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
     Param("multistart", "solver", "bool", "", False, "true or false",
           "Whether the solver tried several (3) initial guesses on a cold start and kept "
           "the best."),
+    Param("warm_start", "solver", "bool", "", None, "true or false (a fixed value, not an "
+          "axis); true is stored as null",
+          "Whether a job may start from a solved neighbour's solution (unset: true). "
+          "`false`: every job starts cold (with `multistart`, from several guesses), so "
+          "its optimum does not depend on the order the study ran in; slower.",
+          optional=True, key_when_unset=False, unset_value=True),
     _float("arm_band_deg", "solver", "deg", REF.ARM_BAND_DEG, 0, 52, "Half-width of the band the arm "
            "deflections are held in around the max-L/D shape (mode `max_ld`).", lo_open=True,
            short_label="arm band (deg)", coord_label="arm band"),

@@ -69,6 +69,9 @@ NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
 #: larger study is refused before anything is expanded (``--max-jobs`` raises it).
 MAX_JOBS = 1_000_000
 
+#: Parameters that are study-wide (how the run goes), never a [grid] axis.
+FIXED_ONLY = frozenset({"warm_start"})
+
 #: At most this many values per grid axis.
 MAX_AXIS_VALUES = 100_000
 
@@ -325,6 +328,9 @@ def _grid_axes(source: str, grid, fixed: dict[str, Any]) -> dict[str, tuple]:
         if k in fixed:
             raise StudyError(source, field_name, spec, f"duplicate axis: {k} is also set in "
                              f"[{PARAMS[k].section}]; give it in one place")
+        if k in FIXED_ONLY:
+            raise StudyError(source, field_name, spec, f"{k} is a fixed value of "
+                             f"[{PARAMS[k].section}] (it applies to the whole run), not an axis")
         axes[k] = _axis_values(source, field_name, PARAMS[k], spec)
     return axes
 
