@@ -134,7 +134,7 @@ def _msis_spread(frame: pd.DataFrame, target: str) -> str:
     g = msis.groupby(target)
     dv = (g.dv_total_mps.max() - g.dv_total_mps.min()).max()
     alt = (g.min_alt_km.max() - g.min_alt_km.min()).max()
-    return (f" The NRLMSIS runs differ among themselves by at most {dv:.1f} m/s in ΔV and "
+    return (f" The NRLMSIS runs differ among themselves by at most {dv:.2f} m/s in ΔV and "
             f"{alt:.2f} km in lowest altitude; their lowest altitudes are "
             f"{msis.min_alt_km.min():.1f}–{msis.min_alt_km.max():.1f} km.")
 
@@ -189,13 +189,16 @@ def fig_atmospheres(frame: pd.DataFrame, d: StudyData):
     axs = axs.ravel()
     styles = ("-", "--", ":", "-.")
     variants = list(dict.fromkeys(frame.variant))
-    for li, (level, g) in enumerate(_levels(frame, d)):
+    levels = _levels(frame, d)
+    for li, (level, g) in enumerate(levels):
         for vi, v in enumerate(variants):
             r = g[g.variant == v].sort_values(d.target)
             label = v + (f" ({level})" if level else "")
+            # one level: the line style tells the variants apart where they coincide
+            ls = styles[(vi if len(levels) == 1 else li) % len(styles)]
             for ax, (col, _) in zip(axs, panels, strict=False):
-                ax.plot(r[d.target], r[col], styles[li % len(styles)], marker="o", ms=4,
-                        color=case_color(vi), label=label)
+                ax.plot(r[d.target], r[col], ls, marker="osD^v"[vi % 5], ms=6 - vi,
+                        color=case_color(vi), label=label, mfc="none" if vi % 2 else None)
     pc = frame.drop_duplicates(d.target).sort_values(d.target)
     axs[0].plot(pc[d.target], pc.dv_plane_change_mps, color="0.5", lw=1,
                 label="plane change at 130 km")
