@@ -254,9 +254,14 @@ def _limit(name, unit, hi, what, **labels) -> Param:
                   "limit).", lo_open=True, optional=True, key_when_unset=False, **labels)
 
 
+#: How the NRLMSIS inputs apply (the start of their descriptions).
+_MSIS_ONLY = ('NRLMSIS input, only with `atmosphere = "nrlmsis"` (refused with another; '
+              "beside an `atmosphere` axis unset in the other atmospheres' jobs, each then "
+              "solved once): ")
+
+
 def _msis(name, unit, lo, hi, what) -> Param:
-    return _float(name, "mission", unit, None, lo, hi, "NRLMSIS input (used only with "
-                  f'`atmosphere = "nrlmsis"`): {what}', optional=True, key_when_unset=False)
+    return _float(name, "mission", unit, None, lo, hi, _MSIS_ONLY + what, optional=True, key_when_unset=False)
 
 
 #: Every study parameter, in canonical order (the order of grid axes and job parameters).
@@ -360,9 +365,8 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
           f"`f107` when that is set, else {ATM.NRLMSIS.f107a:g})."),
     _msis("ap", "", *ATM.AP_RANGE, f"Daily geomagnetic Ap index (unset = {ATM.NRLMSIS.ap:g})."),
     Param("epoch", "mission", "datetime", "", None, f"an ISO date-time (UTC) in the years "
-          f"[{ATM.EPOCH_YEARS[0]}, {ATM.EPOCH_YEARS[1]}], or \"none\"", "NRLMSIS input "
-          f"(used only with `atmosphere = \"nrlmsis\"`): the date and time of the profile "
-          f"(unset = {ATM.NRLMSIS.epoch}).", optional=True, key_when_unset=False),
+          f"[{ATM.EPOCH_YEARS[0]}, {ATM.EPOCH_YEARS[1]}], or \"none\"", _MSIS_ONLY + "the date and time of the "
+          f"profile (unset = {ATM.NRLMSIS.epoch}).", optional=True, key_when_unset=False),
     _msis("entry_lat_deg", "deg", -90, 90, "Geographic latitude of the profile (unset = 0)."),
     _msis("entry_lon_deg", "deg", -180, 360, "Geographic longitude of the profile (unset = 0)."),
     Param("n_intervals", "solver", "int", "", REF.N_INTERVALS, "an integer in [10, 200]",
