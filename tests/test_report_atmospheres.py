@@ -56,6 +56,7 @@ def test_sentences_carry_the_differences(built):
     out, runs = built
     text = (out / "index.md").read_text()
     assert "## Atmospheres" in text and "figures/atmospheres.png" in text
+    assert "(atmosphere = exponential)" in text      # the unset atmosphere by its name
     r = runs.assign(atm=runs.atmosphere.astype(object).fillna("exponential"))
     p = r.pivot(index="delta_i_target_deg", columns="atm")
     ddv = p.dv_total_mps.us76 - p.dv_total_mps.exponential

@@ -17,6 +17,7 @@ import pandas as pd
 
 from ..store import Store
 from ..study import Study, job_axis_values
+from ..study.jobs import MSIS_ONLY
 from ..study.parameters import PARAMS, TARGETS
 from .paper import PAPER_VEHICLE
 
@@ -109,9 +110,15 @@ class StudyData:
         row = self.designs.loc[design]
         parts = []
         for a in self.design_axes:
+            v = row[a]
+            if v is None or (isinstance(v, float) and math.isnan(v)):
+                if a in MSIS_ONLY:      # does not apply to this design's atmosphere
+                    continue
+                if a in PARAMS and isinstance(PARAMS[a].unset_value, str):
+                    v = PARAMS[a].unset_value      # e.g. atmosphere: "exponential"
             symbol = PARAMS[a].symbol if a in PARAMS else ""
-            parts.append(f"{symbol}={fmt_value(row[a])}" if short and symbol
-                         else value_text(a, row[a]))
+            parts.append(f"{symbol}={fmt_value(v)}" if short and symbol
+                         else value_text(a, v))
         return ", ".join(parts) if parts else "the study's vehicle"
 
     def case_label(self, value: float) -> str:
