@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from ..study.jobs import MSIS_ONLY
 from ..study.parameters import PARAMS
 from .data import StudyData, axis_label, axis_name, fmt_value, plain_strings
 from .style import FULL_WIDTH_IN, case_color, plt
@@ -117,7 +118,20 @@ def levels(data: StudyData, axis: str) -> Levels:
     numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
     positions = tuple(float(v) for v in values) if numeric else tuple(
         float(i) for i in range(len(values)))
-    return Levels(axis, values, positions, tuple(fmt_value(v) for v in values), numeric)
+    return Levels(axis, values, positions, tuple(level_label(axis, v) for v in values),
+                  numeric)
+
+
+def level_label(axis: str, value) -> str:
+    """A level as a tick label: an unset choice by its name (atmosphere: "exponential"),
+    an NRLMSIS input the level's atmosphere does not use as "n/a"."""
+    if value is None:
+        unset = PARAMS[axis].unset_value if axis in PARAMS else None
+        if isinstance(unset, str):
+            return unset
+        if axis in MSIS_ONLY:
+            return "n/a"
+    return fmt_value(value)
 
 
 def runs_with_axes(data: StudyData) -> pd.DataFrame:
@@ -192,7 +206,7 @@ def fig_main_effect(data: StudyData, axis: str, runs: pd.DataFrame | None = None
             g = g.assign(_x=[lv.position(v) for v in g[f"@{axis}"]]).sort_values("_x")
             color = case_color(i)
             label = "mean over the other axes" if la is None else \
-                f"{axis_name(la)} = {fmt_value(lvl)}"
+                f"{axis_name(la)} = {level_label(la, lvl)}"
             (h,) = ax.plot(g._x, g[col], "-o", color=color, ms=3.5, lw=1.4, label=label)
             handles[label] = h
             dead = g[(g.n_failed == g.n_runs) & (g.n_runs > 0)]
@@ -392,11 +406,11 @@ def fig_pareto_designs(data: StudyData, case: float, costs):
     axs[0][0].set_ylabel("skip-entry ΔV total (m/s)")
     if c_axis:
         for i, v in enumerate(c_lv):
-            handles[f"{axis_name(c_axis)} = {fmt_value(v)}"] = axs[0][0].scatter(
+            handles[f"{axis_name(c_axis)} = {level_label(c_axis, v)}"] = axs[0][0].scatter(
                 [], [], s=40, color=case_color(i), edgecolor="black", linewidth=0.5)
     if m_axis:
         for i, v in enumerate(m_lv):
-            handles[f"{axis_name(m_axis)} = {fmt_value(v)}"] = axs[0][0].scatter(
+            handles[f"{axis_name(m_axis)} = {level_label(m_axis, v)}"] = axs[0][0].scatter(
                 [], [], s=40, color="white", marker=_MARKERS[i % len(_MARKERS)],
                 edgecolor="black", linewidth=0.7)
     fig.suptitle(f"Pareto fronts at {data.case_label(case)}: {len(g)} designs (both axes "
@@ -462,7 +476,7 @@ def morphing_sentence(frame: pd.DataFrame) -> str:
         s, p = both.saving_mps, both.saving_pct
         i = int(np.argmax(s.to_numpy()))
         best = both.iloc[i]
-        where = ", ".join(f"{axis_name(c)} = {fmt_value(_level(best[c]))}"
+        where = ", ".join(f"{axis_name(c)} = {level_label(c, _level(best[c]))}"
                           for c in frame.columns if c in PARAMS)
         def num(x, d):
             return f"{0.0 if abs(x) < 0.5 * 10 ** -d else x:.{d}f}"
