@@ -231,10 +231,14 @@ class Scheduler:
         self._near = None
         if self.sampled:
             indptr, indices, self._near = knn_graph(self.pos, self.group)
+            if study.fixed.get("warm_start") is False:
+                indptr = np.zeros_like(indptr)
             self.graph = IndexGraph(self.keys, self.index, indptr, indices)
         else:
-            self.graph = GridNeighbours(study, WARM_INCOMPATIBLE_AXES, keys=self.keys,
-                                        index=self.index)
+            # warm_start = false: no neighbours, so no job is ever ready warm (all cold)
+            exclude = study.dims if study.fixed.get("warm_start") is False \
+                else WARM_INCOMPATIBLE_AXES
+            self.graph = GridNeighbours(study, exclude, keys=self.keys, index=self.index)
         self.solved = set()
         self._solved_index: dict[int, SolvedIndex] = {}
         self.state: dict[str, str] = {}
@@ -284,7 +288,7 @@ class Scheduler:
             cols.append(np.asarray(scaled, dtype=float))
         out = np.zeros((study.n_jobs, len(cols)))
         if cols:
-            coords = np.unravel_index(np.arange(study.n_jobs), study.shape)
+            coords = np.unravel_index(np.asarray(study.grid_indices()), study.shape)
             if study.design is not None:   # the design coordinate indexes every sampled col
                 coords = (coords[0],) * study.design.unit_matrix().shape[1] + coords[1:]
             for a, col in enumerate(cols):
@@ -301,13 +305,13 @@ class Scheduler:
         for a, name in enumerate(study.dims):
             if name in WARM_INCOMPATIBLE_AXES:
                 coords = coords if coords is not None else np.unravel_index(
-                    np.arange(n), study.shape)
+                    np.asarray(study.grid_indices()), study.shape)
                 parts.append(coords[a])
         if study.design is not None:
             for a, name in enumerate(study.design.names):
                 if name in WARM_INCOMPATIBLE_AXES:
                     coords = coords if coords is not None else np.unravel_index(
-                        np.arange(n), study.shape)
+                        np.asarray(study.grid_indices()), study.shape)
                     vals = np.asarray([v[a] for v in study.design.values])
                     parts.append(vals[coords[0]])
         if not parts:
