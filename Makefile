@@ -90,7 +90,7 @@ atmosphere: install
 	$(BIN)/tradespace run studies/atmosphere_band.toml --store $(STORE) --jobs $(JOBS)
 	$(REPORT) studies/atmosphere_band.toml --store $(STORE) --out $(REPORTS)/atmosphere_band
 
-# ΔV against the allowed peak heat rate (design limit as a constraint, issue 7).
+# ΔV against the allowed peak heat rate (the design limit as a constraint).
 limits: install
 	$(BIN)/tradespace run studies/heating_limit_trade.toml --store $(STORE) --jobs $(JOBS) \
 	  --allow-failures  # limits too tight to meet are expected failures (rows with reasons)
