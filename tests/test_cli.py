@@ -74,6 +74,17 @@ def test_dry_run_prints_grid_and_sample(tmp_path):
     assert not (tmp_path / "geometry_trade").exists()
 
 
+def test_dry_run_refuses_a_sized_study_without_payload(tmp_path):
+    """The payload of a sized vehicle is checked when the study is read, so --dry-run
+    fails too (exit 2) naming the key, and no job runs."""
+    f = write_study(tmp_path, "delta_i_target_deg = [2, 4]",
+                    extra='[vehicle]\nmass_model = "sized"\n')
+    res = runner.invoke(app, ["run", str(f), "--store", str(tmp_path / "s"), "--dry-run"])
+    assert res.exit_code == 2
+    assert "vehicle.payload_mass_kg" in res.output and "would run" not in res.output
+    assert not (tmp_path / "s").exists()
+
+
 def test_run_status_show_query(tmp_path):
     f = write_study(tmp_path, "delta_i_target_deg = [2, 4, 6]\nmass_kg = [900, 1250]")
     store = tmp_path / "store"

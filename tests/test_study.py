@@ -124,6 +124,22 @@ ERRORS = [
      "must not end in '.'"),
     ("too many designs", BASE + '[mission]\ndelta_i_target_deg = 5\n[design]\nkind = "sobol"\n'
      "n = 1000000\n[design.bounds]\nmass_kg = [900, 1300]", "design.n", "[1, 10000]"),
+    # a sized vehicle is its payload plus sized components: the payload is required and
+    # mass_kg, which it ignores, cannot vary
+    ("sized without a payload", BASE + '[vehicle]\nmass_model = "sized"\n[mission]\n'
+     "delta_i_target_deg = 5", "vehicle.payload_mass_kg", "required"),
+    ("sized axis without a payload", BASE + '[mission]\ndelta_i_target_deg = 5\n[grid]\n'
+     'mass_model = ["fixed", "sized"]', "vehicle.payload_mass_kg", "required"),
+    ("sized with an unset payload on the axis", BASE + '[vehicle]\nmass_model = "sized"\n'
+     '[mission]\ndelta_i_target_deg = 5\n[grid]\npayload_mass_kg = [800, "none"]',
+     "grid.payload_mass_kg", "must not contain"),
+    ("sized with a mass axis", BASE + '[vehicle]\nmass_model = "sized"\n'
+     "payload_mass_kg = 1000\n[mission]\ndelta_i_target_deg = 5\n[grid]\n"
+     "mass_kg = [900, 1250]", "grid.mass_kg", "ignores mass_kg"),
+    ("sized with a sampled mass", BASE + '[vehicle]\nmass_model = "sized"\n'
+     'payload_mass_kg = 1000\n[mission]\ndelta_i_target_deg = 5\n[design]\nkind = "sobol"\n'
+     "n = 4\n[design.bounds]\nmass_kg = [900, 1300]", "design.bounds.mass_kg",
+     "ignores mass_kg"),
 ]
 
 
@@ -137,6 +153,17 @@ def test_invalid_study_errors(what, text, field, allowed):
     assert err.field == field, msg                         # the key
     assert f"{field} = " in msg and repr(err.value) in msg  # the value
     assert allowed in err.allowed, msg                     # what is allowed
+
+
+def test_sized_studies_that_are_accepted():
+    """A payload given on an axis or sampled satisfies the sized model, and a fixed-mass
+    study may still vary mass_kg (every one of its jobs uses it)."""
+    sized = BASE + '[vehicle]\nmass_model = "sized"\n[mission]\ndelta_i_target_deg = 5\n'
+    assert _study(sized + "[grid]\npayload_mass_kg = [800, 1000]").n_jobs == 2
+    assert _study(sized + '[design]\nkind = "sobol"\nn = 4\n[design.bounds]\n'
+                  "payload_mass_kg = [800, 1000]").n_jobs == 4
+    assert _study(BASE + "[mission]\ndelta_i_target_deg = 5\n[grid]\n"
+                  "mass_kg = [900, 1250]").n_jobs == 2
 
 
 def test_invalid_toml_names_file_and_position(tmp_path):

@@ -268,7 +268,8 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
            "r_n.", label="nose radius r_n (m)", short_label="r_n (m)", symbol="r_n",
            coord_label="r_n (m)"),
     _float("mass_kg", "vehicle", "kg", REF.MASS_KG, 10, 1e5, "Vehicle mass m (the entry mass; "
-           "ignored with `mass_model = \"sized\"`).", lo_open=True, label="mass m (kg)",
+           "ignored with `mass_model = \"sized\"`, where it may not be an axis or sampled).",
+           lo_open=True, label="mass m (kg)",
            short_label="m (kg)", symbol="m", coord_label="m (kg)"),
     Param("mass_model", "vehicle", "choice", "", None, 'one of ["fixed", "sized"]; "fixed" '
           "is stored as null", "How the entry mass is set: `fixed` (unset): `mass_kg`; "
@@ -277,7 +278,8 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
           choices=("fixed", "sized"), optional=True, key_when_unset=False,
           unset_value="fixed"),
     _float("payload_mass_kg", "vehicle", "kg", None, 0, 1e5, "Payload mass of a sized "
-           "vehicle (`mass_model = \"sized\"`, where it is required; null otherwise).",
+           "vehicle (`mass_model = \"sized\"`, where it is required: a study without it is "
+           "refused when read; null otherwise).",
            lo_open=True, optional=True, key_when_unset=False),
     Param("mid_alt_band_km", "mission", "band", "km", None,
           f'[min, max] with {BAND_LIMITS_KM[0]:g} <= min < max <= {BAND_LIMITS_KM[1]:g} km, '

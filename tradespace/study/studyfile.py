@@ -259,6 +259,7 @@ def _parse_study(data: dict, source: str, max_jobs: int | None) -> Study:
         design, design_axes = _parse_design(source, data["design"], fixed, axes)
         axes.update(design_axes)
     _check_target(source, fixed, axes, design)
+    _check_mass_model(source, fixed, axes, design)
     # canonical order of axes, independent of the order in the file
     ordered = {n: axes[n] for n in PARAMS if n in axes}
     _check_size(source, ordered, design, max_jobs)
@@ -336,6 +337,36 @@ def _check_target(source: str, fixed: dict, axes: dict, design: dz.Design | None
         raise StudyError(source, "mission.delta_i_target_deg", None if not given else given,
                          "give exactly one of delta_i_target_deg / heading_target_deg "
                          "(in [mission], as a [grid] axis or in [design.bounds])")
+
+
+def _check_mass_model(source: str, fixed: dict, axes: dict, design: dz.Design | None) -> None:
+    """A study with sized jobs (``mass_model = "sized"``, fixed or on an axis) gives every
+    one of them a ``payload_mass_kg`` and does not vary ``mass_kg``, which the sized model
+    ignores (a ``mass_kg`` axis would only repeat the same solve under several keys)."""
+    sampled = design.names if design is not None else ()
+    if fixed.get("mass_model") != "sized" and "sized" not in axes.get("mass_model", ()):
+        return
+    where = ("[vehicle] mass_model = \"sized\"" if fixed.get("mass_model") == "sized"
+             else "the [grid] axis mass_model has \"sized\"")
+    if "payload_mass_kg" in axes and None in axes["payload_mass_kg"]:
+        raise StudyError(source, "grid.payload_mass_kg", list(axes["payload_mass_kg"]),
+                         f"{where}: every sized job needs a payload, so the axis must not "
+                         "contain \"none\"")
+    if (fixed.get("payload_mass_kg") is None and "payload_mass_kg" not in axes
+            and "payload_mass_kg" not in sampled):
+        raise StudyError(source, "vehicle.payload_mass_kg", None, f"required: {where}, and "
+                         "a sized vehicle is its payload plus the sized components; give "
+                         "payload_mass_kg in [vehicle] (kg, > 0), as a [grid] axis or in "
+                         "[design.bounds]")
+    varied = ([("grid.mass_kg", list(axes["mass_kg"]))] if "mass_kg" in axes else []) + (
+        [("design.bounds.mass_kg", list(design.bounds[design.names.index("mass_kg")]))]
+        if "mass_kg" in sampled else [])
+    if varied:
+        field_name, value = varied[0]
+        raise StudyError(source, field_name, value, f"{where}: the sized "
+                         "model sets the entry mass itself and ignores mass_kg, so "
+                         "varying it repeats the same solve under several keys; vary "
+                         "payload_mass_kg instead (or use mass_model = \"fixed\")")
 
 
 def _check_size(source: str, axes: dict[str, tuple], design: dz.Design | None,
