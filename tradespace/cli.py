@@ -524,7 +524,7 @@ def status_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the status as JSON."),
     max_jobs: int | None = MAX_JOBS_OPT,
 ):
-    """Done / failed / pending jobs of a study, with the reasons of the failures."""
+    """Done / failed / pending jobs of a study, the failures grouped by reason class."""
     from .pipeline.status import study_status
 
     with _errors():
@@ -544,7 +544,8 @@ def show_cmd(
         None, "--study", metavar="NAME",
         help="Only this study's runs (when a key is stored in several studies)."),
 ):
-    """One run's parameters, results and solver record."""
+    """One run's parameters, results and solver record (a failed run: its best
+    iterate)."""
     from .store import format_run
 
     with _errors():

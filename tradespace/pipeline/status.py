@@ -3,9 +3,29 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 from ..study import Study, job_axis_values
+
+#: A number in a failure message (masked in its reason class).
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+#: Longest reason class shown [characters].
+CLASS_CHARS = 120
+
+
+def failure_class(solver_status: str | None, message: str | None) -> str:
+    """The reason class of a failure: the solver status and the first clause of the
+    message (up to its first ``;``) with every number masked as ``…``, so failures that
+    differ only in their target, the values they reached or the attempts they list
+    (``Infeasible_Problem_Detected: target delta_i = … deg not reached``) fall in one
+    class."""
+    first = (message or "").split(";", 1)[0].strip()
+    first = _NUMBER.sub("…", first)
+    if len(first) > CLASS_CHARS:
+        first = first[:CLASS_CHARS - 1].rstrip() + "…"
+    status = solver_status or "unknown"
+    return f"{status}: {first}" if first else status
 
 
 @dataclass
@@ -23,9 +43,11 @@ class StudyStatus:
         return dict(self.__dict__)
 
     def format(self, max_groups: int = 20, width: int | None = None) -> str:
-        """The counts, then the failures grouped by reason (the largest groups first,
-        at most ``max_groups``), each with up to three keys; reasons and keys wrapped at
-        words to ``width`` (:func:`~tradespace.store.query.wrap_text`)."""
+        """The counts, then the failures grouped by reason class (:func:`failure_class`;
+        the largest groups first, at most ``max_groups``), each with up to three keys;
+        reasons and keys wrapped at words to ``width``
+        (:func:`~tradespace.store.query.wrap_text`). ``show KEY`` prints one failure's
+        full message."""
         from ..store.query import wrap_text
 
         lines = [f"study {self.study} in {self.store}: {self.n_jobs} jobs: {self.ok} ok, "
@@ -35,15 +57,21 @@ class StudyStatus:
                          "a changed study file or model version)")
         groups: dict[str, list[dict]] = {}
         for f in self.failures:
-            groups.setdefault(f"{f['solver_status']}: {f['message']}", []).append(f)
+            groups.setdefault(f["reason_class"], []).append(f)
         if groups:
             lines.append("  failures:")
-        for reason, fs in sorted(groups.items(), key=lambda kv: -len(kv[1]))[:max_groups]:
+        ranked = sorted(groups.items(), key=lambda kv: -len(kv[1]))
+        for reason, fs in ranked[:max_groups]:
             sample = ", ".join(f"{f['key']} ({f['label']})" for f in fs[:3])
             more = f", … {len(fs) - 3} more" if len(fs) > 3 else ""
             head = f"    {len(fs)} × "
             lines += wrap_text(reason, head, " " * len(head), width)
             lines += wrap_text(f"{sample}{more}", " " * 6, " " * 6, width)
+        if len(ranked) > max_groups:
+            lines.append(f"    … {len(ranked) - max_groups} more reason classes "
+                         "(--json lists every failure)")
+        if groups:
+            lines.append("  (`tradespace show KEY` prints a failure's message and best iterate)")
         return "\n".join(lines)
 
 
@@ -70,7 +98,9 @@ def study_status(study: Study, store="data") -> StudyStatus:
             ok += 1
         else:
             failures.append(dict(key=r["key"], label=job.label(),
-                                 solver_status=r["solver_status"], message=r["message"]))
+                                 solver_status=r["solver_status"], message=r["message"],
+                                 reason_class=failure_class(r["solver_status"],
+                                                            r["message"])))
     return StudyStatus(study.name, str(store.root), study.n_jobs, ok, len(failures),
                        study.n_jobs - in_study, len(rows) - in_study, failures)
 

@@ -318,14 +318,20 @@ def format_run(study: str, row: pd.Series | dict, trajectory_nodes: int | None =
     row = dict(row)
     lines = [f"run {row.get('key')}  (study {study})"]
     titles = {"parameter": "parameters", "effort": "effort limits", "solver": "solver record",
-              "result": "results", "provenance": "provenance"}
+              "result": "results",
+              "diagnostic": "best iterate of the failed solve (a diagnostic, not a result)",
+              "provenance": "provenance"}
+    notes = {}
+    if row.get("mass_model") == "sized":
+        notes["mass_kg"] = "(ignored: the sized entry mass is entry_mass_kg)"
     for group, title in titles.items():
+        cols = [c for c in RUNS_COLUMNS if c.group == group and c.name != "params_json"]
+        if group == "diagnostic" and all(_is_missing(row.get(c.name)) for c in cols):
+            continue            # an ok row, or a failure that kept no iterate
         lines.append(f"  {title}:")
-        for c in RUNS_COLUMNS:
-            if c.group != group or c.name in ("params_json",):
-                continue
+        for c in cols:
             v = row.get(c.name)
-            if v is None or (isinstance(v, float) and np.isnan(v)):
+            if _is_missing(v):
                 if c.name in ("extra_json", "retry_reason"):
                     continue
                 txt = "—"
@@ -334,9 +340,16 @@ def format_run(study: str, row: pd.Series | dict, trajectory_nodes: int | None =
             else:
                 txt = str(v)
             unit = f" {c.unit}" if c.unit and txt != "—" else ""
+            note = f"  {notes[c.name]}" if c.name in notes else ""
             label = f"    {c.name:<28} "
-            lines += wrap_text(f"{txt}{unit}", label, " " * len(label), width)
+            lines += wrap_text(f"{txt}{unit}{note}", label, " " * len(label), width)
     if trajectory_nodes is not None:
-        lines.append(f"  trajectory: {trajectory_nodes} nodes")
+        what = (" (the best iterate of the failed solve)" if row.get("status") != "ok"
+                and trajectory_nodes else "")
+        lines.append(f"  trajectory: {trajectory_nodes} nodes{what}")
     return "\n".join(lines)
+
+
+def _is_missing(v) -> bool:
+    return v is None or (isinstance(v, float) and np.isnan(v))
 
