@@ -17,6 +17,8 @@ from tradespace.pipeline.status import failure_class, study_status
 from tradespace.store.schema import RESULT_FIELDS
 from tradespace.study import loads_study
 
+pytestmark = pytest.mark.end_to_end
+
 #: Δi targets above this fail as a heat-limited solve would: target not reached.
 REACH_DEG = 9.0
 #: The best iterate's Δi of a failed job: its target less this shortfall per degree.
@@ -91,7 +93,8 @@ def test_show_prints_the_best_iterate_of_a_failed_run(store):
     assert math.isnan(row.delta_i_deg)                   # a failed row: results null
     res = CliRunner().invoke(app, ["show", row.key, "--store", str(root)])
     assert res.exit_code == 0, res.output
-    assert "best iterate of the failed solve (a diagnostic, not a result):" in res.output
+    assert "diagnostics: the failed solve's best iterate, the reachable Δi (not " \
+        "results):" in res.output
     want = f"{best_iterate_di(14.0):.6g} deg"
     line = next(ln for ln in res.output.splitlines() if "best_iterate_delta_i_deg" in ln)
     assert line.split()[-2:] == want.split()
@@ -99,7 +102,7 @@ def test_show_prints_the_best_iterate_of_a_failed_run(store):
     assert "11 nodes (the best iterate of the failed solve)" in res.output
     ok = runs[runs.status == "ok"].iloc[0]
     res = CliRunner().invoke(app, ["show", ok.key, "--store", str(root)])
-    assert "best iterate" not in res.output and "trajectory: 11 nodes\n" in res.output + "\n"
+    assert "diagnostics" not in res.output and "trajectory: 11 nodes\n" in res.output + "\n"
 
 
 def test_show_says_mass_kg_is_ignored_when_sized(tmp_path):

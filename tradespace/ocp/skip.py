@@ -142,6 +142,11 @@ def rate_bounds(vehicle, limits: Limits) -> dict[str, tuple[float, float]]:
 
 
 OBJECTIVES = REF.OBJECTIVES
+#: The objective of the reachable-set solve (not a study objective): maximise Δi
+#: (:mod:`tradespace.ocp.reach`).
+REACH_OBJECTIVE = "max_delta_i"
+#: Δi the reach objective is scaled by: −(1 − cos Δi) / (1 − cos 10°) is O(1).
+_REACH_SCALE = 1.0 - math.cos(10.0 * DEG)
 
 
 def mission_cost_squared(x0, xf, tf, planet: Planet, parking_alt_m: float):
@@ -244,7 +249,12 @@ def objective_functions(planet: Planet, parking_alt_m: float = PARKING_ALT_M) ->
     def mission(x0, xf, tf, p):
         return mission_cost_squared(x0, xf, tf, planet, parking_alt_m) / DV_SCALE**2
 
-    return {"interface": interface, "interface_sum": interface_sum, "mission": mission}
+    def max_delta_i(x0, xf, tf, p):
+        rf, vf = state_to_eci(xf, tf, planet)
+        return -(1.0 - cos_inclination(rf, vf)) / _REACH_SCALE
+
+    return {"interface": interface, "interface_sum": interface_sum, "mission": mission,
+            REACH_OBJECTIVE: max_delta_i}
 
 
 def aero_dynamics(vehicle, planet: Planet):
@@ -281,7 +291,7 @@ def skip_entry_spec(
     ΔV_deorbit + ΔV_recirc itself; "mission" the squares of the mission budget's burns from and back to
     the circular parking orbit at ``parking_alt_m`` (:func:`mission_cost_squared`).
     """
-    if objective not in OBJECTIVES:
+    if objective not in OBJECTIVES and objective != REACH_OBJECTIVE:
         raise ValueError(f"objective = {objective!r} is not allowed: use one of {OBJECTIVES}")
     precompute, dynamics = aero_dynamics(vehicle, planet)
 
@@ -442,7 +452,7 @@ def control_box(vehicle, mode: str, bands: ControlBands, boxes: SkipBoxes):
 
 
 __all__ = [
-    "MODES", "STATE_SCALE", "ControlBands", "Limits", "SkipBoxes", "Target",
+    "MODES", "REACH_OBJECTIVE", "STATE_SCALE", "ControlBands", "Limits", "SkipBoxes", "Target",
     "aero_dynamics", "control_box", "limit_constraints", "make_bounds",
     "max_ld_arm_centers_deg", "objective_functions", "rate_bounds", "rate_controls",
     "skip_entry_spec", "state_bounds", "symbolic_vehicle", "vehicle_params",

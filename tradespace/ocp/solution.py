@@ -115,6 +115,9 @@ class SkipSolution:
     mid_alt_km: float = math.nan
     k_heating: float = K_SUTTON_GRAVES_PAPER  # Sutton–Graves k of the heat metrics [kg^0.5/m]
     sizing: MassBreakdown | None = None
+    #: the largest Δi reachable under the limits [deg], when a failed solve looked for
+    #: it (:mod:`tradespace.ocp.reach`; NaN otherwise)
+    reach_delta_i_deg: float = math.nan
 
     @property
     def control_names(self) -> tuple[str, ...]:

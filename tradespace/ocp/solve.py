@@ -45,6 +45,9 @@ class SolveOptions:
     #: free mode: also start from the rigid optimum and keep the best (None: only with
     #: the total-ΔV objective "interface_sum", where free ≤ min(rigid, banded) is checked)
     seed_free_from_rigid: bool | None = None
+    #: Δi target under a design limit: when a solve fails, find the largest Δi reachable
+    #: under the limits (:mod:`tradespace.ocp.reach`) and stop when it is below the target
+    prove_infeasible: bool = True
     objective: str = REF.OBJECTIVE  # one of reference.OBJECTIVES
     #: start cold solves, too, with the warm-start IPOPT set-up (zero multipliers), so a
     #: process builds one IPOPT instance; a failure is retried with the cold set-up
@@ -68,6 +71,7 @@ class SkipEntrySolver:
         ipopt = {"ipopt.max_iter": o.max_iter}
         if o.max_wall_s is not None:
             ipopt["ipopt.max_wall_time"] = float(o.max_wall_s)
+        self.ipopt_options = ipopt
         self.cache = as_build_cache(cache)
         self.ms = self.cache.transcription(vehicle, planet, o.n_intervals, o.substeps,
                                            limits.active(), o.smoothing, ipopt, o.objective,

@@ -36,6 +36,7 @@ import numpy as np
 
 from ..model.constants import DEG, Planet
 from ..model.orbit import interface_dv
+from . import reach as R
 from .guesses import Guess, fallback_guess, pick_guesses, simulate_guesses
 from .problem import SkipProblem
 from .skip import Target
@@ -75,6 +76,10 @@ class Attempts:
     default_use: str = "auto"  # IPOPT set-up when none is asked for ("warm": one_solver)
     records: list = field(default_factory=list)
     best: RawResult | None = None
+    #: the max-Δi solve's answer (:mod:`tradespace.ocp.reach`) once it ran (None: not
+    #: run, or no start converged); ``reach_ran`` says whether it ran
+    reach: R.Reach | None = None
+    reach_ran: bool = False
 
     def run(self, w0, label: str, lam=None, bounds: Bounds | None = None,
             use: str | None = None) -> RawResult | None:
@@ -192,6 +197,36 @@ def simulated_guesses_step(solver, rec: Attempts, multistart: int | None) -> Non
             heading_continuation(solver, rec, g)
 
 
+def reach_step(solver, rec: Attempts, warm: WarmStart | None) -> bool:
+    """After a failed solve of a Δi target under a limit (:func:`tradespace.ocp.reach.applies`):
+    the largest Δi reachable under the limits, from the warm start and the best iterate.
+    True when the solve is settled: the target is proven unreachable, or reached from
+    the max-Δi trajectory (``reach->target``). Runs once per solve call."""
+    if rec.reach_ran or not R.applies(rec.job.problem, solver.options):
+        return False
+    rec.reach_ran = True
+    starts = []
+    if warm is not None:
+        ws = warm.resampled(solver.options.n_intervals)
+        starts.append(("warm start", rec.ms.pack(ws.X, ws.U, ws.tf)))
+    if rec.best is not None and np.all(np.isfinite(rec.best.w)):
+        starts.append(("best iterate", rec.best.w))
+    if not starts:
+        return False
+    rec.reach, records = R.max_delta_i(solver, rec.job, starts)
+    rec.records.extend(records)
+    if rec.reach is None:
+        return False
+    if rec.reach.proves_unreachable(rec.job.problem.target.value_deg):
+        return True
+    return _ok(rec.run(rec.reach.w, "reach->target"))
+
+
+def _proven_unreachable(rec: Attempts) -> bool:
+    return (rec.reach is not None and not _ok(rec.best)
+            and rec.reach.proves_unreachable(rec.job.problem.target.value_deg))
+
+
 # --- the driver -----------------------------------------------------------------------
 
 
@@ -206,12 +241,18 @@ def run_steps(solver, rec: Attempts, warm: WarmStart | None, multistart: int | N
         ok = seed_step(solver, rec, multistart, "rigid") or ok
         if not ok and not _ok(rec.best):
             simulated_guesses_step(solver, rec, multistart)
+        if not _ok(rec.best):
+            reach_step(solver, rec, warm)
         return
     if warm is not None and warm_start_step(solver, rec, warm):
+        return
+    if warm is not None and reach_step(solver, rec, warm):
         return
     if wants_max_ld_seed(solver, rec.job) and max_ld_seed_step(solver, rec, multistart):
         return
     simulated_guesses_step(solver, rec, multistart)
+    if not _ok(rec.best):
+        reach_step(solver, rec, None)
 
 
 def run_strategy(solver, job: SolveJob, warm: WarmStart | None,
@@ -230,10 +271,12 @@ def run_strategy(solver, job: SolveJob, warm: WarmStart | None,
     wall = time.perf_counter() - t_start - (ms.build_s - build0)
     best = rec.best if rec.best is not None else no_iterate(o.n_intervals, ms.nu, ms.nw, wall)
     target = job.problem.target
+    message = "" if best.success else failure_message(best, target, rec.records)
+    if _proven_unreachable(rec):
+        message = f"{R.infeasible_message(job.problem, rec.reach)}; {message}"
     sol = post_process(best, job.problem, solver.planet, ms, o.parking_alt_m, rec.records,
-                       reint=o.reintegrate and np.all(np.isfinite(best.X)),
-                       message="" if best.success else failure_message(best, target,
-                                                                       rec.records))
+                       reint=o.reintegrate and np.all(np.isfinite(best.X)), message=message)
+    sol.reach_delta_i_deg = rec.reach.delta_i_deg if rec.reach is not None else math.nan
     sol.solve_s = wall
     sol.iterations = sum(a[3] for a in rec.records)
     return sol
@@ -241,7 +284,8 @@ def run_strategy(solver, job: SolveJob, warm: WarmStart | None,
 
 __all__ = [
     "Attempts", "SolveJob", "cold_ipopt_retry", "guess_attempt", "heading_continuation",
-    "max_ld_seed_step", "on_target", "picked_guesses", "run_steps", "run_strategy",
+    "max_ld_seed_step", "on_target", "picked_guesses", "reach_step", "run_steps",
+    "run_strategy",
     "seed_step", "simulated_guesses_step", "wants_max_ld_seed", "wants_rigid_seed",
     "warm_start_step",
 ]

@@ -116,7 +116,7 @@ def build_row(study: Study, job: Job | str, outcome: Outcome, *, attempts: int =
     ``job`` is the :class:`~tradespace.study.Job` (or its key, looked up in the study);
     ``warm_distance`` the normalised L1 distance to the warm-start source (None: cold).
     """
-    from ..store.schema import RESULT_FIELDS, RUNS_COLUMNS
+    from ..store.schema import RESULT_FIELDS, RUNS_COLUMNS, SOLVER_DIAGNOSTICS
 
     if isinstance(job, str):
         job = study.by_key[job]
@@ -148,7 +148,7 @@ def build_row(study: Study, job: Job | str, outcome: Outcome, *, attempts: int =
         row["solve_s"] = _num(run.pop("solve_s", None))
         row["build_s"] = _num(run.pop("build_s", None))
         row["plane_change_alt_km"] = INTERFACE_ALT_M / 1e3
-        for name in RESULT_FIELDS:
+        for name in (*RESULT_FIELDS, *SOLVER_DIAGNOSTICS):
             if name in run:
                 row[name] = _num(run.pop(name))
         row.update(provenance(study, run))

@@ -23,6 +23,16 @@ from .scheduler import DONE_FAILED, DONE_OK, WAIT_WARM, Scheduler
 from .tasks import Outcome, RunnerError, SolveFn, Task
 
 
+def proven_infeasible(out: Outcome) -> bool:
+    """Whether a finished attempt failed with its target proven unreachable (its
+    message starts with :data:`~tradespace.store.schema.INFEASIBLE_PREFIX`)."""
+    from ..store.schema import INFEASIBLE_PREFIX
+
+    if out.kind != "done" or out.result is None or out.ok:
+        return False
+    return str(out.result.run.get("message") or "").startswith(INFEASIBLE_PREFIX)
+
+
 def kill_margin(max_wall_s: float) -> float:
     """Grace beyond the solver's own limit before a worker is killed [s]."""
     return max(10.0, 0.5 * max_wall_s)
@@ -301,7 +311,9 @@ class _RunState:
             kinds[-1] = "cold"  # no warm start could be built: it was a cold attempt
         # a failed solve may succeed from another start; a timeout or crash would cost
         # another time limit: straight to the cold retry
-        decision = self.sched.report(key, out.ok, fallback=out.kind == "done")
+        # a target proven unreachable under the limits: no other start would reach it
+        decision = self.sched.report(key, out.ok, fallback=out.kind == "done",
+                                     final=proven_infeasible(out))
         if decision.action == "retry":
             fallback = self.sched.state.get(key) == WAIT_WARM
             then = "retried warm from the next nearest solved design" if fallback \

@@ -456,12 +456,18 @@ class Scheduler:
 
     # ------------------------------------------------------------ outcomes
 
-    def report(self, key: str, ok: bool, *, fallback: bool = True) -> Decision:
+    def report(self, key: str, ok: bool, *, fallback: bool = True,
+               final: bool = False) -> Decision:
         """Record the outcome of the running attempt of ``key``. ``fallback=False``:
         a failed warm start goes straight to the cold retry (the run passes it for
         timeouts and crashes, which another warm start would likely repeat at the
-        cost of another time limit)."""
+        cost of another time limit). ``final``: a failure no other start can mend (the
+        run passes it for a target proven unreachable under the limits): recorded now,
+        never retried or held."""
         kinds = self.attempts[key]
+        if final and not ok:
+            self._set(key, DONE_FAILED)
+            return Decision("record", self._releasable(key))
         if ok:
             self._set(key, DONE_OK)
             self._add_solved(key)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
+from ..store.schema import INFEASIBLE_PREFIX
 from ..study import Study, job_axis_values
 
 #: A number in a failure message (masked in its reason class).
@@ -19,11 +20,14 @@ def failure_class(solver_status: str | None, message: str | None) -> str:
     message (up to its first ``;``) with every number masked as ``…``, so failures that
     differ only in their target, the values they reached or the attempts they list
     (``Infeasible_Problem_Detected: target delta_i = … deg not reached``) fall in one
-    class."""
+    class. A target proven unreachable is classed by its binding limits alone
+    (``infeasible: the … W/cm² heat-rate limit binds``), whatever IPOPT's status."""
     first = (message or "").split(";", 1)[0].strip()
     first = _NUMBER.sub("…", first)
     if len(first) > CLASS_CHARS:
         first = first[:CLASS_CHARS - 1].rstrip() + "…"
+    if first.startswith(INFEASIBLE_PREFIX):
+        return first   # a target proven unreachable: the limit is the class, not IPOPT's status
     status = solver_status or "unknown"
     return f"{status}: {first}" if first else status
 

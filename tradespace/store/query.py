@@ -319,7 +319,8 @@ def format_run(study: str, row: pd.Series | dict, trajectory_nodes: int | None =
     lines = [f"run {row.get('key')}  (study {study})"]
     titles = {"parameter": "parameters", "effort": "effort limits", "solver": "solver record",
               "result": "results",
-              "diagnostic": "best iterate of the failed solve (a diagnostic, not a result)",
+              "diagnostic": "diagnostics: the failed solve's best iterate, the reachable Δi "
+                            "(not results)",
               "provenance": "provenance"}
     notes = {}
     if row.get("mass_model") == "sized":

@@ -41,7 +41,8 @@ GROUPS = {
     "solver": "Solver record",
     "result": "Results (null when the job failed; every null result has its reason in "
               "`null_reason`)",
-    "diagnostic": "Diagnostics of a failed job's best iterate (null for ok rows)",
+    "diagnostic": "Diagnostics of a failed job: its best iterate (null for ok rows) and the "
+                  "largest Δi reachable under its limits",
     "provenance": "Provenance",
     "trajectory": "Trajectory columns",
 }
@@ -131,7 +132,9 @@ RUNS_COLUMNS: tuple[Column, ...] = (
     _c("null_reason", STR, "", "Why result columns are null, as `columns: reason` parts "
        "joined by `; ` (e.g. `dv_mission_mps, savings_mission_pct: entry conic apoapsis 83.2 "
        "km is below the parking orbit 500.0 km: no coasting arc from it`; for a failed row "
-       "`all results: job failed (SOLVER_STATUS): MESSAGE`). Null when no result is null. "
+       "`all results: job failed (SOLVER_STATUS): MESSAGE`, or `all results: infeasible: the "
+       "90 W/cm² heat-rate limit binds; the largest Δi reachable is 13.6° …` for a target "
+       "proven unreachable, see `delta_i_reachable_deg`). Null when no result is null. "
        "The one place a null result's reason is recorded.", "solver"),
     _c("iterations", I32, "", "IPOPT iterations of the recorded solve.", "solver"),
     _c("solve_s", F64, "s", "Wall time of the solve call (solver build excluded).", "solver"),
@@ -221,6 +224,13 @@ RUNS_COLUMNS: tuple[Column, ...] = (
         ("delta_i_deg", "deg"), ("dv_total_mps", "m/s"),
         ("peak_dynamic_pressure_kpa", "kPa"), ("peak_load_factor_g", "g"),
         ("peak_heat_rate_w_cm2", "W/cm^2"), ("heat_load_kj_cm2", "kJ/cm^2"))),
+    _c("delta_i_reachable_deg", F64, "deg", "The largest Δi reachable under the job's design "
+       "limits: the optimum of a max-Δi solve (the same problem with the Δi target freed) "
+       "run when a Δi-target solve under a heat-rate, dynamic-pressure, load-factor or "
+       "heat-load limit failed, from the warm start and the best iterate (a local "
+       "optimum). Below the target: the job failed as infeasible (`message` and "
+       "`null_reason` name the binding limit); null when no such solve ran or none "
+       "converged.", "diagnostic"),
     # provenance
     _c("model_version", STR, "", "Model version the key was computed with "
        "(`tradespace.study.MODEL_VERSION`).", "provenance"),
@@ -251,7 +261,12 @@ RUNS_COLUMNS: tuple[Column, ...] = (
 RESULT_FIELDS: tuple[str, ...] = tuple(c.name for c in RUNS_COLUMNS if c.group == "result")
 #: Best-iterate diagnostic column → the result it keeps for a failed row.
 BEST_ITERATE: dict[str, str] = {c.name: c.name.removeprefix("best_iterate_")
-                                for c in RUNS_COLUMNS if c.group == "diagnostic"}
+                                for c in RUNS_COLUMNS if c.name.startswith("best_iterate_")}
+#: Diagnostic columns the solver reports directly (copied into the row as they come).
+SOLVER_DIAGNOSTICS: tuple[str, ...] = ("delta_i_reachable_deg",)
+#: Start of the message of a failure whose Δi target was proven unreachable under the
+#: limits (as :mod:`tradespace.ocp.reach` writes it); its ``null_reason`` is that message.
+INFEASIBLE_PREFIX = "infeasible: "
 #: Result columns that are null by design unless the job sizes its mass.
 SIZED_ONLY: tuple[str, ...] = ("payload_fraction", "mass_arms_kg", "mass_fabric_kg",
                                "mass_nose_tps_kg", "mass_actuators_kg", "sizing_iterations")
@@ -346,14 +361,19 @@ UNEXPLAINED = "not reported by the solver"
 def null_reason(row, reasons=None, *, unexplained: str = UNEXPLAINED) -> str | None:
     """The ``null_reason`` of a runs row (a mapping of column → value).
 
-    A failed row: ``all results: job failed (SOLVER_STATUS): MESSAGE``. An ok row: one
+    A failed row: ``all results: job failed (SOLVER_STATUS): MESSAGE``, or ``all results:
+    MESSAGE`` when the message says the target is infeasible (:data:`INFEASIBLE_PREFIX`,
+    e.g. ``all results: infeasible: the 90 W/cm² heat-rate limit binds; …``). An ok row: one
     ``columns: reason`` part per distinct reason of its null result columns, the reason
     from ``reasons`` (column → text, as the solver gives it), else ``mass_model is
     fixed (not sized)`` for the sizing columns, else ``unexplained``. None when no
     result column is null."""
     if row.get("status") != "ok":
         status = row.get("solver_status") or "unknown"
-        return f"all results: job failed ({status}): {row.get('message') or 'no message'}"
+        message = row.get("message") or "no message"
+        if message.startswith(INFEASIBLE_PREFIX):
+            return f"all results: {message}"
+        return f"all results: job failed ({status}): {message}"
     reasons = reasons or {}
     sized = row.get("mass_model") == "sized"
     parts: dict[str, list[str]] = {}
