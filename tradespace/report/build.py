@@ -21,6 +21,7 @@ from ..study.parameters import PARAMS
 from . import effects as E
 from . import figures as F
 from . import indices as IX
+from . import limits as LM
 from . import tables as T
 from .data import StudyData, axis_label, fmt_value, load_study_data, short_label, value_text
 from .document import Bullets, Figure, Heading, Para, Table, to_html, to_markdown
@@ -113,6 +114,8 @@ def _header(b: _Builder):
                      f" ({len(d.designs)} designs). Single-design figures show "
                      f"{d.reference_design} ({d.design_label(d.reference_design)}).")
     b.add(Bullets(lines))
+    b.add(Heading(2, "Constraints and tolerances"))
+    b.add(Bullets(LM.constraint_lines(d.runs, d.ok)))
 
 
 def _dv_section(b: _Builder):
@@ -249,7 +252,11 @@ def _results_table_section(b: _Builder):
     d = b.data
     cols = ["key", *[c for a in d.study.axes for c in PARAMS[a].columns],
             *[c for c, _ in E.KEY_RESULTS]]
-    ok = d.ok[[c for c in cols if c in d.ok]]
+    if "entry_mass_kg" in d.ok and d.ok.mass_model.astype(object).eq("sized").any():
+        cols.append("entry_mass_kg")     # the sized model's mass (mass_kg is ignored)
+    margins = [s.margin for s in LM.set_limits(d.ok)]
+    ok = LM.with_margins(d.ok)
+    ok = ok[[c for c in cols if c in ok] + margins]
     ok.to_csv(b.out / TAB_DIR / "results.csv", index=False)
     b.add(Heading(2, "Results"))
     b.add(Para(f"Key results of the {len(ok)} successful runs: [results.csv](tables/results.csv)"
@@ -280,10 +287,12 @@ def _pareto_files(b: _Builder, dtab: pd.DataFrame):
     d = b.data
     pareto_table(d.ok, d.designs).to_csv(b.out / TAB_DIR / "pareto.csv", index=False)
     dtab.to_csv(b.out / TAB_DIR / "designs.csv", index=False)
-    summary = d.ok.merge(dtab, on="design", how="left", suffixes=("", "_design"))
+    summary = LM.with_margins(d.ok).merge(dtab, on="design", how="left",
+                                          suffixes=("", "_design"))
     keep = ["design", *d.design_axes, "case", "key", "dv_total_mps", "savings_parking_pct",
             "peak_dynamic_pressure_kpa", "peak_load_factor_g", "peak_heat_rate_w_cm2",
-            "heat_load_kj_cm2", "duration_s"]
+            "heat_load_kj_cm2", "duration_s", "entry_mass_kg",
+            *[s.margin for s in LM.set_limits(d.ok)]]
     summary[[c for c in keep if c in summary]].to_csv(b.out / TAB_DIR / "all_designs.csv",
                                                       index=False)
 

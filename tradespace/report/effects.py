@@ -21,6 +21,7 @@ import pandas as pd
 
 from ..study.parameters import PARAMS
 from .data import StudyData, axis_label, axis_name, fmt_value, plain_strings
+from .limits import draw_limits
 from .style import FULL_WIDTH_IN, case_color, plt
 
 #: Results drawn against every swept axis: column, label.
@@ -379,6 +380,8 @@ def fig_pareto_designs(data: StudyData, case: float, costs):
                        zorder=4)
         _label_points(ax, front[cost].to_numpy(), front.dv_total_mps.to_numpy(),
                       front.design.tolist())
+        for line in draw_limits(ax, g, cost, axis="x"):
+            handles.setdefault(line.get_label(), line)
         ax.set_xlabel(xlabel)
         ax.set_title(f"ΔV vs {short}", fontsize=10)
     axs[0][0].set_ylabel("skip-entry ΔV total (m/s)")

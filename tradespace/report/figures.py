@@ -15,6 +15,7 @@ import pandas as pd
 from ..model.aero import ALPHA_BOUNDS_RAD, side_arm_indices
 from ..model.constants import DEG, INTERFACE_ALT_M
 from .data import StudyData
+from .limits import NODE_LIMIT_OF, draw_limits, limit_values
 from .paper import PAPER_POINTS, paper_point_for
 from .pareto import DV
 from .style import CASE_COLORS, COLORS, FULL_WIDTH_IN, PAPER_MARKER, case_color, plt
@@ -215,10 +216,20 @@ def fig_heating(data: StudyData):
     ax.set_ylabel("stagnation-point heat rate $\\dot q$ (W/cm²)")
     rn = float(cases[0][2].nose_radius_m)
     ax.set_title(f"Sutton–Graves convective heating, r_n = {rn:g} m — {data.study.name}")
-    top = max(float(np.nanmax(t.heat_rate_w_cm2)) for _, _, _, t in cases)
+    rows = pd.DataFrame([row for _, _, row, _ in cases])
+    draw_limits(ax, rows, "heat_rate_w_cm2", node_column=True)
+    top = _top(cases, rows, "heat_rate_w_cm2")
     ax.set_ylim(0, 1.12 * top + 0.06 * top * len(cases))  # head-room for the legend
     ax.legend(loc="upper right")
     return fig
+
+
+def _top(cases, rows: pd.DataFrame, col: str) -> float:
+    """The largest value of trajectory column ``col`` over the cases, or of the limit
+    on it drawn for their runs (so the limit line is in view)."""
+    top = max(float(np.nanmax(t[col])) for _, _, _, t in cases)
+    spec = NODE_LIMIT_OF.get(col)
+    return max([top, *(limit_values(rows, spec) if spec else [])])
 
 
 def fig_loads(data: StudyData):
@@ -231,8 +242,10 @@ def fig_loads(data: StudyData):
         an.plot(t.t_s, t.load_factor_g, color=c, label=f"{label} (max {row.peak_load_factor_g:.2f} g)")
     aq.set_ylabel("dynamic pressure ½ρV² (kPa)")
     an.set_ylabel("load factor n = |L, D, Y| / (m g₀) (g)")
+    rows = pd.DataFrame([row for _, _, row, _ in cases])
     for a, title, col in ((aq, "dynamic pressure", "dynamic_pressure_kpa"), (an, "load factor", "load_factor_g")):
-        top = max(float(np.nanmax(t[col])) for _, _, _, t in cases)
+        draw_limits(a, rows, col, node_column=True)
+        top = _top(cases, rows, col)
         a.set_xlabel(TIME_LABEL)
         a.set_ylim(0, 1.12 * top + 0.06 * top * len(cases))
         a.set_title(title)
