@@ -12,9 +12,8 @@ from typer.testing import CliRunner
 
 from tradespace.cli import app
 from tradespace.pipeline.run import run_study
-from tradespace.pipeline.standin import closed_form_solve
+from tradespace.pipeline.standin import as_failure, closed_form_solve
 from tradespace.pipeline.status import failure_class, study_status
-from tradespace.store.schema import RESULT_FIELDS
 from tradespace.study import loads_study
 
 pytestmark = pytest.mark.end_to_end
@@ -40,12 +39,11 @@ def heat_limited_solve(params, warm=None, *, cache=None):
     di = params["delta_i_target_deg"]
     if di > REACH_DEG:
         gap = 1e-3 * di * params["arm_length_m"]
-        out.run.update({k: math.nan for k in RESULT_FIELDS if k in out.run})
-        out.run.update(status="failed", solver_status="Infeasible_Problem_Detected",
-                       delta_i_deg=best_iterate_di(di), peak_heat_rate_w_cm2=90.25,
-                       message=f"target delta_i = {di:g} deg not reached; best iterate kept "
-                               f"(max shooting gap {gap:.2e}); attempts: sim(gamma0=-4.95,"
-                               f"bank=60,dv0={50 * di:g}): Infeasible_Problem_Detected")
+        as_failure(out, f"target delta_i = {di:g} deg not reached; best iterate kept "
+                        f"(max shooting gap {gap:.2e}); attempts: sim(gamma0=-4.95,"
+                        f"bank=60,dv0={50 * di:g}): Infeasible_Problem_Detected",
+                   keep_trajectory=True, delta_i_deg=best_iterate_di(di),
+                   peak_heat_rate_w_cm2=90.25)
     return out
 
 

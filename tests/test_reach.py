@@ -51,10 +51,13 @@ def test_unreachable_target_names_the_limit_and_the_reachable_delta_i(solves):
     reach = high.reach_delta_i_deg
     assert 6.0 < reach < 14.0
     assert high.message.startswith(REASON + f"{reach:.1f}° (target 14°")
-    # the first warm attempt, then the max-Δi solves: no search over cold starts
+    # the 6° neighbour rides on the limit, so the max-Δi solve comes first and settles
+    # it: no target solve, no search over cold starts
     labels = [a[0] for a in high.attempts]
-    assert labels[0] == "warm" and all(a.startswith("reach<-") for a in labels[1:])
-    assert not any(a.startswith("sim(") for a in labels)
+    assert labels == ["reach<-warm start"]
+    # the iterate kept is the max-Δi optimum: at the limit, at the reachable Δi
+    assert high.delta_i_deg == pytest.approx(reach, abs=1e-6)
+    assert max(high.node_loads()["heat_rate_w_m2"]) / 1e4 == pytest.approx(LIMIT, rel=1e-4)
 
 
 def test_direct_solves_confirm_the_reachable_delta_i(solves):
@@ -74,7 +77,7 @@ def test_direct_solves_confirm_the_reachable_delta_i(solves):
 
 
 def test_reachable_target_is_solved_not_refused(solves):
-    """A failed warm start whose target is within the reach is not called infeasible."""
+    """A target within the reach, beyond a neighbour riding on the limit, is solved."""
     solver, low, high = solves
     problem = SkipProblem(Target("delta_i", high.reach_delta_i_deg - 0.5),
                           MorphingAeroshell(**VEHICLE), limits=Limits(heat_rate_w_cm2=LIMIT))
@@ -118,8 +121,43 @@ def test_study_records_the_infeasible_job_once_with_its_reason(solves, tmp_path)
     assert bad.status == "failed" and bad.attempts == 1        # final: not retried
     assert bad.delta_i_reachable_deg == pytest.approx(high.reach_delta_i_deg, abs=1e-6)
     assert bad.null_reason.startswith("all results: " + REASON)
+    assert bad.best_iterate_delta_i_deg == pytest.approx(bad.delta_i_reachable_deg, abs=1e-6)
     assert bad.best_iterate_peak_heat_rate_w_cm2 == pytest.approx(LIMIT, rel=0.02)
     text = study_status(study, tmp_path).format()
     assert "1 × infeasible: the … W/cm² heat-rate limit binds" in text
     assert failure_class("Maximum_Iterations_Exceeded", bad.message) == failure_class(
         "Infeasible_Problem_Detected", bad.message)
+
+
+def test_limit_values_at_a_trajectory_are_its_node_loads(solves):
+    """The limit values the reach-first check reads off a neighbour's solution equal
+    the node loads of that solution (an independent evaluation of the same physics)."""
+    from tradespace.ocp.skip import vehicle_params
+    from tradespace.ocp.strategy import SolveJob
+
+    solver, low, _ = solves
+    problem = SkipProblem(Target("delta_i", 14.0), low.vehicle,
+                          limits=Limits(heat_rate_w_cm2=LIMIT))
+    job = SolveJob(problem, solver.bounds(problem), vehicle_params(low.vehicle))
+    values = R.limit_values_at(solver.ms, job, low.X, low.U, low.tf)
+    peak = max(low.node_loads()["heat_rate_w_m2"]) / 1e4
+    assert values["heat_rate_w_cm2"] == pytest.approx(peak, rel=1e-9)
+    assert R.rides_on_a_limit(solver.ms, job, low.warm, solver.planet)
+    lower = dataclasses.replace(problem, target=Target("delta_i", 5.0))
+    job5 = SolveJob(lower, solver.bounds(lower), job.params)
+    assert not R.rides_on_a_limit(solver.ms, job5, low.warm, solver.planet)  # below it
+    same = dataclasses.replace(problem, target=Target("delta_i", 6.0))
+    job6 = SolveJob(same, solver.bounds(same), job.params)
+    assert not R.rides_on_a_limit(solver.ms, job6, low.warm, solver.planet)  # its own target
+
+
+def test_solver_options_record_the_proof_only_where_it_acts():
+    """``solver_options_json`` gains ``prove_infeasible`` for a Δi target under a limit;
+    a study without a limit records exactly the options it did before."""
+    from tradespace.pipeline.config import JobConfig
+
+    limited = loads_study(STUDY, "heat_limited.toml").jobs[0].params
+    free = loads_study(STUDY.replace(f"max_heat_rate_w_cm2 = {LIMIT}\n", ""),
+                       "free.toml").jobs[0].params
+    assert JobConfig.from_params(limited).solver_options()["prove_infeasible"] is True
+    assert "prove_infeasible" not in JobConfig.from_params(free).solver_options()

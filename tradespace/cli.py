@@ -533,6 +533,39 @@ def status_cmd(
     _echo(json.dumps(st.to_dict(), indent=2) if as_json else st.format())
 
 
+@app.command("best")
+def best_cmd(
+    study_file: Path = STUDY_ARG,
+    store: Path = STORE_OPT,
+    objective: str = typer.Option(
+        "dv_total_mps", "--objective", metavar="COLUMN",
+        help="The runs column to minimise among the feasible designs (default: the total "
+             "ΔV)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the table as JSON."),
+    max_jobs: int | None = MAX_JOBS_OPT,
+):
+    """The best feasible design per target value (and swept limit level), with its
+    margins, the runner-up and what separates them, and the designs feasible nowhere."""
+    from .report.decision import decision, format_decision, group_columns
+    from .store import query_runs
+    from .store.schema import RESULT_FIELDS
+
+    if objective not in RESULT_FIELDS:
+        _fail(f"--objective {objective!r}: not a result column; one of "
+              f"{', '.join(RESULT_FIELDS)}", EXIT_INPUT)
+    with _errors():
+        study = _load(study_file, max_jobs, store)
+        grid = list(study.iter_keys())
+        runs = query_runs(_store(store), study.name, keys=grid, grid_order=grid)
+        table, nowhere = decision(study, runs, objective)
+    if as_json:
+        rows = [{k: _plain(v) for k, v in r.items()} for r in table.to_dict("records")]
+        _echo(json.dumps({"best": rows, "feasible_nowhere": nowhere}, indent=2,
+                         default=str))
+        return
+    _echo(format_decision(table, nowhere, group_columns(study), objective))
+
+
 @app.command("show")
 def show_cmd(
     key: str = typer.Argument(..., help="Job key (a unique prefix is enough)."),

@@ -42,6 +42,9 @@ from .transcription import MultipleShooting, RawResult
 REACH_MARGIN_DEG = 0.01
 #: A limit binds at the max-Δi optimum when its peak there is within this fraction of it.
 BINDING_REL = 1e-3
+#: A neighbour's solution whose limit value is within this fraction of the limit rides
+#: on it: a target beyond the neighbour's Δi is then checked for reach first.
+NEAR_REL = 1e-2
 #: Start of the message of a solve whose target is proven unreachable (the pipeline
 #: records such a failure as final: no retry from other starts).
 INFEASIBLE_PREFIX = "infeasible: "
@@ -62,7 +65,7 @@ class Reach:
     binding: tuple[str, ...]
     start: str          # the start it was solved from ("warm", "best iterate")
     status: str         # IPOPT's return status
-    w: np.ndarray       # its decision vector (a start for the target problem)
+    raw: RawResult      # the max-Δi optimum (a start for the target problem)
 
     def proves_unreachable(self, target_deg: float) -> bool:
         """Whether ``target_deg`` lies beyond this reach by more than the margin."""
@@ -115,6 +118,48 @@ def binding_limits(raw: RawResult, bounds: Bounds) -> tuple[str, ...]:
     return tuple(out)
 
 
+def limit_values_at(ms: MultipleShooting, job, X, U, tf) -> dict[str, float]:
+    """The largest value of each path limit over the nodes of the trajectory (X, U, tf)
+    and the heat-load integral (trapezoid rule), in the NLP's units (those of
+    ``job.bounds``)."""
+    import casadi as ca
+
+    N = ms.N
+    w = ms.pack(X, U, tf)
+    Xs = w[: ms.nx * (N + 1)].reshape(N + 1, ms.nx).T
+    Us = w[ms.nx * (N + 1): ms.nx * (N + 1) + ms.nu * N].reshape(N, ms.nu).T
+    Uext = np.hstack([Us, Us[:, -1:]])
+    P = np.tile(np.reshape(ms.spec.param_vector(job.params), (-1, 1)), (1, N + 1))
+    out = {}
+    if ms.Fpath is not None:
+        vals = np.asarray(ms.Fpath.map(N + 1)(ca.DM(Xs), ca.DM(Uext), ca.DM(P)))
+        for i, c in enumerate(ms.spec.path_constraints):
+            out[c.name] = float(np.max(vals[i])) * c.scale
+    if ms.Fint is not None:
+        iv = np.asarray(ms.Fint.map(N + 1)(ca.DM(Xs), ca.DM(Uext), ca.DM(P)))
+        wts = np.ones(N + 1)
+        wts[0] = wts[-1] = 0.5
+        for i, c in enumerate(ms.spec.integral_constraints):
+            out[c.name] = float(iv[i] @ wts) * (tf / N) * c.scale
+    return out
+
+
+def rides_on_a_limit(ms: MultipleShooting, job, warm, planet) -> bool:
+    """Whether the warm start (a neighbour's solution) reaches less Δi than the target
+    (by more than :data:`REACH_MARGIN_DEG`) while a limit of :data:`LIMIT_WORDS` is within :data:`NEAR_REL` of its bound: the
+    target then lies beyond the neighbour along a limit it already rides on."""
+    X, U, tf = warm.X, warm.U, warm.tf
+    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
+        return False
+    d = interface_dv(tuple(X[0]), 0.0, tuple(X[-1]), tf, planet)
+    if not float(d.delta_i) / DEG < job.problem.target.value_deg - REACH_MARGIN_DEG:
+        return False        # a neighbour at the same target (or beyond it)
+    bounds = {**job.bounds.path, **job.bounds.integral}
+    values = limit_values_at(ms, job, X, U, tf)
+    return any(name in LIMIT_WORDS and v >= bounds[name][1] * (1.0 - NEAR_REL)
+               for name, v in values.items() if name in bounds)
+
+
 def max_delta_i(solver, job, starts: list[tuple[str, np.ndarray]]
                 ) -> tuple[Reach | None, list[tuple]]:
     """The largest Δi of the max-Δi NLP over ``starts`` (label, scaled point) of
@@ -134,7 +179,7 @@ def max_delta_i(solver, job, starts: list[tuple[str, np.ndarray]]
         if not (raw.success and np.all(np.isfinite(raw.w))):
             continue
         r = Reach(delta_i_deg(raw, solver.planet), binding_limits(raw, bounds), label,
-                  raw.status, raw.w)
+                  raw.status, raw)
         if best is None or r.delta_i_deg > best.delta_i_deg:
             best = r
     return best, records
@@ -166,6 +211,6 @@ def infeasible_message(problem, reach: Reach) -> str:
             f"from the {reach.start}: {reach.status})")
 
 
-__all__ = ["BINDING_REL", "INFEASIBLE_PREFIX", "LIMIT_WORDS", "REACH_MARGIN_DEG", "Reach",
-           "applies", "binding_limits", "delta_i_deg", "infeasible_message", "max_delta_i",
-           "reach_bounds", "reach_nlp"]
+__all__ = ["BINDING_REL", "INFEASIBLE_PREFIX", "LIMIT_WORDS", "NEAR_REL", "REACH_MARGIN_DEG",
+           "Reach", "applies", "binding_limits", "delta_i_deg", "infeasible_message",
+           "limit_values_at", "max_delta_i", "reach_bounds", "reach_nlp", "rides_on_a_limit"]

@@ -197,13 +197,9 @@ def simulated_guesses_step(solver, rec: Attempts, multistart: int | None) -> Non
             heading_continuation(solver, rec, g)
 
 
-def reach_step(solver, rec: Attempts, warm: WarmStart | None) -> bool:
-    """After a failed solve of a Δi target under a limit (:func:`tradespace.ocp.reach.applies`):
-    the largest Δi reachable under the limits, from the warm start and the best iterate.
-    True when the solve is settled: the target is proven unreachable, or reached from
-    the max-Δi trajectory (``reach->target``). Runs once per solve call."""
-    if rec.reach_ran or not R.applies(rec.job.problem, solver.options):
-        return False
+def _run_reach(solver, rec: Attempts, warm: WarmStart | None) -> None:
+    """The max-Δi solve (once per solve call), from the warm start and the best iterate
+    so far: ``rec.reach``."""
     rec.reach_ran = True
     starts = []
     if warm is not None:
@@ -211,15 +207,42 @@ def reach_step(solver, rec: Attempts, warm: WarmStart | None) -> bool:
         starts.append(("warm start", rec.ms.pack(ws.X, ws.U, ws.tf)))
     if rec.best is not None and np.all(np.isfinite(rec.best.w)):
         starts.append(("best iterate", rec.best.w))
-    if not starts:
+    if starts:
+        rec.reach, records = R.max_delta_i(solver, rec.job, starts)
+        rec.records.extend(records)
+
+
+def reach_first_step(solver, rec: Attempts, warm: WarmStart | None) -> bool:
+    """Before any target solve: when the warm start (a neighbour's solution) falls short
+    of the target while riding on a limit (:func:`tradespace.ocp.reach.rides_on_a_limit`),
+    the max-Δi solve first. True when it proves the target unreachable (no target
+    solve is then tried)."""
+    if warm is None or rec.reach_ran or not R.applies(rec.job.problem, solver.options):
         return False
-    rec.reach, records = R.max_delta_i(solver, rec.job, starts)
-    rec.records.extend(records)
+    if not R.rides_on_a_limit(rec.ms, rec.job, warm.resampled(solver.options.n_intervals),
+                              solver.planet):
+        return False
+    _run_reach(solver, rec, warm)
+    return _proven_unreachable(rec)
+
+
+def reach_step(solver, rec: Attempts, warm: WarmStart | None) -> bool:
+    """After a failed solve of a Δi target under a limit
+    (:func:`tradespace.ocp.reach.applies`): the largest Δi reachable under the limits
+    (:func:`_run_reach`, unless it ran). True when the solve is settled: the target is
+    proven unreachable, or reached from the max-Δi trajectory (``reach->target``, tried
+    once)."""
+    if not R.applies(rec.job.problem, solver.options):
+        return False
+    if not rec.reach_ran:
+        _run_reach(solver, rec, warm)
     if rec.reach is None:
         return False
-    if rec.reach.proves_unreachable(rec.job.problem.target.value_deg):
+    if _proven_unreachable(rec):
         return True
-    return _ok(rec.run(rec.reach.w, "reach->target"))
+    if any(a[0] == "reach->target" for a in rec.records):
+        return False
+    return _ok(rec.run(rec.reach.raw.w, "reach->target"))
 
 
 def _proven_unreachable(rec: Attempts) -> bool:
@@ -243,6 +266,8 @@ def run_steps(solver, rec: Attempts, warm: WarmStart | None, multistart: int | N
             simulated_guesses_step(solver, rec, multistart)
         if not _ok(rec.best):
             reach_step(solver, rec, warm)
+        return
+    if reach_first_step(solver, rec, warm):
         return
     if warm is not None and warm_start_step(solver, rec, warm):
         return
@@ -269,6 +294,9 @@ def run_strategy(solver, job: SolveJob, warm: WarmStart | None,
                    default_use="warm" if o.one_solver else "auto")
     run_steps(solver, rec, warm, multistart)
     wall = time.perf_counter() - t_start - (ms.build_s - build0)
+    if rec.best is None and _proven_unreachable(rec):
+        # proven before any target solve: the max-Δi optimum is the iterate kept
+        rec.best = dataclasses.replace(rec.reach.raw, success=False)
     best = rec.best if rec.best is not None else no_iterate(o.n_intervals, ms.nu, ms.nw, wall)
     target = job.problem.target
     message = "" if best.success else failure_message(best, target, rec.records)
@@ -284,7 +312,8 @@ def run_strategy(solver, job: SolveJob, warm: WarmStart | None,
 
 __all__ = [
     "Attempts", "SolveJob", "cold_ipopt_retry", "guess_attempt", "heading_continuation",
-    "max_ld_seed_step", "on_target", "picked_guesses", "reach_step", "run_steps",
+    "max_ld_seed_step", "on_target", "picked_guesses", "reach_first_step", "reach_step",
+    "run_steps",
     "run_strategy",
     "seed_step", "simulated_guesses_step", "wants_max_ld_seed", "wants_rigid_seed",
     "warm_start_step",

@@ -193,7 +193,13 @@ class JobConfig:
         if o.max_wall_s is not None:
             ipopt["max_wall_time"] = float(o.max_wall_s)
         sig = inspect.signature(reintegrate).parameters
-        return {
+        # the reachable-set proof acts on Δi targets under a limit only: recorded there
+        from ..ocp.reach import applies
+
+        proof = ({"prove_infeasible": bool(o.prove_infeasible)}
+                 if applies(self.problem, dataclasses.replace(o, prove_infeasible=True))
+                 else {})
+        return {**proof,
             "n_intervals": int(o.n_intervals), "substeps": int(o.substeps),
             "smoothing": float(o.smoothing), "multistart": int(o.multistart),
             "target_tol_deg": float(o.target_tol_deg), "warm_duals": bool(o.warm_duals),

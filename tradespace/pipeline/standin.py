@@ -34,6 +34,23 @@ def closed_form_solve(params: dict, warm: dict | None = None, *, cache: dict | N
                      warm={"delta_i_deg": np.array([di])})
 
 
+def as_failure(result: JobResult, message: str,
+               solver_status: str = "Infeasible_Problem_Detected", *,
+               keep_trajectory: bool = False, **best_iterate: float) -> JobResult:
+    """``result`` turned into a failed solve (in place, and returned), as a solver
+    reports one: every result field NaN except the ``best_iterate`` values given (the
+    best iterate's, e.g. ``delta_i_deg=8.1``), status ``failed`` with ``solver_status``
+    and ``message``; the trajectory dropped unless ``keep_trajectory``."""
+    from ..store.schema import RESULT_FIELDS
+
+    result.run.update({k: math.nan for k in RESULT_FIELDS if k in result.run})
+    result.run.update(best_iterate)
+    result.run.update(status="failed", solver_status=solver_status, message=message)
+    if not keep_trajectory:
+        result.trajectory = None
+    return result
+
+
 def _closed_form_run(params: dict, di: float, warm: dict | None) -> dict:
     """The runs-row fields of the stand-in."""
     v130 = math.sqrt(EARTH.mu / (EARTH.radius + INTERFACE_ALT_M))

@@ -118,6 +118,39 @@ def _header(b: _Builder):
     b.add(Bullets(LM.constraint_lines(d.runs, d.ok)))
 
 
+def _decision_section(b: _Builder):
+    """For each target value (and swept limit level) the best feasible design, its
+    margins, the runner-up and what separates them; the designs feasible nowhere."""
+    from .decision import OBJECTIVE, decision, design_columns
+
+    d = b.data
+    if not design_columns(d.study):
+        return
+    table, nowhere = decision(d.study, d.runs)
+    table.to_csv(b.out / TAB_DIR / "decision.csv", index=False)
+    groups = [c for c in table.columns if c in PARAMS]
+    text = table.astype(object).where(table.notna(), "")
+    disp = pd.DataFrame({
+        **{short_label(c): [fmt_value(v) for v in table[c]] for c in groups},
+        "feasible": [f"{f} of {n}" for f, n in zip(table.feasible, table.designs,
+                                                    strict=True)],
+        "best design": text.best.replace("", "none"),
+        "ΔV (m/s)": [T.fmt(v, 1) for v in table[f"best_{OBJECTIVE}"]],
+        "margins (limit − peak)": text.best_margins,
+        "runner-up": text.runner_up,
+        "what separates them": text.separated_by,
+        "infeasible here": text.infeasible,
+    })
+    b.add(Heading(2, "Decision: the best feasible design"))
+    b.add(Para("For each target value (and each level of a swept design limit): the "
+               "feasible design (an ok run: target met under the limits) of least total ΔV, "
+               "its margins to the limits, and the runner-up with what separates them. "
+               "The same from the command line: `tradespace best STUDY.toml`."))
+    b.add(Table(disp, "Best feasible design per target", {"CSV": "tables/decision.csv"}))
+    b.add(Para("Designs feasible nowhere (every run failed): "
+               + (", ".join(nowhere) if nowhere else "none") + "."))
+
+
 def _dv_section(b: _Builder):
     d = b.data
     r = d.reference
@@ -210,8 +243,9 @@ def _effects_sections(b: _Builder):
     b.add(Para("Each panel is one result against one swept parameter, averaged over the "
                "levels of the other swept parameters (a main effect); with another axis "
                "swept, one line per level of it. × marks a point where every run failed; "
-               "where only some failed, the mean is over the successful ones (fewer points: "
-               "`n_failed` in the CSV), so compare such points with care. For a design "
+               "where only some failed, the mean is over the successful ones and the point "
+               "is drawn hollow, labelled ok/runs (`n_failed` in the CSV): it averages over "
+               "other runs than its neighbours, so compare it with care. For a design "
                "limit, the dashed line is the tightest limit the line still met."))
     for a in axes:
         frame = E.main_effect_frame(d, a, runs)
@@ -769,6 +803,7 @@ def build_report(study: Study, store: Store | str = "data", out: Path | str | No
     b = _Builder(data, out)
     paper = _paper(data)
     _header(b)
+    _decision_section(b)
     if not paper:
         _effects_sections(b)
     if paper or len(study.axes.get(data.target, ())) >= 3:

@@ -169,7 +169,8 @@ def _subplots(n: int, ncols: int = 2, height: float = 2.2):
 
 def fig_main_effect(data: StudyData, axis: str, runs: pd.DataFrame | None = None):
     """Each key result against ``axis`` (small multiples), one line per level of the
-    line axis; × marks points where every run failed; for a design-limit axis the
+    line axis; × marks points where every run failed, a hollow marker labelled ok/runs
+    a mean over only some of the point's runs; for a design-limit axis the
     feasibility boundary (the tightest limit every line met) is drawn dashed."""
     frame = main_effect_frame(data, axis, runs)
     lv = levels(data, axis)
@@ -188,6 +189,7 @@ def fig_main_effect(data: StudyData, axis: str, runs: pd.DataFrame | None = None
                 f"{axis_name(la)} = {fmt_value(lvl)}"
             (h,) = ax.plot(g._x, g[col], "-o", color=color, ms=3.5, lw=1.4, label=label)
             handles[label] = h
+            _mark_partial(ax, g, col, color, handles)
             dead = g[(g.n_failed == g.n_runs) & (g.n_runs > 0)]
             if len(dead):
                 ax.scatter(dead._x, np.zeros(len(dead)), marker="x", color=color, s=28,
@@ -208,6 +210,26 @@ def fig_main_effect(data: StudyData, axis: str, runs: pd.DataFrame | None = None
     fig.legend(list(handles.values()), list(handles), loc="outside lower center",
                ncol=min(len(handles), 4), fontsize=8.5, frameon=False)
     return fig
+
+
+#: ``gid`` of the hollow markers of effect points averaged over fewer runs than planned.
+PARTIAL_GID = "partial-mean"
+
+
+def _mark_partial(ax, g: pd.DataFrame, col: str, color, handles: dict) -> None:
+    """Effect points whose mean is over only some of their runs (the others failed):
+    hollow markers labelled ok/runs, so they are not read like the full means beside
+    them."""
+    part = g[(g.n_failed > 0) & (g.n_failed < g.n_runs) & g[col].notna()]
+    if part.empty:
+        return
+    ax.scatter(part._x, part[col], s=42, facecolor="white", edgecolor=color, linewidth=1.3,
+               zorder=4, gid=PARTIAL_GID)
+    for x, y, n, f in zip(part._x, part[col], part.n_runs, part.n_failed, strict=True):
+        ax.annotate(f"{n - f}/{n}", (x, y), textcoords="offset points", xytext=(4, 4),
+                    fontsize=7, color=color)
+    handles.setdefault("mean over fewer runs (ok/runs)", ax.scatter(
+        [], [], s=42, facecolor="white", edgecolor="#444444", linewidth=1.3))
 
 
 def _feasibility_edge(g: pd.DataFrame, axis: str, lv: Levels) -> float | None:

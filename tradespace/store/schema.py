@@ -242,7 +242,8 @@ RUNS_COLUMNS: tuple[Column, ...] = (
        "process that recorded the row).", "provenance"),
     _c("solver_options_json", STR, "", "Solver options that shape the answer, as JSON: "
        "transcription (`n_intervals`, `substeps`, `smoothing`), strategy (`multistart`, "
-       "`target_tol_deg`, `warm_duals`, `one_solver`), the IPOPT options (`tol`, "
+       "`target_tol_deg`, `warm_duals`, `one_solver`, and `prove_infeasible` for a Δi target "
+       "under a design limit), the IPOPT options (`tol`, "
        "`acceptable_tol`, `max_iter`, `max_wall_time`, ...) and the re-integration tolerances "
        "(null for a solver that reports none).", "provenance"),
     _c("study_hash", STR, "", "SHA-256 (hex) of the study file the run was started from "
