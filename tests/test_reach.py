@@ -124,7 +124,7 @@ def test_study_records_the_infeasible_job_once_with_its_reason(solves, tmp_path)
     assert bad.best_iterate_delta_i_deg == pytest.approx(bad.delta_i_reachable_deg, abs=1e-6)
     assert bad.best_iterate_peak_heat_rate_w_cm2 == pytest.approx(LIMIT, rel=0.02)
     text = study_status(study, tmp_path).format()
-    assert "1 × infeasible: the … W/cm² heat-rate limit binds" in text
+    assert f"1 × infeasible: the {LIMIT:g} W/cm² heat-rate limit binds\n" in text
     assert failure_class("Maximum_Iterations_Exceeded", bad.message) == failure_class(
         "Infeasible_Problem_Detected", bad.message)
 

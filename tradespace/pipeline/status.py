@@ -20,14 +20,15 @@ def failure_class(solver_status: str | None, message: str | None) -> str:
     message (up to its first ``;``) with every number masked as ``…``, so failures that
     differ only in their target, the values they reached or the attempts they list
     (``Infeasible_Problem_Detected: target delta_i = … deg not reached``) fall in one
-    class. A target proven unreachable is classed by its binding limits alone
-    (``infeasible: the … W/cm² heat-rate limit binds``), whatever IPOPT's status."""
+    class. A target proven unreachable is classed by its binding limits and their
+    values alone (``infeasible: the 90 W/cm² heat-rate limit binds``), whatever IPOPT's
+    status."""
     first = (message or "").split(";", 1)[0].strip()
+    if first.startswith(INFEASIBLE_PREFIX):
+        return first   # a target proven unreachable: its binding limits are the class
     first = _NUMBER.sub("…", first)
     if len(first) > CLASS_CHARS:
         first = first[:CLASS_CHARS - 1].rstrip() + "…"
-    if first.startswith(INFEASIBLE_PREFIX):
-        return first   # a target proven unreachable: the limit is the class, not IPOPT's status
     status = solver_status or "unknown"
     return f"{status}: {first}" if first else status
 
@@ -48,8 +49,9 @@ class StudyStatus:
 
     def format(self, max_groups: int = 20, width: int | None = None) -> str:
         """The counts, then the failures grouped by reason class (:func:`failure_class`;
-        the largest groups first, at most ``max_groups``), each with up to three keys;
-        reasons and keys wrapped at words to ``width``
+        the largest groups first, at most ``max_groups``), each with up to three keys and
+        the full message of the first (``e.g. …``) when the class shortens it; reasons and
+        keys wrapped at words to ``width``
         (:func:`~tradespace.store.query.wrap_text`). ``show KEY`` prints one failure's
         full message."""
         from ..store.query import wrap_text
@@ -71,6 +73,10 @@ class StudyStatus:
             head = f"    {len(fs)} × "
             lines += wrap_text(reason, head, " " * len(head), width)
             lines += wrap_text(f"{sample}{more}", " " * 6, " " * 6, width)
+            example = fs[0]["message"] or ""
+            if example and f"{fs[0]['solver_status']}: {example}" != reason \
+                    and example != reason:
+                lines += wrap_text(f"e.g. {example}", " " * 6, " " * 8, width)
         if len(ranked) > max_groups:
             lines.append(f"    … {len(ranked) - max_groups} more reason classes "
                          "(--json lists every failure)")
