@@ -112,3 +112,17 @@ def test_show_says_mass_kg_is_ignored_when_sized(tmp_path):
     assert "ignored" in line and "entry_mass_kg" in line
     fixed = format_run("s", {"key": "k", "status": "ok", "mass_kg": 1250.0})
     assert "ignored" not in fixed
+
+
+def test_time_estimate_counts_failures_at_their_own_cost(store):
+    """New jobs cost the mean wall time of the stored runs (failures included), failed
+    jobs run again the mean of the stored failures: from the store with pandas."""
+    from tradespace.pipeline.status import timing_estimate
+
+    study, root = store
+    runs = pd.read_parquet(root / "fails" / "runs")
+    mean_all = runs.wall_s.mean()
+    mean_failed = runs.wall_s[runs.status != "ok"].mean()
+    text = timing_estimate(root, study, 5, n_workers=1, n_retry=2)
+    assert f"5 jobs: 3 × mean {mean_all:.3g} s + 2 failed again × mean " \
+        f"{mean_failed:.3g} s per job over {len(runs)} stored runs, 6 failed:" in text

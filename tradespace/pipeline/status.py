@@ -115,27 +115,46 @@ def study_status(study: Study, store="data") -> StudyStatus:
                        study.n_jobs - in_study, len(rows) - in_study, failures)
 
 
-def timing_estimate(store, study: Study, n_to_run: int, n_workers: int | None = None
-                    ) -> str | None:
-    """An estimate of the wall time of ``n_to_run`` jobs from the stored runs' timings
-    (median wall time per job), or None if the store holds no timings."""
+def timing_estimate(store, study: Study, n_to_run: int, n_workers: int | None = None,
+                    n_retry: int = 0) -> str | None:
+    """An estimate of the wall time of ``n_to_run`` jobs, ``n_retry`` of them failed
+    jobs run again, from the stored runs' timings; None if the store holds none.
+
+    A new job costs the mean wall time of the stored runs (failed ones included, so a
+    study whose failures are slow is not under-estimated by the ok jobs' median); a
+    retried failure the mean of the stored failures."""
     import math
 
     from ..store import Store
     from .executors.local import default_workers
 
     store = store if isinstance(store, Store) else Store(store)
-    t = store.read_runs_table(study.name, ["wall_s"]).column("wall_s").drop_null()
-    vals = sorted(v for v in t.to_pylist() if v is not None and math.isfinite(v) and v >= 0)
-    if not vals or n_to_run == 0:
+    t = store.read_runs_table(study.name, ["wall_s", "status"]).to_pylist()
+    rows = [(r["wall_s"], r["status"] == "ok") for r in t if r["wall_s"] is not None
+            and math.isfinite(r["wall_s"]) and r["wall_s"] >= 0]
+    if not rows or n_to_run == 0:
         return None
-    median = vals[len(vals) // 2] if len(vals) % 2 else 0.5 * (vals[len(vals) // 2 - 1]
-                                                               + vals[len(vals) // 2])
+    walls = [w for w, _ in rows]
+    failed = sorted(w for w, ok in rows if not ok)
+    mean = sum(walls) / len(walls)
+    per_retry = sum(failed) / len(failed) if failed else mean
     workers = max(1, min(n_workers or default_workers(), n_to_run))
-    total = median * n_to_run / workers
-    return (f"estimated run time: ~{_duration(total)} ({n_to_run} jobs × median "
-            f"{median:.3g} s per job over {len(vals)} stored runs / {workers} worker(s); "
-            "excludes start-up)")
+    total = (mean * (n_to_run - n_retry) + per_retry * n_retry) / workers
+    ok_w = sorted(w for w, ok in rows if ok)
+    split = (f", {len(failed)} failed: median {_median(failed):.3g} s against "
+             f"{_median(ok_w):.3g} s ok" if failed and ok_w else "")
+    n_new = n_to_run - n_retry
+    jobs = " + ".join(([f"{n_new} × mean {mean:.3g} s"] if n_new else [])
+                      + ([f"{n_retry} failed again × mean {per_retry:.3g} s"] if n_retry
+                         else []))
+    return (f"estimated run time: ~{_duration(total)} ({n_to_run} jobs: {jobs} per job "
+            f"over {len(rows)} stored runs{split} / {workers} worker(s); excludes start-up)")
+
+
+def _median(vals: list[float]) -> float:
+    vals = sorted(vals)
+    n = len(vals)
+    return vals[n // 2] if n % 2 else 0.5 * (vals[n // 2 - 1] + vals[n // 2])
 
 
 def _duration(s: float) -> str:
@@ -159,7 +178,8 @@ def plan_text(study: Study, store="data", *, retry_failed: bool = False,
     lines = [study_summary(study),
              f"store {st.store}/{study.name}: {st.ok} ok, {st.failed} failed, "
              f"{st.pending} pending → would run {to_run} jobs"]
-    estimate = timing_estimate(store, study, to_run, n_workers)
+    estimate = timing_estimate(store, study, to_run, n_workers,
+                               n_retry=st.failed if retry_failed else 0)
     if estimate:
         lines.append(estimate)
     lines.append(f"sample of jobs ({min(sample, study.n_jobs)} of {study.n_jobs}):")
