@@ -121,9 +121,10 @@ def matching(a: Study, b: Study) -> Matching:
 
 # ---------------------------------------------------------------- runs
 
-def _ok_runs(study: Study, store: Store, cols: tuple[str, ...]) -> tuple[pd.DataFrame, int]:
-    """Successful grid runs of ``study`` with the values of ``cols`` (normalised), and the
-    number of stored grid runs that failed."""
+def _ok_runs(study: Study, store: Store, cols: tuple[str, ...]
+             ) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Successful and failed grid runs of ``study`` with the values of ``cols``
+    (normalised, ``p:`` columns)."""
     runs = store.read_runs(study.name)
     if len(runs):
         runs = runs[runs.key.isin(study.by_key)]
@@ -133,15 +134,21 @@ def _ok_runs(study: Study, store: Store, cols: tuple[str, ...]) -> tuple[pd.Data
                  f"all {len(runs)} stored runs of its grid failed")
         raise ReportError(f"no successful runs of study {study.name!r} in {where} ({state}). "
                           f"Run `tradespace run {study.source}` first.")
-    n_failed = int((runs.status != "ok").sum())
-    ok = runs[runs.status == "ok"].copy()
-    jobs = [study.by_key[k] for k in ok.key]
+    ok = _keyed(study, runs[runs.status == "ok"], cols)
+    return ok, _keyed(study, runs[runs.status != "ok"], cols)
+
+
+def _keyed(study: Study, runs: pd.DataFrame, cols: tuple[str, ...]) -> pd.DataFrame:
+    """``runs`` (grid runs of ``study``) with the values of ``cols`` (``p:`` columns) and
+    each job's label, in grid order."""
+    runs = runs.copy()
+    jobs = [study.by_key[k] for k in runs.key]
     for c in cols:
-        ok[f"p:{c}"] = [_value(j, c) for j in jobs]
-    ok["label"] = [j.label() for j in jobs]
+        runs[f"p:{c}"] = [_value(j, c) for j in jobs]
+    runs["label"] = [j.label() for j in jobs]
     order = {k: i for i, k in enumerate(study.by_key)}
-    ok = ok.iloc[np.argsort(ok.key.map(order).to_numpy(), kind="stable")]
-    return ok.reset_index(drop=True), n_failed
+    runs = runs.iloc[np.argsort(runs.key.map(order).to_numpy(), kind="stable")]
+    return runs.reset_index(drop=True)
 
 
 def _match_key(row, on) -> tuple:
@@ -349,8 +356,8 @@ class _Compared:
     m: Matching
     ra: pd.DataFrame                    # successful runs of A (p: columns of the match)
     rb: pd.DataFrame
-    fail_a: int                         # failed stored grid runs of A
-    fail_b: int
+    fa: pd.DataFrame                    # failed stored grid runs of A (p: columns)
+    fb: pd.DataFrame
     pairs: pd.DataFrame                 # with the row indices _ia, _ib into ra, rb
     ua: pd.DataFrame                    # runs without a partner
     ub: pd.DataFrame
@@ -364,8 +371,8 @@ def _compare(study_a: Study, study_b: Study, sa: Store, sb: Store) -> _Compared:
     when no run of A matches one of B."""
     m = matching(study_a, study_b)
     cols = tuple(dict.fromkeys(m.on + m.only_a + m.only_b))
-    ra, fail_a = _ok_runs(study_a, sa, cols)
-    rb, fail_b = _ok_runs(study_b, sb, cols)
+    ra, fa = _ok_runs(study_a, sa, cols)
+    rb, fb = _ok_runs(study_b, sb, cols)
     pairs = _pairs(ra, rb, m)
     label_a, label_b = _study_label(study_a, sa, study_b), _study_label(study_b, sb, study_a)
     on_text = ", ".join(short_label(c) for c in m.on) or "nothing (neither study sweeps a "\
@@ -375,7 +382,7 @@ def _compare(study_a: Study, study_b: Study, sa: Store, sb: Store) -> _Compared:
             f"no matching successful runs: {len(ra)} ok runs of {label_a} and {len(rb)} of "
             f"{label_b} agree on no value of the match parameters ({on_text})")
     ua, ub = _unmatched(ra, rb, pairs)
-    return _Compared(study_a, study_b, sa, sb, m, ra, rb, fail_a, fail_b, pairs, ua, ub,
+    return _Compared(study_a, study_b, sa, sb, m, ra, rb, fa, fb, pairs, ua, ub,
                      label_a, label_b, on_text)
 
 
@@ -383,9 +390,9 @@ def _summary_lines(c: _Compared) -> list[str]:
     """The two studies, what their runs are matched on and what else differs."""
     a, b, m = c.a, c.b, c.m
     lines = [
-        f"A: `{a.source}` ({a.n_jobs} jobs; {len(c.ra)} ok, {c.fail_a} failed in "
+        f"A: `{a.source}` ({a.n_jobs} jobs; {len(c.ra)} ok, {len(c.fa)} failed in "
         f"the store `{c.store_a.root}`)" + (f": {a.description}" if a.description else ""),
-        f"B: `{b.source}` ({b.n_jobs} jobs; {len(c.rb)} ok, {c.fail_b} failed in "
+        f"B: `{b.source}` ({b.n_jobs} jobs; {len(c.rb)} ok, {len(c.fb)} failed in "
         f"the store `{c.store_b.root}`)" + (f": {b.description}" if b.description else ""),
         f"Matched on: **{c.on_text}** (parameters swept in either study and set in both): "
         f"**{len(c.pairs)} matched pairs**; {len(c.ua)} ok runs of A and {len(c.ub)} of B "
@@ -401,6 +408,76 @@ def _summary_lines(c: _Compared) -> list[str]:
     else:
         lines.append("No other parameter differs between the studies.")
     return lines
+
+
+def feasibility_changes(c: _Compared) -> dict[str, list[str]]:
+    """Matched points (same values of the match parameters) by how their feasibility
+    changed from A to B: ``feasible_in_both``, ``became_feasible`` (failed in A, ok in
+    B), ``became_infeasible`` (ok in A, failed in B), ``infeasible_in_both``; each a
+    list of the points' labels (A's job labels, B's where A has none)."""
+    def status(ok, failed):
+        out = {}
+        for frame, state in ((failed, False), (ok, True)):
+            for _, r in frame.iterrows():
+                k = _match_key(r, c.m.on)
+                out[k] = (out.get(k, (False, r.label))[0] or state, r.label)
+        return out
+
+    sa, sb = status(c.ra, c.fa), status(c.rb, c.fb)
+    names = {(True, True): "feasible_in_both", (False, True): "became_feasible",
+             (True, False): "became_infeasible", (False, False): "infeasible_in_both"}
+    out: dict[str, list[str]] = {n: [] for n in names.values()}
+    for k in [k for k in sa if k in sb]:
+        out[names[(sa[k][0], sb[k][0])]].append(sa[k][1])
+    return out
+
+
+def result_summary(pairs: pd.DataFrame) -> pd.DataFrame:
+    """Per key result over the matched pairs: the median and the largest (by size)
+    difference B − A, in the result's unit (percentage points for a percentage, which
+    is never divided by itself), and the pair of the largest."""
+    rows = []
+    for col, label, dec in KEY_RESULTS:
+        d = pairs[f"{col}_diff"].astype(float)
+        if d.notna().sum() == 0:
+            continue
+        i = d.abs().idxmax()
+        unit = "pp" if col.endswith("_pct") else label[label.rfind("(") + 1:-1]
+        rows.append(dict(quantity=col, label=label, unit=unit, median_diff=float(d.median()),
+                         largest_diff=float(d[i]), largest_key_a=pairs.key_a[i],
+                         largest_key_b=pairs.key_b[i], _dec=dec))
+    return pd.DataFrame(rows)
+
+
+def _summary_blocks(c: _Compared, result: CompareResult) -> list:
+    """The summary first: feasibility changes, and the median and largest difference of
+    each key result (tables/summary.csv)."""
+    ch = feasibility_changes(c)
+
+    def some(names):
+        return "" if not names else ": " + "; ".join(names[:5]) + (
+            f"; … {len(names) - 5} more" if len(names) > 5 else "")
+
+    lines = [f"Feasible in both: {len(ch['feasible_in_both'])}; infeasible in both: "
+             f"{len(ch['infeasible_in_both'])}.",
+             f"Became feasible in B: {len(ch['became_feasible'])}{some(ch['became_feasible'])}.",
+             f"Became infeasible in B: {len(ch['became_infeasible'])}"
+             f"{some(ch['became_infeasible'])}."]
+    summ = result_summary(c.pairs)
+    summ.drop(columns="_dec").to_csv(result.out / TAB_DIR / "summary.csv", index=False)
+    result.tables.append("summary")
+    disp = pd.DataFrame({
+        "result": summ.label,
+        "median B − A": [f"{T.fmt(v, d)} {u}" for v, d, u in zip(summ.median_diff, summ._dec,
+                                                                summ.unit, strict=True)],
+        "largest B − A": [f"{T.fmt(v, d)} {u}" for v, d, u in zip(summ.largest_diff, summ._dec,
+                                                                 summ.unit, strict=True)],
+        "at (A key → B key)": [f"`{a}` → `{b}`" for a, b in zip(
+            summ.largest_key_a, summ.largest_key_b, strict=True)],
+    })
+    return [Heading(2, "Summary"), Bullets(lines),
+            Table(disp, f"Differences over the {len(c.pairs)} matched pairs (percentages "
+                  "in percentage points)", {"CSV": f"{TAB_DIR}/summary.csv"})]
 
 
 def _overlay_blocks(c: _Compared, result: CompareResult) -> list:
@@ -476,7 +553,8 @@ def compare_studies(study_a: Study, study_b: Study, store_a: Store | str | Path 
     (out / TAB_DIR).mkdir(parents=True, exist_ok=True)
     result = CompareResult(out, c.m, c.pairs.drop(columns=["_ia", "_ib"]), c.ua, c.ub)
     blocks = [Heading(1, f"Comparison: {c.label_a} (A) vs {c.label_b} (B)"),
-              Bullets(_summary_lines(c)), *_overlay_blocks(c, result),
+              Bullets(_summary_lines(c)), *_summary_blocks(c, result),
+              *_overlay_blocks(c, result),
               *_pairs_blocks(c, result), *_differences_blocks(c, result),
               *_unmatched_blocks(c, result), Heading(2, "Files"), Para(
                   "Tables in `tables/` (CSV at full precision, as stored), figures in "
