@@ -128,3 +128,28 @@ def test_effect_point_over_fewer_runs_is_drawn_hollow_with_its_count(study_store
     labels = [t.get_text() for t in ax.texts]
     assert labels == [f"{ok}/{n}" for n, ok in zip(partial.n, partial.ok, strict=True)]
     plt.close(fig)
+
+
+def test_interaction_cells_over_fewer_runs_are_outlined(study_store):
+    """Arm length × Δi: each cell averages over the two arm counts; the cells where
+    only one of the two is ok are outlined, those where both failed carry ×."""
+    from tradespace.report import effects as E
+    from tradespace.report.data import load_study_data
+    from tradespace.report.style import plt
+
+    study, root = study_store
+    runs = pd.read_parquet(root / "store" / "choose" / "runs")
+    cells = runs.groupby(["arm_length_m", "delta_i_target_deg"]).status.agg(
+        n="size", ok=lambda s: int((s == "ok").sum()))
+    data = load_study_data(study, root / "store")
+    fig = E.fig_interactions(data)
+    pair = E.interaction_pairs(data).index(("delta_i_target_deg", "arm_length_m"))
+    ax = fig.axes[pair]              # the heat maps first, their colour bars after
+    lv_a, lv_b = (E.levels(data, a).values for a in ("delta_i_target_deg", "arm_length_m"))
+    outlined = sorted((lv_b[round(p.get_x() + 0.5)], lv_a[round(p.get_y() + 0.5)])
+                      for p in ax.patches if p.get_gid() == E.PARTIAL_GID)
+    want = sorted(cells[(cells.ok > 0) & (cells.ok < cells.n)].index)
+    assert outlined == want
+    crosses = sum(t.get_text() == "×" for t in ax.texts)
+    assert crosses == int((cells.ok == 0).sum())
+    plt.close(fig)

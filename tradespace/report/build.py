@@ -278,7 +278,10 @@ def _effects_sections(b: _Builder):
         with style():
             b.figure(E.fig_interactions(d, runs=runs), "interactions",
                      "Total ΔV at each pair of levels of two swept parameters, averaged "
-                     "over the others: non-parallel contours mean the two interact.")
+                     "over the others: non-parallel contours mean the two interact. × marks "
+                     "a cell where every run failed; a dashed outline (with ok/runs) a "
+                     "mean over only some of its runs, which is not comparable with its "
+                     "neighbours.")
 
 
 def _results_table_section(b: _Builder):

@@ -268,8 +268,48 @@ def interaction_frame(data: StudyData, a: str, b: str, col: str = "dv_total_mps"
     return pd.DataFrame(grid, index=la.labels, columns=lb.labels)
 
 
+def interaction_counts(data: StudyData, a: str, b: str, runs: pd.DataFrame | None = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """(ok runs, runs) at each (a, b) level pair, shaped as :func:`interaction_frame`."""
+    runs = runs_with_axes(data) if runs is None else runs
+    la, lb = levels(data, a), levels(data, b)
+    n_ok = np.zeros((len(la.values), len(lb.values)), int)
+    n = np.zeros_like(n_ok)
+    for (va, vb), g in runs.groupby([f"@{a}", f"@{b}"], dropna=False):
+        va, vb = _level(va), _level(vb)
+        if va in la.values and vb in lb.values:
+            i, j = la.values.index(va), lb.values.index(vb)
+            n[i, j], n_ok[i, j] = len(g), int((g.status == "ok").sum())
+    return n_ok, n
+
+
+def _mark_cells(ax, m: np.ndarray, n_ok: np.ndarray, n: np.ndarray) -> None:
+    """× on the cells where every run failed, and a dashed outline (gid
+    :data:`PARTIAL_GID`) on cells averaged over only some of their runs; with room for
+    text, the cells' values (partial ones with ok/runs)."""
+    from matplotlib.patches import Rectangle
+
+    dead = np.argwhere((n > 0) & (n_ok == 0))
+    if m.size > 42 and len(dead):
+        ax.scatter(dead[:, 1], dead[:, 0], marker="x", color="#444444", s=14, zorder=3)
+    for i, j in np.argwhere((n_ok > 0) & (n_ok < n)):
+        ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, ls="--", lw=1.0,
+                               edgecolor="white", gid=PARTIAL_GID))
+    if m.size > 42:
+        return
+    vmin, vmax = np.nanmin(m), np.nanmax(m)
+    for (i, j), v in np.ndenumerate(m):
+        txt = "×" if np.isnan(v) else f"{v:.0f}"
+        if 0 < n_ok[i, j] < n[i, j]:
+            txt += f"\n{n_ok[i, j]}/{n[i, j]}"
+        light = np.isnan(v) or v < vmin + 0.5 * (vmax - vmin)
+        ax.text(j, i, txt, ha="center", va="center", fontsize=8,
+                color="white" if light else "black")
+
+
 def fig_interactions(data: StudyData, col: str = "dv_total_mps", runs=None):
-    """One heat map per pair of swept axes: the mean of ``col`` over the other axes."""
+    """One heat map per pair of swept axes: the mean of ``col`` over the other axes;
+    × where every run failed, a dashed outline (and ok/runs) where only some did."""
     pairs = interaction_pairs(data)
     label = dict(KEY_RESULTS).get(col, col)
     fig, axs = _subplots(len(pairs), ncols=2, height=3.0)
@@ -282,16 +322,10 @@ def fig_interactions(data: StudyData, col: str = "dv_total_mps", runs=None):
         ax.set_xlabel(axis_label(b))
         ax.set_ylabel(axis_label(a))
         ax.grid(False)
-        if m.size <= 42:
-            vmin, vmax = np.nanmin(m.to_numpy()), np.nanmax(m.to_numpy())
-            for (i, j), v in np.ndenumerate(m.to_numpy()):
-                txt = "×" if np.isnan(v) else f"{v:.0f}"
-                light = np.isnan(v) or v < vmin + 0.5 * (vmax - vmin)
-                ax.text(j, i, txt, ha="center", va="center", fontsize=8,
-                        color="white" if light else "black")
+        _mark_cells(ax, m.to_numpy(), *interaction_counts(data, a, b, runs))
         fig.colorbar(im, ax=ax, shrink=0.85).set_label(label, fontsize=8.5)
     fig.suptitle(f"{label}: interaction of each pair of swept axes (mean over the others; "
-                 "× all failed)", fontsize=10.5)
+                 "× all failed, dashed: over only some runs)", fontsize=10.5)
     return fig
 
 
