@@ -87,6 +87,10 @@ def test_report_and_command_give_the_same_decision(study_store):
     text = (root / "report" / "index.md").read_text(encoding="utf-8")
     assert "## Decision: the best feasible design" in text
     assert "Designs feasible nowhere (every run failed): N=6, L=3.5." in text
+    # an incomplete grid: no ST bars promised, no interaction remainder given
+    assert "ST is not drawn: some runs failed, so it is not defined" in text
+    shares = pd.read_csv(root / "report" / "tables" / "variance_shares.csv")
+    assert shares[shares.parameter == "interactions"].S1.isna().all()
     res = CliRunner().invoke(app, ["best", str(root / "choose.toml"), "--store",
                                    str(root / "store"), "--json"])
     assert res.exit_code == 0, res.output

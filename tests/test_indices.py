@@ -118,9 +118,11 @@ def test_variance_shares_table_with_a_missing_cell():
     np.testing.assert_allclose(t.S1.iloc[:3], shares, atol=1e-12)
     np.testing.assert_allclose(t.ST.iloc[:3].astype(float), shares, atol=1e-12)
     assert abs(t.S1.iloc[3]) < 1e-12
-    # one failed run: S1 still there (means of the cells present), ST null
+    # one failed run: S1 still there (means of the cells present); ST and the
+    # interaction remainder, defined on a complete grid only, null
     t2 = I.variance_shares_table(runs.iloc[1:], coords, axes, Y.shape, ["dv_total_mps"])
-    assert t2.ST.isna().all() and t2.S1.notna().all()
+    assert t2.ST.isna().all() and t2.S1.iloc[:3].notna().all()
+    assert t2.S1.iloc[3] is None or np.isnan(t2.S1.iloc[3])
 
 
 def test_figure_draws(tmp_path):

@@ -267,9 +267,12 @@ def variance_shares_table(runs: pd.DataFrame, coords: Mapping[str, tuple[int, ..
         for j, a in enumerate(axes):
             rows.append({"metric": m, "parameter": a, "S1": float(s1[j]), "S1_conf": None,
                          "ST": None if st is None else float(st[j]), "ST_conf": None})
+        # the remainder 1 − Σ S1 is an interaction share only on a complete grid (an
+        # ANOVA); with failed cells the S1 are means over the cells present and their
+        # sum may exceed 1: not defined there
         rows.append({"metric": m, "parameter": "interactions",
-                     "S1": float(1.0 - s1.sum()), "S1_conf": None, "ST": None,
-                     "ST_conf": None})
+                     "S1": float(1.0 - s1.sum()) if st is not None else None,
+                     "S1_conf": None, "ST": None, "ST_conf": None})
     return pd.DataFrame(rows, columns=list(COLUMNS))
 
 
@@ -464,16 +467,21 @@ def _shares_section(b) -> None:
         "(S1 = Var(E[Y | axis]) / Var(Y), the variance of its main effect), its total share "
         "with interactions (ST = 1 − Var(E[Y | other axes]) / Var(Y)) and the interaction "
         "remainder 1 − Σ S1: an exact ANOVA over the grid's levels, each equally weighted "
-        "(docs/analysis.md). ST is empty where some runs failed. " + _summary(table)))
+        "(docs/analysis.md). Where some runs failed the grid is incomplete: S1 is then "
+        "over the cells present, and ST and the interaction remainder are not defined "
+        "(left empty, not drawn). " + _summary(table)))
     cols = _cols((), True)  # the CSV keeps the six columns; the display drops the empty ±
     b.table(table, cols, SHARES_FILE,
             "Variance shares of each result over the grid's swept axes",
             display=_display(table, _cols((), False)))
+    total = bool(table.ST.notna().any())
     with style():
-        b.figure(fig_indices(table[table.parameter != "interactions"],
-                             total=bool(table.ST.notna().any())), "variance_shares",
-                 "Variance share of each swept axis alone (S1, filled) and with its "
-                 "interactions (ST, hatched) for each result.")
+        b.figure(fig_indices(table[table.parameter != "interactions"], total=total),
+                 "variance_shares",
+                 "Variance share of each swept axis alone (S1, filled)"
+                 + (" and with its interactions (ST, hatched)" if total else
+                    "; ST is not drawn: some runs failed, so it is not defined")
+                 + " for each result.")
 
 
 def which_parameters_matter(b) -> None:
