@@ -128,3 +128,17 @@ def test_overshoot_between_nodes_is_stated():
     assert lines[0].startswith("Design limit: heat-rate limit 90 W/cm²")
     assert "1 of 2 ok runs store a value above it, by at most 0.3 W/cm² (0.33 %)" in lines[0]
     assert lines[1] == "Mass model: fixed, m = 1250 kg."
+
+
+def test_pareto_table_shows_the_mass_flown_and_the_margins(report):
+    _, root = report
+    text = (root / "report" / "index.md").read_text(encoding="utf-8")
+    head = next(ln for ln in text.splitlines() if "non-dominated in ΔV vs" in ln)
+    cells = [c.strip() for c in head.strip("|").split("|")]
+    assert {"entry mass (kg)", "heat-rate margin (W/cm²)", "load-factor margin (g)"} \
+        <= set(cells)
+    row = text.splitlines()[text.splitlines().index(head) + 2]
+    values = [c.strip() for c in row.strip("|").split("|")]
+    # the stand-in's peaks: 100 W/cm² and 2 g against 120 W/cm² and 5 g
+    assert values[cells.index("heat-rate margin (W/cm²)")] == f"{LIMIT - 100:.2f}"
+    assert values[cells.index("load-factor margin (g)")] == "3.00"

@@ -357,7 +357,7 @@ def _pareto_case(b: _Builder, case: float):
         m = non_dominated(g[["dv_total_mps", cost]].to_numpy())
         for k in g.key[m]:
             on.setdefault(k, []).append(short)
-    rows = g[g.key.isin(on)].sort_values("dv_total_mps")
+    rows = LM.with_margins(g[g.key.isin(on)].sort_values("dv_total_mps"))
     disp = pd.DataFrame({
         "design": rows.design,
         "parameters": [d.design_label(x, short=True) for x in rows.design],
@@ -366,10 +366,23 @@ def _pareto_case(b: _Builder, case: float):
         "q̇_max (W/cm²)": [T.fmt(v, 1) for v in rows.peak_heat_rate_w_cm2],
         "n_max (g)": [T.fmt(v, 2) for v in rows.peak_load_factor_g],
         "heat load (kJ/cm²)": [T.fmt(v, 2) for v in rows.heat_load_kj_cm2],
+        **_mass_and_margins(rows),
         "non-dominated in ΔV vs": [", ".join(on[k]) for k in rows.key],
     })
     b.add(Table(disp, f"Non-dominated designs at {d.case_label(case)}",
                 {"CSV": "tables/pareto.csv"}))
+
+
+def _mass_and_margins(rows: pd.DataFrame) -> dict:
+    """Display columns of the entry mass (sized runs: the mass flown) and of the margin
+    to each limit set (limit − peak)."""
+    out = {}
+    if "entry_mass_kg" in rows and rows.mass_model.astype(object).eq("sized").any():
+        out["entry mass (kg)"] = [T.fmt(v, 0) for v in rows.entry_mass_kg]
+    for s in LM.set_limits(rows):
+        out[f"{s.words.removesuffix(' limit')} margin ({s.unit})"] = [
+            T.fmt(v, 2) for v in rows[s.margin]]
+    return out
 
 
 def _front_bounds(b: _Builder):
