@@ -3,9 +3,34 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
+from ..store.schema import INFEASIBLE_PREFIX
 from ..study import Study, job_axis_values
+
+#: A number in a failure message (masked in its reason class).
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+#: Longest reason class shown [characters].
+CLASS_CHARS = 120
+
+
+def failure_class(solver_status: str | None, message: str | None) -> str:
+    """The reason class of a failure: the solver status and the first clause of the
+    message (up to its first ``;``) with every number masked as ``…``, so failures that
+    differ only in their target, the values they reached or the attempts they list
+    (``Infeasible_Problem_Detected: target delta_i = … deg not reached``) fall in one
+    class. A target proven unreachable is classed by its binding limits and their
+    values alone (``infeasible: the 90 W/cm² heat-rate limit binds``), whatever IPOPT's
+    status."""
+    first = (message or "").split(";", 1)[0].strip()
+    if first.startswith(INFEASIBLE_PREFIX):
+        return first   # a target proven unreachable: its binding limits are the class
+    first = _NUMBER.sub("…", first)
+    if len(first) > CLASS_CHARS:
+        first = first[:CLASS_CHARS - 1].rstrip() + "…"
+    status = solver_status or "unknown"
+    return f"{status}: {first}" if first else status
 
 
 @dataclass
@@ -23,9 +48,12 @@ class StudyStatus:
         return dict(self.__dict__)
 
     def format(self, max_groups: int = 20, width: int | None = None) -> str:
-        """The counts, then the failures grouped by reason (the largest groups first,
-        at most ``max_groups``), each with up to three keys; reasons and keys wrapped at
-        words to ``width`` (:func:`~tradespace.store.query.wrap_text`)."""
+        """The counts, then the failures grouped by reason class (:func:`failure_class`;
+        the largest groups first, at most ``max_groups``), each with up to three keys and
+        the full message of the first (``e.g. …``) when the class shortens it; reasons and
+        keys wrapped at words to ``width``
+        (:func:`~tradespace.store.query.wrap_text`). ``show KEY`` prints one failure's
+        full message."""
         from ..store.query import wrap_text
 
         lines = [f"study {self.study} in {self.store}: {self.n_jobs} jobs: {self.ok} ok, "
@@ -35,15 +63,25 @@ class StudyStatus:
                          "a changed study file or model version)")
         groups: dict[str, list[dict]] = {}
         for f in self.failures:
-            groups.setdefault(f"{f['solver_status']}: {f['message']}", []).append(f)
+            groups.setdefault(f["reason_class"], []).append(f)
         if groups:
             lines.append("  failures:")
-        for reason, fs in sorted(groups.items(), key=lambda kv: -len(kv[1]))[:max_groups]:
+        ranked = sorted(groups.items(), key=lambda kv: -len(kv[1]))
+        for reason, fs in ranked[:max_groups]:
             sample = ", ".join(f"{f['key']} ({f['label']})" for f in fs[:3])
             more = f", … {len(fs) - 3} more" if len(fs) > 3 else ""
             head = f"    {len(fs)} × "
             lines += wrap_text(reason, head, " " * len(head), width)
             lines += wrap_text(f"{sample}{more}", " " * 6, " " * 6, width)
+            example = fs[0]["message"] or ""
+            if example and f"{fs[0]['solver_status']}: {example}" != reason \
+                    and example != reason:
+                lines += wrap_text(f"e.g. {example}", " " * 6, " " * 8, width)
+        if len(ranked) > max_groups:
+            lines.append(f"    … {len(ranked) - max_groups} more reason classes "
+                         "(--json lists every failure)")
+        if groups:
+            lines.append("  (`tradespace show KEY` prints a failure's message and best iterate)")
         return "\n".join(lines)
 
 
@@ -70,32 +108,53 @@ def study_status(study: Study, store="data") -> StudyStatus:
             ok += 1
         else:
             failures.append(dict(key=r["key"], label=job.label(),
-                                 solver_status=r["solver_status"], message=r["message"]))
+                                 solver_status=r["solver_status"], message=r["message"],
+                                 reason_class=failure_class(r["solver_status"],
+                                                            r["message"])))
     return StudyStatus(study.name, str(store.root), study.n_jobs, ok, len(failures),
                        study.n_jobs - in_study, len(rows) - in_study, failures)
 
 
-def timing_estimate(store, study: Study, n_to_run: int, n_workers: int | None = None
-                    ) -> str | None:
-    """An estimate of the wall time of ``n_to_run`` jobs from the stored runs' timings
-    (median wall time per job), or None if the store holds no timings."""
+def timing_estimate(store, study: Study, n_to_run: int, n_workers: int | None = None,
+                    n_retry: int = 0) -> str | None:
+    """An estimate of the wall time of ``n_to_run`` jobs, ``n_retry`` of them failed
+    jobs run again, from the stored runs' timings; None if the store holds none.
+
+    A new job costs the mean wall time of the stored runs (failed ones included, so a
+    study whose failures are slow is not under-estimated by the ok jobs' median); a
+    retried failure the mean of the stored failures."""
     import math
 
     from ..store import Store
     from .executors.local import default_workers
 
     store = store if isinstance(store, Store) else Store(store)
-    t = store.read_runs_table(study.name, ["wall_s"]).column("wall_s").drop_null()
-    vals = sorted(v for v in t.to_pylist() if v is not None and math.isfinite(v) and v >= 0)
-    if not vals or n_to_run == 0:
+    t = store.read_runs_table(study.name, ["wall_s", "status"]).to_pylist()
+    rows = [(r["wall_s"], r["status"] == "ok") for r in t if r["wall_s"] is not None
+            and math.isfinite(r["wall_s"]) and r["wall_s"] >= 0]
+    if not rows or n_to_run == 0:
         return None
-    median = vals[len(vals) // 2] if len(vals) % 2 else 0.5 * (vals[len(vals) // 2 - 1]
-                                                               + vals[len(vals) // 2])
+    walls = [w for w, _ in rows]
+    failed = sorted(w for w, ok in rows if not ok)
+    mean = sum(walls) / len(walls)
+    per_retry = sum(failed) / len(failed) if failed else mean
     workers = max(1, min(n_workers or default_workers(), n_to_run))
-    total = median * n_to_run / workers
-    return (f"estimated run time: ~{_duration(total)} ({n_to_run} jobs × median "
-            f"{median:.3g} s per job over {len(vals)} stored runs / {workers} worker(s); "
-            "excludes start-up)")
+    total = (mean * (n_to_run - n_retry) + per_retry * n_retry) / workers
+    ok_w = sorted(w for w, ok in rows if ok)
+    split = (f", {len(failed)} failed: median {_median(failed):.3g} s against "
+             f"{_median(ok_w):.3g} s ok" if failed and ok_w else "")
+    n_new = n_to_run - n_retry
+    jobs = " + ".join(([f"{n_new} × mean {mean:.3g} s"] if n_new else [])
+                      + ([f"{n_retry} failed again × mean {per_retry:.3g} s"] if n_retry
+                         else []))
+    return (f"estimated run time: ~{_duration(total)} ({n_to_run} jobs: {jobs} per job "
+            f"over {len(rows)} stored runs{split} / {workers} worker(s); excludes start-up)")
+
+
+def _median(vals: list[float]) -> float:
+    vals = sorted(vals)
+    n = len(vals)
+    return vals[n // 2] if n % 2 else 0.5 * (vals[n // 2 - 1] + vals[n // 2])
 
 
 def _duration(s: float) -> str:
@@ -119,7 +178,8 @@ def plan_text(study: Study, store="data", *, retry_failed: bool = False,
     lines = [study_summary(study),
              f"store {st.store}/{study.name}: {st.ok} ok, {st.failed} failed, "
              f"{st.pending} pending → would run {to_run} jobs"]
-    estimate = timing_estimate(store, study, to_run, n_workers)
+    estimate = timing_estimate(store, study, to_run, n_workers,
+                               n_retry=st.failed if retry_failed else 0)
     if estimate:
         lines.append(estimate)
     lines.append(f"sample of jobs ({min(sample, study.n_jobs)} of {study.n_jobs}):")

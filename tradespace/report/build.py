@@ -21,6 +21,7 @@ from ..study.parameters import PARAMS
 from . import effects as E
 from . import figures as F
 from . import indices as IX
+from . import limits as LM
 from . import tables as T
 from .atmospheres import atmospheres_section
 from .data import StudyData, axis_label, fmt_value, load_study_data, short_label, value_text
@@ -114,6 +115,41 @@ def _header(b: _Builder):
                      f" ({len(d.designs)} designs). Single-design figures show "
                      f"{d.reference_design} ({d.design_label(d.reference_design)}).")
     b.add(Bullets(lines))
+    b.add(Heading(2, "Constraints and tolerances"))
+    b.add(Bullets(LM.constraint_lines(d.runs, d.ok)))
+
+
+def _decision_section(b: _Builder):
+    """For each target value (and swept limit level) the best feasible design, its
+    margins, the runner-up and what separates them; the designs feasible nowhere."""
+    from .decision import OBJECTIVE, decision, design_columns
+
+    d = b.data
+    if not design_columns(d.study):
+        return
+    table, nowhere = decision(d.study, d.runs)
+    table.to_csv(b.out / TAB_DIR / "decision.csv", index=False)
+    groups = [c for c in table.columns if c in PARAMS]
+    text = table.astype(object).where(table.notna(), "")
+    disp = pd.DataFrame({
+        **{short_label(c): [fmt_value(v) for v in table[c]] for c in groups},
+        "feasible": [f"{f} of {n}" for f, n in zip(table.feasible, table.designs,
+                                                    strict=True)],
+        "best design": text.best.replace("", "none"),
+        "ΔV (m/s)": [T.fmt(v, 1) for v in table[f"best_{OBJECTIVE}"]],
+        "margins (limit − peak)": text.best_margins,
+        "runner-up": text.runner_up,
+        "what separates them": text.separated_by,
+        "infeasible here": text.infeasible,
+    })
+    b.add(Heading(2, "Decision: the best feasible design"))
+    b.add(Para("For each target value (and each level of a swept design limit): the "
+               "feasible design (an ok run: target met under the limits) of least total ΔV, "
+               "its margins to the limits, and the runner-up with what separates them. "
+               "The same from the command line: `tradespace best STUDY.toml`."))
+    b.add(Table(disp, "Best feasible design per target", {"CSV": "tables/decision.csv"}))
+    b.add(Para("Designs feasible nowhere (every run failed): "
+               + (", ".join(nowhere) if nowhere else "none") + "."))
 
 
 def _dv_section(b: _Builder):
@@ -208,8 +244,9 @@ def _effects_sections(b: _Builder):
     b.add(Para("Each panel is one result against one swept parameter, averaged over the "
                "levels of the other swept parameters (a main effect); with another axis "
                "swept, one line per level of it. × marks a point where every run failed; "
-               "where only some failed, the mean is over the successful ones (fewer points: "
-               "`n_failed` in the CSV), so compare such points with care. For a design "
+               "where only some failed, the mean is over the successful ones and the point "
+               "is drawn hollow, labelled ok/runs (`n_failed` in the CSV): it averages over "
+               "other runs than its neighbours, so compare it with care. For a design "
                "limit, the dashed line is the tightest limit the line still met."))
     for a in axes:
         frame = E.main_effect_frame(d, a, runs)
@@ -242,7 +279,10 @@ def _effects_sections(b: _Builder):
         with style():
             b.figure(E.fig_interactions(d, runs=runs), "interactions",
                      "Total ΔV at each pair of levels of two swept parameters, averaged "
-                     "over the others: non-parallel contours mean the two interact.")
+                     "over the others: non-parallel contours mean the two interact. × marks "
+                     "a cell where every run failed; a dashed outline (with ok/runs) a "
+                     "mean over only some of its runs, which is not comparable with its "
+                     "neighbours.")
 
 
 def _results_table_section(b: _Builder):
@@ -250,7 +290,11 @@ def _results_table_section(b: _Builder):
     d = b.data
     cols = ["key", *[c for a in d.study.axes for c in PARAMS[a].columns],
             *[c for c, _ in E.KEY_RESULTS]]
-    ok = d.ok[[c for c in cols if c in d.ok]]
+    if "entry_mass_kg" in d.ok and d.ok.mass_model.astype(object).eq("sized").any():
+        cols.append("entry_mass_kg")     # the sized model's mass (mass_kg is ignored)
+    margins = [s.margin for s in LM.set_limits(d.ok)]
+    ok = LM.with_margins(d.ok)
+    ok = ok[[c for c in cols if c in ok] + margins]
     ok.to_csv(b.out / TAB_DIR / "results.csv", index=False)
     b.add(Heading(2, "Results"))
     b.add(Para(f"Key results of the {len(ok)} successful runs: [results.csv](tables/results.csv)"
@@ -281,10 +325,12 @@ def _pareto_files(b: _Builder, dtab: pd.DataFrame):
     d = b.data
     pareto_table(d.ok, d.designs).to_csv(b.out / TAB_DIR / "pareto.csv", index=False)
     dtab.to_csv(b.out / TAB_DIR / "designs.csv", index=False)
-    summary = d.ok.merge(dtab, on="design", how="left", suffixes=("", "_design"))
+    summary = LM.with_margins(d.ok).merge(dtab, on="design", how="left",
+                                          suffixes=("", "_design"))
     keep = ["design", *d.design_axes, "case", "key", "dv_total_mps", "savings_parking_pct",
             "peak_dynamic_pressure_kpa", "peak_load_factor_g", "peak_heat_rate_w_cm2",
-            "heat_load_kj_cm2", "duration_s"]
+            "heat_load_kj_cm2", "duration_s", "entry_mass_kg",
+            *[s.margin for s in LM.set_limits(d.ok)]]
     summary[[c for c in keep if c in summary]].to_csv(b.out / TAB_DIR / "all_designs.csv",
                                                       index=False)
 
@@ -312,7 +358,7 @@ def _pareto_case(b: _Builder, case: float):
         m = non_dominated(g[["dv_total_mps", cost]].to_numpy())
         for k in g.key[m]:
             on.setdefault(k, []).append(short)
-    rows = g[g.key.isin(on)].sort_values("dv_total_mps")
+    rows = LM.with_margins(g[g.key.isin(on)].sort_values("dv_total_mps"))
     disp = pd.DataFrame({
         "design": rows.design,
         "parameters": [d.design_label(x, short=True) for x in rows.design],
@@ -321,10 +367,23 @@ def _pareto_case(b: _Builder, case: float):
         "q̇_max (W/cm²)": [T.fmt(v, 1) for v in rows.peak_heat_rate_w_cm2],
         "n_max (g)": [T.fmt(v, 2) for v in rows.peak_load_factor_g],
         "heat load (kJ/cm²)": [T.fmt(v, 2) for v in rows.heat_load_kj_cm2],
+        **_mass_and_margins(rows),
         "non-dominated in ΔV vs": [", ".join(on[k]) for k in rows.key],
     })
     b.add(Table(disp, f"Non-dominated designs at {d.case_label(case)}",
                 {"CSV": "tables/pareto.csv"}))
+
+
+def _mass_and_margins(rows: pd.DataFrame) -> dict:
+    """Display columns of the entry mass (sized runs: the mass flown) and of the margin
+    to each limit set (limit − peak)."""
+    out = {}
+    if "entry_mass_kg" in rows and rows.mass_model.astype(object).eq("sized").any():
+        out["entry mass (kg)"] = [T.fmt(v, 0) for v in rows.entry_mass_kg]
+    for s in LM.set_limits(rows):
+        out[f"{s.words.removesuffix(' limit')} margin ({s.unit})"] = [
+            T.fmt(v, 2) for v in rows[s.margin]]
+    return out
 
 
 def _front_bounds(b: _Builder):
@@ -761,6 +820,7 @@ def build_report(study: Study, store: Store | str = "data", out: Path | str | No
     b = _Builder(data, out)
     paper = _paper(data)
     _header(b)
+    _decision_section(b)
     if not paper:
         _effects_sections(b)
     if paper or len(study.axes.get(data.target, ())) >= 3:

@@ -22,6 +22,7 @@ import pandas as pd
 from ..study.jobs import MSIS_ONLY
 from ..study.parameters import PARAMS
 from .data import StudyData, axis_label, axis_name, fmt_value, plain_strings
+from .limits import draw_limits
 from .style import FULL_WIDTH_IN, case_color, plt
 
 #: Results drawn against every swept axis: column, label.
@@ -190,7 +191,8 @@ def _subplots(n: int, ncols: int = 2, height: float = 2.2):
 
 def fig_main_effect(data: StudyData, axis: str, runs: pd.DataFrame | None = None):
     """Each key result against ``axis`` (small multiples), one line per level of the
-    line axis; × marks points where every run failed; for a design-limit axis the
+    line axis; × marks points where every run failed, a hollow marker labelled ok/runs
+    a mean over only some of the point's runs; for a design-limit axis the
     feasibility boundary (the tightest limit every line met) is drawn dashed."""
     frame = main_effect_frame(data, axis, runs)
     lv = levels(data, axis)
@@ -209,6 +211,7 @@ def fig_main_effect(data: StudyData, axis: str, runs: pd.DataFrame | None = None
                 f"{axis_name(la)} = {level_label(la, lvl)}"
             (h,) = ax.plot(g._x, g[col], "-o", color=color, ms=3.5, lw=1.4, label=label)
             handles[label] = h
+            _mark_partial(ax, g, col, color, handles)
             dead = g[(g.n_failed == g.n_runs) & (g.n_runs > 0)]
             if len(dead):
                 ax.scatter(dead._x, np.zeros(len(dead)), marker="x", color=color, s=28,
@@ -229,6 +232,26 @@ def fig_main_effect(data: StudyData, axis: str, runs: pd.DataFrame | None = None
     fig.legend(list(handles.values()), list(handles), loc="outside lower center",
                ncol=min(len(handles), 4), fontsize=8.5, frameon=False)
     return fig
+
+
+#: ``gid`` of the hollow markers of effect points averaged over fewer runs than planned.
+PARTIAL_GID = "partial-mean"
+
+
+def _mark_partial(ax, g: pd.DataFrame, col: str, color, handles: dict) -> None:
+    """Effect points whose mean is over only some of their runs (the others failed):
+    hollow markers labelled ok/runs, so they are not read like the full means beside
+    them."""
+    part = g[(g.n_failed > 0) & (g.n_failed < g.n_runs) & g[col].notna()]
+    if part.empty:
+        return
+    ax.scatter(part._x, part[col], s=42, facecolor="white", edgecolor=color, linewidth=1.3,
+               zorder=4, gid=PARTIAL_GID)
+    for x, y, n, f in zip(part._x, part[col], part.n_runs, part.n_failed, strict=True):
+        ax.annotate(f"{n - f}/{n}", (x, y), textcoords="offset points", xytext=(4, 4),
+                    fontsize=7, color=color)
+    handles.setdefault("mean over fewer runs (ok/runs)", ax.scatter(
+        [], [], s=42, facecolor="white", edgecolor="#444444", linewidth=1.3))
 
 
 def _feasibility_edge(g: pd.DataFrame, axis: str, lv: Levels) -> float | None:
@@ -267,8 +290,48 @@ def interaction_frame(data: StudyData, a: str, b: str, col: str = "dv_total_mps"
     return pd.DataFrame(grid, index=la.labels, columns=lb.labels)
 
 
+def interaction_counts(data: StudyData, a: str, b: str, runs: pd.DataFrame | None = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """(ok runs, runs) at each (a, b) level pair, shaped as :func:`interaction_frame`."""
+    runs = runs_with_axes(data) if runs is None else runs
+    la, lb = levels(data, a), levels(data, b)
+    n_ok = np.zeros((len(la.values), len(lb.values)), int)
+    n = np.zeros_like(n_ok)
+    for (va, vb), g in runs.groupby([f"@{a}", f"@{b}"], dropna=False):
+        va, vb = _level(va), _level(vb)
+        if va in la.values and vb in lb.values:
+            i, j = la.values.index(va), lb.values.index(vb)
+            n[i, j], n_ok[i, j] = len(g), int((g.status == "ok").sum())
+    return n_ok, n
+
+
+def _mark_cells(ax, m: np.ndarray, n_ok: np.ndarray, n: np.ndarray) -> None:
+    """× on the cells where every run failed, and a dashed outline (gid
+    :data:`PARTIAL_GID`) on cells averaged over only some of their runs; with room for
+    text, the cells' values (partial ones with ok/runs)."""
+    from matplotlib.patches import Rectangle
+
+    dead = np.argwhere((n > 0) & (n_ok == 0))
+    if m.size > 42 and len(dead):
+        ax.scatter(dead[:, 1], dead[:, 0], marker="x", color="#444444", s=14, zorder=3)
+    for i, j in np.argwhere((n_ok > 0) & (n_ok < n)):
+        ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, ls="--", lw=1.0,
+                               edgecolor="white", gid=PARTIAL_GID))
+    if m.size > 42:
+        return
+    vmin, vmax = np.nanmin(m), np.nanmax(m)
+    for (i, j), v in np.ndenumerate(m):
+        txt = "×" if np.isnan(v) else f"{v:.0f}"
+        if 0 < n_ok[i, j] < n[i, j]:
+            txt += f"\n{n_ok[i, j]}/{n[i, j]}"
+        light = np.isnan(v) or v < vmin + 0.5 * (vmax - vmin)
+        ax.text(j, i, txt, ha="center", va="center", fontsize=8,
+                color="white" if light else "black")
+
+
 def fig_interactions(data: StudyData, col: str = "dv_total_mps", runs=None):
-    """One heat map per pair of swept axes: the mean of ``col`` over the other axes."""
+    """One heat map per pair of swept axes: the mean of ``col`` over the other axes;
+    × where every run failed, a dashed outline (and ok/runs) where only some did."""
     pairs = interaction_pairs(data)
     label = dict(KEY_RESULTS).get(col, col)
     fig, axs = _subplots(len(pairs), ncols=2, height=3.0)
@@ -281,16 +344,10 @@ def fig_interactions(data: StudyData, col: str = "dv_total_mps", runs=None):
         ax.set_xlabel(axis_label(b))
         ax.set_ylabel(axis_label(a))
         ax.grid(False)
-        if m.size <= 42:
-            vmin, vmax = np.nanmin(m.to_numpy()), np.nanmax(m.to_numpy())
-            for (i, j), v in np.ndenumerate(m.to_numpy()):
-                txt = "×" if np.isnan(v) else f"{v:.0f}"
-                light = np.isnan(v) or v < vmin + 0.5 * (vmax - vmin)
-                ax.text(j, i, txt, ha="center", va="center", fontsize=8,
-                        color="white" if light else "black")
+        _mark_cells(ax, m.to_numpy(), *interaction_counts(data, a, b, runs))
         fig.colorbar(im, ax=ax, shrink=0.85).set_label(label, fontsize=8.5)
     fig.suptitle(f"{label}: interaction of each pair of swept axes (mean over the others; "
-                 "× all failed)", fontsize=10.5)
+                 "× all failed, dashed: over only some runs)", fontsize=10.5)
     return fig
 
 
@@ -401,6 +458,8 @@ def fig_pareto_designs(data: StudyData, case: float, costs):
                        zorder=4)
         _label_points(ax, front[cost].to_numpy(), front.dv_total_mps.to_numpy(),
                       front.design.tolist())
+        for line in draw_limits(ax, g, cost, axis="x"):
+            handles.setdefault(line.get_label(), line)
         ax.set_xlabel(xlabel)
         ax.set_title(f"ΔV vs {short}", fontsize=10)
     axs[0][0].set_ylabel("skip-entry ΔV total (m/s)")
