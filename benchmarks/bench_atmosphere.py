@@ -11,7 +11,10 @@ iteration, linear algebra included; this CasADi's ``stats()`` has no ``t_wall_to
 and from ``stats()`` the callbacks that evaluate the model, atmosphere included
 (``nlp_f``, ``nlp_g``, ``nlp_grad_f``, ``nlp_jac_g``, ``nlp_hess_l``): their summed wall
 and process time per iteration and the wall time per call of each. Medians over the
-repeats; ratios to the exponential one; the load average before and after.
+repeats; ratios to the exponential one; the load average before and after. Last, the
+cost of one evaluation of ρ with its first and second derivative, interpreted and
+compiled (:func:`spline_call_ns`): the exponential, the NLP's fits of US76 and NRLMSIS,
+and the fit's earlier form (a CasADi B-spline interpolant through every 1 km).
 
     .venv/bin/python benchmarks/bench_atmosphere.py [--repeats 7]
 """
@@ -86,33 +89,42 @@ def measure(repeats: int) -> dict[str, dict]:
             for name, rs in rows.items()}
 
 
-def spline_call_ns(n: int = 2000, loops: int = 20) -> dict[str, float]:
-    """ns per evaluation of ρ(h) with its first and second derivative (the pieces the
-    NLP's callbacks need), on ``n`` altitudes 0–130 km: the exponential, and exp of the
-    CasADi B-spline of US76's log ρ with knots every 1 km (the NLP's fit) and 5 km."""
+def _ns_per_eval(f, x, loops: int) -> float:
     import time
 
+    f(x)
+    t0 = time.perf_counter()
+    for _ in range(loops):
+        f(x)
+    return 1e9 * (time.perf_counter() - t0) / (loops * x.shape[1])
+
+
+def spline_call_ns(n: int = 2000, loops: int = 20) -> dict[str, tuple[float, float]]:
+    """ns per evaluation of ρ(h) with its first and second derivative (the pieces the
+    NLP's callbacks need), mapped over ``n`` altitudes 0–130 km, (interpreted SX,
+    compiled as the NLP's interval functions are): the exponential, the NLP's fits of
+    US76 and NRLMSIS, and exp of a CasADi B-spline interpolant of US76's log ρ with
+    knots every 1 km (the fit's earlier form). Compiled: NaN without a compiler."""
     import casadi as ca
     import numpy as np
 
     from tradespace.model.atmosphere import _log_table
+    from tradespace.ocp.codegen import compile_functions
 
-    h = ca.MX.sym("h")
+    h = ca.SX.sym("h")
     x = np.linspace(0.0, 130e3, n)[None, :]
-    exprs = {"exponential": 1.225 * ca.exp(-h / 8500.0)}
-    for step in (1.0, 5.0):
-        z, lr = _log_table(MODELS["us76"], step)
-        fn = ca.interpolant(f"s{step:g}", "bspline", [z], lr, {"algorithm": "not_a_knot"})
-        exprs[f"bspline {step:g} km"] = ca.exp(fn(h / 1e3))
+    exprs = {"exponential": 1.225 * ca.exp(-h / 8500.0),
+             **{f"{name} fit": MODELS[name].density(h) for name in ("us76", "nrlmsis")}}
+    z, lr = _log_table(MODELS["us76"], 1.0)
+    fn = ca.interpolant("bspline_1km", "bspline", [z], lr, {"algorithm": "not_a_knot"})
+    exprs["us76 bspline 1 km"] = ca.exp(fn(h / 1e3))
     out = {}
     for name, e in exprs.items():
         H, g = ca.hessian(e, h)
-        f = ca.Function("f", [h], [e, g, H]).map(n)
-        f(x)
-        t0 = time.perf_counter()
-        for _ in range(loops):
-            f(x)
-        out[name] = 1e9 * (time.perf_counter() - t0) / (loops * n)
+        f = ca.Function("rho_d2", [h], [e, g, H])
+        comp = compile_functions("bench_rho_" + name.replace(" ", "_"), [f])
+        out[name] = (_ns_per_eval(f.map(n), x, loops),
+                     _ns_per_eval(comp[0].map(n), x, loops) if comp else float("nan"))
     return out
 
 
@@ -140,8 +152,10 @@ def main() -> None:
                                 for cb in CALLBACKS)
         for name, r in res.items() if name != "exponential"))
     ns = spline_call_ns()
-    print("rho with gradient and Hessian, ns per evaluation: " + ", ".join(
-        f"{k} {v:.0f} ({v / ns['exponential']:.2f}x)" for k, v in ns.items()))
+    base = ns["exponential"]
+    print("rho with gradient and Hessian, ns per evaluation (interpreted; compiled): " + ", ".join(
+        f"{k} {v:.0f} ({v / base[0]:.2f}x); {c:.0f} ({c / base[1]:.2f}x)"
+        for k, (v, c) in ns.items()))
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ from tradespace.model import us76
 from tradespace.model.atmosphere import (
     NRLMSIS,
     US76,
+    _fit,
     atmosphere_model,
     fit_error,
     msis_density,
@@ -107,6 +108,26 @@ def test_solar_activity_moves_the_thermosphere():
 @pytest.mark.parametrize("model", [US76(), MSIS_LOW], ids=["us76", "nrlmsis"])
 def test_fit_error_below_one_percent_to_200_km(model):
     assert fit_error(model, 0.0, 200.0) < 0.01
+    assert fit_error(model, 200.0, 1000.0) < 0.01
+
+
+@pytest.mark.parametrize("model", [US76(), MSIS_HIGH], ids=["us76", "nrlmsis"])
+def test_fit_is_twice_continuously_differentiable(model):
+    # log ρ and its first two derivatives just left and right of every break of the fit
+    # differ by no more than the next derivative allows over the 2ε between them
+    # (Taylor), as in a C2 cubic spline; a jump of a C1 spline's second derivative would
+    # be of the order of its size. At the table's ends, where log ρ goes on linearly
+    # (second derivative 0 outside), it is C1.
+    z = ca.SX.sym("z")
+    d = [ca.log(model.density(1e3 * z))]
+    for _ in range(3):
+        d.append(ca.jacobian(d[-1], z))
+    f = ca.Function("f", [z], d)
+    eps = 1e-8
+    for zb, order in [*((b, 3) for b in _fit(model)[0][1:]), (0.0, 2), (1000.0, 2)]:
+        left, right = (np.array([float(v) for v in f(zb + s)]) for s in (-eps, eps))
+        bound = 2 * eps * np.maximum(abs(left[1:]), abs(right[1:])) + 1e-10
+        assert np.all(abs(right - left)[:order] <= bound[:order]), (zb, left, right)
 
 
 @pytest.mark.parametrize("model", [US76(), MSIS_HIGH], ids=["us76", "nrlmsis"])

@@ -14,8 +14,13 @@ planet's radius, for floats, numpy arrays or CasADi symbols.
 The tabulated models (US76, NRLMSIS) are computed once on an exact table of log ρ every
 :data:`EXACT_STEP_KM` (0–1000 km) and evaluated
 
-- in the NLP (CasADi symbols) by the *fit*: a cubic B-spline of log ρ through the
-  table every :data:`FIT_STEP_KM` (``casadi.interpolant(..., "bspline")``, C2);
+- in the NLP (CasADi symbols) by the *fit*: a C2 cubic spline of log ρ fitted to the
+  exact table by least squares on a few tens of knots, placed by halving the knot
+  interval of the largest error until the error is within :data:`FIT_TOL` over
+  0–:data:`FIT_FINE_KM` and :data:`FIT_TOL_HIGH` above (:func:`_fit`). It is written in
+  plain CasADi arithmetic (:func:`_piecewise_cubic`: the cubic of the altitude's piece,
+  its coefficients picked by comparisons), so the NLP has no external interpolant node
+  and its derivatives are those of one cubic;
 - numerically (floats and arrays: re-integration, stored node densities, guesses) and
   by the re-integration's CasADi integrator (``exact=True``) by the interpolating
   cubic spline of the exact table, which passes through every tabulated value.
@@ -31,6 +36,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+from numpy.polynomial import polynomial as P
 from scipy import interpolate
 
 from . import backend as B
@@ -40,9 +46,18 @@ from .validation import InputError, check_positive, check_range
 ATMOSPHERES = ("exponential", "us76", "nrlmsis")
 #: Altitude range of the tables [km].
 TABLE_KM = (0.0, 1000.0)
-#: Spacing of the exact table [km] and of the NLP's spline knots [km].
+#: Spacing of the exact table [km].
 EXACT_STEP_KM = 0.05
-FIT_STEP_KM = 1.0
+#: The NLP's fit: largest error in log ρ (≈ relative density error) over 0–FIT_FINE_KM
+#: and above it, and its first knots [km] (the fit halves their intervals as needed).
+FIT_TOL = 2e-3
+FIT_TOL_HIGH = 5e-3
+FIT_FINE_KM = 200.0
+FIT_START_KNOTS = (*range(10, 200, 10), 250, 300, 400, 500, 650, 800)
+#: Most knots the fit may place (a model that needs more is refused, not slowed down).
+FIT_MAX_KNOTS = 150
+#: The fit's cubics are in u = z / FIT_SCALE_KM (|u| <= 10 over the table).
+FIT_SCALE_KM = 100.0
 #: Ranges of the NRLMSIS inputs (F10.7 in solar flux units, Ap, epoch years).
 F107_RANGE = (50.0, 400.0)
 AP_RANGE = (0.0, 400.0)
@@ -78,14 +93,13 @@ class _Tabulated:
         1000 km) log ρ goes on linearly with the slope of the table's end."""
         lo, hi = TABLE_KM
         if B.is_casadi(h):
-            fn = _casadi_spline(self, EXACT_STEP_KM if exact else FIT_STEP_KM)
+            fn, (s_lo, s_hi) = (_casadi_spline(self), _end_slopes(self)) if exact else _fitted(self)
             z = h / 1e3
             zc = ca.fmin(ca.fmax(z, lo), hi)
         else:
-            fn = _exact_spline(self)
+            fn, (s_lo, s_hi) = _exact_spline(self), _end_slopes(self)
             z = np.asarray(h, dtype=float) / 1e3
             zc = np.clip(z, lo, hi)
-        s_lo, s_hi = _end_slopes(self)
         log_rho = fn(zc) + s_lo * B.fmin(z - lo, 0.0) + s_hi * B.fmax(z - hi, 0.0)
         if B.is_casadi(h):
             return ca.exp(log_rho)
@@ -123,11 +137,67 @@ def _end_slopes(model) -> tuple[float, float]:
 
 
 @functools.lru_cache(maxsize=16)
-def _casadi_spline(model, step_km: float):
-    z, lr = _log_table(model, step_km)
-    tag = "exact" if step_km == EXACT_STEP_KM else "fit"
-    return ca.interpolant(f"log_rho_{model.name}_{tag}", "bspline", [z], lr,
+def _casadi_spline(model):
+    """The exact table's interpolating spline as a CasADi function (the re-integration's)."""
+    z, lr = _log_table(model, EXACT_STEP_KM)
+    return ca.interpolant(f"log_rho_{model.name}_exact", "bspline", [z], lr,
                           {"algorithm": "not_a_knot"})
+
+
+def _lsq_spline(z, lr, knots):
+    t = np.r_[[z[0]] * 4, knots, [z[-1]] * 4]
+    return interpolate.make_lsq_spline(z, lr, t, k=3)
+
+
+@functools.lru_cache(maxsize=16)
+def _fitted(model):
+    """The fit as a function of z [km] for CasADi symbols, and its slopes at the table's
+    two ends [1/km] (for the linear continuation outside)."""
+    breaks, coeffs = _fit(model)
+    ends = [(0, TABLE_KM[0]), (-1, TABLE_KM[1])]
+    slopes = tuple(float(P.polyval(z / FIT_SCALE_KM, P.polyder(coeffs[:, j]))) / FIT_SCALE_KM
+                   for j, z in ends)
+    return functools.partial(_piecewise_cubic, breaks, coeffs), slopes
+
+
+@functools.lru_cache(maxsize=16)
+def _fit(model) -> tuple[np.ndarray, np.ndarray]:
+    """The NLP's fit of log ρ(z [km]): (breaks [km], coefficients), the cubic on piece j
+    (breaks[j] <= z < breaks[j + 1]) being Σ_i c[i, j] u^i, u = z / :data:`FIT_SCALE_KM`.
+    Least squares on the exact table; a knot is added in the middle of the knot interval
+    with the largest error (relative to its tolerance) until the errors are within
+    :data:`FIT_TOL` and :data:`FIT_TOL_HIGH`."""
+    z, lr = _log_table(model, EXACT_STEP_KM)
+    tol = np.where(z <= FIT_FINE_KM, FIT_TOL, FIT_TOL_HIGH)
+    knots = np.asarray(FIT_START_KNOTS, dtype=float)
+    while True:
+        spline = _lsq_spline(z, lr, knots)
+        excess = np.abs(spline(z) - lr) / tol
+        if excess.max() <= 1.0:
+            break
+        if knots.size >= FIT_MAX_KNOTS:
+            raise ValueError(f"the {model.name} atmosphere needs more than {FIT_MAX_KNOTS} "
+                             f"knots for a fit within {FIT_TOL:g} of its table")
+        edges = np.r_[z[0], knots, z[-1]]
+        j = min(np.searchsorted(edges, z[np.argmax(excess)], side="right"), edges.size - 1) - 1
+        knots = np.sort(np.r_[knots, 0.5 * (edges[j] + edges[j + 1])])
+    breaks = np.r_[z[0], knots]
+    shift = P.Polynomial([0.0, FIT_SCALE_KM])  # z of u
+    coeffs = [P.Polynomial([spline(b, nu=k) / f for k, f in enumerate((1, 1, 2, 6))])(shift - b).coef
+              for b in breaks]
+    return breaks, np.array([np.pad(c, (0, 4 - c.size)) for c in coeffs]).T
+
+
+def _piecewise_cubic(breaks, coeffs, z):
+    """The cubic of ``z``'s piece (see :func:`_fit`) in CasADi arithmetic. Its
+    coefficients are sums of steps (z >= breaks[j]), constant where they are
+    differentiated, so the derivatives are those of one cubic."""
+    c = [coeffs[i, 0] for i in range(4)]
+    for j in range(1, breaks.size):
+        step = z >= breaks[j]
+        c = [c[i] + step * (coeffs[i, j] - coeffs[i, j - 1]) for i in range(4)]
+    u = z / FIT_SCALE_KM
+    return c[0] + u * (c[1] + u * (c[2] + u * c[3]))
 
 
 @dataclass(frozen=True)
@@ -258,10 +328,12 @@ class _Exact:
 
 
 def fit_error(model, lo_km: float = 0.0, hi_km: float = 200.0) -> float:
-    """Largest relative density error of the NLP fit against the exact table, over
-    [lo_km, hi_km], at every exact-table point (so between the fit's knots too)."""
+    """Largest relative density error of the NLP fit (its CasADi expression, evaluated)
+    against the exact table, over [lo_km, hi_km], at every exact-table point (so between
+    the fit's knots too)."""
     z, lr = _log_table(model, EXACT_STEP_KM)
     m = (z >= lo_km) & (z <= hi_km)
-    fit = np.asarray(_casadi_spline(model, FIT_STEP_KM)(z[m])).ravel()
-    return float(np.max(np.abs(np.expm1(fit - lr[m]))))
+    h = ca.SX.sym("h")
+    fit = np.asarray(ca.Function("rho", [h], [model.density(h)])(1e3 * z[m])).ravel()
+    return float(np.max(np.abs(fit / np.exp(lr[m]) - 1.0)))
 
