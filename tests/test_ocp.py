@@ -183,7 +183,7 @@ def test_node_loads_are_the_physics_at_every_node(sol10):
     The stored peak (dense re-integration) is at least every node's value."""
     s = sol10
     loads = s.node_loads()
-    assert set(loads) == {"q_pa", "heat_rate_w_m2", "load_factor_g"}
+    assert set(loads) == {"density_kg_m3", "q_pa", "heat_rate_w_m2", "load_factor_g"}
     N = s.U.shape[0]
     assert all(v.shape == (N + 1,) for v in loads.values())
     P, veh = EARTH, s.vehicle
@@ -192,6 +192,7 @@ def test_node_loads_are_the_physics_at_every_node(sol10):
         r, v = s.X[k, 0], s.X[k, 3]
         rho = P.rho_sl * math.exp(-(r - P.radius) / P.scale_height)
         q = 0.5 * rho * v * v
+        assert loads["density_kg_m3"][k] == pytest.approx(rho, rel=1e-12)
         assert loads["q_pa"][k] == pytest.approx(q, rel=1e-12)
         assert loads["heat_rate_w_m2"][k] == pytest.approx(
             1.83e-4 * math.sqrt(rho / veh.nose_radius_m) * v**3, rel=1e-12)
