@@ -9,6 +9,8 @@ One concern per module:
 * :mod:`.scheduler`: which job runs next, warm from which neighbour (pure logic);
 * :mod:`.rows`: the runs row of an outcome, and the code version;
 * :mod:`.progress`: progress displays;
+* :mod:`.eta`: the run's remaining-time estimate (per-class job costs, jobs near a
+  failure predicted at a failed job's cost);
 * :mod:`.run`: :func:`run_study`;
 * :mod:`.status`: :func:`study_status` and :func:`plan_text` (``--dry-run``);
 * :mod:`.config`: a job's typed configuration (:class:`~.config.JobConfig`) from its

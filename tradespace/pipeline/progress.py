@@ -1,4 +1,8 @@
-"""Progress displays of a run: none, a text line, or a rich progress bar."""
+"""Progress displays of a run: none, a text line, or a rich progress bar.
+
+The ETA shown is the run's estimate (:class:`~tradespace.pipeline.eta.RemainingTime`:
+per-class job costs, jobs near failures predicted costly) when it gives one, else the
+elapsed time per finished job times the jobs left."""
 
 from __future__ import annotations
 
@@ -11,7 +15,10 @@ class Progress:
 
     def start(self, total: int, done: int, failed: int) -> None: ...
 
-    def update(self, ok: int, failed: int, running: int) -> None: ...
+    def update(self, ok: int, failed: int, running: int,
+               eta_s: float | None = None) -> None:
+        """The counts so far; ``eta_s``: the run's estimate of the remaining time [s]
+        (None: none yet)."""
 
     def stop(self) -> None: ...
 
@@ -30,21 +37,27 @@ class TextProgress(Progress):
         self.total, self.base = total, done + failed
         self.t0 = time.monotonic()
         self.ok, self.failed, self.running = done, failed, 0
+        self.eta_s: float | None = None
 
     def _line(self) -> str:
         done = self.ok + self.failed
         n = done - self.base
         elapsed = time.monotonic() - self.t0
         remaining = self.total - done
-        eta = "?" if n == 0 else _hms(elapsed / n * remaining)
+        if self.eta_s is not None and remaining:
+            eta = _hms(self.eta_s)
+        else:
+            eta = "?" if n == 0 else _hms(elapsed / n * remaining)
         width = 30
         filled = int(width * done / max(self.total, 1))
         return (f"[{'#' * filled}{'.' * (width - filled)}] {done}/{self.total} "
                 f"ok {self.ok} failed {self.failed} running {self.running} "
                 f"elapsed {_hms(elapsed)} ETA {eta}")
 
-    def update(self, ok: int, failed: int, running: int) -> None:
+    def update(self, ok: int, failed: int, running: int,
+               eta_s: float | None = None) -> None:
         self.ok, self.failed, self.running = ok, failed, running
+        self.eta_s = eta_s
         now = time.monotonic()
         frac = (ok + failed) / max(self.total, 1)
         if self.tty:
@@ -72,21 +85,25 @@ class RichProgress(Progress):
             MofNCompleteColumn,
             TextColumn,
             TimeElapsedColumn,
-            TimeRemainingColumn,
         )
         from rich.progress import Progress as RichBar
         self._p = RichBar(
             TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
             TextColumn("ok {task.fields[ok]} failed {task.fields[failed]} "
                        "running {task.fields[running]}"),
-            TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+            TimeElapsedColumn(), TextColumn("ETA {task.fields[eta]}"),
             console=Console(stderr=True), transient=False)
         self._p.start()
         self._t = self._p.add_task("jobs", total=total, completed=done + failed,
-                                   ok=done, failed=failed, running=0)
+                                   ok=done, failed=failed, running=0, eta="?")
+        self._total = total
 
-    def update(self, ok: int, failed: int, running: int) -> None:
-        self._p.update(self._t, completed=ok + failed, ok=ok, failed=failed, running=running)
+    def update(self, ok: int, failed: int, running: int,
+               eta_s: float | None = None) -> None:
+        eta = "0:00:00" if ok + failed >= self._total else (
+            "?" if eta_s is None else _hms(eta_s))
+        self._p.update(self._t, completed=ok + failed, ok=ok, failed=failed,
+                       running=running, eta=eta)
 
     def stop(self) -> None:
         self._p.stop()

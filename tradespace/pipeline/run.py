@@ -15,6 +15,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from ..study import Study
+from .eta import RemainingTime
 from .executors.base import Executor, make_executor
 from .executors.local import default_workers
 from .progress import Progress, make_progress
@@ -151,6 +152,8 @@ def _run(study: Study, store, summary: RunSummary, reporter: Progress, *, execut
             del keys, index
             exe = _executor(executor, solver, n_workers, len(todo), executor_options)
             state = _RunState(study, store, writer, sched, summary, kill_margin_s)
+            state.eta = _remaining_time(store, study, sched, stored, exe.n_workers,
+                                        state.job)
             _execute(exe, state, reporter)
 
 
@@ -183,6 +186,21 @@ def _stored_status(index, writer, summary: RunSummary,
     return stored
 
 
+def _remaining_time(store, study: Study, sched: Scheduler, stored: dict[str, str],
+                    n_workers: int, job) -> RemainingTime:
+    """The run's :class:`~tradespace.pipeline.eta.RemainingTime`, told of the stored
+    rows that stay (``stored``: their status by key) with their wall times."""
+    eta = RemainingTime(study.n_jobs, sched.graph, lambda k: job(k).params, n_workers,
+                        clock=lambda: time.time())
+    walls = {}
+    if stored:
+        t = store.read_runs_table(study.name, ["key", "wall_s"]).to_pylist()
+        walls = {r["key"]: r["wall_s"] for r in t}
+    for key, status in stored.items():
+        eta.stored(key, status == "ok", walls.get(key))
+    return eta
+
+
 def _executor(executor: str | Executor, solver, n_workers: int | None,
               n_todo: int, options: dict) -> Executor:
     """The executor instance, or one made by name (no more workers than jobs)."""
@@ -208,7 +226,7 @@ def _execute(exe: Executor, state: _RunState, reporter: Progress) -> None:
         state.release(sched.drain())
     finally:
         state.flush()   # every finished job's row, also when interrupted
-        _show(reporter, summary, 0)
+        _show(reporter, state, 0)
         reporter.stop()
         summary.pending = summary.n_jobs - summary.resolved
 
@@ -221,7 +239,7 @@ def _drive(exe: Executor, sched: Scheduler, state: _RunState, reporter: Progress
         if exe.running() == 0 and exe.capacity() > 0:
             raise RunnerError("scheduler stalled with work left: "
                               f"{dict(sched.counts())}")  # pragma: no cover
-        _show(reporter, state.summary, exe.running())
+        _show(reporter, state, exe.running())
         for out in exe.wait(timeout=0.5):
             state.handle(out)
         # the freed workers start their next jobs before the finished rows are written
@@ -252,8 +270,10 @@ def _submit(exe: Executor, sched: Scheduler, state: _RunState) -> None:
         exe.submit(state.task(*nxt))
 
 
-def _show(reporter: Progress, s: RunSummary, running: int) -> None:
-    reporter.update(s.already_ok + s.ok, s.already_failed + s.failed, running)
+def _show(reporter: Progress, state: _RunState, running: int) -> None:
+    s = state.summary
+    reporter.update(s.already_ok + s.ok, s.already_failed + s.failed, running,
+                    eta_s=state.eta.estimate() if state.eta is not None else None)
 
 
 class _RunState:
@@ -267,6 +287,8 @@ class _RunState:
         self.held: dict[str, tuple[Outcome, str]] = {}
         self.first_failure: dict[str, str] = {}
         self.next_id = 0
+        #: the remaining-time estimate (set by the run once the executor is known)
+        self.eta: RemainingTime | None = None
         #: final outcomes whose rows are not written yet (:meth:`flush`)
         self.pending: list[tuple[str, Outcome, int, str | None]] = []
 
@@ -286,6 +308,8 @@ class _RunState:
         limit = float(job.params["max_wall_s"])
         margin = self.kill_margin_s if self.kill_margin_s is not None else kill_margin(limit)
         self.next_id += 1
+        if self.eta is not None:
+            self.eta.started(key)
         return Task(self.next_id, key, dict(job.params), warm, traj,
                     seed if (warm is not None or traj is not None) else None, limit + margin)
 
@@ -329,6 +353,9 @@ class _RunState:
         else:
             self.held.pop(key, None)
             self._record(key, out, len(kinds), self.first_failure.get(key))
+        if self.eta is not None:
+            self.eta.attempt(key, out.finished - out.started, out.ok,
+                             final=decision.action == "record")
         if out.ok and out.result.warm is not None:
             self.warm[key] = out.result.warm
         self.release(decision.release)
@@ -338,6 +365,8 @@ class _RunState:
         for k in keys:
             out, _ = self.held.pop(k)
             self._record(k, out, len(self.sched.attempts[k]), None)
+            if self.eta is not None:
+                self.eta.finished(k, False, self.eta.spent.get(k))
 
     def _record(self, key: str, out: Outcome, attempts: int, reason: str | None) -> None:
         """Queue the job's final outcome; :meth:`flush` writes it."""
