@@ -423,3 +423,97 @@ def test_several_studies_in_one_explorer(report, browser, tmp_path):
         assert pg.evaluate("tradespaceExplorer.state.trajectoryPoints") == len(nodes) == 13
     finally:
         pg.close()
+
+
+# ---------------------------------------------------------------- limits and best iterates
+
+LIMITED = """
+name = "explorer_limited"
+[mission]
+max_heat_rate_w_cm2 = 90
+[solver]
+n_intervals = 10
+[grid]
+delta_i_target_deg = [8, 12]
+arm_length_m = [3.5, 4.5, 5.5]
+"""
+
+
+def heat_limited(params, warm=None, *, cache=None):
+    """The stand-in with a peak heat rate of 60 + 2.5 Δi + 3 (5.5 − L) W/cm²: over the
+    90 W/cm² limit the solve fails and keeps its best iterate's trajectory."""
+    from tradespace.pipeline.standin import as_failure
+
+    out = closed_form_solve(params, warm, cache=cache)
+    peak = 60 + 2.5 * params["delta_i_target_deg"] + 3 * (5.5 - params["arm_length_m"])
+    out.run["peak_heat_rate_w_cm2"] = peak
+    out.trajectory["heat_rate_w_cm2"] = np.full(len(out.trajectory["t_s"]), peak)
+    if peak > 90:
+        return as_failure(out, "infeasible: the 90 W/cm² heat-rate limit binds",
+                          keep_trajectory=True, delta_i_deg=11.0)
+    return out
+
+
+@pytest.fixture(scope="module")
+def limited(tmp_path_factory):
+    root = tmp_path_factory.mktemp("limited")
+    study = loads_study(LIMITED)
+    run_study(study, root / "store", executor="serial", solver=heat_limited)
+    out = root / "limited.html"
+    X.write_explorer_of([study], Store(root / "store"), out)
+    runs = pd.read_parquet(root / "store" / study.name / "runs")
+    traj = pd.read_parquet(root / "store" / study.name / "trajectories")
+    return {"study": study, "out": out, "runs": runs, "traj": traj}
+
+
+def test_margins_limits_and_best_iterates_in_the_payload(limited):
+    runs, traj = limited["runs"], limited["traj"]
+    payload = X.explorer_payload(limited["study"], runs, traj)
+    got = pd.Series(payload["runs"]["margin_heat_rate_w_cm2"], index=payload["runs"]["key"],
+                    dtype=float)
+    want = (90.0 - runs.set_index("key").peak_heat_rate_w_cm2)   # pandas: limit − peak
+    pd.testing.assert_series_equal(got.sort_index(), want.sort_index(), check_names=False)
+    assert {"margin_heat_rate_w_cm2"} <= {d["column"] for d in payload["dimensions"]}
+    assert {"column": "peak_heat_rate_w_cm2", "values": [90.0],
+            "labels": ["heat-rate limit 90 W/cm²"]} in payload["limits"]
+    # a failed run's stored best iterate is embedded like a solution
+    failed = runs.key[runs.status == "failed"]
+    assert len(failed) == 2
+    assert set(payload["trajectories"]["keys"]) == set(traj.key) >= set(failed)
+
+
+def test_scatter_draws_the_limit_and_a_failed_run_its_best_iterate(limited, browser):
+    runs, traj = limited["runs"], limited["traj"]
+    pg = browser.new_page(viewport={"width": 1400, "height": 1600})
+    errors = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    try:
+        pg.goto(limited["out"].as_uri())
+        pg.wait_for_function("window.tradespaceExplorer && tradespaceExplorer.state.ready")
+        pg.select_option("#scatter-y", "peak_heat_rate_w_cm2")
+        assert pg.evaluate("tradespaceExplorer.limitLines()") == [
+            {"name": "limit:peak_heat_rate_w_cm2", "axis": "y", "value": 90}]
+        pg.select_option("#scatter-x", "margin_heat_rate_w_cm2")
+        lines = pg.evaluate("tradespaceExplorer.limitLines()")
+        assert {"name": "limit:margin_heat_rate_w_cm2", "axis": "x", "value": 0} in lines
+        pg.select_option("#scatter-y", "dv_total_mps")
+        assert pg.evaluate("tradespaceExplorer.limitLines()") == [
+            {"name": "limit:margin_heat_rate_w_cm2", "axis": "x", "value": 0}]
+        key = runs.key[runs.status == "failed"].iloc[0]
+        _show_run(pg, key)
+        expect(pg.locator("#run-title")).to_contain_text("best iterate (failed)")
+        assert pg.evaluate("tradespaceExplorer.state.trajectoryKind") == \
+            "best iterate (failed)"
+        nodes = traj[traj.key == key]
+        assert pg.evaluate("tradespaceExplorer.state.trajectoryPoints") == len(nodes) == 11
+        q = pg.evaluate("document.getElementById('trajectory').data[3].y")
+        assert np.allclose(q, nodes.sort_values("node").heat_rate_w_cm2, atol=1e-3)
+        shapes = pg.evaluate("document.getElementById('trajectory').layout.shapes")
+        assert [(s["name"], s["y0"]) for s in shapes] == [("limit:heat_rate_w_cm2", 90)]
+        ok_key = runs.key[runs.status == "ok"].iloc[0]
+        _show_run(pg, ok_key)
+        assert pg.evaluate("tradespaceExplorer.state.trajectoryKind") == "solution"
+        assert "best iterate" not in pg.inner_text("#run-title")
+        assert errors == []
+    finally:
+        pg.close()

@@ -11,6 +11,7 @@
   const N = (R.key || []).length;
   const IDS = D.ids || R.key;          // a run's id: its key (several studies: study/key)
   const UNITS = D.units || {};
+  const LIMITS = D.limits || [];       // [{column, values, labels}]: lines on the scatter
   const MAX_ROWS = 500;
   const okIdx = [];
   for (let i = 0; i < N; i++) if (R.status[i] === "ok") okIdx.push(i);
@@ -160,6 +161,30 @@
              colorbar: Object.assign({ title: { text: withUnit(sc.value), side: "right" },
                                        thickness: 12 }, cv.ticks || {}) };
   }
+  /* Dashed lines at the limits on the scatter's axes: every value of a limit on the
+     axis of the peak it bounds, 0 on the axis of its margin (api.limitLines()). */
+  function limitShapes(dx, dy) {
+    const shapes = [], annotations = [];
+    for (const [d, ax] of [[dx, "x"], [dy, "y"]]) {
+      for (const l of LIMITS) {
+        if (l.column !== d.column) continue;
+        l.values.forEach((v, k) => {
+          const line = ax === "x" ? { x0: v, x1: v, y0: 0, y1: 1, xref: "x", yref: "paper" }
+            : { y0: v, y1: v, x0: 0, x1: 1, yref: "y", xref: "paper" };
+          shapes.push(Object.assign({ type: "line", name: "limit:" + l.column,
+                                      line: { color: "#B22222", dash: "dash", width: 1 } }, line));
+          annotations.push(Object.assign({ text: l.labels[k], showarrow: false,
+            font: { size: 10, color: "#B22222" } }, ax === "x"
+            ? { x: v, y: 1, xref: "x", yref: "paper", yanchor: "bottom" }
+            : { x: 1, y: v, xref: "paper", yref: "y", xanchor: "right", yanchor: "bottom" }));
+        });
+      }
+    }
+    return { shapes, annotations };
+  }
+  api.limitLines = () => ((scDiv.layout || {}).shapes || []).map((s) => ({
+    name: s.name, axis: s.xref === "x" ? "x" : "y", value: s.xref === "x" ? s.x0 : s.y0 }));
+
   function drawScatter() {
     const dx = dimByCol[sx.value], dy = dimByCol[sy.value];
     if (!dx || !dy) return;
@@ -175,6 +200,7 @@
       if (d.categorical) { a.tickvals = d.categories.map((_, k) => k); a.ticktext = d.categories; }
       return a;
     };
+    const lim = limitShapes(dx, dy);
     Plotly.react(scDiv, [
       { type: "scattergl", mode: "markers", name: "filtered out", x: out.x, y: out.y,
         customdata: out.customdata, text: out.text, hoverinfo: "text",
@@ -183,7 +209,8 @@
         customdata: inn.customdata, text: inn.text, hoverinfo: "text",
         marker: selectionMarker(inn.customdata) },
     ], { margin: { l: 60, r: 10, t: 10, b: 50 }, xaxis: axis(dx), yaxis: axis(dy),
-         legend: { orientation: "h", y: 1.08 }, hovermode: "closest" },
+         legend: { orientation: "h", y: 1.08 }, hovermode: "closest",
+         shapes: lim.shapes, annotations: lim.annotations },
     { displaylogo: false, responsive: true });
   }
   sx.addEventListener("change", drawScatter);
@@ -298,6 +325,14 @@
       (R.status[i] === "ok" ? "" : " (" + R.status[i] + ": " + reason + ")");
     const t = nodes(key, "t_s");
     state.trajectoryPoints = t.length;
+    // a failed run's stored trajectory is its best iterate, not a solution
+    const failedIterate = R.status[i] !== "ok" && t.length > 0;
+    state.trajectoryKind = !t.length ? "none" : failedIterate ? "best iterate (failed)"
+      : "solution";
+    if (failedIterate) {
+      document.getElementById("run-title").textContent += " — best iterate (failed)";
+    }
+    const qLim = ((D.node_limits || {}).heat_rate_w_cm2 || [])[i];
     const panel = (y, name, ax, unit) => ({ x: t, y: y, name: name + " (" + unit + ")", xaxis: "x" + ax,
                                               yaxis: "y" + ax, mode: "lines", line: { width: 1.8 } });
     Plotly.react("trajectory", t.length ? [
@@ -307,8 +342,14 @@
       panel(nodes(key, "heat_rate_w_cm2"), "heat rate", "4", "W/cm²"),
     ] : [], { grid: { rows: 2, columns: 2, pattern: "independent" }, showlegend: false,
               margin: { l: 55, r: 10, t: 24, b: 36 },
-              annotations: t.length ? [] : [{ text: "no trajectory stored for this run",
-                                               showarrow: false, x: 0.5, y: 0.5, xref: "paper", yref: "paper" }],
+              annotations: !t.length ? [{ text: "no trajectory stored for this run",
+                                          showarrow: false, x: 0.5, y: 0.5, xref: "paper", yref: "paper" }]
+                : failedIterate ? [{ text: "best iterate (failed)", showarrow: false, x: 0.5,
+                                     y: 1.04, xref: "paper", yref: "paper",
+                                     font: { color: "#B22222", size: 12 } }] : [],
+              shapes: t.length && qLim !== null && qLim !== undefined ? [{
+                type: "line", name: "limit:heat_rate_w_cm2", xref: "x4 domain", x0: 0, x1: 1,
+                yref: "y4", y0: qLim, y1: qLim, line: { color: "#B22222", dash: "dash", width: 1 } }] : [],
               yaxis: { title: { text: "alt (km)" } }, yaxis2: { title: { text: "V (km/s)" } },
               yaxis3: { title: { text: "γ (deg)" } }, yaxis4: { title: { text: "q̇ (W/cm²)" } },
               xaxis3: { title: { text: "t (s)" } }, xaxis4: { title: { text: "t (s)" } } },

@@ -5,10 +5,16 @@ to brush a range), a linked scatter with selectable axes, hover text with a run'
 parameters and results, a sortable and filterable table of every run (failed runs
 included, with their reason), the filtered selection as CSV, and a click on a run (in
 the table or the scatter) draws its trajectory (altitude, speed, flight-path angle,
-heat rate) and controls (arms, α, σ).
+heat rate) and controls (arms, α, σ); a failed run's stored best iterate is drawn too,
+marked "best iterate (failed)".
+
+Each design limit set on the runs adds its margin column (limit − peak,
+:func:`~tradespace.report.limits.with_margins`) as a result axis, and the scatter draws
+the limit on the axis it bounds (every value of it on the peak's axis, 0 on the
+margin's); the heat-rate panel of a run draws that run's own heat-rate limit.
 
 The page embeds Plotly.js from the ``plotly`` Python package (never a CDN), the runs as
-columnar JSON, and every successful run's trajectory quantised to 16 bits per value
+columnar JSON, and every stored trajectory (a failed run's best iterate included) quantised to 16 bits per value
 (per-channel range; resolution 1/65535 of it) and base64-encoded; studies so large that
 the trajectories would exceed :data:`TRAJECTORY_BUDGET_BYTES` keep every k-th node
 (first and last always). ``window.tradespaceExplorer`` exposes the page's state for
@@ -28,6 +34,7 @@ import numpy as np
 import pandas as pd
 
 from ..study.parameters import PARAMS
+from .limits import NODE_LIMIT_OF, limit_values, set_limits, with_margins
 
 EXPLORER_FILE = "explorer.html"
 
@@ -173,6 +180,33 @@ def _dimensions(studies, runs: pd.DataFrame, results) -> list[dict]:
     return dims
 
 
+def _margin_dimensions(runs: pd.DataFrame) -> list[dict]:
+    """A result axis per limit set on the runs: its margin (limit − peak)."""
+    return [{"column": s.margin, "label": f"margin to the {s.words} ({s.unit})",
+             "short": f"{s.words.removesuffix(' limit')} margin ({s.unit})",
+             "kind": "result", "categorical": False} for s in set_limits(runs)]
+
+
+def limit_lines(runs: pd.DataFrame) -> list[dict]:
+    """What the scatter draws for each limit set on the runs: on the axis of the peak
+    it bounds, every value of the limit; on the axis of its margin, 0."""
+    out = []
+    for s in set_limits(runs):
+        vals = limit_values(runs, s)
+        out.append({"column": s.peak, "values": vals,
+                    "labels": [f"{s.words} {v:g} {s.unit}" for v in vals]})
+        out.append({"column": s.margin, "values": [0.0], "labels": [f"{s.words}: margin 0"]})
+    return out
+
+
+def _node_limits(runs: pd.DataFrame) -> dict[str, list]:
+    """Each run's own limit on a trajectory channel the page draws (channel → value
+    per run, null where unset)."""
+    return {node: _columnar(runs[[s.param]])[s.param]
+            for node, s in NODE_LIMIT_OF.items()
+            if node in TRAJ_CHANNELS and s.param in runs and runs[s.param].notna().any()}
+
+
 def combined_payload(parts: list[tuple]) -> dict:
     """The page's data for one or several studies, each ``(study, runs, trajectories)``:
     their runs side by side (several studies: a ``study`` column and dimension), every
@@ -181,13 +215,13 @@ def combined_payload(parts: list[tuple]) -> dict:
     multi = len(parts) > 1
     runs = pd.concat([p[1].assign(study=p[0].name) if multi else p[1] for p in parts],
                      ignore_index=True)
+    runs = with_margins(runs)
     results = [r for r in RESULT_DIMENSIONS if r[0] in runs]
-    dims = _dimensions(studies, runs, results)
+    dims = _dimensions(studies, runs, results) + _margin_dimensions(runs)
     table_cols = list(dict.fromkeys(
         [c for c in ("key", "study" if multi else "", "status") if c in runs]
         + [d["column"] for d in dims] + [c for c in TABLE_EXTRA[2:] if c in runs]))
     ids = (runs.study.astype(str) + "/" + runs.key) if multi else runs.key
-    ok_ids = ids[runs.status == "ok"].tolist()
     trajs = [p[2].assign(key=p[0].name + "/" + p[2].key) if multi else p[2]
              for p in parts if p[2] is not None and not p[2].empty]
     return {
@@ -201,7 +235,10 @@ def combined_payload(parts: list[tuple]) -> dict:
                     for st, m in zip(runs.status, runs.get("message", [None] * len(runs)),
                                      strict=True)],
         "runs": _columnar(runs[table_cols]),
-        "trajectories": _encode_trajectories(pd.concat(trajs) if trajs else None, ok_ids),
+        "limits": limit_lines(runs),
+        "node_limits": _node_limits(runs),
+        "trajectories": _encode_trajectories(pd.concat(trajs) if trajs else None,
+                                             ids.tolist()),
     }
 
 
@@ -256,8 +293,8 @@ def _page(data: dict) -> str:
 
 def write_explorer(data, out: Path) -> Path:
     """Write ``out/explorer.html`` for a loaded study (:class:`StudyData`)."""
-    ok = data.runs.key[data.runs.status == "ok"].tolist()
-    traj = data.store.read_trajectories(data.study.name, ok) if ok else None
+    keys = data.runs.key.tolist()
+    traj = data.store.read_trajectories(data.study.name, keys) if keys else None
     path = Path(out) / EXPLORER_FILE
     path.write_text(explorer_html(data.study, data.runs, traj), encoding="utf-8")
     return path
@@ -275,8 +312,8 @@ def write_explorer_of(studies, store, out: Path) -> int:
         order = {k: i for i, k in enumerate(study.iter_keys())}
         runs = plain_strings(store.read_runs(study.name))
         runs = runs[runs.key.isin(order)].sort_values("key", key=lambda k: k.map(order))
-        ok = runs.key[runs.status == "ok"].tolist()
-        traj = store.read_trajectories(study.name, ok) if ok else None
+        keys = runs.key.tolist()
+        traj = store.read_trajectories(study.name, keys) if keys else None
         parts.append((study, runs.reset_index(drop=True), traj))
     Path(out).write_text(_page(combined_payload(parts)), encoding="utf-8")
     return sum(len(p[1]) for p in parts)
