@@ -205,3 +205,17 @@ mass_kg = [800.0, 1700.0]
     assert heat.ST["arm_length_m"] < 0.05 < heat.ST["mass_kg"]
     dv = t[t.metric == "dv_total_mps"].set_index("parameter")
     assert dv.ST["mass_kg"] < 0.05 and dv.ST["arm_length_m"] > 0.5
+
+
+def test_an_interval_too_narrow_to_estimate_is_shown_as_na():
+    # a surrogate that interpolates its runs has no posterior spread: "± 0.000" would
+    # claim a confidence the sample does not give
+    conf = pd.Series([0.05, 4e-4, 0.0, np.nan, 5e-4])
+    assert I.conf_display(conf).tolist() == [0.05, "n/a", "n/a", "n/a", 5e-4]
+    t = pd.DataFrame({"metric": ["dv_total_mps"] * 2, "parameter": ["arm_length_m", "mass_kg"],
+                      "S1": [0.7, 0.0001], "S1_conf": [0.0, 0.031],
+                      "ST": [0.75, 0.2], "ST_conf": [0.0002, 0.05]})
+    shown = I._display(t, I._cols((), True))
+    assert "0.000" not in shown.iloc[0, 3] and shown.iloc[0, 3] == "n/a"
+    assert shown.iloc[1, 3] == "0.031" and shown.iloc[1, 2] == "0.000"   # S1 itself: 0
+    assert shown.iloc[0, 5] == "n/a" and shown.iloc[1, 5] == "0.050"

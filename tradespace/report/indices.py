@@ -397,14 +397,31 @@ def _summary(table: pd.DataFrame) -> str:
     return "; ".join(out) + "."
 
 
+#: A 95 % half-width below this is shown as "n/a": the surrogate's posterior spread is
+#: nil there (it interpolates the runs), which says nothing of the sample's own
+#: uncertainty, so no confidence is claimed ("± 0.000" would claim one).
+CONF_NA_BELOW = 5e-4
+
+
+def conf_display(conf: pd.Series) -> pd.Series:
+    """95 % half-widths as shown: the value, or "n/a" where it is below
+    :data:`CONF_NA_BELOW` (not estimable from the surrogate) or missing."""
+    v = pd.to_numeric(conf, errors="coerce")
+    return pd.Series([x if np.isfinite(x) and x >= CONF_NA_BELOW else "n/a"
+                      for x in v.to_numpy(dtype=float)], index=conf.index, dtype=object)
+
+
 def _display(table: pd.DataFrame, cols) -> pd.DataFrame:
-    """Display strings: labels for results and parameters, |x| < 0.0005 shown as 0."""
+    """Display strings: labels for results and parameters, |S| < 0.0005 shown as 0, a
+    half-width too small to be estimated as "n/a" (:func:`conf_display`)."""
     from .tables import display
 
     t = table.copy()
-    for c in ("S1", "S1_conf", "ST", "ST_conf"):
+    for c in ("S1", "ST"):
         v = pd.to_numeric(t[c], errors="coerce")
         t[c] = v.where(~(v.abs() < 5e-4), 0.0)
+    for c in ("S1_conf", "ST_conf"):
+        t[c] = conf_display(t[c])
     t["metric"] = [_metric_label(m) for m in t.metric]
     t["parameter"] = [axis_label(p) for p in t.parameter]
     return display(t, cols)
@@ -430,7 +447,9 @@ def _sobol_section(b, sampled: tuple[str, ...]) -> None:
         f"runs of the {study.design.kind} sample: a Gaussian-process surrogate is fitted "
         "to the runs and its indices computed with a Saltelli design (docs/analysis.md)."
         " ± is the half-width of a 95 % interval over realisations of the surrogate's "
-        "posterior. ST ≈ 0: the parameter can be fixed; ST − S1: interactions."
+        "posterior; n/a where that posterior is too narrow to give one (the surrogate "
+        "interpolates the runs: the interval would say nothing of the sample's own "
+        "uncertainty). ST ≈ 0: the parameter can be fixed; ST − S1: interactions."
         + (f" Computed at each level of {', '.join(axis_label(g) for g in group_by)}."
            if group_by else "") + " " + _summary(table)))
     b.table(table, _cols(group_by, True), INDICES_FILE,
