@@ -22,6 +22,7 @@ from . import effects as E
 from . import figures as F
 from . import indices as IX
 from . import limits as LM
+from . import sampled as SM
 from . import tables as T
 from .atmospheres import atmospheres_section
 from .data import StudyData, axis_label, fmt_value, load_study_data, short_label, value_text
@@ -233,6 +234,27 @@ def _paper(d: StudyData) -> bool:
     return d.study.report.get("compare") == "paper"
 
 
+_SAMPLED_EFFECTS_TEXT = (
+    "A sampled parameter is continuous: its panels show every run as a point against it "
+    "(designs the refinement added as hollow diamonds, failed runs as × on the axis) and "
+    "the partial dependence of a Gaussian-process surrogate fitted to the successful "
+    "runs (its prediction averaged over the other inputs as the runs hold them; one "
+    "curve per level of the line axis), not means over bins.")
+
+
+def _sampled_effect(b: _Builder, a: str, runs: pd.DataFrame, surrogates) -> None:
+    """The figure and CSV of a continuous sampled parameter (:mod:`.sampled`)."""
+    d = b.data
+    SM.partial_dependence_frame(d, a, surrogates).to_csv(
+        b.out / TAB_DIR / f"effects_{a}.csv", index=False)
+    with style():
+        b.figure(SM.fig_sampled_effect(d, a, runs, surrogates), f"effects_{a}",
+                 f"Key results against {axis_label(a)}: the runs and the surrogate's "
+                 "partial dependence.")
+    b.add(Para(f"Data: [effects_{a}.csv]({TAB_DIR}/effects_{a}.csv) (the partial-"
+               "dependence curves drawn)."))
+
+
 def _effects_sections(b: _Builder):
     """Every key result against every swept axis, and two-axis interaction maps."""
     d = b.data
@@ -248,7 +270,14 @@ def _effects_sections(b: _Builder):
                "is drawn hollow, labelled ok/runs (`n_failed` in the CSV): it averages over "
                "other runs than its neighbours, so compare it with care. For a design "
                "limit, the dashed line is the tightest limit the line still met."))
+    continuous = SM.continuous_axes(d)
+    if continuous:
+        b.add(Para(_SAMPLED_EFFECTS_TEXT))
+        surrogates = SM.Surrogates(d.ok, SM.surrogate_inputs(d, d.ok))
     for a in axes:
+        if a in continuous:
+            _sampled_effect(b, a, runs, surrogates)
+            continue
         frame = E.main_effect_frame(d, a, runs)
         frame.to_csv(b.out / TAB_DIR / f"effects_{a}.csv", index=False)
         with style():
