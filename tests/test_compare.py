@@ -107,7 +107,10 @@ def test_matched_by_the_swept_axis_and_differences_equal_the_store(stores, tmp_p
         a, b = ra.loc[r.key_a, r.quantity], rb.loc[r.key_b, r.quantity]
         assert ra.loc[r.key_a, "delta_i_target_deg"] == rb.loc[r.key_b, "delta_i_target_deg"]
         assert r.a == a and r.b == b and r["diff"] == b - a
-        assert r.diff_pct == pytest.approx(100 * (b - a) / a)
+        if r.quantity.endswith("_pct"):    # a percentage: in points, never relative
+            assert math.isnan(r.diff_pct)
+        else:
+            assert r.diff_pct == pytest.approx(100 * (b - a) / a)
     dv = diff[diff.quantity == "dv_total_mps"]
     assert (dv.diff_pct < 0).all()        # the smaller nose radius lowers ΔV here
     for f in ("figures/overlay.png", "figures/overlay.pdf", "tables/differences.md",

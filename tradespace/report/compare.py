@@ -12,6 +12,11 @@ the other axes only (each limited run is paired with the unlimited one). The rep
 lists the match parameters, the fixed values that differ between the studies (e.g.
 ``nose_radius_m 0.5 vs 0.3``) and every successful run left without a partner.
 Nothing is re-solved: both studies are read from their stores.
+
+**Results.** The key results, and the entry mass when either study sizes its mass
+(:func:`compared_results`); a percentage (the savings) is differenced in points and has
+no relative difference. The overlay draws one panel per result, coloured by the swept
+design axis (:func:`colour_axis`), A solid and B dashed.
 """
 
 from __future__ import annotations
@@ -45,6 +50,21 @@ KEY_RESULTS = (
     ("peak_dynamic_pressure_kpa", "max-Q (kPa)", 3),
     ("duration_s", "duration (s)", 1),
 )
+#: Compared as well when either study sizes its mass (``mass_model = "sized"``).
+ENTRY_MASS = ("entry_mass_kg", "entry mass (kg)", 1)
+
+
+def compared_results(ra: pd.DataFrame, rb: pd.DataFrame) -> tuple:
+    """The results compared: :data:`KEY_RESULTS`, and the entry mass when either
+    study's runs are sized (its mass is an outcome there, not an input)."""
+    sized = any("mass_model" in r and r.mass_model.astype(object).eq("sized").any()
+                for r in (ra, rb))
+    return KEY_RESULTS + ((ENTRY_MASS,) if sized else ())
+
+
+def pair_results(pairs: pd.DataFrame) -> tuple:
+    """The results the pairs frame holds (:func:`compared_results` of its runs)."""
+    return tuple(r for r in KEY_RESULTS + (ENTRY_MASS,) if f"{r[0]}_a" in pairs)
 # ---------------------------------------------------------------- parameter values
 
 def _norm(v):
@@ -171,6 +191,7 @@ def _pairs(ra: pd.DataFrame, rb: pd.DataFrame, m: Matching) -> pd.DataFrame:
     for i, row in ra.iterrows():
         ia.setdefault(_match_key(row, m.on), []).append(i)
     rows = []
+    results = compared_results(ra, rb)
     for j, row_b in rb.iterrows():
         for i in ia.get(_match_key(row_b, m.on), []):
             row_a = ra.loc[i]
@@ -178,11 +199,13 @@ def _pairs(ra: pd.DataFrame, rb: pd.DataFrame, m: Matching) -> pd.DataFrame:
             r.update({f"{c} (A)": row_a[f"p:{c}"] for c in m.only_a})
             r.update({f"{c} (B)": row_b[f"p:{c}"] for c in m.only_b})
             r.update(key_a=row_a.key, key_b=row_b.key, _ia=i, _ib=j)
-            for col, _, _ in KEY_RESULTS:
+            for col, _, _ in results:
                 va, vb = float(row_a.get(col, math.nan)), float(row_b.get(col, math.nan))
                 r[f"{col}_a"], r[f"{col}_b"] = va, vb
-                r[f"{col}_diff"] = vb - va
-                r[f"{col}_diff_pct"] = 100.0 * (vb - va) / va if va else math.nan
+                r[f"{col}_diff"] = vb - va   # a percentage: in points
+                # a percentage is never divided by itself ((B − A)/A of a % is no change)
+                r[f"{col}_diff_pct"] = (100.0 * (vb - va) / va
+                                        if va and not col.endswith("_pct") else math.nan)
             rows.append(r)
     return pd.DataFrame(rows)
 
@@ -201,7 +224,7 @@ def differences_frame(pairs: pd.DataFrame, m: Matching) -> pd.DataFrame:
     rows = []
     pcols = _param_cols(m)
     for _, r in pairs.iterrows():
-        for col, label, dec in KEY_RESULTS:
+        for col, label, dec in pair_results(pairs):
             row = {c: r[c] for c, _ in pcols}
             row.update(quantity=col, label=label, a=r[f"{col}_a"], b=r[f"{col}_b"],
                        diff=r[f"{col}_diff"], diff_pct=r[f"{col}_diff_pct"],
@@ -244,7 +267,8 @@ def _side_by_side(pairs: pd.DataFrame, m: Matching) -> pd.DataFrame:
     disp = pd.DataFrame({h: [fmt_value(v) for v in pairs[c]] for c, h in _param_cols(m)})
     disp["run A"] = [f"`{k}`" for k in pairs.key_a]
     disp["run B"] = [f"`{k}`" for k in pairs.key_b]
-    for col, label, dec in KEY_RESULTS[:2] + KEY_RESULTS[3:4]:
+    mass = tuple(r for r in pair_results(pairs) if r == ENTRY_MASS)
+    for col, label, dec in KEY_RESULTS[:2] + KEY_RESULTS[3:4] + mass:
         disp[f"{label} A"] = [T.fmt(v, dec) for v in pairs[f"{col}_a"]]
         disp[f"{label} B"] = [T.fmt(v, dec) for v in pairs[f"{col}_b"]]
     return disp
@@ -273,54 +297,84 @@ def _level_text(names, values) -> str:
                      for n, v in zip(names, values, strict=True))
 
 
+def colour_axis(pairs: pd.DataFrame, m: Matching, x: str | None) -> str | None:
+    """The axis the overlay colours by: the first swept design (vehicle) parameter of
+    the match besides ``x`` with several values among the pairs, else the first other
+    match parameter with several values (None: one colour)."""
+    others = [c for c in m.on if c != x and pairs[c].map(repr).nunique() > 1]
+    design = [c for c in others if c in PARAMS and PARAMS[c].section == "vehicle"]
+    return (design or others or [None])[0]
+
+
+def _colours(pairs: pd.DataFrame, axis: str | None) -> dict:
+    """Level of the colour axis → colour (the report's palette up to 8 levels, viridis
+    by rank beyond)."""
+    if axis is None:
+        return {None: case_color(0)}
+    levels = sorted(dict.fromkeys(pairs[axis]), key=lambda v: (v is None, repr(v))
+                    if not isinstance(v, (int, float)) else (False, v))
+    cmap = plt.get_cmap("viridis")
+    return {lv: (case_color(i) if len(levels) <= 8 else cmap(i / max(len(levels) - 1, 1)))
+            for i, lv in enumerate(levels)}
+
+
+def _overlay_xs(g: pd.DataFrame, x: str | None, numeric: bool):
+    """The x values of a group of runs and the order to draw them in."""
+    if numeric:
+        xs = np.array([np.nan if v is None else v for v in g[f"p:{x}"]], dtype=float)
+        return xs, np.argsort(xs, kind="stable")
+    xs = np.array([str(_plot_x(v)) for v in g[f"p:{x}"]] if x else ["all runs"] * len(g),
+                  dtype=object)
+    return xs, np.arange(len(g))
+
+
 def fig_overlay(ra: pd.DataFrame, rb: pd.DataFrame, pairs: pd.DataFrame, m: Matching,
                 label_a: str, label_b: str):
-    """Every key result against the first matched swept axis: A solid, B dashed; one
-    colour per level of the other match parameters, one marker per level of an axis
-    swept in one study only."""
+    """One panel per key result against the first matched swept axis: A solid, B
+    dashed, coloured by the swept design axis (:func:`colour_axis`), one line per level
+    of the other match parameters (same colour), one marker per level of an axis swept
+    in one study only. The legend names the colours and the two line styles."""
     x = _x_axis(pairs, m)
+    caxis = colour_axis(pairs, m, x)
     others = [c for c in m.on if c != x]
-    fig, axs = plt.subplots(4, 2, figsize=(FULL_WIDTH_IN, 10.0), squeeze=False)
-    levels = list(dict.fromkeys(tuple(r[c] for c in others) for _, r in pairs.iterrows()))
-    cmap = plt.get_cmap("viridis")
-    colour = {lv: (case_color(i) if len(levels) <= 8 else cmap(i / max(len(levels) - 1, 1)))
-              for i, lv in enumerate(levels)}
+    results = pair_results(pairs)
+    nrows = math.ceil(len(results) / 2)
+    fig, axs = plt.subplots(nrows, 2, figsize=(FULL_WIDTH_IN, 2.3 * nrows + 1.2),
+                            squeeze=False)
+    for ax in axs.flat[len(results):]:
+        ax.set_visible(False)
+    colour = _colours(pairs, caxis)
     markers = "osd^vP<>X*"
     numeric_x = x is not None and PARAMS[x].numeric
-    used = {}
     for runs, idx, extra, ls, who in ((ra, "_ia", m.only_a, "-", "A"),
                                       (rb, "_ib", m.only_b, "--", "B")):
         sub = runs.loc[sorted(set(pairs[idx]))]
-        groups = {}
+        groups: dict = {}
         for i, r in sub.iterrows():
-            lv = tuple(r[f"p:{c}"] for c in others)
-            ex = tuple(r[f"p:{c}"] for c in extra)
-            groups.setdefault((lv, ex), []).append(i)
+            groups.setdefault((tuple(r[f"p:{c}"] for c in others),
+                               tuple(r[f"p:{c}"] for c in extra)), []).append(i)
         extras = list(dict.fromkeys(ex for _, ex in groups))
         for (lv, ex), rows in groups.items():
             g = sub.loc[rows]
-            if numeric_x:
-                xs = np.array([np.nan if v is None else v for v in g[f"p:{x}"]], dtype=float)
-                order = np.argsort(xs, kind="stable")
-            else:
-                xs = np.array([str(_plot_x(v)) for v in g[f"p:{x}"]] if x
-                              else ["all runs"] * len(g), dtype=object)
-                order = np.arange(len(g))
-            name = who + (f" ({_level_text(others, lv)})" if others else "") + (
-                f" [{_level_text(extra, ex)}]" if extra else "")
-            for ax, (col, label, _) in zip(axs.flat, KEY_RESULTS, strict=True):
+            xs, order = _overlay_xs(g, x, numeric_x)
+            c = colour.get(lv[others.index(caxis)] if caxis else None, "black")
+            for ax, (col, label, _) in zip(axs.flat, results, strict=False):
                 y = g[col].to_numpy(dtype=float) if col in g else np.full(len(g), np.nan)
-                h, = ax.plot(xs[order], y[order], ls=ls,
-                             marker=markers[extras.index(ex) % len(markers)],
-                             color=colour.get(lv, "black"), lw=1.6 if who == "A" else 1.4,
-                             ms=5 if who == "A" else 4, mfc="none" if who == "B" else None)
-                ax.set_ylabel(label)
-            used.setdefault(name, h)
+                ax.plot(xs[order], y[order], ls=ls, color=c,
+                        marker=markers[extras.index(ex) % len(markers)],
+                        lw=1.5 if who == "A" else 1.3, ms=4.5 if who == "A" else 4,
+                        mfc="none" if who == "B" else None)
+                ax.set_title(label, fontsize=9.5)
     for ax in axs[-1]:
         ax.set_xlabel(short_label(x) if x else "")
-    fig.legend(list(used.values()), list(used), loc="outside lower center",
-               ncol=1 if len(used) > 6 or max(map(len, used)) > 40 else 2,
-               title=f"A: {label_a} (solid)   B: {label_b} (dashed)")
+    handles = [plt.Line2D([], [], color="#444444", ls="-", label=f"A: {label_a}"),
+               plt.Line2D([], [], color="#444444", ls="--", label=f"B: {label_b}")]
+    if caxis is not None:
+        handles += [plt.Line2D([], [], color=col, lw=2.5,
+                               label=f"{short_label(caxis).split(' (')[0]} = {fmt_value(v)}")
+                    for v, col in colour.items()]
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 4),
+               fontsize=8.5, frameon=False)
     fig.suptitle("Key results of the matched runs" + (f" against {short_label(x)}" if x
                                                       else ""))
     return fig
@@ -437,7 +491,7 @@ def result_summary(pairs: pd.DataFrame) -> pd.DataFrame:
     difference B − A, in the result's unit (percentage points for a percentage, which
     is never divided by itself), and the pair of the largest."""
     rows = []
-    for col, label, dec in KEY_RESULTS:
+    for col, label, dec in pair_results(pairs):
         d = pairs[f"{col}_diff"].astype(float)
         if d.notna().sum() == 0:
             continue
@@ -510,7 +564,8 @@ def _pairs_blocks(c: _Compared, result: CompareResult) -> list:
 
 def _differences_blocks(c: _Compared, result: CompareResult) -> list:
     """tables/differences.csv|md|tex and their table."""
-    caption = "Key results of each matched pair: A, B, B − A and (B − A)/A"
+    caption = ("Key results of each matched pair: A, B, B − A and (B − A)/A (a percentage "
+               "is differenced in points, B − A, and never divided by itself: —)")
     files, disp = _write_differences(differences_frame(c.pairs, c.m), c.m,
                                      result.out / TAB_DIR, caption)
     result.tables.append("differences")
