@@ -101,10 +101,23 @@ def test_figure_scatters_runs_marks_refine_designs_and_failures(data):
     plt.close(fig)
 
 
-def test_report_section_draws_sampled_parameters_continuously(data, tmp_path):
+def test_report_section_draws_sampled_parameters_continuously(data, tmp_path, monkeypatch):
+    import matplotlib.figure
+    from test_report_readability import MIN_PT, _capture, _inside, _shown_pt
+
     from tradespace.report.build import _Builder, _effects_sections
     from tradespace.report.document import to_markdown
 
+    saved = {}
+    original = matplotlib.figure.Figure.savefig
+
+    def savefig(self, fname, *args, **kwargs):
+        result = original(self, fname, *args, **kwargs)
+        if str(fname).endswith(".png"):
+            saved[str(fname)] = _capture(self, fname, kwargs)
+        return result
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", savefig)
     b = _Builder(data, tmp_path)
     (tmp_path / "tables").mkdir(exist_ok=True)
     (tmp_path / "figures").mkdir(exist_ok=True)
@@ -117,3 +130,7 @@ def test_report_section_draws_sampled_parameters_continuously(data, tmp_path):
     # the grid axis keeps its means
     grid = pd.read_csv(tmp_path / "tables" / "effects_delta_i_target_deg.csv")
     assert "n_runs" in grid
+    # readable where shown: no text under 8 pt on an 880 px page, legend inside
+    (s,) = [v for k, v in saved.items() if k.endswith("effects_arm_length_m.png")]
+    assert min(_shown_pt(s, f) for f, _, _ in s.texts) >= MIN_PT
+    assert s.legends and all(_inside(bx, s.fig_box) for bx in s.legends)
