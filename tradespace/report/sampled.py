@@ -5,7 +5,8 @@ instead of binned levels.
 
 The partial dependence of a result on input j at value v is the surrogate's prediction
 averaged over the other inputs as the successful runs hold them (Friedman's partial
-dependence): PD_j(v) = mean over runs r of GP(x_r with input j set to v). The
+dependence): PD_j(v) = mean over runs r of GP(x_r with input j set to v), over at most
+:data:`PD_MAX_RUNS` runs. The
 surrogate's inputs are the sampled parameters and the numeric grid axes, each scaled to
 [0, 1] by its range over the runs (:func:`~tradespace.report.indices.normalise`); one
 surrogate is fitted per result. With a line axis (a numeric grid axis, e.g. the Δi
@@ -30,6 +31,9 @@ from .style import case_color
 
 #: Points of a partial-dependence curve over the parameter's range.
 PD_POINTS = 41
+#: The average over the runs' other inputs uses at most this many runs (a seeded
+#: subset: a Monte-Carlo average, so a large study's curves stay cheap).
+PD_MAX_RUNS = 256
 #: ``gid`` of the drawn pieces (read back by tests): curve, sample, refine designs, failures.
 PD_GID, SAMPLE_GID, REFINE_GID, FAILED_GID = ("partial-dependence", "sample-designs",
                                               "refine-designs", "failed-runs")
@@ -79,6 +83,9 @@ class Surrogates:
         if fit is None:
             return None
         gp, sub, X = fit
+        if len(X) > PD_MAX_RUNS:
+            X = X[np.sort(np.random.default_rng(0).choice(len(X), PD_MAX_RUNS,
+                                                         replace=False))]
         v = np.linspace(float(sub[axis].min()), float(sub[axis].max()), PD_POINTS)
         Xs = np.repeat(X[None, :, :], len(v), axis=0)
         for name, value in {axis: v, **(fixed or {})}.items():
