@@ -4,6 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STORE ?= data
 JOBS ?= 2
+TEST_WORKERS ?= 2
 REPORTS ?= reports
 REPORT := $(BIN)/tradespace report
 
@@ -39,8 +40,9 @@ browser:
 	  $$SUDO env DEBIAN_FRONTEND=noninteractive apt-get update -qq && \
 	  $$SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; }
 
+# The tests run in TEST_WORKERS pytest-xdist processes (2: the machines CI runs on).
 test: install
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q -n $(TEST_WORKERS)
 
 lint: install
 	$(BIN)/ruff check tradespace tests benchmarks
