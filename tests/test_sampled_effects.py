@@ -134,3 +134,21 @@ def test_report_section_draws_sampled_parameters_continuously(data, tmp_path, mo
     (s,) = [v for k, v in saved.items() if k.endswith("effects_arm_length_m.png")]
     assert min(_shown_pt(s, f) for f, _, _ in s.texts) >= MIN_PT
     assert s.legends and all(_inside(bx, s.fig_box) for bx in s.legends)
+
+
+def test_a_sampled_parameter_never_gives_one_curve_per_sample(tmp_path):
+    """Without a [grid] axis there is one curve per panel, whichever sampled parameter
+    the panel is against: the other sampled parameter's values are samples, not levels
+    (drawing one curve per sampled value made the panels unreadable)."""
+    study = loads_study(STUDY.replace("delta_i_target_deg = [8, 12]", "")
+                        .replace("[grid]\n", "[mission]\ndelta_i_target_deg = 10\n"))
+    run_study(study, tmp_path / "store", executor="serial", solver=additive)
+    d = load_study_data(study, tmp_path / "store")
+    sur = SM.Surrogates(d.ok, SM.surrogate_inputs(d, d.ok))
+    import matplotlib.pyplot as plt
+
+    for axis in ("arm_length_m", "nose_radius_m"):
+        fig = SM.fig_sampled_effect(d, axis, d.runs, sur)
+        curves = [c for c in _gid(fig, SM.PD_GID) if c.axes is fig.axes[0]]
+        assert len(curves) == 1
+        plt.close(fig)

@@ -98,10 +98,12 @@ class Surrogates:
 
 
 def _line_levels(data: StudyData, axis: str, inputs: list[str]) -> tuple[str | None, list]:
+    """The ``[grid]`` axis whose levels give one curve each (a sampled parameter never
+    does: its values are the samples, each its own level), and those levels."""
     la = line_axis(data, axis)
-    if la is None or la not in inputs:
+    if la is None or la not in inputs or la not in data.study.grid:
         return None, [None]
-    return la, sorted(v for v in data.study.axes[la] if v is not None)
+    return la, sorted(v for v in data.study.grid[la] if v is not None)
 
 
 def partial_dependence_frame(data: StudyData, axis: str, surrogates: Surrogates
