@@ -157,3 +157,14 @@ def test_interaction_cells_over_fewer_runs_are_outlined(study_store):
     crosses = sum(t.get_text() == "×" for t in ax.texts)
     assert crosses == int((cells.ok == 0).sum())
     plt.close(fig)
+
+
+def test_an_unset_level_reads_none_not_nan():
+    """A limit axis with "none" is read from Parquet as NaN; tables, labels and the
+    decision text show it as the study file writes it."""
+    from tradespace.report.data import fmt_value
+
+    assert fmt_value(float("nan")) == "none"
+    assert fmt_value(None) == "none"
+    assert fmt_value(90.0) == "90"
+    assert fmt_value((50.0, 60.0)) == "50–60"

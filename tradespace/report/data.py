@@ -31,8 +31,10 @@ class ReportError(RuntimeError):
 
 
 def fmt_value(v) -> str:
+    """A parameter value as text; unset (None, or NaN as a float column reads it) is
+    "none", as the study file writes it."""
     if isinstance(v, float):
-        return f"{v:g}"
+        return "none" if math.isnan(v) else f"{v:g}"
     if isinstance(v, tuple):
         return "–".join(fmt_value(x) for x in v)
     if v is None:
