@@ -14,7 +14,7 @@ Prints one JSON object per size (one line each):
 * ``run``: a full sweep (``tradespace.pipeline.run.run_study``) with the closed-form
   stand-in solver (``tradespace.pipeline.standin:closed_form_solve``) on ``--workers`` local
   workers: wall time, per-job cost, peak RSS of the main (writer) process. The scheduler
-  cost per job is part of this number (see issue 12), so the writer-only numbers are
+  cost per job is part of this number (the nearest-solved warm-start bookkeeping), so the writer-only numbers are
   the store's own.
 """
 
