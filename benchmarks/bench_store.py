@@ -13,9 +13,9 @@ Prints one JSON object per size (one line each):
   runs in its own process so the peak RSS is that size's.
 * ``run``: a full sweep (``tradespace.pipeline.run.run_study``) with the closed-form
   stand-in solver (``tradespace.pipeline.standin:closed_form_solve``) on ``--workers`` local
-  workers: wall time, per-job cost, peak RSS of the main (writer) process. The scheduler
-  cost per job is part of this number (the nearest-solved warm-start bookkeeping), so the writer-only numbers are
-  the store's own.
+  workers: wall time, per-job cost, peak RSS of the main (writer) process. The
+  scheduler's cost per job (the nearest-solved warm-start bookkeeping) is part of this
+  number, so the writer-only numbers are the store's own.
 """
 
 from __future__ import annotations
