@@ -313,8 +313,7 @@ def run_strategy(solver, job: SolveJob, warm: WarmStart | None,
 __all__ = [
     "Attempts", "SolveJob", "cold_ipopt_retry", "guess_attempt", "heading_continuation",
     "max_ld_seed_step", "on_target", "picked_guesses", "reach_first_step", "reach_step",
-    "run_steps",
-    "run_strategy",
+    "run_steps", "run_strategy",
     "seed_step", "simulated_guesses_step", "wants_max_ld_seed", "wants_rigid_seed",
     "warm_start_step",
 ]

@@ -34,6 +34,7 @@ from ..ocp import (
     SolveOptions,
     Target,
 )
+from ..ocp.reach import applies as proof_applies
 from ..study.parameters import PARAM_OF
 
 #: A multistart job tries this many simulated initial guesses on a cold start.
@@ -212,10 +213,8 @@ class JobConfig:
             ipopt["max_wall_time"] = float(o.max_wall_s)
         sig = inspect.signature(reintegrate).parameters
         # the reachable-set proof acts on Δi targets under a limit only: recorded there
-        from ..ocp.reach import applies
-
         proof = ({"prove_infeasible": bool(o.prove_infeasible)}
-                 if applies(self.problem, dataclasses.replace(o, prove_infeasible=True))
+                 if proof_applies(self.problem, dataclasses.replace(o, prove_infeasible=True))
                  else {})
         return {**proof,
             "n_intervals": int(o.n_intervals), "substeps": int(o.substeps),

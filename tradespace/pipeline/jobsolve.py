@@ -99,7 +99,7 @@ def run_columns(sol) -> dict:
                             if reint is not None else math.nan),
     }
     run.update(mass_columns(sol))
-    run["delta_i_reachable_deg"] = getattr(sol, "reach_delta_i_deg", math.nan)
+    run["delta_i_reachable_deg"] = sol.reach_delta_i_deg
     run = {k: float(v) for k, v in run.items()}
     run.update(status="ok" if sol.success else "failed", solver_status=sol.status,
                message=sol.message, iterations=int(sol.iterations), solve_s=float(sol.solve_s),

@@ -326,12 +326,7 @@ def applicable_params(params: dict[str, Any]) -> dict[str, Any]:
 
 def expand_grid(study: Study) -> tuple[Job, ...]:
     """Every distinct job (combination of axis values and design), with stable keys."""
-    if study._collapsed is None:
-        ranges = [range(n) for n in study.shape]
-        jobs = [_make_job(study, index, coords)
-                for index, coords in enumerate(itertools.product(*ranges))]
-    else:
-        jobs = list(study.iter_jobs())
+    jobs = list(study.iter_jobs())
     keys = [j.key for j in jobs]
     if len(set(keys)) != len(keys):  # pragma: no cover - would need a hash collision
         raise RuntimeError(f"{study.source}: two jobs share a key")
