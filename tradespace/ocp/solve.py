@@ -48,6 +48,10 @@ class SolveOptions:
     #: Δi target under a design limit: when a solve fails, find the largest Δi reachable
     #: under the limits (:mod:`tradespace.ocp.reach`) and stop when it is below the target
     prove_infeasible: bool = True
+    #: a cold solve under a binding design limit (heat rate, dynamic pressure, load
+    #: factor, heat load): solve without the limits, then tighten them in steps
+    #: (:func:`tradespace.ocp.strategy.limit_continuation_step`)
+    limit_continuation: bool = True
     objective: str = REF.OBJECTIVE  # one of reference.OBJECTIVES
     #: start cold solves, too, with the warm-start IPOPT set-up (zero multipliers), so a
     #: process builds one IPOPT instance; a failure is retried with the cold set-up

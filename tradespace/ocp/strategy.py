@@ -82,9 +82,11 @@ class Attempts:
     reach_ran: bool = False
 
     def run(self, w0, label: str, lam=None, bounds: Bounds | None = None,
-            use: str | None = None) -> RawResult | None:
+            use: str | None = None, candidate: bool = True) -> RawResult | None:
         """One NLP solve from the scaled point ``w0``; None if CasADi/IPOPT raised.
-        ``success`` of the result is IPOPT's success *and* being on target."""
+        ``success`` of the result is IPOPT's success *and* being on target.
+        ``candidate=False``: an intermediate solve (a looser problem on a continuation
+        path), recorded but never kept as the answer."""
         b = self.job.bounds if bounds is None else bounds
         try:
             raw = self.ms.solve(b, w0, self.job.params,
@@ -96,7 +98,7 @@ class Attempts:
         raw.success = raw.success and on_target(raw, self.job.problem.target, self.planet,
                                                 self.tol_deg)
         self.records.append((label, raw.status, raw.objective, raw.iterations))
-        if self.best is None or better(raw, self.best):
+        if candidate and (self.best is None or better(raw, self.best)):
             self.best = raw
         return raw
 
@@ -197,6 +199,74 @@ def simulated_guesses_step(solver, rec: Attempts, multistart: int | None) -> Non
             heading_continuation(solver, rec, g)
 
 
+#: Design limit (a :class:`~tradespace.ocp.skip.Limits` field a solution can bind on) →
+#: the solution's metric of it (physical units, dense re-integration).
+LIMIT_METRICS = {"heat_rate_w_cm2": "peak_heat_rate_w_cm2",
+                 "dynamic_pressure_kpa": "peak_dynamic_pressure_kpa",
+                 "load_factor_g": "peak_load_factor_g",
+                 "heat_load_kj_cm2": "heat_load_kj_cm2"}
+#: Steps of a limit continuation: the limits tightened geometrically from the
+#: unlimited optimum's peaks to their values in this many solves (the free solve at
+#: Δi = 20° under 100 W/cm², benchmarks/bench_continuation.py: 1, 2, 3 steps took 133,
+#: 146, 174 IPOPT iterations in all, the 1-step path of the paper's objective 207 vs
+#: 154 with 2).
+CONTINUATION_STEPS = 2
+
+
+def wants_continuation(solver, job: SolveJob) -> bool:
+    """A design limit a solution can bind on (heat rate, dynamic pressure, load factor,
+    heat load) is set, and option ``limit_continuation`` is on."""
+    lim = job.problem.limits
+    return solver.options.limit_continuation and any(
+        getattr(lim, k) is not None for k in LIMIT_METRICS)
+
+
+def continuation_levels(limits, peaks: dict, steps: int = CONTINUATION_STEPS) -> list:
+    """The limits of each step of a continuation: every limit whose unlimited peak
+    (``peaks``, metric name → value) exceeds it goes from that peak to its value
+    geometrically in ``steps`` steps (the last step is ``limits`` itself); a limit the
+    unlimited optimum meets, or whose peak is unknown, is held at its value. No limit
+    over its value: one step, ``limits``."""
+    over = {}
+    for name, metric in LIMIT_METRICS.items():
+        lim, peak = getattr(limits, name), peaks.get(metric, math.nan)
+        if lim is not None and math.isfinite(peak) and peak > lim:
+            over[name] = (float(peak), float(lim))
+    if not over:
+        return [limits]
+    out = [dataclasses.replace(limits, **{n: p * (lim / p) ** (k / steps)
+                                          for n, (p, lim) in over.items()})
+           for k in range(1, steps)]
+    return [*out, limits]
+
+
+def limit_continuation_step(solver, rec: Attempts, multistart: int | None) -> bool:
+    """Reach binding design limits by continuation instead of a cold start: solve the
+    problem without them (the whole strategy, recorded as ``unlimited/…``), then
+    tighten them step by step (:func:`continuation_levels`), each solve starting from
+    the last (``limit@s1``, …; the intermediate solves are never kept as the answer)
+    with the cold IPOPT set-up: the start violates the tightened limit, which the warm
+    set-up's small barrier parameter handles badly (61–88 vs 19–36 iterations a step).
+    True if the last step, the problem itself, succeeded."""
+    problem = rec.job.problem
+    loose = dataclasses.replace(problem.limits, **{k: None for k in LIMIT_METRICS})
+    free = solver.solve_at_mass(dataclasses.replace(problem, limits=loose),
+                                multistart=multistart)
+    rec.extend("unlimited/", free.attempts)
+    if not free.success:
+        return False
+    w = rec.ms.pack(free.X, free.U, free.tf)
+    levels = continuation_levels(problem.limits, free.metrics)
+    for k, lim in enumerate(levels, start=1):
+        last = k == len(levels)
+        b = rec.job.bounds if last else solver.bounds(dataclasses.replace(problem, limits=lim))
+        raw = rec.run(w, f"limit@s{k}", bounds=b, use="cold", candidate=last)
+        if not _ok(raw):
+            return False
+        w = raw.w
+    return True
+
+
 def _run_reach(solver, rec: Attempts, warm: WarmStart | None) -> None:
     """The max-Δi solve (once per solve call), from the warm start and the best iterate
     so far: ``rec.reach``."""
@@ -256,7 +326,13 @@ def _proven_unreachable(rec: Attempts) -> bool:
 def run_steps(solver, rec: Attempts, warm: WarmStart | None, multistart: int | None) -> None:
     """Warm start → max-L/D seed → simulated guesses, stopping at the first success;
     with :func:`wants_rigid_seed` the banded and rigid seeds are both always tried and
-    the best iterate is kept."""
+    the best iterate is kept. A cold solve under a binding design limit starts with
+    :func:`limit_continuation_step` and stops there when it succeeds (the comparison
+    with the nested modes under the limit is the pipeline's, which solves them as rows
+    of their own, :mod:`tradespace.pipeline.safeguards`)."""
+    if warm is None and wants_continuation(solver, rec.job) \
+            and limit_continuation_step(solver, rec, multistart):
+        return
     if wants_rigid_seed(solver, rec.job):
         if warm is not None:
             warm_start_step(solver, rec, warm)
@@ -311,7 +387,8 @@ def run_strategy(solver, job: SolveJob, warm: WarmStart | None,
 
 
 __all__ = [
-    "Attempts", "SolveJob", "cold_ipopt_retry", "guess_attempt", "heading_continuation",
+    "CONTINUATION_STEPS", "LIMIT_METRICS", "Attempts", "SolveJob", "cold_ipopt_retry",
+    "continuation_levels", "limit_continuation_step", "wants_continuation", "guess_attempt", "heading_continuation",
     "max_ld_seed_step", "on_target", "picked_guesses", "reach_first_step", "reach_step",
     "run_steps", "run_strategy",
     "seed_step", "simulated_guesses_step", "wants_max_ld_seed", "wants_rigid_seed",

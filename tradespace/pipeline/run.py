@@ -4,8 +4,9 @@
 (``retry_failed`` re-runs the failures), asks the
 :class:`~tradespace.pipeline.scheduler.Scheduler` what to run next, submits tasks to an
 executor (:mod:`tradespace.pipeline.executors`), writes each result durably as soon as
-it arrives (:func:`~tradespace.pipeline.rows.build_row`), shows progress and returns a
-:class:`RunSummary`.
+it arrives (:func:`~tradespace.pipeline.rows.build_row`), shows progress, then runs the
+checks after the sweep (:mod:`tradespace.pipeline.safeguards`: rows re-solved from better
+nested solutions, every row graded in ``quality``) and returns a :class:`RunSummary`.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from .executors.base import Executor, make_executor
 from .executors.local import default_workers
 from .progress import Progress, make_progress
 from .rows import build_row
+from .safeguards import safeguard_study
 from .scheduler import DONE_FAILED, DONE_OK, WAIT_WARM, Scheduler
 from .tasks import Outcome, RunnerError, SolveFn, Task
 
@@ -58,6 +60,8 @@ class RunSummary:
     solve_s: float = 0.0
     interrupted: bool = False
     failures: list[tuple[str, str, str]] = field(default_factory=list)
+    #: what the checks after the sweep did (:mod:`tradespace.pipeline.safeguards`)
+    checks: str = ""
 
     @property
     def resolved(self) -> int:
@@ -77,6 +81,8 @@ class RunSummary:
                      f"{self.warm} warm-started, {self.cold_retries} cold retries) in "
                      f"{self.wall_s:.1f} s on {self.n_workers} {self.executor} worker(s)"
                      + (f", solver time {self.solve_s:.1f} s" if ran else ""))
+        if self.checks:
+            lines.append(self.checks)
         if self.pending:
             lines.append(f"  pending: {self.pending}"
                          + ("  (interrupted: run again to resume)" if self.interrupted
@@ -155,6 +161,9 @@ def _run(study: Study, store, summary: RunSummary, reporter: Progress, *, execut
             state.eta = _remaining_time(store, study, sched, stored, exe.n_workers,
                                         state.job)
             _execute(exe, state, reporter)
+            if not summary.interrupted:
+                summary.checks = safeguard_study(study, writer, solver,
+                                                 sched.distance).format()
 
 
 def _all_stored(store, study_name: str, index, retry_failed: bool,

@@ -43,6 +43,7 @@ GROUPS = {
               "`null_reason`)",
     "diagnostic": "Diagnostics of a failed job: its best iterate (null for ok rows) and the "
                   "largest Δi reachable under its limits",
+    "quality": "Quality of a result (the checks after a sweep, docs/studies.md)",
     "provenance": "Provenance",
     "trajectory": "Trajectory columns",
 }
@@ -255,6 +256,14 @@ RUNS_COLUMNS: tuple[Column, ...] = (
        "provenance"),
     _c("extra_json", STR, "", "Result fields the solver returned that this schema has no "
        "column for, as JSON (null if none).", "provenance"),
+    # quality (added within schema 2: a file without the column reads it as null)
+    _c("quality", STR, "", "`ok`, or `suspect: REASON` for a result still implausible after "
+       "the safeguards (`tradespace.pipeline.quality`): it costs more than the propulsive "
+       "plane change it replaces, it is a spike off the chord through its two grid "
+       "neighbours, or it is worse than a nested problem's result at the same point (a "
+       "mode or a tighter limit whose feasible set lies inside this one's). Null for a "
+       "failed row and for rows not graded (written before the column existed, or by a "
+       "run that stopped before its checks).", "quality"),
 )
 
 #: The result columns of ``runs`` (the "result" group; solver result fields that map one
