@@ -21,7 +21,7 @@ from .problem import SkipProblem
 from .skip import ControlBands, Limits, SkipBoxes, Target, make_bounds, vehicle_params
 from .solution import SkipSolution, WarmStart, as_warm_start
 from .spec import Bounds
-from .strategy import SolveJob, run_strategy
+from .strategy import SolveJob, as_extra_start, run_strategy
 
 #: most solves of the sized-mass fixed point (mass ↔ heat load)
 MAX_SIZING_SOLVES = 8
@@ -102,17 +102,21 @@ class SkipEntrySolver:
 
     def solve_problem(self, problem: SkipProblem,
                       warm: WarmStart | SkipSolution | dict | None = None,
-                      multistart: int | None = None) -> SkipSolution:
+                      multistart: int | None = None, extra_starts=()) -> SkipSolution:
         """Solve one problem (``warm``: a WarmStart, a SkipSolution or its dict form, or
         None for a cold start). Never raises for solver trouble: a failed solve returns
         a SkipSolution with ``success=False``, its status and the best iterate kept.
-        A sized mass is solved as the fixed point of :func:`solve_sized`."""
+        A sized mass is solved as the fixed point of :func:`solve_sized`.
+        ``extra_starts``: more starts (same forms as ``warm``, or
+        :class:`~tradespace.ocp.strategy.ExtraStart`), each always tried, the best
+        answer kept (:func:`tradespace.ocp.strategy.extra_starts_step`)."""
+        extra = tuple(as_extra_start(e) for e in extra_starts)
         if problem.sized_mass is not None:
-            return solve_sized(self, problem, as_warm_start(warm), multistart)
-        return self.solve_at_mass(problem, as_warm_start(warm), multistart)
+            return solve_sized(self, problem, as_warm_start(warm), multistart, extra)
+        return self.solve_at_mass(problem, as_warm_start(warm), multistart, extra)
 
     def solve_at_mass(self, problem: SkipProblem, warm: WarmStart | None = None,
-                      multistart: int | None = None) -> SkipSolution:
+                      multistart: int | None = None, extra_starts=()) -> SkipSolution:
         """One run of the strategy (:mod:`tradespace.ocp.strategy`) with the vehicle's
         mass as the entry mass, ``sized_mass`` ignored."""
         if vehicle_key(problem.vehicle) != vehicle_key(self.vehicle):
@@ -121,11 +125,11 @@ class SkipEntrySolver:
         if missing:
             raise ValueError(f"limits {sorted(missing)} are not in the built NLP")
         job = SolveJob(problem, self.bounds(problem), vehicle_params(problem.vehicle))
-        return run_strategy(self, job, warm, multistart)
+        return run_strategy(self, job, warm, multistart, extra_starts)
 
 
 def solve_sized(solver: SkipEntrySolver, problem: SkipProblem, warm: WarmStart | None,
-                multistart: int | None = None) -> SkipSolution:
+                multistart: int | None = None, extra_starts=()) -> SkipSolution:
     """The sized-mass fixed point of ``problem`` (docs/model.md §9).
 
     Solve with the mass sized for no heat load, size the nose for the heat load found,
@@ -134,12 +138,14 @@ def solve_sized(solver: SkipEntrySolver, problem: SkipProblem, warm: WarmStart |
     :data:`MAX_SIZING_SOLVES` solves. The solution carries the breakdown (``sizing``)
     sized for its own heat load, whose sum differs from the mass it was flown with by
     at most that tolerance (a failed solve: the breakdown it was flown with);
+    ``extra_starts`` are tried by the first solve;
     ``iterations`` and ``solve_s`` are summed over the solves."""
     sized = problem.sized_mass
     m = sized.breakdown(problem.vehicle, 0.0, 0)
     total_it, total_s = 0, 0.0
     for i in range(1, MAX_SIZING_SOLVES + 1):
-        sol = solver.solve_at_mass(problem.at_mass(m.entry_mass_kg), warm, multistart)
+        sol = solver.solve_at_mass(problem.at_mass(m.entry_mass_kg), warm, multistart,
+                                   extra_starts if i == 1 else ())
         total_it += int(sol.iterations)
         total_s += float(sol.solve_s)
         heat = float(sol.metrics["heat_load_kj_cm2"])

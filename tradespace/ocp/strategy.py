@@ -21,6 +21,11 @@ a label, and the best iterate over all of them is kept, see
    target: reach the nearby heading, then impose Δi: ``"…+heading"``,
    ``"…+heading->delta_i"``). Every picked guess is tried.
 
+A cold solve under a binding design limit starts with :func:`limit_continuation_step`
+(the problem without its limits, then the limits tightened in steps) and stops there
+when it succeeds. After the steps, every extra start (:func:`extra_starts_step`: the
+solutions of nested problems the pipeline passes) is tried and the best kept.
+
 :func:`run_strategy` composes the steps; a step is a function of the solver, the
 :class:`SolveJob` (what is solved) and the :class:`Attempts` record.
 """
@@ -323,26 +328,61 @@ def _proven_unreachable(rec: Attempts) -> bool:
 # --- the driver -----------------------------------------------------------------------
 
 
-def run_steps(solver, rec: Attempts, warm: WarmStart | None, multistart: int | None) -> None:
-    """Warm start → max-L/D seed → simulated guesses, stopping at the first success;
-    with :func:`wants_rigid_seed` the banded and rigid seeds are both always tried and
-    the best iterate is kept. A cold solve under a binding design limit starts with
-    :func:`limit_continuation_step` and stops there when it succeeds (the comparison
-    with the nested modes under the limit is the pipeline's, which solves them as rows
-    of their own, :mod:`tradespace.pipeline.safeguards`)."""
-    if warm is None and wants_continuation(solver, rec.job) \
-            and limit_continuation_step(solver, rec, multistart):
-        return
-    if wants_rigid_seed(solver, rec.job):
-        if warm is not None:
-            warm_start_step(solver, rec, warm)
-        ok = wants_max_ld_seed(solver, rec.job) and max_ld_seed_step(solver, rec, multistart)
-        ok = seed_step(solver, rec, multistart, "rigid") or ok
-        if not ok and not _ok(rec.best):
-            simulated_guesses_step(solver, rec, multistart)
-        if not _ok(rec.best):
-            reach_step(solver, rec, warm)
-        return
+@dataclass(frozen=True)
+class ExtraStart:
+    """A start besides the warm one: a nested problem's solution (feasible here).
+    ``mode``: the mode it was solved in when it is this problem in that mode (so the
+    strategy need not solve that mode again as a seed), else None."""
+
+    warm: WarmStart
+    mode: str | None = None
+
+
+def as_extra_start(start) -> ExtraStart:
+    """An :class:`ExtraStart` from one, a WarmStart, a SkipSolution (its mode kept) or a
+    warm dict (its ``"mode"`` entry kept, if any)."""
+    if isinstance(start, ExtraStart):
+        return start
+    if isinstance(start, SkipSolution):
+        return ExtraStart(start.warm, start.mode)
+    if isinstance(start, dict):
+        return ExtraStart(WarmStart.from_dict(start), start.get("mode"))
+    return ExtraStart(start)
+
+
+def extra_starts_step(solver, rec: Attempts, extra) -> None:
+    """Every extra start (:class:`ExtraStart`), labelled ``extra<-1``, …; the best
+    iterate over all attempts is kept, so the answer is never worse than what an extra
+    start converges to."""
+    for k, e in enumerate(extra, start=1):
+        ws = e.warm.resampled(solver.options.n_intervals)
+        rec.run(rec.ms.pack(ws.X, ws.U, ws.tf), f"extra<-{k}")
+
+
+def seeded_steps(solver, rec: Attempts, warm: WarmStart | None, multistart: int | None,
+                 extra=()) -> None:
+    """:func:`wants_rigid_seed`: the warm start, the extra starts, the banded and the
+    rigid seeds (each unless an extra start is that mode's solution of this problem),
+    all tried, the best kept; the simulated guesses and the reach proof only when none
+    succeeded."""
+    covered = {e.mode for e in extra}
+    if warm is not None:
+        warm_start_step(solver, rec, warm)
+    extra_starts_step(solver, rec, extra)
+    ok = (wants_max_ld_seed(solver, rec.job) and "max_ld" not in covered
+          and max_ld_seed_step(solver, rec, multistart))
+    ok = ("rigid" not in covered and seed_step(solver, rec, multistart, "rigid")) or ok
+    if not ok and not _ok(rec.best):
+        simulated_guesses_step(solver, rec, multistart)
+    if not _ok(rec.best):
+        reach_step(solver, rec, warm)
+
+
+def first_success_steps(solver, rec: Attempts, warm: WarmStart | None,
+                        multistart: int | None) -> None:
+    """Warm start → max-L/D seed → simulated guesses, stopping at the first success
+    (the reach proof first where the warm start rides on a limit, and after a
+    failure)."""
     if reach_first_step(solver, rec, warm):
         return
     if warm is not None and warm_start_step(solver, rec, warm):
@@ -356,9 +396,29 @@ def run_steps(solver, rec: Attempts, warm: WarmStart | None, multistart: int | N
         reach_step(solver, rec, None)
 
 
+def run_steps(solver, rec: Attempts, warm: WarmStart | None, multistart: int | None,
+              extra=()) -> None:
+    """:func:`first_success_steps`, or with :func:`wants_rigid_seed`
+    :func:`seeded_steps`; the extra starts are always tried. A cold solve under a
+    binding design limit starts with :func:`limit_continuation_step` and stops there
+    (bar the extra starts) when it succeeds: the nested modes under the limit are then
+    not solved as seeds (in a sweep they are rows of their own, passed as extra starts
+    and compared after it, :mod:`tradespace.pipeline.safeguards`)."""
+    if warm is None and wants_continuation(solver, rec.job) \
+            and limit_continuation_step(solver, rec, multistart):
+        extra_starts_step(solver, rec, extra)
+        return
+    if wants_rigid_seed(solver, rec.job):
+        seeded_steps(solver, rec, warm, multistart, extra)
+        return
+    first_success_steps(solver, rec, warm, multistart)
+    extra_starts_step(solver, rec, extra)
+
+
 def run_strategy(solver, job: SolveJob, warm: WarmStart | None,
-                 multistart: int | None) -> SkipSolution:
-    """Run the strategy for one job and post-process the best iterate.
+                 multistart: int | None, extra_starts=()) -> SkipSolution:
+    """Run the strategy for one job (``extra_starts``: more starts, each tried,
+    :func:`as_extra_start`) and post-process the best iterate.
 
     ``solve_s`` is the wall time of the whole strategy without IPOPT set-ups built
     lazily during it; ``iterations`` the sum over all attempts.
@@ -368,7 +428,7 @@ def run_strategy(solver, job: SolveJob, warm: WarmStart | None,
     build0 = ms.build_s
     rec = Attempts(ms, job, solver.planet, o.target_tol_deg,
                    default_use="warm" if o.one_solver else "auto")
-    run_steps(solver, rec, warm, multistart)
+    run_steps(solver, rec, warm, multistart, tuple(as_extra_start(e) for e in extra_starts))
     wall = time.perf_counter() - t_start - (ms.build_s - build0)
     if rec.best is None and _proven_unreachable(rec):
         # proven before any target solve: the max-Δi optimum is the iterate kept
@@ -388,7 +448,8 @@ def run_strategy(solver, job: SolveJob, warm: WarmStart | None,
 
 __all__ = [
     "CONTINUATION_STEPS", "LIMIT_METRICS", "Attempts", "SolveJob", "cold_ipopt_retry",
-    "continuation_levels", "limit_continuation_step", "wants_continuation", "guess_attempt", "heading_continuation",
+    "ExtraStart", "as_extra_start", "continuation_levels", "extra_starts_step",
+    "first_success_steps", "limit_continuation_step", "seeded_steps", "wants_continuation", "guess_attempt", "heading_continuation",
     "max_ld_seed_step", "on_target", "picked_guesses", "reach_first_step", "reach_step",
     "run_steps", "run_strategy",
     "seed_step", "simulated_guesses_step", "wants_max_ld_seed", "wants_rigid_seed",

@@ -190,12 +190,12 @@ class JobConfig:
         return SkipEntrySolver(self.problem.vehicle, self.planet, options=self.options,
                                limits=self.problem.limits, cache=cache)
 
-    def solve(self, solver: SkipEntrySolver, warm=None):
+    def solve(self, solver: SkipEntrySolver, warm=None, extra_starts=()):
         """Solve this job's problem with a solver from :meth:`solver` (warm: a
-        WarmStart, a SkipSolution or its dict form, or None for a cold start); a sized
-        mass is solved as its fixed point
-        (:meth:`~tradespace.ocp.SkipEntrySolver.solve_problem`)."""
-        return solver.solve_problem(self.problem, warm)
+        WarmStart, a SkipSolution or its dict form, or None for a cold start; more
+        starts, each tried, in ``extra_starts``); a sized mass is solved as its fixed
+        point (:meth:`~tradespace.ocp.SkipEntrySolver.solve_problem`)."""
+        return solver.solve_problem(self.problem, warm, extra_starts=extra_starts)
 
     def solver_options(self) -> dict:
         """The solver options that shape the answer (the ``solver_options_json`` column):

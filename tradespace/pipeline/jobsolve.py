@@ -45,8 +45,10 @@ def _build_cache(cache: dict | None) -> BuildCache:
 
 
 def solve_job(params: dict, warm: dict | None = None, *,
-              cache: dict | None = None) -> JobResult:
-    """Solve one job: its runs-row fields, its trajectory columns and its warm start."""
+              cache: dict | None = None, extra_starts=()) -> JobResult:
+    """Solve one job: its runs-row fields, its trajectory columns and its warm start.
+    ``extra_starts``: warm-start dicts of nested problems' solutions, each tried, the
+    best answer kept."""
     t0 = time.perf_counter()
     build_cache = _build_cache(cache)
     built_before = build_cache.build_s
@@ -54,7 +56,7 @@ def solve_job(params: dict, warm: dict | None = None, *,
     try:
         config = JobConfig.from_params(params)
         options_json = json.dumps(config.solver_options(), sort_keys=True)
-        sol = config.solve(config.solver(build_cache), warm)
+        sol = config.solve(config.solver(build_cache), warm, extra_starts)
     except Exception as exc:  # bad parameters or an unexpected error: a failed row
         run = {k: math.nan for k in RESULT_FIELDS}
         run.update(status="failed", solver_status="error", iterations=0,

@@ -320,7 +320,24 @@ class _RunState:
         if self.eta is not None:
             self.eta.started(key)
         return Task(self.next_id, key, dict(job.params), warm, traj,
-                    seed if (warm is not None or traj is not None) else None, limit + margin)
+                    seed if (warm is not None or traj is not None) else None, limit + margin,
+                    self._extra_starts(key, seed))
+
+    def _extra_starts(self, key: str, seed: str | None) -> tuple:
+        """The solutions of the solved nested points of ``key``: warm dicts (a point
+        that differs in the mode only with its ``mode``, so the strategy need not solve
+        that mode again as a seed), or stored trajectories where the warm data was
+        dropped."""
+        out = []
+        for k, by_mode in self.sched.nested(key):
+            if k not in self.sched.solved:
+                continue
+            w = self.warm.get(k)
+            if w is not None:
+                out.append(dict(w, mode=self.job(k).params["mode"]) if by_mode else w)
+            elif k != seed and (t := self._stored_trajectory(k)) is not None:
+                out.append(t)
+        return tuple(out)
 
     def _stored_trajectory(self, key: str):
         """The trajectory of a solved ``key`` from the writer's unwritten batch or the

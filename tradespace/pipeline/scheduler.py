@@ -20,6 +20,11 @@ limits) do not stop a warm start.
   already started (and solved before the run); a cold job that fails while some of its
   neighbours are unresolved is held and retried warm once a neighbour solves.
 
+- Nested problems first: among ready jobs, one with an unresolved grid point whose
+  mode is nested in its own (rigid ⊂ free, max_ld ⊂ free, at the same point) waits
+  behind the others (:meth:`Scheduler.nested_keys`); the solutions of the solved nested
+  points (modes and tighter design limits) go with the job as extra starts.
+
 The cost per job does not grow with the study: readiness and seeds use neighbour lists
 and k-d trees over the solved designs (a logarithmic set of static trees, rebuilt as in
 a binary counter), the state counts are kept up to date, and the cold pick keeps the
@@ -249,7 +254,8 @@ class Scheduler:
         #: seeds tried by each job's warm attempts (in order)
         self.seeds: dict[str, list[str]] = {}
         self._fallback: dict[str, str] = {}
-        self._ready: list[tuple[int, int, str]] = []
+        self._ready: list[tuple[int, int, int, str]] = []
+        self._nested: dict[str, list[tuple[str, bool]]] = {}
         self._seq = 0
         self._cold: deque[str] = deque()
         self._warm_retry: deque[str] = deque()
@@ -343,7 +349,22 @@ class Scheduler:
 
     def _push(self, key: str) -> None:
         self._seq += 1
-        heapq.heappush(self._ready, (self._seq, self.index[key], key))
+        later = any(self.state.get(n) in _UNRESOLVED for n in self.nested_keys(key, True))
+        heapq.heappush(self._ready, (int(later), self._seq, self.index[key], key))
+
+    def nested_keys(self, key: str, modes_only: bool = False) -> list[str]:
+        """The grid points at ``key``'s point whose problems are nested in its own (a
+        nested mode and/or tighter design limits, :mod:`tradespace.pipeline.quality`;
+        ``modes_only``: those that differ in the mode only); none in a sampled study."""
+        return [k for k, by_mode in self.nested(key) if by_mode or not modes_only]
+
+    def nested(self, key: str) -> list[tuple[str, bool]]:
+        """:meth:`nested_keys` with, for each, whether it differs in the mode only."""
+        if self.sampled:
+            return []
+        if key not in self._nested:
+            self._nested[key] = _nested_grid_keys(self.study, self.keys, self.index[key])
+        return self._nested[key]
 
     def _solved_neighbours(self, key: str) -> list[str]:
         return [n for n in self.graph.get(key, ()) if n in self.solved]
@@ -407,7 +428,7 @@ class Scheduler:
                 self._set(k, WAIT_COLD)           # pragma: no cover - solved stays solved
                 self._cold.append(k)
         while self._ready:
-            _, _, k = heapq.heappop(self._ready)
+            *_, k = heapq.heappop(self._ready)
             if self._startable_warm(k):
                 seed = self.best_seed(k)
                 if seed is not None:
@@ -521,12 +542,47 @@ class Scheduler:
         if any(self._counts[s] for s in _UNRESOLVED):
             return True
         # only held jobs a solved neighbour may still retry warm
-        while self._ready and not self._startable_warm(self._ready[0][2]):
+        while self._ready and not self._startable_warm(self._ready[0][-1]):
             heapq.heappop(self._ready)
         return bool(self._ready)
 
     def counts(self) -> Counter:
         return Counter({s: n for s, n in self._counts.items() if n})
+
+
+def _nested_grid_keys(study: Study, keys: list[str], i: int) -> list[tuple[str, bool]]:
+    """(key, whether only the mode differs) of each grid point at job ``i``'s point
+    whose problem is nested in job ``i``'s: every coordinate equal except the mode axis
+    (a nested mode, :data:`~tradespace.pipeline.quality.NESTED_MODES`) and the
+    design-limit axes (:data:`~tradespace.pipeline.quality.LIMIT_PARAMS`: set, and no
+    larger than here)."""
+    import itertools
+
+    from .quality import LIMIT_PARAMS, NESTED_MODES
+
+    coords = study.coords_of(i)
+    choices = []
+    for a, (name, levels) in enumerate(study.grid.items()):
+        here = levels[coords[a]]
+        if name == "mode":
+            ok = [j for j, v in enumerate(levels) if v == here or v in NESTED_MODES.get(here, ())]
+        elif name in LIMIT_PARAMS:
+            ok = [j for j, v in enumerate(levels) if v == here or (
+                v is not None and (here is None or float(v) <= float(here)))]
+        else:
+            ok = [coords[a]]
+        choices.append(ok)
+    out = []
+    names = list(study.grid)
+    for c in itertools.product(*choices):
+        if c == tuple(coords):
+            continue
+        g = int(np.ravel_multi_index(c, study.shape))
+        j = study.job_of_grid(g)
+        if j != i and j < len(keys):
+            by_mode = all(c[a] == coords[a] for a, n in enumerate(names) if n != "mode")
+            out.append((keys[j], by_mode))
+    return out
 
 
 def _min_distance(pos: np.ndarray, cand: np.ndarray, others: list[int]) -> np.ndarray:

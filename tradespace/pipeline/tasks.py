@@ -86,6 +86,9 @@ class Task:
     warm_trajectory: Any = None     # a stored trajectory (DataFrame) to build `warm` from
     warm_from: str | None = None    # key of the neighbour that provides the warm start
     time_limit_s: float = math.inf  # hard limit (solver limit + margin) for executors
+    #: more starts: solutions of nested problems (warm dicts, or stored trajectories to
+    #: build them from), passed as ``extra_starts`` to a solver that takes them
+    extra: tuple = ()
 
     @property
     def has_warm(self) -> bool:
@@ -176,13 +179,42 @@ def _build_warm(task: Task, warm_loader: Callable | None) -> tuple[dict | None, 
     return task.warm, None
 
 
+def takes_extra_starts(solve: SolveFn) -> bool:
+    """Whether a solve function takes the keyword ``extra_starts``."""
+    import inspect
+
+    try:
+        ps = inspect.signature(solve).parameters
+    except (TypeError, ValueError):
+        return False
+    return "extra_starts" in ps or any(p.kind is p.VAR_KEYWORD for p in ps.values())
+
+
+def _build_extra(task: Task, solve: SolveFn, warm_loader: Callable | None) -> dict:
+    """The keywords with the task's extra starts (none when it has none, or the solver
+    takes none); an extra start that cannot be built is left out."""
+    if not task.extra or not takes_extra_starts(solve):
+        return {}
+    out = []
+    for e in task.extra:
+        if isinstance(e, Mapping):
+            out.append(e)
+        elif warm_loader is not None:
+            try:
+                out.append(warm_loader(e))
+            except Exception:  # an unusable stored trajectory: one start fewer
+                continue
+    return {"extra_starts": tuple(out)} if out else {}
+
+
 def execute_task(task: Task, solve: SolveFn, warm_loader: Callable | None,
                  cache: dict) -> Outcome:
     """Run one task in the current process; solver exceptions become an Outcome."""
     started = time.time()
     warm, note = _build_warm(task, warm_loader)
     try:
-        result = JobResult.coerce(solve(dict(task.params), warm, cache=cache))
+        extra = _build_extra(task, solve, warm_loader)
+        result = JobResult.coerce(solve(dict(task.params), warm, cache=cache, **extra))
         if note:
             result.run["message"] = f"{result.run.get('message', '')} ({note})".strip()
         kind, error = "done", None

@@ -95,8 +95,11 @@ def _header(b: _Builder):
     lines = [
         f"Study file `{s.source}`; results read from the store `{d.store.root}/{s.name}` "
         f"(Parquet; nothing is re-solved to draw this report).",
-        f"Grid of {d.n_jobs} jobs: **{len(d.ok)} ok**, {d.n_failed} failed, "
-        f"{d.n_pending} not run yet"
+        f"Grid of {d.n_jobs} jobs: **{len(d.ok) + len(d.suspect)} ok**"
+        + (f" ({len(d.suspect)} of them suspect, left out of the headlines, ranges, fronts "
+           "and the decision: see [Suspect results](#suspect-results))" if len(d.suspect)
+           else "")
+        + f", {d.n_failed} failed, {d.n_pending} not run yet"
         + (f"; {d.n_outside_grid} stored rows of other keys (e.g. an older model version) "
            "are ignored" if d.n_outside_grid else "") + ".",
     ]
@@ -142,6 +145,7 @@ def _decision_section(b: _Builder):
         "runner-up": text.runner_up,
         "what separates them": text.separated_by,
         "infeasible here": text.infeasible,
+        **({"suspect (left out)": text.suspect} if text.suspect.astype(bool).any() else {}),
     })
     b.add(Heading(2, "Decision: the best feasible design"))
     b.add(Para("For each target value (and each level of a swept design limit): the "
@@ -296,7 +300,10 @@ def _effects_sections(b: _Builder):
         disp = pd.DataFrame({axis_label(c): [fmt_value(E._level(v)) for v in modes[c]]
                              for c in cols})
         for m in d.study.axes["mode"]:
-            disp[f"ΔV {m} (m/s)"] = [T.fmt(v, 1) for v in modes[f"dv_{m}_mps"]]
+            disp[f"ΔV {m} (m/s)"] = [
+                T.fmt(v, 1) if v == v or w != w else f"({T.fmt(w, 1)} suspect)"
+                for v, w in zip(modes[f"dv_{m}_mps"], modes[f"dv_{m}_suspect_mps"],
+                                strict=True)]
         disp["free saves (m/s)"] = [T.fmt(v, 1) for v in modes.saving_mps]
         disp["free saves (%)"] = [T.fmt(v, 2) for v in modes.saving_pct]
         b.add(Table(disp, "Total ΔV of each mode at each point of the other axes, and what "
@@ -322,12 +329,16 @@ def _results_table_section(b: _Builder):
     if "entry_mass_kg" in d.ok and d.ok.mass_model.astype(object).eq("sized").any():
         cols.append("entry_mass_kg")     # the sized model's mass (mass_kg is ignored)
     margins = [s.margin for s in LM.set_limits(d.ok)]
-    ok = LM.with_margins(d.ok)
-    ok = ok[[c for c in cols if c in ok] + margins]
+    rows = pd.concat([d.ok, d.suspect]) if len(d.suspect) else d.ok
+    order = {k: i for i, k in enumerate(d.study.by_key)}
+    rows = rows.sort_values("key", key=lambda k: k.map(order))
+    ok = LM.with_margins(rows)
+    ok = ok[[c for c in cols if c in ok] + margins + ["quality"]]
     ok.to_csv(b.out / TAB_DIR / "results.csv", index=False)
     b.add(Heading(2, "Results"))
     b.add(Para(f"Key results of the {len(ok)} successful runs: [results.csv](tables/results.csv)"
-               " (full precision, equal to the store)."))
+               " (full precision, equal to the store; `quality` is `ok`, `suspect: …` or "
+               "empty for a row not graded)."))
 
 
 def _table3_section(b: _Builder):
@@ -832,6 +843,31 @@ def _failures_section(b: _Builder):
     b.add(Table(disp, f"{len(failed)} failed jobs (not in the figures and tables above)"))
 
 
+def _suspect_section(b: _Builder):
+    """The successful runs graded suspect, with the reasons: in the tables, not in the
+    headlines, ranges, fronts and the decision."""
+    d = b.data
+    if not len(d.suspect):
+        return
+    b.add(Heading(2, "Suspect results"))
+    b.add(Para(f"{len(d.suspect)} successful runs are still implausible after the "
+               "safeguards (re-solves from better nested solutions) and are graded "
+               "`suspect` in the store's `quality` column: a skip costing more than the "
+               "propulsive plane change it replaces, a spike off the chord through its grid "
+               "neighbours, or a result worse than a nested problem's at the same point "
+               "(docs/studies.md, *Quality of results*). They are in results.csv and in "
+               "this table, and left out of everything above that compares or ranges "
+               "results."))
+    rows = d.suspect
+    tab = pd.DataFrame({"key": rows.key,
+                        "job": [d.study.by_key[k].label() for k in rows.key],
+                        "dv_total_mps": rows.dv_total_mps, "quality": rows.quality})
+    tab.to_csv(b.out / TAB_DIR / "suspect.csv", index=False)
+    disp = tab.assign(dv_total_mps=[T.fmt(v, 1) for v in tab.dv_total_mps]).rename(
+        columns={"dv_total_mps": "ΔV (m/s)"})
+    b.add(Table(disp, f"{len(rows)} suspect results", {"CSV": f"{TAB_DIR}/suspect.csv"}))
+
+
 def _report_command(d: StudyData, extra: str = "") -> str:
     """The command that regenerates this report (same study file and store)."""
     return f"tradespace report {d.study.source} --store {d.store.root}{extra}"
@@ -865,6 +901,7 @@ def build_report(study: Study, store: Store | str = "data", out: Path | str | No
         IX.which_parameters_matter(b)
     if paper:
         _comparison_section(b)
+    _suspect_section(b)
     _failures_section(b)
     from .explorer import EXPLORER_FILE, write_explorer
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from ..pipeline.quality import is_suspect
 from ..store import Store
 from ..study import Study, job_axis_values
 from ..study.jobs import MSIS_ONLY
@@ -91,6 +92,9 @@ class StudyData:
     reference_design: str
     cases: list[float]            # target values whose trajectories are plotted
     trajectories: dict[str, pd.DataFrame] = field(default_factory=dict)  # key → nodes
+    #: successful rows graded suspect (``quality``), with `design` and `case`: left out
+    #: of ``ok`` (headlines, ranges, fronts, the decision), listed in the tables
+    suspect: pd.DataFrame = field(default_factory=pd.DataFrame)
 
     @property
     def has_designs(self) -> bool:
@@ -240,15 +244,24 @@ def load_study_data(study: Study, store: Store | str) -> StudyData:
     runs, n_outside = _grid_runs(study, store)
     if not len(runs) or not (runs.status == "ok").any():
         raise _no_success(study, store, runs, n_outside)
+    if "quality" not in runs:     # a store written before the column: not graded
+        runs["quality"] = None
+    suspect = (runs.status == "ok").to_numpy() & is_suspect(runs.quality)
+    if suspect.sum() == (runs.status == "ok").sum():
+        raise ReportError(f"every successful run of study {study.name!r} is graded suspect "
+                          f"(the `quality` column), e.g. {runs.quality[suspect].iloc[0]}")
 
     target = ("delta_i_target_deg" if study.jobs[0].params.get("delta_i_target_deg")
               is not None else "heading_target_deg")
     design_axes = tuple(a for a in study.axes if a not in TARGETS)
     designs, design_of = _designs(study, design_axes)
-    ok = runs[runs.status == "ok"].copy()
+    ok = runs[(runs.status == "ok").to_numpy() & ~suspect].copy()
     ok["design"] = ok.key.map(design_of)
     ok["case"] = ok[target].astype(float)
     ok = ok.reset_index(drop=True)
+    bad = runs[suspect].copy()
+    bad["design"] = bad.key.map(design_of)
+    bad["case"] = bad[target].astype(float)
     ref = _reference_design(designs, design_axes, ok)
     ref_cases = sorted(ok.loc[ok.design == ref, "case"].unique().tolist())
 
@@ -257,6 +270,7 @@ def load_study_data(study: Study, store: Store | str) -> StudyData:
         n_failed=int((runs.status != "ok").sum()), n_pending=study.n_jobs - len(runs),
         n_outside_grid=n_outside, target=target, design_axes=design_axes, designs=designs,
         reference_design=ref, cases=_pick_cases(ref_cases, target),
+        suspect=bad.reset_index(drop=True),
     )
     keys = data.case_rows().key.tolist()
     if keys:

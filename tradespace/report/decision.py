@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pandas as pd
 
+from ..pipeline.quality import is_suspect
 from ..study import Study
 from ..study.parameters import PARAMS, TARGETS
 from .data import fmt_value
@@ -75,16 +77,20 @@ def best_designs(runs: pd.DataFrame, design_cols: list[str], group_cols: list[st
                  objective: str = OBJECTIVE) -> pd.DataFrame:
     """One row per value of ``group_cols`` (target × swept limits): how many designs
     were run and how many were feasible, the best feasible design (least ``objective``
-    among the ok runs; ties: the first row) with its objective and margins (limit −
+    among the ok runs not graded suspect, which are listed in ``suspect``; ties: the
+    first row) with its objective and margins (limit −
     peak), the runner-up and what separates them. ``runs`` is a study's runs table (in
     grid order)."""
     limits = _limits_of(runs)
     out = []
     for values, g in runs.groupby(group_cols, sort=True, dropna=False, observed=True):
         values = values if isinstance(values, tuple) else (values,)
-        ok = g[g.status.astype(object) == "ok"].sort_values(objective, kind="stable")
+        sus = _suspect(g)
+        ok = g[(g.status.astype(object) == "ok").to_numpy() & ~sus].sort_values(
+            objective, kind="stable")
         rec = dict(zip(group_cols, values, strict=True))
-        rec.update(designs=len(g), feasible=len(ok))
+        rec.update(designs=len(g), feasible=len(ok),
+                   suspect="; ".join(design_text(r, design_cols) for _, r in g[sus].iterrows()))
         if len(ok):
             b = ok.iloc[0]
             rec.update(best=design_text(b, design_cols), best_key=b.key,
@@ -100,8 +106,15 @@ def best_designs(runs: pd.DataFrame, design_cols: list[str], group_cols: list[st
         out.append(rec)
     cols = [*group_cols, "designs", "feasible", "best", "best_key", f"best_{objective}",
             "best_margins", "runner_up", "runner_up_key", f"runner_up_{objective}",
-            "separated_by", "infeasible"]
+            "separated_by", "infeasible", "suspect"]
     return pd.DataFrame(out).reindex(columns=cols)
+
+
+def _suspect(g: pd.DataFrame) -> np.ndarray:
+    """Rows graded suspect (the ``quality`` column; none in a store without it)."""
+    if "quality" not in g:
+        return np.zeros(len(g), bool)
+    return (g.status.astype(object) == "ok").to_numpy() & is_suspect(g.quality)
 
 
 def _failed_text(row, design_cols: list[str]) -> str:

@@ -136,8 +136,13 @@ def level_label(axis: str, value) -> str:
 
 
 def runs_with_axes(data: StudyData) -> pd.DataFrame:
-    """Every stored grid run with one column per swept axis holding its level."""
+    """Every stored grid run with one column per swept axis holding its level; a
+    successful run graded suspect (``quality``) has the status ``suspect``, so means and
+    ranges leave it out like a failure."""
     runs = data.runs.copy()
+    if len(data.suspect):
+        runs["status"] = runs.status.astype(object).where(
+            ~runs.key.isin(data.suspect.key), "suspect")
     for a in data.study.axes:
         runs[f"@{a}"] = _binned(data, a, [
             data.study.by_key[k].params.get(a) if PARAMS[a].kind != "band"
@@ -501,9 +506,11 @@ def failure_reasons(runs: pd.DataFrame, width: int = 90) -> pd.DataFrame:
 
 def mode_comparison(data: StudyData, runs: pd.DataFrame | None = None) -> pd.DataFrame:
     """When ``mode`` is swept with ``free`` among its levels: at each combination of the
-    other swept axes, the total ΔV of each mode (NaN where it failed) and what free
-    morphing saves against the best of the other modes, in m/s and %. Free's feasible
-    set contains the others', so a negative saving is a local optimum of free."""
+    other swept axes, the total ΔV of each mode (NaN where it failed or its result is
+    suspect; a suspect result in ``dv_MODE_suspect_mps``) and what free morphing saves
+    against the best of the other modes, in m/s and %, from the results that are not
+    suspect. Free's feasible set contains the others', so a negative saving is a local
+    optimum of free (graded suspect by the checks after a sweep)."""
     modes = data.study.axes.get("mode", ())
     if "free" not in modes or len(modes) < 2:
         return pd.DataFrame()
@@ -517,6 +524,8 @@ def mode_comparison(data: StudyData, runs: pd.DataFrame | None = None) -> pd.Dat
         for m in modes:
             ok = g[(g["@mode"] == m) & (g.status == "ok")]
             row[f"dv_{m}_mps"] = float(ok.dv_total_mps.min()) if len(ok) else math.nan
+            bad = g[(g["@mode"] == m) & (g.status == "suspect")]
+            row[f"dv_{m}_suspect_mps"] = float(bad.dv_total_mps.min()) if len(bad) else math.nan
         best = min((row[f"dv_{m}_mps"] for m in modes if m != "free"
                     if not math.isnan(row[f"dv_{m}_mps"])), default=math.nan)
         row["best_fixed_mps"] = best
@@ -551,6 +560,11 @@ def morphing_sentence(frame: pd.DataFrame) -> str:
     if len(only_free):
         parts.append(f"At {_points(len(only_free))} only free morphing found a solution "
                      "(the fixed shapes failed, e.g. infeasible under a limit).")
+    n_bad = int(sum(frame[c].notna().sum() for c in frame.columns
+                    if c.endswith("_suspect_mps")))
+    if n_bad:
+        parts.append(f"{n_bad} suspect result{'' if n_bad == 1 else 's'} (in brackets in "
+                     "the table) are left out of these numbers.")
     return " ".join(parts)
 
 

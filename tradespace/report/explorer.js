@@ -15,6 +15,9 @@
   const MAX_ROWS = 500;
   const okIdx = [];
   for (let i = 0; i < N; i++) if (R.status[i] === "ok") okIdx.push(i);
+  // a successful run graded suspect (the store's quality column): marked everywhere
+  const isSuspect = (i) => typeof (R.quality || [])[i] === "string" &&
+    R.quality[i].startsWith("suspect");
 
   mark("parse");
   const state = { brush: {}, text: "", sortCol: null, sortDir: 1, selected: null,
@@ -23,6 +26,7 @@
     data: D, state: state, nRuns: N,
     plotted: () => okIdx.length,
     filteredKeys: () => state.filtered.map((i) => R.key[i]),
+    suspectKeys: () => okIdx.filter(isSuspect).map((i) => R.key[i]),
     showRun: (key) => showRun(R.key.indexOf(key)),
     colorBy: (col) => { document.getElementById("scatter-color").value = col; drawScatter(); },
   };
@@ -185,6 +189,23 @@
   api.limitLines = () => ((scDiv.layout || {}).shapes || []).map((s) => ({
     name: s.name, axis: s.xref === "x" ? "x" : "y", value: s.xref === "x" ? s.x0 : s.y0 }));
 
+  // the suspect runs among the plotted ones, drawn over them as a ring
+  function suspectTrace(inn, out) {
+    const t = { type: "scattergl", mode: "markers", name: "suspect", x: [], y: [],
+      customdata: [], text: [], hoverinfo: "text",
+      marker: { symbol: "circle-open", color: "#d95f02", size: 13, line: { width: 2 } } };
+    for (const p of [inn, out]) {
+      p.customdata.forEach((i, k) => {
+        if (!isSuspect(i)) return;
+        t.x.push(p.x[k]); t.y.push(p.y[k]); t.customdata.push(i);
+        t.text.push(p.text[k] + "<br>" + R.quality[i]);
+      });
+    }
+    return t;
+  }
+  api.suspectPlotted = () => ((scDiv.data || []).find((t) => t.name === "suspect") ||
+    { customdata: [] }).customdata.map((i) => R.key[i]);
+
   function drawScatter() {
     const dx = dimByCol[sx.value], dy = dimByCol[sy.value];
     if (!dx || !dy) return;
@@ -208,6 +229,7 @@
       { type: "scattergl", mode: "markers", name: "selection", x: inn.x, y: inn.y,
         customdata: inn.customdata, text: inn.text, hoverinfo: "text",
         marker: selectionMarker(inn.customdata) },
+      suspectTrace(inn, out),
     ], { margin: { l: 60, r: 10, t: 10, b: 50 }, xaxis: axis(dx), yaxis: axis(dy),
          legend: { orientation: "h", y: 1.08 }, hovermode: "closest",
          shapes: lim.shapes, annotations: lim.annotations },
@@ -250,6 +272,7 @@
       const tr = document.createElement("tr");
       tr.dataset.key = R.key[i];
       if (R.status[i] !== "ok") tr.className = "failed";
+      else if (isSuspect(i)) { tr.className = "suspect"; tr.title = R.quality[i]; }
       if (R.key[i] === state.selected) tr.classList.add("selected");
       for (const c of COLS) {
         const td = document.createElement("td");

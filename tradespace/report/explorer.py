@@ -6,7 +6,8 @@ parameters and results, a sortable and filterable table of every run (failed run
 included, with their reason), the filtered selection as CSV, and a click on a run (in
 the table or the scatter) draws its trajectory (altitude, speed, flight-path angle,
 heat rate) and controls (arms, α, σ); a failed run's stored best iterate is drawn too,
-marked "best iterate (failed)".
+marked "best iterate (failed)". A run graded suspect (the ``quality`` column) is
+shaded in the table (its reason on hover) and ringed in the scatter.
 
 Each design limit set on the runs adds its margin column (limit − peak,
 :func:`~tradespace.report.limits.with_margins`) as a result axis, and the scatter draws
@@ -219,7 +220,7 @@ def combined_payload(parts: list[tuple]) -> dict:
     results = [r for r in RESULT_DIMENSIONS if r[0] in runs]
     dims = _dimensions(studies, runs, results) + _margin_dimensions(runs)
     table_cols = list(dict.fromkeys(
-        [c for c in ("key", "study" if multi else "", "status") if c in runs]
+        [c for c in ("key", "study" if multi else "", "status", "quality") if c in runs]
         + [d["column"] for d in dims] + [c for c in TABLE_EXTRA[2:] if c in runs]))
     ids = (runs.study.astype(str) + "/" + runs.key) if multi else runs.key
     trajs = [p[2].assign(key=p[0].name + "/" + p[2].key) if multi else p[2]
