@@ -151,7 +151,7 @@ def test_pareto_front_on_a_bound_is_flagged(tmp_path):
     def solver(params, warm=None, *, cache=None):
         out = closed_form_solve(params, warm, cache=cache)
         L, m = params["arm_length_m"], params["mass_kg"]
-        out.run.update(dv_total_mps=2000 - 100 * L + 0.1 * m, peak_heat_rate_w_cm2=50 + m / 100,
+        out.run.update(dv_total_mps=1000 - 100 * L + 0.1 * m, peak_heat_rate_w_cm2=50 + m / 100,
                        peak_load_factor_g=1.0 + m / 1000, heat_load_kj_cm2=10 + m / 100)
         return out
 

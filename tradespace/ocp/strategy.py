@@ -226,12 +226,13 @@ def wants_continuation(solver, job: SolveJob) -> bool:
         getattr(lim, k) is not None for k in LIMIT_METRICS)
 
 
-def continuation_levels(limits, peaks: dict, steps: int = CONTINUATION_STEPS) -> list:
+def continuation_levels(limits, peaks: dict, steps: int | None = None) -> list:
     """The limits of each step of a continuation: every limit whose unlimited peak
     (``peaks``, metric name → value) exceeds it goes from that peak to its value
     geometrically in ``steps`` steps (the last step is ``limits`` itself); a limit the
     unlimited optimum meets, or whose peak is unknown, is held at its value. No limit
-    over its value: one step, ``limits``."""
+    over its value: one step, ``limits``. ``steps`` (None: :data:`CONTINUATION_STEPS`)."""
+    steps = CONTINUATION_STEPS if steps is None else steps
     over = {}
     for name, metric in LIMIT_METRICS.items():
         lim, peak = getattr(limits, name), peaks.get(metric, math.nan)

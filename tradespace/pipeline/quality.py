@@ -16,9 +16,10 @@ each such row is graded ``suspect: REASON`` (the ``quality`` column), every othe
   off the chord through its two grid neighbours (all three ok, every other parameter
   equal) by more than :data:`SPIKE_RISE_FRACTION` of the rise between the neighbours
   and more than :data:`SPIKE_REL` of the chord's value. A ΔV curve of plane-change
-  physics hugs its chord: for 2V sin(Δi/2) at 5° steps the chord's error at the middle
-  point is h tan(Δi/2)/8 of the rise (0.2 % at Δi = 20°), so a point off by half the
-  rise is not on a smooth curve through its neighbours;
+  physics hugs its chord: for 2V sin(Δi/2) the chord's error at the middle point is
+  h tan(Δi/2)/8 of the rise for a step h [rad] (0.2 % at Δi = 20° in 5° steps), so a
+  point off by a quarter of the rise is not on a smooth curve through its neighbours
+  (the floor of 2 % of the value keeps a flat curve's noise from counting);
 * **nested** — a row worse than a row whose feasible set lies inside its own, at the
   same point (every other key parameter equal): a nested mode (rigid ⊂ free, max_ld ⊂
   free: :data:`NESTED_MODES`) and/or tighter design limits (each of
@@ -50,7 +51,7 @@ SUSPECT = "suspect: "
 NESTED_RTOL = 1e-6
 #: A spike is off the chord through its neighbours by more than this fraction of the
 #: rise between them …
-SPIKE_RISE_FRACTION = 0.5
+SPIKE_RISE_FRACTION = 0.25
 #: … and by more than this fraction of the chord's value.
 SPIKE_REL = 0.02
 #: Modes whose feasible sets lie inside a mode's (same point, same bands).
@@ -114,29 +115,48 @@ def _same_except(df: pd.DataFrame, params: Sequence[str], but: Sequence[str]) ->
     return df[rest].astype(str).agg("|".join, axis=1)
 
 
+def _chord_offsets(ys: list, xs: list) -> list:
+    """For each interior point of a polyline: (offset from the chord through its two
+    neighbours, that offset over its threshold), or None where a value is missing."""
+    out = []
+    for k in range(1, len(xs) - 1):
+        ya, yb, yc = ys[k - 1], ys[k], ys[k + 1]
+        if any(y is None or not math.isfinite(y) for y in (ya, yb, yc)):
+            out.append(None)
+            continue
+        chord = ya + (yc - ya) * (xs[k] - xs[k - 1]) / (xs[k + 1] - xs[k - 1])
+        limit = max(SPIKE_RISE_FRACTION * abs(yc - ya), SPIKE_REL * abs(chord))
+        out.append((yb - chord, abs(yb - chord) / limit if limit > 0 else math.inf, chord))
+    return out
+
+
 def spike_reasons(df: pd.DataFrame, axes: dict, params: Sequence[str]) -> dict:
     """Row index → spike reason, along each numeric grid axis of ≥ 3 levels (``axes``:
-    name → levels)."""
+    name → levels). A point is a spike when it is off its chord beyond the threshold
+    and by more (relative to the threshold) than its neighbours along the axis are off
+    theirs: one spike also moves its neighbours' chords, and only the spike itself is
+    flagged."""
     out: dict = {}
     ok = df["status"].astype(str) == "ok"
     for name, levels in axes.items():
-        nums = sorted({float(v) for v in levels if isinstance(v, (int, float))
-                       and not isinstance(v, bool) and math.isfinite(float(v))})
-        if len(nums) < 3 or name not in df.columns:
+        xs = sorted({float(v) for v in levels if isinstance(v, (int, float))
+                     and not isinstance(v, bool) and math.isfinite(float(v))})
+        if len(xs) < 3 or name not in df.columns:
             continue
         groups = _same_except(df, params, (name,))
         for _, g in df[ok].groupby(groups[ok]):
             at = {float(v): i for i, v in g[name].items() if pd.notna(v)}
-            for a, b, c in zip(nums, nums[1:], nums[2:], strict=False):
-                if not {a, b, c} <= at.keys():
+            ys = [budget_dv(df.loc[at[x]]) if x in at else None for x in xs]
+            offs = _chord_offsets(ys, xs)
+            for k, o in enumerate(offs):
+                near = [offs[j][1] for j in (k - 1, k + 1)
+                        if 0 <= j < len(offs) and offs[j] is not None]
+                if o is None or o[1] <= 1 or any(r > o[1] for r in near):
                     continue
-                ya, yb, yc = (budget_dv(df.loc[at[x]]) for x in (a, b, c))
-                chord = ya + (yc - ya) * (b - a) / (c - a)
-                off = yb - chord
-                if abs(off) > max(SPIKE_RISE_FRACTION * abs(yc - ya), SPIKE_REL * abs(chord)):
-                    out.setdefault(at[b], []).append(
-                        f"spike along {name}: {yb:.1f} m/s is {off:+.1f} off the chord "
-                        f"{chord:.1f} through {name} = {a:g} and {c:g}")
+                x = xs[k + 1]
+                out.setdefault(at[x], []).append(
+                    f"spike along {name}: {ys[k + 1]:.1f} m/s is {o[0]:+.1f} off the chord "
+                    f"{o[2]:.1f} through {name} = {xs[k]:g} and {xs[k + 2]:g}")
     return out
 
 

@@ -189,22 +189,14 @@
   api.limitLines = () => ((scDiv.layout || {}).shapes || []).map((s) => ({
     name: s.name, axis: s.xref === "x" ? "x" : "y", value: s.xref === "x" ? s.x0 : s.y0 }));
 
-  // the suspect runs among the plotted ones, drawn over them as a ring
-  function suspectTrace(inn, out) {
-    const t = { type: "scattergl", mode: "markers", name: "suspect", x: [], y: [],
-      customdata: [], text: [], hoverinfo: "text",
-      marker: { symbol: "circle-open", color: "#d95f02", size: 13, line: { width: 2 } } };
-    for (const p of [inn, out]) {
-      p.customdata.forEach((i, k) => {
-        if (!isSuspect(i)) return;
-        t.x.push(p.x[k]); t.y.push(p.y[k]); t.customdata.push(i);
-        t.text.push(p.text[k] + "<br>" + R.quality[i]);
-      });
-    }
-    return t;
+  // a suspect run's point is ringed (its marker's outline), in either trace
+  function ringSuspect(marker, idx) {
+    marker.line = { color: idx.map((i) => (isSuspect(i) ? "#d95f02" : "rgba(0,0,0,0)")),
+                    width: idx.map((i) => (isSuspect(i) ? 3 : 0)) };
+    return marker;
   }
-  api.suspectPlotted = () => ((scDiv.data || []).find((t) => t.name === "suspect") ||
-    { customdata: [] }).customdata.map((i) => R.key[i]);
+  api.suspectPlotted = () => (scDiv.data || []).flatMap((t) =>
+    (t.customdata || []).filter(isSuspect).map((i) => R.key[i]));
 
   function drawScatter() {
     const dx = dimByCol[sx.value], dy = dimByCol[sy.value];
@@ -225,11 +217,10 @@
     Plotly.react(scDiv, [
       { type: "scattergl", mode: "markers", name: "filtered out", x: out.x, y: out.y,
         customdata: out.customdata, text: out.text, hoverinfo: "text",
-        marker: { color: "#c8c8c8", size: 6 } },
+        marker: ringSuspect({ color: "#c8c8c8", size: 6 }, out.customdata) },
       { type: "scattergl", mode: "markers", name: "selection", x: inn.x, y: inn.y,
         customdata: inn.customdata, text: inn.text, hoverinfo: "text",
-        marker: selectionMarker(inn.customdata) },
-      suspectTrace(inn, out),
+        marker: ringSuspect(selectionMarker(inn.customdata), inn.customdata) },
     ], { margin: { l: 60, r: 10, t: 10, b: 50 }, xaxis: axis(dx), yaxis: axis(dy),
          legend: { orientation: "h", y: 1.08 }, hovermode: "closest",
          shapes: lim.shapes, annotations: lim.annotations },
