@@ -146,7 +146,7 @@ def test_free_worse_than_rigid_at_the_same_point_is_suspect():
     q = _grade(rows)
     assert q[0] == "ok" and q[3] == "ok"
     assert q[1] == ("suspect: worse than the nested problem with mode rigid "
-                    "(515.52 vs 515.09 m/s)")
+                    "(total ΔV 515.52 vs 515.09 m/s)")
     assert q[2].startswith("suspect: worse than the nested problem with mode rigid, "
                            "max_heat_rate_w_cm2 = 100")
 
@@ -176,7 +176,7 @@ def test_the_nested_check_compares_the_objective_minimised():
         q = _grade(rows)
         assert q[1].startswith("suspect: worse") is suspect, objective
         if suspect:
-            assert "(495.00 vs 353.55 m/s)" in q[1]
+            assert "(√(ΔV_deorbit² + ΔV_recirc²) 495.00 vs 353.55 m/s)" in q[1]
 
 
 def test_max_ld_is_nested_in_free_but_not_rigid_in_max_ld():

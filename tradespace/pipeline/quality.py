@@ -86,6 +86,11 @@ def objective_value(row) -> float:
     return math.nan
 
 
+def objective_name(row) -> str:
+    """What :func:`objective_value` is, in words."""
+    return "total ΔV" if _objective(row) == "interface_sum" else "√(ΔV_deorbit² + ΔV_recirc²)"
+
+
 def plane_change_alt_km(row) -> float:
     """Altitude [km] of the propulsive plane change the row's budget is compared with."""
     if _objective(row) == "mission":
@@ -234,7 +239,8 @@ def grade(df: pd.DataFrame, axes: dict | None = None,
             inner = df.loc[j]
             reasons[i].append(
                 f"worse than the nested problem with {nested_differences(inner, df.loc[i])} "
-                f"({objective_value(df.loc[i]):.2f} vs {v:.2f} m/s)")
+                f"({objective_name(df.loc[i])} {objective_value(df.loc[i]):.2f} vs "
+                f"{v:.2f} m/s)")
     out = pd.Series([None] * len(df), index=df.index, dtype=object)
     for i in df.index[ok]:
         out[i] = SUSPECT + "; ".join(reasons[i]) if reasons[i] else OK
@@ -257,5 +263,5 @@ def is_suspect(quality) -> np.ndarray:
 __all__ = ["LIMIT_PARAMS", "NESTED_MODES", "NESTED_RTOL", "OK", "SPIKE_REL",
            "SPIKE_RISE_FRACTION", "SUSPECT", "budget_dv", "grade", "is_suspect",
            "key_parameters", "nested_better", "nested_differences", "nested_inside",
-           "objective_value", "plane_change_alt_km", "plane_change_reason",
+           "objective_name", "objective_value", "plane_change_alt_km", "plane_change_reason",
            "spike_reasons"]

@@ -850,8 +850,9 @@ def _suspect_section(b: _Builder):
     if not len(d.suspect):
         return
     b.add(Heading(2, "Suspect results"))
-    b.add(Para(f"{len(d.suspect)} successful runs are still implausible after the "
-               "safeguards (re-solves from better nested solutions) and are graded "
+    n = len(d.suspect)
+    b.add(Para(f"{n} successful run{' is' if n == 1 else 's are'} still implausible after "
+               "the safeguards (re-solves from better nested solutions), graded "
                "`suspect` in the store's `quality` column: a skip costing more than the "
                "propulsive plane change it replaces, a spike off the chord through its grid "
                "neighbours, or a result worse than a nested problem's at the same point "
@@ -865,7 +866,8 @@ def _suspect_section(b: _Builder):
     tab.to_csv(b.out / TAB_DIR / "suspect.csv", index=False)
     disp = tab.assign(dv_total_mps=[T.fmt(v, 1) for v in tab.dv_total_mps]).rename(
         columns={"dv_total_mps": "ΔV (m/s)"})
-    b.add(Table(disp, f"{len(rows)} suspect results", {"CSV": f"{TAB_DIR}/suspect.csv"}))
+    b.add(Table(disp, f"{n} suspect result{'' if n == 1 else 's'}",
+                {"CSV": f"{TAB_DIR}/suspect.csv"}))
 
 
 def _report_command(d: StudyData, extra: str = "") -> str:

@@ -563,8 +563,8 @@ def morphing_sentence(frame: pd.DataFrame) -> str:
     n_bad = int(sum(frame[c].notna().sum() for c in frame.columns
                     if c.endswith("_suspect_mps")))
     if n_bad:
-        parts.append(f"{n_bad} suspect result{'' if n_bad == 1 else 's'} (in brackets in "
-                     "the table) are left out of these numbers.")
+        parts.append(f"{n_bad} suspect result{' is' if n_bad == 1 else 's are'} (in "
+                     "brackets in the table) left out of these numbers.")
     return " ".join(parts)
 
 
