@@ -120,13 +120,28 @@ def _ok(raw: RawResult | None) -> bool:
 
 
 def warm_start_step(solver, rec: Attempts, warm: WarmStart) -> bool:
-    """Start from a neighbour's solution (resampled to this N). True if it succeeded."""
+    """Start from a neighbour's solution (resampled to this N). True if it succeeded.
+    A start over a binding design limit (:func:`warm_peaks`) first tightens the limits
+    from it (:func:`tighten_step`, ``warm-limit@s1``, …), the plain warm start after
+    that only if it failed. Its multipliers are used only for an NLP of the same size
+    (a neighbour with other limits has other constraints)."""
     o = solver.options
     ws = warm.resampled(o.n_intervals)
+    if wants_continuation(solver, rec.job) and np.all(np.isfinite(ws.X)):
+        peaks = warm_peaks(rec, ws)
+        if peaks and tighten_step(solver, rec, rec.ms.pack(ws.X, ws.U, ws.tf), peaks,
+                                  "warm-limit"):
+            return True
     lam = None
-    if o.warm_duals and ws.lam_x is not None and len(ws.lam_x) == rec.ms.nw:
+    if (o.warm_duals and ws.lam_x is not None and len(ws.lam_x) == rec.ms.nw
+            and ws.lam_g is not None and len(ws.lam_g) == _n_constraints(rec)):
         lam = (ws.lam_x, ws.lam_g)
     return _ok(rec.run(rec.ms.pack(ws.X, ws.U, ws.tf), "warm", lam))
+
+
+def _n_constraints(rec: Attempts) -> int:
+    """The number of NLP constraints of the job (the length of IPOPT's ``lam_g``)."""
+    return len(rec.ms._bounds(rec.job.bounds)[2])
 
 
 def wants_max_ld_seed(solver, job: SolveJob) -> bool:
@@ -246,14 +261,30 @@ def continuation_levels(limits, peaks: dict, steps: int | None = None) -> list:
     return [*out, limits]
 
 
+def tighten_step(solver, rec: Attempts, w, peaks: dict, label: str) -> bool:
+    """From the scaled point ``w`` whose limit values are ``peaks`` (metric name →
+    physical value), tighten the limits to the problem's in steps
+    (:func:`continuation_levels`), each solve starting from the last (``LABEL@s1``, …;
+    the intermediate solves are never kept as the answer) with the cold IPOPT set-up:
+    the start violates the tightened limit, which the warm set-up's small barrier
+    parameter handles badly (61–88 vs 19–36 iterations a step). True if the last step,
+    the problem itself, succeeded."""
+    problem = rec.job.problem
+    levels = continuation_levels(problem.limits, peaks)
+    for k, lim in enumerate(levels, start=1):
+        last = k == len(levels)
+        b = rec.job.bounds if last else solver.bounds(dataclasses.replace(problem, limits=lim))
+        raw = rec.run(w, f"{label}@s{k}", bounds=b, use="cold", candidate=last)
+        if not _ok(raw):
+            return False
+        w = raw.w
+    return True
+
+
 def limit_continuation_step(solver, rec: Attempts, multistart: int | None) -> bool:
     """Reach binding design limits by continuation instead of a cold start: solve the
     problem without them (the whole strategy, recorded as ``unlimited/…``), then
-    tighten them step by step (:func:`continuation_levels`), each solve starting from
-    the last (``limit@s1``, …; the intermediate solves are never kept as the answer)
-    with the cold IPOPT set-up: the start violates the tightened limit, which the warm
-    set-up's small barrier parameter handles badly (61–88 vs 19–36 iterations a step).
-    True if the last step, the problem itself, succeeded."""
+    :func:`tighten_step` from its optimum (``limit@s1``, …). True on success."""
     problem = rec.job.problem
     loose = dataclasses.replace(problem.limits, **{k: None for k in LIMIT_METRICS})
     free = solver.solve_at_mass(dataclasses.replace(problem, limits=loose),
@@ -261,16 +292,24 @@ def limit_continuation_step(solver, rec: Attempts, multistart: int | None) -> bo
     rec.extend("unlimited/", free.attempts)
     if not free.success:
         return False
-    w = rec.ms.pack(free.X, free.U, free.tf)
-    levels = continuation_levels(problem.limits, free.metrics)
-    for k, lim in enumerate(levels, start=1):
-        last = k == len(levels)
-        b = rec.job.bounds if last else solver.bounds(dataclasses.replace(problem, limits=lim))
-        raw = rec.run(w, f"limit@s{k}", bounds=b, use="cold", candidate=last)
-        if not _ok(raw):
-            return False
-        w = raw.w
-    return True
+    return tighten_step(solver, rec, rec.ms.pack(free.X, free.U, free.tf), free.metrics,
+                        "limit")
+
+
+def warm_peaks(rec: Attempts, ws: WarmStart) -> dict:
+    """The limit metrics (physical units) of a warm start that violates one of the
+    problem's limits (its node values over the NLP's bounds, times the limit), or an
+    empty dict when it meets them all."""
+    lim = rec.job.problem.limits
+    bounds = {**rec.job.bounds.path, **rec.job.bounds.integral}
+    values = R.limit_values_at(rec.ms, rec.job, ws.X, ws.U, ws.tf)
+    peaks = {}
+    for name, metric in LIMIT_METRICS.items():
+        if getattr(lim, name) is not None and name in values and name in bounds:
+            peaks[metric] = getattr(lim, name) * values[name] / bounds[name][1]
+    over = any(p > getattr(lim, n) * (1 + 1e-6) for n, m in LIMIT_METRICS.items()
+               if (p := peaks.get(m)) is not None)
+    return peaks if over else {}
 
 
 def _run_reach(solver, rec: Attempts, warm: WarmStart | None) -> None:
@@ -333,42 +372,51 @@ def _proven_unreachable(rec: Attempts) -> bool:
 class ExtraStart:
     """A start besides the warm one: a nested problem's solution (feasible here).
     ``mode``: the mode it was solved in when it is this problem in that mode (so the
-    strategy need not solve that mode again as a seed), else None."""
+    strategy need not solve that mode again as a seed), else None. Without ``warm``:
+    that mode's problem here failed (in a sweep, after its own retries), so its seed
+    is not solved again either."""
 
-    warm: WarmStart
+    warm: WarmStart | None
     mode: str | None = None
 
 
 def as_extra_start(start) -> ExtraStart:
     """An :class:`ExtraStart` from one, a WarmStart, a SkipSolution (its mode kept) or a
-    warm dict (its ``"mode"`` entry kept, if any)."""
+    warm dict (its ``"mode"`` entry kept, if any; a dict with only ``"mode"``: that
+    mode failed here)."""
     if isinstance(start, ExtraStart):
         return start
     if isinstance(start, SkipSolution):
-        return ExtraStart(start.warm, start.mode)
+        return ExtraStart(start.warm if start.success else None, start.mode)
     if isinstance(start, dict):
-        return ExtraStart(WarmStart.from_dict(start), start.get("mode"))
+        ws = WarmStart.from_dict(start) if "X" in start else None
+        return ExtraStart(ws, start.get("mode"))
     return ExtraStart(start)
 
 
 def extra_starts_step(solver, rec: Attempts, extra) -> None:
-    """Every extra start (:class:`ExtraStart`), labelled ``extra<-1``, …; the best
-    iterate over all attempts is kept, so the answer is never worse than what an extra
-    start converges to."""
+    """Every extra start (:class:`ExtraStart`) with a solution, labelled ``extra<-1``,
+    …; the best iterate over all attempts is kept, so the answer is never worse than
+    what an extra start converges to."""
     for k, e in enumerate(extra, start=1):
+        if e.warm is None:
+            continue
         ws = e.warm.resampled(solver.options.n_intervals)
         rec.run(rec.ms.pack(ws.X, ws.U, ws.tf), f"extra<-{k}")
 
 
 def seeded_steps(solver, rec: Attempts, warm: WarmStart | None, multistart: int | None,
                  extra=()) -> None:
-    """:func:`wants_rigid_seed`: the warm start, the extra starts, the banded and the
-    rigid seeds (each unless an extra start is that mode's solution of this problem),
-    all tried, the best kept; the simulated guesses and the reach proof only when none
-    succeeded."""
+    """:func:`wants_rigid_seed`: the warm start (under a binding design limit also the
+    continuation from the unlimited optimum, :func:`limit_continuation_step`), the
+    extra starts, the banded and the rigid seeds (each unless an extra start is that
+    mode's solution of this problem, or says it failed), all tried, the best kept; the
+    simulated guesses and the reach proof only when none succeeded."""
     covered = {e.mode for e in extra}
     if warm is not None:
         warm_start_step(solver, rec, warm)
+        if wants_continuation(solver, rec.job):   # the unlimited optimum, tightened
+            limit_continuation_step(solver, rec, multistart)
     extra_starts_step(solver, rec, extra)
     ok = (wants_max_ld_seed(solver, rec.job) and "max_ld" not in covered
           and max_ld_seed_step(solver, rec, multistart))
@@ -450,7 +498,8 @@ def run_strategy(solver, job: SolveJob, warm: WarmStart | None,
 __all__ = [
     "CONTINUATION_STEPS", "LIMIT_METRICS", "Attempts", "SolveJob", "cold_ipopt_retry",
     "ExtraStart", "as_extra_start", "continuation_levels", "extra_starts_step",
-    "first_success_steps", "limit_continuation_step", "seeded_steps", "wants_continuation", "guess_attempt", "heading_continuation",
+    "first_success_steps", "limit_continuation_step", "seeded_steps", "tighten_step",
+    "wants_continuation", "warm_peaks", "guess_attempt", "heading_continuation",
     "max_ld_seed_step", "on_target", "picked_guesses", "reach_first_step", "reach_step",
     "run_steps", "run_strategy",
     "seed_step", "simulated_guesses_step", "wants_max_ld_seed", "wants_rigid_seed",

@@ -327,9 +327,12 @@ class _RunState:
         """The solutions of the solved nested points of ``key``: warm dicts (a point
         that differs in the mode only with its ``mode``, so the strategy need not solve
         that mode again as a seed), or stored trajectories where the warm data was
-        dropped."""
+        dropped; a point that differs in the mode only and failed as ``{"mode": …}``
+        (its seed would fail again)."""
         out = []
         for k, by_mode in self.sched.nested(key):
+            if by_mode and self.sched.state.get(k) == DONE_FAILED:
+                out.append({"mode": self.job(k).params["mode"]})   # failed here: no seed
             if k not in self.sched.solved:
                 continue
             w = self.warm.get(k)
