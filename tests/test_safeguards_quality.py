@@ -257,3 +257,31 @@ def test_a_store_without_the_column_reads_quality_null(tmp_path):
     after = Store(tmp_path).read_runs("q")
     assert after.quality.isna().all()
     pd.testing.assert_series_equal(after.dv_total_mps, before.dv_total_mps)
+
+
+def test_a_failed_row_is_re_solved_from_a_nested_solution(tmp_path):
+    """Free at Δi = 10° fails from its neighbours' and cold starts but converges from
+    max_ld's stored solution (feasible for free): the check after the sweep re-solves
+    it from there and keeps the ok answer, and the summary counts it ok."""
+    def solver(params, warm=None, *, cache=None):
+        out = closed_form_solve(params, warm, cache=cache)
+        if (params["mode"] == "free" and params["delta_i_target_deg"] == 10.0
+                and not (warm or {}).get("stored")):
+            out.run.update(status="failed", solver_status="Infeasible_Problem_Detected",
+                           message="no start converged")
+        return out
+    solver.warm_from_trajectory = lambda df: {"stored": True}
+
+    s = loads_study(STUDY, "q.toml")
+    summary = run_study(s, tmp_path, executor="serial", solver=solver)
+    assert (summary.ok, summary.failed, summary.failures) == (8, 0, [])
+    runs = Store(tmp_path).read_runs("q").set_index(["mode", "delta_i_target_deg"])
+    row = runs.loc[("free", 10.0)]
+    assert row.status == "ok" and row.quality == "ok"
+    assert row.warm_start_from == runs.key[("max_ld", 10.0)]
+    assert row.retry_reason.startswith("safeguard: re-solved from the nested problem")
+    # the stand-in flies 0.6 of the plane change at 130 km (Table 2 vehicle)
+    dv = 0.6 * _plane_change(10.0, 130.0)
+    assert row.retry_reason.endswith("(mode max_ld), whose stored solution is feasible "
+                                     f"here and better (total ΔV {dv:.2f} m/s vs this job "
+                                     "failed)")

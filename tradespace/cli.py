@@ -391,7 +391,10 @@ def run_cmd(
     Results are stored in batches (every 256 jobs or 2 s, whichever first); Ctrl-C,
     SIGTERM or an error writes the batch before stopping (further Ctrl-C are ignored
     while it stops), and kill -9 loses at most the unwritten batch (those jobs simply
-    run again on resume). Exits 0 when every job of the study is stored and ok, 1 when
+    run again on resume). After the sweep, rows a nested problem's stored solution beats
+    (rigid or banded inside free, a tighter limit inside a looser one) are re-solved
+    from it, and every row is graded in the `quality` column (`ok` or `suspect: …`,
+    docs/studies.md). Exits 0 when every job of the study is stored and ok, 1 when
     some failed (unless --allow-failures), 2 on bad input, 3 on a store fault, 130 when
     interrupted.
     """

@@ -162,8 +162,21 @@ def _run(study: Study, store, summary: RunSummary, reporter: Progress, *, execut
                                         state.job)
             _execute(exe, state, reporter)
             if not summary.interrupted:
-                summary.checks = safeguard_study(study, writer, solver,
-                                                 sched.distance).format()
+                _checks(study, writer, solver, sched, summary)
+
+
+def _checks(study: Study, writer, solver, sched: Scheduler, summary: RunSummary) -> None:
+    """The checks after the sweep (:func:`~tradespace.pipeline.safeguards.safeguard_study`),
+    counted in ``summary``: a failed row a nested solution mended is ok now."""
+    checks = safeguard_study(study, writer, solver, sched.distance)
+    summary.checks = checks.format()
+    fixed = set(checks.recovered)
+    this_run = fixed & {f[0] for f in summary.failures}
+    summary.ok += len(this_run)
+    summary.failed -= len(this_run)
+    summary.already_ok += len(fixed - this_run)
+    summary.already_failed -= len(fixed - this_run)
+    summary.failures = [f for f in summary.failures if f[0] not in fixed]
 
 
 def _all_stored(store, study_name: str, index, retry_failed: bool,

@@ -39,6 +39,8 @@ class SafeguardSummary:
 
     resolved: dict = field(default_factory=dict)
     mended: list = field(default_factory=list)
+    #: mended rows that had failed (now ok)
+    recovered: list = field(default_factory=list)
     suspect: int = 0
     graded: int = 0
     wall_s: float = 0.0
@@ -89,10 +91,12 @@ def _resolve_one(study, writer, job, row: pd.Series, donor: pd.Series, solve, lo
     out = execute_task(task, solve, loader, cache)
     if not out.ok:
         return None
+    here = (f"{Q.objective_value(row):.2f} m/s" if str(row["status"]) == "ok"
+            else "this job failed")
     reason = (f"safeguard: re-solved from the nested problem {dkey} "
               f"({Q.nested_differences(donor, row)}), whose stored solution is feasible "
-              f"here and better ({Q.objective_value(donor):.2f} vs "
-              f"{Q.objective_value(row):.2f} m/s)")
+              f"here and better ({Q.objective_name(donor)} {Q.objective_value(donor):.2f} "
+              f"m/s vs {here})")
     attempts = int(row["attempts"]) + 1 if pd.notna(row.get("attempts")) else 1
     new, new_traj = build_row(study, job, out, attempts=attempts, retry_reason=reason,
                               warm_distance=distance(key, dkey))
@@ -125,6 +129,8 @@ def mend_nested(study, writer, solver=None, distance=None,
                 summary.resolved[(key, str(df.loc[j, "key"]))] = new is not None
                 if new is not None:
                     summary.mended.append(key)
+                    if str(df.loc[i, "status"]) != "ok":
+                        summary.recovered.append(key)
                     changed = True
                     break
         if not changed:

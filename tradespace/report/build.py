@@ -291,24 +291,7 @@ def _effects_sections(b: _Builder):
                         else "") + ".")
         b.add(Para(f"Data: [effects_{a}.csv]({TAB_DIR}/effects_{a}.csv) (the means drawn, "
                    "with the number of runs and of failures at each point)."))
-    modes = E.mode_comparison(d, runs)
-    if len(modes):
-        b.add(Heading(3, "What morphing buys"))
-        b.add(Para(E.morphing_sentence(modes)))
-        modes.to_csv(b.out / TAB_DIR / "modes.csv", index=False)
-        cols = [c for c in modes.columns if c in PARAMS]
-        disp = pd.DataFrame({axis_label(c): [fmt_value(E._level(v)) for v in modes[c]]
-                             for c in cols})
-        for m in d.study.axes["mode"]:
-            disp[f"ΔV {m} (m/s)"] = [
-                T.fmt(v, 1) if v == v or w != w else f"({T.fmt(w, 1)} suspect)"
-                for v, w in zip(modes[f"dv_{m}_mps"], modes[f"dv_{m}_suspect_mps"],
-                                strict=True)]
-        disp["free saves (m/s)"] = [T.fmt(v, 1) for v in modes.saving_mps]
-        disp["free saves (%)"] = [T.fmt(v, 2) for v in modes.saving_pct]
-        b.add(Table(disp, "Total ΔV of each mode at each point of the other axes, and what "
-                          "free morphing saves against the best of the others",
-                    {"CSV": f"{TAB_DIR}/modes.csv"}))
+    _modes_section(b, E.mode_comparison(d, runs))
     pairs = E.interaction_pairs(d)
     if pairs:
         b.add(Heading(3, "Interactions"))
@@ -319,6 +302,28 @@ def _effects_sections(b: _Builder):
                      "a cell where every run failed; a dashed outline (with ok/runs) a "
                      "mean over only some of its runs, which is not comparable with its "
                      "neighbours.")
+
+
+def _modes_section(b: _Builder, modes: pd.DataFrame):
+    """What morphing buys: the sentence and the table of each mode's ΔV (a suspect
+    result in brackets) and free's saving."""
+    if not len(modes):
+        return
+    b.add(Heading(3, "What morphing buys"))
+    b.add(Para(E.morphing_sentence(modes)))
+    modes.to_csv(b.out / TAB_DIR / "modes.csv", index=False)
+    cols = [c for c in modes.columns if c in PARAMS]
+    disp = pd.DataFrame({axis_label(c): [fmt_value(E._level(v)) for v in modes[c]]
+                         for c in cols})
+    for m in b.data.study.axes["mode"]:
+        disp[f"ΔV {m} (m/s)"] = [
+            T.fmt(v, 1) if v == v or w != w else f"({T.fmt(w, 1)} suspect)"
+            for v, w in zip(modes[f"dv_{m}_mps"], modes[f"dv_{m}_suspect_mps"], strict=True)]
+    disp["free saves (m/s)"] = [T.fmt(v, 1) for v in modes.saving_mps]
+    disp["free saves (%)"] = [T.fmt(v, 2) for v in modes.saving_pct]
+    b.add(Table(disp, "Total ΔV of each mode at each point of the other axes, and what "
+                      "free morphing saves against the best of the others",
+                {"CSV": f"{TAB_DIR}/modes.csv"}))
 
 
 def _results_table_section(b: _Builder):
