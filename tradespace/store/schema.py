@@ -154,7 +154,8 @@ RUNS_COLUMNS: tuple[Column, ...] = (
        "(`refine-0001`, …).", "solver"),
     _c("attempts", I32, "", "Number of solve attempts, at most 3: a failed warm start is "
        "retried from the next nearest solved design, then cold; a failed cold start is "
-       "retried warm once a neighbour solves.", "solver"),
+       "retried warm once a neighbour solves. One more for a row re-solved after the "
+       "sweep from a better nested solution (`retry_reason` says so).", "solver"),
     _c("retry_reason", STR, "", "Why the first attempt was not kept (null with one attempt).",
        "solver"),
     _c("worker", STR, "", "Host and process id of the worker that ran the recorded attempt.",
