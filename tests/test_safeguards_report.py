@@ -89,6 +89,9 @@ def test_the_decision_and_the_fronts_leave_it_out(report):
     assert dec.best[10.0] == "mode=max_ld" and dec.best[5.0] == "mode=free"
     assert dec.suspect[10.0] == "mode=free" and dec.suspect.drop(10.0).isna().all()
     assert key not in set(pd.read_csv(out / "tables" / "pareto.csv").key)
+    from tradespace.report.decision import format_decision
+    text = format_decision(dec.reset_index(), [], ["delta_i_target_deg"])
+    assert "  suspect    mode=free  (left out: `quality` column)" in text
     assert key not in set(pd.read_csv(out / "tables" / "all_designs.csv").key)
 
 

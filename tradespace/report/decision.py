@@ -172,6 +172,8 @@ def format_decision(table: pd.DataFrame, nowhere: list[str], group_cols: list[st
                          f"{r.separated_by}")
         if isinstance(r.infeasible, str) and r.infeasible:
             lines.append(f"  infeasible {r.infeasible}")
+        if isinstance(r.suspect, str) and r.suspect:
+            lines.append(f"  suspect    {r.suspect}  (left out: `quality` column)")
     lines.append("feasible nowhere: " + ("; ".join(nowhere) if nowhere else "none"))
     return "\n".join(lines)
 
