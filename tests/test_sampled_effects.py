@@ -36,10 +36,11 @@ def f_arm(L):
 
 
 def additive(params, warm=None, *, cache=None):
-    """ΔV = 1000 + 80 (L − 4.5)² + 30 r_n + 10 Δi (additive); r_n > 0.78 fails."""
+    """ΔV = 500 + 80 (L − 4.5)² + 30 r_n + 10 Δi (additive; below the plane change at
+    130 km); r_n > 0.78 fails."""
     out = closed_form_solve(params, warm, cache=cache)
     L, r, di = params["arm_length_m"], params["nose_radius_m"], params["delta_i_target_deg"]
-    out.run["dv_total_mps"] = 1000 + f_arm(L) + 30 * r + 10 * di
+    out.run["dv_total_mps"] = 500 + f_arm(L) + 30 * r + 10 * di
     if r > 0.78:
         return as_failure(out, "target not reached")
     return out
@@ -63,7 +64,7 @@ def test_partial_dependence_equals_the_closed_form(data):
     ok = data.ok
     for di, g in frame.groupby("delta_i_target_deg"):
         # the curve at Δi fixed: f(L) + 30 mean(r_n over the runs) + 10 Δi
-        want = 1000 + f_arm(g.arm_length_m) + 30 * ok.nose_radius_m.mean() + 10 * di
+        want = 500 + f_arm(g.arm_length_m) + 30 * ok.nose_radius_m.mean() + 10 * di
         assert np.max(np.abs(g.dv_total_mps - want)) < 0.5     # of an 80 m/s range
         assert g.arm_length_m.min() == pytest.approx(ok.arm_length_m.min())
         assert g.arm_length_m.max() == pytest.approx(ok.arm_length_m.max())

@@ -9,15 +9,15 @@ solution and the better of the two answers is kept (a failed row is re-solved fr
 ok nested row). The pass repeats (at most :data:`MAX_PASSES` times) while it mends
 rows, since a mended row may in turn start a row it is nested in.
 
-Then every row of the study is graded (:func:`tradespace.pipeline.quality.grade`) and
-the rows whose ``quality`` changed are written again (with their trajectories; the
-later row of a key wins). The re-solves run in the main process, one after another,
+Then every row of the study is graded (:func:`tradespace.pipeline.quality.grade`):
+a row of the writer's batch not written yet gets its grade in place, a row written
+before whose ``quality`` changed is written again with its trajectory and its own
+``finished_at`` (the later file's row of a key wins a tie). The re-solves run in the main process, one after another,
 with the job's own solver and its time limit.
 """
 
 from __future__ import annotations
 
-import datetime
 import math
 import time
 from dataclasses import dataclass, field
@@ -51,14 +51,18 @@ class SafeguardSummary:
                 f"{len(self.mended)} improved ({self.wall_s:.1f} s)")
 
 
-def _runs(writer, study, keys: dict) -> tuple[pd.DataFrame, list[dict]]:
-    """The study's stored rows (its keys only) as a DataFrame and as Arrow's Python
-    rows (types kept, for writing a row again)."""
-    writer.flush()
+def _runs(writer, study, keys: dict) -> tuple[pd.DataFrame, list[dict], set]:
+    """The study's rows (its keys only), stored or in the writer's unwritten batch (which
+    wins), as a DataFrame and as Python rows (types kept, for writing a row again), and
+    the keys of the batch's rows (updated in place rather than written again)."""
     t = writer.store.read_runs_table(study.name)
-    rows = [r for r in t.to_pylist() if r["key"] in keys]
-    df = pd.DataFrame(rows, columns=t.column_names)
-    return df, rows
+    buffered = {r["key"]: r for r in writer.buffered_rows() if r["key"] in keys}
+    rows = [buffered.pop(r["key"], r) for r in t.to_pylist() if r["key"] in keys]
+    rows += list(buffered.values())
+    fresh = {r["key"] for r in writer.buffered_rows()}
+    df = pd.DataFrame(rows, columns=list(dict.fromkeys([*t.column_names,
+                                                         *(k for r in rows for k in r)])))
+    return df, rows, fresh
 
 
 def _trajectory_dict(writer, key: str) -> dict | None:
@@ -116,7 +120,7 @@ def mend_nested(study, writer, solver=None, distance=None,
     params = Q.key_parameters()
     keys = {k: i for i, k in enumerate(study.iter_keys())}
     for _ in range(MAX_PASSES):
-        df, _rows = _runs(writer, study, keys)
+        df, _rows, _ = _runs(writer, study, keys)
         todo = Q.nested_better(df, params)
         changed = False
         for i, better in todo.items():
@@ -141,17 +145,21 @@ def mend_nested(study, writer, solver=None, distance=None,
 def grade_study(study, writer, summary: SafeguardSummary | None = None) -> SafeguardSummary:
     """Grade every row of the study and write those whose ``quality`` changed."""
     summary = summary or SafeguardSummary()
-    df, rows = _runs(writer, study, {k: None for k in study.iter_keys()})
+    df, rows, fresh = _runs(writer, study, {k: None for k in study.iter_keys()})
     if df.empty:
         return summary
     axes = {} if study.design is not None else dict(study.grid)
     q = Q.grade(df, axes)
-    now = datetime.datetime.now(datetime.timezone.utc)
     for i in df.index:
-        row = dict(rows[i])
+        row = rows[i]
         if q[i] == row.get("quality"):
             continue
-        row.update(quality=q[i], finished_at=now)
+        if row["key"] in fresh:       # not written yet: graded in the batch
+            row["quality"] = q[i]
+            continue
+        # written before: the same row again with its grade (same finished_at; of two
+        # rows of a key with equal finished_at the later file's wins)
+        row = dict(row, quality=q[i])
         writer.write(row, _trajectory_dict(writer, row["key"]) if row.get("has_trajectory")
                      else None)
     writer.flush()

@@ -485,6 +485,11 @@ class StudyWriter:
             self._t_first = time.monotonic()
         self._rows.append(dict(row, has_trajectory=trajectory is not None))
 
+    def buffered_rows(self) -> list[dict]:
+        """The runs rows of the batch not written yet (the last of a key wins), as
+        written: the caller may update a row's fields in place before :meth:`flush`."""
+        return list({r["key"]: r for r in self._rows}.values())
+
     def buffered_trajectory(self, key: str) -> pd.DataFrame | None:
         """The trajectory of ``key`` if it is in the batch not yet written (as
         :meth:`Store.read_trajectory` gives it once written), else None."""
