@@ -26,7 +26,7 @@ MODES = ("max_ld", "free", "rigid")
 #: The default solve mode (the paper's reported runs).
 MODE = "max_ld"
 #: Costs the optimal-control problem can minimise.
-OBJECTIVES = ("interface", "interface_sum", "mission")
+OBJECTIVES = ("interface", "interface_sum", "mission", "gross_mass")
 #: The default cost: problem (28)'s ΔV_deorbit² + ΔV_recirc² at the interface.
 OBJECTIVE = "interface"
 

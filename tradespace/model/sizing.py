@@ -28,6 +28,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .backend import exp
+
 #: relative change of the entry mass at which the sizing fixed point is converged
 MASS_TOL = 1e-3
 #: J/m² in one kJ/cm²
@@ -169,3 +171,37 @@ __all__ = [
     "actuators_mass_kg", "arms_mass_kg", "fabric_area_m2", "fabric_mass_kg",
     "nose_areal_density_kg_m2", "nose_tps_mass_kg", "panel_area_m2", "size_vehicle",
 ]
+
+
+# ------------------------------------------------------------------------------------
+# the sizing closure inside the NLP, and the rocket equation of the gross mass
+
+#: standard gravity g₀ of the rocket equation [m/s²] (the definition of I_sp in seconds)
+STANDARD_GRAVITY = 9.80665
+
+
+def entry_mass_expr(payload_mass_kg, n_arms: int, arm_length_m, nose_radius_m,
+                    heat_load_kj_cm2, c: SizingCoefficients = DEFAULT_COEFFICIENTS):
+    """m_entry = m_payload + m_arms + m_fabric + m_nose + m_act written with arithmetic
+    only, so payload, arm length, nose radius and heat load may be CasADi symbols (the
+    sizing closure of the gross-mass NLP). The arm count is an integer of the vehicle
+    family. Equal to :func:`size_vehicle`'s ``entry_mass_kg`` for a heat load ≥ 0 (the
+    stagnation heat load ∫q̇ dt of a trajectory always is; the float model clips a
+    negative one to 0)."""
+    fabric_per_l2 = c.fabric_areal_density_kg_m2 * fabric_area_m2(1.0, n_arms, c)
+    sigma_nose = (c.nose_backing_kg_m2 + c.ablator_margin * heat_load_kj_cm2
+                  * J_M2_PER_KJ_CM2 / (c.ablator_heat_of_ablation_mj_kg * 1e6))
+    return (payload_mass_kg + n_arms * c.arm_linear_density_kg_m * arm_length_m
+            + fabric_per_l2 * arm_length_m**2
+            + sigma_nose * 2.0 * math.pi * nose_radius_m**2
+            + n_arms * c.actuator_mass_kg)
+
+
+def gross_mass_kg(entry_mass_kg, dv_mps, isp_s):
+    """The rocket equation m_gross = m_entry · exp(ΔV / (g₀ I_sp)) [kg]: the mass in the
+    parking orbit before the de-orbit burn, when the propellant of all the mission's
+    burns (ΔV in total) is carried from there (floats or CasADi symbols)."""
+    return entry_mass_kg * exp(dv_mps / (STANDARD_GRAVITY * isp_s))
+
+
+__all__ += ["STANDARD_GRAVITY", "entry_mass_expr", "gross_mass_kg"]

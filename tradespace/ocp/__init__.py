@@ -8,6 +8,7 @@
 - :mod:`~tradespace.ocp.strategy`: the order of starts tried by one solve;
 - :mod:`~tradespace.ocp.solution`: the solution object and its post-processing;
 - :mod:`~tradespace.ocp.cache`: built NLPs per vehicle family;
+- :mod:`~tradespace.ocp.codesign`: design variables in the NLP (co-design), the gross mass;
 - :mod:`~tradespace.ocp.solve`: :class:`SkipEntrySolver`, :func:`solve_skip` and the
   sized-mass fixed point.
 """

@@ -47,16 +47,19 @@ def transcription_key(
     vehicle, planet: Planet = EARTH, n_intervals: int = 50, substeps: int = 1,
     limits: tuple[str, ...] = (), smoothing: float = 1e-6, ipopt_options: dict | None = None,
     objective: str = "interface", parking_alt_m: float = PARKING_ALT_M,
-    compiled: bool | None = None,
+    compiled: bool | None = None, design: tuple[str, ...] = (),
 ) -> tuple:
     """The cache key of one built NLP of problem (28). ``compiled`` None means
-    :func:`tradespace.ocp.codegen.enabled` at the time of the call."""
-    return (
+    :func:`tradespace.ocp.codegen.enabled` at the time of the call; the design variables
+    (co-design) are a build variant: an NLP with them is keyed apart, one without them
+    has the key it always had."""
+    key = (
         vehicle_key(vehicle), planet, n_intervals, substeps, tuple(sorted(limits)), smoothing,
         tuple(sorted((ipopt_options or {}).items())), objective,
-        parking_alt_m if objective == "mission" else None,
+        parking_alt_m if objective in ("mission", "gross_mass") else None,
         codegen.enabled() if compiled is None else bool(compiled),
     )
+    return key + (("design", tuple(design)),) if design else key
 
 
 class BuildCache:
@@ -88,16 +91,18 @@ class BuildCache:
         limits: tuple[str, ...] = (), smoothing: float = 1e-6,
         ipopt_options: dict | None = None, objective: str = "interface",
         parking_alt_m: float = PARKING_ALT_M, compiled: bool | None = None,
+        design: tuple[str, ...] = (),
     ) -> MultipleShooting:
         """The built multiple-shooting NLP for this vehicle family (built on first use);
-        ``compiled`` as for :class:`MultipleShooting`."""
+        ``compiled`` as for :class:`MultipleShooting`, ``design`` the vehicle fields that
+        are decision variables (:func:`~tradespace.ocp.skip.skip_entry_spec`)."""
         key = transcription_key(vehicle, planet, n_intervals, substeps, limits, smoothing,
-                                ipopt_options, objective, parking_alt_m, compiled)
+                                ipopt_options, objective, parking_alt_m, compiled, design)
         if key not in self._built:
             spec = skip_entry_spec(vehicle, planet, tuple(sorted(limits)), objective=objective,
-                                   parking_alt_m=parking_alt_m)
+                                   parking_alt_m=parking_alt_m, design=tuple(design))
             self._built[key] = MultipleShooting(spec, n_intervals, substeps, smoothing,
-                                                ipopt_options, compiled=key[-1])
+                                                ipopt_options, compiled=key[9])
         return self._built[key]
 
 

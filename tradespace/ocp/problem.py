@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from ..model import reference as REF
 from ..model.constants import K_SUTTON_GRAVES_PAPER
 from ..model.sizing import DEFAULT_COEFFICIENTS, MassBreakdown, SizingCoefficients, size_vehicle
-from .skip import MODES, ControlBands, Limits, SkipBoxes, Target
+from .skip import DESIGN_FIELDS, MODES, ControlBands, Limits, SkipBoxes, Target
 
 
 @dataclass(frozen=True)
@@ -53,7 +53,12 @@ class SkipProblem:
     k_heating : Sutton–Graves constant k [kg^0.5/m] of the heat rate, its limits and
         the solution's heat metrics.
     sized_mass : None (the vehicle's ``mass_kg`` is the entry mass) or the sized-mass
-        model, solved as a fixed point (:func:`tradespace.ocp.solve.solve_sized`).
+        model, solved as a fixed point (:func:`tradespace.ocp.solve.solve_sized`), or
+        with the gross-mass objective as a closure inside the NLP.
+    design_bounds : co-design: ``(name, lo, hi)`` of each vehicle field the optimizer
+        chooses (:data:`~tradespace.ocp.skip.DESIGN_FIELDS`); the vehicle's value of it
+        is the start (:mod:`tradespace.ocp.codesign`). Empty: the vehicle as given.
+    isp_s : specific impulse of the mission burns [s] (the gross mass), or None.
     """
 
     target: Target
@@ -65,8 +70,20 @@ class SkipProblem:
     limits: Limits = Limits()
     k_heating: float = K_SUTTON_GRAVES_PAPER
     sized_mass: SizedMass | None = None
+    design_bounds: tuple[tuple[str, float, float], ...] = ()
+    isp_s: float | None = None
 
     def __post_init__(self):
+        for name, lo, hi in self.design_bounds:
+            if name not in DESIGN_FIELDS:
+                raise ValueError(f"design variable {name!r} is not allowed: use one of "
+                                 f"{list(DESIGN_FIELDS)}")
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
+                raise ValueError(f"design bounds of {name} = [{lo!r}, {hi!r}] are not "
+                                 "allowed: need finite 0 < lo <= hi")
+        if self.isp_s is not None and not (math.isfinite(self.isp_s) and self.isp_s > 0):
+            raise ValueError(f"isp_s = {self.isp_s!r} is not allowed: must be a finite "
+                             "number > 0 s")
         if self.mode not in MODES:
             raise ValueError(f"mode = {self.mode!r} is not allowed: use one of {list(MODES)}")
         if not (math.isfinite(self.k_heating) and self.k_heating > 0):

@@ -55,6 +55,7 @@ from ..model.constants import (
 from ..model.dynamics import density, eom
 from ..model.heating import W_PER_M2_PER_W_PER_CM2, dynamic_pressure, load_factor, sutton_graves
 from ..model.orbit import cos_inclination, dv_to_circular_squared, state_to_eci
+from ..model.sizing import DEFAULT_COEFFICIENTS, SizingCoefficients, entry_mass_expr, gross_mass_kg
 from ..model.vehicle import FixedCoefficients
 from .spec import Bounds, Constraint, OCPSpec
 
@@ -67,6 +68,15 @@ PARAMETRIC_FIELDS = ("mass_kg", "arm_length_m", "nose_radius_m")
 STATE_SCALE = (1.0e5, 0.5, 0.5, 7.0e3, 0.1, 0.5)  # alt/100 km, rad, rad, 7 km/s, 0.1 rad, 0.5 rad
 
 DV_SCALE = 1.0e3  # cost in (km/s)^2
+MASS_SCALE = 1.0e3  # gross-mass cost in tonnes
+
+#: scales of the design variables (co-design): scaled value = value / scale, O(1)
+DESIGN_SCALE = {"mass_kg": 1000.0, "arm_length_m": 5.0, "nose_radius_m": 0.5}
+#: vehicle fields a study may optimise ([optimize]): the continuous geometry
+DESIGN_FIELDS = ("arm_length_m", "nose_radius_m")
+#: NLP parameters of the gross-mass objective beside the vehicle's, with their defaults
+#: (overridden by every solve): specific impulse [s], payload [kg], k / k_paper
+GROSS_MASS_PARAMS = {"isp_s": 300.0, "payload_mass_kg": 1000.0, "heat_scale": 1.0}
 
 
 def symbolic_vehicle(vehicle, values: dict):
@@ -163,6 +173,14 @@ def mission_cost_squared(x0, xf, tf, planet: Planet, parking_alt_m: float):
     defined when the entry conic does not reach r_p; the stored budget is always
     recomputed exactly after the solve.
     """
+    dvd2, dvr, dvc = mission_burns(x0, xf, tf, planet, parking_alt_m)
+    return dvd2 + dvr * dvr + dvc * dvc
+
+
+def mission_burns(x0, xf, tf, planet: Planet, parking_alt_m: float):
+    """(ΔV_d², ΔV_raise, ΔV_c) of :func:`mission_cost_squared`, smooth [m²/s², m/s, m/s]:
+    the de-orbit burn squared (v_r² smoothed) and the two burns at and after the exit
+    (signed: a negative one brakes)."""
     mu = planet.mu
     rp = planet.radius + parking_alt_m
     r0, v0 = state_to_eci(x0, 0.0, planet)
@@ -179,7 +197,17 @@ def mission_cost_squared(x0, xf, tf, planet: Planet, parking_alt_m: float):
     vnew = B.sqrt(2.0 * mu * (1.0 / rn1 - 1.0 / rp) / (1.0 - (h1 / (v1n * rp)) ** 2))
     dvr = vnew - v1n
     dvc = vc - h1 * vnew / (v1n * rp)
-    return dvd2 + dvr * dvr + dvc * dvc
+    return dvd2, dvr, dvc
+
+
+def mission_dv_smooth(x0, xf, tf, planet: Planet, parking_alt_m: float):
+    """The mission budget's total ΔV = |ΔV_d| + |ΔV_raise| + |ΔV_c| [m/s], each burn's
+    magnitude smoothed as √(ΔV² + 1 m²/s²) (it exceeds |ΔV| by at most 1 m/s, by
+    1/(2|ΔV|) m/s for a burn of |ΔV| m/s: 0.005 m/s for a 100 m/s burn), so the sum is
+    differentiable where a burn vanishes. The ΔV the propellant of the gross mass is
+    burned for (the sum, not the sum of squares :func:`mission_cost_squared`)."""
+    dvd2, dvr, dvc = mission_burns(x0, xf, tf, planet, parking_alt_m)
+    return B.sqrt(dvd2 + 1.0) + B.sqrt(dvr * dvr + 1.0) + B.sqrt(dvc * dvc + 1.0)
 
 
 def limit_constraints(
@@ -231,7 +259,9 @@ def objective_functions(planet: Planet, parking_alt_m: float = PARKING_ALT_M) ->
     """The costs of :data:`OBJECTIVES` as ``objective(x0, xf, tf, p)``, O(1):
     "interface" (28)'s (ΔV_deorbit² + ΔV_recirc²) / (1 km/s)², "interface_sum"
     (ΔV_deorbit + ΔV_recirc) / (1 km/s), each burn smoothed by (1 m/s)² so the cost stays
-    differentiable when it vanishes, "mission" :func:`mission_cost_squared` / (1 km/s)²."""
+    differentiable when it vanishes, "mission" :func:`mission_cost_squared` / (1 km/s)²,
+    "gross_mass" m_entry · exp(ΔV_mission / (g₀ I_sp)) / 1000 kg with ΔV_mission
+    :func:`mission_dv_smooth` (needs the parameters ``mass_kg`` and ``isp_s``)."""
 
     def interface(x0, xf, tf, p):
         r0, v0 = state_to_eci(x0, 0.0, planet)
@@ -253,8 +283,12 @@ def objective_functions(planet: Planet, parking_alt_m: float = PARKING_ALT_M) ->
         rf, vf = state_to_eci(xf, tf, planet)
         return -(1.0 - cos_inclination(rf, vf)) / _REACH_SCALE
 
+    def gross_mass(x0, xf, tf, p):
+        dv = mission_dv_smooth(x0, xf, tf, planet, parking_alt_m)
+        return gross_mass_kg(p["mass_kg"], dv, p["isp_s"]) / MASS_SCALE
+
     return {"interface": interface, "interface_sum": interface_sum, "mission": mission,
-            REACH_OBJECTIVE: max_delta_i}
+            "gross_mass": gross_mass, REACH_OBJECTIVE: max_delta_i}
 
 
 def aero_dynamics(vehicle, planet: Planet):
@@ -276,10 +310,30 @@ def aero_dynamics(vehicle, planet: Planet):
     return precompute, dynamics
 
 
+def sizing_closure(vehicle, planet: Planet, integral: tuple[Constraint, ...],
+                   coefficients: SizingCoefficients = DEFAULT_COEFFICIENTS):
+    """(integral constraints, closure) of the sized mass inside the NLP: the heat-load
+    integral ∫q̇ dt (added, unbounded, when no heat-load limit made it) and the equality
+    m − sizing(payload, N, L, r_n, k/k_paper · ∫q̇ dt) = 0 (:func:`entry_mass_expr`;
+    the NLP's q̇ uses the paper's k), scaled by 100 kg."""
+    if not any(c.name == "heat_load_kj_cm2" for c in integral):
+        _, extra = limit_constraints(vehicle, planet, ("heat_load_kj_cm2",))
+        integral = tuple(integral) + extra
+    n_arms = vehicle.n_arms
+
+    def closure(ints, p):
+        q = p["heat_scale"] * ints["heat_load_kj_cm2"]
+        return p["mass_kg"] - entry_mass_expr(p["payload_mass_kg"], n_arms, p["arm_length_m"],
+                                              p["nose_radius_m"], q, coefficients)
+
+    return integral, (Constraint("sizing_closure_kg", closure, scale=100.0, unit="kg"),)
+
+
 def skip_entry_spec(
     vehicle, planet: Planet = EARTH, limits: tuple[str, ...] = (),
     k_heating: float = K_SUTTON_GRAVES_PAPER, objective: str = "interface",
-    parking_alt_m: float = PARKING_ALT_M,
+    parking_alt_m: float = PARKING_ALT_M, design: tuple[str, ...] = (),
+    coefficients: SizingCoefficients = DEFAULT_COEFFICIENTS,
 ) -> OCPSpec:
     """Problem (28) for ``vehicle`` (any :class:`~tradespace.model.vehicle.Vehicle`).
 
@@ -289,10 +343,18 @@ def skip_entry_spec(
     interface (the paper's; it is not the total ΔV: unbalancing the two burns can
     lower their sum while raising the sum of squares); "interface_sum" is
     ΔV_deorbit + ΔV_recirc itself; "mission" the squares of the mission budget's burns from and back to
-    the circular parking orbit at ``parking_alt_m`` (:func:`mission_cost_squared`).
+    the circular parking orbit at ``parking_alt_m`` (:func:`mission_cost_squared`);
+    "gross_mass" the gross mass in the parking orbit (a sized morphing shell: the entry
+    mass is a design variable tied to the design and the heat load by
+    :func:`sizing_closure` with ``coefficients``).
+    ``design``: vehicle fields (:data:`DESIGN_FIELDS`) that are decision variables.
     """
     if objective not in OBJECTIVES and objective != REACH_OBJECTIVE:
         raise ValueError(f"objective = {objective!r} is not allowed: use one of {OBJECTIVES}")
+    bad = [d for d in design if d not in DESIGN_FIELDS]
+    if bad:
+        raise ValueError(f"design = {bad} is not allowed: the design variables are "
+                         f"{list(DESIGN_FIELDS)}")
     precompute, dynamics = aero_dynamics(vehicle, planet)
 
     def cos_i_f(x0, xf, tf, p):
@@ -300,6 +362,13 @@ def skip_entry_spec(
         return cos_inclination(rf, vf)
 
     path, integral = limit_constraints(vehicle, planet, limits, k_heating)
+    params, closure = vehicle_params(vehicle), ()
+    if objective == "gross_mass":
+        if not hasattr(vehicle, "n_arms"):
+            raise ValueError("objective = 'gross_mass' needs the sized morphing aeroshell")
+        integral, closure = sizing_closure(vehicle, planet, integral, coefficients)
+        params.update(GROSS_MASS_PARAMS)
+        design = ("mass_kg", *design)
     return OCPSpec(
         name=f"skip-entry/{type(vehicle).__name__}/{len(vehicle.control_names)}",
         state_names=("r", "theta", "phi", "v", "gamma", "psi"),
@@ -310,12 +379,15 @@ def skip_entry_spec(
         dynamics=dynamics,
         precompute=precompute,
         objective=objective_functions(planet, parking_alt_m)[objective],
-        params=vehicle_params(vehicle),
+        params=params,
         end_constraints=(Constraint("cos_i_f", cos_i_f),),
         path_constraints=path,
         integral_constraints=integral,
         tf_scale=500.0,
         rate_controls=rate_controls(vehicle, limits),
+        design=tuple(design),
+        design_scale=tuple(DESIGN_SCALE[d] for d in design),
+        closure_constraints=closure,
     )
 
 
@@ -452,7 +524,9 @@ def control_box(vehicle, mode: str, bands: ControlBands, boxes: SkipBoxes):
 
 
 __all__ = [
-    "MODES", "REACH_OBJECTIVE", "STATE_SCALE", "ControlBands", "Limits", "SkipBoxes", "Target",
+    "DESIGN_FIELDS", "DESIGN_SCALE", "GROSS_MASS_PARAMS", "MODES", "REACH_OBJECTIVE",
+    "STATE_SCALE", "ControlBands", "Limits", "SkipBoxes", "Target", "mission_burns",
+    "mission_dv_smooth", "sizing_closure",
     "aero_dynamics", "control_box", "limit_constraints", "make_bounds",
     "max_ld_arm_centers_deg", "objective_functions", "rate_bounds", "rate_controls",
     "skip_entry_spec", "state_bounds", "symbolic_vehicle", "vehicle_params",

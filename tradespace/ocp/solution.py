@@ -118,6 +118,9 @@ class SkipSolution:
     #: the largest Δi reachable under the limits [deg], when a failed solve looked for
     #: it (:mod:`tradespace.ocp.reach`; NaN otherwise)
     reach_delta_i_deg: float = math.nan
+    #: the design variables of a co-design solve by name (:mod:`tradespace.ocp.codesign`;
+    #: empty otherwise)
+    design: dict = field(default_factory=dict)
 
     @property
     def control_names(self) -> tuple[str, ...]:
@@ -222,7 +225,7 @@ def post_process(raw: RawResult, problem: SkipProblem, planet: Planet, ms: Multi
         metrics=metrics, reint=ri,
         warm=WarmStart(X, U, tf, raw.lam_x, raw.lam_g),
         attempts=attempts, mid_alt_km=float(X[N // 2, 0] - planet.radius) / 1e3,
-        k_heating=problem.k_heating,
+        k_heating=problem.k_heating, design=dict(raw.design),
     )
 
 

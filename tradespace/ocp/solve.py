@@ -10,6 +10,7 @@ built NLPs are kept in a :class:`~tradespace.ocp.cache.BuildCache`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -17,8 +18,9 @@ from ..model import reference as REF
 from ..model.constants import EARTH, PARKING_ALT_M, Planet
 from ..model.sizing import MASS_TOL
 from .cache import BuildCache, as_build_cache, vehicle_key
+from .codesign import design_box, nlp_params, solve_design
 from .problem import SkipProblem
-from .skip import ControlBands, Limits, SkipBoxes, Target, make_bounds, vehicle_params
+from .skip import ControlBands, Limits, SkipBoxes, Target, make_bounds
 from .solution import SkipSolution, WarmStart, as_warm_start
 from .spec import Bounds
 from .strategy import SolveJob, run_strategy
@@ -52,20 +54,30 @@ class SolveOptions:
     #: start cold solves, too, with the warm-start IPOPT set-up (zero multipliers), so a
     #: process builds one IPOPT instance; a failure is retried with the cold set-up
     one_solver: bool = False
+    #: co-design: start designs tried over the box of the design variables
+    #: (:func:`tradespace.ocp.codesign.design_starts`), the best kept
+    design_multistart: int = 1
 
 
 class SkipEntrySolver:
     """Problem (28) for one vehicle family, built once and solved many times."""
 
     def __init__(self, vehicle, planet: Planet = EARTH, options: SolveOptions | None = None,
-                 limits: Limits = Limits(), cache: BuildCache | dict | None = None):
+                 limits: Limits = Limits(), cache: BuildCache | dict | None = None,
+                 design: tuple[str, ...] = ()):
         """Build (or fetch from ``cache``, the module's default BuildCache if None) the
         NLP for this vehicle family, with the limit constraints ``limits`` names (their
         values are those :meth:`solve` imposes; a problem brings its own). A plain dict
-        as ``cache`` is deprecated: a BuildCache is then kept inside it."""
+        as ``cache`` is deprecated: a BuildCache is then kept inside it. ``design``: the
+        vehicle fields that are decision variables (co-design, :mod:`.codesign`; with
+        the gross-mass objective the entry mass is one too); such a solver does not run
+        the reachable-set proof (``prove_infeasible`` off: it would prove a Δi out of
+        reach for the start design only)."""
         self.vehicle = vehicle
         self.planet = planet
         self.options = options or SolveOptions()
+        if design or self.options.objective == "gross_mass":
+            self.options = dataclasses.replace(self.options, prove_infeasible=False)
         self.limits = limits
         o = self.options
         ipopt = {"ipopt.max_iter": o.max_iter}
@@ -75,14 +87,17 @@ class SkipEntrySolver:
         self.cache = as_build_cache(cache)
         self.ms = self.cache.transcription(vehicle, planet, o.n_intervals, o.substeps,
                                            limits.active(), o.smoothing, ipopt, o.objective,
-                                           o.parking_alt_m)
+                                           o.parking_alt_m, design=tuple(design))
 
     def bounds(self, problem: SkipProblem) -> Bounds:
         """The numeric bounds of ``problem`` on this solver's grid, with the heat limits
         as the NLP sees them (:meth:`~tradespace.ocp.problem.SkipProblem.nlp_limits`)."""
-        return make_bounds(problem.vehicle, self.options.n_intervals, problem.target,
-                           problem.mode, problem.mid_band_km, problem.bands, problem.boxes,
-                           self.planet, problem.nlp_limits())
+        b = make_bounds(problem.vehicle, self.options.n_intervals, problem.target,
+                        problem.mode, problem.mid_band_km, problem.bands, problem.boxes,
+                        self.planet, problem.nlp_limits())
+        if self.ms.design:
+            b.design = design_box(problem, self.ms.design)
+        return b
 
     def solve(
         self, target: Target, *, vehicle=None, mode: str = REF.MODE,
@@ -102,7 +117,10 @@ class SkipEntrySolver:
         """Solve one problem (``warm``: a WarmStart, a SkipSolution or its dict form, or
         None for a cold start). Never raises for solver trouble: a failed solve returns
         a SkipSolution with ``success=False``, its status and the best iterate kept.
-        A sized mass is solved as the fixed point of :func:`solve_sized`."""
+        A sized mass is solved as the fixed point of :func:`solve_sized`; a solver with
+        design variables solves the co-design problem (:func:`.codesign.solve_design`)."""
+        if self.ms.design:
+            return solve_design(self, problem, as_warm_start(warm), multistart)
         if problem.sized_mass is not None:
             return solve_sized(self, problem, as_warm_start(warm), multistart)
         return self.solve_at_mass(problem, as_warm_start(warm), multistart)
@@ -116,7 +134,7 @@ class SkipEntrySolver:
         missing = set(problem.limits.active()) - set(self.limits.active())
         if missing:
             raise ValueError(f"limits {sorted(missing)} are not in the built NLP")
-        job = SolveJob(problem, self.bounds(problem), vehicle_params(problem.vehicle))
+        job = SolveJob(problem, self.bounds(problem), nlp_params(problem, self.ms.spec.params))
         return run_strategy(self, job, warm, multistart)
 
 

@@ -84,6 +84,13 @@ class OCPSpec:
     #: |u_{k+1} − u_k| / (t_f/N) with bounds given at solve time under
     #: ``Bounds.path["rate:<control>"]`` [control unit/s]
     rate_controls: tuple[str, ...] = ()
+    #: parameters that are static decision variables of the NLP (control co-design),
+    #: bounded at solve time by ``Bounds.design``, each scaled by its ``design_scale``
+    design: tuple[str, ...] = ()
+    design_scale: tuple[float, ...] = ()
+    #: equalities ``fun(integrals, p) = 0``, ``integrals`` the values of the
+    #: ``integral_constraints`` by name (physical units), divided by ``scale``
+    closure_constraints: tuple[Constraint, ...] = ()
 
     @property
     def nx(self) -> int:
@@ -111,6 +118,7 @@ class Bounds:
     u_lb, u_ub : arrays (N, nu), per interval.
     tf : (lo, hi) final-time bounds [s].
     end, path, integral : {constraint name: (lo, hi)}.
+    design : {design variable: (lo, hi)}.
     Constraints of the spec not named here are unbounded (−inf, inf).
     """
 
@@ -122,3 +130,6 @@ class Bounds:
     end: dict[str, tuple[float, float]] = field(default_factory=dict)
     path: dict[str, tuple[float, float]] = field(default_factory=dict)
     integral: dict[str, tuple[float, float]] = field(default_factory=dict)
+    #: bounds of the design variables (``OCPSpec.design``) by name, physical units; a
+    #: design variable not named is held at its parameter value
+    design: dict[str, tuple[float, float]] = field(default_factory=dict)

@@ -20,6 +20,13 @@ Transcription
   targets, bands, control boxes, final-time window) is a bound, and quantities
   entering the dynamics (mass, geometry) are NLP parameters: one built solver
   serves the whole sweep (see :func:`build`, which caches).
+- Design variables (``spec.design``, control co-design): named parameters that are
+  decision variables instead, static over the trajectory, appended to w after t_f
+  (scaled by ``spec.design_scale``) with bounds given at solve time
+  (``Bounds.design``; unbounded names are held at their parameter value). They enter
+  every interval like t_f does: z_k = (x_k, u_k, t_f, d).
+- Closure constraints (``spec.closure_constraints``): equalities c(∫…, p) = 0 of the
+  integrals and the parameters (the sized-mass closure m = sizing(design, ∫q̇ dt)).
 
 Compiled derivatives
 --------------------
@@ -100,6 +107,7 @@ class RawResult:
     max_gap: float  # largest scaled shooting gap at the returned point
     end_values: dict = field(default_factory=dict)  # end-constraint values
     path_values: dict = field(default_factory=dict)  # path-constraint values (N+1,)
+    design: dict = field(default_factory=dict)  # design variables (spec.design), physical
 
 
 class _Decision(NamedTuple):
@@ -107,7 +115,8 @@ class _Decision(NamedTuple):
 
     W: object  # the decision vector w
     P: object  # the parameter vector
-    pdict: dict  # parameters by name
+    pdict: dict  # parameters by name, the design variables in place of theirs
+    Peff: object  # the parameter vector with the design variables in place
     Xk: object  # (nx, N+1) scaled node states
     Uk: object  # (nu, N) scaled interval controls
     tf_s: object  # t_f / tf_scale
@@ -165,6 +174,16 @@ class MultipleShooting:
         self._xo = np.asarray(spec.state_offset, float)
         self._us = np.asarray(spec.control_scale, float)
         self._pnames = list(spec.params)
+        unknown = set(spec.design) - set(self._pnames)
+        if unknown:
+            raise ValueError(f"design variables {sorted(unknown)} are not NLP parameters "
+                             f"of the spec (known: {self._pnames})")
+        self.design = tuple(spec.design)
+        self._ds = np.asarray(spec.design_scale, float).reshape(-1)
+        if len(self._ds) != len(self.design):
+            raise ValueError("spec.design_scale needs one scale per design variable")
+        #: index of t_f / tf_scale in w; the design variables follow it
+        self.itf = self.nx * (self.N + 1) + self.nu * self.N
         P, pdict = self._add_interval_functions()
         d = self._add_variables(P, pdict)
         g = self._add_constraints(d)
@@ -231,28 +250,39 @@ class MultipleShooting:
         and its views; the parameters are the SX ones for an SX NLP, new MX otherwise."""
         nx, nu, N = self.nx, self.nu, self.N
         Sym = ca.SX if self.symbolic == "sx" else ca.MX
-        W = Sym.sym("w", nx * (N + 1) + nu * N + 1)
+        W = Sym.sym("w", self.itf + 1 + len(self.design))
         if self.symbolic != "sx":
             P = ca.MX.sym("p", len(self._pnames))
-            pdict = {n: P[i] for i, n in enumerate(self._pnames)}
         self.nw = W.numel()
         Xk = ca.reshape(W[: nx * (N + 1)], nx, N + 1)
-        Uk = ca.reshape(W[nx * (N + 1) : nx * (N + 1) + nu * N], nu, N)
-        tf_s = W[-1]
+        Uk = ca.reshape(W[nx * (N + 1) : self.itf], nu, N)
+        tf_s = W[self.itf]
         tf = tf_s * self.spec.tf_scale
+        Peff = self._with_design(P, W[self.itf + 1 :])
+        pdict = {n: Peff[i] for i, n in enumerate(self._pnames)}
 
         def unscale(col):
             return [col[i] * self._xs[i] + self._xo[i] for i in range(nx)]
 
-        return _Decision(W, P, pdict, Xk, Uk, tf_s, tf, tf / N, unscale(Xk[:, 0]),
+        return _Decision(W, P, pdict, Peff, Xk, Uk, tf_s, tf, tf / N, unscale(Xk[:, 0]),
                          unscale(Xk[:, N]))
+
+    def _with_design(self, P, D_s):
+        """The parameter vector P with the design variables (scaled ``D_s``, physical
+        ``D_s · design_scale``) in place of their parameters (P itself without any)."""
+        if not self.design:
+            return P
+        entries = [P[i] for i in range(P.numel())]
+        for j, name in enumerate(self.design):
+            entries[self._pnames.index(name)] = D_s[j] * self._ds[j]
+        return ca.vertcat(*entries)
 
     def _add_constraints(self, d: _Decision) -> list:
         """The constraint blocks, in the order of g: shooting gaps, end constraints,
         path constraints (grouped by constraint, node-major inside), their interval-end
         values, integrals (trapezoid rule over the nodes), rates between intervals."""
         N, nx = self.N, self.nx
-        xnext = self.F.map(N)(d.Xk[:, :N], d.Uk, ca.repmat(d.dt, 1, N), ca.repmat(d.P, 1, N))
+        xnext = self.F.map(N)(d.Xk[:, :N], d.Uk, ca.repmat(d.dt, 1, N), ca.repmat(d.Peff, 1, N))
         g = [ca.vec(xnext - d.Xk[:, 1:])]
         self._n_gap = nx * N
         end = [c.fun(d.x0, d.xf, d.tf, d.pdict) / c.scale for c in self.spec.end_constraints]
@@ -260,15 +290,28 @@ class MultipleShooting:
             g.append(ca.vertcat(*end))
         self._n_end = len(end)
         g += self._path_blocks(d)
+        ints = None
         if self.Fint is not None:
             Uext = ca.horzcat(d.Uk, d.Uk[:, N - 1])
-            iv = self.Fint.map(N + 1)(d.Xk, Uext, ca.repmat(d.P, 1, N + 1))
+            iv = self.Fint.map(N + 1)(d.Xk, Uext, ca.repmat(d.Peff, 1, N + 1))
             wts = np.ones(N + 1)
             wts[0] = wts[-1] = 0.5
-            g.append(ca.mtimes(iv, ca.DM(wts)) * d.dt)  # trapezoid rule over the nodes
+            ints = ca.mtimes(iv, ca.DM(wts)) * d.dt  # trapezoid rule over the nodes
+            g.append(ints)
         self._n_int = len(self.spec.integral_constraints)
         g += self._rate_blocks(d)
+        g += self._closure_blocks(d, ints)
         return g
+
+    def _closure_blocks(self, d: _Decision, ints) -> list:
+        """The closure equalities c(integrals, p) / scale = 0, the integrals by name in
+        physical units (after every other block, so their offsets are today's)."""
+        cons = self.spec.closure_constraints
+        if not cons:
+            return []
+        named = {c.name: ints[i] * c.scale
+                 for i, c in enumerate(self.spec.integral_constraints)}
+        return [ca.vertcat(*[c.fun(named, d.pdict) / c.scale for c in cons])]
 
     def _path_blocks(self, d: _Decision) -> list:
         """Path constraints at the N+1 nodes (node N with the last interval's control),
@@ -276,11 +319,11 @@ class MultipleShooting:
         N, out = self.N, []
         if self.Fpath is not None:
             Uext = ca.horzcat(d.Uk, d.Uk[:, N - 1])
-            pv = self.Fpath.map(N + 1)(d.Xk, Uext, ca.repmat(d.P, 1, N + 1))
+            pv = self.Fpath.map(N + 1)(d.Xk, Uext, ca.repmat(d.Peff, 1, N + 1))
             out.append(ca.vec(pv.T))  # grouped by constraint, node-major inside
         self._n_path = len(self.spec.path_constraints) * (N + 1)
         if self._path_ends:
-            pe = self.Fpath_end.map(N)(d.Xk[:, 1:], d.Uk, ca.repmat(d.P, 1, N))
+            pe = self.Fpath_end.map(N)(d.Xk[:, 1:], d.Uk, ca.repmat(d.Peff, 1, N))
             out.append(ca.vec(pe.T))  # node k+1 with interval k's control, k = 0..N-1
         self._n_path_end = len(self._path_ends) * N
         return out
@@ -338,15 +381,17 @@ class MultipleShooting:
         self._warm_solver = None
 
     def interval_functions(self) -> tuple[ca.Function, ca.Function, ca.Function]:
-        """The per-interval pieces, in z = (x_k, u_k, t_f) scaled and p:
+        """The per-interval pieces, in z = (x_k, u_k, t_f, d) scaled and p (whose design
+        entries z's d replaces):
         ``ivj(z, p) -> (x_{k+1} of the interval map, its Jacobian in z)``,
         ``ivh(z, p, λ) -> upper triangle of the Hessian of λ·x_{k+1} in z`` and
         ``ivf(z, p) -> x_{k+1}``."""
         nx, nu, N = self.nx, self.nu, self.N
-        z = ca.SX.sym("z", nx + nu + 1)
+        z = ca.SX.sym("z", nx + nu + 1 + len(self.design))
         p = ca.SX.sym("p", len(self._pnames))
         lam = ca.SX.sym("lam", nx)
-        xf = self.F(z[:nx], z[nx : nx + nu], z[-1] * self.spec.tf_scale / N, p)
+        xf = self.F(z[:nx], z[nx : nx + nu], z[nx + nu] * self.spec.tf_scale / N,
+                    self._with_design(p, z[nx + nu + 1 :]))
         ivj = ca.Function("ivj", [z, p], [xf, ca.jacobian(xf, z)], ["z", "p"], ["xf", "jac"])
         H = ca.triu(ca.hessian(ca.dot(lam, xf), z)[0])
         ivh = ca.Function("ivh", [z, p, lam], [H], ["z", "p", "lam"], ["hess"])
@@ -363,14 +408,16 @@ class MultipleShooting:
         ivj, ivh, ivf = self.interval_functions()
         # ivf with its Jacobian (jac_ivf, found by the external): first-order reverse
         # mode through the mapped interval function, for CasADi's multiplier function
-        comp = codegen.compile_functions(f"ms{nx}x{nu}n{N}m{self.M}",
+        tag = f"d{len(self.design)}" if self.design else ""
+        comp = codegen.compile_functions(f"ms{nx}x{nu}n{N}m{self.M}{tag}",
                                          [ivj, ivh, ivf, ivf.jacobian()])
         if comp is None:
             return None
         ivj, ivh, ivf, _ = comp
         Gr = ca.vertcat(*g_rest) if g_rest else ca.SX(0, 1)
         zidx = np.array([[k * nx + i for i in range(nx)]
-                         + [nx * (N + 1) + k * nu + j for j in range(nu)] + [self.nw - 1]
+                         + [nx * (N + 1) + k * nu + j for j in range(nu)]
+                         + list(range(self.itf, self.nw))
                          for k in range(N)])  # (N, nz) positions of z_k in w
         jac_rest = self._jacobian_rest(W, P, Gr, ivj, zidx)
         hess_rest = self._hessian_rest(W, P, J, Gr, ivh, zidx)
@@ -430,12 +477,12 @@ class MultipleShooting:
 
     def _mx_intervals(self, n_params: int) -> _MXIntervals:
         """The MX decision vector and parameters IPOPT's functions take, with the node
-        states and the N interval arguments z_k = (x_k, u_k, t_f / tf_scale)."""
+        states and the N interval arguments z_k = (x_k, u_k, t_f / tf_scale, d)."""
         nx, nu, N = self.nx, self.nu, self.N
         Wm, Pm = ca.MX.sym("x", self.nw), ca.MX.sym("p", n_params)
         Xm = ca.reshape(Wm[: nx * (N + 1)], nx, N + 1)
-        Um = ca.reshape(Wm[nx * (N + 1) : nx * (N + 1) + nu * N], nu, N)
-        Zm = ca.vertcat(Xm[:, :N], Um, ca.repmat(Wm[-1], 1, N))
+        Um = ca.reshape(Wm[nx * (N + 1) : self.itf], nu, N)
+        Zm = ca.vertcat(Xm[:, :N], Um, ca.repmat(Wm[self.itf :], 1, N))
         return _MXIntervals(Wm, Pm, Xm, Zm, ca.repmat(Pm, 1, N))
 
     def _mx_jac_g(self, m: _MXIntervals, ivj, jrest, spJ, AJ) -> ca.Function:
@@ -477,20 +524,45 @@ class MultipleShooting:
         return self._warm_solver
 
     # --- packing ---------------------------------------------------------------------
-    def pack(self, X, U, tf) -> np.ndarray:
-        """Physical node states (N+1, nx), controls (N, nu) and t_f → scaled w."""
+    def pack(self, X, U, tf, design: dict | None = None) -> np.ndarray:
+        """Physical node states (N+1, nx), controls (N, nu), t_f and the design variables
+        (by name; a missing one NaN, which :meth:`solve` fills with its parameter
+        value) → scaled w."""
         X = np.asarray(X, float)
         U = np.asarray(U, float)
         Xs = (X - self._xo) / self._xs
         Us = U / self._us
-        return np.concatenate([Xs.ravel(), Us.ravel(), [tf / self.spec.tf_scale]])
+        d = [float((design or {}).get(n, np.nan)) / s for n, s in zip(self.design, self._ds, strict=True)]
+        return np.concatenate([Xs.ravel(), Us.ravel(), [tf / self.spec.tf_scale], d])
 
     def unpack(self, w):
+        """Scaled w → (node states, controls, t_f) in physical units."""
         w = np.asarray(w, float).ravel()
         nx, nu, N = self.nx, self.nu, self.N
         X = w[: nx * (N + 1)].reshape(N + 1, nx) * self._xs + self._xo
-        U = w[nx * (N + 1) : nx * (N + 1) + nu * N].reshape(N, nu) * self._us
-        return X, U, float(w[-1] * self.spec.tf_scale)
+        U = w[nx * (N + 1) : self.itf].reshape(N, nu) * self._us
+        return X, U, float(w[self.itf] * self.spec.tf_scale)
+
+    def unpack_design(self, w) -> dict:
+        """The design variables of scaled w by name, physical units."""
+        w = np.asarray(w, float).ravel()
+        return {n: float(w[self.itf + 1 + j] * s) for j, (n, s) in
+                enumerate(zip(self.design, self._ds, strict=True))}
+
+    def _design_box(self, b: Bounds, p: list, lbw, ubw, w0) -> None:
+        """The design entries of lbw, ubw and w0 (in place): bounds from ``b.design``
+        (a name not bounded there is held at its parameter value), a NaN start at the
+        parameter value."""
+        unknown = set(b.design) - set(self.design)
+        if unknown:
+            raise KeyError(f"design bounds given for {sorted(unknown)}, which are not design "
+                           f"variables of this NLP ({list(self.design)})")
+        for j, (name, s) in enumerate(zip(self.design, self._ds, strict=True)):
+            i, v = self.itf + 1 + j, p[self._pnames.index(name)]
+            lo, hi = b.design.get(name, (v, v))
+            lbw[i], ubw[i] = lo / s, hi / s
+            if not np.isfinite(w0[i]):
+                w0[i] = v / s
 
     def _rate_name(self, j: int) -> str:
         """Name of control ``j``'s rate constraint in ``Bounds.path``."""
@@ -502,7 +574,7 @@ class MultipleShooting:
         x_ub = np.broadcast_to(np.asarray(b.x_ub, float), (N + 1, self.nx))
         u_lb = np.broadcast_to(np.asarray(b.u_lb, float), (N, self.nu))
         u_ub = np.broadcast_to(np.asarray(b.u_ub, float), (N, self.nu))
-        lbw = self.pack(x_lb, u_lb, b.tf[0])
+        lbw = self.pack(x_lb, u_lb, b.tf[0])  # design entries: _design_box
         ubw = self.pack(x_ub, u_ub, b.tf[1])
         # infinite offsets stay infinite after scaling
         lbg = [np.zeros(self._n_gap)]
@@ -534,6 +606,9 @@ class MultipleShooting:
             lo, hi = b.path.get(self._rate_name(j), (-np.inf, np.inf))
             lbg.append(np.full(N - 1, lo * rate_scale[j]))
             ubg.append(np.full(N - 1, hi * rate_scale[j]))
+        n_closure = len(self.spec.closure_constraints)  # equalities
+        lbg.append(np.zeros(n_closure))
+        ubg.append(np.zeros(n_closure))
         return lbw, ubw, np.concatenate(lbg), np.concatenate(ubg)
 
     def solve(
@@ -556,7 +631,9 @@ class MultipleShooting:
             raise ValueError(f"use = {use!r} is not allowed: 'auto', 'warm' or 'cold'")
         lbw, ubw, lbg, ubg = self._bounds(bounds)
         p = self.spec.param_vector(params)
-        w0 = np.clip(np.asarray(guess_w, float), lbw, ubw)
+        w0 = np.array(guess_w, float)
+        self._design_box(bounds, p, lbw, ubw, w0)
+        w0 = np.clip(w0, lbw, ubw)
         args = {"x0": w0, "lbx": lbw, "ubx": ubw, "lbg": lbg, "ubg": ubg, "p": p}
         if use == "warm" and (lam_x is None or lam_g is None):
             lam_x, lam_g = np.zeros(self.nw), np.zeros(len(lbg))
@@ -593,6 +670,7 @@ class MultipleShooting:
             max_gap=float(np.max(np.abs(gv[: self._n_gap]))) if self._n_gap else 0.0,
             end_values=end_values,
             path_values=path_values,
+            design=self.unpack_design(w),
         )
 
     def _constraint_values(self, gv: np.ndarray) -> tuple[dict, dict]:
@@ -618,4 +696,7 @@ class MultipleShooting:
             path_values[self._rate_name(j)] = (gv[off : off + N - 1] * self._us[j]
                                                / self.spec.tf_scale)
             off += N - 1
+        for c in self.spec.closure_constraints:
+            end_values[c.name] = float(gv[off]) * c.scale
+            off += 1
         return end_values, path_values

@@ -217,6 +217,16 @@ RUNS_COLUMNS: tuple[Column, ...] = (
        "result"),
     _c("sizing_iterations", F64, "", "Solves of the mass ↔ heat-load fixed point (null "
        "unless sized).", "result"),
+    _c("gross_mass_kg", F64, "kg", "Gross mass in the parking orbit before the de-orbit "
+       "burn, m_entry · exp(dv_mission_mps / (g₀ isp_s)), g₀ = 9.80665 m/s² (the rocket "
+       "equation with the propellant of every mission burn carried from the parking orbit; "
+       "null unless sized, or without isp_s).", "result"),
+    _c("propellant_mass_kg", F64, "kg", "Propellant of the mission burns, gross_mass_kg − "
+       "entry_mass_kg exactly (null unless sized, or without isp_s).", "result"),
+    _c("optimal_arm_length_m", F64, "m", "Arm length the optimizer chose (`[optimize]` "
+       "design variable; null when the arm length was not optimised).", "result"),
+    _c("optimal_nose_radius_m", F64, "m", "Nose radius the optimizer chose (`[optimize]` "
+       "design variable; null when the nose radius was not optimised).", "result"),
     # diagnostics of a failed job's best iterate
     *(_c(f"best_iterate_{name}", F64, unit, f"Failed job: `{name}` of the best iterate the "
          "solver returned (not a result; null for ok rows and when no iterate was kept).",
@@ -270,7 +280,8 @@ SOLVER_DIAGNOSTICS: tuple[str, ...] = ("delta_i_reachable_deg",)
 INFEASIBLE_PREFIX = "infeasible: "
 #: Result columns that are null by design unless the job sizes its mass.
 SIZED_ONLY: tuple[str, ...] = ("payload_fraction", "mass_arms_kg", "mass_fabric_kg",
-                               "mass_nose_tps_kg", "mass_actuators_kg", "sizing_iterations")
+                               "mass_nose_tps_kg", "mass_actuators_kg", "sizing_iterations",
+                               "gross_mass_kg", "propellant_mass_kg")
 
 _TRAJ_HEAD: tuple[Column, ...] = (
     _c("key", STR, "", "Job key (joins `runs.key`).", "trajectory"),
