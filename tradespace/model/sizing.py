@@ -204,4 +204,11 @@ def gross_mass_kg(entry_mass_kg, dv_mps, isp_s):
     return entry_mass_kg * exp(dv_mps / (STANDARD_GRAVITY * isp_s))
 
 
-__all__ += ["STANDARD_GRAVITY", "entry_mass_expr", "gross_mass_kg"]
+def propellant_mass_kg(entry_mass_kg: float, dv_mps: float, isp_s: float) -> float:
+    """The propellant of the rocket equation, m_entry · (exp(ΔV / (g₀ I_sp)) − 1) [kg]
+    (floats; ``expm1`` keeps it accurate for a small ΔV): the gross mass is
+    m_entry + this."""
+    return entry_mass_kg * math.expm1(dv_mps / (STANDARD_GRAVITY * isp_s))
+
+
+__all__ += ["STANDARD_GRAVITY", "entry_mass_expr", "gross_mass_kg", "propellant_mass_kg"]

@@ -35,7 +35,7 @@ from ..ocp import (
     Target,
 )
 from ..ocp.reach import applies as proof_applies
-from ..study.parameters import PARAM_OF
+from ..study.parameters import OPTIMIZABLE, PARAM_OF, optimize_bound_names
 
 #: A multistart job tries this many simulated initial guesses on a cold start.
 MULTISTART_GUESSES = 3
@@ -129,6 +129,17 @@ def planet_from_params(params: Mapping[str, Any]) -> Planet:
     return EARTH.replace(atmosphere=atmosphere_model(name, **msis))
 
 
+def design_bounds_from_params(params: Mapping[str, Any]) -> tuple[tuple[str, float, float], ...]:
+    """The co-design variables of a job (its ``[optimize]`` bounds): ``(name, lo, hi)``
+    of each optimised vehicle field, in registry order; empty without [optimize]."""
+    out = []
+    for name in OPTIMIZABLE:
+        lo, hi = (param_value(params, c) for c in optimize_bound_names(name))
+        if lo is not None and hi is not None:
+            out.append((name, lo, hi))
+    return tuple(out)
+
+
 def problem_from_params(params: Mapping[str, Any]) -> SkipProblem:
     """The problem a job solves."""
     return SkipProblem(
@@ -141,6 +152,8 @@ def problem_from_params(params: Mapping[str, Any]) -> SkipProblem:
         limits=limits_from_params(params),
         k_heating=SUTTON_GRAVES_K[param_value(params, "heating_constant")],
         sized_mass=sized_mass_from_params(params),
+        design_bounds=design_bounds_from_params(params),
+        isp_s=param_value(params, "isp_s"),
     )
 
 
@@ -157,6 +170,11 @@ def options_from_params(params: Mapping[str, Any]) -> SolveOptions:
         warm_duals=True,
         # one IPOPT instance per worker instead of two: halves the per-worker build
         one_solver=True,
+        design_multistart=param_value(params, "optimize_multistart") or 1,
+        # the reachable-set proof is for a fixed design (SkipEntrySolver turns it off
+        # for design variables; recorded so in solver_options_json)
+        prove_infeasible=not (design_bounds_from_params(params)
+                              or param_value(params, "objective") == "gross_mass"),
     )
 
 
@@ -188,7 +206,8 @@ class JobConfig:
         """A :class:`~tradespace.ocp.SkipEntrySolver` for this job's vehicle family and
         limits, from ``cache`` (built NLPs are reused across jobs of one family)."""
         return SkipEntrySolver(self.problem.vehicle, self.planet, options=self.options,
-                               limits=self.problem.limits, cache=cache)
+                               limits=self.problem.limits, cache=cache,
+                               design=tuple(n for n, _, _ in self.problem.design_bounds))
 
     def solve(self, solver: SkipEntrySolver, warm=None):
         """Solve this job's problem with a solver from :meth:`solver` (warm: a
@@ -221,6 +240,8 @@ class JobConfig:
             "smoothing": float(o.smoothing), "multistart": int(o.multistart),
             "target_tol_deg": float(o.target_tol_deg), "warm_duals": bool(o.warm_duals),
             "one_solver": bool(o.one_solver), "reintegrate": bool(o.reintegrate),
+            **({"design_multistart": int(o.design_multistart)}
+               if self.problem.design_bounds else {}),
             "ipopt": ipopt,
             "reintegration": {k: sig[k].default for k in
                               ("rtol", "atol_scaled", "samples_per_interval") if k in sig},

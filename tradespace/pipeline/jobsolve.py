@@ -25,9 +25,11 @@ import numpy as np
 
 from ..model.constants import DEG, EARTH, INTERFACE_ALT_M
 from ..model.orbit import mission_dv
+from ..model.sizing import propellant_mass_kg
 from ..ocp.cache import DEFAULT_CACHE, DICT_KEY, BuildCache
 from ..ocp.skip import STATE_SCALE
 from ..store.schema import RESULT_FIELDS
+from ..study.parameters import OPTIMIZABLE
 from .config import JobConfig
 from .rows import versions_json
 from .tasks import JobResult
@@ -63,6 +65,10 @@ def solve_job(params: dict, warm: dict | None = None, *,
                    solver_options_json=options_json)
         return JobResult(run)
     out = solution_result(sol)
+    cols, reasons = design_columns(sol, config.problem.isp_s)
+    out.run.update(cols)
+    if reasons:
+        out.run["null_reasons"] = {**out.run.get("null_reasons", {}), **reasons}
     # build time this job paid for (0 when the process's cached solver served it)
     out.run["build_s"] = build_cache.build_s - built_before
     out.run["versions_json"] = versions_json()
@@ -151,6 +157,31 @@ def mass_columns(sol) -> dict:
                                  "mass_nose_tps_kg", "mass_actuators_kg", "sizing_iterations")}
     out["entry_mass_kg"] = float(getattr(sol.vehicle, "mass_kg", math.nan))
     return out
+
+
+def design_columns(sol, isp_s: float | None) -> tuple[dict, dict]:
+    """(columns, null reasons) of the design results: ``optimal_<name>`` of each
+    optimised vehicle field (``sol.design``), and for a sized vehicle the propellant of
+    the mission ΔV by the rocket equation with the study's ``isp_s`` and the gross mass
+    entry_mass_kg + propellant_mass_kg."""
+    cols, why = {}, {}
+    for name in OPTIMIZABLE:
+        v = sol.design.get(name)
+        cols[f"optimal_{name}"] = math.nan if v is None else float(v)
+        if v is None:
+            why[f"optimal_{name}"] = f"{name} not optimised (not an [optimize] variable)"
+    cols["gross_mass_kg"] = cols["propellant_mass_kg"] = math.nan
+    if sol.sizing is None:
+        return cols, why  # null by design: mass_model fixed (schema.SIZED_ONLY)
+    dv = float(sol.dv_mission_mps)
+    if isp_s is None or not math.isfinite(dv):
+        reason = "no isp_s given" if isp_s is None else "mission budget undefined"
+        why["gross_mass_kg"] = why["propellant_mass_kg"] = reason
+        return cols, why
+    entry = float(sol.sizing.entry_mass_kg)
+    cols["propellant_mass_kg"] = prop = propellant_mass_kg(entry, dv, isp_s)
+    cols["gross_mass_kg"] = entry + prop
+    return cols, why
 
 
 def _control_column(name: str) -> str:

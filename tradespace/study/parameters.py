@@ -42,6 +42,12 @@ OBJECTIVES = REF.OBJECTIVES
 MAX_ARMS = 24
 #: Sections of a study file that hold fixed parameter values.
 SECTIONS = ("vehicle", "mission", "solver")
+#: The section of the job parameters the ``[optimize]`` table sets (co-design): they are
+#: written through its ``variables``, ``bounds`` and ``multistart``, never by name.
+OPTIMIZE_SECTION = "optimize"
+#: Vehicle parameters a study may optimise (``[optimize] variables``): the continuous
+#: geometry that is an NLP parameter (the arm count changes the NLP: a grid axis).
+OPTIMIZABLE = ("arm_length_m", "nose_radius_m")
 #: Parameters of which a study sets exactly one.
 TARGETS = ("delta_i_target_deg", "heading_target_deg")
 #: Pressure rules of the Newtonian panels (the keys of the model's PRESSURE_RULES).
@@ -195,9 +201,9 @@ class Param:
     def __post_init__(self):
         if self.kind not in KINDS:
             raise ValueError(f"Param {self.name}: kind = {self.kind!r} is not one of {list(KINDS)}")
-        if self.section not in SECTIONS:
+        if self.section not in (*SECTIONS, OPTIMIZE_SECTION):
             raise ValueError(f"Param {self.name}: section = {self.section!r} is not one of "
-                             f"{list(SECTIONS)}")
+                             f"{[*SECTIONS, OPTIMIZE_SECTION]}")
 
     @property
     def check(self) -> Callable[[str, Any], Any]:
@@ -252,6 +258,24 @@ def _float(name, section, unit, default, lo, hi, description, *, lo_open=False,
 def _limit(name, unit, hi, what, **labels) -> Param:
     return _float(name, "mission", unit, None, 0, hi, f"Design limit on {what} (null = no "
                   "limit).", lo_open=True, optional=True, key_when_unset=False, **labels)
+
+
+def optimize_bound_names(name: str) -> tuple[str, str]:
+    """The job parameters holding the ``[optimize.bounds]`` of ``name``:
+    ``optimize_<stem>_min_<unit>`` and ``…_max_<unit>``."""
+    stem, unit = name.rsplit("_", 1)
+    return f"optimize_{stem}_min_{unit}", f"optimize_{stem}_max_{unit}"
+
+
+def _optimize_bounds(param: Param) -> tuple[Param, Param]:
+    """The two job parameters of one ``[optimize]`` variable's bounds, in its unit and
+    allowed range."""
+    return tuple(_float(col, OPTIMIZE_SECTION, param.unit, None, param.lo, param.hi,
+                        f"{side} bound of `{param.name}` when the optimizer chooses it "
+                        f"(`[optimize.bounds]`; null: not optimised).",
+                        lo_open=param.lo_open, optional=True, key_when_unset=False)
+                 for col, side in zip(optimize_bound_names(param.name), ("Lower", "Upper"),
+                                      strict=True))
 
 
 #: How the NRLMSIS inputs apply (the start of their descriptions).
@@ -397,7 +421,18 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
     _float("max_wall_s", "solver", "s", REF.MAX_WALL_S, 0, 86400, "Per-job wall-time limit given to "
            "the solver; the runner kills a worker that overruns it by a margin (not part of "
            "the key).", lo_open=True, in_key=False),
+    _float("isp_s", "mission", "s", None, 0, 1000, "Specific impulse of the mission burns: "
+           "the gross mass m_entry · exp(dv_mission_mps / (g₀ I_sp)) of every sized run "
+           "(`gross_mass_kg`, `propellant_mass_kg`), required by `objective = "
+           "\"gross_mass\"` (null: no gross mass).", lo_open=True, optional=True,
+           key_when_unset=False, label="I_sp (s)", short_label="I_sp (s)", symbol="I_sp"),
 )}
+PARAMS.update({p.name: p for name in OPTIMIZABLE for p in _optimize_bounds(PARAMS[name])})
+PARAMS["optimize_multistart"] = Param(
+    "optimize_multistart", OPTIMIZE_SECTION, "int", "", None, "an integer in [1, 16]",
+    "Start designs of the co-design solve (`[optimize] multistart`): the box centre, then "
+    "Halton points over the box; the best optimum is kept (null: no [optimize]).",
+    lo=1, hi=16, key_when_unset=False)
 
 
 def default(name: str) -> Any:

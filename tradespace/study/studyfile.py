@@ -54,11 +54,14 @@ from ..model.validation import InputError
 from . import design as dz
 from .jobs import MSIS_ONLY, REPORT_KEYS, Study, format_value, swept_axes
 from .parameters import (
+    OPTIMIZABLE,
+    OPTIMIZE_SECTION,
     PARAMS,
     SECTIONS,
     TARGETS,
     Param,
     job_params,
+    optimize_bound_names,
 )
 
 #: A study name (its store directory), matched in full (``re.fullmatch``: no trailing
@@ -106,7 +109,7 @@ class StudySyntaxError(StudyError):
 
 
 #: Top-level keys of a study file.
-TOP_LEVEL = ("name", "description", *SECTIONS, "grid", "design", "report")
+TOP_LEVEL = ("name", "description", *SECTIONS, "grid", "design", "optimize", "report")
 
 
 # ---------------------------------------------------------------- parsing
@@ -264,6 +267,9 @@ def _parse_study(data: dict, source: str, max_jobs: int | None) -> Study:
     _check_target(source, fixed, axes, design)
     _check_msis_applies(source, fixed, axes, design)
     _check_mass_model(source, fixed, axes, design)
+    if "optimize" in data:
+        fixed.update(_parse_optimize(source, data["optimize"], fixed, axes, design))
+    _check_gross_mass(source, fixed, axes)
     # canonical order of axes, independent of the order in the file
     ordered = {n: axes[n] for n in PARAMS if n in axes}
     _check_size(source, ordered, design, max_jobs)
@@ -329,6 +335,9 @@ def _grid_axes(source: str, grid, fixed: dict[str, Any]) -> dict[str, tuple]:
         if k in fixed:
             raise StudyError(source, field_name, spec, f"duplicate axis: {k} is also set in "
                              f"[{PARAMS[k].section}]; give it in one place")
+        if PARAMS[k].section == OPTIMIZE_SECTION:
+            raise StudyError(source, field_name, spec, f"{k} is set through the "
+                             "[optimize] table (variables, bounds, multistart), not an axis")
         if k in FIXED_ONLY:
             raise StudyError(source, field_name, spec, f"{k} is a fixed value of "
                              f"[{PARAMS[k].section}] (it applies to the whole run), not an axis")
@@ -405,6 +414,91 @@ def _check_mass_model(source: str, fixed: dict, axes: dict, design: dz.Design | 
                          "payload_mass_kg instead (or use mass_model = \"fixed\")")
 
 
+#: Keys of the ``[optimize]`` table.
+OPTIMIZE_KEYS = ("variables", "bounds", "multistart")
+
+
+def _parse_optimize(source: str, table, fixed: dict, axes: dict,
+                    design: dz.Design | None) -> dict[str, Any]:
+    """The ``[optimize]`` table (co-design): the job parameters of its variables' bounds
+    (``optimize_<stem>_min/max_<unit>``) and of ``multistart``. A variable is one of
+    :data:`OPTIMIZABLE`, given nowhere else, with ``[lo, hi]`` (lo <= hi; equal bounds
+    fix it) inside its allowed range."""
+    if not isinstance(table, dict):
+        raise StudyError(source, "optimize", table, "must be a table [optimize]")
+    for k, v in table.items():
+        if k not in OPTIMIZE_KEYS:
+            raise _unknown(source, f"optimize.{k}", v, list(OPTIMIZE_KEYS), k)
+    names = table.get("variables")
+    if (not isinstance(names, list) or not names or len(set(map(str, names))) != len(names)
+            or not all(isinstance(n, str) for n in names)):
+        raise StudyError(source, "optimize.variables", names, "required: a list of distinct "
+                         f"parameter names, each one of {list(OPTIMIZABLE)}")
+    bounds = table.get("bounds")
+    if not isinstance(bounds, dict):
+        raise StudyError(source, "optimize.bounds", bounds, "required: a table "
+                         "[optimize.bounds] of name = [lo, hi] for every variable")
+    for k, v in bounds.items():
+        if k not in names:
+            raise StudyError(source, f"optimize.bounds.{k}", v, f"{k} is not in "
+                             f"optimize.variables {names}")
+    out: dict[str, Any] = {}
+    for name in names:
+        out.update(_optimize_variable(source, name, bounds.get(name), fixed, axes, design))
+    ms = table.get("multistart", 1)
+    out["optimize_multistart"] = _check(source, "optimize.multistart",
+                                        PARAMS["optimize_multistart"].check, ms)
+    return out
+
+
+def _optimize_variable(source: str, name: str, spec, fixed: dict, axes: dict,
+                       design: dz.Design | None) -> dict[str, Any]:
+    """The bound parameters of one ``[optimize]`` variable (see :func:`_parse_optimize`)."""
+    f = f"optimize.bounds.{name}"
+    if name not in OPTIMIZABLE:
+        kind = PARAMS[name].kind if name in PARAMS else "unknown"
+        raise StudyError(source, "optimize.variables", name, f"{name} ({kind}) cannot be "
+                         f"optimised: one of {list(OPTIMIZABLE)} (an integer parameter such "
+                         "as n_arms stays a [grid] axis)")
+    p = PARAMS[name]
+    where = ("set in [vehicle]" if name in fixed else "a [grid] axis" if name in axes
+             else "sampled in [design.bounds]" if design is not None and name in design.names
+             else None)
+    if where is not None:
+        raise StudyError(source, f, spec, f"{name} is also {where}; an optimised parameter "
+                         f"is given only by its bounds, each {p.allowed}")
+    if not isinstance(spec, list) or len(spec) != 2:
+        raise StudyError(source, f, spec, f"required: [lo, hi] with lo <= hi, each {p.allowed}")
+    lo, hi = (_check(source, f, p.check, v) for v in spec)
+    if lo is None or hi is None or not lo <= hi:
+        raise StudyError(source, f, spec, f"needs numbers lo <= hi, each {p.allowed}")
+    return dict(zip(optimize_bound_names(name), (lo, hi), strict=True))
+
+
+def _check_gross_mass(source: str, fixed: dict, axes: dict) -> None:
+    """``objective = "gross_mass"`` (fixed or on an axis) needs a sized mass and
+    ``isp_s``; a sized study with [optimize] needs the gross-mass objective (the sizing
+    closure is inside the NLP only there), a fixed-mass one another objective."""
+    objectives = axes.get("objective", (fixed.get("objective"),))
+    sized = fixed.get("mass_model") == "sized" and "mass_model" not in axes
+    if "gross_mass" in objectives:
+        if not sized:
+            raise StudyError(source, "mission.objective", "gross_mass", "needs [vehicle] "
+                             'mass_model = "sized" (the entry mass is sized in the NLP)')
+        if fixed.get("isp_s") is None and "isp_s" not in axes:
+            raise StudyError(source, "mission.isp_s", None, 'required by objective = '
+                             f'"gross_mass": {PARAMS["isp_s"].allowed}')
+    if fixed.get("optimize_multistart") is None:
+        return
+    if sized and set(objectives) != {"gross_mass"}:
+        raise StudyError(source, "mission.objective", list(objectives), 'a sized study with '
+                         '[optimize] needs objective = "gross_mass" (the sized mass enters '
+                         "the NLP there)")
+    if "mass_model" in axes:
+        raise StudyError(source, "grid.mass_model", list(axes["mass_model"]), "with "
+                         "[optimize] the mass model is fixed in [vehicle]")
+
+
 def _check_size(source: str, axes: dict[str, tuple], design: dz.Design | None,
                 max_jobs: int | None) -> None:
     """Refuse a study of more than ``max_jobs`` jobs (None: no cap), before expanding it."""
@@ -470,6 +564,8 @@ def _design_bounds(source: str, bounds_t, fixed: dict, axes: dict) -> dict[str, 
         if k not in PARAMS:
             raise _unknown(source, f, spec, [n for n, p in PARAMS.items() if p.numeric], k)
         p = PARAMS[k]
+        if p.section == OPTIMIZE_SECTION:
+            raise StudyError(source, f, spec, f"{k} is set through the [optimize] table")
         if not p.numeric:
             raise StudyError(source, f, spec, f"{k} is a {p.kind} parameter; only numeric "
                              "(float or int) parameters can be sampled: give it in "
