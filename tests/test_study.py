@@ -228,7 +228,10 @@ def test_key_golden_value():
               "max_arm_rate_deg_s", "mass_model",
               "payload_mass_kg", "nose_drag", "cp_max", "pressure_rule",
               "heating_constant", "atmosphere", "f107", "f107a", "ap", "epoch",
-              "entry_lat_deg", "entry_lon_deg", "warm_start"}  # added later: out of the key unset
+              "entry_lat_deg", "entry_lon_deg", "warm_start", "isp_s",
+              "optimize_arm_length_min_m", "optimize_arm_length_max_m",
+              "optimize_nose_radius_min_m", "optimize_nose_radius_max_m",
+              "optimize_multistart"}  # added later: out of the key unset
     assert set(KEY_PARAMS) == (set(params) | limits) - {"max_iter", "max_wall_s"}
     assert job_key(dict(params, max_heat_rate_w_cm2=None), "1") == "29139cfe54896623"
     assert job_key(dict(params, max_heat_rate_w_cm2=80.0), "1") != "29139cfe54896623"

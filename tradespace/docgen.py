@@ -26,7 +26,7 @@ from .store.schema import (
     trajectory_columns,
 )
 from .study.design import MAX_SAMPLES
-from .study.parameters import PARAMS, SECTIONS, Param
+from .study.parameters import OPTIMIZABLE, OPTIMIZE_SECTION, PARAMS, SECTIONS, Param
 from .study.studyfile import MAX_KEY_PARTS, MAX_STUDY_BYTES
 
 
@@ -194,6 +194,45 @@ _STUDIES_DESIGN = (
     "within the study's `[design.bounds]`; a bad round file stops `run`, `status`,",
     "`query`, `report` and `refine` with one line naming the file and the field",
     "(exit 2), and is never changed: move it out of `designs/` to drop the round.",
+    "",
+    "## `[optimize]`: design variables chosen by the optimizer (co-design)",
+    "",
+    "Instead of scanning a vehicle parameter, a study may let the optimizer choose it:",
+    "the parameters listed become static decision variables of each job's NLP (they",
+    "enter every interval like t_f), so every job returns the best design for its point",
+    "of the other axes (Δi, limits, mode, arm count) with its trajectory, stored in",
+    "`optimal_<parameter>` (e.g. `optimal_arm_length_m`; docs/model.md §11).",
+    "",
+    "```toml",
+    "[optimize]",
+    'variables = ["arm_length_m", "nose_radius_m"]   # of ' + str(list(OPTIMIZABLE)),
+    "multistart = 3      # optional (default 1): start designs, the box centre then Halton points",
+    "[optimize.bounds]",
+    "arm_length_m = [3.0, 7.0]                       # lo <= hi; lo = hi fixes it",
+    "nose_radius_m = [0.2, 1.0]",
+    "```",
+    "",
+    "- Only the continuous geometry can be optimised; the arm count changes the NLP",
+    "  and stays a `[grid]` axis. A variable also set in `[vehicle]`, on a `[grid]`",
+    "  axis or in `[design.bounds]`, or bounds outside its allowed range, are refused",
+    "  naming `optimize.bounds.<name>` and the range. The bounds and `multistart`",
+    "  are the job parameters `optimize_*` below (in the key when set: a study",
+    "  without `[optimize]` keeps every key); the parameter column of an optimised",
+    "  variable keeps its default, unused (the start is the box centre).",
+    '- With `mass_model = "sized"` the objective must be `"gross_mass"`: the entry mass',
+    "  is then a decision variable too, tied to the design and the run's heat load by",
+    "  the sizing closure inside the NLP. With a fixed mass any other objective.",
+    "- The reachable-set proof of an unreachable Δi is not run for such jobs (it is a",
+    "  proof for one fixed design).",
+    '- `objective = "gross_mass"` needs `mass_model = "sized"` and `isp_s`; it',
+    "  minimises m_entry · exp(ΔV_mission / (g₀ I_sp)), ΔV_mission the sum of the",
+    "  mission budget's three burn magnitudes (not their squares), with or without",
+    "  `[optimize]`. `isp_s` alone adds `gross_mass_kg` and `propellant_mass_kg` to",
+    "  every sized run, whatever its objective.",
+    "",
+    "## `[optimize]` job parameters (set through the table above, never by name)",
+    "",
+    *_parameter_table(OPTIMIZE_SECTION),
     "",
 )
 

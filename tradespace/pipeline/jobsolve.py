@@ -169,7 +169,7 @@ def design_columns(sol, isp_s: float | None) -> tuple[dict, dict]:
         v = sol.design.get(name)
         cols[f"optimal_{name}"] = math.nan if v is None else float(v)
         if v is None:
-            why[f"optimal_{name}"] = f"{name} not optimised (not an [optimize] variable)"
+            why[f"optimal_{name}"] = "not an [optimize] variable"
     cols["gross_mass_kg"] = cols["propellant_mass_kg"] = math.nan
     if sol.sizing is None:
         return cols, why  # null by design: mass_model fixed (schema.SIZED_ONLY)

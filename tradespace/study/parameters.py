@@ -338,7 +338,10 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
     Param("objective", "mission", "choice", "", REF.OBJECTIVE, f"one of {list(OBJECTIVES)}",
           "Cost minimised: `interface` = ΔV_deorbit² + ΔV_recirc² at the 130 km interface "
           "(paper problem 28); `interface_sum` = ΔV_deorbit + ΔV_recirc; `mission` = sum of "
-          "squares of the mission budget's burns from and back to the parking orbit.",
+          "squares of the mission budget's burns from and back to the parking orbit; "
+          "`gross_mass` = the gross mass m_entry · exp(ΔV_mission / (g₀ I_sp)) in the "
+          "parking orbit, ΔV_mission the sum of those burns' magnitudes (needs "
+          "`mass_model = \"sized\"` and `isp_s`; docs/model.md §11).",
           choices=OBJECTIVES),
     _float("interface_alt_max_km", "mission", "km", None, INTERFACE_ALT_M / 1e3, 300,
            "Upper bound of the entry/exit interface altitude (null = (28)'s ≥ 130 km with a "
