@@ -8,7 +8,7 @@ TEST_WORKERS ?= 2
 REPORTS ?= reports
 REPORT := $(BIN)/tradespace report
 
-.PHONY: install browser test lint paper figures sensitivity trade atmosphere limits morphing design bench mutation validate clean
+.PHONY: install browser test lint paper figures sensitivity trade atmosphere limits morphing design codesign bench mutation validate clean
 
 # A C compiler for the compiled derivatives (the one tradespace.ocp.codegen.compiler picks:
 # TRADESPACE_CC, else cc, else gcc): without one the package runs interpreted (slower) and
@@ -116,6 +116,14 @@ design: install
 	  $(BIN)/tradespace refine studies/design_sobol.toml --n 16 --store $(STORE) --jobs $(JOBS)
 	$(BIN)/tradespace run studies/design_sobol.toml --store $(STORE) --jobs $(JOBS)
 	$(REPORT) studies/design_sobol.toml --store $(STORE) --out $(REPORTS)/design_sobol
+
+# Control co-design: arm length and nose radius chosen by the optimizer for the least gross
+# mass (sized entry mass in the NLP), per arm count, Δi and heat-rate limit; its report
+# compares with the best point of sized_trade's grid (run here too) at the same point.
+codesign: install
+	$(BIN)/tradespace run studies/sized_trade.toml --store $(STORE) --jobs $(JOBS)
+	$(BIN)/tradespace run studies/codesign.toml --store $(STORE) --jobs $(JOBS)
+	$(REPORT) studies/codesign.toml --store $(STORE) --out $(REPORTS)/codesign
 
 bench: install
 	$(BIN)/python benchmarks/bench_ocp.py

@@ -247,6 +247,10 @@ _STUDIES_EXAMPLES = (
     "the Fig. 2–4 headings, Table 3, the comparison with Brown & Chou's published values "
     "and the measured modelling sensitivities (the paper's own studies set it); "
     '`"none"` reports the study on its own swept axes. |',
+    '| `baseline` | absent | a study file (`.toml`), relative to this one | a co-design '
+    "study (`[optimize]`) compares each optimum with the best (least gross mass) ok point "
+    "of that study's grid at the same arm count, Δi and limit, read from the same store "
+    "(`studies/codesign.toml` names `sized_trade.toml`). |",
     "",
     "## Worked examples",
     "",

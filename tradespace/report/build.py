@@ -25,6 +25,7 @@ from . import limits as LM
 from . import sampled as SM
 from . import tables as T
 from .atmospheres import atmospheres_section
+from .codesign import codesign_section
 from .data import StudyData, axis_label, fmt_value, load_study_data, short_label, value_text
 from .document import Bullets, Figure, Heading, Para, Table, to_html, to_markdown
 from .paper import PAPER_POINTS, PAPER_SOURCE, PAPER_VEHICLE, paper_point_for
@@ -850,6 +851,7 @@ def build_report(study: Study, store: Store | str = "data", out: Path | str | No
     paper = _paper(data)
     _header(b)
     _decision_section(b)
+    codesign_section(b)
     if not paper:
         _effects_sections(b)
     if paper or len(study.axes.get(data.target, ())) >= 3:

@@ -414,6 +414,10 @@ def _check_mass_model(source: str, fixed: dict, axes: dict, design: dz.Design | 
                          "payload_mass_kg instead (or use mass_model = \"fixed\")")
 
 
+#: The optional ``[report]`` key naming a grid study a co-design study's report compares
+#: its optima with (a study file relative to this one; absent: no comparison).
+REPORT_BASELINE = "baseline"
+
 #: Keys of the ``[optimize]`` table.
 OPTIMIZE_KEYS = ("variables", "bounds", "multistart")
 
@@ -614,8 +618,14 @@ def _report_options(source: str, table) -> dict:
         raise StudyError(source, "report", table, "must be a table [report]")
     out = {k: v[0] for k, v in REPORT_KEYS.items()}
     for k, v in table.items():
+        if k == REPORT_BASELINE:  # a study file, relative to this one (co-design reports)
+            if not isinstance(v, str) or not v.endswith(".toml"):
+                raise StudyError(source, f"report.{k}", v, "must be the file name of a "
+                                 "study (.toml), relative to this study file")
+            out[k] = v
+            continue
         if k not in REPORT_KEYS:
-            raise _unknown(source, f"report.{k}", v, list(REPORT_KEYS), k)
+            raise _unknown(source, f"report.{k}", v, [*REPORT_KEYS, REPORT_BASELINE], k)
         if v not in REPORT_KEYS[k]:
             raise StudyError(source, f"report.{k}", v,
                              f"must be one of {list(REPORT_KEYS[k])}")
