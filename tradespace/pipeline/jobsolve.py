@@ -28,7 +28,7 @@ from ..model.orbit import mission_dv
 from ..model.sizing import propellant_mass_kg
 from ..ocp.cache import DEFAULT_CACHE, DICT_KEY, BuildCache
 from ..ocp.skip import STATE_SCALE
-from ..store.schema import RESULT_FIELDS
+from ..store.schema import NOT_OPTIMIZED, RESULT_FIELDS
 from ..study.parameters import OPTIMIZABLE
 from .config import JobConfig
 from .rows import versions_json
@@ -169,7 +169,7 @@ def design_columns(sol, isp_s: float | None) -> tuple[dict, dict]:
         v = sol.design.get(name)
         cols[f"optimal_{name}"] = math.nan if v is None else float(v)
         if v is None:
-            why[f"optimal_{name}"] = "not an [optimize] variable"
+            why[f"optimal_{name}"] = NOT_OPTIMIZED
     cols["gross_mass_kg"] = cols["propellant_mass_kg"] = math.nan
     if sol.sizing is None:
         return cols, why  # null by design: mass_model fixed (schema.SIZED_ONLY)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from ..study.parameters import KINDS, MAX_ARMS, PARAMS
+from ..study.parameters import KINDS, MAX_ARMS, OPTIMIZABLE, PARAMS, optimize_bound_names
 
 #: Version of the table layout; written into the Parquet schema metadata
 #: (``tradespace.schema_version``). History: "1" (first layout), "2" (one name per
@@ -282,6 +282,12 @@ INFEASIBLE_PREFIX = "infeasible: "
 SIZED_ONLY: tuple[str, ...] = ("payload_fraction", "mass_arms_kg", "mass_fabric_kg",
                                "mass_nose_tps_kg", "mass_actuators_kg", "sizing_iterations",
                                "gross_mass_kg", "propellant_mass_kg")
+#: Result columns null by design unless the job optimises that parameter ([optimize]):
+#: column → the job parameter (its lower bound) set when it does.
+OPTIMIZED_ONLY: dict[str, str] = {f"optimal_{n}": optimize_bound_names(n)[0]
+                                  for n in OPTIMIZABLE}
+#: The reason of a null ``optimal_*`` column of a job that does not optimise it.
+NOT_OPTIMIZED = "not an [optimize] variable"
 
 _TRAJ_HEAD: tuple[Column, ...] = (
     _c("key", STR, "", "Job key (joins `runs.key`).", "trajectory"),
@@ -398,7 +404,8 @@ def null_reason(row, reasons=None, *, unexplained: str = UNEXPLAINED) -> str | N
         why = reasons.get(name)
         if not why:
             why = ("mass_model is fixed (not sized)" if name in SIZED_ONLY and not sized
-                   else unexplained)
+                   else NOT_OPTIMIZED if name in OPTIMIZED_ONLY
+                   and _is_null(row.get(OPTIMIZED_ONLY[name])) else unexplained)
         parts.setdefault(why, []).append(name)
     if not parts:
         return None
