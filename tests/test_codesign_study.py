@@ -140,3 +140,27 @@ def test_design_starts_spread_over_the_box():
     assert s[3] == pytest.approx({"arm_length_m": 6.0, "nose_radius_m": 0.2 + 0.8 / 9})
     assert design_starts((), 3) == [{}]
     assert PARAMS["optimize_multistart"].check("m", 16) == 16
+
+
+def test_report_states_where_the_optimum_lies_and_the_baseline_gross_mass():
+    import pandas as pd
+
+    from tradespace.report.codesign import _match, gross_mass_of, where_in_box
+
+    assert where_in_box(3.0, 3.0, 7.0) == "at lower bound"
+    assert where_in_box(7.0 - 1e-5, 3.0, 7.0) == "at upper bound"  # within 1e-4 of the box
+    assert where_in_box(5.0, 3.0, 7.0) == "inside"
+    assert where_in_box(4.0, 4.0, 4.0) == "fixed"
+    base = pd.DataFrame({"n_arms": [8, 8, 6], "delta_i_target_deg": [10.0, 10.0, 10.0],
+                         "entry_mass_kg": [1100.0, 1200.0, 1000.0],
+                         "dv_mission_mps": [1500.0, 1400.0, 1500.0]})
+    g = gross_mass_of(base, 320.0)
+    assert g[0] == pytest.approx(1100.0 * math.exp(1500.0 / (9.80665 * 320.0)), rel=1e-14)
+    # a row without a limit matches the baseline's rows (which have no limit column)
+    row = pd.Series({"n_arms": 8, "delta_i_target_deg": 10.0,
+                     "max_heat_rate_w_cm2": float("nan")})
+    axes = ["n_arms", "delta_i_target_deg", "max_heat_rate_w_cm2"]
+    assert list(_match(row, base, axes).index) == [0, 1]
+    limited = row.copy()
+    limited["max_heat_rate_w_cm2"] = 80.0
+    assert _match(limited, base, axes).empty

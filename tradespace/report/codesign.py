@@ -100,8 +100,11 @@ def baseline_comparison(study, rows: pd.DataFrame, store) -> pd.DataFrame | None
 
 
 def design_table(study, rows: pd.DataFrame) -> pd.DataFrame:
-    """The optimum of every row with where it lies in its box, its masses and ΔV."""
+    """The optimum of every row with where it lies in its box, its masses and ΔV (a
+    swept limit as the study file writes it: its value or "none")."""
     out = rows[_key_axes(study)].copy()
+    for a in out.columns.intersection(LIMITS):
+        out[a] = [fmt_value(float(v)) for v in out[a]]
     for n in optimized(study):
         lo, hi = (float(study.fixed[c]) for c in optimize_bound_names(n))
         out[f"optimal_{n}"] = rows[f"optimal_{n}"]
@@ -134,7 +137,7 @@ def _columns(table: pd.DataFrame) -> tuple:
         elif c.startswith("where_"):
             md, dec = short_label(c.removeprefix("where_")) + " in box", None
         else:
-            md, dec = short_label(c), None
+            md, dec = _name(c), None
         out.append(T.Col(c, md, T._tex_escape(md), dec))
     return tuple(out)
 
@@ -157,7 +160,7 @@ def fig_optimum(table: pd.DataFrame, variables: tuple[str, ...], x: str, group: 
     ys = [f"optimal_{n}" for n in variables] + ["gross_mass_kg"]
     fig, axes = plt.subplots(len(ys), 1, figsize=(6.4, 2.3 * len(ys)), sharex=True,
                              squeeze=False)
-    xv = table[x].astype(float)
+    xv = pd.to_numeric(table[x], errors="coerce")  # a limit: its value, "none" unset
     finite = xv.dropna()
     none_at = (finite.max() + 0.25 * (finite.max() - finite.min() or 1.0)) if len(finite) else 1.0
     xs = xv.fillna(none_at)
