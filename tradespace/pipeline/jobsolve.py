@@ -64,11 +64,7 @@ def solve_job(params: dict, warm: dict | None = None, *,
                    message=f"{type(exc).__name__}: {exc}", versions_json=versions_json(),
                    solver_options_json=options_json)
         return JobResult(run)
-    out = solution_result(sol)
-    cols, reasons = design_columns(sol, config.problem.isp_s)
-    out.run.update(cols)
-    if reasons:
-        out.run["null_reasons"] = {**out.run.get("null_reasons", {}), **reasons}
+    out = solution_result(sol, config.problem.isp_s)
     # build time this job paid for (0 when the process's cached solver served it)
     out.run["build_s"] = build_cache.build_s - built_before
     out.run["versions_json"] = versions_json()
@@ -78,8 +74,9 @@ def solve_job(params: dict, warm: dict | None = None, *,
 
 # ---------------------------------------------------------------- solution → columns
 
-def run_columns(sol) -> dict:
-    """The runs-table result and solver-record columns of a solution."""
+def run_columns(sol, isp_s: float | None = None) -> dict:
+    """The runs-table result and solver-record columns of a solution (``isp_s``: the
+    study's specific impulse of the gross mass, None without)."""
     R = sol.planet.radius
     reint = sol.reint
     run = {
@@ -105,12 +102,14 @@ def run_columns(sol) -> dict:
                             if reint is not None else math.nan),
     }
     run.update(mass_columns(sol))
+    design, design_why = design_columns(sol, isp_s)
+    run.update(design)
     run["delta_i_reachable_deg"] = sol.reach_delta_i_deg
     run = {k: float(v) for k, v in run.items()}
     run.update(status="ok" if sol.success else "failed", solver_status=sol.status,
                message=sol.message, iterations=int(sol.iterations), solve_s=float(sol.solve_s),
                build_s=float(sol.build_s))
-    reasons = null_reasons(sol, run)
+    reasons = {**null_reasons(sol, run), **design_why}
     if reasons:
         run["null_reasons"] = reasons
     return run
@@ -224,13 +223,14 @@ _PEAK_OF = {"peak_dynamic_pressure_kpa": "dynamic_pressure_kpa",
             "peak_heat_rate_w_cm2": "heat_rate_w_cm2", "peak_load_factor_g": "load_factor_g"}
 
 
-def solution_result(sol) -> JobResult:
-    """The job result of a solution: runs columns, trajectory (when finite), warm start.
+def solution_result(sol, isp_s: float | None = None) -> JobResult:
+    """The job result of a solution: runs columns (``isp_s`` as for :func:`run_columns`),
+    trajectory (when finite), warm start.
 
     A stored peak is the largest value over the dense re-integration and the stored
     nodes, so it is never below any node of the stored trajectory (the two differ by
     the re-integration's defect, ~1e-6 relative)."""
-    run = run_columns(sol)
+    run = run_columns(sol, isp_s)
     traj = trajectory_columns(sol) if np.all(np.isfinite(sol.X)) else None
     if traj is not None:
         for peak, col in _PEAK_OF.items():
