@@ -25,9 +25,11 @@ import numpy as np
 
 from ..model.constants import DEG, EARTH, INTERFACE_ALT_M
 from ..model.orbit import mission_dv
+from ..model.sizing import propellant_mass_kg
 from ..ocp.cache import DEFAULT_CACHE, DICT_KEY, BuildCache
 from ..ocp.skip import STATE_SCALE
-from ..store.schema import RESULT_FIELDS
+from ..store.schema import NOT_OPTIMIZED, RESULT_FIELDS
+from ..study.parameters import OPTIMIZABLE
 from .config import JobConfig
 from .rows import versions_json
 from .tasks import JobResult
@@ -64,7 +66,7 @@ def solve_job(params: dict, warm: dict | None = None, *,
                    message=f"{type(exc).__name__}: {exc}", versions_json=versions_json(),
                    solver_options_json=options_json)
         return JobResult(run)
-    out = solution_result(sol)
+    out = solution_result(sol, config.problem.isp_s)
     # build time this job paid for (0 when the process's cached solver served it)
     out.run["build_s"] = build_cache.build_s - built_before
     out.run["versions_json"] = versions_json()
@@ -74,8 +76,9 @@ def solve_job(params: dict, warm: dict | None = None, *,
 
 # ---------------------------------------------------------------- solution → columns
 
-def run_columns(sol) -> dict:
-    """The runs-table result and solver-record columns of a solution."""
+def run_columns(sol, isp_s: float | None = None) -> dict:
+    """The runs-table result and solver-record columns of a solution (``isp_s``: the
+    study's specific impulse of the gross mass, None without)."""
     R = sol.planet.radius
     reint = sol.reint
     run = {
@@ -101,12 +104,14 @@ def run_columns(sol) -> dict:
                             if reint is not None else math.nan),
     }
     run.update(mass_columns(sol))
+    design, design_why = design_columns(sol, isp_s)
+    run.update(design)
     run["delta_i_reachable_deg"] = sol.reach_delta_i_deg
     run = {k: float(v) for k, v in run.items()}
     run.update(status="ok" if sol.success else "failed", solver_status=sol.status,
                message=sol.message, iterations=int(sol.iterations), solve_s=float(sol.solve_s),
                build_s=float(sol.build_s))
-    reasons = null_reasons(sol, run)
+    reasons = {**null_reasons(sol, run), **design_why}
     if reasons:
         run["null_reasons"] = reasons
     return run
@@ -155,6 +160,31 @@ def mass_columns(sol) -> dict:
     return out
 
 
+def design_columns(sol, isp_s: float | None) -> tuple[dict, dict]:
+    """(columns, null reasons) of the design results: ``optimal_<name>`` of each
+    optimised vehicle field (``sol.design``), and for a sized vehicle the propellant of
+    the mission ΔV by the rocket equation with the study's ``isp_s`` and the gross mass
+    entry_mass_kg + propellant_mass_kg."""
+    cols, why = {}, {}
+    for name in OPTIMIZABLE:
+        v = sol.design.get(name)
+        cols[f"optimal_{name}"] = math.nan if v is None else float(v)
+        if v is None:
+            why[f"optimal_{name}"] = NOT_OPTIMIZED
+    cols["gross_mass_kg"] = cols["propellant_mass_kg"] = math.nan
+    if sol.sizing is None:
+        return cols, why  # null by design: mass_model fixed (schema.SIZED_ONLY)
+    dv = float(sol.dv_mission_mps)
+    if isp_s is None or not math.isfinite(dv):
+        reason = "no isp_s given" if isp_s is None else "mission budget undefined"
+        why["gross_mass_kg"] = why["propellant_mass_kg"] = reason
+        return cols, why
+    entry = float(sol.sizing.entry_mass_kg)
+    cols["propellant_mass_kg"] = prop = propellant_mass_kg(entry, dv, isp_s)
+    cols["gross_mass_kg"] = entry + prop
+    return cols, why
+
+
 def _control_column(name: str) -> str:
     if name == "alpha":
         return "alpha_deg"
@@ -195,13 +225,14 @@ _PEAK_OF = {"peak_dynamic_pressure_kpa": "dynamic_pressure_kpa",
             "peak_heat_rate_w_cm2": "heat_rate_w_cm2", "peak_load_factor_g": "load_factor_g"}
 
 
-def solution_result(sol) -> JobResult:
-    """The job result of a solution: runs columns, trajectory (when finite), warm start.
+def solution_result(sol, isp_s: float | None = None) -> JobResult:
+    """The job result of a solution: runs columns (``isp_s`` as for :func:`run_columns`),
+    trajectory (when finite), warm start.
 
     A stored peak is the largest value over the dense re-integration and the stored
     nodes, so it is never below any node of the stored trajectory (the two differ by
     the re-integration's defect, ~1e-6 relative)."""
-    run = run_columns(sol)
+    run = run_columns(sol, isp_s)
     traj = trajectory_columns(sol) if np.all(np.isfinite(sol.X)) else None
     if traj is not None:
         for peak, col in _PEAK_OF.items():
