@@ -168,3 +168,32 @@ def test_an_unset_level_reads_none_not_nan():
     assert fmt_value(None) == "none"
     assert fmt_value(90.0) == "90"
     assert fmt_value((50.0, 60.0)) == "50–60"
+
+
+def test_a_gross_mass_study_is_ranked_by_its_gross_mass():
+    """A study minimising the gross mass names the design of least gross_mass_kg (here
+    not the one of least ΔV: the heavier aeroshell with long arms flies cheaper), the
+    others the design of least ΔV; both checked against pandas on the same rows."""
+    from pathlib import Path
+
+    from tradespace.report.decision import study_objective
+
+    root = Path(__file__).resolve().parents[1] / "studies"
+    codesign, morphing = load_study(root / "codesign.toml"), load_study(root / "morphing_value.toml")
+    assert study_objective(codesign) == "gross_mass_kg"
+    assert study_objective(morphing) == "dv_total_mps"
+    runs = pd.DataFrame({"key": ["a", "b", "c"], "status": ["ok", "ok", "ok"],
+                         "delta_i_target_deg": [10.0] * 3, "arm_length_m": [3.0, 5.0, 7.0],
+                         "dv_total_mps": [1000.0, 950.0, 940.0],
+                         "gross_mass_kg": [1700.0, 1690.0, 1720.0]})
+    for col in ("gross_mass_kg", "dv_total_mps"):
+        table = best_designs_of(runs, col)
+        assert table.best_key.iloc[0] == runs.loc[runs[col].idxmin(), "key"]
+        second = runs.sort_values(col).key.iloc[1]
+        assert table.runner_up_key.iloc[0] == second
+
+
+def best_designs_of(runs: pd.DataFrame, objective: str) -> pd.DataFrame:
+    from tradespace.report.decision import best_designs
+
+    return best_designs(runs, ["arm_length_m"], ["delta_i_target_deg"], objective)

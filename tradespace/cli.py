@@ -540,24 +540,26 @@ def status_cmd(
 def best_cmd(
     study_file: Path = STUDY_ARG,
     store: Path = STORE_OPT,
-    objective: str = typer.Option(
-        "dv_total_mps", "--objective", metavar="COLUMN",
-        help="The runs column to minimise among the feasible designs (default: the total "
-             "ΔV)."),
+    objective: str | None = typer.Option(
+        None, "--objective", metavar="COLUMN",
+        help="The runs column to minimise among the feasible designs (default: the gross "
+             "mass gross_mass_kg for a study minimising it, else the total ΔV "
+             "dv_total_mps)."),
     as_json: bool = typer.Option(False, "--json", help="Print the table as JSON."),
     max_jobs: int | None = MAX_JOBS_OPT,
 ):
     """The best feasible design per target value (and swept limit level), with its
     margins, the runner-up and what separates them, and the designs feasible nowhere."""
-    from .report.decision import decision, format_decision, group_columns
+    from .report.decision import decision, format_decision, group_columns, study_objective
     from .store import query_runs
     from .store.schema import RESULT_FIELDS
 
-    if objective not in RESULT_FIELDS:
+    if objective is not None and objective not in RESULT_FIELDS:
         _fail(f"--objective {objective!r}: not a result column; one of "
               f"{', '.join(RESULT_FIELDS)}", EXIT_INPUT)
     with _errors():
         study = _load(study_file, max_jobs, store)
+        objective = study_objective(study) if objective is None else objective
         grid = list(study.iter_keys())
         runs = query_runs(_store(store), study.name, keys=grid, grid_order=grid)
         table, nowhere = decision(study, runs, objective)

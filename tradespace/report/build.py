@@ -127,12 +127,13 @@ def _header(b: _Builder):
 def _decision_section(b: _Builder):
     """For each target value (and swept limit level) the best feasible design, its
     margins, the runner-up and what separates them; the designs feasible nowhere."""
-    from .decision import OBJECTIVE, decision, design_columns
+    from .decision import OBJECTIVE, decision, design_columns, study_objective
 
     d = b.data
     if not design_columns(d.study):
         return
-    table, nowhere = decision(d.study, d.runs)
+    objective = study_objective(d.study)
+    table, nowhere = decision(d.study, d.runs, objective)
     table.to_csv(b.out / TAB_DIR / "decision.csv", index=False)
     groups = [c for c in table.columns if c in PARAMS]
     text = table.astype(object).where(table.notna(), "")
@@ -141,7 +142,10 @@ def _decision_section(b: _Builder):
         "feasible": [f"{f} of {n}" for f, n in zip(table.feasible, table.designs,
                                                     strict=True)],
         "best design": text.best.replace("", "none"),
-        "ΔV (m/s)": [T.fmt(v, 1) for v in table[f"best_{OBJECTIVE}"]],
+        **({"gross mass (kg)": [T.fmt(v, 1) for v in table[f"best_{objective}"]]}
+           if objective != OBJECTIVE else {}),
+        "ΔV (m/s)": [T.fmt(v, 1) for v in
+                     d.runs.set_index("key").dv_total_mps.reindex(table.best_key)],
         "margins (limit − peak)": text.best_margins,
         "runner-up": text.runner_up,
         "what separates them": text.separated_by,
@@ -150,7 +154,8 @@ def _decision_section(b: _Builder):
     })
     b.add(Heading(2, "Decision: the best feasible design"))
     b.add(Para("For each target value (and each level of a swept design limit): the "
-               "feasible design (an ok run: target met under the limits) of least total ΔV, "
+               "feasible design (an ok run: target met under the limits) of least "
+               + ("gross mass" if objective != OBJECTIVE else "total ΔV") + ", "
                "its margins to the limits, and the runner-up with what separates them. "
                "The same from the command line: `tradespace best STUDY.toml`."))
     b.add(Table(disp, "Best feasible design per target", {"CSV": "tables/decision.csv"}))

@@ -137,10 +137,19 @@ def infeasible_everywhere(runs: pd.DataFrame, design_cols: list[str]) -> list[st
     return [design_text(r, design_cols) for r in rows]
 
 
-def decision(study: Study, runs: pd.DataFrame, objective: str = OBJECTIVE
+def study_objective(study: Study) -> str:
+    """The runs column a design of ``study`` is ranked by: the gross mass
+    (``gross_mass_kg``) when every job minimises it (``objective = "gross_mass"``),
+    else the total ΔV (:data:`OBJECTIVE`)."""
+    objectives = study.axes.get("objective", (study.fixed.get("objective"),))
+    return "gross_mass_kg" if set(objectives) == {"gross_mass"} else OBJECTIVE
+
+
+def decision(study: Study, runs: pd.DataFrame, objective: str | None = None
              ) -> tuple[pd.DataFrame, list[str]]:
     """The best-design table and the designs feasible nowhere of ``study`` from its
-    runs (the grid's rows)."""
+    runs (the grid's rows), ranked by ``objective`` (None: :func:`study_objective`)."""
+    objective = study_objective(study) if objective is None else objective
     cols = design_columns(study)
     return (best_designs(runs, cols, group_columns(study), objective),
             infeasible_everywhere(runs, cols))
