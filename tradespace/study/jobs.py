@@ -132,6 +132,9 @@ class Study:
     design: Design | None = None
     #: the ``[grid]`` axes when the study has a design (None: the same as ``axes``)
     grid_axes: dict[str, tuple] | None = None
+    #: the Monte Carlo settings (``[dispersions]``, ``[guidance]``; None: no samples), a
+    #: :class:`tradespace.study.montecarlo.MonteCarlo`
+    montecarlo: Any = None
 
     @property
     def grid(self) -> dict[str, tuple]:

@@ -42,6 +42,12 @@ OBJECTIVES = REF.OBJECTIVES
 MAX_ARMS = 24
 #: Sections of a study file that hold fixed parameter values.
 SECTIONS = ("vehicle", "mission", "solver")
+#: Sections of the Monte Carlo of dispersed, closed-loop flights (:data:`MC_PARAMS`): not
+#: job parameters, so they never enter a job key.
+MC_SECTIONS = ("dispersions", "guidance")
+#: Guidance laws a Monte Carlo flight may use (the flight core's
+#: ``tradespace.ocp.guidance.GUIDANCE_KINDS``; a test checks they agree).
+GUIDANCE_KINDS = ("replan", "open_loop")
 #: Parameters of which a study sets exactly one.
 TARGETS = ("delta_i_target_deg", "heading_target_deg")
 #: Pressure rules of the Newtonian panels (the keys of the model's PRESSURE_RULES).
@@ -195,9 +201,9 @@ class Param:
     def __post_init__(self):
         if self.kind not in KINDS:
             raise ValueError(f"Param {self.name}: kind = {self.kind!r} is not one of {list(KINDS)}")
-        if self.section not in SECTIONS:
+        if self.section not in SECTIONS + MC_SECTIONS:
             raise ValueError(f"Param {self.name}: section = {self.section!r} is not one of "
-                             f"{list(SECTIONS)}")
+                             f"{list(SECTIONS + MC_SECTIONS)}")
 
     @property
     def check(self) -> Callable[[str, Any], Any]:
@@ -397,6 +403,42 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
     _float("max_wall_s", "solver", "s", REF.MAX_WALL_S, 0, 86400, "Per-job wall-time limit given to "
            "the solver; the runner kills a worker that overruns it by a margin (not part of "
            "the key).", lo_open=True, in_key=False),
+)}
+
+
+def _sigma(name, unit, default, hi, what) -> Param:
+    return _float(name, "dispersions", unit, default, 0, hi, f"Standard deviation of {what} "
+                  "(0: not dispersed).")
+
+
+#: The Monte Carlo settings (``[dispersions]`` and ``[guidance]``), in canonical order.
+#: A study with ``[dispersions]`` flies ``n`` dispersed copies of every solved design
+#: under the guidance law; these values key the samples (``samples.mc_key``), never a job.
+MC_PARAMS: dict[str, Param] = {p.name: p for p in (
+    Param("n", "dispersions", "int", "", 200, "an integer in [1, 100000]", "Number of "
+          "dispersed flights (samples) of every solved design.", lo=1, hi=100000),
+    Param("seed", "dispersions", "int", "", 1, f"an integer in [0, {2**31 - 1}]", "Seed of "
+          "the draws: sample i of a design is drawn from (seed, i) only, so raising `n` "
+          "keeps the first samples.", lo=0, hi=2**31 - 1),
+    _sigma("density_bias_sigma", "", 0.15, 1, "the relative bias of the density over the whole "
+           "flight (ρ × (1 + bias))"),
+    _sigma("density_perturbation_sigma", "", 0.10, 1, "the relative, altitude-correlated density "
+           "perturbation about the bias"),
+    _float("density_correlation_km", "dispersions", "km", 8.0, 0, 100, "Correlation length "
+           "in altitude of the density perturbation.", lo_open=True),
+    _sigma("entry_fpa_sigma_deg", "deg", 0.05, 2, "the entry flight-path-angle error"),
+    _sigma("entry_speed_sigma_mps", "m/s", 5.0, 200, "the entry speed error"),
+    _sigma("lift_sigma", "", 0.05, 0.5, "the relative lift-coefficient error (C_L × (1 + e))"),
+    _sigma("drag_sigma", "", 0.05, 0.5, "the relative drag-coefficient error (C_D × (1 + e))"),
+    Param("kind", "guidance", "choice", "", "replan", f"one of {list(GUIDANCE_KINDS)}",
+          "Guidance law: `replan` (the optimal-control problem re-solved from the "
+          "estimated state every `replan_s`) or `open_loop` (the nominal controls flown "
+          "as they are).", choices=GUIDANCE_KINDS),
+    _float("replan_s", "guidance", "s", 20.0, 0, 600, "Time between re-plans of `replan` "
+           "guidance.", lo_open=True),
+    Param("estimate_density", "guidance", "bool", "", False, "true or false", "Whether "
+          "`replan` guidance estimates the density factor from the flown drag and "
+          "re-plans with it."),
 )}
 
 

@@ -53,7 +53,10 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10: the backport
 from ..model.validation import InputError
 from . import design as dz
 from .jobs import MSIS_ONLY, REPORT_KEYS, Study, format_value, swept_axes
+from .montecarlo import MonteCarlo
 from .parameters import (
+    MC_PARAMS,
+    MC_SECTIONS,
     PARAMS,
     SECTIONS,
     TARGETS,
@@ -106,7 +109,7 @@ class StudySyntaxError(StudyError):
 
 
 #: Top-level keys of a study file.
-TOP_LEVEL = ("name", "description", *SECTIONS, "grid", "design", "report")
+TOP_LEVEL = ("name", "description", *SECTIONS, "grid", "design", "report", *MC_SECTIONS)
 
 
 # ---------------------------------------------------------------- parsing
@@ -268,12 +271,34 @@ def _parse_study(data: dict, source: str, max_jobs: int | None) -> Study:
     ordered = {n: axes[n] for n in PARAMS if n in axes}
     _check_size(source, ordered, design, max_jobs)
     report = _report_options(source, data.get("report", {}))
+    mc = _montecarlo(source, data)
     if design is None:
         return Study(name=name, fixed=fixed, axes=ordered, description=description,
-                     source=source, report=report)
+                     source=source, report=report, montecarlo=mc)
     return Study(name=name, fixed=fixed, axes=swept_axes(ordered, design),
                  description=description, source=source, report=report, design=design,
-                 grid_axes=ordered)
+                 grid_axes=ordered, montecarlo=mc)
+
+
+def _montecarlo(source: str, data: dict) -> MonteCarlo | None:
+    """The checked ``[dispersions]`` and ``[guidance]`` tables (None without
+    ``[dispersions]``; ``[guidance]`` alone is refused: it guides dispersed flights)."""
+    if "dispersions" not in data:
+        if "guidance" in data:
+            raise StudyError(source, "guidance", data["guidance"], "[guidance] sets how "
+                             "dispersed flights are guided: it needs a [dispersions] table")
+        return None
+    values = {}
+    for section in MC_SECTIONS:
+        table = data.get(section, {})
+        if not isinstance(table, dict):
+            raise StudyError(source, section, table, f"must be a table [{section}]")
+        allowed = [n for n, p in MC_PARAMS.items() if p.section == section]
+        for k, v in table.items():
+            if k not in allowed:
+                raise _unknown(source, f"{section}.{k}", v, allowed, k)
+            values[k] = _check(source, f"{section}.{k}", MC_PARAMS[k].check, v)
+    return MonteCarlo.from_values(values)
 
 
 def _name_and_description(source: str, data: dict) -> tuple[str, str]:
