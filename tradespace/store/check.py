@@ -374,6 +374,9 @@ def _writer_repairs(report: dict) -> list[str]:
     if report["orphan_trajectories"]:
         done.append(f"removed {report['orphan_trajectories']} trajectories of batches "
                     "whose runs rows were never written")
+    if report.get("orphan_sample_trajectories"):
+        done.append(f"removed the nodes of {report['orphan_sample_trajectories']} samples "
+                    "of batches whose samples rows were never written")
     if report["temp_files"] or report["replaced_files"]:
         done.append(f"removed {report['temp_files']} temporary file(s) and "
                     f"{report['replaced_files']} file(s) a merged file replaces")

@@ -24,16 +24,23 @@ import pyarrow.parquet as pq
 
 from . import layout as L
 from .schema import (
-    MAX_ARMS,
     SCHEMA_VERSION,
     align,
     migrate,
     n_arm_columns_of,
     runs_schema,
-    trajectory_schema,
+    table_schema,
 )
 
 RUNS, TRAJECTORIES, HISTORY = "runs", "trajectories", "history"
+#: The Monte Carlo tables: one row per sample (keyed like runs), its flown nodes (keyed
+#: like trajectories, by sample key and node).
+SAMPLES, SAMPLE_TRAJECTORIES = "samples", "sample_trajectories"
+#: Tables of one row per (key, node); the others hold one row per key.
+NODE_TABLES = (TRAJECTORIES, SAMPLE_TRAJECTORIES)
+#: Each node table and the table whose rows commit its keys (a node table's key with
+#: no row there is an orphan of a batch never committed).
+COMMITTED_BY = {TRAJECTORIES: RUNS, SAMPLE_TRAJECTORIES: SAMPLES}
 DEFAULT_STORE = Path("data")
 _REPLACES_KEY = b"tradespace.replaces"
 #: Compression of every file the store writes.
@@ -74,7 +81,8 @@ class StoreIOError(StoreError):
 
 #: Columns a file of each table must have (a Parquet file without them is foreign).
 REQUIRED_COLUMNS = {RUNS: ("key", "status"), HISTORY: ("key", "status"),
-             TRAJECTORIES: ("key", "node")}
+             TRAJECTORIES: ("key", "node"), SAMPLES: ("key", "outcome"),
+             SAMPLE_TRAJECTORIES: ("key", "node")}
 
 
 def short_error(exc: BaseException) -> str:
@@ -273,7 +281,7 @@ def _file_info_cached(path: str, size: int, mtime_ns: int, ino: int):
 
 
 def _known_columns(kind: str) -> set[str]:
-    return set((trajectory_schema(MAX_ARMS) if kind == TRAJECTORIES else runs_schema()).names)
+    return set(table_schema(kind).names)
 
 
 def _text(t: pa.DataType) -> bool:
@@ -325,7 +333,7 @@ def _foreign_cached(path: str, kind: str, size: int, mtime_ns: int, ino: int) ->
         return f"schema version {version!r} is not a version of this store"
     if int(version) > int(SCHEMA_VERSION):
         return None                     # a newer tradespace's file: check_file refuses it
-    target = trajectory_schema(MAX_ARMS) if kind == TRAJECTORIES else runs_schema()
+    target = table_schema(kind)
     for f in sch:
         if f.name in target.names and not _compatible(f.type, target.field(f.name).type):
             return f"column {f.name} is {f.type}, not {target.field(f.name).type}"
@@ -335,7 +343,7 @@ def _foreign_cached(path: str, kind: str, size: int, mtime_ns: int, ino: int) ->
         except ValueError as exc:       # schema.SchemaError
             said = "says it is of" if _VERSION_KEY in meta else "without a version, so of"
             return f"{said} schema version {version} but {short_error(exc)}"
-    for c in ("key", "node") if kind == TRAJECTORIES else ("key",):
+    for c in ("key", "node") if kind in NODE_TABLES else ("key",):
         n = _null_count(md, path, c)
         if n:
             return f"{n} null value(s) in its {c} column"
@@ -471,7 +479,8 @@ def trajectory_table(key: str, trajectory: dict, schema: pa.Schema) -> pa.Table:
     NaN is stored as null. Raises ValueError if the arrays differ in length or an arm
     column does not fit the schema.
     """
-    lengths = {k: len(np.atleast_1d(v)) for k, v in trajectory.items()}
+    lengths = {k: len(v) if isinstance(v, list) else len(np.atleast_1d(v))
+               for k, v in trajectory.items()}
     if not lengths:
         raise ValueError("empty trajectory")
     n = next(iter(lengths.values()))
@@ -487,6 +496,9 @@ def trajectory_table(key: str, trajectory: dict, schema: pa.Schema) -> pa.Table:
             arrays.append(pa.array([key] * n, type=f.type))
         elif f.name == "node" and "node" not in trajectory:
             arrays.append(pa.array(np.arange(n), type=f.type))
+        elif f.name in trajectory and pa.types.is_list(f.type):
+            arrays.append(pa.array([None if r is None else np.asarray(r, float)
+                                    for r in trajectory[f.name]], type=f.type))
         elif f.name in trajectory:
             v = np.asarray(trajectory[f.name])
             if pa.types.is_floating(f.type):

@@ -35,7 +35,10 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 
 VERSIONS, CURRENT, QUARANTINE = "versions", "current", "quarantine"
-TABLE_NAMES = ("runs", "trajectories", "history")
+TABLE_NAMES = ("runs", "trajectories", "history", "samples", "sample_trajectories")
+#: Tables every version has; a version written before the Monte Carlo tables existed
+#: lacks those (read as empty; the writer creates them on open).
+CORE_TABLES = TABLE_NAMES[:3]
 #: Seconds a retired version is kept for readers that listed it.
 GRACE_S = float(os.environ.get("TRADESPACE_STORE_GRACE_S", "120"))
 #: Test hook: SIGKILL this process at the named point of a version switch
@@ -133,7 +136,7 @@ def current_problem(study_dir: Path) -> str | None:
         return f"its `current` pointer points at {target!r}, not at a version (versions/vNNNNNN)"
     if not real.is_dir():
         return f"its `current` pointer points at {target!r}, which does not exist"
-    missing = [t for t in TABLE_NAMES if not (real / t).is_dir()]
+    missing = [t for t in CORE_TABLES if not (real / t).is_dir()]
     if missing:
         return (f"its current version {target!r} has no {', '.join(missing)} "
                 "directory")
@@ -200,6 +203,8 @@ def ensure_layout(study_dir: Path, durable: bool = True) -> dict:
             fsync_dir(vdir)
             fsync_dir(study_dir / VERSIONS)
         _symlink_atomic(f"{VERSIONS}/{version_dir_name(n)}", study_dir / CURRENT)
+    else:
+        _add_missing_tables(study_dir / VERSIONS / version_dir_name(cur), durable)
     for t in TABLE_NAMES:
         link = study_dir / t
         if link.is_symlink():
@@ -217,6 +222,18 @@ def ensure_layout(study_dir: Path, durable: bool = True) -> dict:
     if durable:
         fsync_dir(study_dir)
     return report
+
+
+def _add_missing_tables(vdir: Path, durable: bool) -> None:
+    """Give the version ``vdir`` the (empty) directories of tables added since it was
+    written (the Monte Carlo tables): its other tables are untouched."""
+    added = False
+    for t in TABLE_NAMES:
+        if not (vdir / t).is_dir():
+            (vdir / t).mkdir()
+            added = True
+    if added and durable:
+        fsync_dir(vdir)
 
 
 def table_files(directory: Path) -> list[Path]:

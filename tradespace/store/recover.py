@@ -18,6 +18,7 @@ import pyarrow.parquet as pq
 from . import layout as L
 from .files import (
     HISTORY,
+    NODE_TABLES,
     RUNS,
     TRAJECTORIES,
     StoreCorrupt,
@@ -29,7 +30,7 @@ from .files import (
     short_error,
 )
 from .merge import dedupe_masks, level_of, node_masks, stream_merge
-from .schema import MAX_ARMS, n_arm_columns_of, runs_schema, trajectory_schema
+from .schema import MAX_ARMS, n_arm_columns_of, table_schema, trajectory_schema
 
 
 def stamp_now() -> str:
@@ -249,7 +250,7 @@ def _carry(files: list[Path], dst: Path, table: str, durable: bool) -> None:
     row twice, else one streamed merge."""
     if not files:
         return
-    masks = (node_masks(files) if table == TRAJECTORIES
+    masks = (node_masks(files) if table in NODE_TABLES
              else dedupe_masks(files, exact=table == HISTORY))
     if masks is None and len({p.name for p in files}) == len(files):
         for p in files:
@@ -259,7 +260,7 @@ def _carry(files: list[Path], dst: Path, table: str, durable: bool) -> None:
         width = max(n_arm_columns_of(pq.read_schema(p)) for p in files)
         schema = trajectory_schema(min(max(width, 1), MAX_ARMS))
     else:
-        schema = runs_schema()
+        schema = table_schema(table)
     level = max(level_of(p) for p in files) + 1
     stream_merge(files, dst, part_name(f"c{level}", files), schema, kind=table,
                  masks=masks, durable=durable)

@@ -45,6 +45,10 @@ GROUPS = {
                   "largest Δi reachable under its limits",
     "provenance": "Provenance",
     "trajectory": "Trajectory columns",
+    "setting": "Monte Carlo settings",
+    "draw": "Dispersion draws of the case",
+    "flight": "The flown sample (null where the flight gave no value; reason in "
+              "`null_reason`)",
 }
 
 
@@ -316,6 +320,115 @@ def trajectory_columns(n_arm_columns: int) -> tuple[Column, ...]:
     return _TRAJ_HEAD + arms + _TRAJ_TAIL
 
 
+# ---------------------------------------------------------------- Monte Carlo samples
+
+#: Outcomes of a dispersed flight (the flight core's ``tradespace.ocp.guidance.OUTCOMES``;
+#: a test checks they agree): ``ok`` or the reason it failed.
+SAMPLE_OUTCOMES = ("ok", "skip_out", "crash", "limit_violated", "guidance_failed")
+
+#: Draws of a dispersed case (the ``samples`` columns from the case's values).
+SAMPLE_DRAWS: tuple[Column, ...] = (
+    _c("density_factor", F64, "", "Density bias factor of the case: the flown density is "
+       "ρ × density_factor × (1 + the correlated perturbation).", "draw"),
+    _c("density_perturbation_sigma", F64, "", "Standard deviation of the relative, "
+       "altitude-correlated density perturbation of the case (the perturbation itself is "
+       "drawn along the altitude from the case's seed).", "draw"),
+    _c("entry_fpa_offset_deg", F64, "deg", "Offset of the entry flight-path angle from "
+       "the nominal's.", "draw"),
+    _c("entry_speed_offset_mps", F64, "m/s", "Offset of the entry speed from the "
+       "nominal's.", "draw"),
+    _c("lift_factor", F64, "", "Factor on the lift coefficient (1 + error).", "draw"),
+    _c("drag_factor", F64, "", "Factor on the drag coefficient (1 + error).", "draw"),
+)
+
+SAMPLES_COLUMNS: tuple[Column, ...] = (
+    _c("key", STR, "", "Sample key: the first 16 hex digits of the SHA-256 of the canonical "
+       "JSON of (run key, mc_key, sample). Exactly one row per key.", "identity"),
+    _c("run_key", STR, "", "Key of the nominal run the sample disperses (joins `runs.key`).",
+       "identity"),
+    _c("mc_key", STR, "", "Key of the Monte Carlo settings ([dispersions] but `n`, and "
+       "[guidance]): samples of other settings are never mixed with these.", "identity"),
+    _c("sample", I32, "", "Index of the sample, 0 … n − 1; drawn from (seed, sample) only.",
+       "identity"),
+    _c("study", STR, "", "Name of the study.", "identity"),
+    _c("mc_json", STR, "", "Every [dispersions] and [guidance] setting, as canonical JSON.",
+       "setting"),
+    _c("seed", I32, "", "Seed of the draws ([dispersions] seed).", "setting"),
+    _c("guidance_kind", DICT, "", "Guidance law: `replan` or `open_loop`.", "setting"),
+    _c("replan_s", F64, "s", "Time between re-plans of `replan` guidance.", "setting"),
+    _c("estimate_density", BOOL, "", "Whether the guidance estimated the density factor.",
+       "setting"),
+    *SAMPLE_DRAWS,
+    _c("outcome", DICT, "", f"How the flight ended: one of {', '.join(SAMPLE_OUTCOMES)} "
+       "(`failed` when the flight itself raised; its reason is in `message`).", "flight"),
+    _c("message", STR, "", "Human-readable outcome of the flight.", "flight"),
+    _c("null_reason", STR, "", "Why result columns of the sample are null (as in `runs`); "
+       "null when none is.", "flight"),
+    _c("delta_i_deg", F64, "deg", "Inclination change delivered by the flown trajectory.",
+       "flight"),
+    _c("delta_i_miss_deg", F64, "deg", "Delivered minus targeted inclination change.",
+       "flight"),
+    _c("dv_correction_mps", F64, "m/s", "ΔV of the correction burn at the exit interface "
+       "that removes the inclination miss.", "flight"),
+    _c("dv_total_mps", F64, "m/s", "Delivered ΔV: de-orbit + re-circularisation of the "
+       "flown trajectory + the correction burn.", "flight"),
+    _c("peak_heat_rate_w_cm2", F64, "W/cm^2", "Peak stagnation-point heat rate of the "
+       "flight.", "flight"),
+    _c("peak_load_factor_g", F64, "g", "Peak aerodynamic load factor of the flight.",
+       "flight"),
+    _c("heat_load_kj_cm2", F64, "kJ/cm^2", "Integrated stagnation-point heat load.",
+       "flight"),
+    _c("replans", I32, "", "Re-plans the guidance ran.", "flight"),
+    _c("replan_failures", I32, "", "Re-plans that did not converge (the previous plan was "
+       "kept).", "flight"),
+    _c("replan_iterations", I32, "", "IPOPT iterations of all re-plans.", "flight"),
+    _c("solve_s", F64, "s", "Wall time of the flight (re-plans included).", "flight"),
+    _c("worker", STR, "", "Host and process id of the worker that flew the sample.",
+       "provenance"),
+    _c("code_version", STR, "", "Package version and git commit of the code that flew it.",
+       "provenance"),
+    _c("started_at", TIMESTAMP, "", "UTC time the flight started.", "provenance"),
+    _c("finished_at", TIMESTAMP, "", "UTC time the row was recorded.", "provenance"),
+    _c("has_trajectory", BOOL, "", "Whether `sample_trajectories` holds the flown nodes.",
+       "provenance"),
+)
+#: The flight's result columns of ``samples``: null where the flight gave none.
+SAMPLE_RESULTS: tuple[str, ...] = ("delta_i_deg", "delta_i_miss_deg", "dv_correction_mps",
+                                   "dv_total_mps", "peak_heat_rate_w_cm2",
+                                   "peak_load_factor_g", "heat_load_kj_cm2")
+
+SAMPLE_TRAJECTORY_COLUMNS: tuple[Column, ...] = (
+    _c("key", STR, "", "Sample key (joins `samples.key`).", "trajectory"),
+    _c("node", I32, "", "Index of the stored point of the flown trajectory.", "trajectory"),
+    *_TRAJ_HEAD[2:9],
+    _c("controls_deg", pa.list_(F64), "deg", "The controls flown from this point to the "
+       "next (arm deflections u_1 … u_N, then α and σ); null at the last point. With the "
+       "states they re-integrate the flight.", "trajectory"),
+)
+
+
+def samples_schema() -> pa.Schema:
+    """Arrow schema of the ``samples`` table."""
+    return _schema(SAMPLES_COLUMNS, "samples")
+
+
+def sample_trajectory_schema() -> pa.Schema:
+    """Arrow schema of the ``sample_trajectories`` table."""
+    return _schema(SAMPLE_TRAJECTORY_COLUMNS, "sample_trajectories")
+
+
+#: Tables added in schema 2 after its first release: never written by schema 1.
+SCHEMA2_TABLES: dict[str, object] = {"samples": samples_schema,
+                                     "sample_trajectories": sample_trajectory_schema}
+
+
+def table_schema(kind: str, n_arm_columns: int = MAX_ARMS) -> pa.Schema:
+    """The Arrow schema of table ``kind`` (trajectories with ``n_arm_columns`` arms)."""
+    if kind in SCHEMA2_TABLES:
+        return SCHEMA2_TABLES[kind]()
+    return trajectory_schema(n_arm_columns) if kind == "trajectories" else runs_schema()
+
+
 def _schema(columns, table: str) -> pa.Schema:
     return pa.schema(
         [c.field() for c in columns],
@@ -435,6 +548,8 @@ def _is_arm(name: str) -> bool:
 
 
 def _target_schema(kind: str, table: pa.Table) -> pa.Schema:
+    if kind in SCHEMA2_TABLES:
+        return table_schema(kind)
     if kind in ("runs", "history"):
         return runs_schema()
     n = sum(1 for c in table.column_names if _is_arm(c))
@@ -482,9 +597,12 @@ def migrate(table: pa.Table, kind: str, from_version) -> pa.Table:
     Raises :class:`SchemaError` for a version newer than this code's, or for a column
     this code does not know (never drops one silently).
     """
-    if kind not in RENAMES:
-        raise ValueError(f"kind = {kind!r}: must be one of {sorted(RENAMES)}")
+    if kind not in RENAMES and kind not in SCHEMA2_TABLES:
+        raise ValueError(f"kind = {kind!r}: must be one of "
+                         f"{sorted([*RENAMES, *SCHEMA2_TABLES])}")
     v = _version(from_version)
+    if v == 1 and kind in SCHEMA2_TABLES:
+        raise SchemaError(f"a {kind} table of schema 1: schema 1 had no {kind} table")
     if v == 1:
         known = set(V1_COLUMNS[kind])
         unknown = [c for c in table.column_names if c not in known and not

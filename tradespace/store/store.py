@@ -17,6 +17,8 @@ from .files import (
     DEFAULT_STORE,
     FANOUT,
     RUNS,
+    SAMPLE_TRAJECTORIES,
+    SAMPLES,
     TRAJECTORIES,
     StoreError,
     StoreIOError,
@@ -33,6 +35,7 @@ from .schema import (
     MAX_ARMS,
     n_arm_columns_of,
     runs_schema,
+    table_schema,
     trajectory_schema,
 )
 from .writer import StudyWriter
@@ -157,6 +160,41 @@ class Store:
     def read_trajectory(self, study: str, key: str) -> pd.DataFrame:
         """The nodes of one run (empty if it has none)."""
         return self.read_trajectories(study, [key]).reset_index(drop=True)
+
+    def read_samples_table(self, study: str, mc_key: str | None = None,
+                           columns: Sequence[str] | None = None) -> pa.Table:
+        """The Monte Carlo samples of a study as Arrow, one row per sample key (of the
+        settings ``mc_key`` only, when given; empty if none)."""
+        schema = table_schema(SAMPLES)
+
+        def read():
+            flt = None if mc_key is None else pc.field("mc_key") == mc_key
+            return dedupe_runs(read_table(self.live_files(study, SAMPLES), schema,
+                                          filter=flt, kind=SAMPLES))
+
+        table = retry_if_vanished(read)
+        return table.select(list(columns)) if columns else table
+
+    def read_samples(self, study: str, mc_key: str | None = None) -> pd.DataFrame:
+        """The Monte Carlo samples of a study, sorted by run key and sample index."""
+        t = self.read_samples_table(study, mc_key)
+        return t.sort_by([("run_key", "ascending"), ("sample", "ascending")]).to_pandas()
+
+    def read_sample_trajectories(self, study: str,
+                                 keys: Iterable[str] | None = None) -> pd.DataFrame:
+        """Flown nodes of committed samples (of sample ``keys``, or all), by key and node."""
+        committed = self.read_samples_table(study, columns=["key"]).column("key")
+        schema = table_schema(SAMPLE_TRAJECTORIES)
+        keys = None if keys is None else list(keys)
+
+        def read():
+            flt = None if keys is None else pc.field("key").isin(keys)
+            return dedupe_nodes(read_table(self.live_files(study, SAMPLE_TRAJECTORIES),
+                                           schema, filter=flt, kind=SAMPLE_TRAJECTORIES))
+
+        t = retry_if_vanished(read)
+        t = t.filter(pc.is_in(t.column("key"), value_set=committed.cast(pa.string())))
+        return t.sort_by([("key", "ascending"), ("node", "ascending")]).to_pandas()
 
     def find(self, key_prefix: str, study: str | None = None
              ) -> list[tuple[str, pd.Series]]:

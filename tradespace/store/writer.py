@@ -18,10 +18,14 @@ from . import layout as L
 from .files import (
     BATCH_ROWS,
     BATCH_S,
+    COMMITTED_BY,
     FANOUT,
     HISTORY,
     MERGE_S,
+    NODE_TABLES,
     RUNS,
+    SAMPLE_TRAJECTORIES,
+    SAMPLES,
     TRAJECTORIES,
     StoreError,
     StoreLocked,
@@ -47,6 +51,7 @@ from .schema import (
     align,
     n_arm_columns_of,
     runs_schema,
+    table_schema,
     trajectory_schema,
 )
 
@@ -149,6 +154,8 @@ class StudyWriter:
         self._rows: list[dict] = []
         self._nodes_to_dedupe = False   # set when a runs merge dropped a key's older row
         self._trajs: list[pa.Table] = []
+        self._samples: list[dict] = []          # Monte Carlo samples (write_sample)
+        self._sample_trajs: list[pa.Table] = []
         self._t_first = 0.0
         self._last_merge = time.monotonic()
         self._lock_file = None
@@ -187,6 +194,8 @@ class StudyWriter:
         return L.table_files(self.table_dir(table))
 
     def _schema_of(self, table: str) -> pa.Schema:
+        if table in (SAMPLES, SAMPLE_TRAJECTORIES):
+            return table_schema(table)
         return self.traj_schema if table == TRAJECTORIES else self.runs_schema
 
     def _stored_width(self) -> int:
@@ -288,24 +297,33 @@ class StudyWriter:
             self._dedupe_all()
             report["compacted"].append(RUNS)
             keys = keys_of(self.files(RUNS))
-        committed = pc.unique(keys)
-        drop, add = [], []
-        for p in self.files(TRAJECTORIES):
-            if level_of(p) != 0:
-                continue      # merged files never hold orphans: repair ran before
-            tk = pc.unique(keys_of([p]))
-            orphan = pc.invert(pc.is_in(tk, value_set=committed))
-            n = pc.sum(orphan.cast(pa.int64())).as_py() or 0
-            if n:
-                report["orphan_trajectories"] += n
-                drop.append(p.name)
-                add.append(self._writer_of(TRAJECTORIES, [p], level=0, keep=committed))
-        if drop:
-            L.publish(self.dir, {TRAJECTORIES: drop}, {TRAJECTORIES: add},
-                      durable=self.durable)
-            report["compacted"].append(TRAJECTORIES)
+        self._drop_orphans(report, {RUNS: keys})
         L.collect_garbage(self.dir)
         return report
+
+    def _drop_orphans(self, report: dict, keys: dict[str, pa.Array]) -> None:
+        """Remove the nodes of batches whose committing rows were never written (each
+        node table of :data:`COMMITTED_BY`; ``keys``: committed keys already read)."""
+        drop: dict[str, list[str]] = {}
+        add: dict[str, list] = {}
+        for table, by in COMMITTED_BY.items():
+            committed = pc.unique(keys[by] if by in keys else keys_of(self.files(by)))
+            for p in self.files(table):
+                if level_of(p) != 0:
+                    continue      # merged files never hold orphans: repair ran before
+                tk = pc.unique(keys_of([p]))
+                orphan = pc.invert(pc.is_in(tk, value_set=committed))
+                n = pc.sum(orphan.cast(pa.int64())).as_py() or 0
+                if n:
+                    what = "orphan_trajectories" if table == TRAJECTORIES else \
+                        "orphan_sample_trajectories"
+                    report[what] = report.get(what, 0) + n
+                    drop.setdefault(table, []).append(p.name)
+                    add.setdefault(table, []).append(
+                        self._writer_of(table, [p], level=0, keep=committed))
+        if drop:
+            L.publish(self.dir, drop, add, durable=self.durable)
+            report["compacted"] += list(drop)
 
     def _ensure_nonempty(self) -> None:
         """Every table has a file, so a plain reader sees its columns when empty."""
@@ -320,7 +338,7 @@ class StudyWriter:
                    dedupe: bool = False):
         schema = self._schema_of(table)
         masks = dedupe_masks(inputs, exact=table == HISTORY) \
-            if dedupe and table != TRAJECTORIES else None
+            if dedupe and table not in NODE_TABLES else None
         if masks is not None and table == RUNS:
             # a key was written twice (direct use of the writer): its older trajectory
             # nodes go too, once the runs merge is published
@@ -390,12 +408,13 @@ class StudyWriter:
         usually one round. Returns the number of switches."""
         n = 0
         while True:
-            plan = {t: lv for t in (TRAJECTORIES, RUNS, HISTORY)
+            plan = {t: lv for t in (TRAJECTORIES, RUNS, HISTORY, SAMPLE_TRAJECTORIES,
+                                    SAMPLES)
                     if (lv := self._merge_plan(t)) is not None}
             if not plan:
                 break
             L.publish(self.dir, {t: [p.name for p in fs] for t, (_, fs) in plan.items()},
-                      {t: [self._writer_of(t, fs, level=lv, dedupe=t != TRAJECTORIES)]
+                      {t: [self._writer_of(t, fs, level=lv, dedupe=t not in NODE_TABLES)]
                        for t, (lv, fs) in plan.items()}, durable=self.durable)
             n += 1
         if self._nodes_to_dedupe:
@@ -411,7 +430,7 @@ class StudyWriter:
                 for t in L.TABLE_NAMES:
                     files = self.files(t)
                     if len(files) > 1:
-                        self._merge(t, files, dedupe=t != TRAJECTORIES)
+                        self._merge(t, files, dedupe=t not in NODE_TABLES)
                 if self._nodes_to_dedupe:
                     self._dedupe_nodes()
             else:
@@ -425,9 +444,9 @@ class StudyWriter:
         old, or if ``WAITING_BATCHES × fanout`` batch files wait (so a plain reader of
         the table sees few version switches, and reads a bounded number of files). Cheap
         when nothing is due."""
-        if not self._rows:
+        if not self._rows and not self._samples:
             return False
-        if len(self._rows) < self.batch_rows and \
+        if len(self._rows) + len(self._samples) < self.batch_rows and \
                 time.monotonic() - self._t_first < self.batch_s:
             return False
         try:
@@ -481,9 +500,20 @@ class StudyWriter:
         ValueError at once for an invalid trajectory (nothing buffered then)."""
         if trajectory is not None:
             self._trajs.append(trajectory_table(row["key"], trajectory, self.traj_schema))
-        if not self._rows:
+        if not self._rows and not self._samples:
             self._t_first = time.monotonic()
         self._rows.append(dict(row, has_trajectory=trajectory is not None))
+
+    def write_sample(self, row: dict, trajectory: dict | None = None) -> None:
+        """Buffer one flown Monte Carlo sample: its ``samples`` row and flown nodes (if
+        any), written with the next batch like runs rows (nodes first, the row commits
+        them). Raises ValueError at once for invalid nodes (nothing buffered then)."""
+        if trajectory is not None:
+            self._sample_trajs.append(trajectory_table(
+                row["key"], trajectory, table_schema(SAMPLE_TRAJECTORIES)))
+        if not self._rows and not self._samples:
+            self._t_first = time.monotonic()
+        self._samples.append(dict(row, has_trajectory=trajectory is not None))
 
     def buffered_trajectory(self, key: str) -> pd.DataFrame | None:
         """The trajectory of ``key`` if it is in the batch not yet written (as
@@ -504,6 +534,7 @@ class StudyWriter:
     def flush(self) -> None:
         """Write the buffered batch: its trajectories part, then its runs part (the
         commit). The buffer is emptied even if a write fails (those jobs re-run)."""
+        self._flush_samples()
         if not self._rows:
             return
         rows, trajs = self._rows, self._trajs
@@ -514,4 +545,19 @@ class StudyWriter:
             write_parquet_atomic(t, self.table_dir(TRAJECTORIES), part_name("p"),
                                  durable=self.durable)
         write_parquet_atomic(runs, self.table_dir(RUNS), part_name("p"),
+                             durable=self.durable)
+
+    def _flush_samples(self) -> None:
+        """Write the buffered samples: their nodes part, then their rows part (the
+        commit). The buffer is emptied even if a write fails (those samples fly again)."""
+        if not self._samples:
+            return
+        rows, trajs = self._samples, self._sample_trajs
+        self._samples, self._sample_trajs = [], []
+        table = dedupe_runs(rows_to_table(rows, table_schema(SAMPLES)))
+        if trajs:
+            write_parquet_atomic(dedupe_nodes(pa.concat_tables(trajs)),
+                                 self.table_dir(SAMPLE_TRAJECTORIES), part_name("p"),
+                                 durable=self.durable)
+        write_parquet_atomic(table, self.table_dir(SAMPLES), part_name("p"),
                              durable=self.durable)
