@@ -1,0 +1,480 @@
+"""Closed-loop flight of one dispersed case: the truth model under guidance
+(docs/model.md, "Dispersions and closed-loop guidance").
+
+:func:`fly` flies a :class:`~tradespace.model.dispersions.DispersedCase` from the
+nominal plan's entry state (with the case's entry offsets) through the truth model —
+the equations of motion of :func:`tradespace.model.dynamics.eom` with the case's
+density and aerodynamic coefficients, integrated by SciPy's DOP853 — until the exit
+interface or a failure event, under guidance:
+
+- ``open_loop``: the nominal plan's controls, piecewise constant in time on its grid
+  (the last interval's held after its end);
+- ``replan``: at t = 0, ``replan_s``, 2·``replan_s``, … while the remaining horizon is
+  longer than :data:`MIN_HORIZON_S`, problem (28) is solved again with the same built NLP
+  (:class:`~tradespace.ocp.solve.SkipEntrySolver`) and the nominal, undispersed model,
+  node 0 fixed to the current truth state (perfect navigation), the exit and target
+  conditions, control box and design limits kept (the heat-load limit as the budget
+  left), the mid-altitude band dropped, warm-started from the previous plan resampled
+  onto the remaining horizon; its controls are flown on the truth model until the next
+  replan. A failed replan keeps flying the previous plan.
+  With ``estimate_density`` the replans use a density factor k estimated from the drag
+  acceleration sensed so far against the model's (:func:`density_ratio`): as the
+  aerodynamic accelerations scale with ρ/m, density × k is flown in the NLP as mass ÷ k,
+  with the heat-rate and heat-load limits ÷ √k and the dynamic-pressure limit ÷ k.
+
+What the sample delivers (:class:`FlownSample`): the Δi at the exit interface from the
+ECI state, its miss against the target, the propulsive correction of the miss at the
+exit, the mission's total ΔV with it, the loads along the truth trajectory, the
+guidance effort and the outcome (:data:`OUTCOMES`, rules in :func:`outcome_of`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ..model.constants import DEG, EARTH, Planet
+from ..model.dispersions import DispersedCase
+from ..model.dynamics import density, eom
+from ..model.heating import (
+    J_PER_M2_PER_KJ_PER_CM2,
+    W_PER_M2_PER_W_PER_CM2,
+    heat_load,
+    load_factor,
+    sutton_graves,
+)
+from ..model.orbit import (
+    circular_speed,
+    circular_velocity_direction,
+    dv_to_circular,
+    inclination,
+    mission_dv_eci,
+    state_to_eci,
+)
+from ..model.validation import InputError, check_choice
+from ..model.vehicle import FixedCoefficients
+from .problem import SkipProblem
+from .reintegrate import interval_coefficients
+from .skip import STATE_SCALE
+from .solution import SkipSolution, WarmStart, as_warm_start
+
+GUIDANCE_KINDS = ("replan", "open_loop")
+OUTCOMES = ("ok", "skip_out", "crash", "limit_violated", "guidance_failed")
+
+#: A flight that falls below this altitude has crashed [m].
+CRASH_ALT_M = 20e3
+#: A climb that tops out (γ = 0) at most this far below the exit interface has reached
+#: it: an optimal skip leaves at the top of its climb, on the interface [m].
+EXIT_TOL_M = 1000.0
+#: No replan is made when less than this remains of the plan's horizon [s].
+MIN_HORIZON_S = 30.0
+#: The truth flight is stopped as a skip-out at the nominal t_f times this (at least
+#: :data:`TIME_LIMIT_MARGIN_S` beyond it).
+TIME_LIMIT_FACTOR = 2.0
+TIME_LIMIT_MARGIN_S = 300.0
+#: A design limit counts as violated when exceeded by more than this fraction.
+LIMIT_TOL = 0.01
+#: Relative and absolute (in STATE_SCALE units) tolerances of the truth integration.
+TRUTH_RTOL = 1e-10
+TRUTH_ATOL_SCALED = 1e-10
+#: Samples of the truth trajectory per flown segment (for peaks and the heat load).
+SAMPLES_PER_SEGMENT = 10
+#: A replan is on target when its Δi (or final heading) is within this [deg].
+REPLAN_TARGET_TOL_DEG = 1e-3
+#: The drag samples that enter the density estimate: model drag acceleration above this.
+ESTIMATE_MIN_DRAG_MPS2 = 0.5
+
+
+@dataclass(frozen=True)
+class Guidance:
+    """How a dispersed case is flown: ``kind`` (:data:`GUIDANCE_KINDS`), the replan
+    period ``replan_s`` [s] and whether replans use an estimated density factor."""
+
+    kind: str = "replan"
+    replan_s: float = 20.0
+    estimate_density: bool = False
+
+    def __post_init__(self):
+        check_choice("guidance.kind", self.kind, GUIDANCE_KINDS)
+        if not isinstance(self.replan_s, (int, float)) or isinstance(self.replan_s, bool) \
+                or not math.isfinite(self.replan_s) or self.replan_s <= 0:
+            raise InputError("guidance.replan_s", self.replan_s, "must be a finite number > 0 s")
+        if not isinstance(self.estimate_density, bool):
+            raise InputError("guidance.estimate_density", self.estimate_density,
+                             "must be true or false")
+
+
+#: The scalar fields of :class:`FlownSample`, in the order of :meth:`FlownSample.columns`.
+SAMPLE_COLUMNS = (
+    "index", "outcome", "message", "delta_i_deg", "delta_i_miss_deg", "dv_correction_mps",
+    "dv_total_mps", "peak_heat_rate_w_cm2", "peak_load_factor_g", "heat_load_kj_cm2",
+    "peak_dynamic_pressure_kpa", "exit_time_s", "density_estimate",
+    "replans", "replan_failures", "replan_iterations", "solve_s",
+)
+
+
+@dataclass
+class FlownSample:
+    """What one dispersed case delivered (NaN where a value does not exist, e.g. the
+    exit quantities of a flight that never reached the exit interface).
+
+    delta_i_deg : Δi at the exit interface from the ECI state [deg];
+    delta_i_miss_deg : achieved − target [deg];
+    dv_correction_mps : the propulsive correction of the miss at the exit [m/s]
+        (:func:`plane_fix_dv`);
+    dv_total_mps : the mission's total ΔV with the correction, as the solver's objective
+        counts it (interface: de-orbit + re-circularisation; mission: the parking-orbit
+        budget) [m/s];
+    peak_heat_rate_w_cm2, peak_load_factor_g, heat_load_kj_cm2, peak_dynamic_pressure_kpa :
+        along the truth trajectory (the problem's Sutton–Graves constant);
+    exit_time_s : time of the exit (or of the event that ended the flight) [s];
+    density_estimate : the last density factor the replans used (1 without estimation);
+    replans, replan_failures, replan_iterations, solve_s : guidance effort (IPOPT
+        iterations and wall time summed over the replans);
+    trajectory : arrays t, r, theta, phi, v, gamma, psi, the control columns and
+        ``replan`` (the index of the plan whose controls were flown, −1 the nominal).
+    """
+
+    index: int
+    outcome: str
+    message: str
+    delta_i_deg: float
+    delta_i_miss_deg: float
+    dv_correction_mps: float
+    dv_total_mps: float
+    peak_heat_rate_w_cm2: float
+    peak_load_factor_g: float
+    heat_load_kj_cm2: float
+    peak_dynamic_pressure_kpa: float
+    exit_time_s: float
+    density_estimate: float
+    replans: int
+    replan_failures: int
+    replan_iterations: int
+    solve_s: float
+    trajectory: dict = field(repr=False, default_factory=dict)
+
+    def columns(self) -> dict:
+        """The scalar fields, named as the samples table's columns."""
+        return {k: getattr(self, k) for k in SAMPLE_COLUMNS}
+
+
+# --------------------------------------------------------------------------------------
+# the truth model
+
+
+@dataclass
+class _Plan:
+    """Controls U (N, nu) over [t0, t0 + tf], and the plan's node states X (N+1, 6)."""
+
+    t0: float
+    tf: float
+    X: np.ndarray
+    U: np.ndarray
+    index: int  # −1: the nominal plan
+
+    def interval(self, t: float) -> int:
+        N = self.U.shape[0]
+        return int(min(max(math.floor((t - self.t0) / self.tf * N), 0), N - 1))
+
+    def switch_times(self, ta: float, tb: float) -> list[float]:
+        """The plan's interval boundaries strictly inside (ta, tb)."""
+        N = self.U.shape[0]
+        nodes = self.t0 + self.tf * np.arange(1, N) / N
+        return [float(t) for t in nodes if ta < t < tb]
+
+
+@dataclass
+class _Truth:
+    """The truth model of one case and the flight flown on it so far."""
+
+    planet: Planet  # the dispersed planet
+    vehicle: object  # the dispersed vehicle
+    exit_r: float
+    crash_r: float
+    speed_min: float
+    t_limit: float
+    ts: list = field(default_factory=list)
+    xs: list = field(default_factory=list)
+    us: list = field(default_factory=list)
+    plan_idx: list = field(default_factory=list)
+    coefs: list = field(default_factory=list)
+    event: str = ""  # "exit", "crash", "apex" (tops out below the exit), "time" or ""
+
+    def _events(self):
+        def exit_(t, y):
+            return y[0] - self.exit_r
+        exit_.terminal, exit_.direction = True, 1.0
+
+        def crash(t, y):
+            return min(y[0] - self.crash_r, y[3] - self.speed_min)
+        crash.terminal, crash.direction = True, -1.0
+
+        def apex(t, y):
+            return y[4]
+        apex.terminal, apex.direction = True, -1.0
+        return (exit_, crash, apex)
+
+    def fly(self, x, ta: float, tb: float, u, plan_index: int):
+        """Fly the controls ``u`` (bank last) from state ``x`` at ``ta`` to ``tb`` or
+        the first event; the state reached and whether the flight goes on."""
+        c = interval_coefficients(self.vehicle, np.asarray(u, float)[None, :])[0]
+        veh = FixedCoefficients(tuple(float(v) for v in c), float(self.vehicle.mass_kg))
+        bank = float(u[-1])
+
+        def rhs(_t, y):
+            return eom(y, None, bank, veh, self.planet)
+
+        tb = min(tb, self.t_limit)
+        sol = solve_ivp(rhs, (ta, tb), x, method="DOP853", rtol=TRUTH_RTOL,
+                        atol=TRUTH_ATOL_SCALED * np.asarray(STATE_SCALE), dense_output=True,
+                        events=self._events())
+        t_end = float(sol.t[-1])
+        te = np.linspace(ta, t_end, SAMPLES_PER_SEGMENT + 1)
+        keep = slice(0, None) if not self.ts else slice(1, None)
+        self.ts.extend(te[keep])
+        self.xs.extend(sol.sol(te).T[keep])
+        n = len(te[keep])
+        self.us.extend([np.asarray(u, float)] * n)
+        self.plan_idx.extend([plan_index] * n)
+        self.coefs.extend([c] * n)
+        for name, hit in zip(("exit", "crash", "apex"), sol.t_events, strict=True):
+            if hit.size:
+                top_on_interface = name == "apex" and sol.y[0, -1] >= self.exit_r - EXIT_TOL_M
+                self.event = "exit" if top_on_interface else name
+                return sol.y[:, -1], False
+        if t_end >= self.t_limit:
+            self.event = "time"
+            return sol.y[:, -1], False
+        return sol.y[:, -1], True
+
+    @property
+    def t(self) -> float:
+        return float(self.ts[-1])
+
+    @property
+    def x(self) -> np.ndarray:
+        return np.asarray(self.xs[-1])
+
+    def fly_plan(self, x, plan: _Plan, t_stop: float) -> tuple[np.ndarray, bool]:
+        """Fly ``plan``'s controls from ``x`` at the current time to ``t_stop`` (the
+        last interval's held beyond the plan's end)."""
+        ta = self.t if self.ts else plan.t0
+        going = True
+        for tb in plan.switch_times(ta, t_stop) + [t_stop]:
+            x, going = self.fly(x, ta, tb, plan.U[plan.interval(0.5 * (ta + tb))], plan.index)
+            ta = tb
+            if not going:
+                break
+        return x, going
+
+    def arrays(self) -> dict:
+        t = np.asarray(self.ts)
+        X = np.asarray(self.xs)
+        return {"t": t, "X": X, "U": np.asarray(self.us), "replan": np.asarray(self.plan_idx),
+                "C": np.asarray(self.coefs)}
+
+
+def truth_loads(arr: dict, planet: Planet, vehicle, k_heating: float) -> dict:
+    """Heat rate [W/cm²], dynamic pressure [kPa] and load factor [g] at the samples of
+    a truth trajectory, and its heat load [kJ/cm²] (trapezoid rule)."""
+    X, C = arr["X"], arr["C"]
+    rho = np.asarray(density(X[:, 0] - planet.radius, planet), float)
+    q = 0.5 * rho * X[:, 3] ** 2
+    qS = q * C[:, 3]
+    n = load_factor(qS * C[:, 2], qS * C[:, 0], qS * C[:, 1], vehicle.mass_kg, planet.g_sl)
+    qdot = sutton_graves(rho, X[:, 3], vehicle.nose_radius_m, k_heating)
+    return {"heat_rate_w_cm2": qdot / W_PER_M2_PER_W_PER_CM2, "q_kpa": q / 1e3,
+            "load_factor_g": np.asarray(n, float), "rho": rho,
+            "heat_load_kj_cm2": heat_load(arr["t"], qdot) / J_PER_M2_PER_KJ_PER_CM2}
+
+
+# --------------------------------------------------------------------------------------
+# what the sample delivers
+
+
+def plane_fix_dv(r_exit, v_exit, v_target, cos_i_target: float) -> float:
+    """The extra ΔV of doing the exit burn into the target plane [m/s].
+
+    ``v_target`` is the velocity the exit burn aims at in the exit state's own plane
+    (the circular velocity, or the apoapsis-raise velocity of the mission budget). The
+    same velocity turned about r (Rodrigues) into the plane through r whose inclination
+    is the target's (the smaller turn; the nearest plane when none through r has it) is
+    the burn with the plane fix; the correction is |that − v| − |v_target − v|."""
+    r = np.asarray(r_exit, float)
+    v = np.asarray(v_exit, float)
+    vt = np.asarray(v_target, float)
+    rh = r / np.linalg.norm(r)
+    h = np.cross(r, vt)
+    h /= np.linalg.norm(h)
+    a, b = h[2], np.cross(rh, h)[2]  # h'_z = a cos β + b sin β
+    amp = math.hypot(a, b)
+    phase = math.atan2(b, a)
+    turn = math.acos(max(-1.0, min(1.0, cos_i_target / amp)))
+    beta = min((phase + turn, phase - turn), key=lambda x: abs(math.remainder(x, 2 * math.pi)))
+    cb, sb = math.cos(beta), math.sin(beta)
+    vt_fix = vt * cb + np.cross(rh, vt) * sb + rh * float(rh @ vt) * (1.0 - cb)
+    return float(np.linalg.norm(vt_fix - v) - np.linalg.norm(vt - v))
+
+
+def exit_burn_target(r_exit, v_exit, planet: Planet, objective: str, parking_alt_m: float):
+    """The velocity the exit burn aims at in the exit state's own plane: circular
+    (interface objectives, eq. 27) or, for the mission budget, the velocity along v
+    that raises the apoapsis to the parking radius (none needed: v itself)."""
+    r = np.asarray(r_exit, float)
+    v = np.asarray(v_exit, float)
+    if objective != "mission":
+        return float(circular_speed(np.linalg.norm(r), planet)) * np.asarray(
+            circular_velocity_direction(tuple(r), tuple(v)), float)
+    mu, rp = planet.mu, planet.radius + parking_alt_m
+    rn, vn = np.linalg.norm(r), np.linalg.norm(v)
+    eps = 0.5 * vn * vn - mu / rn
+    hn = np.linalg.norm(np.cross(r, v))
+    e = math.sqrt(max(0.0, 1.0 + 2.0 * eps * hn * hn / (mu * mu)))
+    if eps >= 0 or -mu / (2 * eps) * (1 + e) >= rp:
+        return v
+    cos_g = hn / (rn * vn)
+    v_new = math.sqrt(2.0 * mu * (1.0 / rn - 1.0 / rp) / (1.0 - (rn * cos_g / rp) ** 2))
+    return v * (v_new / vn)
+
+
+def delivered_dv(x_entry, x_exit, t_exit: float, planet: Planet, cos_i_target: float,
+                 objective: str, parking_alt_m: float) -> tuple[float, float]:
+    """(correction, total ΔV) [m/s] of a flight from the entry state ``x_entry`` (t = 0)
+    to the exit state ``x_exit`` at ``t_exit``, as the objective counts the budget."""
+    r0, v0 = state_to_eci(tuple(x_entry), 0.0, planet)
+    r1, v1 = state_to_eci(tuple(x_exit), t_exit, planet)
+    vt = exit_burn_target(r1, v1, planet, objective, parking_alt_m)
+    corr = plane_fix_dv(r1, v1, vt, cos_i_target)
+    if objective == "mission":
+        base = mission_dv_eci(r0, v0, r1, v1, planet, parking_alt_m).dv_total
+    else:
+        base = float(dv_to_circular(r0, v0, planet)) + float(dv_to_circular(r1, v1, planet))
+    return corr, float(base) + corr
+
+
+def outcome_of(event: str, loads: dict, problem: SkipProblem, planned: bool) -> tuple[str, str]:
+    """(outcome, message) of a flight: ``guidance_failed`` when replanning made no plan;
+    ``crash`` when it fell below :data:`CRASH_ALT_M` or the speed guard; ``skip_out`` when
+    the climb topped out below the exit interface or the time limit came first;
+    ``limit_violated`` when a path or heat-load limit of the problem is exceeded by more
+    than :data:`LIMIT_TOL` along the truth trajectory; else ``ok``."""
+    if not planned:
+        return "guidance_failed", "no replan converged: the nominal controls were flown"
+    if event == "crash":
+        return "crash", f"fell below {CRASH_ALT_M / 1e3:g} km or the speed guard"
+    if event == "apex":
+        return "skip_out", "the climb topped out below the exit interface"
+    if event == "time":
+        return "skip_out", "still in the atmosphere at the time limit"
+    lim = problem.limits
+    peaks = {"heat_rate_w_cm2": float(np.max(loads["heat_rate_w_cm2"])),
+             "dynamic_pressure_kpa": float(np.max(loads["q_kpa"])),
+             "load_factor_g": float(np.max(loads["load_factor_g"])),
+             "heat_load_kj_cm2": float(loads["heat_load_kj_cm2"])}
+    over = [f"{k} {v:.4g} > {getattr(lim, k):g}" for k, v in peaks.items()
+            if getattr(lim, k) is not None and v > getattr(lim, k) * (1.0 + LIMIT_TOL)]
+    if over:
+        return "limit_violated", "; ".join(over)
+    return "ok", ""
+
+
+# --------------------------------------------------------------------------------------
+# flying a case
+
+
+@dataclass
+class _Effort:
+    replans: int = 0
+    failures: int = 0
+    iterations: int = 0
+    solve_s: float = 0.0
+    planned: bool = False
+    k: float = 1.0
+
+
+def target_cos_i(problem: SkipProblem, nominal: WarmStart, planet: Planet) -> float:
+    """cos of the Δi the flight must deliver: the target's, or for a heading target the
+    nominal plan's own."""
+    if problem.target.kind == "delta_i":
+        return math.cos(problem.target.value_deg * DEG)
+    r, v = state_to_eci(tuple(nominal.X[-1]), nominal.tf, planet)
+    return math.cos(float(inclination(r, v)))
+
+
+def fly(problem: SkipProblem, nominal: SkipSolution | WarmStart, case: DispersedCase,
+        guidance: Guidance, *, solver=None, planet: Planet = EARTH) -> FlownSample:
+    """Fly ``case`` from ``nominal``'s entry state under ``guidance`` (module docstring).
+
+    ``solver``: the built :class:`~tradespace.ocp.solve.SkipEntrySolver` of the replans
+    (built, or fetched from the build cache, for the problem when None; its objective
+    is the budget ``dv_total_mps`` counts). ``planet``: the nominal planet the case
+    disperses. The vehicle flown is the nominal solution's (its mass, sized or not)."""
+    vehicle = nominal.vehicle if isinstance(nominal, SkipSolution) else problem.vehicle
+    ws = as_warm_start(nominal)
+    if ws is None or not np.all(np.isfinite(ws.X)) or not np.all(np.isfinite(ws.U)):
+        raise ValueError("nominal has no finite plan to fly (a failed solve without an iterate?)")
+    tf_nom = float(ws.tf)
+    truth = _Truth(case.truth_planet(planet), case.truth_vehicle(vehicle),
+                   planet.radius + problem.boxes.interface_alt_m, planet.radius + CRASH_ALT_M,
+                   problem.boxes.speed_mps[0],
+                   max(TIME_LIMIT_FACTOR * tf_nom, tf_nom + TIME_LIMIT_MARGIN_S))
+    x0 = case.entry_state(ws.X[0])
+    plan = _Plan(0.0, tf_nom, np.asarray(ws.X, float), np.asarray(ws.U, float), -1)
+    effort = _Effort(planned=guidance.kind == "open_loop")
+    if guidance.kind == "open_loop":
+        truth.fly_plan(x0, plan, truth.t_limit)
+    else:
+        if solver is None:
+            solver = _default_solver(problem, vehicle, ws, planet)
+        _replan_flight(truth, x0, plan, problem, vehicle, guidance, solver, planet, effort)
+    objective = "interface" if solver is None else solver.options.objective
+    parking = 500e3 if solver is None else solver.options.parking_alt_m
+    return _sample(case.index, truth, x0, problem, ws, planet, effort, objective, parking)
+
+
+def _default_solver(problem: SkipProblem, vehicle, ws: WarmStart, planet: Planet):
+    from .solve import SkipEntrySolver, SolveOptions
+
+    return SkipEntrySolver(vehicle, planet, SolveOptions(n_intervals=ws.U.shape[0]),
+                           limits=problem.limits)
+
+
+def _sample(index, truth: _Truth, x0, problem: SkipProblem, ws: WarmStart, planet: Planet,
+            effort: _Effort, objective: str, parking_alt_m: float) -> FlownSample:
+    arr = truth.arrays()
+    loads = truth_loads(arr, truth.planet, truth.vehicle, problem.k_heating)
+    outcome, message = outcome_of(truth.event, loads, problem, effort.planned)
+    cos_t = target_cos_i(problem, ws, planet)
+    di = corr = total = math.nan
+    if truth.event in ("exit", "apex"):  # the plane of the orbit at the end exists
+        r1, v1 = state_to_eci(tuple(truth.x), truth.t, planet)
+        di = float(inclination(r1, v1)) / DEG
+    if truth.event == "exit":
+        corr, total = delivered_dv(x0, truth.x, truth.t, planet, cos_t, objective, parking_alt_m)
+    traj = {"t": arr["t"], **{n: arr["X"][:, i] for i, n in
+                              enumerate(("r", "theta", "phi", "v", "gamma", "psi"))}}
+    names = tuple(problem.vehicle.control_names) + ("bank",)
+    traj.update({n: arr["U"][:, j] for j, n in enumerate(names)})
+    traj["replan"] = arr["replan"]
+    return FlownSample(
+        index=int(index), outcome=outcome, message=message, delta_i_deg=di,
+        delta_i_miss_deg=di - math.acos(cos_t) / DEG, dv_correction_mps=corr,
+        dv_total_mps=total, peak_heat_rate_w_cm2=float(np.max(loads["heat_rate_w_cm2"])),
+        peak_load_factor_g=float(np.max(loads["load_factor_g"])),
+        heat_load_kj_cm2=float(loads["heat_load_kj_cm2"]),
+        peak_dynamic_pressure_kpa=float(np.max(loads["q_kpa"])), exit_time_s=truth.t,
+        density_estimate=effort.k, replans=effort.replans, replan_failures=effort.failures,
+        replan_iterations=effort.iterations, solve_s=effort.solve_s, trajectory=traj)
+
+
+def _replan_flight(truth, x0, plan, problem, vehicle, guidance, solver, planet, effort):
+    raise NotImplementedError("replan guidance is being written")
+
+
+__all__ = ["CRASH_ALT_M", "EXIT_TOL_M", "GUIDANCE_KINDS", "LIMIT_TOL", "MIN_HORIZON_S", "OUTCOMES",
+           "SAMPLE_COLUMNS", "FlownSample", "Guidance", "delivered_dv", "exit_burn_target",
+           "fly", "outcome_of", "plane_fix_dv", "target_cos_i", "truth_loads"]
