@@ -33,7 +33,7 @@ from .rows import versions_json
 from .tasks import JobResult
 
 
-def _build_cache(cache: dict | None) -> BuildCache:
+def job_build_cache(cache: dict | None) -> BuildCache:
     """The process's cache of built NLPs: kept in the runner's per-process scratch dict
     (one entry of it), or the OCP layer's process-wide default without one."""
     if cache is None:
@@ -48,7 +48,7 @@ def solve_job(params: dict, warm: dict | None = None, *,
               cache: dict | None = None) -> JobResult:
     """Solve one job: its runs-row fields, its trajectory columns and its warm start."""
     t0 = time.perf_counter()
-    build_cache = _build_cache(cache)
+    build_cache = job_build_cache(cache)
     built_before = build_cache.build_s
     options_json = None
     try:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 from ..study import Study
 from .eta import RemainingTime
@@ -58,6 +59,8 @@ class RunSummary:
     solve_s: float = 0.0
     interrupted: bool = False
     failures: list[tuple[str, str, str]] = field(default_factory=list)
+    #: the Monte Carlo of a study with [dispersions] (a montecarlo.SampleSummary)
+    samples: Any = None
 
     @property
     def resolved(self) -> int:
@@ -85,6 +88,8 @@ class RunSummary:
             lines.append(f"  failed {key} {label}: {msg}")
         if len(self.failures) > 10:
             lines.append(f"  … and {len(self.failures) - 10} more (tradespace status)")
+        if self.samples is not None:
+            lines.append(self.samples.format())
         return "\n".join(lines)
 
 
@@ -92,7 +97,8 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
               n_workers: int | None = None, retry_failed: bool = False,
               solver: str | SolveFn | None = None, progress: Progress | str | bool = False,
               kill_margin_s: float | None = None,
-              executor_options: dict | None = None) -> RunSummary:
+              executor_options: dict | None = None,
+              sample_solver: str | SolveFn | None = None) -> RunSummary:
     """Run the study's jobs that are not stored yet and store each result.
 
     store : a :class:`tradespace.store.Store` or its directory.
@@ -108,6 +114,10 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
         :func:`kill_margin`).
     executor_options : keywords for the executor made by name (e.g. the dask
         executor's ``address`` and ``queue_ahead``).
+    sample_solver : the flight of one Monte Carlo sample, for a study with
+        ``[dispersions]`` (default :data:`~tradespace.pipeline.montecarlo.SAMPLE_SOLVER`):
+        once the runs are done, the samples of every ok run not stored yet fly on the
+        same executor (:func:`~tradespace.pipeline.montecarlo.run_samples`).
 
     Ctrl-C (KeyboardInterrupt) stops the run cleanly, also before the first job
     started: finished results are kept and the summary (``interrupted``) says what is
@@ -130,6 +140,14 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
     except KeyboardInterrupt:   # before the executor ran (it handles its own)
         summary.interrupted = True
         summary.pending = summary.n_jobs - summary.resolved
+    if study.montecarlo is not None and not summary.interrupted:
+        from .montecarlo import run_samples
+
+        summary.samples = run_samples(study, store, executor=executor, n_workers=n_workers,
+                                      solver=sample_solver, progress=reporter,
+                                      executor_options=executor_options,
+                                      kill_margin_s=kill_margin_s)
+        summary.interrupted = summary.samples.interrupted
     summary.wall_s = time.monotonic() - t0
     return summary
 

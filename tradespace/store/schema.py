@@ -329,10 +329,8 @@ SAMPLE_OUTCOMES = ("ok", "skip_out", "crash", "limit_violated", "guidance_failed
 #: Draws of a dispersed case (the ``samples`` columns from the case's values).
 SAMPLE_DRAWS: tuple[Column, ...] = (
     _c("density_factor", F64, "", "Density bias factor of the case: the flown density is "
-       "ρ × density_factor × (1 + the correlated perturbation).", "draw"),
-    _c("density_perturbation_sigma", F64, "", "Standard deviation of the relative, "
-       "altitude-correlated density perturbation of the case (the perturbation itself is "
-       "drawn along the altitude from the case's seed).", "draw"),
+       "ρ × density_factor × exp(δ(h)), δ the altitude-correlated perturbation, drawn "
+       "again from (seed, sample) alone.", "draw"),
     _c("entry_fpa_offset_deg", F64, "deg", "Offset of the entry flight-path angle from "
        "the nominal's.", "draw"),
     _c("entry_speed_offset_mps", F64, "m/s", "Offset of the entry speed from the "
@@ -378,6 +376,12 @@ SAMPLES_COLUMNS: tuple[Column, ...] = (
        "flight"),
     _c("heat_load_kj_cm2", F64, "kJ/cm^2", "Integrated stagnation-point heat load.",
        "flight"),
+    _c("peak_dynamic_pressure_kpa", F64, "kPa", "Peak dynamic pressure of the flight.",
+       "flight"),
+    _c("exit_time_s", F64, "s", "Time of the exit (or of the event that ended the flight).",
+       "flight"),
+    _c("density_estimate", F64, "", "The last density factor the re-plans used (1 without "
+       "estimation).", "flight"),
     _c("replans", I32, "", "Re-plans the guidance ran.", "flight"),
     _c("replan_failures", I32, "", "Re-plans that did not converge (the previous plan was "
        "kept).", "flight"),
@@ -395,15 +399,18 @@ SAMPLES_COLUMNS: tuple[Column, ...] = (
 #: The flight's result columns of ``samples``: null where the flight gave none.
 SAMPLE_RESULTS: tuple[str, ...] = ("delta_i_deg", "delta_i_miss_deg", "dv_correction_mps",
                                    "dv_total_mps", "peak_heat_rate_w_cm2",
-                                   "peak_load_factor_g", "heat_load_kj_cm2")
+                                   "peak_load_factor_g", "heat_load_kj_cm2",
+                                   "peak_dynamic_pressure_kpa", "exit_time_s")
 
 SAMPLE_TRAJECTORY_COLUMNS: tuple[Column, ...] = (
     _c("key", STR, "", "Sample key (joins `samples.key`).", "trajectory"),
     _c("node", I32, "", "Index of the stored point of the flown trajectory.", "trajectory"),
     *_TRAJ_HEAD[2:9],
     _c("controls_deg", pa.list_(F64), "deg", "The controls flown from this point to the "
-       "next (arm deflections u_1 … u_N, then α and σ); null at the last point. With the "
-       "states they re-integrate the flight.", "trajectory"),
+       "next (arm deflections u_1 … u_N, then α and σ). With the states they "
+       "re-integrate the flight.", "trajectory"),
+    _c("plan", I32, "", "The plan whose controls were flown there: −1 the nominal, k the "
+       "k-th re-plan.", "trajectory"),
 )
 
 

@@ -31,6 +31,7 @@ from ..model import atmosphere as ATM
 from ..model import reference as REF
 from ..model.aero import PRESSURE_RULES
 from ..model.constants import CP_MAX_NEWTONIAN, INTERFACE_ALT_M, PARKING_ALT_M
+from ..model.dispersions import CORRELATION_RANGE_KM, SIGMA_RANGES
 from ..model.heating import SUTTON_GRAVES_K
 from ..model.validation import InputError, check_choice, check_int, check_range
 
@@ -406,9 +407,10 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
 )}
 
 
-def _sigma(name, unit, default, hi, what) -> Param:
-    return _float(name, "dispersions", unit, default, 0, hi, f"Standard deviation of {what} "
-                  "(0: not dispersed).")
+def _sigma(name, unit, default, what) -> Param:
+    lo, hi = SIGMA_RANGES[name]
+    return _float(name, "dispersions", unit, default, lo, hi, f"Standard deviation of "
+                  f"{what} (0: not dispersed).")
 
 
 #: The Monte Carlo settings (``[dispersions]`` and ``[guidance]``), in canonical order.
@@ -420,16 +422,16 @@ MC_PARAMS: dict[str, Param] = {p.name: p for p in (
     Param("seed", "dispersions", "int", "", 1, f"an integer in [0, {2**31 - 1}]", "Seed of "
           "the draws: sample i of a design is drawn from (seed, i) only, so raising `n` "
           "keeps the first samples.", lo=0, hi=2**31 - 1),
-    _sigma("density_bias_sigma", "", 0.15, 1, "the relative bias of the density over the whole "
-           "flight (ρ × (1 + bias))"),
-    _sigma("density_perturbation_sigma", "", 0.10, 1, "the relative, altitude-correlated density "
-           "perturbation about the bias"),
-    _float("density_correlation_km", "dispersions", "km", 8.0, 0, 100, "Correlation length "
-           "in altitude of the density perturbation.", lo_open=True),
-    _sigma("entry_fpa_sigma_deg", "deg", 0.05, 2, "the entry flight-path-angle error"),
-    _sigma("entry_speed_sigma_mps", "m/s", 5.0, 200, "the entry speed error"),
-    _sigma("lift_sigma", "", 0.05, 0.5, "the relative lift-coefficient error (C_L × (1 + e))"),
-    _sigma("drag_sigma", "", 0.05, 0.5, "the relative drag-coefficient error (C_D × (1 + e))"),
+    _sigma("density_bias_sigma", "", 0.15, "the log of the density factor over the whole "
+           "flight (log-normal)"),
+    _sigma("density_perturbation_sigma", "", 0.10, "the altitude-correlated density "
+           "perturbation δ(h) (ρ × factor × exp δ)"),
+    _float("density_correlation_km", "dispersions", "km", 8.0, *CORRELATION_RANGE_KM,
+           "Correlation length in altitude of the density perturbation."),
+    _sigma("entry_fpa_sigma_deg", "deg", 0.05, "the entry flight-path-angle error"),
+    _sigma("entry_speed_sigma_mps", "m/s", 5.0, "the entry speed error"),
+    _sigma("lift_sigma", "", 0.05, "the relative lift-coefficient error (C_L × (1 + e))"),
+    _sigma("drag_sigma", "", 0.05, "the relative drag-coefficient error (C_D × (1 + e))"),
     Param("kind", "guidance", "choice", "", "replan", f"one of {list(GUIDANCE_KINDS)}",
           "Guidance law: `replan` (the optimal-control problem re-solved from the "
           "estimated state every `replan_s`) or `open_loop` (the nominal controls flown "
