@@ -267,7 +267,7 @@ def query_runs(store: Store, study: str, *, where: str | None = None,
     and :func:`query_memory` (:func:`run_select`); a query over a limit raises
     :class:`QueryError`, Ctrl-C stops it (KeyboardInterrupt).
     """
-    table = store.read_runs_table(study)
+    table = store.read_runs_view(study)
     if keys is not None:
         table = table.filter(pc.is_in(table.column("key"),
                                       value_set=pa.array(list(keys), type=pa.string())))

@@ -47,6 +47,8 @@ GROUPS = {
     "trajectory": "Trajectory columns",
     "setting": "Monte Carlo settings",
     "draw": "Dispersion draws of the case",
+    "montecarlo": "Monte Carlo summaries (joined to `runs` when read; null with the "
+                  "reason in `null_reason` where no sample succeeded)",
     "flight": "The flown sample (null where the flight gave no value; reason in "
               "`null_reason`)",
 }
@@ -411,6 +413,26 @@ SAMPLE_TRAJECTORY_COLUMNS: tuple[Column, ...] = (
        "re-integrate the flight.", "trajectory"),
     _c("plan", I32, "", "The plan whose controls were flown there: −1 the nominal, k the "
        "k-th re-plan.", "trajectory"),
+)
+
+
+#: The per-design Monte Carlo summaries users see as columns of ``runs``: joined to the
+#: stored runs rows when read (:mod:`tradespace.store.summaries`), never stored there.
+SUMMARY_COLUMNS: tuple[Column, ...] = (
+    _c("mc_samples", I32, "", "Monte Carlo samples stored for the design (every outcome).",
+       "montecarlo"),
+    _c("mc_failed", I32, "", "Samples whose outcome is not `ok` (skip-out, crash, limit "
+       "violated, guidance failed, error).", "montecarlo"),
+    _c("dv_total_mps_p50", F64, "m/s", "Median of the delivered ΔV `samples.dv_total_mps` "
+       "over the design's ok samples.", "montecarlo"),
+    _c("dv_total_mps_p99", F64, "m/s", "99th percentile of the delivered ΔV over the ok "
+       "samples.", "montecarlo"),
+    _c("delta_i_miss_deg_p99", F64, "deg", "99th percentile of |Δi miss| over the ok "
+       "samples.", "montecarlo"),
+    _c("peak_heat_rate_w_cm2_p99", F64, "W/cm^2", "99th percentile of the peak heat rate "
+       "over the ok samples.", "montecarlo"),
+    _c("peak_load_factor_g_p99", F64, "g", "99th percentile of the peak load factor over the "
+       "ok samples.", "montecarlo"),
 )
 
 

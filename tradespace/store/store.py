@@ -38,6 +38,7 @@ from .schema import (
     table_schema,
     trajectory_schema,
 )
+from .summaries import SUMMARY_NAMES, latest_mc_key, with_summaries
 from .writer import StudyWriter
 
 # ---------------------------------------------------------------- store
@@ -119,8 +120,24 @@ class Store:
         table = retry_if_vanished(read)
         return table.select(list(columns)) if columns else table
 
+    def read_runs_view(self, study: str, mc_key: str | None = None) -> pa.Table:
+        """The runs table as users see it: the stored rows with the per-design Monte
+        Carlo summaries joined (:mod:`tradespace.store.summaries`: of the samples of
+        ``mc_key``, else of the latest stored setting) when the study has samples."""
+        runs = self.read_runs_table(study)
+        samples = self.read_samples_table(study)
+        if samples.num_rows == 0:
+            return runs
+        mc_key = mc_key or latest_mc_key(samples)
+        samples = samples.filter(pc.equal(samples.column("mc_key"), mc_key))
+        return with_summaries(runs, samples)
+
     def read_runs(self, study: str, columns: Sequence[str] | None = None) -> pd.DataFrame:
-        """The runs table of a study as a DataFrame, one row per key."""
+        """The runs table of a study as a DataFrame, one row per key, with the Monte
+        Carlo summaries of a study with samples (:meth:`read_runs_view`)."""
+        if columns is None or any(c in SUMMARY_NAMES for c in columns):
+            t = self.read_runs_view(study)
+            return (t.select(list(columns)) if columns else t).to_pandas()
         return self.read_runs_table(study, columns).to_pandas()
 
     def status_by_key(self, study: str) -> dict[str, str]:
