@@ -21,12 +21,15 @@ from .store.schema import (
     GROUPS,
     RENAMES,
     RUNS_COLUMNS,
+    SAMPLE_TRAJECTORY_COLUMNS,
+    SAMPLES_COLUMNS,
     SCHEMA_VERSION,
+    SUMMARY_COLUMNS,
     V1_COLUMNS,
     trajectory_columns,
 )
 from .study.design import MAX_SAMPLES
-from .study.parameters import PARAMS, SECTIONS, Param
+from .study.parameters import MC_PARAMS, MC_SECTIONS, PARAMS, SECTIONS, Param
 from .study.studyfile import MAX_KEY_PARTS, MAX_STUDY_BYTES
 
 
@@ -53,7 +56,7 @@ def _parameter_table(section: str) -> list[str]:
     """The table of the parameters of a study-file section."""
     lines = ["| key | type | unit | default | allowed | in key | description |",
              "|---|---|---|---|---|---|---|"]
-    for p in PARAMS.values():
+    for p in (MC_PARAMS if section in MC_SECTIONS else PARAMS).values():
         if p.section != section:
             continue
         unit = p.unit.replace("^2", "²")
@@ -70,7 +73,45 @@ _SECTION_TITLES = {
                "§8)",
     "mission": "`[mission]`: target, mode, objective, limits (docs/model.md §5–§7)",
     "solver": "`[solver]`: transcription, bands and effort (docs/model.md §6)",
+    "dispersions": "`[dispersions]`: the Monte Carlo of dispersed flights",
+    "guidance": "`[guidance]`: how the dispersed flights are guided",
 }
+
+#: docs/studies.md on the Monte Carlo sections (before their tables).
+_STUDIES_MONTECARLO = (
+    "## Monte Carlo: `[dispersions]` and `[guidance]`",
+    "",
+    "A study with a `[dispersions]` table flies, after its runs, `n` dispersed copies of",
+    "every solved design under the `[guidance]` law (the density, the entry state and",
+    "the aerodynamic coefficients dispersed; docs/model.md). Each flight is a task on",
+    "the executor of the run (`--executor`, `--jobs`), and is stored as one row of the",
+    "`samples` table with its flown nodes (docs/database.md). `tradespace run` resumes",
+    "it like the runs: a stored sample never flies again.",
+    "",
+    "```toml",
+    "[dispersions]",
+    "n = 200",
+    "seed = 1",
+    "density_bias_sigma = 0.15",
+    "entry_fpa_sigma_deg = 0.05",
+    "[guidance]",
+    'kind = "replan"        # or "open_loop"',
+    "replan_s = 20.0",
+    "```",
+    "",
+    "- These settings are not job parameters: the nominal runs keep the keys they have",
+    "  without them, so dispersions can be added to a study that was already run (only",
+    "  the samples fly then). `[guidance]` without `[dispersions]` is refused.",
+    "- Sample i of a design is drawn from (`seed`, i) alone: the same samples on any",
+    "  number of workers, in any order, and raising `n` keeps the samples flown so far.",
+    "- The samples are keyed by (run key, sample index) and the key of every other",
+    "  setting (`samples.mc_key`): another sigma or guidance law flies new samples",
+    "  beside the old ones, never mixed with them.",
+    "- `tradespace status`, `show` and the runs columns `mc_samples`, `mc_failed`,",
+    "  `dv_total_mps_p50`, `dv_total_mps_p99`, … summarise them per design; `tradespace",
+    "  report` adds a Robustness section.",
+    "",
+)
 
 
 #: The study-file reference's fixed text (before the parameter tables and after).
@@ -255,6 +296,9 @@ def studies_markdown() -> str:
     out = list(_STUDIES_INTRO)
     for section in SECTIONS:
         out += [f"## {_SECTION_TITLES[section]}", ""] + _parameter_table(section) + [""]
+    out += _STUDIES_MONTECARLO
+    for section in MC_SECTIONS:
+        out += [f"### {_SECTION_TITLES[section]}", ""] + _parameter_table(section) + [""]
     return "\n".join(out + list(_STUDIES_DESIGN) + list(_STUDIES_EXAMPLES))
 
 
@@ -305,6 +349,8 @@ _DATABASE_INTRO = (
     "STORE/NAME/runs/*.parquet          one row per job key",
     "STORE/NAME/trajectories/*.parquet  one row per (key, node)",
     "STORE/NAME/history/*.parquet       failed rows replaced by `run --retry-failed`",
+    "STORE/NAME/samples/*.parquet       Monte Carlo samples: one row per sample key",
+    "STORE/NAME/sample_trajectories/*.parquet  one row per (sample key, point)",
     "```",
     "",
     "Both tables are read directly by pandas and DuckDB, without this package:",
@@ -411,6 +457,58 @@ def _trajectories_section() -> list[str]:
     return list(_TRAJECTORIES_INTRO) + _md_table(head) + [etc] + _md_table(tail)[2:] + [""]
 
 
+_SAMPLES_INTRO = (
+    "## `samples`",
+    "",
+    "One row per Monte Carlo sample of a study with `[dispersions]` (docs/studies.md):",
+    "the dispersed flight of one solved design, keyed by (run key, sample index,",
+    "settings). Written in batches with the runs' guarantees: a killed Monte Carlo",
+    "loses no stored sample, and a resumed one flies only the samples not stored.",
+    "",
+    "```sql",
+    "SELECT r.mode, s.outcome, count(*), quantile_cont(s.dv_total_mps, 0.99)",
+    "FROM read_parquet('data/robustness/samples/*.parquet') s",
+    "JOIN read_parquet('data/robustness/runs/*.parquet') r ON r.key = s.run_key",
+    "GROUP BY ALL;",
+    "```",
+    "",
+)
+
+_SAMPLE_TRAJECTORIES_INTRO = (
+    "## `sample_trajectories`",
+    "",
+    "The flown trajectory of each sample, one row per stored point (the integrator's",
+    "output points, every control switch and re-plan among them): the states and the",
+    "controls flown from the point on, enough to re-integrate the flight.",
+    "",
+)
+
+_SUMMARIES_INTRO = (
+    "## Monte Carlo summaries in `runs`",
+    "",
+    "Read through tradespace (`Store.read_runs`, `tradespace query`, the reports, the",
+    "explorer, results.csv), the runs of a study with samples carry these columns per",
+    "design. They are computed from `samples` when the runs are read, never stored in",
+    "the runs files (a plain Parquet reader of `runs/` does not see them; join",
+    "`samples` on `run_key` as above). Percentiles are over the design's samples of",
+    "outcome `ok` (linear interpolation between order statistics, numpy's default), the",
+    "failure count over all of them; the samples summarised are those of the study's",
+    "settings (the latest stored setting when read without the study). A design whose",
+    "samples all failed has null percentiles with the reason in `null_reason`.",
+    "",
+)
+
+
+def _montecarlo_sections() -> list[str]:
+    """The samples, sample_trajectories and runs-summary sections."""
+    out = list(_SAMPLES_INTRO)
+    for group in ("identity", "setting", "draw", "flight", "provenance"):
+        cols = [c for c in SAMPLES_COLUMNS if c.group == group]
+        out += [f"### {GROUPS[group]}", ""] + _md_table(cols) + [""]
+    out += list(_SAMPLE_TRAJECTORIES_INTRO) + _md_table(SAMPLE_TRAJECTORY_COLUMNS) + [""]
+    return out + list(_SUMMARIES_INTRO) + _md_table(SUMMARY_COLUMNS) + [""]
+
+
 def _changes_section() -> list[str]:
     """The "Changes in schema 2" section: renames, types, new columns, migration."""
     out = [
@@ -447,7 +545,8 @@ def _changes_section() -> list[str]:
 def database_markdown() -> str:
     """The text of ``docs/database.md``: layout, query examples and every column."""
     return "\n".join([*_DATABASE_INTRO, f"Schema version {SCHEMA_VERSION}.", "",
-                      *_runs_section(), *_trajectories_section(), *_changes_section()])
+                      *_runs_section(), *_trajectories_section(), *_montecarlo_sections(),
+                      *_changes_section()])
 
 
 #: The generated pages: name (the command's argument) → (file in docs/, its generator).

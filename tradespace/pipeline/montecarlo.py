@@ -26,7 +26,7 @@ import numpy as np
 from ..model.constants import DEG
 from ..study.montecarlo import sample_key
 from .executors.base import Executor
-from .jobsolve import job_build_cache, warm_from_trajectory  # noqa: F401 - the warm loader
+from .executors.choose import executor_for, kill_margin
 from .progress import Progress, make_progress
 from .rows import code_version
 from .tasks import JobResult, Outcome, SolveFn, Task
@@ -48,6 +48,7 @@ def fly_sample(params: dict, warm: dict | None = None, *, cache: dict | None = N
     from ..ocp.guidance import Guidance, fly
     from ..ocp.solution import WarmStart
     from .config import JobConfig
+    from .jobsolve import job_build_cache
 
     if warm is None:
         raise ValueError("the run has no stored nominal trajectory to fly")
@@ -61,6 +62,15 @@ def fly_sample(params: dict, warm: dict | None = None, *, cache: dict | None = N
     run["sample"] = int(run.pop("index"))
     run.update({c: float(getattr(case, c)) for c in DRAWS})
     return JobResult(run, sample_nodes(flown.trajectory, config.planet.radius))
+
+
+def warm_from_trajectory(traj) -> dict:
+    """The nominal plan from a run's stored trajectory: the job solver's warm start
+    (:func:`tradespace.pipeline.jobsolve.warm_from_trajectory`; the executors find it
+    here as the sample solver's companion)."""
+    from .jobsolve import warm_from_trajectory as from_trajectory
+
+    return from_trajectory(traj)
 
 
 #: The draws of a dispersed case stored with each sample (``samples`` columns).
@@ -150,8 +160,6 @@ def run_samples(study, store, *, executor: str | Executor = "local",
     ``[dispersions]``). ``solver``: the sample solver (default :data:`SAMPLE_SOLVER`;
     tests give another "module:function"). Ctrl-C stops cleanly: every flown sample is
     kept and the summary says what is pending."""
-    from .run import _executor
-
     summary = SampleSummary()
     mc = study.montecarlo
     if mc is None:
@@ -163,7 +171,7 @@ def run_samples(study, store, *, executor: str | Executor = "local",
     if not todo:
         return summary
     reporter = progress if isinstance(progress, Progress) else make_progress(progress)
-    exe = _executor(executor, solver or SAMPLE_SOLVER, n_workers, len(todo),
+    exe = executor_for(executor, solver or SAMPLE_SOLVER, n_workers, len(todo),
                     executor_options or {})
     with store.open(study.name, n_arm_columns=study.max_n_arms) as writer:
         state = _SampleState(study, mc, writer, summary, kill_margin_s)
@@ -217,8 +225,6 @@ class _SampleState:
         return self.nominal[run_key]
 
     def task(self, skey: str, params: dict) -> Task:
-        from .run import kill_margin
-
         job = params["job"]
         traj = self._nominal(params["run_key"], int(job["n_arms"]))
         limit = float(job["max_wall_s"])

@@ -17,8 +17,9 @@ from typing import Any
 
 from ..study import Study
 from .eta import RemainingTime
-from .executors.base import Executor, make_executor
-from .executors.local import default_workers
+from .executors.base import Executor
+from .executors.choose import executor_for, kill_margin
+from .montecarlo import run_samples
 from .progress import Progress, make_progress
 from .rows import build_row
 from .scheduler import DONE_FAILED, DONE_OK, WAIT_WARM, Scheduler
@@ -33,11 +34,6 @@ def proven_infeasible(out: Outcome) -> bool:
     if out.kind != "done" or out.result is None or out.ok:
         return False
     return str(out.result.run.get("message") or "").startswith(INFEASIBLE_PREFIX)
-
-
-def kill_margin(max_wall_s: float) -> float:
-    """Grace beyond the solver's own limit before a worker is killed [s]."""
-    return max(10.0, 0.5 * max_wall_s)
 
 
 @dataclass
@@ -141,8 +137,6 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
         summary.interrupted = True
         summary.pending = summary.n_jobs - summary.resolved
     if study.montecarlo is not None and not summary.interrupted:
-        from .montecarlo import run_samples
-
         summary.samples = run_samples(study, store, executor=executor, n_workers=n_workers,
                                       solver=sample_solver, progress=reporter,
                                       executor_options=executor_options,
@@ -168,7 +162,7 @@ def _run(study: Study, store, summary: RunSummary, reporter: Progress, *, execut
             sched = Scheduler(study, todo, [k for k, s in stored.items() if s == "ok"],
                               keys=keys)
             del keys, index
-            exe = _executor(executor, solver, n_workers, len(todo), executor_options)
+            exe = executor_for(executor, solver, n_workers, len(todo), executor_options)
             state = _RunState(study, store, writer, sched, summary, kill_margin_s)
             state.eta = _remaining_time(store, study, sched, stored, exe.n_workers,
                                         state.job)
@@ -217,15 +211,6 @@ def _remaining_time(store, study: Study, sched: Scheduler, stored: dict[str, str
     for key, status in stored.items():
         eta.stored(key, status == "ok", walls.get(key))
     return eta
-
-
-def _executor(executor: str | Executor, solver, n_workers: int | None,
-              n_todo: int, options: dict) -> Executor:
-    """The executor instance, or one made by name (no more workers than jobs)."""
-    if isinstance(executor, Executor):
-        return executor
-    n = min(n_workers or default_workers(), n_todo)
-    return make_executor(executor, solver=solver, n_workers=n, **options)
 
 
 def _execute(exe: Executor, state: _RunState, reporter: Progress) -> None:

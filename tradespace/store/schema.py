@@ -360,7 +360,8 @@ SAMPLES_COLUMNS: tuple[Column, ...] = (
        "setting"),
     *SAMPLE_DRAWS,
     _c("outcome", DICT, "", f"How the flight ended: one of {', '.join(SAMPLE_OUTCOMES)} "
-       "(`failed` when the flight itself raised; its reason is in `message`).", "flight"),
+       "or `error` (the flight raised, timed out or crashed its worker; the reason is in "
+       "`message`).", "flight"),
     _c("message", STR, "", "Human-readable outcome of the flight.", "flight"),
     _c("null_reason", STR, "", "Why result columns of the sample are null (as in `runs`); "
        "null when none is.", "flight"),
