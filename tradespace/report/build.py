@@ -16,6 +16,7 @@ import pandas as pd
 from ..model.constants import EARTH
 from ..store import Store
 from ..store.schema import RENAMES
+from ..store.summaries import SUMMARY_NAMES
 from ..study import Study
 from ..study.parameters import PARAMS
 from . import effects as E
@@ -29,6 +30,7 @@ from .data import StudyData, axis_label, fmt_value, load_study_data, short_label
 from .document import Bullets, Figure, Heading, Para, Table, to_html, to_markdown
 from .paper import PAPER_POINTS, PAPER_SOURCE, PAPER_VEHICLE, paper_point_for
 from .pareto import PARETO_COSTS, non_dominated, pareto_table
+from .robustness import robustness_section
 from .sensitivity import AERO_FILE, SENSITIVITY_FILE
 from .style import save, style
 
@@ -321,6 +323,7 @@ def _results_table_section(b: _Builder):
             *[c for c, _ in E.KEY_RESULTS]]
     if "entry_mass_kg" in d.ok and d.ok.mass_model.astype(object).eq("sized").any():
         cols.append("entry_mass_kg")     # the sized model's mass (mass_kg is ignored)
+    cols += [c for c in SUMMARY_NAMES if c in d.ok]   # the Monte Carlo summaries
     margins = [s.margin for s in LM.set_limits(d.ok)]
     ok = LM.with_margins(d.ok)
     ok = ok[[c for c in cols if c in ok] + margins]
@@ -865,6 +868,7 @@ def build_report(study: Study, store: Store | str = "data", out: Path | str | No
         IX.which_parameters_matter(b)
     if paper:
         _comparison_section(b)
+    robustness_section(b)
     _failures_section(b)
     from .explorer import EXPLORER_FILE, write_explorer
 

@@ -50,9 +50,16 @@ RESULT_DIMENSIONS = (
     ("peak_dynamic_pressure_kpa", "max q", "q max"),
     ("duration_s", "duration", "duration"),
     ("delta_i_deg", "Δi achieved", "Δi"),
+    # the Monte Carlo summaries of a study with [dispersions] (docs/database.md)
+    ("dv_total_mps_p50", "ΔV p50 under dispersions", "ΔV p50"),
+    ("dv_total_mps_p99", "ΔV p99 under dispersions", "ΔV p99"),
+    ("delta_i_miss_deg_p99", "|Δi miss| p99 under dispersions", "miss p99"),
+    ("peak_heat_rate_w_cm2_p99", "peak heat rate p99 under dispersions", "q̇ p99"),
+    ("peak_load_factor_g_p99", "load factor p99 under dispersions", "n p99"),
 )
 #: Columns of the runs table (besides the swept parameters and the results above).
-TABLE_EXTRA = ("key", "status", "solver_status", "iterations", "solve_s", "message")
+TABLE_EXTRA = ("key", "status", "solver_status", "iterations", "solve_s", "message",
+               "mc_samples", "mc_failed")
 #: Trajectory channels embedded per run (controls are null at the last node).
 TRAJ_CHANNELS = ("t_s", "alt_km", "speed_mps", "fpa_deg", "heat_rate_w_cm2", "alpha_deg",
                  "bank_deg")
@@ -64,9 +71,9 @@ _NAN_CODE = 65535  # quantised value meaning "null"
 
 def column_unit(name: str) -> str:
     """The unit of a runs column as the page shows it ("W/cm²"; "" for none)."""
-    from ..store.schema import RUNS_COLUMNS
+    from ..store.schema import RUNS_COLUMNS, SUMMARY_COLUMNS
 
-    unit = next((c.unit for c in RUNS_COLUMNS if c.name == name), "")
+    unit = next((c.unit for c in RUNS_COLUMNS + SUMMARY_COLUMNS if c.name == name), "")
     return unit.replace("^2", "²")
 
 
@@ -310,7 +317,8 @@ def write_explorer_of(studies, store, out: Path) -> int:
     for study in studies:
         study = include_refined(study, store)
         order = {k: i for i, k in enumerate(study.iter_keys())}
-        runs = plain_strings(store.read_runs(study.name))
+        mc_key = study.montecarlo.key if study.montecarlo is not None else None
+        runs = plain_strings(store.read_runs_view(study.name, mc_key).to_pandas())
         runs = runs[runs.key.isin(order)].sort_values("key", key=lambda k: k.map(order))
         keys = runs.key.tolist()
         traj = store.read_trajectories(study.name, keys) if keys else None
