@@ -337,7 +337,9 @@ def _finish_run(summary, allow_failures: bool, retry_hint: str) -> None:
     stderr; 1 failures)."""
     _echo(summary.format())
     if summary.interrupted:
-        _fail(f"interrupted: {summary.pending} jobs pending; run again to resume "
+        samples = getattr(summary, "samples", None)
+        more = f" and {samples.pending} samples" if samples is not None else ""
+        _fail(f"interrupted: {summary.pending} jobs{more} pending; run again to resume "
               "(finished results are kept)", EXIT_INTERRUPTED)
     if summary.already_failed + summary.failed and not allow_failures:
         typer.echo(f"error: {summary.already_failed + summary.failed} jobs of the study "
@@ -391,9 +393,11 @@ def run_cmd(
     Results are stored in batches (every 256 jobs or 2 s, whichever first); Ctrl-C,
     SIGTERM or an error writes the batch before stopping (further Ctrl-C are ignored
     while it stops), and kill -9 loses at most the unwritten batch (those jobs simply
-    run again on resume). Exits 0 when every job of the study is stored and ok, 1 when
-    some failed (unless --allow-failures), 2 on bad input, 3 on a store fault, 130 when
-    interrupted.
+    run again on resume). A study with [dispersions] then flies the Monte Carlo
+    samples of every ok design not stored yet, on the same executor (a sample that
+    fails is a stored outcome, not a failed job). Exits 0 when every job of the study
+    is stored and ok, 1 when some failed (unless --allow-failures), 2 on bad input, 3
+    on a store fault, 130 when interrupted.
     """
     from .pipeline.run import run_study
     from .pipeline.status import plan_text
@@ -524,7 +528,8 @@ def status_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the status as JSON."),
     max_jobs: int | None = MAX_JOBS_OPT,
 ):
-    """Done / failed / pending jobs of a study, the failures grouped by reason class."""
+    """Done / failed / pending jobs of a study, the failures grouped by reason class,
+    and for a study with [dispersions] its Monte Carlo samples by outcome."""
     from .pipeline.status import study_status
 
     with _errors():
@@ -578,7 +583,7 @@ def show_cmd(
         help="Only this study's runs (when a key is stored in several studies)."),
 ):
     """One run's parameters, results and solver record (a failed run: its best
-    iterate)."""
+    iterate), and the summaries of its Monte Carlo samples when it has some."""
     from .store import format_run
 
     with _errors():

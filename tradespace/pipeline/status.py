@@ -43,9 +43,26 @@ class StudyStatus:
     pending: int
     not_in_study: int
     failures: list[dict]
+    #: the Monte Carlo of a study with [dispersions] (:func:`sample_status`), else None
+    samples: dict | None = None
 
     def to_dict(self) -> dict:
-        return dict(self.__dict__)
+        out = dict(self.__dict__)
+        if out["samples"] is None:
+            del out["samples"]
+        return out
+
+    def _sample_lines(self) -> list[str]:
+        s = self.samples
+        if s is None:
+            return []
+        fails = ", ".join(f"{o} {n}" for o, n in sorted(s["by_outcome"].items()) if o != "ok")
+        return [f"  samples ({s['n']} per ok design, settings {s['mc_key']}): "
+                f"{s['stored']}/{s['total']} stored: {s['by_outcome'].get('ok', 0)} ok"
+                + (f", failed: {fails}" if fails else "")
+                + (f"; {s['total'] - s['stored']} pending" if s["total"] > s["stored"] else "")
+                + (f" ({s['other_settings']} samples of other settings kept)"
+                   if s["other_settings"] else "")]
 
     def format(self, max_groups: int = 20, width: int | None = None) -> str:
         """The counts, then the failures grouped by reason class (:func:`failure_class`;
@@ -61,6 +78,7 @@ class StudyStatus:
         if self.not_in_study:
             lines.append(f"  ({self.not_in_study} stored rows have keys outside this grid: "
                          "a changed study file or model version)")
+        lines += self._sample_lines()
         groups: dict[str, list[dict]] = {}
         for f in self.failures:
             groups.setdefault(f["reason_class"], []).append(f)
@@ -111,8 +129,26 @@ def study_status(study: Study, store="data") -> StudyStatus:
                                  solver_status=r["solver_status"], message=r["message"],
                                  reason_class=failure_class(r["solver_status"],
                                                             r["message"])))
+    ok_keys = [k for k in study.iter_keys() if rows.get(k, {}).get("status") == "ok"]
     return StudyStatus(study.name, str(store.root), study.n_jobs, ok, len(failures),
-                       study.n_jobs - in_study, len(rows) - in_study, failures)
+                       study.n_jobs - in_study, len(rows) - in_study, failures,
+                       sample_status(study, store, ok_keys))
+
+
+def sample_status(study: Study, store, ok_keys: list[str]) -> dict | None:
+    """The Monte Carlo of a study with [dispersions]: samples expected (n per ok
+    design), stored under the study's settings, by outcome (None without
+    [dispersions])."""
+    mc = study.montecarlo
+    if mc is None:
+        return None
+    t = store.read_samples_table(study.name, columns=["run_key", "mc_key", "sample",
+                                                      "outcome"]).to_pandas()
+    mine = t[(t.mc_key == mc.key) & t.run_key.isin(set(ok_keys)) & (t["sample"] < mc.n)]
+    return {"mc_key": mc.key, "n": mc.n, "total": mc.n * len(ok_keys), "stored": len(mine),
+            "by_outcome": {str(o): int(n) for o, n in
+                           mine.outcome.astype(str).value_counts().sort_index().items()},
+            "other_settings": int((t.mc_key != mc.key).sum())}
 
 
 def timing_estimate(store, study: Study, n_to_run: int, n_workers: int | None = None,

@@ -15,7 +15,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from .files import StoreError, short_error
-from .schema import RUNS_COLUMNS
+from .schema import RUNS_COLUMNS, SUMMARY_COLUMNS
 from .store import Store
 
 # ---------------------------------------------------------------- queries and display
@@ -325,8 +325,11 @@ def format_run(study: str, row: pd.Series | dict, trajectory_nodes: int | None =
     notes = {}
     if row.get("mass_model") == "sized":
         notes["mass_kg"] = "(ignored: the sized entry mass is entry_mass_kg)"
+    if not _is_missing(row.get("mc_samples")):
+        titles["montecarlo"] = "Monte Carlo samples (percentiles over the ok samples)"
     for group, title in titles.items():
-        cols = [c for c in RUNS_COLUMNS if c.group == group and c.name != "params_json"]
+        cols = [c for c in RUNS_COLUMNS + SUMMARY_COLUMNS
+                if c.group == group and c.name != "params_json"]
         if group == "diagnostic" and all(_is_missing(row.get(c.name)) for c in cols):
             continue            # an ok row, or a failure that kept no iterate
         lines.append(f"  {title}:")

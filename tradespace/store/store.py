@@ -219,7 +219,7 @@ class Store:
         [(study, row)]."""
         out = []
         for name in ([study] if study is not None else self.studies()):
-            t = self.read_runs_table(name)
+            t = self.read_runs_view(name)
             mask = pc.starts_with(t.column("key"), key_prefix)
             for _, row in t.filter(mask).to_pandas().iterrows():
                 out.append((name, row))
