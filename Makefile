@@ -8,7 +8,7 @@ TEST_WORKERS ?= 2
 REPORTS ?= reports
 REPORT := $(BIN)/tradespace report
 
-.PHONY: install browser test lint paper figures sensitivity trade atmosphere limits morphing design bench mutation validate clean
+.PHONY: install browser test lint paper figures sensitivity trade atmosphere limits morphing robustness design bench mutation validate clean
 
 # A C compiler for the compiled derivatives (the one tradespace.ocp.codegen.compiler picks:
 # TRADESPACE_CC, else cc, else gcc): without one the package runs interpreted (slower) and
@@ -110,6 +110,13 @@ morphing: install
 # A sampled design study: 64 scrambled-Sobol' designs at Δi = 10°, then one round of 16
 # designs added where they most improve the (ΔV, peak heat rate) front (once: later
 # `make design` calls only resume), and its report (Sobol' indices, Pareto front).
+# What morphing buys under dispersions: the three modes solved, then 200 dispersed,
+# re-planned flights of each design (resumable), and the report's Robustness section.
+robustness: install
+	$(BIN)/tradespace run studies/robustness.toml --store $(STORE) --jobs $(JOBS) \
+	  --allow-failures  # a fixed shape can be infeasible under the limit (rows with reasons)
+	$(REPORT) studies/robustness.toml --store $(STORE) --out $(REPORTS)/robustness
+
 design: install
 	$(BIN)/tradespace run studies/design_sobol.toml --store $(STORE) --jobs $(JOBS)
 	@test -e $(STORE)/design_sobol/designs/refine-0001.json || \

@@ -650,6 +650,13 @@ def study_summary(study: Study) -> str:
     fixed_txt = " ".join(f"{k}={format_value(v)}" for k, v in fixed.items()
                          if k not in skip and not (k in TARGETS and v is None))
     lines.append(f"  fixed: {fixed_txt}")
+    mc = study.montecarlo
+    if mc is not None:
+        g = mc.guidance
+        law = "open loop" if g["kind"] == "open_loop" else f"re-planned every {g['replan_s']:g} s"
+        lines.append(f"  Monte Carlo: {mc.n} dispersed flights per ok design (up to "
+                     f"{mc.n * study.n_jobs}), seed {mc.dispersions['seed']}, {law}; "
+                     f"settings key {mc.key}")
     return "\n".join(lines)
 
 
