@@ -30,6 +30,7 @@ guidance effort and the outcome (:data:`OUTCOMES`, rules in :func:`outcome_of`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -58,8 +59,9 @@ from ..model.validation import InputError, check_choice
 from ..model.vehicle import FixedCoefficients
 from .problem import SkipProblem
 from .reintegrate import interval_coefficients
-from .skip import STATE_SCALE
+from .skip import STATE_SCALE, Limits, Target, make_bounds, vehicle_params
 from .solution import SkipSolution, WarmStart, as_warm_start
+from .spec import Bounds
 
 GUIDANCE_KINDS = ("replan", "open_loop")
 OUTCOMES = ("ok", "skip_out", "crash", "limit_violated", "guidance_failed")
@@ -84,6 +86,13 @@ TRUTH_ATOL_SCALED = 1e-10
 SAMPLES_PER_SEGMENT = 10
 #: A replan is on target when its Δi (or final heading) is within this [deg].
 REPLAN_TARGET_TOL_DEG = 1e-3
+#: Replans warm-start IPOPT's multipliers from the previous replan as well as its primal
+#: point (zero multipliers otherwise).
+WARM_DUALS = True
+#: When a replan cannot reach the target, the bands target ± these [deg] are tried in
+#: turn: the vehicle then leaves through the exit interface with a miss that the exit
+#: burn corrects, rather than skipping out.
+RELAXED_TARGET_DEG = (0.1, 0.5, 2.0)
 #: The drag samples that enter the density estimate: model drag acceleration above this.
 ESTIMATE_MIN_DRAG_MPS2 = 0.5
 
@@ -193,6 +202,7 @@ class _Truth:
 
     planet: Planet  # the dispersed planet
     vehicle: object  # the dispersed vehicle
+    model_vehicle: object  # the nominal vehicle (the model's coefficients, for estimation)
     exit_r: float
     crash_r: float
     speed_min: float
@@ -202,6 +212,8 @@ class _Truth:
     us: list = field(default_factory=list)
     plan_idx: list = field(default_factory=list)
     coefs: list = field(default_factory=list)
+    coefs_model: list = field(default_factory=list)
+    x_start: np.ndarray | None = None
     event: str = ""  # "exit", "crash", "apex" (tops out below the exit), "time" or ""
 
     def _events(self):
@@ -222,6 +234,7 @@ class _Truth:
         """Fly the controls ``u`` (bank last) from state ``x`` at ``ta`` to ``tb`` or
         the first event; the state reached and whether the flight goes on."""
         c = interval_coefficients(self.vehicle, np.asarray(u, float)[None, :])[0]
+        c_model = interval_coefficients(self.model_vehicle, np.asarray(u, float)[None, :])[0]
         veh = FixedCoefficients(tuple(float(v) for v in c), float(self.vehicle.mass_kg))
         bank = float(u[-1])
 
@@ -241,6 +254,7 @@ class _Truth:
         self.us.extend([np.asarray(u, float)] * n)
         self.plan_idx.extend([plan_index] * n)
         self.coefs.extend([c] * n)
+        self.coefs_model.extend([c_model] * n)
         for name, hit in zip(("exit", "crash", "apex"), sol.t_events, strict=True):
             if hit.size:
                 top_on_interface = name == "apex" and sol.y[0, -1] >= self.exit_r - EXIT_TOL_M
@@ -251,18 +265,23 @@ class _Truth:
             return sol.y[:, -1], False
         return sol.y[:, -1], True
 
+    def start(self, x0) -> None:
+        self.x_start = np.asarray(x0, float)
+
     @property
     def t(self) -> float:
-        return float(self.ts[-1])
+        """The time flown to [s]."""
+        return float(self.ts[-1]) if self.ts else 0.0
 
     @property
     def x(self) -> np.ndarray:
-        return np.asarray(self.xs[-1])
+        """The truth state reached."""
+        return np.asarray(self.xs[-1]) if self.xs else self.x_start
 
     def fly_plan(self, x, plan: _Plan, t_stop: float) -> tuple[np.ndarray, bool]:
         """Fly ``plan``'s controls from ``x`` at the current time to ``t_stop`` (the
         last interval's held beyond the plan's end)."""
-        ta = self.t if self.ts else plan.t0
+        ta = self.t
         going = True
         for tb in plan.switch_times(ta, t_stop) + [t_stop]:
             x, going = self.fly(x, ta, tb, plan.U[plan.interval(0.5 * (ta + tb))], plan.index)
@@ -275,7 +294,7 @@ class _Truth:
         t = np.asarray(self.ts)
         X = np.asarray(self.xs)
         return {"t": t, "X": X, "U": np.asarray(self.us), "replan": np.asarray(self.plan_idx),
-                "C": np.asarray(self.coefs)}
+                "C": np.asarray(self.coefs), "C_model": np.asarray(self.coefs_model)}
 
 
 def truth_loads(arr: dict, planet: Planet, vehicle, k_heating: float) -> dict:
@@ -418,19 +437,20 @@ def fly(problem: SkipProblem, nominal: SkipSolution | WarmStart, case: Dispersed
     if ws is None or not np.all(np.isfinite(ws.X)) or not np.all(np.isfinite(ws.U)):
         raise ValueError("nominal has no finite plan to fly (a failed solve without an iterate?)")
     tf_nom = float(ws.tf)
-    truth = _Truth(case.truth_planet(planet), case.truth_vehicle(vehicle),
+    truth = _Truth(case.truth_planet(planet), case.truth_vehicle(vehicle), vehicle,
                    planet.radius + problem.boxes.interface_alt_m, planet.radius + CRASH_ALT_M,
                    problem.boxes.speed_mps[0],
                    max(TIME_LIMIT_FACTOR * tf_nom, tf_nom + TIME_LIMIT_MARGIN_S))
     x0 = case.entry_state(ws.X[0])
     plan = _Plan(0.0, tf_nom, np.asarray(ws.X, float), np.asarray(ws.U, float), -1)
     effort = _Effort(planned=guidance.kind == "open_loop")
+    truth.start(x0)
     if guidance.kind == "open_loop":
         truth.fly_plan(x0, plan, truth.t_limit)
     else:
         if solver is None:
             solver = _default_solver(problem, vehicle, ws, planet)
-        _replan_flight(truth, x0, plan, problem, vehicle, guidance, solver, planet, effort)
+        _replan_flight(truth, x0, plan, _Replanner(solver, problem, vehicle, guidance, effort))
     objective = "interface" if solver is None else solver.options.objective
     parking = 500e3 if solver is None else solver.options.parking_alt_m
     return _sample(case.index, truth, x0, problem, ws, planet, effort, objective, parking)
@@ -471,8 +491,170 @@ def _sample(index, truth: _Truth, x0, problem: SkipProblem, ws: WarmStart, plane
         replan_iterations=effort.iterations, solve_s=effort.solve_s, trajectory=traj)
 
 
-def _replan_flight(truth, x0, plan, problem, vehicle, guidance, solver, planet, effort):
-    raise NotImplementedError("replan guidance is being written")
+# --------------------------------------------------------------------------------------
+# replanning
+
+
+def density_ratio(truth: _Truth, planet: Planet) -> float:
+    """The density factor k sensed so far: Σ sensed drag acceleration / Σ the model's
+    (nominal density and coefficients at the same states and controls) over the truth
+    samples where the model's drag acceleration exceeds :data:`ESTIMATE_MIN_DRAG_MPS2`;
+    1 before there are any. It sees density and drag-coefficient errors together."""
+    if not truth.ts:
+        return 1.0
+    arr = truth.arrays()
+    X = arr["X"]
+    q = 0.5 * X[:, 3] ** 2 / float(truth.vehicle.mass_kg)
+    rho_true = np.asarray(density(X[:, 0] - planet.radius, truth.planet), float)
+    rho_model = np.asarray(density(X[:, 0] - planet.radius, planet), float)
+    a_true = q * rho_true * arr["C"][:, 0] * arr["C"][:, 3]
+    a_model = q * rho_model * arr["C_model"][:, 0] * arr["C_model"][:, 3]
+    m = a_model > ESTIMATE_MIN_DRAG_MPS2
+    return float(a_true[m].sum() / a_model[m].sum()) if np.any(m) else 1.0
+
+
+def replan_limits(problem: SkipProblem, k: float, heat_load_flown_kj_cm2: float) -> Limits:
+    """The design limits of a replan, as its NLP sees them: the problem's
+    (:meth:`~tradespace.ocp.problem.SkipProblem.nlp_limits`), the heat-load limit the
+    budget left after what was flown, and with a density factor ``k`` the heat rate and
+    heat load ÷ √k, the dynamic pressure ÷ k (the load factor and rates unchanged)."""
+    lim = problem.nlp_limits()
+    changes = {}
+    if lim.heat_rate_w_cm2 is not None:
+        changes["heat_rate_w_cm2"] = lim.heat_rate_w_cm2 / math.sqrt(k)
+    if lim.dynamic_pressure_kpa is not None:
+        changes["dynamic_pressure_kpa"] = lim.dynamic_pressure_kpa / k
+    if lim.heat_load_kj_cm2 is not None:
+        left = lim.heat_load_kj_cm2 - heat_load_flown_kj_cm2 / problem.heat_scale
+        changes["heat_load_kj_cm2"] = max(left, 1e-3 * lim.heat_load_kj_cm2) / math.sqrt(k)
+    return dataclasses.replace(lim, **changes)
+
+
+def shifted_guess(plan: _Plan, t_now: float, x_now, n_intervals: int):
+    """(X, U, t_f) of ``plan``'s remaining horizon [t_now, its end] on ``n_intervals``
+    intervals: node states interpolated on the plan's nodes (node 0 the current state),
+    each interval's controls those the plan flies at its middle."""
+    N0 = plan.U.shape[0]
+    tf = plan.t0 + plan.tf - t_now
+    t_old = plan.t0 + plan.tf * np.arange(N0 + 1) / N0
+    t_new = t_now + tf * np.arange(n_intervals + 1) / n_intervals
+    X = np.column_stack([np.interp(t_new, t_old, plan.X[:, i]) for i in range(plan.X.shape[1])])
+    X[0] = x_now
+    mid = t_now + tf * (np.arange(n_intervals) + 0.5) / n_intervals
+    U = plan.U[[plan.interval(t) for t in mid]]
+    return X, U, tf
+
+
+def rolled_out(ms, X, U, tf: float, params: dict) -> np.ndarray:
+    """The scaled decision vector of controls ``U`` over ``tf`` flown from ``X[0]``
+    through the NLP's own interval map (so the warm start has no shooting gaps)."""
+    w = ms.pack(X, U, tf)
+    nx, nu, N = ms.nx, ms.nu, ms.N
+    Z = w[: nx * (N + 1)].reshape(N + 1, nx)
+    V = w[nx * (N + 1): nx * (N + 1) + nu * N].reshape(N, nu)
+    p = ms.spec.param_vector(params)
+    for k in range(N):
+        Z[k + 1] = np.asarray(ms.F(Z[k], V[k], tf / N, p)).ravel()
+    w[: nx * (N + 1)] = Z.ravel()
+    return w
+
+
+def relaxed(bounds: Bounds, target: Target, width_deg: float) -> Bounds:
+    """``bounds`` with the target widened to the band target ± ``width_deg`` (Δi through
+    its cos i_f constraint, a heading through the last node's heading bounds)."""
+    if width_deg == 0.0:
+        return bounds
+    lo, hi = max(target.value_deg - width_deg, 0.0), min(target.value_deg + width_deg, 90.0)
+    b = dataclasses.replace(bounds, x_lb=np.array(bounds.x_lb), x_ub=np.array(bounds.x_ub),
+                            end=dict(bounds.end))
+    if target.kind == "heading":
+        b.x_lb[-1, 5], b.x_ub[-1, 5] = lo * DEG, hi * DEG
+    else:
+        b.end["cos_i_f"] = (math.cos(hi * DEG), math.cos(lo * DEG))
+    return b
+
+
+def on_target(X, tf: float, target: Target, planet: Planet, width_deg: float = 0.0) -> bool:
+    """Whether a plan ends on the target (± ``width_deg``): its final heading, or the
+    inclination of its exit state (the entry orbit is equatorial, so Δi is i_f), within
+    :data:`REPLAN_TARGET_TOL_DEG`."""
+    if target.kind == "heading":
+        value = X[-1, 5] / DEG
+    else:
+        r, v = state_to_eci(tuple(X[-1]), tf, planet)
+        value = float(inclination(r, v)) / DEG
+    return abs(value - target.value_deg) < width_deg + REPLAN_TARGET_TOL_DEG
+
+
+@dataclass
+class _Replanner:
+    """The replans of one flight: the built solver, the problem, the flown vehicle."""
+
+    solver: object
+    problem: SkipProblem
+    vehicle: object
+    guidance: Guidance
+    effort: _Effort
+    lam: tuple = (None, None)
+    width: float = 0.0  # the band of the last plan: later replans start from it
+
+    def plan(self, truth: _Truth, plan: _Plan) -> _Plan | None:
+        """A new plan from the current truth state: on target, else (counted as a
+        failure) on the nearest of the bands :data:`RELAXED_TARGET_DEG` (once the target
+        was out of reach, later replans start from the band of the last plan, as the
+        authority left only shrinks); None if no attempt converged (the previous plan is
+        kept)."""
+        ms, planet, p, e = self.solver.ms, self.solver.planet, self.problem, self.effort
+        N = self.solver.options.n_intervals
+        k = density_ratio(truth, planet) if self.guidance.estimate_density else 1.0
+        e.k = k
+        flown = 0.0 if len(truth.ts) < 2 else truth_loads(
+            truth.arrays(), truth.planet, truth.vehicle, p.k_heating)["heat_load_kj_cm2"]
+        bounds = make_bounds(p.vehicle, N, p.target, p.mode, None, p.bands, p.boxes, planet,
+                             replan_limits(p, k, flown), start_state=truth.x)
+        X, U, tf = shifted_guess(plan, truth.t, truth.x, N)
+        params = vehicle_params(self.vehicle)
+        params["mass_kg"] = params["mass_kg"] / k
+        w0 = rolled_out(ms, X, U, tf, params)
+        e.replans += 1
+        widths = (0.0, *RELAXED_TARGET_DEG)
+        for width in widths[widths.index(self.width):]:
+            raw = self._attempt(relaxed(bounds, p.target, width), w0, params)
+            if raw is not None and on_target(raw.X, raw.tf, p.target, planet, width):
+                break
+        else:
+            e.failures += 1
+            return None
+        e.failures += width > 0.0
+        self.width = width
+        e.planned = True
+        if WARM_DUALS:
+            self.lam = (raw.lam_x, raw.lam_g)
+        return _Plan(truth.t, float(raw.tf), raw.X, raw.U, e.replans - 1)
+
+    def _attempt(self, bounds: Bounds, w0, params):
+        """One warm-started solve; its result if IPOPT converged, else None."""
+        try:
+            raw = self.solver.ms.solve(bounds, w0, params, *self.lam, use="warm")
+        except Exception:  # CasADi/IPOPT error: counted as not converged
+            return None
+        self.effort.iterations += int(raw.iterations)
+        self.effort.solve_s += float(raw.solve_s)
+        return raw if raw.success else None
+
+
+def _replan_flight(truth: _Truth, x0, plan: _Plan, replanner: _Replanner) -> None:
+    """Fly with replans every ``replan_s`` while the plan's horizon left is longer than
+    :data:`MIN_HORIZON_S`, then the last plan to the end."""
+    x, going = x0, True
+    while going:
+        left = plan.t0 + plan.tf - truth.t
+        if left > MIN_HORIZON_S:
+            plan = replanner.plan(truth, plan) or plan
+        t_next = truth.t + replanner.guidance.replan_s
+        if plan.t0 + plan.tf - t_next <= MIN_HORIZON_S:
+            t_next = truth.t_limit
+        x, going = truth.fly_plan(x, plan, t_next)
 
 
 __all__ = ["CRASH_ALT_M", "EXIT_TOL_M", "GUIDANCE_KINDS", "LIMIT_TOL", "MIN_HORIZON_S", "OUTCOMES",

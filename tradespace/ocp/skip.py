@@ -377,10 +377,16 @@ def make_bounds(
     vehicle, n_intervals: int, target: Target, mode: str = REF.MODE,
     mid_band_km: tuple[float, float] | None = None, bands: ControlBands = ControlBands(),
     boxes: SkipBoxes = SkipBoxes(), planet: Planet = EARTH, limits: Limits = Limits(),
+    start_state=None,
 ) -> Bounds:
-    """Numeric bounds for one solve of problem (28) with the given mode."""
+    """Numeric bounds for one solve of problem (28) with the given mode.
+
+    ``start_state`` (r, θ, φ, V, γ, ψ): node 0 fixed to it instead of the entry
+    interface's bounds (a replan from a state in flight, :mod:`tradespace.ocp.guidance`)."""
     N = n_intervals
     x_lb, x_ub, end = state_bounds(N, target, mid_band_km, boxes, planet)
+    if start_state is not None:
+        x_lb[0] = x_ub[0] = np.asarray(start_state, dtype=float)
     lo, hi = control_box(vehicle, mode, bands, boxes)
     path = {k: (-np.inf, getattr(limits, k)) for k in limits.active() if k in Limits.PATH}
     integral = {k: (-np.inf, getattr(limits, k)) for k in limits.active() if k in Limits.INTEGRAL}
