@@ -10,7 +10,10 @@ the runs). Printed as one JSON object:
 
 * ``local`` / ``dask``: wall time of the Monte Carlo (executor start-up included),
   samples per minute, the flights' own time summed (``samples.solve_s``), outcomes;
-* ``dask_over_local``: the ratio of the two wall times;
+* ``dask_over_local``: the ratio of the two wall times; ``dask_over_local_per_flight_s``
+  the ratio of their wall times per second of flight (wall / Σ ``solve_s``), which
+  takes out a change of the machine's load between the two (the flights themselves
+  slow down under load; what is left is the executors' own overhead and idle time);
 * ``identical``: whether both stored the same samples (every column but where and when
   a sample flew);
 * ``load``: the 1-minute load average before and after (other processes on the machine
@@ -89,6 +92,8 @@ def main() -> None:
                 .drop(columns=WHEN_AND_WHERE).reset_index(drop=True) for n in ("local", "dask"))
         out["identical"] = bool(a.equals(b))
     out["dask_over_local"] = round(out["dask"]["wall_s"] / out["local"]["wall_s"], 3)
+    per = {n: out[n]["wall_s"] / out[n]["flight_s_sum"] for n in ("local", "dask")}
+    out["dask_over_local_per_flight_s"] = round(per["dask"] / per["local"], 3)
     out["load"]["after"] = _load()
     print(json.dumps(out, indent=2))
 
