@@ -596,13 +596,12 @@ class _Replanner:
     guidance: Guidance
     effort: _Effort
     lam: tuple = (None, None)
-    width: float = 0.0  # the band of the last plan: later replans start from it
 
     def plan(self, truth: _Truth, plan: _Plan) -> _Plan | None:
         """A new plan from the current truth state: on target, else (counted as a
-        failure) on the nearest of the bands :data:`RELAXED_TARGET_DEG` (once the target
-        was out of reach, later replans start from the band of the last plan, as the
-        authority left only shrinks); None if no attempt converged (the previous plan is
+        failure) on the nearest of the bands :data:`RELAXED_TARGET_DEG` (every replan
+        tries the target first: IPOPT's infeasibility verdict is local, and a later
+        state may reach it again); None if no attempt converged (the previous plan is
         kept)."""
         ms, planet, p, e = self.solver.ms, self.solver.planet, self.problem, self.effort
         N = self.solver.options.n_intervals
@@ -617,8 +616,7 @@ class _Replanner:
         params["mass_kg"] = params["mass_kg"] / k
         w0 = rolled_out(ms, X, U, tf, params)
         e.replans += 1
-        widths = (0.0, *RELAXED_TARGET_DEG)
-        for width in widths[widths.index(self.width):]:
+        for width in (0.0, *RELAXED_TARGET_DEG):
             raw = self._attempt(relaxed(bounds, p.target, width), w0, params)
             if raw is not None and on_target(raw.X, raw.tf, p.target, planet, width):
                 break
@@ -626,7 +624,6 @@ class _Replanner:
             e.failures += 1
             return None
         e.failures += width > 0.0
-        self.width = width
         e.planned = True
         if WARM_DUALS:
             self.lam = (raw.lam_x, raw.lam_g)
