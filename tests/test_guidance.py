@@ -14,7 +14,7 @@ from tradespace.model.aero import MorphingAeroshell
 from tradespace.model.constants import DEG, EARTH
 from tradespace.model.dispersions import PERTURBATION_GRID_KM, DispersedCase, Dispersions
 from tradespace.model.dynamics import eom
-from tradespace.model.orbit import inclination, state_to_eci
+from tradespace.model.orbit import dv_to_circular, inclination, state_to_eci
 from tradespace.model.vehicle import FixedCoefficients
 from tradespace.ocp import SkipEntrySolver, Target
 from tradespace.ocp.guidance import (
@@ -166,6 +166,19 @@ def test_a_dispersed_sample_re_integrates_independently(rigid):
         r, v = state_to_eci(tuple(x_indep), s.exit_time_s, EARTH)
         assert float(inclination(r, v)) / DEG == pytest.approx(s.delta_i_deg, abs=1e-4)
     assert set(np.unique(s.trajectory["replan"])) <= set(range(-1, s.replans))
+
+
+def test_replans_from_t0_zero_see_the_same_inclination_and_burn_as_at_the_true_time(rigid):
+    # a replan's NLP puts its start at t = 0; the Earth-rotation angle is a rotation about
+    # z, which leaves the inclination and the exit burn as they are at the true time
+    solver, problem, sol = rigid
+    x = tuple(sol.X[len(sol.X) // 2])
+    r0, v0 = state_to_eci(x, 0.0, EARTH)
+    r1, v1 = state_to_eci(x, 300.0, EARTH)
+    assert not np.allclose(r0, r1)
+    assert float(inclination(r0, v0)) == pytest.approx(float(inclination(r1, v1)), abs=1e-14)
+    assert float(dv_to_circular(r0, v0)) == pytest.approx(float(dv_to_circular(r1, v1)),
+                                                          rel=1e-13)
 
 
 def test_plane_fix_of_a_burnless_exit_is_the_pure_plane_change():

@@ -37,7 +37,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ..model.constants import DEG, EARTH, Planet
+from ..model import reference as REF
+from ..model.constants import DEG, EARTH, PARKING_ALT_M, Planet
 from ..model.dispersions import DispersedCase
 from ..model.dynamics import density, eom
 from ..model.heating import (
@@ -362,8 +363,10 @@ def exit_burn_target(r_exit, v_exit, planet: Planet, objective: str, parking_alt
 
 def delivered_dv(x_entry, x_exit, t_exit: float, planet: Planet, cos_i_target: float,
                  objective: str, parking_alt_m: float) -> tuple[float, float]:
-    """(correction, total ΔV) [m/s] of a flight from the entry state ``x_entry`` (t = 0)
-    to the exit state ``x_exit`` at ``t_exit``, as the objective counts the budget."""
+    """(correction, total ΔV) [m/s] of a flight from the entry state ``x_entry`` (t = 0;
+    its de-orbit burn) to the exit state ``x_exit`` at ``t_exit``, as the objective
+    counts the budget (interface: eq. 27 at both ends; mission: the parking-orbit
+    burns), the correction (:func:`plane_fix_dv`) included."""
     r0, v0 = state_to_eci(tuple(x_entry), 0.0, planet)
     r1, v1 = state_to_eci(tuple(x_exit), t_exit, planet)
     vt = exit_burn_target(r1, v1, planet, objective, parking_alt_m)
@@ -451,8 +454,8 @@ def fly(problem: SkipProblem, nominal: SkipSolution | WarmStart, case: Dispersed
         if solver is None:
             solver = _default_solver(problem, vehicle, ws, planet)
         _replan_flight(truth, x0, plan, _Replanner(solver, problem, vehicle, guidance, effort))
-    objective = "interface" if solver is None else solver.options.objective
-    parking = 500e3 if solver is None else solver.options.parking_alt_m
+    objective = REF.OBJECTIVE if solver is None else solver.options.objective
+    parking = PARKING_ALT_M if solver is None else solver.options.parking_alt_m
     return _sample(case.index, truth, x0, problem, ws, planet, effort, objective, parking)
 
 
@@ -474,7 +477,9 @@ def _sample(index, truth: _Truth, x0, problem: SkipProblem, ws: WarmStart, plane
         r1, v1 = state_to_eci(tuple(truth.x), truth.t, planet)
         di = float(inclination(r1, v1)) / DEG
     if truth.event == "exit":
-        corr, total = delivered_dv(x0, truth.x, truth.t, planet, cos_t, objective, parking_alt_m)
+        # the de-orbit burn flown is the nominal plan's: the entry offsets are its errors
+        corr, total = delivered_dv(ws.X[0], truth.x, truth.t, planet, cos_t, objective,
+                                   parking_alt_m)
     traj = {"t": arr["t"], **{n: arr["X"][:, i] for i, n in
                               enumerate(("r", "theta", "phi", "v", "gamma", "psi"))}}
     names = tuple(problem.vehicle.control_names) + ("bank",)
