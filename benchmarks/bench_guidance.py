@@ -15,9 +15,11 @@ bounds, warm start, parameters and multipliers) is recorded and solved again
 Reported: the median wall time and iterations of each (over replans and repeats, and
 over the converged warm solves alone), their ratio, and the load average before and after. Last, the same case flown with replans on
 a 25-interval NLP (the plan of the 50-interval nominal resampled), to compare the miss,
-the ΔV and the replan cost of fewer intervals.
+the ΔV and the replan cost of fewer intervals. With ``--spread K``, K cases of
+:data:`WIDE` (every dispersion on) flown open loop and replanning in rigid and max-L/D
+modes on 24 intervals: outcome counts, misses, ΔV.
 
-    .venv/bin/python benchmarks/bench_guidance.py [--repeats 3] [--index 0]
+    .venv/bin/python benchmarks/bench_guidance.py [--repeats 3] [--index 0] [--spread 10]
 """
 
 from __future__ import annotations
@@ -38,6 +40,10 @@ from tradespace.ocp.problem import SkipProblem
 SPREAD = Dispersions(density_bias_sigma=0.05, density_perturbation_sigma=0.02,
                      entry_fpa_sigma_deg=0.02, entry_speed_sigma_mps=2.0)
 GUIDANCE = Guidance("replan", replan_s=20.0)
+#: every dispersion on, for the spread of outcomes (``--spread``)
+WIDE = Dispersions(density_bias_sigma=0.05, density_perturbation_sigma=0.02,
+                   entry_fpa_sigma_deg=0.05, entry_speed_sigma_mps=5.0, lift_sigma=0.02,
+                   drag_sigma=0.02)
 
 
 def _load() -> str:
@@ -97,10 +103,34 @@ def _summary(label: str, runs) -> float:
     return wall
 
 
+def _spread_summary(n_cases: int, mode: str) -> None:
+    """``n_cases`` cases of :data:`WIDE` at Δi = 10° in ``mode`` (24 intervals), open loop
+    and replanning: outcomes, the Δi miss and the total ΔV of those that exit."""
+    vehicle = MorphingAeroshell()
+    solver = SkipEntrySolver(vehicle, options=SolveOptions(n_intervals=24))
+    problem = SkipProblem(Target("delta_i", 10.0), vehicle, mode=mode)
+    nominal = solver.solve_problem(problem)
+    print(f"{n_cases} cases of {WIDE}, {mode}, N = 24, nominal ΔV {nominal.dv_total_mps:.2f} m/s:")
+    for guidance in (Guidance("open_loop"), GUIDANCE, Guidance("replan", estimate_density=True)):
+        t0 = time.perf_counter()
+        flown = [fly(problem, nominal, WIDE.case(i), guidance, solver=solver)
+                 for i in range(n_cases)]
+        wall = time.perf_counter() - t0
+        counts = {o: sum(s.outcome == o for s in flown) for o in sorted({s.outcome for s in flown})}
+        miss = [abs(s.delta_i_miss_deg) for s in flown if s.outcome == "ok"]
+        dv = [s.dv_total_mps for s in flown if s.outcome == "ok"]
+        stats = (f"|miss| median {statistics.median(miss):.4f}°, max {max(miss):.4f}°; ΔV median "
+                 f"{statistics.median(dv):.1f}, max {max(dv):.1f} m/s" if miss else "no exits")
+        print(f"  {guidance.kind:9s} estimate_density={guidance.estimate_density!s:5s} {counts}; "
+              f"{stats}; {wall / n_cases:.2f} s per case")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--index", type=int, default=0, help="the dispersed case")
+    ap.add_argument("--spread", type=int, default=0,
+                    help="also fly this many cases of WIDE in rigid and max_ld modes")
     args = ap.parse_args()
     before = _load()
     solver, problem = _point(50)
@@ -130,6 +160,8 @@ def main() -> None:
               f"{s.dv_total_mps:.2f} m/s, peak q̇ {s.peak_heat_rate_w_cm2:.2f} W/cm², "
               f"{1e3 * per:.1f} ms and {s.replan_iterations / max(s.replans, 1):.1f} "
               f"iterations per replan{extra}")
+    for mode in ("rigid", "max_ld") if args.spread else ():
+        _spread_summary(args.spread, mode)
     print(f"load average before: {before}; after: {_load()}")
 
 

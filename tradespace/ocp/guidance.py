@@ -34,12 +34,14 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
 from ..model import reference as REF
+from ..model.atmosphere import exact as exact_atmosphere
 from ..model.constants import DEG, EARTH, PARKING_ALT_M, Planet
-from ..model.dispersions import DispersedCase
+from ..model.dispersions import DispersedAtmosphere, DispersedCase
 from ..model.dynamics import density, eom
 from ..model.heating import (
     J_PER_M2_PER_KJ_PER_CM2,
@@ -59,6 +61,7 @@ from ..model.orbit import (
 from ..model.validation import InputError, check_choice
 from ..model.vehicle import FixedCoefficients
 from .problem import SkipProblem
+from .reach import REACH_MARGIN_DEG, reach_bounds, reach_nlp
 from .reintegrate import interval_coefficients
 from .skip import STATE_SCALE, Limits, Target, make_bounds, vehicle_params
 from .solution import SkipSolution, WarmStart, as_warm_start
@@ -90,9 +93,11 @@ REPLAN_TARGET_TOL_DEG = 1e-3
 #: Replans warm-start IPOPT's multipliers from the previous replan as well as its primal
 #: point (zero multipliers otherwise).
 WARM_DUALS = True
-#: When a replan cannot reach the target, the bands target ± these [deg] are tried in
-#: turn: the vehicle then leaves through the exit interface with a miss that the exit
-#: burn corrects, rather than skipping out.
+#: When a replan cannot reach a Δi target, the least-ΔV plan within this of the largest
+#: reachable Δi is flown [deg]: the vehicle then leaves through the exit interface with
+#: a miss that the exit burn corrects, rather than skipping out.
+REACH_SLACK_DEG = 0.01
+#: The last resort (and a heading target's): the bands target ± these [deg], in turn.
 RELAXED_TARGET_DEG = (0.1, 0.5, 2.0)
 #: The drag samples that enter the density estimate: model drag acceleration above this.
 ESTIMATE_MIN_DRAG_MPS2 = 0.5
@@ -176,6 +181,34 @@ class FlownSample:
 # the truth model
 
 
+@dataclass(frozen=True)
+class _CasadiDispersed:
+    """A :class:`~tradespace.model.dispersions.DispersedAtmosphere` for CasADi symbols:
+    the nominal model as the re-integration evaluates it (a tabulated one on its exact
+    table's spline), the factor, and δ(h) as a linear interpolant held at its end values
+    outside its grid, as numpy's ``interp`` holds them."""
+
+    nominal: object
+    factor: float
+    delta: object
+    grid: tuple
+
+    name = "dispersed"
+
+    def density(self, h, exact: bool = True):
+        z = ca.fmin(ca.fmax(h / 1e3, self.grid[0]), self.grid[-1])
+        return self.nominal.density(h) * self.factor * ca.exp(self.delta(z))
+
+    def params(self) -> dict:
+        return {}
+
+
+def casadi_atmosphere(atm: DispersedAtmosphere) -> _CasadiDispersed:
+    """The dispersed atmosphere ``atm`` in CasADi arithmetic (the truth integration's)."""
+    delta = ca.interpolant("delta", "linear", [list(atm.grid_km)], list(atm.perturbation))
+    return _CasadiDispersed(exact_atmosphere(atm.nominal), atm.factor, delta, tuple(atm.grid_km))
+
+
 @dataclass
 class _Plan:
     """Controls U (N, nu) over [t0, t0 + tf], and the plan's node states X (N+1, 6)."""
@@ -215,6 +248,7 @@ class _Truth:
     coefs: list = field(default_factory=list)
     coefs_model: list = field(default_factory=list)
     x_start: np.ndarray | None = None
+    _rhs: object = None
     event: str = ""  # "exit", "crash", "apex" (tops out below the exit), "time" or ""
 
     def _events(self):
@@ -236,11 +270,11 @@ class _Truth:
         the first event; the state reached and whether the flight goes on."""
         c = interval_coefficients(self.vehicle, np.asarray(u, float)[None, :])[0]
         c_model = interval_coefficients(self.model_vehicle, np.asarray(u, float)[None, :])[0]
-        veh = FixedCoefficients(tuple(float(v) for v in c), float(self.vehicle.mass_kg))
-        bank = float(u[-1])
+        q = np.r_[c, float(u[-1]), float(self.vehicle.mass_kg)]
+        rhs_fn = self.rhs_function()
 
         def rhs(_t, y):
-            return eom(y, None, bank, veh, self.planet)
+            return np.asarray(rhs_fn(y, q)).ravel()
 
         tb = min(tb, self.t_limit)
         sol = solve_ivp(rhs, (ta, tb), x, method="DOP853", rtol=TRUTH_RTOL,
@@ -265,6 +299,18 @@ class _Truth:
             self.event = "time"
             return sol.y[:, -1], False
         return sol.y[:, -1], True
+
+    def rhs_function(self):
+        """The truth model's right-hand side as a CasADi function of (x, q), q = (C_D,
+        C_Y, C_L, S, bank, mass): eq. (8)-(13) of :func:`~tradespace.model.dynamics.eom`
+        with the dispersed density in CasADi arithmetic (:func:`casadi_atmosphere`)."""
+        if self._rhs is None:
+            x, q = ca.SX.sym("x", 6), ca.SX.sym("q", 6)
+            planet = self.planet.replace(atmosphere=casadi_atmosphere(self.planet.atmosphere))
+            dx = eom([x[i] for i in range(6)], None, q[4],
+                     FixedCoefficients((q[0], q[1], q[2], q[3]), q[5]), planet)
+            self._rhs = ca.Function("truth_rhs", [x, q], [ca.vertcat(*dx)])
+        return self._rhs
 
     def start(self, x0) -> None:
         self.x_start = np.asarray(x0, float)
@@ -601,13 +647,16 @@ class _Replanner:
     guidance: Guidance
     effort: _Effort
     lam: tuple = (None, None)
+    #: the last replan found the Δi target out of reach by more than REACH_MARGIN_DEG:
+    #: later replans go straight to the nearest plan (the authority left only shrinks)
+    out_of_reach: bool = False
 
     def plan(self, truth: _Truth, plan: _Plan) -> _Plan | None:
         """A new plan from the current truth state: on target, else (counted as a
-        failure) on the nearest of the bands :data:`RELAXED_TARGET_DEG` (every replan
-        tries the target first: IPOPT's infeasibility verdict is local, and a later
-        state may reach it again); None if no attempt converged (the previous plan is
-        kept)."""
+        failure) the nearest plan of :meth:`_nearest`; None if no attempt converged (the
+        previous plan is kept). The target is tried first unless a max-Δi solve of an
+        earlier replan showed it out of reach by more than
+        :data:`~tradespace.ocp.reach.REACH_MARGIN_DEG` (0.01°)."""
         ms, planet, p, e = self.solver.ms, self.solver.planet, self.problem, self.effort
         N = self.solver.options.n_intervals
         k = density_ratio(truth, planet) if self.guidance.estimate_density else 1.0
@@ -621,23 +670,50 @@ class _Replanner:
         params["mass_kg"] = params["mass_kg"] / k
         w0 = rolled_out(ms, X, U, tf, params)
         e.replans += 1
-        for width in (0.0, *RELAXED_TARGET_DEG):
-            raw = self._attempt(relaxed(bounds, p.target, width), w0, params)
-            if raw is not None and on_target(raw.X, raw.tf, p.target, planet, width):
-                break
+        raw = None if self.out_of_reach else self._attempt(ms, bounds, w0, params, self.lam)
+        if raw is not None and on_target(raw.X, raw.tf, p.target, planet):
+            if WARM_DUALS:
+                self.lam = (raw.lam_x, raw.lam_g)
         else:
             e.failures += 1
-            return None
-        e.failures += width > 0.0
+            raw = self._nearest(bounds, w0, params)
+            if raw is None:
+                return None
         e.planned = True
-        if WARM_DUALS:
-            self.lam = (raw.lam_x, raw.lam_g)
         return _Plan(truth.t, float(raw.tf), raw.X, raw.U, e.replans - 1)
 
-    def _attempt(self, bounds: Bounds, w0, params):
-        """One warm-started solve; its result if IPOPT converged, else None."""
+    def _nearest(self, bounds: Bounds, w0, params):
+        """The plan nearest an unreached target. A Δi target: the largest Δi reachable
+        (the max-Δi NLP of :mod:`tradespace.ocp.reach`, from the same start); below the
+        target, the least-ΔV plan with Δi in [that − :data:`REACH_SLACK_DEG`, target]
+        (or the max-Δi plan itself), else the target again from the max-Δi plan. Then,
+        and for a heading target, the bands target ± :data:`RELAXED_TARGET_DEG` in turn."""
+        ms, planet, target = self.solver.ms, self.solver.planet, self.problem.target
+        zero = (None, None)
+        if target.kind == "delta_i":
+            top = self._attempt(reach_nlp(self.solver), reach_bounds(bounds), w0, params, zero)
+            if top is not None:
+                r, v = state_to_eci(tuple(top.X[-1]), top.tf, planet)
+                reach = float(inclination(r, v)) / DEG
+                self.out_of_reach = reach < target.value_deg - REACH_MARGIN_DEG
+                lo = reach - REACH_SLACK_DEG if reach < target.value_deg else target.value_deg
+                band = dataclasses.replace(bounds, end=dict(bounds.end, cos_i_f=(
+                    math.cos(target.value_deg * DEG), math.cos(lo * DEG))))
+                raw = self._attempt(ms, band, top.w, params, zero)
+                if raw is not None:
+                    return raw
+                if reach < target.value_deg:
+                    return top
+        for width in RELAXED_TARGET_DEG:
+            raw = self._attempt(ms, relaxed(bounds, target, width), w0, params, self.lam)
+            if raw is not None and on_target(raw.X, raw.tf, target, planet, width):
+                return raw
+        return None
+
+    def _attempt(self, ms, bounds: Bounds, w0, params, lam):
+        """One warm-started solve of ``ms``; its result if IPOPT converged, else None."""
         try:
-            raw = self.solver.ms.solve(bounds, w0, params, *self.lam, use="warm")
+            raw = ms.solve(bounds, w0, params, *lam, use="warm")
         except Exception:  # CasADi/IPOPT error: counted as not converged
             return None
         self.effort.iterations += int(raw.iterations)
