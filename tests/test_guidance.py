@@ -121,6 +121,20 @@ def test_density_estimate_recovers_the_bias_and_the_banded_mode_reaches_the_targ
     assert s.replan_failures == 0
 
 
+def test_a_lift_deficit_is_flown_out_with_the_nearest_reachable_inclination(rigid):
+    # 3 % less lift: the nominal controls top out below the exit interface; no plan
+    # reaches Δi = 10° after the dip, so the replans fly the largest Δi they can reach
+    # and the vehicle exits with a smaller miss than the open loop, corrected by a burn
+    solver, problem, sol = rigid
+    case = dataclasses.replace(DispersedCase.nominal(), lift_factor=0.97)
+    blind = fly(problem, sol, case, Guidance("open_loop"), solver=solver)
+    assert blind.outcome == "skip_out" and blind.delta_i_miss_deg < 0
+    s = fly(problem, sol, case, Guidance("replan"), solver=solver)
+    assert s.outcome == "ok", s.message
+    assert blind.delta_i_miss_deg < s.delta_i_miss_deg < -0.01
+    assert s.replan_failures > 0 and s.dv_correction_mps > 0
+
+
 def _reintegrate_truth(traj, case, vehicle):
     """DOP853 of eqs. (8)-(13) with the case's density (written out here) and scaled
     coefficients, over each run of constant controls of the flown trajectory."""
