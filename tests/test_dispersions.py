@@ -6,6 +6,7 @@ import re
 
 import numpy as np
 import pytest
+from scipy.interpolate import CubicSpline
 
 from tradespace.model.aero import MorphingAeroshell
 from tradespace.model.atmosphere import US76
@@ -89,10 +90,17 @@ def test_truth_planet_wraps_the_exponential_atmosphere():
     expected = 1.225 * math.exp(-h / 8500.0) * c.density_factor * math.exp(
         c.density_perturbation[PERTURBATION_GRID_KM.index(50.0)])
     assert truth.atmosphere.density(h) == pytest.approx(expected, rel=1e-12)
-    # half-way between two grid points: δ is the mean of the two
-    mid = 0.5 * (c.density_perturbation[50] + c.density_perturbation[51])
-    assert truth.atmosphere.density(50.5e3) == pytest.approx(
-        1.225 * math.exp(-50.5e3 / 8500.0) * c.density_factor * math.exp(mid), rel=1e-12)
+    # between grid points: the not-a-knot cubic through the grid values (SciPy's
+    # CubicSpline, another implementation than the model's B-spline)
+    spline = CubicSpline(PERTURBATION_GRID_KM, c.density_perturbation, bc_type="not-a-knot")
+    for z in (50.5, 73.25, 129.9):
+        assert truth.atmosphere.density(z * 1e3) == pytest.approx(
+            1.225 * math.exp(-z * 1e3 / 8500.0) * c.density_factor * math.exp(spline(z)),
+            rel=1e-12)
+    # outside the grid δ holds its end values
+    top = 1.225 * math.exp(-250e3 / 8500.0) * c.density_factor * math.exp(
+        c.density_perturbation[-1])
+    assert truth.atmosphere.density(250e3) == pytest.approx(top, rel=1e-12)
     assert truth.radius == EARTH.radius and truth.mu == EARTH.mu
 
 

@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from scipy.interpolate import CubicSpline
 
 from tradespace.model.aero import MorphingAeroshell
 from tradespace.model.constants import DEG, EARTH
@@ -136,17 +137,19 @@ def test_a_lift_deficit_is_flown_out_with_the_nearest_reachable_inclination(rigi
 
 
 def _reintegrate_truth(traj, case, vehicle):
-    """DOP853 of eqs. (8)-(13) with the case's density (written out here) and scaled
+    """DOP853 of eqs. (8)-(13) with the case's density (written out here: SciPy's
+    not-a-knot CubicSpline of the perturbation) and scaled
     coefficients, over each run of constant controls of the flown trajectory."""
     names = tuple(vehicle.control_names) + ("bank",)
     U = np.column_stack([traj[n] for n in names])
     t = traj["t"]
-    grid, delta = np.asarray(PERTURBATION_GRID_KM), np.asarray(case.density_perturbation)
+    grid = np.asarray(PERTURBATION_GRID_KM)
+    delta = CubicSpline(grid, case.density_perturbation, bc_type="not-a-knot")
 
     class Air:
         def density(self, h, exact=True):
-            return (1.225 * np.exp(-h / 8500.0) * case.density_factor
-                    * np.exp(np.interp(h / 1e3, grid, delta)))
+            z = np.clip(h / 1e3, grid[0], grid[-1])
+            return 1.225 * np.exp(-h / 8500.0) * case.density_factor * np.exp(delta(z))
 
     planet = EARTH.replace(atmosphere=Air())
     x = np.array([traj[k][0] for k in ("r", "theta", "phi", "v", "gamma", "psi")])

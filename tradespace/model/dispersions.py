@@ -14,22 +14,27 @@ What a case disperses:
   times an altitude-correlated perturbation exp(δ(h)), δ a first-order Gauss–Markov
   process in altitude with standard deviation σ_p and correlation length L
   (corr δ(h), δ(h + Δh) = exp(−|Δh|/L)), drawn on the fixed grid
-  :data:`PERTURBATION_GRID_KM` and interpolated linearly between its points
-  (held at its end values outside it). For small σ_p, δ is the relative perturbation;
+  :data:`PERTURBATION_GRID_KM` and interpolated between its points by the not-a-knot
+  cubic spline through them (smooth, so an adaptive integrator takes no extra steps at
+  the grid points; held at its end values outside the grid). For small σ_p, δ is the
+  relative perturbation;
 - the entry flight-path angle and speed: offsets ~ N(0, σ²) added to the nominal plan's
   entry state;
 - the lift and drag coefficients: factors 1 + N(0, σ²) on C_L and C_D.
 
-Numeric evaluation only (floats, numpy arrays): the truth model is flown by an adaptive
-integrator on floats (:mod:`tradespace.ocp.guidance`), never inside an NLP.
+Numeric evaluation here (floats, numpy arrays); the truth integration of
+:mod:`tradespace.ocp.guidance` writes the same density in CasADi arithmetic (CasADi's
+not-a-knot B-spline interpolant, the same spline).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import interpolate
 
 from . import backend as B
 from .atmosphere import Exponential
@@ -66,10 +71,16 @@ def gauss_markov(z: np.ndarray, step_km: float, sigma: float, correlation_km: fl
     return sigma * out
 
 
+@functools.lru_cache(maxsize=64)
+def _spline(grid_km: tuple, values: tuple):
+    return interpolate.make_interp_spline(np.asarray(grid_km), np.asarray(values), k=3)
+
+
 @dataclass(frozen=True)
 class DispersedAtmosphere:
     """The nominal atmosphere (exponential or tabulated, evaluated on its exact table)
-    times ``factor`` · exp(δ(h)), δ interpolated linearly on ``grid_km``."""
+    times ``factor`` · exp(δ(h)), δ the not-a-knot cubic spline through ``perturbation``
+    on ``grid_km``, held at its end values outside the grid."""
 
     nominal: object
     factor: float
@@ -83,7 +94,8 @@ class DispersedAtmosphere:
             raise TypeError("the dispersed atmosphere is evaluated on floats only (the "
                             "truth model is not part of an NLP)")
         rho = self.nominal.density(h, exact=True)
-        delta = np.interp(np.asarray(h, float) / 1e3, self.grid_km, self.perturbation)
+        z = np.clip(np.asarray(h, float) / 1e3, self.grid_km[0], self.grid_km[-1])
+        delta = _spline(self.grid_km, self.perturbation)(z)
         out = rho * self.factor * np.exp(delta)
         return float(out) if np.ndim(out) == 0 else out
 

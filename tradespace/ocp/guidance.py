@@ -185,8 +185,8 @@ class FlownSample:
 class _CasadiDispersed:
     """A :class:`~tradespace.model.dispersions.DispersedAtmosphere` for CasADi symbols:
     the nominal model as the re-integration evaluates it (a tabulated one on its exact
-    table's spline), the factor, and δ(h) as a linear interpolant held at its end values
-    outside its grid, as numpy's ``interp`` holds them."""
+    table's spline), the factor, and δ(h) as CasADi's not-a-knot B-spline interpolant
+    (the spline of the numeric evaluation), held at its end values outside its grid."""
 
     nominal: object
     factor: float
@@ -205,7 +205,8 @@ class _CasadiDispersed:
 
 def casadi_atmosphere(atm: DispersedAtmosphere) -> _CasadiDispersed:
     """The dispersed atmosphere ``atm`` in CasADi arithmetic (the truth integration's)."""
-    delta = ca.interpolant("delta", "linear", [list(atm.grid_km)], list(atm.perturbation))
+    delta = ca.interpolant("delta", "bspline", [list(atm.grid_km)], list(atm.perturbation),
+                           {"algorithm": "not_a_knot"})
     return _CasadiDispersed(exact_atmosphere(atm.nominal), atm.factor, delta, tuple(atm.grid_km))
 
 
