@@ -69,6 +69,21 @@ def test_open_loop_without_dispersion_flies_the_optimum_to_integration_tolerance
     assert set(s.columns()) == set(SAMPLE_COLUMNS)
 
 
+def test_open_loop_counts_the_mission_budget_with_the_mission_objective():
+    # the parking-orbit objective: its optimum enters above the interface, coasts long
+    # and leaves just climbing; the flown budget is the solution's mission ΔV
+    vehicle = MorphingAeroshell()
+    solver = SkipEntrySolver(vehicle, options=SolveOptions(n_intervals=N, objective="mission"))
+    problem = SkipProblem(TARGET, vehicle, mode="rigid")
+    sol = solver.solve_problem(problem)
+    assert sol.success, sol.message
+    s = fly(problem, sol, DispersedCase.nominal(), Guidance("open_loop"), solver=solver)
+    assert s.outcome == "ok", s.message
+    assert abs(s.delta_i_miss_deg) < 0.01
+    assert s.dv_total_mps == pytest.approx(sol.dv_mission_mps, rel=1e-3)
+    assert abs(s.dv_total_mps - sol.dv_total_mps) > 100.0  # not the interface budget
+
+
 @pytest.mark.parametrize("point", ["rigid", "max_ld"])
 def test_replan_without_dispersion_reproduces_the_optimum(point, request):
     solver, problem, sol = request.getfixturevalue(point)

@@ -86,6 +86,10 @@ LIMIT_TOL = 0.01
 #: Relative and absolute (in STATE_SCALE units) tolerances of the truth integration.
 TRUTH_RTOL = 1e-10
 TRUTH_ATOL_SCALED = 1e-10
+#: Longest step of the truth integration [s]: an event is found from a sign change
+#: between step ends, and a longer step over the top of a climb just above the exit
+#: interface crosses it twice and sees neither crossing.
+TRUTH_MAX_STEP_S = 5.0
 #: Samples of the truth trajectory per flown segment (for peaks and the heat load).
 SAMPLES_PER_SEGMENT = 10
 #: A replan is on target when its Δi (or final heading) is within this [deg].
@@ -280,7 +284,7 @@ class _Truth:
         tb = min(tb, self.t_limit)
         sol = solve_ivp(rhs, (ta, tb), x, method="DOP853", rtol=TRUTH_RTOL,
                         atol=TRUTH_ATOL_SCALED * np.asarray(STATE_SCALE), dense_output=True,
-                        events=self._events())
+                        events=self._events(), max_step=TRUTH_MAX_STEP_S)
         t_end = float(sol.t[-1])
         te = np.linspace(ta, t_end, SAMPLES_PER_SEGMENT + 1)
         keep = slice(0, None) if not self.ts else slice(1, None)
