@@ -4,7 +4,8 @@
 :func:`fly` flies a :class:`~tradespace.model.dispersions.DispersedCase` from the
 nominal plan's entry state (with the case's entry offsets) through the truth model —
 the equations of motion of :func:`tradespace.model.dynamics.eom` with the case's
-density and aerodynamic coefficients, integrated by SciPy's DOP853 — until the exit
+density and aerodynamic coefficients (a CasADi function), integrated by SciPy's
+DOP853 — until the exit
 interface or a failure event, under guidance:
 
 - ``open_loop``: the nominal plan's controls, piecewise constant in time on its grid
@@ -15,8 +16,11 @@ interface or a failure event, under guidance:
   node 0 fixed to the current truth state (perfect navigation), the exit and target
   conditions, control box and design limits kept (the heat-load limit as the budget
   left), the mid-altitude band dropped, warm-started from the previous plan resampled
-  onto the remaining horizon; its controls are flown on the truth model until the next
-  replan. A failed replan keeps flying the previous plan.
+  onto the remaining horizon and rolled out through the NLP's interval map, with the
+  previous replan's multipliers; its controls are flown on the truth model until the
+  next replan. A replan that cannot reach the target flies the plan nearest it (the
+  largest reachable Δi, through :mod:`tradespace.ocp.reach`'s max-Δi NLP); one that
+  makes no plan keeps flying the previous plan.
   With ``estimate_density`` the replans use a density factor k estimated from the drag
   acceleration sensed so far against the model's (:func:`density_ratio`): as the
   aerodynamic accelerations scale with ρ/m, density × k is flown in the NLP as mass ÷ k,
