@@ -4,7 +4,8 @@
 :func:`fly` flies a :class:`~tradespace.model.dispersions.DispersedCase` from the
 nominal plan's entry state (with the case's entry offsets) through the truth model —
 the equations of motion of :func:`tradespace.model.dynamics.eom` with the case's
-density and aerodynamic coefficients, integrated by SciPy's DOP853 — until the exit
+density and aerodynamic coefficients (a CasADi function), integrated by SciPy's
+DOP853 — until the exit
 interface or a failure event, under guidance:
 
 - ``open_loop``: the nominal plan's controls, piecewise constant in time on its grid
@@ -15,8 +16,11 @@ interface or a failure event, under guidance:
   node 0 fixed to the current truth state (perfect navigation), the exit and target
   conditions, control box and design limits kept (the heat-load limit as the budget
   left), the mid-altitude band dropped, warm-started from the previous plan resampled
-  onto the remaining horizon; its controls are flown on the truth model until the next
-  replan. A failed replan keeps flying the previous plan.
+  onto the remaining horizon and rolled out through the NLP's interval map, with the
+  previous replan's multipliers; its controls are flown on the truth model until the
+  next replan. A replan that cannot reach the target flies the plan nearest it (the
+  largest reachable Δi, through :mod:`tradespace.ocp.reach`'s max-Δi NLP); one that
+  makes no plan keeps flying the previous plan.
   With ``estimate_density`` the replans use a density factor k estimated from the drag
   acceleration sensed so far against the model's (:func:`density_ratio`): as the
   aerodynamic accelerations scale with ρ/m, density × k is flown in the NLP as mass ÷ k,
@@ -34,11 +38,14 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ..model.constants import DEG, EARTH, Planet
-from ..model.dispersions import DispersedCase
+from ..model import reference as REF
+from ..model.atmosphere import exact as exact_atmosphere
+from ..model.constants import DEG, EARTH, PARKING_ALT_M, Planet
+from ..model.dispersions import DispersedAtmosphere, DispersedCase
 from ..model.dynamics import density, eom
 from ..model.heating import (
     J_PER_M2_PER_KJ_PER_CM2,
@@ -58,6 +65,7 @@ from ..model.orbit import (
 from ..model.validation import InputError, check_choice
 from ..model.vehicle import FixedCoefficients
 from .problem import SkipProblem
+from .reach import REACH_MARGIN_DEG, reach_bounds, reach_nlp
 from .reintegrate import interval_coefficients
 from .skip import STATE_SCALE, Limits, Target, make_bounds, vehicle_params
 from .solution import SkipSolution, WarmStart, as_warm_start
@@ -82,6 +90,10 @@ LIMIT_TOL = 0.01
 #: Relative and absolute (in STATE_SCALE units) tolerances of the truth integration.
 TRUTH_RTOL = 1e-10
 TRUTH_ATOL_SCALED = 1e-10
+#: Longest step of the truth integration [s]: an event is found from a sign change
+#: between step ends, and a longer step over the top of a climb just above the exit
+#: interface crosses it twice and sees neither crossing.
+TRUTH_MAX_STEP_S = 5.0
 #: Samples of the truth trajectory per flown segment (for peaks and the heat load).
 SAMPLES_PER_SEGMENT = 10
 #: A replan is on target when its Δi (or final heading) is within this [deg].
@@ -89,9 +101,11 @@ REPLAN_TARGET_TOL_DEG = 1e-3
 #: Replans warm-start IPOPT's multipliers from the previous replan as well as its primal
 #: point (zero multipliers otherwise).
 WARM_DUALS = True
-#: When a replan cannot reach the target, the bands target ± these [deg] are tried in
-#: turn: the vehicle then leaves through the exit interface with a miss that the exit
-#: burn corrects, rather than skipping out.
+#: When a replan cannot reach a Δi target, the least-ΔV plan within this of the largest
+#: reachable Δi is flown [deg]: the vehicle then leaves through the exit interface with
+#: a miss that the exit burn corrects, rather than skipping out.
+REACH_SLACK_DEG = 0.01
+#: The last resort (and a heading target's): the bands target ± these [deg], in turn.
 RELAXED_TARGET_DEG = (0.1, 0.5, 2.0)
 #: The drag samples that enter the density estimate: model drag acceleration above this.
 ESTIMATE_MIN_DRAG_MPS2 = 0.5
@@ -175,6 +189,35 @@ class FlownSample:
 # the truth model
 
 
+@dataclass(frozen=True)
+class _CasadiDispersed:
+    """A :class:`~tradespace.model.dispersions.DispersedAtmosphere` for CasADi symbols:
+    the nominal model as the re-integration evaluates it (a tabulated one on its exact
+    table's spline), the factor, and δ(h) as CasADi's not-a-knot B-spline interpolant
+    (the spline of the numeric evaluation), held at its end values outside its grid."""
+
+    nominal: object
+    factor: float
+    delta: object
+    grid: tuple
+
+    name = "dispersed"
+
+    def density(self, h, exact: bool = True):
+        z = ca.fmin(ca.fmax(h / 1e3, self.grid[0]), self.grid[-1])
+        return self.nominal.density(h) * self.factor * ca.exp(self.delta(z))
+
+    def params(self) -> dict:
+        return {}
+
+
+def casadi_atmosphere(atm: DispersedAtmosphere) -> _CasadiDispersed:
+    """The dispersed atmosphere ``atm`` in CasADi arithmetic (the truth integration's)."""
+    delta = ca.interpolant("delta", "bspline", [list(atm.grid_km)], list(atm.perturbation),
+                           {"algorithm": "not_a_knot"})
+    return _CasadiDispersed(exact_atmosphere(atm.nominal), atm.factor, delta, tuple(atm.grid_km))
+
+
 @dataclass
 class _Plan:
     """Controls U (N, nu) over [t0, t0 + tf], and the plan's node states X (N+1, 6)."""
@@ -214,6 +257,7 @@ class _Truth:
     coefs: list = field(default_factory=list)
     coefs_model: list = field(default_factory=list)
     x_start: np.ndarray | None = None
+    _rhs: object = None
     event: str = ""  # "exit", "crash", "apex" (tops out below the exit), "time" or ""
 
     def _events(self):
@@ -235,16 +279,16 @@ class _Truth:
         the first event; the state reached and whether the flight goes on."""
         c = interval_coefficients(self.vehicle, np.asarray(u, float)[None, :])[0]
         c_model = interval_coefficients(self.model_vehicle, np.asarray(u, float)[None, :])[0]
-        veh = FixedCoefficients(tuple(float(v) for v in c), float(self.vehicle.mass_kg))
-        bank = float(u[-1])
+        q = np.r_[c, float(u[-1]), float(self.vehicle.mass_kg)]
+        rhs_fn = self.rhs_function()
 
         def rhs(_t, y):
-            return eom(y, None, bank, veh, self.planet)
+            return np.asarray(rhs_fn(y, q)).ravel()
 
         tb = min(tb, self.t_limit)
         sol = solve_ivp(rhs, (ta, tb), x, method="DOP853", rtol=TRUTH_RTOL,
                         atol=TRUTH_ATOL_SCALED * np.asarray(STATE_SCALE), dense_output=True,
-                        events=self._events())
+                        events=self._events(), max_step=TRUTH_MAX_STEP_S)
         t_end = float(sol.t[-1])
         te = np.linspace(ta, t_end, SAMPLES_PER_SEGMENT + 1)
         keep = slice(0, None) if not self.ts else slice(1, None)
@@ -264,6 +308,18 @@ class _Truth:
             self.event = "time"
             return sol.y[:, -1], False
         return sol.y[:, -1], True
+
+    def rhs_function(self):
+        """The truth model's right-hand side as a CasADi function of (x, q), q = (C_D,
+        C_Y, C_L, S, bank, mass): eq. (8)-(13) of :func:`~tradespace.model.dynamics.eom`
+        with the dispersed density in CasADi arithmetic (:func:`casadi_atmosphere`)."""
+        if self._rhs is None:
+            x, q = ca.SX.sym("x", 6), ca.SX.sym("q", 6)
+            planet = self.planet.replace(atmosphere=casadi_atmosphere(self.planet.atmosphere))
+            dx = eom([x[i] for i in range(6)], None, q[4],
+                     FixedCoefficients((q[0], q[1], q[2], q[3]), q[5]), planet)
+            self._rhs = ca.Function("truth_rhs", [x, q], [ca.vertcat(*dx)])
+        return self._rhs
 
     def start(self, x0) -> None:
         self.x_start = np.asarray(x0, float)
@@ -362,8 +418,10 @@ def exit_burn_target(r_exit, v_exit, planet: Planet, objective: str, parking_alt
 
 def delivered_dv(x_entry, x_exit, t_exit: float, planet: Planet, cos_i_target: float,
                  objective: str, parking_alt_m: float) -> tuple[float, float]:
-    """(correction, total ΔV) [m/s] of a flight from the entry state ``x_entry`` (t = 0)
-    to the exit state ``x_exit`` at ``t_exit``, as the objective counts the budget."""
+    """(correction, total ΔV) [m/s] of a flight from the entry state ``x_entry`` (t = 0;
+    its de-orbit burn) to the exit state ``x_exit`` at ``t_exit``, as the objective
+    counts the budget (interface: eq. 27 at both ends; mission: the parking-orbit
+    burns), the correction (:func:`plane_fix_dv`) included."""
     r0, v0 = state_to_eci(tuple(x_entry), 0.0, planet)
     r1, v1 = state_to_eci(tuple(x_exit), t_exit, planet)
     vt = exit_burn_target(r1, v1, planet, objective, parking_alt_m)
@@ -451,8 +509,8 @@ def fly(problem: SkipProblem, nominal: SkipSolution | WarmStart, case: Dispersed
         if solver is None:
             solver = _default_solver(problem, vehicle, ws, planet)
         _replan_flight(truth, x0, plan, _Replanner(solver, problem, vehicle, guidance, effort))
-    objective = "interface" if solver is None else solver.options.objective
-    parking = 500e3 if solver is None else solver.options.parking_alt_m
+    objective = REF.OBJECTIVE if solver is None else solver.options.objective
+    parking = PARKING_ALT_M if solver is None else solver.options.parking_alt_m
     return _sample(case.index, truth, x0, problem, ws, planet, effort, objective, parking)
 
 
@@ -474,7 +532,9 @@ def _sample(index, truth: _Truth, x0, problem: SkipProblem, ws: WarmStart, plane
         r1, v1 = state_to_eci(tuple(truth.x), truth.t, planet)
         di = float(inclination(r1, v1)) / DEG
     if truth.event == "exit":
-        corr, total = delivered_dv(x0, truth.x, truth.t, planet, cos_t, objective, parking_alt_m)
+        # the de-orbit burn flown is the nominal plan's: the entry offsets are its errors
+        corr, total = delivered_dv(ws.X[0], truth.x, truth.t, planet, cos_t, objective,
+                                   parking_alt_m)
     traj = {"t": arr["t"], **{n: arr["X"][:, i] for i, n in
                               enumerate(("r", "theta", "phi", "v", "gamma", "psi"))}}
     names = tuple(problem.vehicle.control_names) + ("bank",)
@@ -596,14 +656,16 @@ class _Replanner:
     guidance: Guidance
     effort: _Effort
     lam: tuple = (None, None)
-    width: float = 0.0  # the band of the last plan: later replans start from it
+    #: the last replan found the Δi target out of reach by more than REACH_MARGIN_DEG:
+    #: later replans go straight to the nearest plan (the authority left only shrinks)
+    out_of_reach: bool = False
 
     def plan(self, truth: _Truth, plan: _Plan) -> _Plan | None:
         """A new plan from the current truth state: on target, else (counted as a
-        failure) on the nearest of the bands :data:`RELAXED_TARGET_DEG` (once the target
-        was out of reach, later replans start from the band of the last plan, as the
-        authority left only shrinks); None if no attempt converged (the previous plan is
-        kept)."""
+        failure) the nearest plan of :meth:`_nearest`; None if no attempt converged (the
+        previous plan is kept). The target is tried first unless a max-Δi solve of an
+        earlier replan showed it out of reach by more than
+        :data:`~tradespace.ocp.reach.REACH_MARGIN_DEG` (0.01°)."""
         ms, planet, p, e = self.solver.ms, self.solver.planet, self.problem, self.effort
         N = self.solver.options.n_intervals
         k = density_ratio(truth, planet) if self.guidance.estimate_density else 1.0
@@ -617,25 +679,50 @@ class _Replanner:
         params["mass_kg"] = params["mass_kg"] / k
         w0 = rolled_out(ms, X, U, tf, params)
         e.replans += 1
-        widths = (0.0, *RELAXED_TARGET_DEG)
-        for width in widths[widths.index(self.width):]:
-            raw = self._attempt(relaxed(bounds, p.target, width), w0, params)
-            if raw is not None and on_target(raw.X, raw.tf, p.target, planet, width):
-                break
+        raw = None if self.out_of_reach else self._attempt(ms, bounds, w0, params, self.lam)
+        if raw is not None and on_target(raw.X, raw.tf, p.target, planet):
+            if WARM_DUALS:
+                self.lam = (raw.lam_x, raw.lam_g)
         else:
             e.failures += 1
-            return None
-        e.failures += width > 0.0
-        self.width = width
+            raw = self._nearest(bounds, w0, params)
+            if raw is None:
+                return None
         e.planned = True
-        if WARM_DUALS:
-            self.lam = (raw.lam_x, raw.lam_g)
         return _Plan(truth.t, float(raw.tf), raw.X, raw.U, e.replans - 1)
 
-    def _attempt(self, bounds: Bounds, w0, params):
-        """One warm-started solve; its result if IPOPT converged, else None."""
+    def _nearest(self, bounds: Bounds, w0, params):
+        """The plan nearest an unreached target. A Δi target: the largest Δi reachable
+        (the max-Δi NLP of :mod:`tradespace.ocp.reach`, from the same start); below the
+        target, the least-ΔV plan with Δi in [that − :data:`REACH_SLACK_DEG`, target]
+        (or the max-Δi plan itself), else the target again from the max-Δi plan. Then,
+        and for a heading target, the bands target ± :data:`RELAXED_TARGET_DEG` in turn."""
+        ms, planet, target = self.solver.ms, self.solver.planet, self.problem.target
+        zero = (None, None)
+        if target.kind == "delta_i":
+            top = self._attempt(reach_nlp(self.solver), reach_bounds(bounds), w0, params, zero)
+            if top is not None:
+                r, v = state_to_eci(tuple(top.X[-1]), top.tf, planet)
+                reach = float(inclination(r, v)) / DEG
+                self.out_of_reach = reach < target.value_deg - REACH_MARGIN_DEG
+                lo = reach - REACH_SLACK_DEG if reach < target.value_deg else target.value_deg
+                band = dataclasses.replace(bounds, end=dict(bounds.end, cos_i_f=(
+                    math.cos(target.value_deg * DEG), math.cos(lo * DEG))))
+                raw = self._attempt(ms, band, top.w, params, zero)
+                if raw is not None:
+                    return raw
+                if reach < target.value_deg:
+                    return top
+        for width in RELAXED_TARGET_DEG:
+            raw = self._attempt(ms, relaxed(bounds, target, width), w0, params, self.lam)
+            if raw is not None and on_target(raw.X, raw.tf, target, planet, width):
+                return raw
+        return None
+
+    def _attempt(self, ms, bounds: Bounds, w0, params, lam):
+        """One warm-started solve of ``ms``; its result if IPOPT converged, else None."""
         try:
-            raw = self.solver.ms.solve(bounds, w0, params, *self.lam, use="warm")
+            raw = ms.solve(bounds, w0, params, *lam, use="warm")
         except Exception:  # CasADi/IPOPT error: counted as not converged
             return None
         self.effort.iterations += int(raw.iterations)
