@@ -21,6 +21,9 @@ the runs). Printed as one JSON object:
 
     .venv/bin/python benchmarks/bench_montecarlo.py [--samples 200] [--workers 2]
                                                     [--replan-s 20] [--intervals 30]
+                                                    [--executors local,dask]
+
+``--executors local`` measures the local pool alone (no ratio then).
 """
 
 from __future__ import annotations
@@ -77,7 +80,9 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--replan-s", type=float, default=20.0)
     ap.add_argument("--intervals", type=int, default=30)
+    ap.add_argument("--executors", default="local,dask")
     args = ap.parse_args()
+    executors = [e for e in args.executors.split(",") if e]
     study = loads_study(study_text(args.samples, args.replan_s, args.intervals))
     out = {"load": {"before": _load()}, "samples": args.samples, "workers": args.workers,
            "replan_s": args.replan_s, "intervals": args.intervals}
@@ -86,14 +91,16 @@ def main() -> None:
         base = loads_study(study_text(args.samples, args.replan_s, args.intervals)
                            .split("[dispersions]")[0])
         assert run_study(base, nominal, executor="serial").ok == 1, "the design failed"
-        for name in ("local", "dask"):
+        for name in executors:
             out[name] = fly(study, nominal, Path(tmp) / name, name, args.workers)
-        a, b = (Store(Path(tmp) / n).read_samples("bench_mc").sort_values("key")
-                .drop(columns=WHEN_AND_WHERE).reset_index(drop=True) for n in ("local", "dask"))
-        out["identical"] = bool(a.equals(b))
-    out["dask_over_local"] = round(out["dask"]["wall_s"] / out["local"]["wall_s"], 3)
-    per = {n: out[n]["wall_s"] / out[n]["flight_s_sum"] for n in ("local", "dask")}
-    out["dask_over_local_per_flight_s"] = round(per["dask"] / per["local"], 3)
+        if {"local", "dask"} <= set(executors):
+            a, b = (Store(Path(tmp) / n).read_samples("bench_mc").sort_values("key")
+                    .drop(columns=WHEN_AND_WHERE).reset_index(drop=True)
+                    for n in ("local", "dask"))
+            out["identical"] = bool(a.equals(b))
+            out["dask_over_local"] = round(out["dask"]["wall_s"] / out["local"]["wall_s"], 3)
+            per = {n: out[n]["wall_s"] / out[n]["flight_s_sum"] for n in ("local", "dask")}
+            out["dask_over_local_per_flight_s"] = round(per["dask"] / per["local"], 3)
     out["load"]["after"] = _load()
     print(json.dumps(out, indent=2))
 
