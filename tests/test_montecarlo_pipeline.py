@@ -224,8 +224,9 @@ def test_report_robustness_section_equals_the_store(killed_and_resumed, tmp_path
     for key in ok.run_key.unique():
         v = np.sort(ok.loc[ok.run_key == key, "dv_total_mps"].to_numpy(float))
         line = lines[str(runs.loc[key, "mode"])]
-        np.testing.assert_array_equal(line.get_xdata(), v)
-        np.testing.assert_allclose(line.get_ydata(), np.arange(1, v.size + 1) / v.size)
+        np.testing.assert_array_equal(line.get_xdata()[1:], v)
+        assert line.get_xdata()[0] == v[0] and line.get_ydata()[0] == 0.0
+        np.testing.assert_allclose(line.get_ydata()[1:], np.arange(1, v.size + 1) / v.size)
 
 
 @pytest.mark.end_to_end

@@ -19,7 +19,7 @@ import pandas as pd
 from ..store.summaries import PERCENTILES
 from .data import StudyData, value_text
 from .document import Heading, Para
-from .style import style
+from .style import FULL_WIDTH_IN, case_color, style
 from .tables import Col
 
 #: The robustness table's columns.
@@ -81,23 +81,29 @@ def fig_dv_cdf(d: StudyData, table: pd.DataFrame, samples: pd.DataFrame):
     the mode is swept)."""
     groups = _groups(d, table)
     n = len(groups)
-    cols = min(n, 3)
+    cols = min(n, 2)
     rows = -(-n // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(FULL_WIDTH_IN, 3.2 * rows + 0.8),
+                             squeeze=False)
     ok = samples[samples.outcome.astype(str) == "ok"]
+    modes = list(map(str, d.study.axes.get("mode", ())))
     for ax, (title, part) in zip(axes.flat, groups, strict=False):
-        for _, row in part.iterrows():
+        for i, (_, row) in enumerate(part.iterrows()):
             v = np.sort(ok.loc[ok.run_key == row.key, "dv_total_mps"].to_numpy(float))
             v = v[np.isfinite(v)]
             if not v.size:
                 continue
-            label = str(row["mode"]) if "mode" in d.study.axes else row.design
-            ax.step(v, np.arange(1, v.size + 1) / v.size, where="post",
-                    label=f"{label} ({v.size} ok)")
-        ax.set_title(title, fontsize=9)
+            label = str(row["mode"]) if modes else row.design
+            color = case_color(modes.index(label) if modes else i)
+            # the empirical CDF: 0 below the smallest sample, k/n from the k-th on
+            ax.step(np.r_[v[0], v], np.arange(v.size + 1) / v.size, where="post",
+                    color=color, label=f"{label} ({v.size} ok)")
+        ax.set_title(title)
         ax.set_xlabel("delivered ΔV (m/s)")
-        ax.set_ylabel("fraction of ok samples ≤ ΔV")
-        ax.legend(fontsize=7)
+        ax.set_ylabel("fraction ≤ ΔV")
+        ax.set_ylim(0.0, 1.02)
+        if ax.get_lines():
+            ax.legend(loc="lower right")
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
     fig.suptitle("Delivered ΔV under dispersions (CDF over each design's ok samples)")
