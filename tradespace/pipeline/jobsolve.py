@@ -35,7 +35,7 @@ from .rows import versions_json
 from .tasks import JobResult
 
 
-def _build_cache(cache: dict | None) -> BuildCache:
+def job_build_cache(cache: dict | None) -> BuildCache:
     """The process's cache of built NLPs: kept in the runner's per-process scratch dict
     (one entry of it), or the OCP layer's process-wide default without one."""
     if cache is None:
@@ -52,7 +52,7 @@ def solve_job(params: dict, warm: dict | None = None, *,
     ``extra_starts``: warm-start dicts of nested problems' solutions, each tried, the
     best answer kept."""
     t0 = time.perf_counter()
-    build_cache = _build_cache(cache)
+    build_cache = job_build_cache(cache)
     built_before = build_cache.build_s
     options_json = None
     try:

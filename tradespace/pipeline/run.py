@@ -14,11 +14,13 @@ from __future__ import annotations
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 from ..study import Study
 from .eta import RemainingTime
-from .executors.base import Executor, make_executor
-from .executors.local import default_workers
+from .executors.base import Executor
+from .executors.choose import executor_for, kill_margin
+from .montecarlo import run_samples
 from .progress import Progress, make_progress
 from .rows import build_row
 from .safeguards import safeguard_study
@@ -34,11 +36,6 @@ def proven_infeasible(out: Outcome) -> bool:
     if out.kind != "done" or out.result is None or out.ok:
         return False
     return str(out.result.run.get("message") or "").startswith(INFEASIBLE_PREFIX)
-
-
-def kill_margin(max_wall_s: float) -> float:
-    """Grace beyond the solver's own limit before a worker is killed [s]."""
-    return max(10.0, 0.5 * max_wall_s)
 
 
 @dataclass
@@ -62,6 +59,8 @@ class RunSummary:
     failures: list[tuple[str, str, str]] = field(default_factory=list)
     #: what the checks after the sweep did (:mod:`tradespace.pipeline.safeguards`)
     checks: str = ""
+    #: the Monte Carlo of a study with [dispersions] (a montecarlo.SampleSummary)
+    samples: Any = None
 
     @property
     def resolved(self) -> int:
@@ -91,6 +90,8 @@ class RunSummary:
             lines.append(f"  failed {key} {label}: {msg}")
         if len(self.failures) > 10:
             lines.append(f"  … and {len(self.failures) - 10} more (tradespace status)")
+        if self.samples is not None:
+            lines.append(self.samples.format())
         return "\n".join(lines)
 
 
@@ -98,7 +99,8 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
               n_workers: int | None = None, retry_failed: bool = False,
               solver: str | SolveFn | None = None, progress: Progress | str | bool = False,
               kill_margin_s: float | None = None,
-              executor_options: dict | None = None) -> RunSummary:
+              executor_options: dict | None = None,
+              sample_solver: str | SolveFn | None = None) -> RunSummary:
     """Run the study's jobs that are not stored yet and store each result.
 
     store : a :class:`tradespace.store.Store` or its directory.
@@ -114,6 +116,10 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
         :func:`kill_margin`).
     executor_options : keywords for the executor made by name (e.g. the dask
         executor's ``address`` and ``queue_ahead``).
+    sample_solver : the flight of one Monte Carlo sample, for a study with
+        ``[dispersions]`` (default :data:`~tradespace.pipeline.montecarlo.SAMPLE_SOLVER`):
+        once the runs are done, the samples of every ok run not stored yet fly on the
+        same executor (:func:`~tradespace.pipeline.montecarlo.run_samples`).
 
     Ctrl-C (KeyboardInterrupt) stops the run cleanly, also before the first job
     started: finished results are kept and the summary (``interrupted``) says what is
@@ -136,6 +142,12 @@ def run_study(study: Study, store="data", *, executor: str | Executor = "local",
     except KeyboardInterrupt:   # before the executor ran (it handles its own)
         summary.interrupted = True
         summary.pending = summary.n_jobs - summary.resolved
+    if study.montecarlo is not None and not summary.interrupted:
+        summary.samples = run_samples(study, store, executor=executor, n_workers=n_workers,
+                                      solver=sample_solver, progress=reporter,
+                                      executor_options=executor_options,
+                                      kill_margin_s=kill_margin_s)
+        summary.interrupted = summary.samples.interrupted
     summary.wall_s = time.monotonic() - t0
     return summary
 
@@ -156,7 +168,7 @@ def _run(study: Study, store, summary: RunSummary, reporter: Progress, *, execut
             sched = Scheduler(study, todo, [k for k, s in stored.items() if s == "ok"],
                               keys=keys)
             del keys, index
-            exe = _executor(executor, solver, n_workers, len(todo), executor_options)
+            exe = executor_for(executor, solver, n_workers, len(todo), executor_options)
             state = _RunState(study, store, writer, sched, summary, kill_margin_s)
             state.eta = _remaining_time(store, study, sched, stored, exe.n_workers,
                                         state.job)
@@ -221,15 +233,6 @@ def _remaining_time(store, study: Study, sched: Scheduler, stored: dict[str, str
     for key, status in stored.items():
         eta.stored(key, status == "ok", walls.get(key))
     return eta
-
-
-def _executor(executor: str | Executor, solver, n_workers: int | None,
-              n_todo: int, options: dict) -> Executor:
-    """The executor instance, or one made by name (no more workers than jobs)."""
-    if isinstance(executor, Executor):
-        return executor
-    n = min(n_workers or default_workers(), n_todo)
-    return make_executor(executor, solver=solver, n_workers=n, **options)
 
 
 def _execute(exe: Executor, state: _RunState, reporter: Progress) -> None:

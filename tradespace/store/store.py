@@ -17,6 +17,8 @@ from .files import (
     DEFAULT_STORE,
     FANOUT,
     RUNS,
+    SAMPLE_TRAJECTORIES,
+    SAMPLES,
     TRAJECTORIES,
     StoreError,
     StoreIOError,
@@ -33,8 +35,10 @@ from .schema import (
     MAX_ARMS,
     n_arm_columns_of,
     runs_schema,
+    table_schema,
     trajectory_schema,
 )
+from .summaries import SUMMARY_NAMES, latest_mc_key, with_summaries
 from .writer import StudyWriter
 
 # ---------------------------------------------------------------- store
@@ -116,8 +120,24 @@ class Store:
         table = retry_if_vanished(read)
         return table.select(list(columns)) if columns else table
 
+    def read_runs_view(self, study: str, mc_key: str | None = None) -> pa.Table:
+        """The runs table as users see it: the stored rows with the per-design Monte
+        Carlo summaries joined (:mod:`tradespace.store.summaries`: of the samples of
+        ``mc_key``, else of the latest stored setting) when the study has samples."""
+        runs = self.read_runs_table(study)
+        samples = self.read_samples_table(study)
+        if samples.num_rows == 0:
+            return runs
+        mc_key = mc_key or latest_mc_key(samples)
+        samples = samples.filter(pc.equal(samples.column("mc_key"), mc_key))
+        return with_summaries(runs, samples)
+
     def read_runs(self, study: str, columns: Sequence[str] | None = None) -> pd.DataFrame:
-        """The runs table of a study as a DataFrame, one row per key."""
+        """The runs table of a study as a DataFrame, one row per key, with the Monte
+        Carlo summaries of a study with samples (:meth:`read_runs_view`)."""
+        if columns is None or any(c in SUMMARY_NAMES for c in columns):
+            t = self.read_runs_view(study)
+            return (t.select(list(columns)) if columns else t).to_pandas()
         return self.read_runs_table(study, columns).to_pandas()
 
     def status_by_key(self, study: str) -> dict[str, str]:
@@ -158,13 +178,48 @@ class Store:
         """The nodes of one run (empty if it has none)."""
         return self.read_trajectories(study, [key]).reset_index(drop=True)
 
+    def read_samples_table(self, study: str, mc_key: str | None = None,
+                           columns: Sequence[str] | None = None) -> pa.Table:
+        """The Monte Carlo samples of a study as Arrow, one row per sample key (of the
+        settings ``mc_key`` only, when given; empty if none)."""
+        schema = table_schema(SAMPLES)
+
+        def read():
+            flt = None if mc_key is None else pc.field("mc_key") == mc_key
+            return dedupe_runs(read_table(self.live_files(study, SAMPLES), schema,
+                                          filter=flt, kind=SAMPLES))
+
+        table = retry_if_vanished(read)
+        return table.select(list(columns)) if columns else table
+
+    def read_samples(self, study: str, mc_key: str | None = None) -> pd.DataFrame:
+        """The Monte Carlo samples of a study, sorted by run key and sample index."""
+        t = self.read_samples_table(study, mc_key)
+        return t.sort_by([("run_key", "ascending"), ("sample", "ascending")]).to_pandas()
+
+    def read_sample_trajectories(self, study: str,
+                                 keys: Iterable[str] | None = None) -> pd.DataFrame:
+        """Flown nodes of committed samples (of sample ``keys``, or all), by key and node."""
+        committed = self.read_samples_table(study, columns=["key"]).column("key")
+        schema = table_schema(SAMPLE_TRAJECTORIES)
+        keys = None if keys is None else list(keys)
+
+        def read():
+            flt = None if keys is None else pc.field("key").isin(keys)
+            return dedupe_nodes(read_table(self.live_files(study, SAMPLE_TRAJECTORIES),
+                                           schema, filter=flt, kind=SAMPLE_TRAJECTORIES))
+
+        t = retry_if_vanished(read)
+        t = t.filter(pc.is_in(t.column("key"), value_set=committed.cast(pa.string())))
+        return t.sort_by([("key", "ascending"), ("node", "ascending")]).to_pandas()
+
     def find(self, key_prefix: str, study: str | None = None
              ) -> list[tuple[str, pd.Series]]:
         """Runs whose key starts with ``key_prefix``, in every study (or in ``study``):
         [(study, row)]."""
         out = []
         for name in ([study] if study is not None else self.studies()):
-            t = self.read_runs_table(name)
+            t = self.read_runs_view(name)
             mask = pc.starts_with(t.column("key"), key_prefix)
             for _, row in t.filter(mask).to_pandas().iterrows():
                 out.append((name, row))

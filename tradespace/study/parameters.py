@@ -31,6 +31,7 @@ from ..model import atmosphere as ATM
 from ..model import reference as REF
 from ..model.aero import PRESSURE_RULES
 from ..model.constants import CP_MAX_NEWTONIAN, INTERFACE_ALT_M, PARKING_ALT_M
+from ..model.dispersions import CORRELATION_RANGE_KM, SIGMA_RANGES
 from ..model.heating import SUTTON_GRAVES_K
 from ..model.validation import InputError, check_choice, check_int, check_range
 
@@ -48,6 +49,12 @@ OPTIMIZE_SECTION = "optimize"
 #: Vehicle parameters a study may optimise (``[optimize] variables``): the continuous
 #: geometry that is an NLP parameter (the arm count changes the NLP: a grid axis).
 OPTIMIZABLE = ("arm_length_m", "nose_radius_m")
+#: Sections of the Monte Carlo of dispersed, closed-loop flights (:data:`MC_PARAMS`): not
+#: job parameters, so they never enter a job key.
+MC_SECTIONS = ("dispersions", "guidance")
+#: Guidance laws a Monte Carlo flight may use (the flight core's
+#: ``tradespace.ocp.guidance.GUIDANCE_KINDS``; a test checks they agree).
+GUIDANCE_KINDS = ("replan", "open_loop")
 #: Parameters of which a study sets exactly one.
 TARGETS = ("delta_i_target_deg", "heading_target_deg")
 #: Pressure rules of the Newtonian panels (the keys of the model's PRESSURE_RULES).
@@ -201,9 +208,9 @@ class Param:
     def __post_init__(self):
         if self.kind not in KINDS:
             raise ValueError(f"Param {self.name}: kind = {self.kind!r} is not one of {list(KINDS)}")
-        if self.section not in (*SECTIONS, OPTIMIZE_SECTION):
+        if self.section not in (*SECTIONS, OPTIMIZE_SECTION, *MC_SECTIONS):
             raise ValueError(f"Param {self.name}: section = {self.section!r} is not one of "
-                             f"{[*SECTIONS, OPTIMIZE_SECTION]}")
+                             f"{[*SECTIONS, OPTIMIZE_SECTION, *MC_SECTIONS]}")
 
     @property
     def check(self) -> Callable[[str, Any], Any]:
@@ -436,6 +443,43 @@ PARAMS["optimize_multistart"] = Param(
     "Start designs of the co-design solve (`[optimize] multistart`): the box centre, then "
     "Halton points over the box; the best optimum is kept (null: no [optimize]).",
     lo=1, hi=16, key_when_unset=False)
+
+
+def _sigma(name, unit, default, what) -> Param:
+    lo, hi = SIGMA_RANGES[name]
+    return _float(name, "dispersions", unit, default, lo, hi, f"Standard deviation of "
+                  f"{what} (0: not dispersed).")
+
+
+#: The Monte Carlo settings (``[dispersions]`` and ``[guidance]``), in canonical order.
+#: A study with ``[dispersions]`` flies ``n`` dispersed copies of every solved design
+#: under the guidance law; these values key the samples (``samples.mc_key``), never a job.
+MC_PARAMS: dict[str, Param] = {p.name: p for p in (
+    Param("n", "dispersions", "int", "", 200, "an integer in [1, 100000]", "Number of "
+          "dispersed flights (samples) of every solved design.", lo=1, hi=100000),
+    Param("seed", "dispersions", "int", "", 1, f"an integer in [0, {2**31 - 1}]", "Seed of "
+          "the draws: sample i of a design is drawn from (seed, i) only, so raising `n` "
+          "keeps the first samples.", lo=0, hi=2**31 - 1),
+    _sigma("density_bias_sigma", "", 0.15, "the log of the density factor over the whole "
+           "flight (log-normal)"),
+    _sigma("density_perturbation_sigma", "", 0.10, "the altitude-correlated density "
+           "perturbation δ(h) (ρ × factor × exp δ)"),
+    _float("density_correlation_km", "dispersions", "km", 8.0, *CORRELATION_RANGE_KM,
+           "Correlation length in altitude of the density perturbation."),
+    _sigma("entry_fpa_sigma_deg", "deg", 0.05, "the entry flight-path-angle error"),
+    _sigma("entry_speed_sigma_mps", "m/s", 5.0, "the entry speed error"),
+    _sigma("lift_sigma", "", 0.05, "the relative lift-coefficient error (C_L × (1 + e))"),
+    _sigma("drag_sigma", "", 0.05, "the relative drag-coefficient error (C_D × (1 + e))"),
+    Param("kind", "guidance", "choice", "", "replan", f"one of {list(GUIDANCE_KINDS)}",
+          "Guidance law: `replan` (the optimal-control problem re-solved from the "
+          "estimated state every `replan_s`) or `open_loop` (the nominal controls flown "
+          "as they are).", choices=GUIDANCE_KINDS),
+    _float("replan_s", "guidance", "s", 20.0, 0, 600, "Time between re-plans of `replan` "
+           "guidance.", lo_open=True),
+    Param("estimate_density", "guidance", "bool", "", False, "true or false", "Whether "
+          "`replan` guidance estimates the density factor from the flown drag and "
+          "re-plans with it."),
+)}
 
 
 def default(name: str) -> Any:
