@@ -101,6 +101,11 @@ REPLAN_TARGET_TOL_DEG = 1e-3
 #: Replans warm-start IPOPT's multipliers from the previous replan as well as its primal
 #: point (zero multipliers otherwise).
 WARM_DUALS = True
+#: IPOPT iterations a replan may take. Measured on dispersed case-1 flights (30
+#: intervals, max-L/D mode): converged replans took 10 iterations at the median and at
+#: most 38, the attempts that failed 35 to 117; beyond 60 a replan is not converging.
+REPLAN_MAX_ITER = 60
+
 #: When a replan cannot reach a Δi target, the least-ΔV plan within this of the largest
 #: reachable Δi is flown [deg]: the vehicle then leaves through the exit interface with
 #: a miss that the exit burn corrects, rather than skipping out.
@@ -508,7 +513,8 @@ def fly(problem: SkipProblem, nominal: SkipSolution | WarmStart, case: Dispersed
     else:
         if solver is None:
             solver = _default_solver(problem, vehicle, ws, planet)
-        _replan_flight(truth, x0, plan, _Replanner(solver, problem, vehicle, guidance, effort))
+        _replan_flight(truth, x0, plan, _Replanner(replan_solver(solver), problem, vehicle,
+                                                   guidance, effort))
     objective = REF.OBJECTIVE if solver is None else solver.options.objective
     parking = PARKING_ALT_M if solver is None else solver.options.parking_alt_m
     return _sample(case.index, truth, x0, problem, ws, planet, effort, objective, parking)
@@ -519,6 +525,19 @@ def _default_solver(problem: SkipProblem, vehicle, ws: WarmStart, planet: Planet
 
     return SkipEntrySolver(vehicle, planet, SolveOptions(n_intervals=ws.U.shape[0]),
                            limits=problem.limits)
+
+
+def replan_solver(solver):
+    """``solver`` with IPOPT's iterations capped at :data:`REPLAN_MAX_ITER` (the same
+    NLP, from the same build cache): a replan that has not converged by then keeps the
+    plan it has (counted as a failed replan) instead of spending a full solve's budget."""
+    from .solve import SkipEntrySolver
+
+    opts = dataclasses.replace(solver.options,
+                               max_iter=min(solver.options.max_iter, REPLAN_MAX_ITER))
+    if opts == solver.options:
+        return solver
+    return SkipEntrySolver(solver.vehicle, solver.planet, opts, solver.limits, solver.cache)
 
 
 def _sample(index, truth: _Truth, x0, problem: SkipProblem, ws: WarmStart, planet: Planet,
