@@ -29,8 +29,15 @@ from .store.schema import (
     trajectory_columns,
 )
 from .study.design import MAX_SAMPLES
-from .study.parameters import (MC_PARAMS, MC_SECTIONS, OPTIMIZABLE, OPTIMIZE_SECTION, PARAMS,
-                               SECTIONS, Param)
+from .study.parameters import (
+    MC_PARAMS,
+    MC_SECTIONS,
+    OPTIMIZABLE,
+    OPTIMIZE_SECTION,
+    PARAMS,
+    SECTIONS,
+    Param,
+)
 from .study.studyfile import MAX_KEY_PARTS, MAX_STUDY_BYTES
 
 

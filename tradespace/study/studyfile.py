@@ -55,10 +55,10 @@ from . import design as dz
 from .jobs import MSIS_ONLY, REPORT_KEYS, Study, format_value, swept_axes
 from .montecarlo import MonteCarlo
 from .parameters import (
-    OPTIMIZABLE,
-    OPTIMIZE_SECTION,
     MC_PARAMS,
     MC_SECTIONS,
+    OPTIMIZABLE,
+    OPTIMIZE_SECTION,
     PARAMS,
     SECTIONS,
     TARGETS,
