@@ -101,8 +101,9 @@ def test_a_curve_of_plane_change_shape_has_no_spike():
 def test_a_spike_is_off_the_chord_by_more_than_a_quarter_of_the_rise():
     """Δi = 10° between 500 m/s at 5° and 1500 m/s at 15°: the chord gives 1000 m/s
     and the rise is 1000 m/s, so 1000 + 250 is the threshold (a quarter of the rise,
-    above 2 % of the chord): 1249 is ok, 1251 a spike (and so is 749 below)."""
-    for dv10, spike in ((1249.0, False), (1251.0, True), (749.0, True)):
+    above 2 % of the chord): 1249 is ok, 1251 a spike. 749 is as far below the chord:
+    cheaper than the neighbours suggest, which a poor local optimum cannot be, so ok."""
+    for dv10, spike in ((1249.0, False), (1251.0, True), (749.0, False)):
         rows = _axis_rows({5.0: 500.0, 10.0: dv10, 15.0: 1500.0, 20.0: 2000.0})
         q = _grade(rows, AXES)
         assert q[1].startswith("suspect: spike along delta_i_target_deg") is spike, (dv10, q)
@@ -110,8 +111,9 @@ def test_a_spike_is_off_the_chord_by_more_than_a_quarter_of_the_rise():
 
 
 def test_a_flat_curve_uses_the_two_percent_floor():
-    """Neighbours equal (no rise): off by 1.9 % is ok, by 2.1 % a spike."""
-    for dv10, spike in ((1019.0, False), (1021.0, True)):
+    """Neighbours equal (no rise): above by 1.9 % is ok, by 2.1 % a spike; 2.1 % below
+    is ok (a better answer than the neighbours suggest)."""
+    for dv10, spike in ((1019.0, False), (1021.0, True), (979.0, False)):
         rows = _axis_rows({5.0: 1000.0, 10.0: dv10, 15.0: 1000.0})
         q = _grade(rows, {"delta_i_target_deg": (5.0, 10.0, 15.0)})
         assert q[1].startswith("suspect: spike") is spike

@@ -13,13 +13,17 @@ each such row is graded ``suspect: REASON`` (the ``quality`` column), every othe
   altitude, the mission budget (``mission``: ``dv_mission_mps``, from and back to the
   parking orbit) against the plane change at the study's ``parking_alt_km``;
 * **spike** — along a numeric grid axis of at least three levels, a point whose ΔV is
-  off the chord through its two grid neighbours (all three ok, every other parameter
+  above the chord through its two grid neighbours (all three ok, every other parameter
   equal) by more than :data:`SPIKE_RISE_FRACTION` of the rise between the neighbours
   and more than :data:`SPIKE_REL` of the chord's value. A ΔV curve of plane-change
   physics hugs its chord: for 2V sin(Δi/2) the chord's error at the middle point is
   h tan(Δi/2)/8 of the rise for a step h [rad] (0.2 % at Δi = 20° in 5° steps), so a
   point off by a quarter of the rise is not on a smooth curve through its neighbours
-  (the floor of 2 % of the value keeps a flat curve's noise from counting);
+  (the floor of 2 % of the value keeps a flat curve's noise from counting). Only a
+  point *above* its chord counts: a poor local optimum costs more than its neighbours
+  say, while a point below the chord is a better answer than its neighbours suggest
+  (e.g. the 8-arm shell between 6 and 10 arms in geometry_trade, a real property of
+  the faceted shape), which its own solve cannot have made too good;
 * **nested** — a row worse than a row whose feasible set lies inside its own, at the
   same point (every other key parameter equal): a nested mode (rigid ⊂ free, max_ld ⊂
   free: :data:`NESTED_MODES`) and/or tighter design limits (each of
@@ -137,7 +141,7 @@ def _chord_offsets(ys: list, xs: list) -> list:
 
 def spike_reasons(df: pd.DataFrame, axes: dict, params: Sequence[str]) -> dict:
     """Row index → spike reason, along each numeric grid axis of ≥ 3 levels (``axes``:
-    name → levels). A point is a spike when it is off its chord beyond the threshold
+    name → levels). A point is a spike when it is above its chord beyond the threshold
     and by more (relative to the threshold) than its neighbours along the axis are off
     theirs: one spike also moves its neighbours' chords, and only the spike itself is
     flagged."""
@@ -156,7 +160,7 @@ def spike_reasons(df: pd.DataFrame, axes: dict, params: Sequence[str]) -> dict:
             for k, o in enumerate(offs):
                 near = [offs[j][1] for j in (k - 1, k + 1)
                         if 0 <= j < len(offs) and offs[j] is not None]
-                if o is None or o[1] <= 1 or any(r > o[1] for r in near):
+                if o is None or o[0] <= 0 or o[1] <= 1 or any(r > o[1] for r in near):
                     continue
                 x = xs[k + 1]
                 out.setdefault(at[x], []).append(
