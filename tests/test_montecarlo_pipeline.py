@@ -234,3 +234,54 @@ def test_a_study_without_dispersions_reads_as_before(nominal):
     runs = Store(nominal).read_runs("mc_pipe")
     assert "mc_samples" not in runs
     assert Store(nominal).read_samples("mc_pipe").empty
+
+
+SIZED = """
+name = "mc_sized"
+[vehicle]
+mass_model = "sized"
+payload_mass_kg = 800.0
+[mission]
+delta_i_target_deg = 10.0
+mode = "rigid"
+[solver]
+n_intervals = 20
+[dispersions]
+n = 1
+density_bias_sigma = 0.0
+density_perturbation_sigma = 0.0
+entry_fpa_sigma_deg = 0.0
+entry_speed_sigma_mps = 0.0
+lift_sigma = 0.0
+drag_sigma = 0.0
+[guidance]
+kind = "open_loop"
+"""
+
+
+def test_a_sized_design_flies_with_the_entry_mass_its_run_was_solved_with(tmp_path):
+    """Undispersed and open loop, a sized design's one sample retraces its nominal: Δi on
+    target and the run's ΔV. The study's mass_kg (1250 kg, unused by a sized run) flown
+    instead visibly misses: the ballistic coefficient, so the depth of the dip, differs."""
+    from tradespace.model.dispersions import Dispersions
+    from tradespace.ocp.guidance import Guidance, fly
+    from tradespace.ocp.solution import WarmStart
+    from tradespace.pipeline.config import JobConfig
+    from tradespace.pipeline.jobsolve import warm_from_trajectory
+
+    study = loads_study(SIZED)
+    store = tmp_path / "data"
+    summary = run_study(study, store, executor="serial")
+    assert summary.ok == 1 and summary.samples.flown == 1
+    s = Store(store)
+    run = s.read_runs(study.name).iloc[0]
+    sample = s.read_samples(study.name).iloc[0]
+    assert abs(run.entry_mass_kg - 1250.0) > 50.0   # the sized mass is not the unused one
+    assert sample.outcome == "ok"
+    assert abs(sample.delta_i_miss_deg) < 0.01
+    assert sample.dv_total_mps == pytest.approx(run.dv_total_mps, rel=1e-3)
+    config = JobConfig.from_params(study.jobs[0].params)
+    warm = WarmStart.from_dict(warm_from_trajectory(s.read_trajectory(study.name, run.key)))
+    wrong = fly(config.problem, warm, Dispersions(n=1).case(0), Guidance(kind="open_loop"),
+                planet=config.planet)
+    assert abs(wrong.delta_i_miss_deg) > 10 * max(abs(sample.delta_i_miss_deg), 0.005)

@@ -125,3 +125,11 @@ def test_dry_run_names_the_monte_carlo(tmp_path):
     res = CliRunner().invoke(app, ["run", str(f), "--dry-run", "--store", str(tmp_path)])
     assert res.exit_code == 0, res.output
     assert "Monte Carlo: 8 dispersed flights per ok design (up to 16)" in res.output
+
+
+def test_a_codesign_study_with_dispersions_is_refused():
+    """The replans fly one fixed design; a study with [optimize] finds a design per job,
+    so its Monte Carlo is refused, naming the section."""
+    text = (ROOT / "studies" / "codesign.toml").read_text() + MC
+    with pytest.raises(StudyError, match=r"dispersions.*a Monte Carlo flies fixed designs"):
+        loads_study(text)

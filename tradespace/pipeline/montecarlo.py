@@ -56,12 +56,24 @@ def fly_sample(params: dict, warm: dict | None = None, *, cache: dict | None = N
     case = Dispersions(**params["mc"]["dispersions"]).case(int(params["sample"]))
     guidance = Guidance(**params["mc"]["guidance"])
     solver = config.solver(job_build_cache(cache)) if guidance.kind == "replan" else None
-    flown = fly(config.problem, WarmStart.from_dict(warm), case, guidance, solver=solver,
+    flown = fly(flown_problem(config.problem, params.get("entry_mass_kg")),
+                WarmStart.from_dict(warm), case, guidance, solver=solver,
                 planet=config.planet)
     run = flown.columns()
     run["sample"] = int(run.pop("index"))
     run.update({c: float(getattr(case, c)) for c in DRAWS})
     return JobResult(run, sample_nodes(flown.trajectory, config.planet.radius))
+
+
+def flown_problem(problem, entry_mass_kg):
+    """The problem a sample flies: a sized design with the entry mass its run was
+    solved with (the sized fixed point, the run's ``entry_mass_kg``), not the study's
+    unused ``mass_kg``; a fixed-mass problem as it is."""
+    if problem.sized_mass is None:
+        return problem
+    if entry_mass_kg is None or not math.isfinite(float(entry_mass_kg)):
+        raise ValueError("a sized design's run has no entry_mass_kg to fly with")
+    return problem.at_mass(float(entry_mass_kg))
 
 
 def warm_from_trajectory(traj) -> dict:
@@ -136,7 +148,8 @@ def sample_tasks(study, store, mc) -> tuple[list[tuple[str, dict]], int, int]:
     """The samples still to fly, as (sample key, task parameters) in study order, the
     total number of samples and the number of designs flown (the study's ok runs)."""
     keys = list(study.iter_keys())
-    runs = store.read_runs_table(study.name, ["key", "status", "params_json"]).to_pylist()
+    runs = store.read_runs_table(study.name, ["key", "status", "params_json",
+                                              "entry_mass_kg"]).to_pylist()
     ok = {r["key"]: r for r in runs if r["status"] == "ok"}
     done = set(store.read_samples_table(study.name, mc.key, ["key"]).column("key")
                .to_pylist())
@@ -148,7 +161,8 @@ def sample_tasks(study, store, mc) -> tuple[list[tuple[str, dict]], int, int]:
             skey = sample_key(run_key, mc.key, i)
             if skey not in done:
                 todo.append((skey, {"job": job, "mc": mc.settings, "sample": i,
-                                    "run_key": run_key}))
+                                    "run_key": run_key,
+                                    "entry_mass_kg": ok[run_key].get("entry_mass_kg")}))
     return todo, len(designs) * mc.n, len(designs)
 
 

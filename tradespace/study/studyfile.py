@@ -289,12 +289,18 @@ def _parse_study(data: dict, source: str, max_jobs: int | None) -> Study:
 
 def _montecarlo(source: str, data: dict) -> MonteCarlo | None:
     """The checked ``[dispersions]`` and ``[guidance]`` tables (None without
-    ``[dispersions]``; ``[guidance]`` alone is refused: it guides dispersed flights)."""
+    ``[dispersions]``; ``[guidance]`` alone is refused: it guides dispersed flights, and
+    so is ``[dispersions]`` beside ``[optimize]``: the replans fly a fixed design)."""
     if "dispersions" not in data:
         if "guidance" in data:
             raise StudyError(source, "guidance", data["guidance"], "[guidance] sets how "
                              "dispersed flights are guided: it needs a [dispersions] table")
         return None
+    if "optimize" in data:
+        raise StudyError(source, "dispersions", data["dispersions"], "a Monte Carlo flies "
+                         "fixed designs; a study with [optimize] finds them: fly its optimal "
+                         "designs (the optimal_* columns) as the [vehicle] or grid of a "
+                         "study of their own")
     values = {}
     for section in MC_SECTIONS:
         table = data.get(section, {})
