@@ -215,3 +215,25 @@ def test_unset_levels_on_an_axis(tmp_path):
     assert {"effects_mode", "effects_max_heat_rate_w_cm2", "interactions"} <= set(result.figures)
     modes = pd.read_csv(tmp_path / "out" / "tables" / "modes.csv")
     assert len(modes) == 4 and modes.max_heat_rate_w_cm2.isna().sum() == 2
+
+
+def test_an_unset_limit_level_gets_its_own_line(tmp_path):
+    """A limit axis with an unset level ("none") as the line axis of the Δi panels: the
+    "none" line is drawn, through the pandas means of the unlimited runs."""
+    study = loads_study("""
+name = "none_line"
+[grid]
+delta_i_target_deg = [6.0, 12.0, 18.0]
+max_heat_rate_w_cm2 = ["none", 150.0]
+""")
+    run_study(study, tmp_path / "store", executor="serial", solver=limit_solver)
+    runs = Store(tmp_path / "store").read_runs(study.name)
+    fig = E.fig_main_effect(load_study_data(study, tmp_path / "store"), "delta_i_target_deg")
+    lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines()
+             if not ln.get_label().startswith("_")}
+    none = [ln for label, ln in lines.items() if label.endswith("= none")]
+    assert len(none) == 1, list(lines)
+    free = runs[runs.max_heat_rate_w_cm2.isna() & (runs.status == "ok")]
+    expect = free.groupby("delta_i_target_deg").dv_total_mps.mean()
+    np.testing.assert_allclose(none[0].get_xdata(), expect.index.to_numpy())
+    np.testing.assert_allclose(none[0].get_ydata(), expect.to_numpy())

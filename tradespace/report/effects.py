@@ -208,8 +208,10 @@ def fig_main_effect(data: StudyData, axis: str, runs: pd.DataFrame | None = None
     handles = {}
     for ax, (col, lab) in zip(axs, results, strict=True):
         for i, lvl in enumerate(line_levels):
-            g = frame if la is None else frame[frame[f"@{la}"].map(_level).apply(
-                lambda v, x=lvl: v == x)]
+            # compared value by value: Series.map turns an unset level (None) back into
+            # NaN in a float column, and NaN equals nothing, which lost the "none" line
+            g = frame if la is None else frame[np.array(
+                [_level(v) == lvl for v in frame[f"@{la}"]], dtype=bool)]
             g = g.assign(_x=[lv.position(v) for v in g[f"@{axis}"]]).sort_values("_x")
             color = case_color(i)
             label = "mean over the other axes" if la is None else \
