@@ -689,8 +689,10 @@ class _Replanner:
         N = self.solver.options.n_intervals
         k = density_ratio(truth, planet) if self.guidance.estimate_density else 1.0
         e.k = k
-        flown = 0.0 if len(truth.ts) < 2 else truth_loads(
-            truth.arrays(), truth.planet, truth.vehicle, p.k_heating)["heat_load_kj_cm2"]
+        # the heat load flown so far matters only to a heat-load limit's budget
+        flown = 0.0 if len(truth.ts) < 2 or p.limits.heat_load_kj_cm2 is None else \
+            truth_loads(truth.arrays(), truth.planet, truth.vehicle,
+                        p.k_heating)["heat_load_kj_cm2"]
         bounds = make_bounds(p.vehicle, N, p.target, p.mode, None, p.bands, p.boxes, planet,
                              replan_limits(p, k, flown), start_state=truth.x)
         X, U, tf = shifted_guess(plan, truth.t, truth.x, N)

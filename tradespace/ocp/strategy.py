@@ -134,14 +134,9 @@ def warm_start_step(solver, rec: Attempts, warm: WarmStart) -> bool:
             return True
     lam = None
     if (o.warm_duals and ws.lam_x is not None and len(ws.lam_x) == rec.ms.nw
-            and ws.lam_g is not None and len(ws.lam_g) == _n_constraints(rec)):
+            and ws.lam_g is not None and len(ws.lam_g) == rec.ms.ng):
         lam = (ws.lam_x, ws.lam_g)
     return _ok(rec.run(rec.ms.pack(ws.X, ws.U, ws.tf), "warm", lam))
-
-
-def _n_constraints(rec: Attempts) -> int:
-    """The number of NLP constraints of the job (the length of IPOPT's ``lam_g``)."""
-    return len(rec.ms._bounds(rec.job.bounds)[2])
 
 
 def wants_max_ld_seed(solver, job: SolveJob) -> bool:

@@ -355,6 +355,8 @@ class MultipleShooting:
         """The NLP and the options of its two IPOPT set-ups (cold and primal-dual warm),
         with the compiled interval derivatives when they are on and can be compiled."""
         nlp = {"x": d.W, "p": d.P, "f": J, "g": ca.vertcat(*g)}
+        #: number of NLP constraints (the length of IPOPT's ``lam_g``)
+        self.ng = nlp["g"].numel()
         opts = dict(IPOPT_DEFAULTS)
         if self.symbolic == "mx-expand":
             opts["expand"] = True
