@@ -18,8 +18,11 @@ from tradespace.model.dynamics import eom
 from tradespace.model.orbit import dv_to_circular, inclination, state_to_eci
 from tradespace.model.vehicle import FixedCoefficients
 from tradespace.ocp import SkipEntrySolver, Target
+from tradespace.ocp import guidance as guidance_module
 from tradespace.ocp.guidance import (
     OUTCOMES,
+    REPLAN_GIVE_UP,
+    REPLAN_MAX_ITER,
     SAMPLE_COLUMNS,
     Guidance,
     fly,
@@ -149,6 +152,42 @@ def test_a_lift_deficit_is_flown_out_with_the_nearest_reachable_inclination(rigi
     assert s.outcome == "ok", s.message
     assert blind.delta_i_miss_deg < s.delta_i_miss_deg < -0.01
     assert s.replan_failures > 0 and s.dv_correction_mps > 0
+
+
+def test_replans_that_make_no_plan_stop_and_the_last_plan_is_flown_to_the_end(rigid,
+                                                                              monkeypatch):
+    # every solve fails: the guidance stops after REPLAN_GIVE_UP replans in a row and
+    # flies the nominal plan to the end, which on the nominal case is the open loop
+    solver, problem, sol = rigid
+    blind = fly(problem, sol, DispersedCase.nominal(), Guidance("open_loop"), solver=solver)
+    monkeypatch.setattr(guidance_module._Replanner, "_attempt", lambda *a, **k: None)
+    s = fly(problem, sol, DispersedCase.nominal(), Guidance("replan"), solver=solver)
+    assert s.replans == s.replan_failures == REPLAN_GIVE_UP
+    assert s.outcome == "guidance_failed"
+    assert s.delta_i_deg == pytest.approx(blind.delta_i_deg, abs=1e-9)
+    assert s.exit_time_s == pytest.approx(blind.exit_time_s, abs=1e-6)
+
+
+def test_target_solves_have_the_full_iterations_until_one_converges(rigid, monkeypatch):
+    # the first replan captures the dispersed state from the nominal plan (measured: up
+    # to a few hundred iterations); once one replan converged on target, the rest are
+    # warm with its multipliers and capped at REPLAN_MAX_ITER
+    solver, problem, sol = rigid
+    seen = []
+    inner = guidance_module._Replanner._attempt
+
+    def spy(self, ms, bounds, w0, params, lam):
+        seen.append((ms._opts["ipopt.max_iter"], lam[0] is None))
+        return inner(self, ms, bounds, w0, params, lam)
+
+    monkeypatch.setattr(guidance_module._Replanner, "_attempt", spy)
+    s = fly(problem, sol, DENSE_20, Guidance("replan"), solver=solver)
+    assert s.outcome == "ok", s.message
+    assert seen[0] == (solver.options.max_iter, True)
+    assert solver.options.max_iter > REPLAN_MAX_ITER
+    assert seen[1] == (REPLAN_MAX_ITER, False)
+    assert all(m == REPLAN_MAX_ITER for m, _ in seen[1:])
+    assert len(seen) >= s.replans > 1
 
 
 def _reintegrate_truth(traj, case, vehicle):

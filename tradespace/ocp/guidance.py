@@ -20,7 +20,8 @@ interface or a failure event, under guidance:
   previous replan's multipliers; its controls are flown on the truth model until the
   next replan. A replan that cannot reach the target flies the plan nearest it (the
   largest reachable Δi, through :mod:`tradespace.ocp.reach`'s max-Δi NLP); one that
-  makes no plan keeps flying the previous plan.
+  makes no plan keeps flying the previous plan; after :data:`REPLAN_GIVE_UP` of those in a
+  row the guidance stops replanning.
   With ``estimate_density`` the replans use a density factor k estimated from the drag
   acceleration sensed so far against the model's (:func:`density_ratio`): as the
   aerodynamic accelerations scale with ρ/m, density × k is flown in the NLP as mass ÷ k,
@@ -104,6 +105,8 @@ WARM_DUALS = True
 #: IPOPT iterations a replan may take. Measured on dispersed case-1 flights (30
 #: intervals, max-L/D mode): converged replans took 10 iterations at the median and at
 #: most 38, the attempts that failed 35 to 117; beyond 60 a replan is not converging.
+#: The target solves of a flight until one converges have the solver's full budget (the
+#: capture of the dispersed state: 266 iterations on one max-L/D case, docs/model.md).
 REPLAN_MAX_ITER = 60
 
 #: When a replan cannot reach a Δi target, the least-ΔV plan within this of the largest
@@ -112,6 +115,10 @@ REPLAN_MAX_ITER = 60
 REACH_SLACK_DEG = 0.01
 #: The last resort (and a heading target's): the bands target ± these [deg], in turn.
 RELAXED_TARGET_DEG = (0.1, 0.5, 2.0)
+#: After this many replans in a row that made no plan, the guidance stops replanning
+#: and flies its last plan to the end: the state only drifts further from one a plan
+#: exists for, and every failed replan costs REPLAN_MAX_ITER iterations per attempt.
+REPLAN_GIVE_UP = 3
 #: The drag samples that enter the density estimate: model drag acceleration above this.
 ESTIMATE_MIN_DRAG_MPS2 = 0.5
 
@@ -514,7 +521,7 @@ def fly(problem: SkipProblem, nominal: SkipSolution | WarmStart, case: Dispersed
         if solver is None:
             solver = _default_solver(problem, vehicle, ws, planet)
         _replan_flight(truth, x0, plan, _Replanner(replan_solver(solver), problem, vehicle,
-                                                   guidance, effort))
+                                                   guidance, effort, capture=solver))
     objective = REF.OBJECTIVE if solver is None else solver.options.objective
     parking = PARKING_ALT_M if solver is None else solver.options.parking_alt_m
     return _sample(case.index, truth, x0, problem, ws, planet, effort, objective, parking)
@@ -674,10 +681,23 @@ class _Replanner:
     vehicle: object
     guidance: Guidance
     effort: _Effort
+    #: the solver without the iteration cap (:func:`replan_solver`), for the target solves
+    #: of a flight until one has converged
+    capture: object = None
     lam: tuple = (None, None)
+    #: the multipliers of the last converged max-Δi and band solves (their warm duals)
+    lam_reach: tuple = (None, None)
+    lam_band: tuple = (None, None)
     #: the last replan found the Δi target out of reach by more than REACH_MARGIN_DEG:
     #: later replans go straight to the nearest plan (the authority left only shrinks)
     out_of_reach: bool = False
+    #: replans in a row that made no plan (:data:`REPLAN_GIVE_UP`)
+    idle: int = 0
+
+    @property
+    def given_up(self) -> bool:
+        """Whether :data:`REPLAN_GIVE_UP` replans in a row made no plan."""
+        return self.idle >= REPLAN_GIVE_UP
 
     def plan(self, truth: _Truth, plan: _Plan) -> _Plan | None:
         """A new plan from the current truth state: on target, else (counted as a
@@ -700,7 +720,11 @@ class _Replanner:
         params["mass_kg"] = params["mass_kg"] / k
         w0 = rolled_out(ms, X, U, tf, params)
         e.replans += 1
-        raw = None if self.out_of_reach else self._attempt(ms, bounds, w0, params, self.lam)
+        # until a replan of this flight has converged on target, its target solve has
+        # the full solver's iterations (the capture of the dispersed state), then the cap
+        first = self.lam[0] is None and self.capture is not None
+        raw = None if self.out_of_reach else self._attempt(
+            self.capture.ms if first else ms, bounds, w0, params, self.lam)
         if raw is not None and on_target(raw.X, raw.tf, p.target, planet):
             if WARM_DUALS:
                 self.lam = (raw.lam_x, raw.lam_g)
@@ -708,7 +732,9 @@ class _Replanner:
             e.failures += 1
             raw = self._nearest(bounds, w0, params)
             if raw is None:
+                self.idle += 1
                 return None
+        self.idle = 0
         e.planned = True
         return _Plan(truth.t, float(raw.tf), raw.X, raw.U, e.replans - 1)
 
@@ -717,28 +743,42 @@ class _Replanner:
         (the max-Δi NLP of :mod:`tradespace.ocp.reach`, from the same start); below the
         target, the least-ΔV plan with Δi in [that − :data:`REACH_SLACK_DEG`, target]
         (or the max-Δi plan itself), else the target again from the max-Δi plan. Then,
-        and for a heading target, the bands target ± :data:`RELAXED_TARGET_DEG` in turn."""
-        ms, planet, target = self.solver.ms, self.solver.planet, self.problem.target
-        zero = (None, None)
+        and for a heading target, the bands target ± :data:`RELAXED_TARGET_DEG` in turn.
+        The max-Δi and band solves start from the multipliers of their last converged
+        solve of this flight."""
+        target = self.problem.target
         if target.kind == "delta_i":
-            top = self._attempt(reach_nlp(self.solver), reach_bounds(bounds), w0, params, zero)
-            if top is not None:
-                r, v = state_to_eci(tuple(top.X[-1]), top.tf, planet)
-                reach = float(inclination(r, v)) / DEG
-                self.out_of_reach = reach < target.value_deg - REACH_MARGIN_DEG
-                lo = reach - REACH_SLACK_DEG if reach < target.value_deg else target.value_deg
-                band = dataclasses.replace(bounds, end=dict(bounds.end, cos_i_f=(
-                    math.cos(target.value_deg * DEG), math.cos(lo * DEG))))
-                raw = self._attempt(ms, band, top.w, params, zero)
-                if raw is not None:
-                    return raw
-                if reach < target.value_deg:
-                    return top
+            top = self._attempt(reach_nlp(self.solver), reach_bounds(bounds), w0, params,
+                                self.lam_reach)
+            raw = None if top is None else self._below_reach(bounds, top, params)
+            if raw is not None:
+                return raw
         for width in RELAXED_TARGET_DEG:
-            raw = self._attempt(ms, relaxed(bounds, target, width), w0, params, self.lam)
-            if raw is not None and on_target(raw.X, raw.tf, target, planet, width):
+            raw = self._attempt(self.solver.ms, relaxed(bounds, target, width), w0, params,
+                                self.lam)
+            if raw is not None and on_target(raw.X, raw.tf, target, self.solver.planet, width):
                 return raw
         return None
+
+    def _below_reach(self, bounds: Bounds, top, params):
+        """From the max-Δi plan ``top``: the least-ΔV plan in the band below it (or
+        ``top`` itself when the target is out of reach), the target from ``top`` when
+        it is within reach; None if neither converged."""
+        target = self.problem.target
+        if WARM_DUALS:
+            self.lam_reach = (top.lam_x, top.lam_g)
+        r, v = state_to_eci(tuple(top.X[-1]), top.tf, self.solver.planet)
+        reach = float(inclination(r, v)) / DEG
+        self.out_of_reach = reach < target.value_deg - REACH_MARGIN_DEG
+        lo = reach - REACH_SLACK_DEG if reach < target.value_deg else target.value_deg
+        band = dataclasses.replace(bounds, end=dict(bounds.end, cos_i_f=(
+            math.cos(target.value_deg * DEG), math.cos(lo * DEG))))
+        raw = self._attempt(self.solver.ms, band, top.w, params, self.lam_band)
+        if raw is not None:
+            if WARM_DUALS:
+                self.lam_band = (raw.lam_x, raw.lam_g)
+            return raw
+        return top if reach < target.value_deg else None
 
     def _attempt(self, ms, bounds: Bounds, w0, params, lam):
         """One warm-started solve of ``ms``; its result if IPOPT converged, else None."""
@@ -753,11 +793,12 @@ class _Replanner:
 
 def _replan_flight(truth: _Truth, x0, plan: _Plan, replanner: _Replanner) -> None:
     """Fly with replans every ``replan_s`` while the plan's horizon left is longer than
-    :data:`MIN_HORIZON_S`, then the last plan to the end."""
+    :data:`MIN_HORIZON_S` (and the guidance has not given up, :data:`REPLAN_GIVE_UP`),
+    then the last plan to the end."""
     x, going = x0, True
     while going:
         left = plan.t0 + plan.tf - truth.t
-        if left > MIN_HORIZON_S:
+        if left > MIN_HORIZON_S and not replanner.given_up:
             plan = replanner.plan(truth, plan) or plan
         t_next = truth.t + replanner.guidance.replan_s
         if plan.t0 + plan.tf - t_next <= MIN_HORIZON_S:
