@@ -107,9 +107,6 @@ morphing: install
 	$(BIN)/tradespace run studies/sized_trade.toml --store $(STORE) --jobs $(JOBS)
 	$(REPORT) studies/sized_trade.toml --store $(STORE) --out $(REPORTS)/sized_trade
 
-# A sampled design study: 64 scrambled-Sobol' designs at Δi = 10°, then one round of 16
-# designs added where they most improve the (ΔV, peak heat rate) front (once: later
-# `make design` calls only resume), and its report (Sobol' indices, Pareto front).
 # What morphing buys under dispersions: the three modes solved, then 200 dispersed,
 # re-planned flights of each design (resumable), and the report's Robustness section.
 robustness: install
@@ -117,6 +114,9 @@ robustness: install
 	  --allow-failures  # a fixed shape can be infeasible under the limit (rows with reasons)
 	$(REPORT) studies/robustness.toml --store $(STORE) --out $(REPORTS)/robustness
 
+# A sampled design study: 64 scrambled-Sobol' designs at Δi = 10°, then one round of 16
+# designs added where they most improve the (ΔV, peak heat rate) front (once: later
+# `make design` calls only resume), and its report (Sobol' indices, Pareto front).
 design: install
 	$(BIN)/tradespace run studies/design_sobol.toml --store $(STORE) --jobs $(JOBS)
 	@test -e $(STORE)/design_sobol/designs/refine-0001.json || \
