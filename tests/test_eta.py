@@ -155,3 +155,17 @@ def test_text_line_shows_the_given_eta():
     p.start(10, 0, 0)
     p.update(2, 1, 1, eta_s=125.0)
     assert "ETA 0:02:05" in p._line()
+
+
+def test_text_line_shows_what_the_failures_were():
+    import io
+
+    from tradespace.pipeline.montecarlo import SampleSummary
+
+    s = SampleSummary(by_outcome={"ok": 5, "skip_out": 3, "crash": 1})
+    p = TextProgress(io.StringIO())
+    p.start(10, 0, 0)
+    p.update(5, s.failed, 1, detail=s.failure_detail())
+    assert "ok 5 failed 4 (crash 1, skip_out 3) running 1" in p._line()
+    p.update(5, 0, 1)
+    assert "failed 0 running 1" in p._line()

@@ -130,10 +130,14 @@ class SampleSummary:
     def failed(self) -> int:
         return sum(n for o, n in self.by_outcome.items() if o != "ok")
 
+    def failure_detail(self) -> str:
+        """The outcomes other than ok flown so far, e.g. ``crash 1, skip_out 3``."""
+        return ", ".join(f"{o} {n}" for o, n in sorted(self.by_outcome.items()) if o != "ok")
+
     def format(self) -> str:
         if not self.total:
             return "  samples: none (no solved design to fly)"
-        fails = ", ".join(f"{o} {n}" for o, n in sorted(self.by_outcome.items()) if o != "ok")
+        fails = self.failure_detail()
         line = (f"  samples: {self.already + self.flown}/{self.total} of {self.designs} "
                 f"design(s) ({self.already} stored before; this run {self.flown} flown, "
                 f"{self.by_outcome.get('ok', 0)} ok" + (f", failed: {fails}" if fails else "")
@@ -212,7 +216,8 @@ def _fly_all(exe: Executor, todo: list, state: _SampleState, reporter: Progress)
         for out in exe.wait(timeout=0.5):
             state.record(out)
         s = state.summary
-        reporter.update(s.already + s.by_outcome.get("ok", 0), s.failed, exe.running())
+        reporter.update(s.already + s.by_outcome.get("ok", 0), s.failed, exe.running(),
+                        detail=s.failure_detail())
         state.writer.maybe_compact()
 
 

@@ -16,9 +16,10 @@ class Progress:
     def start(self, total: int, done: int, failed: int) -> None: ...
 
     def update(self, ok: int, failed: int, running: int,
-               eta_s: float | None = None) -> None:
+               eta_s: float | None = None, detail: str = "") -> None:
         """The counts so far; ``eta_s``: the run's estimate of the remaining time [s]
-        (None: none yet)."""
+        (None: none yet); ``detail``: what the failures were (e.g. a Monte Carlo's
+        outcomes, ``skip_out 3, crash 1``), shown after the failed count."""
 
     def stop(self) -> None: ...
 
@@ -38,6 +39,7 @@ class TextProgress(Progress):
         self.t0 = time.monotonic()
         self.ok, self.failed, self.running = done, failed, 0
         self.eta_s: float | None = None
+        self.detail = ""
 
     def _line(self) -> str:
         done = self.ok + self.failed
@@ -50,14 +52,15 @@ class TextProgress(Progress):
             eta = "?" if n == 0 else _hms(elapsed / n * remaining)
         width = 30
         filled = int(width * done / max(self.total, 1))
+        detail = f" ({self.detail})" if self.detail else ""
         return (f"[{'#' * filled}{'.' * (width - filled)}] {done}/{self.total} "
-                f"ok {self.ok} failed {self.failed} running {self.running} "
+                f"ok {self.ok} failed {self.failed}{detail} running {self.running} "
                 f"elapsed {_hms(elapsed)} ETA {eta}")
 
     def update(self, ok: int, failed: int, running: int,
-               eta_s: float | None = None) -> None:
+               eta_s: float | None = None, detail: str = "") -> None:
         self.ok, self.failed, self.running = ok, failed, running
-        self.eta_s = eta_s
+        self.eta_s, self.detail = eta_s, detail
         now = time.monotonic()
         frac = (ok + failed) / max(self.total, 1)
         if self.tty:
@@ -89,21 +92,21 @@ class RichProgress(Progress):
         from rich.progress import Progress as RichBar
         self._p = RichBar(
             TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-            TextColumn("ok {task.fields[ok]} failed {task.fields[failed]} "
-                       "running {task.fields[running]}"),
+            TextColumn("ok {task.fields[ok]} failed {task.fields[failed]}"
+                       "{task.fields[detail]} running {task.fields[running]}"),
             TimeElapsedColumn(), TextColumn("ETA {task.fields[eta]}"),
             console=Console(stderr=True), transient=False)
         self._p.start()
         self._t = self._p.add_task("jobs", total=total, completed=done + failed,
-                                   ok=done, failed=failed, running=0, eta="?")
+                                   ok=done, failed=failed, running=0, eta="?", detail="")
         self._total = total
 
     def update(self, ok: int, failed: int, running: int,
-               eta_s: float | None = None) -> None:
+               eta_s: float | None = None, detail: str = "") -> None:
         eta = "0:00:00" if ok + failed >= self._total else (
             "?" if eta_s is None else _hms(eta_s))
         self._p.update(self._t, completed=ok + failed, ok=ok, failed=failed,
-                       running=running, eta=eta)
+                       running=running, eta=eta, detail=f" ({detail})" if detail else "")
 
     def stop(self) -> None:
         self._p.stop()
