@@ -57,7 +57,7 @@ def study_text(samples: int, replan_s: float, intervals: int) -> str:
     head, mc = text.split("[grid]")[0], "[dispersions]" + text.split("[dispersions]")[1]
     head = head.replace("n_intervals = 30", f"n_intervals = {intervals}")
     head = head.replace("[mission]", '[mission]\nmode = "max_ld"\ndelta_i_target_deg = 10.0')
-    mc = mc.replace("n = 200", f"n = {samples}").replace("replan_s = 20.0",
+    mc = mc.replace("n = 100", f"n = {samples}").replace("replan_s = 20.0",
                                                          f"replan_s = {replan_s}")
     return head.replace('name = "robustness"', 'name = "bench_mc"') + mc
 
