@@ -169,6 +169,29 @@ def test_runs_summaries_are_pandas_over_the_samples(killed_and_resumed):
     assert len(q) == 2
 
 
+@pytest.mark.end_to_end
+def test_a_study_whose_n_was_lowered_counts_its_first_n_samples(killed_and_resumed):
+    # 4 samples per design flown; the same settings with n = 3 count samples 0, 1, 2
+    # (query through the study, the report's runs), the store read without the study
+    # all 4; nothing is flown or dropped
+    from tradespace.api import Study
+    from tradespace.report.data import load_study_data
+
+    store, _, samples, _ = killed_and_resumed
+    lowered = loads_study(STUDY + OPEN_LOOP.replace("n = 4", "n = 3"))
+    want = _pandas_summaries(samples[samples["sample"] < 3])
+    assert (want.mc_samples == 3).all()
+    via_query = Study(lowered, store).runs().set_index("key")
+    via_report = load_study_data(lowered, store).ok.set_index("key")
+    for got in (via_query, via_report):
+        np.testing.assert_allclose(got.loc[want.index, want.columns].to_numpy(float),
+                                   want.to_numpy(float), rtol=1e-12)
+    assert (store.read_runs("mc_pipe").set_index("key").loc[want.index, "mc_samples"]
+            == 4).all()
+    assert run_samples(lowered, store, executor="serial").flown == 0
+    assert len(store.read_samples("mc_pipe")) == len(samples)
+
+
 @pytest.mark.property
 def test_a_design_whose_samples_all_failed_has_null_percentiles_with_the_reason():
     runs = pa.table({"key": ["a", "b"], "null_reason": [None, "x: y"]})

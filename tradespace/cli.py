@@ -566,7 +566,8 @@ def best_cmd(
         study = _load(study_file, max_jobs, store)
         objective = study_objective(study) if objective is None else objective
         grid = list(study.iter_keys())
-        runs = query_runs(_store(store), study.name, keys=grid, grid_order=grid)
+        runs = query_runs(_store(store), study.name, keys=grid, grid_order=grid,
+                          montecarlo=study.montecarlo)
         table, nowhere = decision(study, runs, objective)
     if as_json:
         rows = [{k: _plain(v) for k, v in r.items()} for r in table.to_dict("records")]

@@ -595,8 +595,10 @@ _SUMMARIES_INTRO = (
     "`samples` on `run_key` as above). Percentiles are over the design's samples of",
     "outcome `ok` (linear interpolation between order statistics, numpy's default), the",
     "failure count over all of them; the samples summarised are those of the study's",
-    "settings (the latest stored setting when read without the study). A design whose",
-    "samples all failed has null percentiles with the reason in `null_reason`.",
+    "settings, samples 0 to n − 1 of each design (a study whose `n` was lowered after",
+    "more were flown counts the first n; read without the study, e.g. `Store.read_runs`",
+    "or `show`: every sample of the latest stored setting). A design whose samples all",
+    "failed has null percentiles with the reason in `null_reason`.",
     "",
 )
 

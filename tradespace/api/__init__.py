@@ -157,7 +157,7 @@ class Study:
         df = query_runs(self.store, self.name, where=where,
                         columns=list(columns) if columns else None,
                         keys=None if all_rows else grid, order_by=sort, limit=limit,
-                        grid_order=grid, **extra)
+                        grid_order=grid, montecarlo=self.spec.montecarlo, **extra)
         return _typed(df, df.columns)
 
     def _key(self, key: str) -> str:

@@ -189,7 +189,8 @@ def _grid_runs(study: Study, store: Store) -> tuple[pd.DataFrame, int]:
     """The stored rows of the study's grid (all statuses) in grid order, and the number
     of stored rows of other keys (e.g. an older model version)."""
     mc_key = study.montecarlo.key if study.montecarlo is not None else None
-    all_runs = plain_strings(store.read_runs_view(study.name, mc_key).to_pandas())
+    mc_n = study.montecarlo.n if study.montecarlo is not None else None
+    all_runs = plain_strings(store.read_runs_view(study.name, mc_key, mc_n).to_pandas())
     order = {k: i for i, k in enumerate(study.by_key)}
     in_grid = all_runs.key.isin(order) if len(all_runs) else pd.Series([], dtype=bool)
     runs = all_runs[in_grid].copy()

@@ -319,7 +319,8 @@ def write_explorer_of(studies, store, out: Path) -> int:
         study = include_refined(study, store)
         order = {k: i for i, k in enumerate(study.iter_keys())}
         mc_key = study.montecarlo.key if study.montecarlo is not None else None
-        runs = plain_strings(store.read_runs_view(study.name, mc_key).to_pandas())
+        mc_n = study.montecarlo.n if study.montecarlo is not None else None
+        runs = plain_strings(store.read_runs_view(study.name, mc_key, mc_n).to_pandas())
         runs = runs[runs.key.isin(order)].sort_values("key", key=lambda k: k.map(order))
         keys = runs.key.tolist()
         traj = store.read_trajectories(study.name, keys) if keys else None

@@ -136,7 +136,7 @@ def robustness_section(b) -> None:
     table = robustness_table(d)
     if table.empty:
         return
-    samples = d.store.read_samples(d.study.name, mc.key)
+    samples = d.store.read_samples(d.study.name, mc.key, mc.n)
     b.add(Heading(2, "Robustness"))
     g = mc.guidance
     law = "open-loop (the nominal controls)" if g["kind"] == "open_loop" else (

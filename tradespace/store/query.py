@@ -250,7 +250,8 @@ def query_runs(store: Store, study: str, *, where: str | None = None,
                columns: Sequence[str] | None = None, keys: Iterable[str] | None = None,
                order_by: str | None = None, limit: int | None = None,
                grid_order: Sequence[str] | None = None,
-               timeout_s: float | None = QUERY_TIMEOUT_S) -> pd.DataFrame:
+               timeout_s: float | None = QUERY_TIMEOUT_S,
+               montecarlo=None) -> pd.DataFrame:
     """Runs of a study filtered with a DuckDB SQL expression, in a sandbox.
 
     where : a SQL boolean expression over runs columns, e.g.
@@ -261,13 +262,16 @@ def query_runs(store: Store, study: str, *, where: str | None = None,
     grid_order : keys in the study's grid order: without ``order_by`` the rows come in
         this order (rows whose keys are not in it last, by key).
     timeout_s : the query's time limit (None: none).
+    montecarlo : the study's Monte Carlo settings (its ``key`` and ``n``: the summary
+        columns are over those samples), None: the latest stored setting, all samples.
 
     The query runs in an in-memory DuckDB without file or network access
     (:func:`sandboxed_duckdb`), as exactly one SELECT statement, within ``timeout_s``
     and :func:`query_memory` (:func:`run_select`); a query over a limit raises
     :class:`QueryError`, Ctrl-C stops it (KeyboardInterrupt).
     """
-    table = store.read_runs_view(study)
+    table = (store.read_runs_view(study) if montecarlo is None else
+             store.read_runs_view(study, montecarlo.key, montecarlo.n))
     if keys is not None:
         table = table.filter(pc.is_in(table.column("key"),
                                       value_set=pa.array(list(keys), type=pa.string())))

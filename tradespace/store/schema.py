@@ -447,7 +447,7 @@ SAMPLE_TRAJECTORY_COLUMNS: tuple[Column, ...] = (
 #: The per-design Monte Carlo summaries users see as columns of ``runs``: joined to the
 #: stored runs rows when read (:mod:`tradespace.store.summaries`), never stored there.
 SUMMARY_COLUMNS: tuple[Column, ...] = (
-    _c("mc_samples", I32, "", "Monte Carlo samples stored for the design (every outcome).",
+    _c("mc_samples", I32, "", "Monte Carlo samples of the design counted (every outcome; a study's first n).",
        "montecarlo"),
     _c("mc_failed", I32, "", "Samples whose outcome is not `ok` (skip-out, crash, limit "
        "violated, guidance failed, error).", "montecarlo"),

@@ -38,7 +38,7 @@ from .schema import (
     table_schema,
     trajectory_schema,
 )
-from .summaries import SUMMARY_NAMES, latest_mc_key, with_summaries
+from .summaries import SUMMARY_NAMES, first_samples, latest_mc_key, with_summaries
 from .writer import StudyWriter
 
 # ---------------------------------------------------------------- store
@@ -120,17 +120,20 @@ class Store:
         table = retry_if_vanished(read)
         return table.select(list(columns)) if columns else table
 
-    def read_runs_view(self, study: str, mc_key: str | None = None) -> pa.Table:
+    def read_runs_view(self, study: str, mc_key: str | None = None,
+                       mc_n: int | None = None) -> pa.Table:
         """The runs table as users see it: the stored rows with the per-design Monte
         Carlo summaries joined (:mod:`tradespace.store.summaries`: of the samples of
-        ``mc_key``, else of the latest stored setting) when the study has samples."""
+        ``mc_key``, else of the latest stored setting, and of those the first ``mc_n``
+        of each design when given: the study's ``n``, which may be fewer than were
+        flown) when the study has samples."""
         runs = self.read_runs_table(study)
         samples = self.read_samples_table(study)
         if samples.num_rows == 0:
             return runs
         mc_key = mc_key or latest_mc_key(samples)
         samples = samples.filter(pc.equal(samples.column("mc_key"), mc_key))
-        return with_summaries(runs, samples)
+        return with_summaries(runs, first_samples(samples, mc_n))
 
     def read_runs(self, study: str, columns: Sequence[str] | None = None) -> pd.DataFrame:
         """The runs table of a study as a DataFrame, one row per key, with the Monte
@@ -192,9 +195,11 @@ class Store:
         table = retry_if_vanished(read)
         return table.select(list(columns)) if columns else table
 
-    def read_samples(self, study: str, mc_key: str | None = None) -> pd.DataFrame:
-        """The Monte Carlo samples of a study, sorted by run key and sample index."""
-        t = self.read_samples_table(study, mc_key)
+    def read_samples(self, study: str, mc_key: str | None = None,
+                     n: int | None = None) -> pd.DataFrame:
+        """The Monte Carlo samples of a study (the first ``n`` of each design when
+        given), sorted by run key and sample index."""
+        t = first_samples(self.read_samples_table(study, mc_key), n)
         return t.sort_by([("run_key", "ascending"), ("sample", "ascending")]).to_pandas()
 
     def read_sample_trajectories(self, study: str,

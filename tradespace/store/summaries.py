@@ -9,7 +9,8 @@ counted at once. Percentiles are over the design's samples whose outcome is ``ok
 failure count is over all its samples. A design whose samples all failed has null
 percentiles, with the reason appended to its ``null_reason``. The samples summarised are
 those of one Monte Carlo setting (``mc_key``): the one given, else the setting of the
-most recently stored sample.
+most recently stored sample; a study's reads count its first ``n`` samples per design
+(:func:`first_samples`).
 """
 
 from __future__ import annotations
@@ -38,6 +39,15 @@ def latest_mc_key(samples: pa.Table) -> str | None:
         return None
     i = pc.index(samples.column("finished_at"), pc.max(samples.column("finished_at")))
     return samples.column("mc_key")[max(i.as_py(), 0)].as_py()
+
+
+def first_samples(samples: pa.Table, n: int | None) -> pa.Table:
+    """The samples of index below ``n`` (all when None): a study whose ``n`` was
+    lowered after more were flown counts its first ``n`` per design, the samples it
+    would have flown (a sample depends only on the seed and its index)."""
+    if n is None or samples.num_rows == 0:
+        return samples
+    return samples.filter(pc.less(samples.column("sample"), int(n)))
 
 
 def _percentile(values: pd.Series, q: float) -> float:
