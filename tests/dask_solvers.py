@@ -126,3 +126,8 @@ def two_worker_solve(params, warm=None, *, cache=None):
     out = closed_form_solve(params, warm)
     out.run["message"] = f"pid={pid} n={cache['n']}"
     return out
+
+
+def raising_sample(params, warm=None, *, cache=None):
+    """A Monte Carlo sample solver whose every flight raises (an ``error`` sample)."""
+    raise RuntimeError("the flight raised")

@@ -190,6 +190,37 @@ def test_target_solves_have_the_full_iterations_until_one_converges(rigid, monke
     assert len(seen) >= s.replans > 1
 
 
+def test_a_dive_steeper_than_the_path_box_is_a_crash(rigid):
+    # lift pushed down (bank 180°) from a steep dive at 60 km: the flight ends where the
+    # flight-path angle crosses −80° (the path box of problem 28), before the
+    # equations of motion's singularity at −90°; a state already past it ends at once
+    from tradespace.ocp.guidance import CRASH_FPA_DEG, _Truth, outcome_of
+
+    _, problem, sol = rigid
+    u = np.r_[sol.U[0, :-1], np.pi]
+    x0 = np.array([EARTH.radius + 60e3, 0.0, 0.0, 2000.0, -79.9 * DEG, 0.1])
+
+    def truth():
+        t = _Truth(DispersedCase.nominal().truth_planet(EARTH), problem.vehicle,
+                   problem.vehicle, EARTH.radius + 130e3, EARTH.radius + 20e3,
+                   problem.boxes.speed_mps[0], 1000.0)
+        t.start(x0)
+        return t
+
+    t = truth()
+    x, going = t.fly(x0, 0.0, 100.0, u, -1)
+    assert not going and t.event == "crash"
+    assert x[4] / DEG == pytest.approx(CRASH_FPA_DEG, abs=1e-6)
+    assert x[0] > EARTH.radius + 20e3
+    t = truth()
+    past = x0.copy()
+    past[4] = -85.0 * DEG
+    x, going = t.fly(past, 0.0, 100.0, u, -1)
+    assert not going and t.event == "crash" and not t.ts
+    np.testing.assert_array_equal(x, past)
+    assert "steeper than -80°" in outcome_of("crash", {}, problem, True)[1]
+
+
 def _reintegrate_truth(traj, case, vehicle):
     """DOP853 of eqs. (8)-(13) with the case's density (written out here: SciPy's
     not-a-knot CubicSpline of the perturbation) and scaled

@@ -192,6 +192,24 @@ def test_a_study_whose_n_was_lowered_counts_its_first_n_samples(killed_and_resum
     assert len(store.read_samples("mc_pipe")) == len(samples)
 
 
+@pytest.mark.end_to_end
+def test_error_samples_fly_again_on_the_next_run(nominal, tmp_path):
+    # every flight of the first run raises: error rows; the next run flies exactly
+    # those again and its rows replace them (one row per sample key)
+    sys.path.insert(0, str(ROOT / "tests"))
+    store = _copy(nominal, tmp_path / "data")
+    study = loads_study(STUDY + SECOND)
+    first = run_samples(study, store, executor="serial",
+                        solver="dask_solvers:raising_sample")
+    assert first.by_outcome == {"error": 4}
+    assert store.read_samples("mc_pipe").message.str.contains("the flight raised").all()
+    again = run_samples(study, store, executor="serial")
+    assert again.flown == 4 and "error" not in again.by_outcome
+    df = store.read_samples("mc_pipe")
+    assert len(df) == 4 and df.key.is_unique and (df.outcome.astype(str) != "error").all()
+    assert run_samples(study, store, executor="serial").flown == 0
+
+
 @pytest.mark.property
 def test_a_design_whose_samples_all_failed_has_null_percentiles_with_the_reason():
     runs = pa.table({"key": ["a", "b"], "null_reason": [None, "x: y"]})

@@ -77,6 +77,10 @@ OUTCOMES = ("ok", "skip_out", "crash", "limit_violated", "guidance_failed")
 
 #: A flight that falls below this altitude has crashed [m].
 CRASH_ALT_M = 20e3
+#: A flight diving steeper than this has crashed [deg]: the path box of problem (28)
+#: (|γ| ≤ 80°); the equations of motion are singular at γ = −90° (the heading rate has
+#: 1/cos γ), where a deep dive of a dispersed case otherwise stalls the integration.
+CRASH_FPA_DEG = -80.0
 #: A climb that tops out (γ = 0) at most this far below the exit interface has reached
 #: it: an optimal skip leaves at the top of its climb, on the interface [m].
 EXIT_TOL_M = 1000.0
@@ -278,7 +282,7 @@ class _Truth:
         exit_.terminal, exit_.direction = True, 1.0
 
         def crash(t, y):
-            return min(y[0] - self.crash_r, y[3] - self.speed_min)
+            return min(y[0] - self.crash_r, y[3] - self.speed_min, y[4] - CRASH_FPA_DEG * DEG)
         crash.terminal, crash.direction = True, -1.0
 
         def apex(t, y):
@@ -298,9 +302,16 @@ class _Truth:
             return np.asarray(rhs_fn(y, q)).ravel()
 
         tb = min(tb, self.t_limit)
+        if min(x[0] - self.crash_r, x[3] - self.speed_min, x[4] - CRASH_FPA_DEG * DEG) <= 0:
+            self.event = "crash"  # a segment starting on the guard (an event at its end)
+            return x, False
         sol = solve_ivp(rhs, (ta, tb), x, method="DOP853", rtol=TRUTH_RTOL,
                         atol=TRUTH_ATOL_SCALED * np.asarray(STATE_SCALE), dense_output=True,
                         events=self._events(), max_step=TRUTH_MAX_STEP_S)
+        if sol.status < 0:
+            raise RuntimeError(f"the truth integration failed at t = {sol.t[-1]:.6g} s, "
+                               f"state {np.array2string(sol.y[:, -1], precision=6)}: "
+                               f"{sol.message}")
         t_end = float(sol.t[-1])
         te = np.linspace(ta, t_end, SAMPLES_PER_SEGMENT + 1)
         keep = slice(0, None) if not self.ts else slice(1, None)
@@ -447,14 +458,16 @@ def delivered_dv(x_entry, x_exit, t_exit: float, planet: Planet, cos_i_target: f
 
 def outcome_of(event: str, loads: dict, problem: SkipProblem, planned: bool) -> tuple[str, str]:
     """(outcome, message) of a flight: ``guidance_failed`` when replanning made no plan;
-    ``crash`` when it fell below :data:`CRASH_ALT_M` or the speed guard; ``skip_out`` when
+    ``crash`` when it fell below :data:`CRASH_ALT_M`, dived steeper than
+    :data:`CRASH_FPA_DEG` or fell below the speed guard; ``skip_out`` when
     the climb topped out below the exit interface or the time limit came first;
     ``limit_violated`` when a path or heat-load limit of the problem is exceeded by more
     than :data:`LIMIT_TOL` along the truth trajectory; else ``ok``."""
     if not planned:
         return "guidance_failed", "no replan converged: the nominal controls were flown"
     if event == "crash":
-        return "crash", f"fell below {CRASH_ALT_M / 1e3:g} km or the speed guard"
+        return "crash", (f"fell below {CRASH_ALT_M / 1e3:g} km, dived steeper than "
+                         f"{CRASH_FPA_DEG:g}° or fell below the speed guard")
     if event == "apex":
         return "skip_out", "the climb topped out below the exit interface"
     if event == "time":
@@ -806,6 +819,6 @@ def _replan_flight(truth: _Truth, x0, plan: _Plan, replanner: _Replanner) -> Non
         x, going = truth.fly_plan(x, plan, t_next)
 
 
-__all__ = ["CRASH_ALT_M", "EXIT_TOL_M", "GUIDANCE_KINDS", "LIMIT_TOL", "MIN_HORIZON_S", "OUTCOMES",
+__all__ = ["CRASH_ALT_M", "CRASH_FPA_DEG", "EXIT_TOL_M", "GUIDANCE_KINDS", "LIMIT_TOL", "MIN_HORIZON_S", "OUTCOMES",
            "SAMPLE_COLUMNS", "FlownSample", "Guidance", "delivered_dv", "exit_burn_target",
            "fly", "outcome_of", "plane_fix_dv", "target_cos_i", "truth_loads"]

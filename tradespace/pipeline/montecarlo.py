@@ -4,8 +4,9 @@ under closed-loop guidance, each flight a task on the executors the runs use.
 A study with a ``[dispersions]`` table (:class:`~tradespace.study.montecarlo.MonteCarlo`)
 gets, after its runs, one task per (ok run, sample index) not stored yet under the
 study's settings (``samples.mc_key``): finished samples never fly again, and a killed
-Monte Carlo loses nothing written. A task carries the job's parameters and the run's
-stored nominal trajectory; the worker (:func:`fly_sample`) rebuilds the problem from the
+Monte Carlo loses nothing written (a sample whose flight raised, timed out or crashed
+its worker, outcome ``error``, flies again on the next run). A task carries the job's
+parameters and the run's stored nominal trajectory; the worker (:func:`fly_sample`) rebuilds the problem from the
 parameters (:class:`~tradespace.pipeline.config.JobConfig`, as the job solver does) and
 the nominal plan from the trajectory (:func:`~tradespace.pipeline.jobsolve.
 warm_from_trajectory`), draws case ``sample`` from (seed, sample) alone and flies it
@@ -150,13 +151,16 @@ class SampleSummary:
 
 def sample_tasks(study, store, mc) -> tuple[list[tuple[str, dict]], int, int]:
     """The samples still to fly, as (sample key, task parameters) in study order, the
-    total number of samples and the number of designs flown (the study's ok runs)."""
+    total number of samples and the number of designs flown (the study's ok runs). A
+    stored sample of outcome ``error`` is flown again (the new row replaces it)."""
     keys = list(study.iter_keys())
     runs = store.read_runs_table(study.name, ["key", "status", "params_json",
                                               "entry_mass_kg"]).to_pylist()
     ok = {r["key"]: r for r in runs if r["status"] == "ok"}
-    done = set(store.read_samples_table(study.name, mc.key, ["key"]).column("key")
-               .to_pylist())
+    stored = store.read_samples_table(study.name, mc.key, ["key", "outcome"]).to_pydict()
+    # a sample whose flight raised, timed out or crashed its worker flies again
+    done = {k for k, o in zip(stored["key"], stored["outcome"], strict=True)
+            if o != ERROR_OUTCOME}
     todo = []
     designs = [k for k in keys if k in ok]
     for run_key in designs:
