@@ -24,6 +24,7 @@ import warnings
 from ..model.constants import EARTH, PARKING_ALT_M, Planet
 from . import codegen
 from .skip import skip_entry_spec, vehicle_params
+from .stagewise import NLP_SOLVERS, StagewiseShooting
 from .transcription import MultipleShooting
 
 #: key under which a BuildCache is kept inside a plain dict passed as ``cache``
@@ -47,19 +48,23 @@ def transcription_key(
     vehicle, planet: Planet = EARTH, n_intervals: int = 50, substeps: int = 1,
     limits: tuple[str, ...] = (), smoothing: float = 1e-6, ipopt_options: dict | None = None,
     objective: str = "interface", parking_alt_m: float = PARKING_ALT_M,
-    compiled: bool | None = None, design: tuple[str, ...] = (),
+    compiled: bool | None = None, design: tuple[str, ...] = (), nlp_solver: str = "ipopt",
 ) -> tuple:
     """The cache key of one built NLP of problem (28). ``compiled`` None means
     :func:`tradespace.ocp.codegen.enabled` at the time of the call; the design variables
-    (co-design) are a build variant: an NLP with them is keyed apart, one without them
-    has the key it always had."""
+    (co-design) and the FATROP solver are build variants: an NLP with them is keyed
+    apart, one without them has the key it always had."""
     key = (
         vehicle_key(vehicle), planet, n_intervals, substeps, tuple(sorted(limits)), smoothing,
         tuple(sorted((ipopt_options or {}).items())), objective,
         parking_alt_m if objective in ("mission", "gross_mass") else None,
         codegen.enabled() if compiled is None else bool(compiled),
     )
-    return key + (("design", tuple(design)),) if design else key
+    if nlp_solver not in NLP_SOLVERS:
+        raise ValueError(f"nlp_solver = {nlp_solver!r} is not allowed: use one of "
+                         f"{list(NLP_SOLVERS)}")
+    key = key + (("design", tuple(design)),) if design else key
+    return key + (("nlp_solver", nlp_solver),) if nlp_solver != "ipopt" else key
 
 
 class BuildCache:
@@ -91,18 +96,21 @@ class BuildCache:
         limits: tuple[str, ...] = (), smoothing: float = 1e-6,
         ipopt_options: dict | None = None, objective: str = "interface",
         parking_alt_m: float = PARKING_ALT_M, compiled: bool | None = None,
-        design: tuple[str, ...] = (),
+        design: tuple[str, ...] = (), nlp_solver: str = "ipopt",
     ) -> MultipleShooting:
         """The built multiple-shooting NLP for this vehicle family (built on first use);
         ``compiled`` as for :class:`MultipleShooting`, ``design`` the vehicle fields that
-        are decision variables (:func:`~tradespace.ocp.skip.skip_entry_spec`)."""
+        are decision variables (:func:`~tradespace.ocp.skip.skip_entry_spec`),
+        ``nlp_solver`` "fatrop" for a :class:`~tradespace.ocp.stagewise.StagewiseShooting`."""
         key = transcription_key(vehicle, planet, n_intervals, substeps, limits, smoothing,
-                                ipopt_options, objective, parking_alt_m, compiled, design)
+                                ipopt_options, objective, parking_alt_m, compiled, design,
+                                nlp_solver)
         if key not in self._built:
             spec = skip_entry_spec(vehicle, planet, tuple(sorted(limits)), objective=objective,
                                    parking_alt_m=parking_alt_m, design=tuple(design))
-            self._built[key] = MultipleShooting(spec, n_intervals, substeps, smoothing,
-                                                ipopt_options, compiled=key[9])
+            cls = StagewiseShooting if nlp_solver == "fatrop" else MultipleShooting
+            self._built[key] = cls(spec, n_intervals, substeps, smoothing, ipopt_options,
+                                   compiled=key[9])
         return self._built[key]
 
 

@@ -23,6 +23,7 @@ from .problem import SkipProblem
 from .skip import ControlBands, Limits, SkipBoxes, Target, make_bounds
 from .solution import SkipSolution, WarmStart, as_warm_start
 from .spec import Bounds
+from .stagewise import NLP_SOLVERS
 from .strategy import SolveJob, as_extra_start, run_strategy
 
 #: most solves of the sized-mass fixed point (mass ↔ heat load)
@@ -61,6 +62,14 @@ class SolveOptions:
     #: co-design: start designs tried over the box of the design variables
     #: (:func:`tradespace.ocp.codesign.design_starts`), the best kept
     design_multistart: int = 1
+    #: the NLP solver: "ipopt" (the general sparse one) or "fatrop" (the stage-wise
+    #: form of the same NLP, :mod:`tradespace.ocp.stagewise`; IPOPT where it fails)
+    nlp_solver: str = "ipopt"
+
+    def __post_init__(self):
+        if self.nlp_solver not in NLP_SOLVERS:
+            raise ValueError(f"nlp_solver = {self.nlp_solver!r} is not allowed: use one of "
+                             f"{list(NLP_SOLVERS)}")
 
 
 class SkipEntrySolver:
@@ -91,7 +100,8 @@ class SkipEntrySolver:
         self.cache = as_build_cache(cache)
         self.ms = self.cache.transcription(vehicle, planet, o.n_intervals, o.substeps,
                                            limits.active(), o.smoothing, ipopt, o.objective,
-                                           o.parking_alt_m, design=tuple(design))
+                                           o.parking_alt_m, design=tuple(design),
+                                           nlp_solver=o.nlp_solver)
 
     def bounds(self, problem: SkipProblem) -> Bounds:
         """The numeric bounds of ``problem`` on this solver's grid, with the heat limits
@@ -194,4 +204,4 @@ def solve_skip(target_deg: float, kind: str = "delta_i", vehicle=None, planet: P
     return solver.solve(Target(kind, target_deg), mode=mode, **kw)
 
 
-__all__ = ["MAX_SIZING_SOLVES", "SkipEntrySolver", "SolveOptions", "solve_sized", "solve_skip"]
+__all__ = ["MAX_SIZING_SOLVES", "NLP_SOLVERS", "SkipEntrySolver", "SolveOptions", "solve_sized", "solve_skip"]

@@ -482,6 +482,8 @@ def run_strategy(solver, job: SolveJob, warm: WarmStart | None,
     message = "" if best.success else failure_message(best, target, rec.records)
     if _proven_unreachable(rec):
         message = f"{R.infeasible_message(job.problem, rec.reach)}; {message}"
+    if best.note:  # e.g. the FATROP solve that IPOPT took over
+        message = f"{message}; {best.note}".strip("; ")
     sol = post_process(best, job.problem, solver.planet, ms, o.parking_alt_m, rec.records,
                        reint=o.reintegrate and np.all(np.isfinite(best.X)), message=message)
     sol.reach_delta_i_deg = rec.reach.delta_i_deg if rec.reach is not None else math.nan

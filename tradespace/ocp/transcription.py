@@ -108,6 +108,7 @@ class RawResult:
     end_values: dict = field(default_factory=dict)  # end-constraint values
     path_values: dict = field(default_factory=dict)  # path-constraint values (N+1,)
     design: dict = field(default_factory=dict)  # design variables (spec.design), physical
+    note: str = ""  # what the solver did besides the plain solve (e.g. a fallback)
 
 
 class _Decision(NamedTuple):

@@ -171,6 +171,7 @@ def options_from_params(params: Mapping[str, Any]) -> SolveOptions:
         # one IPOPT instance per worker instead of two: halves the per-worker build
         one_solver=True,
         design_multistart=param_value(params, "optimize_multistart") or 1,
+        nlp_solver=param_value(params, "nlp_solver") or "ipopt",
         # the reachable-set proof is for a fixed design (SkipEntrySolver turns it off
         # for design variables; recorded so in solver_options_json)
         prove_infeasible=not (design_bounds_from_params(params)
@@ -243,6 +244,7 @@ class JobConfig:
             **({"design_multistart": int(o.design_multistart)}
                if self.problem.design_bounds else {}),
             "ipopt": ipopt,
+            **({"nlp_solver": o.nlp_solver} if o.nlp_solver != "ipopt" else {}),
             "reintegration": {k: sig[k].default for k in
                               ("rtol", "atol_scaled", "samples_per_interval") if k in sig},
         }

@@ -436,6 +436,14 @@ PARAMS: dict[str, Param] = {p.name: p for p in (
            "(`gross_mass_kg`, `propellant_mass_kg`), required by `objective = "
            "\"gross_mass\"` (null: no gross mass).", lo_open=True, optional=True,
            key_when_unset=False, label="I_sp (s)", short_label="I_sp (s)", symbol="I_sp"),
+    Param("nlp_solver", "solver", "choice", "", None,
+          '"ipopt" or "fatrop" (a fixed value, not an axis); "ipopt" is stored as null',
+          "NLP solver: `ipopt` (unset, the general sparse interior-point solver) or "
+          "`fatrop` (the structure-exploiting FATROP on the stage-wise form of the same "
+          "NLP; a point FATROP fails on is solved by IPOPT and the row's message says so; "
+          "docs/model.md, the solver section). Not part of the key: both solve the same "
+          "problem.", choices=("ipopt", "fatrop"), optional=True, in_key=False,
+          key_when_unset=False, unset_value="ipopt"),
 )}
 PARAMS.update({p.name: p for name in OPTIMIZABLE for p in _optimize_bounds(PARAMS[name])})
 PARAMS["optimize_multistart"] = Param(

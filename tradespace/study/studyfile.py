@@ -76,7 +76,7 @@ NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
 MAX_JOBS = 1_000_000
 
 #: Parameters that are study-wide (how the run goes), never a [grid] axis.
-FIXED_ONLY = frozenset({"warm_start"})
+FIXED_ONLY = frozenset({"warm_start", "nlp_solver"})
 
 #: At most this many values per grid axis.
 MAX_AXIS_VALUES = 100_000
