@@ -314,11 +314,14 @@ class StagewiseShooting(MultipleShooting):
         lg[self._g_aug] = np.linalg.solve(np.asarray(A.full()).T, rhs)
         return lx, lg
 
-    def _fatrop_solver(self, equality: np.ndarray, warm: bool):
-        """The FATROP instance for this equality pattern of the stage-wise rows and
-        this start (cold or warm), built on first use: FATROP takes the pattern at
-        set-up."""
-        key = (np.packbits(equality).tobytes(), warm)
+    def _fatrop_solver(self, equality: np.ndarray, fixed: np.ndarray, warm: bool):
+        """The FATROP instance for this equality pattern of the stage-wise rows (FATROP
+        takes it at set-up), this pattern of fixed variables (lbx = ubx) and this start
+        (cold or warm), built on first use. An instance that once solved with other
+        variables fixed answers worse from then on (measured: the max-L/D point after a
+        rigid solve stopped at a cost 7e-7 above the optimum, whatever ``fatrop.tol``),
+        so each pattern has its own."""
+        key = (np.packbits(equality).tobytes(), np.packbits(fixed).tobytes(), warm)
         if key not in self._fatrop:
             t0 = time.perf_counter()
             opts = dict(self._fatrop_opts, equality=[bool(e) for e in equality])
@@ -374,7 +377,7 @@ class StagewiseShooting(MultipleShooting):
         warm = use != "cold" and lam_x is not None and lam_g is not None
         if warm:
             args["lam_x0"], args["lam_g0"] = self.stage_duals(ws, p, lam_x, lam_g)
-        solver = self._fatrop_solver(lbgs == ubgs, warm)
+        solver = self._fatrop_solver(lbgs == ubgs, lbx == ubx, warm)
         t0 = time.perf_counter()
         sol = solver(**args)
         solve_s = time.perf_counter() - t0

@@ -1,0 +1,192 @@
+"""The FATROP solver option: the stage-wise form of problem (28)'s NLP is the same NLP.
+
+Small real solves (16 intervals, the paper's vehicle, Δi = 10°). IPOPT on the public
+NLP and FATROP on the stage-wise one start from the same simulated guess; both are
+run to a tight tolerance (1e-12), so their answers agree far below what the reports
+show, and the comparison bounds below are the solvers' tolerances, not the physics:
+- ΔV and Δi to 1e-6 relative (the KKT points agree to ~1e-8 in the cost);
+- node states to 1e-6 in the scaled units of the NLP (100 km, 7 km/s, 0.1 rad).
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from tradespace.model.aero import MorphingAeroshell
+from tradespace.model.constants import DEG, EARTH
+from tradespace.model.orbit import interface_dv
+from tradespace.ocp import (
+    BuildCache,
+    ControlBands,
+    SkipEntrySolver,
+    SkipProblem,
+    SolveOptions,
+    Target,
+)
+from tradespace.ocp.codesign import nlp_params
+from tradespace.ocp.skip import Limits
+from tradespace.ocp.stagewise import StagewiseShooting
+from tradespace.ocp.strategy import SolveJob, picked_guesses
+from tradespace.ocp.transcription import MultipleShooting
+
+N = 16
+BANDS = ControlBands(arm_deg=2.0, alpha_deg=1.0)
+TIGHT = {"ipopt.tol": 1e-12}  # FATROP takes it as fatrop.tol
+
+
+LOOSE = Limits(heat_rate_w_cm2=1e4)  # the heat-rate constraint, far from binding
+
+
+def _job(mode: str, limits: Limits = LOOSE):
+    veh = MorphingAeroshell()
+    solver = SkipEntrySolver(veh, options=SolveOptions(n_intervals=N), limits=LOOSE,
+                             cache=BuildCache())
+    problem = SkipProblem(Target("delta_i", 10.0), veh, mode, bands=BANDS, limits=limits)
+    return solver, SolveJob(problem, solver.bounds(problem),
+                            nlp_params(problem, solver.ms.spec.params))
+
+
+def _budget(raw):
+    d = interface_dv(tuple(raw.X[0]), 0.0, tuple(raw.X[-1]), raw.tf, EARTH)
+    return float(d.dv_deorbit + d.dv_recirc), float(d.delta_i) / DEG
+
+
+def _scaled(ms, raw):
+    return (raw.X - ms._xo) / ms._xs
+
+
+def _same(ms, a, b):
+    """IPOPT's answer ``a`` and FATROP's ``b`` are the same solution."""
+    assert a.success and b.success, (a.status, b.status)
+    assert b.status.startswith("fatrop:") and not b.note
+    (dva, dia), (dvb, dib) = _budget(a), _budget(b)
+    assert dib == pytest.approx(10.0, abs=1e-6)
+    assert dvb == pytest.approx(dva, rel=1e-6)
+    assert dib == pytest.approx(dia, rel=1e-6)
+    assert np.max(np.abs(_scaled(ms, a) - _scaled(ms, b))) < 1e-6
+    assert b.tf == pytest.approx(a.tf, rel=1e-6)
+
+
+@pytest.fixture(scope="module")
+def pair():
+    """(IPOPT's NLP, the stage-wise one) of problem (28) with the heat-rate constraint
+    (every mode is a set of bounds of the same NLP)."""
+    solver, _ = _job("rigid")
+    spec = solver.ms.spec
+    return (MultipleShooting(spec, N, ipopt_options=TIGHT, compiled=False),
+            StagewiseShooting(spec, N, ipopt_options=TIGHT, compiled=False))
+
+
+def _solve_both(pair, job, w0):
+    """IPOPT from ``w0``, then FATROP (cold) from IPOPT's optimum: the stage-wise NLP
+    has the same KKT point, and FATROP, which moves away from a cold start (its
+    barrier starts at 0.1), converges back to it."""
+    ip, fa = pair
+    a = ip.solve(job.bounds, w0, job.params)
+    return a, fa.solve(job.bounds, a.w, job.params, use="cold")
+
+
+def _from_guess(pair, mode):
+    solver, job = _job(mode)
+    g = picked_guesses(solver, job, 1)[0]
+    return (job, *_solve_both(pair, job, pair[0].pack(g.X, g.U, g.tf)))
+
+
+@pytest.fixture(scope="module")
+def rigid(pair):
+    return _from_guess(pair, "rigid")
+
+
+@pytest.fixture(scope="module")
+def max_ld(pair):
+    return _from_guess(pair, "max_ld")
+
+
+def test_same_solution_rigid(pair, rigid):
+    ip, _ = pair
+    _, a, b = rigid
+    _same(ip, a, b)
+    # the public layout: the multipliers are IPOPT's (same KKT point, same signs)
+    scale = max(1.0, np.max(np.abs(a.lam_g)))
+    assert np.max(np.abs(a.lam_g - b.lam_g)) < 1e-4 * scale
+    assert len(b.w) == ip.nw and len(b.lam_x) == ip.nw and len(b.lam_g) == ip.ng
+
+
+def test_same_solution_max_ld(pair, max_ld):
+    _same(pair[0], *max_ld[1:])
+
+
+def test_same_solution_free(pair, max_ld):
+    """Free mode from the max-L/D optimum, as the strategy seeds it."""
+    _, job = _job("free")
+    _same(pair[0], *_solve_both(pair, job, max_ld[1].w))
+
+
+def test_same_solution_under_heat_rate_limit(pair, rigid):
+    """A binding heat-rate limit, 0.95 of the unlimited optimum's peak at the nodes."""
+    a0 = rigid[1]
+    limit = 0.95 * float(np.max(a0.path_values["heat_rate_w_cm2"]))
+    _, job = _job("rigid", Limits(heat_rate_w_cm2=limit))
+    a, b = _solve_both(pair, job, a0.w)
+    _same(pair[0], a, b)
+    assert np.max(b.path_values["heat_rate_w_cm2"]) <= limit * (1 + 1e-6)
+    assert a.objective > a0.objective  # the limit binds
+
+
+def test_stagewise_duals_are_fatrop_own(pair, rigid):
+    """The multipliers of the augmented gaps recovered from the public ones (the
+    stationarity of the augmented states) are those FATROP returned."""
+    fa = pair[1]
+    job, a, _ = rigid
+    b = fa.solve(job.bounds, a.w, job.params, use="cold")
+    p = fa.spec.param_vector(job.params)
+    ws = fa.to_stagewise(b.w, p)
+    assert np.max(np.abs(ws - fa.last_fatrop["x"])) < 1e-6
+    _, lg = fa.stage_duals(ws, p, b.lam_x, b.lam_g)
+    own = fa.last_fatrop["lam_g"]
+    assert np.max(np.abs(lg - own)) < 1e-5 * max(1.0, np.max(np.abs(own)))
+
+
+def test_warm_start_converges_in_few_iterations(pair, rigid):
+    """From a converged point with its multipliers: at most half the iterations of a
+    cold start from the same point."""
+    ip, fa = pair
+    job, _, b = rigid
+    cold = fa.solve(job.bounds, b.w, job.params, use="cold")
+    warm = fa.solve(job.bounds, b.w, job.params, b.lam_x, b.lam_g)
+    assert warm.success and warm.status.startswith("fatrop:")
+    assert warm.iterations <= cold.iterations // 2
+    assert np.max(np.abs(_scaled(ip, warm) - _scaled(ip, b))) < 1e-6
+
+
+def test_fallback_to_ipopt_is_recorded(pair, rigid):
+    """FATROP limited to one iteration fails; IPOPT's answer is returned and says so."""
+    ip = pair[0]
+    job, a, _ = rigid
+    fa = StagewiseShooting(ip.spec, N, ipopt_options=TIGHT, compiled=False,
+                           fatrop_options={"fatrop.max_iter": 1})
+    g = picked_guesses(_job("rigid")[0], job, 1)[0]
+    r = fa.solve(job.bounds, ip.pack(g.X, g.U, g.tf), job.params)
+    assert r.success and not r.status.startswith("fatrop:")
+    assert r.note.startswith("FATROP ended with fatrop:") and "IPOPT's answer" in r.note
+    assert r.objective == pytest.approx(a.objective, rel=1e-8)
+
+
+def test_option_threads_to_solver_and_record():
+    veh = MorphingAeroshell()
+    cache = BuildCache()
+    s = SkipEntrySolver(veh, options=SolveOptions(n_intervals=N, nlp_solver="fatrop"),
+                        cache=cache)
+    assert isinstance(s.ms, StagewiseShooting)
+    base = SkipEntrySolver(veh, options=SolveOptions(n_intervals=N), cache=cache)
+    assert type(base.ms) is MultipleShooting and len(cache) == 2
+    sol = s.solve(Target("delta_i", 10.0), mode="rigid")
+    assert sol.success and sol.status.startswith("fatrop:"), sol.message
+
+
+def test_bad_nlp_solver_names_the_field():
+    with pytest.raises(ValueError, match=r"nlp_solver = 'snopt'.*\['ipopt', 'fatrop'\]"):
+        SolveOptions(nlp_solver="snopt")
+    with pytest.raises(ValueError, match="nlp_solver"):
+        dataclasses.replace(SolveOptions(), nlp_solver="")
