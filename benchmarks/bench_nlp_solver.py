@@ -9,8 +9,8 @@ IPOPT solves the public NLP (with the compiled derivatives when they are on), FA
 the stage-wise form of it (:mod:`tradespace.ocp.stagewise`). The two take turns, the
 order alternating between repeats, so a change of the machine's load hits both;
 reported: the median wall time of the NLP solve, iterations, ms per iteration, the
-ratios FATROP / IPOPT, whether FATROP fell back to IPOPT, the cost difference, and the
-load average before and after.
+ratios FATROP / IPOPT, FATROP's share of time in function evaluations, whether FATROP
+fell back to IPOPT, the costs, and the load average before and after.
 
     .venv/bin/python benchmarks/bench_nlp_solver.py [--repeats 3] [--n-intervals 50] [--json]
 """
@@ -70,6 +70,9 @@ def _one(ms, job, w0, lam):
     raw = ms.solve(job.bounds, w0, job.params, *(lam or (None, None)),
                    use="warm" if lam else "cold")
     raw.wall_s = time.perf_counter() - t0
+    st = (getattr(ms, "last_fatrop", None) or {}).get("stats", {})
+    evals = sum(v for k, v in st.items() if k.startswith("eval_") and k.endswith("_time"))
+    raw.eval_share = evals / st["time_total"] if st.get("time_total") else float("nan")
     return raw
 
 
@@ -79,7 +82,9 @@ def _summary(runs: list) -> dict:
     return {"median_s": statistics.median(t), "iterations": statistics.median(it),
             "ms_per_iteration": 1e3 * statistics.median(a / max(b, 1) for a, b in zip(t, it, strict=True)),
             "success": all(r.success for r in runs), "objective": runs[-1].objective,
-            "fallback": any(bool(r.note) for r in runs), "note": runs[-1].note}
+            "fallback": any(bool(r.note) for r in runs), "note": runs[-1].note,
+            # FATROP: the share of its time spent evaluating the NLP's functions
+            "eval_share": statistics.median(r.eval_share for r in runs)}
 
 
 def main(argv=None):
@@ -122,7 +127,8 @@ def main(argv=None):
         ip, fa = row["ipopt"], row["fatrop"]
         print(f"{name:12s} IPOPT {ip['median_s']:.3f} s {ip['iterations']:.0f} it "
               f"{ip['ms_per_iteration']:.1f} ms/it | FATROP {fa['median_s']:.3f} s "
-              f"{fa['iterations']:.0f} it {fa['ms_per_iteration']:.1f} ms/it"
+              f"{fa['iterations']:.0f} it {fa['ms_per_iteration']:.1f} ms/it "
+              f"({100 * fa['eval_share']:.0f} % evaluations)"
               f"{' FALLBACK' if fa['fallback'] else ''} | ratio time {row['ratio_time']:.2f} "
               f"it {row['ratio_iterations']:.2f} ms/it {row['ratio_ms_per_iteration']:.2f} "
               f"| cost {ip['objective']:.6f} vs {fa['objective']:.6f}"

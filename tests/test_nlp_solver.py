@@ -35,6 +35,15 @@ BANDS = ControlBands(arm_deg=2.0, alpha_deg=1.0)
 TIGHT = {"ipopt.tol": 1e-12}  # FATROP takes it as fatrop.tol
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _interpreted():
+    """The NLPs here interpreted (no C compilation of the interval derivatives: the
+    comparison does not depend on it, and a first compilation costs seconds)."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("TRADESPACE_CODEGEN", "0")
+        yield
+
+
 LOOSE = Limits(heat_rate_w_cm2=1e4)  # the heat-rate constraint, far from binding
 
 
@@ -190,3 +199,25 @@ def test_bad_nlp_solver_names_the_field():
         SolveOptions(nlp_solver="snopt")
     with pytest.raises(ValueError, match="nlp_solver"):
         dataclasses.replace(SolveOptions(), nlp_solver="")
+
+
+def test_study_option_keeps_keys_and_reaches_the_solver():
+    """``nlp_solver`` in [solver]: the same job keys as without it, the solver options
+    carry it, an axis of it and an unknown value are refused naming the field."""
+    from tradespace.pipeline.config import JobConfig
+    from tradespace.study import StudyError, loads_study
+
+    text = 'name = "t"\n[mission]\ndelta_i_target_deg = 10\n[grid]\nmode = ["rigid", "max_ld"]\n'
+    plain = loads_study(text, "t.toml")
+    fat = loads_study(text + '[solver]\nnlp_solver = "fatrop"\n', "t.toml")
+    assert [j.key for j in fat.jobs] == [j.key for j in plain.jobs]
+    cfg = JobConfig.from_params(fat.jobs[0].params)
+    assert cfg.options.nlp_solver == "fatrop"
+    assert cfg.solver_options()["nlp_solver"] == "fatrop"
+    base = JobConfig.from_params(plain.jobs[0].params)
+    assert base.options.nlp_solver == "ipopt" and "nlp_solver" not in base.solver_options()
+    with pytest.raises(StudyError, match="nlp_solver"):
+        loads_study(text.replace('mode = ["rigid", "max_ld"]',
+                                 'nlp_solver = ["ipopt", "fatrop"]'), "t.toml")
+    with pytest.raises(StudyError, match=r"nlp_solver = 'snopt' is not allowed.*'fatrop', 'ipopt'"):
+        loads_study(text + '[solver]\nnlp_solver = "snopt"\n', "t.toml")

@@ -36,6 +36,7 @@ from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
+from scipy.sparse.linalg import spsolve
 
 from ..model import reference as REF
 from .spec import Bounds
@@ -102,7 +103,7 @@ class StagewiseShooting(MultipleShooting):
     IPOPT (the public NLP) being the fallback. ``fatrop_error`` (public) is the reason
     the stage-wise NLP could not be built (None when it was): every solve is then
     IPOPT's. ``last_fatrop`` (public) is the stage-wise solution of the last FATROP
-    solve (``x``, ``lam_x``, ``lam_g`` as FATROP returned them)."""
+    solve (``x``, ``lam_x``, ``lam_g`` as FATROP returned them, and FATROP's ``stats``)."""
 
     def __init__(self, spec, n_intervals: int = 50, substeps: int = 1,
                  smoothing: float = 1e-6, ipopt_options: dict | None = None,
@@ -311,7 +312,7 @@ class StagewiseShooting(MultipleShooting):
         lg[self._g_pub] = np.asarray(lam_g, float).ravel() * self._g_sign
         grad, A = self._dual_fn(w_stage, p, lg)
         rhs = -np.asarray(grad).ravel()[self._w_aug]
-        lg[self._g_aug] = np.linalg.solve(np.asarray(A.full()).T, rhs)
+        lg[self._g_aug] = spsolve(A.sparse().T.tocsc(), rhs)
         return lx, lg
 
     def _fatrop_solver(self, equality: np.ndarray, fixed: np.ndarray, warm: bool):
@@ -383,6 +384,7 @@ class StagewiseShooting(MultipleShooting):
         solve_s = time.perf_counter() - t0
         st = solver.stats()
         out = {k: np.asarray(sol[k]).ravel() for k in ("x", "g", "lam_x", "lam_g")}
+        out["stats"] = dict(st.get("fatrop", {}))  # FATROP's own timings and counts
         self.last_fatrop = out
         sign = self._g_sign
         public = {"x": out["x"][self._w_pub], "g": out["g"][self._g_pub] * sign,

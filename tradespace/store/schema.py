@@ -133,7 +133,8 @@ RUNS_COLUMNS: tuple[Column, ...] = (
     _c("status", DICT, "", "`ok` or `failed`. A failed job is a row, never a missing row; "
        "its result columns are null (its best iterate, where kept, is in the `best_iterate_*` "
        "columns).", "solver"),
-    _c("solver_status", DICT, "", "Solver return status (IPOPT's, or `exception`, `timeout`, "
+    _c("solver_status", DICT, "", "Solver return status (IPOPT's; FATROP's as `fatrop: "
+       "SOLVER_RET_SUCCESS` with `nlp_solver = \"fatrop\"`; or `exception`, `timeout`, "
        "`crashed`, `invalid_output` from the runner).", "solver"),
     _c("message", STR, "", "Human-readable outcome; for a failure, its reason.", "solver"),
     _c("null_reason", STR, "", "Why result columns are null, as `columns: reason` parts "
