@@ -221,3 +221,21 @@ def test_study_option_keeps_keys_and_reaches_the_solver():
                                  'nlp_solver = ["ipopt", "fatrop"]'), "t.toml")
     with pytest.raises(StudyError, match=r"nlp_solver = 'snopt' is not allowed.*'fatrop', 'ipopt'"):
         loads_study(text + '[solver]\nnlp_solver = "snopt"\n', "t.toml")
+
+
+def test_codesign_design_variable_as_replicated_state():
+    """Co-design (the arm length a decision variable, a copy per stage in the stage-wise
+    form): FATROP's optimum is IPOPT's, the design at its bound of the box."""
+    v = MorphingAeroshell(n_arms=8, arm_length_m=4.52)
+    problem = SkipProblem(Target("delta_i", 10.0), v,
+                          design_bounds=(("arm_length_m", 3.0, 5.0),))
+    out = {}
+    for name in ("ipopt", "fatrop"):
+        s = SkipEntrySolver(v, options=SolveOptions(n_intervals=N, objective="interface_sum",
+                                                    nlp_solver=name),
+                            cache=BuildCache(), design=("arm_length_m",))
+        out[name] = s.solve_problem(problem)
+    a, b = out["ipopt"], out["fatrop"]
+    assert a.success and b.success and b.status.startswith("fatrop:"), b.message
+    assert b.dv_total_mps == pytest.approx(a.dv_total_mps, rel=1e-6)
+    assert b.design["arm_length_m"] == pytest.approx(a.design["arm_length_m"], rel=1e-6)
