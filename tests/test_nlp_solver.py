@@ -182,6 +182,28 @@ def test_fallback_to_ipopt_is_recorded(pair, rigid):
     assert r.objective == pytest.approx(a.objective, rel=1e-8)
 
 
+def test_unbuilt_stagewise_form_falls_back(pair, rigid, monkeypatch):
+    """A spec whose stage-wise form cannot be built: every solve is IPOPT's, and says
+    why."""
+    def fail(self):
+        raise RuntimeError("no stage structure")
+
+    monkeypatch.setattr(StagewiseShooting, "_build_stagewise", fail)
+    fa = StagewiseShooting(pair[0].spec, N, ipopt_options=TIGHT, compiled=False)
+    job, a, _ = rigid
+    r = fa.solve(job.bounds, a.w, job.params)
+    assert fa.fatrop_error == "stage-wise NLP not built: no stage structure"
+    assert r.note == "FATROP stage-wise NLP not built: no stage structure; IPOPT's answer"
+    same = pair[0].solve(job.bounds, a.w, job.params)  # IPOPT's from the same start
+    assert r.success and r.objective == pytest.approx(same.objective, rel=1e-12)
+    # the row's message (a successful solve's message is otherwise empty)
+    s = SkipEntrySolver(MorphingAeroshell(), cache=BuildCache(),
+                        options=SolveOptions(n_intervals=N, nlp_solver="fatrop"))
+    sol = s.solve(Target("delta_i", 10.0), mode="rigid")
+    assert sol.success and sol.status == "Solve_Succeeded"
+    assert sol.message == "FATROP stage-wise NLP not built: no stage structure; IPOPT's answer"
+
+
 def test_option_threads_to_solver_and_record():
     veh = MorphingAeroshell()
     cache = BuildCache()

@@ -87,7 +87,8 @@ class _Layout(NamedTuple):
         raise KeyError(name)
 
 
-def fatrop_options(ipopt_options: dict | None = None, fatrop_options: dict | None = None):
+def fatrop_solver_options(ipopt_options: dict | None = None,
+                          fatrop_options: dict | None = None) -> dict:
     """FATROP's options: the defaults, the IPOPT limits that have a FATROP
     counterpart, then ``fatrop_options``."""
     opts = dict(FATROP_DEFAULTS)
@@ -112,13 +113,13 @@ class StagewiseShooting(MultipleShooting):
         super().__init__(spec, n_intervals, substeps, smoothing, ipopt_options,
                          warm_ipopt_options, symbolic, compiled)
         t0 = time.perf_counter()
-        self._fatrop_opts = globals()["fatrop_options"](ipopt_options, fatrop_options)
-        self._fatrop = {}  # FATROP instances by equality pattern of the constraints
+        self._fatrop_opts = fatrop_solver_options(ipopt_options, fatrop_options)
+        self._fatrop = {}  # FATROP instances: see _fatrop_solver
         self.last_fatrop = None
         self.fatrop_error = None
         try:
             self._build_stagewise()
-        except Exception as exc:  # pragma: no cover - a spec FATROP's form cannot take
+        except Exception as exc:  # a spec whose stage-wise form cannot be built
             self.fatrop_error = f"stage-wise NLP not built: {exc}"
         self.build_s += time.perf_counter() - t0
 
