@@ -261,3 +261,18 @@ def test_codesign_design_variable_as_replicated_state():
     assert a.success and b.success and b.status.startswith("fatrop:"), b.message
     assert b.dv_total_mps == pytest.approx(a.dv_total_mps, rel=1e-6)
     assert b.design["arm_length_m"] == pytest.approx(a.design["arm_length_m"], rel=1e-6)
+
+
+def test_betts_shuttle_heating_limit():
+    """The Betts shuttle with its heating limit (same transcription, 100 intervals, from
+    the case's guess): FATROP's θ_f is IPOPT's, both within the acceptance target of
+    Betts' published 30.6255° (0.02°)."""
+    from tradespace.betts import problems as P
+
+    prob = P.build_betts("shuttle_crossrange_heating", compiled=False, cache=False)
+    a = prob.ms.solve(prob.bounds, prob.guess_w)
+    fa = StagewiseShooting(prob.ms.spec, prob.ms.N, prob.ms.M, compiled=False)
+    b = fa.solve(prob.bounds, prob.guess_w)
+    assert a.success and b.success and b.status.startswith("fatrop:"), (a.status, b.note)
+    assert b.X[-1, 2] == pytest.approx(a.X[-1, 2], rel=1e-6)
+    assert abs(b.X[-1, 2] / DEG - 30.6255) < 0.02
