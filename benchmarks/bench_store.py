@@ -1,7 +1,7 @@
 """Store benchmarks: constant cost per job, bounded writer memory, plain-read time.
 
     .venv/bin/python benchmarks/bench_store.py writer --rows 10000 100000 1000000
-    .venv/bin/python benchmarks/bench_store.py run --jobs 10000 100000 [--workers 2]
+    .venv/bin/python benchmarks/bench_store.py run --jobs 10000 100000 [--workers 2] [--no-checks]
 
 Prints one JSON object per size (one line each):
 
@@ -13,15 +13,19 @@ Prints one JSON object per size (one line each):
   runs in its own process so the peak RSS is that size's.
 * ``run``: a full sweep (``tradespace.pipeline.run.run_study``) with the closed-form
   stand-in solver (``tradespace.pipeline.standin:closed_form_solve``) on ``--workers`` local
-  workers: wall time, per-job cost, peak RSS of the main (writer) process. The
-  scheduler's cost per job (the nearest-solved warm-start bookkeeping) is part of this
-  number, so the writer-only numbers are the store's own.
+  workers: wall time, per-job cost, peak RSS of the main (writer) process, also as they
+  were when the sweep ended and the checks after it
+  (:mod:`tradespace.pipeline.safeguards`) started (``sweep_*``; ``--no-checks`` leaves
+  the checks out), and the load average at the end. The scheduler's cost per job (the
+  nearest-solved warm-start bookkeeping) is part of this number, so the writer-only
+  numbers are the store's own.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -101,7 +105,23 @@ def writer_bench(rows: int, durable: bool) -> dict:
                 "files": n_files, "pd_read_parquet_runs_s": round(read_s, 2)}
 
 
-def run_bench(jobs: int, workers: int) -> dict:
+def _timed_checks(record: dict, skip: bool):
+    """A stand-in for the run's checks after the sweep that records the main process's
+    peak RSS and the time when they start, then runs them (or, with ``skip``, not)."""
+    from tradespace.pipeline import run
+
+    checks = run._checks
+
+    def wrapped(*args, **kwargs):
+        record["sweep_rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        record["sweep_end"] = time.perf_counter()
+        if not skip:
+            checks(*args, **kwargs)
+    return wrapped
+
+
+def run_bench(jobs: int, workers: int, skip_checks: bool = False) -> dict:
+    from tradespace.pipeline import run
     from tradespace.pipeline.run import run_study
     from tradespace.study import loads_study
 
@@ -114,10 +134,13 @@ def run_bench(jobs: int, workers: int) -> dict:
     study = loads_study(text)
     with tempfile.TemporaryDirectory() as d:
         (Path(d) / "bench.toml").write_text(text, encoding="utf-8")
+        record: dict = {}
+        run._checks = _timed_checks(record, skip_checks)
         t0 = time.perf_counter()
         s = run_study(study, Path(d), executor="local", n_workers=workers,
                       solver="tradespace.pipeline.standin:closed_form_solve")
         wall = time.perf_counter() - t0
+        sweep = record["sweep_end"] - t0
         main_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         t1 = time.perf_counter()
         n = len(pd.read_parquet(Path(d) / "bench" / "runs"))
@@ -132,7 +155,11 @@ def run_bench(jobs: int, workers: int) -> dict:
         return {"bench": "run", "jobs": study.n_jobs, "ok": s.ok, "stored": n,
                 "workers": workers, "wall_s": round(wall, 1),
                 "ms_per_job": round(1e3 * wall / study.n_jobs, 3),
+                "sweep_ms_per_job": round(1e3 * sweep / study.n_jobs, 3),
+                "checks": not skip_checks,
                 "main_peak_rss_mb": round(main_rss, 1),
+                "sweep_peak_rss_mb": round(record["sweep_rss"], 1),
+                "load_avg": [round(x, 2) for x in os.getloadavg()],
                 "store_mb": round(_du(Path(d) / "bench") / 2**20, 1),
                 "pd_read_parquet_runs_s": round(read_s, 2),
                 "tradespace_status_s": round(status_s, 2)}
@@ -145,16 +172,19 @@ def main(argv=None) -> None:
     ap.add_argument("--jobs", type=int, nargs="*", default=[10_000, 100_000])
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--no-durable", action="store_true", help="skip fsyncs (writer)")
+    ap.add_argument("--no-checks", action="store_true",
+                    help="run: leave out the checks after the sweep (the sweep alone)")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)   # child process
     a = ap.parse_args(argv)
     if a.one is not None:
         out = (writer_bench(a.one, not a.no_durable) if a.what == "writer"
-               else run_bench(a.one, a.workers))
+               else run_bench(a.one, a.workers, a.no_checks))
         print(json.dumps(out), flush=True)
         return
     for n in (a.rows if a.what == "writer" else a.jobs):
         cmd = [sys.executable, __file__, a.what, "--one", str(n), "--workers",
-               str(a.workers)] + (["--no-durable"] if a.no_durable else [])
+               str(a.workers)] + (["--no-durable"] if a.no_durable else []) \
+            + (["--no-checks"] if a.no_checks else [])
         subprocess.run(cmd, check=True)
 
 
