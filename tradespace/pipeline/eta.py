@@ -27,6 +27,10 @@ import math
 import time
 from collections.abc import Callable, Iterable, Mapping
 
+import numpy as np
+
+from ..study.keytable import KeySet
+
 #: Attempts of a job that fails, before any failed for good: warm, warm from the next
 #: nearest solved design, cold (the scheduler's rule).
 FAILED_ATTEMPTS = 3
@@ -55,12 +59,33 @@ def no_harder(failed: Mapping, other: Mapping) -> bool:
     return True
 
 
-def _median(vals: list[float]) -> float | None:
-    if not vals:
+def _median(vals) -> float | None:
+    if not len(vals):
         return None
-    vals = sorted(vals)
     n = len(vals)
-    return vals[n // 2] if n % 2 else 0.5 * (vals[n // 2 - 1] + vals[n // 2])
+    part = np.partition(np.asarray(vals, dtype=float), [(n - 1) // 2, n // 2])
+    return float(part[n // 2]) if n % 2 else 0.5 * (float(part[n // 2 - 1])
+                                                     + float(part[n // 2]))
+
+
+class _Floats:
+    """A growing list of floats in one float64 array (doubled when full)."""
+
+    def __init__(self):
+        self._a = np.zeros(64)
+        self._n = 0
+
+    def append(self, x: float) -> None:
+        if self._n == len(self._a):
+            self._a = np.concatenate([self._a, np.zeros(len(self._a))])
+        self._a[self._n] = x
+        self._n += 1
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __array__(self, dtype=None, copy=None):
+        return self._a[:self._n]
 
 
 class RemainingTime:
@@ -71,17 +96,19 @@ class RemainingTime:
     params : key → the job's parameters (only read when a job fails).
     n_workers : workers running jobs in parallel.
     clock : seconds (the elapsed time of running attempts; default ``time.time``).
+    keys : the study's keys (a :class:`~tradespace.study.keytable.KeyTable`): the
+        resolved jobs are then one byte per job, not a set of keys.
     """
 
     def __init__(self, n_jobs: int, neighbours: Mapping[str, Iterable[str]],
                  params: Callable[[str], Mapping], n_workers: int = 1,
-                 clock: Callable[[], float] | None = None):
+                 clock: Callable[[], float] | None = None, keys=None):
         self.n_jobs, self.neighbours, self.params = n_jobs, neighbours, params
         self.n_workers = max(1, int(n_workers))
         self.clock = clock or time.time
-        self.costs: dict[bool, list[float]] = {True: [], False: []}
-        self.failed_attempts: list[float] = []   # the cost of each failed attempt [s]
-        self.resolved: set[str] = set()
+        self.costs = {True: _Floats(), False: _Floats()}   # job costs by outcome [s]
+        self.failed_attempts = _Floats()   # the cost of each failed attempt [s]
+        self.resolved = KeySet(keys) if keys is not None else set()
         self.likely_failed: set[str] = set()
         self.spent: dict[str, float] = {}      # finished attempts of unresolved jobs [s]
         self.running: dict[str, float] = {}    # key → start of its running attempt

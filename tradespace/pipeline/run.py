@@ -11,12 +11,16 @@ nested solutions, every row graded in ``quality``) and returns a :class:`RunSumm
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from ..study import Study
+from ..study.keytable import KeyTable
 from .eta import RemainingTime
 from .executors.base import Executor
 from .executors.choose import executor_for, kill_margin
@@ -156,22 +160,22 @@ def _run(study: Study, store, summary: RunSummary, reporter: Progress, *, execut
          n_workers, retry_failed, solver, kill_margin_s, executor_options) -> None:
     """The body of :func:`run_study`: skip what is stored, schedule and execute the
     rest, counting everything in ``summary``."""
-    keys = list(study.iter_keys())      # keys only: each job is built when it starts
-    index = {k: i for i, k in enumerate(keys)}
-    if _all_stored(store, study.name, index, retry_failed, summary):
+    keys = KeyTable.of_study(study)     # keys only: each job is built when it starts
+    if _all_stored(store, study.name, keys, retry_failed, summary):
         return
     with store.open(study.name, n_arm_columns=study.max_n_arms) as writer:
-        stored = _stored_status(index, writer, summary, retry_failed)
-        todo = [k for k in keys if k not in stored]
+        stored, walls = _stored_status(keys, writer, summary, retry_failed)
+        todo = np.flatnonzero(stored == _NOT_STORED)
         summary.pending = len(todo)
-        if todo:
-            sched = Scheduler(study, todo, [k for k, s in stored.items() if s == "ok"],
-                              keys=keys)
-            del keys, index
+        if len(todo):
+            sched = Scheduler(study, todo, np.flatnonzero(stored == _OK), keys=keys)
+            del keys
             exe = executor_for(executor, solver, n_workers, len(todo), executor_options)
+            del todo
             state = _RunState(study, store, writer, sched, summary, kill_margin_s)
-            state.eta = _remaining_time(store, study, sched, stored, exe.n_workers,
+            state.eta = _remaining_time(study, sched, stored, walls, exe.n_workers,
                                         state.job)
+            del stored, walls
             _execute(exe, state, reporter)
             if not summary.interrupted:
                 _checks(study, writer, solver, sched, summary)
@@ -191,47 +195,78 @@ def _checks(study: Study, writer, solver, sched: Scheduler, summary: RunSummary)
     summary.failures = [f for f in summary.failures if f[0] not in fixed]
 
 
-def _all_stored(store, study_name: str, index, retry_failed: bool,
+#: A job's stored status in the arrays of :func:`_stored_rows`.
+_NOT_STORED, _OK, _FAILED = 0, 1, 2
+
+
+def _stored_rows(table, keys: KeyTable, walls: bool = False
+                 ) -> tuple[np.ndarray, np.ndarray | None]:
+    """The stored status of each job of ``keys`` (:data:`_NOT_STORED`, :data:`_OK` or
+    :data:`_FAILED`; the last row of a key wins) from a runs table of ``key`` and
+    ``status`` columns, and with ``walls`` each job's stored ``wall_s`` (NaN: none). The
+    table is read a batch at a time: no Python object per stored row stays."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    status = np.zeros(len(keys), dtype=np.uint8)
+    wall = np.full(len(keys), np.nan) if walls else None
+    for batch in table.to_batches(max_chunksize=1 << 16):
+        idx = keys.indices_of(batch.column(0).to_pylist())
+        mine = idx >= 0
+        ok = pc.fill_null(pc.equal(batch.column(1).cast(pa.string()), "ok"), False)
+        status[idx[mine]] = np.where(ok.to_numpy(zero_copy_only=False)[mine], _OK, _FAILED)
+        if walls:
+            w = batch.column(2).to_numpy(zero_copy_only=False)
+            wall[idx[mine]] = np.asarray(w[mine], dtype=float)
+    return status, wall
+
+
+def _count_stored(status: np.ndarray, summary: RunSummary) -> int:
+    """Count the stored ok and failed jobs in ``summary``; the number stored."""
+    summary.already_ok = int(np.count_nonzero(status == _OK))
+    summary.already_failed = int(np.count_nonzero(status == _FAILED))
+    return summary.already_ok + summary.already_failed
+
+
+def _all_stored(store, study_name: str, keys: KeyTable, retry_failed: bool,
                 summary: RunSummary) -> bool:
     """Whether every job of the study has a stored row (and no failure is to be re-run;
-    ``index``: the study's keys), counted in ``summary``. Such a run only reads: a
+    ``keys``: the study's keys), counted in ``summary``. Such a run only reads: a
     read-only store, or one another process is writing, is fine (no lock, no repair)."""
-    stored = {k: s for k, s in store.status_by_key(study_name).items() if k in index}
-    if len(stored) < len(index) or (retry_failed and "failed" in stored.values()):
+    status, _ = _stored_rows(store.read_runs_table(study_name, ["key", "status"]), keys)
+    if (status == _NOT_STORED).any() or (retry_failed and (status == _FAILED).any()):
         return False
-    summary.already_ok = sum(s == "ok" for s in stored.values())
-    summary.already_failed = len(stored) - summary.already_ok
+    _count_stored(status, summary)
     return True
 
 
-def _stored_status(index, writer, summary: RunSummary,
-                   retry_failed: bool) -> dict[str, str]:
-    """Status by key of the study's stored rows (without the failures to re-run, whose
-    rows are moved to history first); counts them in ``summary``. ``index``: the
-    study's keys (key → grid index)."""
-    stored = {k: s for k, s in writer.status_by_key().items() if k in index}
+def _stored_status(keys: KeyTable, writer, summary: RunSummary,
+                   retry_failed: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The stored status of each of the study's jobs (``keys``) and its stored wall
+    time (:func:`_stored_rows`), without the failures to re-run, whose rows are moved to
+    history first; counts them in ``summary``."""
+    writer.flush()
+    status, walls = _stored_rows(
+        writer.store.read_runs_table(writer.study, ["key", "status", "wall_s"]), keys,
+        walls=True)
     if retry_failed:
-        again = [k for k, s in stored.items() if s == "failed"]
-        summary.retried_failed = writer.supersede(again)
-        for k in again:
-            del stored[k]
-    summary.already_ok = sum(s == "ok" for s in stored.values())
-    summary.already_failed = len(stored) - summary.already_ok
-    return stored
+        again = np.flatnonzero(status == _FAILED)
+        summary.retried_failed = writer.supersede(keys[i] for i in again.tolist())
+        status[again] = _NOT_STORED
+    _count_stored(status, summary)
+    return status, walls
 
 
-def _remaining_time(store, study: Study, sched: Scheduler, stored: dict[str, str],
-                    n_workers: int, job) -> RemainingTime:
+def _remaining_time(study: Study, sched: Scheduler, stored: np.ndarray,
+                    walls: np.ndarray, n_workers: int, job) -> RemainingTime:
     """The run's :class:`~tradespace.pipeline.eta.RemainingTime`, told of the stored
-    rows that stay (``stored``: their status by key) with their wall times."""
+    rows that stay (``stored``: each job's status, :func:`_stored_rows`) with their wall
+    times (``walls``)."""
     eta = RemainingTime(study.n_jobs, sched.graph, lambda k: job(k).params, n_workers,
-                        clock=lambda: time.time())
-    walls = {}
-    if stored:
-        t = store.read_runs_table(study.name, ["key", "wall_s"]).to_pylist()
-        walls = {r["key"]: r["wall_s"] for r in t}
-    for key, status in stored.items():
-        eta.stored(key, status == "ok", walls.get(key))
+                        clock=lambda: time.time(), keys=sched.keys)
+    for i in np.flatnonzero(stored).tolist():
+        w = float(walls[i])
+        eta.stored(sched.keys[i], bool(stored[i] == _OK), None if math.isnan(w) else w)
     return eta
 
 
@@ -329,7 +364,7 @@ class _RunState:
             if warm is None:
                 traj = self._stored_trajectory(seed)
         if seed is not None and warm is None and traj is None:
-            self.sched.attempts[key][-1] = "cold"   # nothing to start from: a cold start
+            self.sched.mark_cold(key)   # nothing to start from: a cold start
         limit = float(job.params["max_wall_s"])
         margin = self.kill_margin_s if self.kill_margin_s is not None else kill_margin(limit)
         self.next_id += 1
@@ -377,7 +412,7 @@ class _RunState:
         key = out.key
         kinds = self.sched.attempts[key]
         if kinds[-1] == "warm" and not out.warm_used:
-            kinds[-1] = "cold"  # no warm start could be built: it was a cold attempt
+            self.sched.mark_cold(key)  # no warm start could be built: a cold attempt
         # a failed solve may succeed from another start; a timeout or crash would cost
         # another time limit: straight to the cold retry
         # a target proven unreachable under the limits: no other start would reach it
@@ -397,7 +432,7 @@ class _RunState:
             self.held[key] = (out, self.first_failure[key])
         else:
             self.held.pop(key, None)
-            self._record(key, out, len(kinds), self.first_failure.get(key))
+            self._record(key, out, len(kinds), self.first_failure.pop(key, None))
         if self.eta is not None:
             self.eta.attempt(key, out.finished - out.started, out.ok,
                              final=decision.action == "record")
@@ -409,6 +444,7 @@ class _RunState:
     def release(self, keys: Iterable[str]) -> None:
         for k in keys:
             out, _ = self.held.pop(k)
+            self.first_failure.pop(k, None)
             self._record(k, out, len(self.sched.attempts[k]), None)
             if self.eta is not None:
                 self.eta.finished(k, False, self.eta.spent.get(k))

@@ -35,14 +35,15 @@ a study no larger than that, which is exactly the farthest-point rule).
 from __future__ import annotations
 
 import heapq
-from collections import Counter, deque
-from collections.abc import Iterable, Mapping
+from collections import Counter, OrderedDict, deque
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..study import WARM_INCOMPATIBLE_AXES, GridNeighbours
+from ..study.keytable import KeySet, KeyTable
 
 if TYPE_CHECKING:
     from ..study import Study
@@ -50,6 +51,14 @@ if TYPE_CHECKING:
 PENDING, RUNNING, WAIT_COLD, WAIT_WARM, HELD, DONE_OK, DONE_FAILED = (
     "pending", "running", "wait_cold", "wait_warm", "held", "ok", "failed")
 _UNRESOLVED = (PENDING, RUNNING, WAIT_COLD, WAIT_WARM)
+#: The states by their code in the scheduler's state array (0: not a job to run).
+_STATES = (None, PENDING, RUNNING, WAIT_COLD, WAIT_WARM, HELD, DONE_OK, DONE_FAILED)
+_CODE = {st: np.uint8(c) for c, st in enumerate(_STATES) if st is not None}
+_UNRESOLVED_CODES = frozenset(int(_CODE[s]) for s in _UNRESOLVED)
+#: Warm attempts of a job at most (the nearest solved design, then the next nearest).
+MAX_WARM = 2
+#: Jobs whose nested grid points are cached (recomputed when evicted).
+NESTED_CACHE = 4096
 
 #: At most this many pending jobs are kept as candidates of the farthest-point cold
 #: pick (with their distance to the started jobs); refilled when they are all started.
@@ -158,7 +167,7 @@ class SolvedIndex:
         self.levels: list[tuple[np.ndarray, object] | None] = []
         self.buffer: list[int] = []
         self.n = 0
-        self._later: list[int] = []   # added, not yet in the structure (no query since)
+        self._later = _Ints()   # added, not yet in the structure (no query since)
 
     def add(self, i: int) -> None:
         """Add a point (O(1): the trees are updated at the next query)."""
@@ -185,10 +194,10 @@ class SolvedIndex:
     def nearest(self, p: np.ndarray, exclude=frozenset()) -> tuple[int, float] | None:
         """(index, distance) of the nearest added point not in ``exclude`` (ties: the
         lowest index), or None."""
-        if self._later:
-            for i in self._later:
+        if len(self._later):
+            for i in self._later.array().tolist():
                 self._insert(i)
-            self._later = []
+            self._later.clear()
         best: tuple[float, int] | None = None
         if self.buffer:
             b = np.asarray(self.buffer)
@@ -218,18 +227,26 @@ class Scheduler:
     """Which job runs next, and from which solved design it starts (pure logic, no I/O).
 
     ``todo`` are the keys to run; ``solved`` the keys already solved (status ok), which
-    seed warm starts; ``keys`` the study's keys in grid order, when the caller has them.
+    seed warm starts (either also as an integer array of job indices); ``keys`` the study's keys in grid order, when the caller has them
+    (a :class:`~tradespace.study.keytable.KeyTable` or a list).
     ``graph`` is the readiness graph: the grid neighbours
     (:class:`~tradespace.study.GridNeighbours`) of a grid study, the kNN graph
     (:func:`knn_graph`) of a sampled one. See the module docstring for the rules.
+
+    The bookkeeping per job is held in numpy arrays over the job index (the state, the
+    attempts, the seeds, the solved flags, the started jobs): a few bytes per job, no
+    Python object per key. ``state``, ``attempts``, ``seeds`` and ``solved`` are
+    read-only views of them keyed by job key.
     """
 
     def __init__(self, study: Study, todo: Iterable[str], solved: Iterable[str] = (),
-                 keys: list[str] | None = None):
+                 keys: Sequence[str] | None = None):
         self.study = study
-        # keys only (given, or computed lazily): jobs are built on demand
-        self.keys = keys if keys is not None else list(study.iter_keys())
-        self.index = {k: i for i, k in enumerate(self.keys)}
+        # keys only (given, or computed one job at a time): jobs are built on demand
+        self.keys = keys if isinstance(keys, KeyTable) else (
+            KeyTable.of_study(study) if keys is None else KeyTable(keys))
+        self.index = self.keys.index
+        n = len(self.keys)
         self.pos = self._positions(study)
         self.group = self._groups(study)
         self.sampled = study.design is not None
@@ -244,35 +261,71 @@ class Scheduler:
             exclude = study.dims if study.fixed.get("warm_start") is False \
                 else WARM_INCOMPATIBLE_AXES
             self.graph = GridNeighbours(study, exclude, keys=self.keys, index=self.index)
-        self.solved = set()
-        self._solved_index: dict[int, SolvedIndex] = {}
-        self.state: dict[str, str] = {}
-        self._counts: Counter = Counter()
-        for k in todo:
-            self._set(k, PENDING)
-        self.attempts: dict[str, list[str]] = {}
+        self._st = np.zeros(n, dtype=np.uint8)          # state code (0: not to run)
+        self._n_att = np.zeros(n, dtype=np.uint8)       # attempts started
+        self._warm_att = np.zeros(n, dtype=np.uint8)    # bit j: attempt j was warm
+        self._seed = np.full((n, MAX_WARM), -1, dtype=_index_dtype(n))
+        self.solved = KeySet(self.keys)
+        self.state = _StateView(self)
+        self.attempts = _AttemptsView(self)
         #: seeds tried by each job's warm attempts (in order)
-        self.seeds: dict[str, list[str]] = {}
+        self.seeds = _SeedsView(self)
+        self._init_queues(todo)
+        for i in self._indices(solved).tolist():
+            if i >= 0:
+                self._add_solved(i)
+                self._started.append(i)
+        if len(self.solved):   # pending neighbours of stored solutions, in grid order
+            ready = {j for i in np.flatnonzero(self.solved.mask).tolist()
+                     for j in self._neighbours(i) if self._st[j] == _CODE[PENDING]}
+            for j in sorted(ready):
+                self._push(j)
+
+    def _init_queues(self, todo: Iterable[str]) -> None:
+        """The jobs to run (pending) and the empty queues of a new schedule."""
+        self._solved_index: dict[int, SolvedIndex] = {}
+        self._counts: Counter = Counter()
+        idx = self._indices(todo)
+        if (idx < 0).any():
+            raise KeyError(f"job key not in the study: {self._first_unknown(idx, todo)}")
+        uniq, first = np.unique(idx, return_index=True)
+        self._st[uniq] = _CODE[PENDING]
+        self._counts[PENDING] = len(uniq)
+        # the order of the held jobs a drain finalises: that of ``todo`` (grid order
+        # unless given otherwise)
+        order = idx[np.sort(first)]
+        self._todo = None if (np.diff(order) > 0).all() else order
         self._fallback: dict[str, str] = {}
-        self._ready: list[tuple[int, int, int, str]] = []
-        self._nested: dict[str, list[tuple[str, bool]]] = {}
+        self._ready: list[tuple[int, int, int]] = []
+        self._nested: OrderedDict[int, list[tuple[str, bool]]] = OrderedDict()
         self._seq = 0
         self._cold: deque[str] = deque()
         self._warm_retry: deque[str] = deque()
         # the cold pick: candidates and their distance to started (or solved) jobs
-        self._started: list[int] = []        # every started or pre-solved job index
-        self._fresh: list[int] = []          # started since the candidates were updated
+        self._started = _Ints()        # every started or pre-solved job index
+        self._fresh = _Ints()          # started since the candidates were updated
         self._cand = np.zeros(0, dtype=np.int64)
         self._cand_d = np.zeros(0)
-        for k in solved:
-            if k in self.index:
-                self._add_solved(k)
-                self._started.append(self.index[k])
-        if self.solved:   # pending neighbours of stored solutions, in grid order
-            ready = {self.index[n] for k in self.solved for n in self.graph.get(k, ())
-                     if self.state.get(n) == PENDING}
-            for i in sorted(ready):
-                self._push(self.keys[i])
+
+    def _indices(self, keys: Iterable[str] | np.ndarray) -> np.ndarray:
+        """Job indices of ``keys`` (-1: not a job of the study); an integer array is
+        taken as the indices themselves."""
+        if isinstance(keys, np.ndarray) and keys.dtype.kind in "iu":
+            return keys.astype(np.int64, copy=False)
+        return self.keys.indices_of(keys)
+
+    @staticmethod
+    def _first_unknown(idx: np.ndarray, todo) -> str:
+        return str(list(todo)[int(np.flatnonzero(idx < 0)[0])]) \
+            if isinstance(todo, Sequence) else "(a key of todo)"
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the per-job arrays of the schedule (keys, positions, groups, state,
+        attempts, seeds, solved flags, started jobs)."""
+        return (self.keys.nbytes + self.pos.nbytes + self.group.nbytes + self._st.nbytes
+                + self._n_att.nbytes + self._warm_att.nbytes + self._seed.nbytes
+                + self.solved.mask.nbytes + self._started.nbytes + self._fresh.nbytes)
 
     # ------------------------------------------------------------ positions, groups
 
@@ -331,26 +384,51 @@ class Scheduler:
 
     # ------------------------------------------------------------ state
 
-    def _set(self, key: str, st: str) -> None:
-        old = self.state.get(key)
-        if old is not None:
-            self._counts[old] -= 1
-        self.state[key] = st
+    def _set(self, i: int, st: str) -> None:
+        old = self._st[i]
+        if old:
+            self._counts[_STATES[old]] -= 1
+        self._st[i] = _CODE[st]
         self._counts[st] += 1
 
-    def _add_solved(self, key: str) -> None:
-        self.solved.add(key)
+    def _state_of(self, i: int) -> str | None:
+        return _STATES[self._st[i]]
+
+    def _kinds(self, i: int) -> list[str]:
+        """The kinds ("warm", "cold") of job ``i``'s attempts, in order."""
+        bits = int(self._warm_att[i])
+        return ["warm" if bits >> j & 1 else "cold" for j in range(int(self._n_att[i]))]
+
+    def mark_cold(self, key: str) -> None:
+        """The last attempt of ``key`` was a cold start after all (no warm start could
+        be built for it)."""
         i = self.index[key]
+        if self._n_att[i]:
+            self._warm_att[i] &= ~np.uint8(1 << (int(self._n_att[i]) - 1))
+
+    def _neighbours(self, i: int) -> list[int]:
+        """Indices of job ``i``'s readiness-graph neighbours, in graph order."""
+        if self.sampled:
+            g = self.graph
+            return g.indices[g.indptr[i]:g.indptr[i + 1]].tolist()
+        return self.graph.indices(i)
+
+    def _unresolved(self, i: int) -> bool:
+        return self._st[i] in _UNRESOLVED_CODES
+
+    def _add_solved(self, i: int) -> None:
+        self.solved.add_index(i)
         g = int(self.group[i])
         idx = self._solved_index.get(g)
         if idx is None:
             idx = self._solved_index[g] = SolvedIndex(self.pos)
         idx.add(i)
 
-    def _push(self, key: str) -> None:
+    def _push(self, i: int) -> None:
         self._seq += 1
-        later = any(self.state.get(n) in _UNRESOLVED for n in self.nested_keys(key, True))
-        heapq.heappush(self._ready, (int(later), self._seq, self.index[key], key))
+        later = any(self._unresolved(self.index[n])
+                    for n in self.nested_keys(self.keys[i], True))
+        heapq.heappush(self._ready, (int(later), self._seq, i))
 
     def nested_keys(self, key: str, modes_only: bool = False) -> list[str]:
         """The grid points at ``key``'s point whose problems are nested in its own (a
@@ -362,16 +440,17 @@ class Scheduler:
         """:meth:`nested_keys` with, for each, whether it differs in the mode only."""
         if self.sampled:
             return []
-        if key not in self._nested:
-            self._nested[key] = _nested_grid_keys(self.study, self.keys, self.index[key])
-        return self._nested[key]
+        i = self.index[key]
+        hit = self._nested.get(i)
+        if hit is None:
+            hit = self._nested[i] = _nested_grid_keys(self.study, self.keys, i)
+            if len(self._nested) > NESTED_CACHE:   # a bounded cache: recomputed if needed
+                self._nested.popitem(last=False)
+        return hit
 
-    def _solved_neighbours(self, key: str) -> list[str]:
-        return [n for n in self.graph.get(key, ()) if n in self.solved]
-
-    def _startable_warm(self, key: str) -> bool:
-        st = self.state.get(key)
-        return st == PENDING or (st == HELD and "warm" not in self.attempts.get(key, []))
+    def _startable_warm(self, i: int) -> bool:
+        st = self._st[i]
+        return st == _CODE[PENDING] or (st == _CODE[HELD] and not self._warm_att[i])
 
     # ------------------------------------------------------------ seeds
 
@@ -390,7 +469,7 @@ class Scheduler:
             for j in self._near[i].tolist():
                 if j < 0:
                     break
-                if self.keys[j] in self.solved:
+                if self.solved.has_index(j):
                     d = float(np.abs(self.pos[j] - p).sum())
                     if best is None or (d, j) < best:
                         best = (d, j)
@@ -406,13 +485,12 @@ class Scheduler:
         if self.sampled:
             hit = self.nearest_solved(key)
             return None if hit is None else hit[0]
-        cands = self._solved_neighbours(key)
-        if len(cands) <= 1:
-            return cands[0] if cands else None
-        p = self.pos[self.index[key]]
-        idx = [self.index[n] for n in cands]
-        d = np.abs(self.pos[idx] - p).sum(axis=1).tolist()
-        return min(zip(d, idx, cands, strict=True))[2]
+        i = self.index[key]
+        idx = [j for j in self._neighbours(i) if self.solved.has_index(j)]
+        if len(idx) <= 1:
+            return self.keys[idx[0]] if idx else None
+        d = np.abs(self.pos[idx] - self.pos[i]).sum(axis=1).tolist()
+        return self.keys[min(zip(d, idx, strict=True))[1]]
 
     # ------------------------------------------------------------ next task
 
@@ -425,11 +503,12 @@ class Scheduler:
                 seed = self._fallback.pop(k)
                 if seed in self.solved:
                     return self._start(k, seed)
-                self._set(k, WAIT_COLD)           # pragma: no cover - solved stays solved
+                self._set(self.index[k], WAIT_COLD)   # pragma: no cover - solved stays
                 self._cold.append(k)
         while self._ready:
-            *_, k = heapq.heappop(self._ready)
-            if self._startable_warm(k):
+            *_, i = heapq.heappop(self._ready)
+            if self._startable_warm(i):
+                k = self.keys[i]
                 seed = self.best_seed(k)
                 if seed is not None:
                     return self._start(k, seed)
@@ -448,35 +527,40 @@ class Scheduler:
         """The pending candidate farthest (L1) from every started or pre-solved job
         (ties: the lowest grid index)."""
         if len(self._cand):
-            alive = np.fromiter((self.state.get(self.keys[i]) == PENDING
-                                 for i in self._cand.tolist()), bool, len(self._cand))
+            alive = self._st[self._cand] == _CODE[PENDING]
             self._cand, self._cand_d = self._cand[alive], self._cand_d[alive]
         if not len(self._cand):
-            pend = np.fromiter((self.index[k] for k, s in self.state.items() if s == PENDING),
-                               np.int64)
-            pend.sort()
+            pend = np.flatnonzero(self._st == _CODE[PENDING]).astype(np.int64)
             if len(pend) > COLD_CANDIDATES:
                 pend = pend[np.linspace(0, len(pend) - 1, COLD_CANDIDATES).astype(np.int64)]
             self._cand = pend
-            self._cand_d = _min_distance(self.pos, pend, self._started)
-        elif self._fresh:
-            np.minimum(self._cand_d, _min_distance(self.pos, self._cand, self._fresh),
-                       out=self._cand_d)
-        self._fresh = []
+            self._cand_d = _min_distance(self.pos, pend, self._started.array())
+        elif len(self._fresh):
+            np.minimum(self._cand_d, _min_distance(self.pos, self._cand,
+                                                   self._fresh.array()), out=self._cand_d)
+        self._fresh.clear()
         return int(self._cand[int(np.argmax(self._cand_d))])   # first max: lowest index
 
     def _start(self, key: str, seed: str | None) -> tuple[str, str | None]:
-        self._set(key, RUNNING)
-        self.attempts.setdefault(key, []).append("warm" if seed else "cold")
-        if seed:
-            self.seeds.setdefault(key, []).append(seed)
         i = self.index[key]
+        self._set(i, RUNNING)
+        n = int(self._n_att[i])
+        if n >= 8:
+            raise RuntimeError(f"job {key}: more than 8 attempts")  # pragma: no cover
+        self._n_att[i] = n + 1
+        if seed:
+            self._warm_att[i] |= np.uint8(1 << n)
+            slot = int((self._seed[i] >= 0).sum())
+            if slot >= MAX_WARM:
+                raise RuntimeError(f"job {key}: more than {MAX_WARM} warm attempts"
+                                   )  # pragma: no cover - the rules allow two
+            self._seed[i, slot] = self.index[seed]
         self._started.append(i)
         self._fresh.append(i)
         if len(self._fresh) > 4 * COLD_CANDIDATES and len(self._cand):
-            np.minimum(self._cand_d, _min_distance(self.pos, self._cand, self._fresh),
-                       out=self._cand_d)
-            self._fresh = []
+            np.minimum(self._cand_d, _min_distance(self.pos, self._cand,
+                                                   self._fresh.array()), out=self._cand_d)
+            self._fresh.clear()
         return key, seed
 
     # ------------------------------------------------------------ outcomes
@@ -489,14 +573,15 @@ class Scheduler:
         cost of another time limit). ``final``: a failure no other start can mend (the
         run passes it for a target proven unreachable under the limits): recorded now,
         never retried or held."""
-        kinds = self.attempts[key]
+        i = self.index[key]
+        kinds = self._kinds(i)
         if final and not ok:
-            self._set(key, DONE_FAILED)
-            return Decision("record", self._releasable(key))
+            self._set(i, DONE_FAILED)
+            return Decision("record", self._releasable(i))
         if ok:
-            self._set(key, DONE_OK)
-            self._add_solved(key)
-            for n in self.graph.get(key, ()):
+            self._set(i, DONE_OK)
+            self._add_solved(i)
+            for n in self._neighbours(i):
                 if self._startable_warm(n):
                     self._push(n)
             return Decision("record")
@@ -504,39 +589,42 @@ class Scheduler:
                 and "cold" not in kinds:
             nxt = self.nearest_solved(key, exclude=self.seeds.get(key, ()))
             if nxt is not None:
-                self._set(key, WAIT_WARM)
+                self._set(i, WAIT_WARM)
                 self._fallback[key] = nxt[0]
                 self._warm_retry.append(key)
                 return Decision("retry")
         if kinds[-1] == "warm" and "cold" not in kinds:
-            self._set(key, WAIT_COLD)
+            self._set(i, WAIT_COLD)
             self._cold.append(key)
             return Decision("retry")
         if kinds[-1] == "cold" and "warm" not in kinds and any(
-                self.state.get(n) in _UNRESOLVED for n in self.graph.get(key, ())):
-            self._set(key, HELD)
-            return Decision("hold", self._releasable(key))
-        self._set(key, DONE_FAILED)
-        return Decision("record", self._releasable(key))
+                self._unresolved(n) for n in self._neighbours(i)):
+            self._set(i, HELD)
+            return Decision("hold", self._releasable(i))
+        self._set(i, DONE_FAILED)
+        return Decision("record", self._releasable(i))
 
-    def _releasable(self, key: str) -> list[str]:
-        """Held neighbours of ``key`` that can no longer get a solved neighbour."""
+    def _releasable(self, i: int) -> list[str]:
+        """Held neighbours of job ``i`` that can no longer get a solved neighbour."""
         out = []
-        for h in self.graph.get(key, ()):
-            if self.state.get(h) == HELD and not any(
-                    self.state.get(n) in _UNRESOLVED for n in self.graph.get(h, ())):
+        for h in self._neighbours(i):
+            if self._st[h] == _CODE[HELD] and not any(
+                    self._unresolved(n) for n in self._neighbours(h)):
                 self._set(h, DONE_FAILED)
-                out.append(h)
+                out.append(self.keys[h])
         return out
 
     def drain(self) -> list[str]:
         """Finalise every held job (end of the sweep, or interruption)."""
         if not self._counts[HELD]:
             return []
-        held = [k for k, s in self.state.items() if s == HELD]
-        for k in held:
-            self._set(k, DONE_FAILED)
-        return held
+        if self._todo is None:
+            held = np.flatnonzero(self._st == _CODE[HELD])
+        else:
+            held = self._todo[self._st[self._todo] == _CODE[HELD]]
+        for i in held.tolist():
+            self._set(i, DONE_FAILED)
+        return [self.keys[i] for i in held.tolist()]
 
     def has_work(self) -> bool:
         if any(self._counts[s] for s in _UNRESOLVED):
@@ -550,7 +638,107 @@ class Scheduler:
         return Counter({s: n for s, n in self._counts.items() if n})
 
 
-def _nested_grid_keys(study: Study, keys: list[str], i: int) -> list[tuple[str, bool]]:
+class _StateView(Mapping):
+    """key → state of the jobs to run (a view of the scheduler's state array)."""
+
+    def __init__(self, sched: Scheduler):
+        self._s = sched
+
+    def get(self, key, default=None):
+        i = self._s.index.get(key)
+        st = None if i is None else _STATES[self._s._st[i]]
+        return default if st is None else st
+
+    def __getitem__(self, key) -> str:
+        st = self.get(key)
+        if st is None:
+            raise KeyError(key)
+        return st
+
+    def __contains__(self, key) -> bool:
+        return self.get(key) is not None
+
+    def _indices(self) -> np.ndarray:
+        s = self._s
+        return np.flatnonzero(s._st) if s._todo is None else s._todo
+
+    def __iter__(self) -> Iterator[str]:
+        return (self._s.keys[i] for i in self._indices().tolist())
+
+    def __len__(self) -> int:
+        return len(self._indices())
+
+
+class _AttemptsView(Mapping):
+    """key → the kinds ("warm", "cold") of its attempts, for every job started."""
+
+    def __init__(self, sched: Scheduler):
+        self._s = sched
+
+    def __getitem__(self, key) -> list[str]:
+        i = self._s.index.get(key)
+        if i is None or not self._s._n_att[i]:
+            raise KeyError(key)
+        return self._s._kinds(i)
+
+    def __iter__(self) -> Iterator[str]:
+        return (self._s.keys[i] for i in np.flatnonzero(self._s._n_att).tolist())
+
+    def __len__(self) -> int:
+        return int(np.count_nonzero(self._s._n_att))
+
+
+class _SeedsView(Mapping):
+    """key → the seed keys of its warm attempts (in order), for every job started warm."""
+
+    def __init__(self, sched: Scheduler):
+        self._s = sched
+
+    def __getitem__(self, key) -> list[str]:
+        i = self._s.index.get(key)
+        if i is None or self._s._seed[i, 0] < 0:
+            raise KeyError(key)
+        return [self._s.keys[j] for j in self._s._seed[i].tolist() if j >= 0]
+
+    def __iter__(self) -> Iterator[str]:
+        return (self._s.keys[i] for i in np.flatnonzero(self._s._seed[:, 0] >= 0).tolist())
+
+    def __len__(self) -> int:
+        return int(np.count_nonzero(self._s._seed[:, 0] >= 0))
+
+
+class _Ints:
+    """A growing list of job indices in one int64 array (doubled when full)."""
+
+    def __init__(self):
+        self._a = np.zeros(64, dtype=np.int64)
+        self._n = 0
+
+    def append(self, i: int) -> None:
+        if self._n == len(self._a):
+            self._a = np.concatenate([self._a, np.zeros(len(self._a), dtype=np.int64)])
+        self._a[self._n] = i
+        self._n += 1
+
+    def array(self) -> np.ndarray:
+        return self._a[:self._n]
+
+    def clear(self) -> None:
+        self._n = 0
+
+    def __len__(self) -> int:
+        return self._n
+
+    @property
+    def nbytes(self) -> int:
+        return self._a.nbytes
+
+
+def _index_dtype(n: int):
+    return np.int32 if n < 2**31 else np.int64
+
+
+def _nested_grid_keys(study: Study, keys: Sequence[str], i: int) -> list[tuple[str, bool]]:
     """(key, whether only the mode differs) of each grid point at job ``i``'s point
     whose problem is nested in job ``i``'s: every coordinate equal except the mode axis
     (a nested mode, :data:`~tradespace.pipeline.quality.NESTED_MODES`) and the
@@ -585,7 +773,7 @@ def _nested_grid_keys(study: Study, keys: list[str], i: int) -> list[tuple[str, 
     return out
 
 
-def _min_distance(pos: np.ndarray, cand: np.ndarray, others: list[int]) -> np.ndarray:
+def _min_distance(pos: np.ndarray, cand: np.ndarray, others) -> np.ndarray:
     """For each candidate index, the L1 distance to the nearest of ``others`` (inf if
     none)."""
     out = np.full(len(cand), np.inf)
