@@ -10,6 +10,7 @@ import json
 import os
 import re
 import secrets
+import sys
 import time
 from collections.abc import Sequence
 from functools import lru_cache
@@ -277,7 +278,8 @@ def _file_info_cached(path: str, size: int, mtime_ns: int, ino: int):
     sch = md.schema.to_arrow_schema()
     meta = sch.metadata or {}
     version = meta.get(_VERSION_KEY, b"1").decode()
-    return version, tuple(sch.names), md.num_rows
+    # the column names interned: the cached entries of a long run share one copy
+    return version, tuple(sys.intern(n) for n in sch.names), md.num_rows
 
 
 def _known_columns(kind: str) -> set[str]:
