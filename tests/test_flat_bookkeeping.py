@@ -116,3 +116,21 @@ def test_stored_status_arrays_match_the_stored_rows(tmp_path):
     for i, k in enumerate(table):
         assert (status[i] == _OK) == (by_key[k] == "ok")
     assert sorted(walls.tolist()) == sorted(r["wall_s"] for r in runs)
+
+
+def test_remaining_time_medians_match_the_statistics_module():
+    import statistics
+
+    from tradespace.pipeline.eta import _Floats, _median
+
+    rng = np.random.default_rng(7)
+    vals, f = [], _Floats()
+    # past two merges of the buffer, with ties (whole seconds) and an even count
+    for x in rng.integers(0, 40, 2 * _Floats.BUFFER + 10).astype(float).tolist():
+        vals.append(x)
+        f.append(x)
+        if len(vals) % 101 in (0, 1):
+            assert _median(f) == statistics.median(vals)
+    assert len(f) == len(vals) and _median(f) == statistics.median(vals)
+    assert [f.kth(k) for k in (0, 500, len(vals) - 1)] == [sorted(vals)[k]
+                                                          for k in (0, 500, len(vals) - 1)]

@@ -59,33 +59,58 @@ def no_harder(failed: Mapping, other: Mapping) -> bool:
     return True
 
 
-def _median(vals) -> float | None:
-    if not len(vals):
-        return None
+def _median(vals: _Floats) -> float | None:
     n = len(vals)
-    part = np.partition(np.asarray(vals, dtype=float), [(n - 1) // 2, n // 2])
-    return float(part[n // 2]) if n % 2 else 0.5 * (float(part[n // 2 - 1])
-                                                     + float(part[n // 2]))
+    if not n:
+        return None
+    return vals.kth(n // 2) if n % 2 else 0.5 * (vals.kth(n // 2 - 1) + vals.kth(n // 2))
 
 
 class _Floats:
-    """A growing list of floats in one float64 array (doubled when full)."""
+    """A multiset of floats with the k-th smallest at hand, in numpy arrays: a sorted
+    array and a small unsorted buffer, merged into it when full (:data:`BUFFER`). An
+    append costs O(1) amortised over the merges, a k-th smallest O(BUFFER log BUFFER):
+    the estimate's cost does not grow with the jobs finished."""
+
+    BUFFER = 1024
 
     def __init__(self):
-        self._a = np.zeros(64)
-        self._n = 0
+        self._sorted = np.zeros(0)
+        self._buf = np.zeros(self.BUFFER)
+        self._nb = 0
+        self._buf_sorted: np.ndarray | None = None
 
     def append(self, x: float) -> None:
-        if self._n == len(self._a):
-            self._a = np.concatenate([self._a, np.zeros(len(self._a))])
-        self._a[self._n] = x
-        self._n += 1
+        if self._nb == self.BUFFER:
+            self._merge()
+        self._buf[self._nb] = x
+        self._nb += 1
+        self._buf_sorted = None
+
+    def _merge(self) -> None:
+        u = np.sort(self._buf[:self._nb])
+        self._sorted = np.insert(self._sorted, np.searchsorted(self._sorted, u), u)
+        self._nb = 0
 
     def __len__(self) -> int:
-        return self._n
+        return len(self._sorted) + self._nb
 
-    def __array__(self, dtype=None, copy=None):
-        return self._a[:self._n]
+    def kth(self, k: int) -> float:
+        """The k-th smallest value (0: the smallest)."""
+        if self._buf_sorted is None:
+            self._buf_sorted = np.sort(self._buf[:self._nb])
+        s, u = self._sorted, self._buf_sorted
+        # j of the k + 1 smallest come from u, k + 1 - j from s: the j that orders them
+        lo, hi = max(0, k + 1 - len(s)), min(len(u), k + 1)
+        while lo < hi:
+            j = (lo + hi) // 2
+            if u[j] < s[k - j]:   # u[j] is among the k + 1 smallest: take more from u
+                lo = j + 1
+            else:
+                hi = j
+        j = lo
+        cands = ([float(u[j - 1])] if j else []) + ([float(s[k - j])] if k - j >= 0 else [])
+        return max(cands)
 
 
 class RemainingTime:

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import pandas as pd
 
+from ..study.keytable import KeyTable
 from . import quality as Q
 from .rows import build_row
 from .tasks import Task, execute_task, resolve_solver
@@ -51,7 +52,7 @@ class SafeguardSummary:
                 f"{len(self.mended)} improved ({self.wall_s:.1f} s)")
 
 
-def _runs(writer, study, keys: dict) -> tuple[pd.DataFrame, list[dict], set]:
+def _runs(writer, study, keys) -> tuple[pd.DataFrame, list[dict], set]:
     """The study's rows (its keys only), stored or in the writer's unwritten batch (which
     wins), as a DataFrame and as Python rows (types kept, for writing a row again), and
     the keys of the batch's rows (updated in place rather than written again)."""
@@ -118,7 +119,7 @@ def mend_nested(study, writer, solver=None, distance=None,
     cache: dict = {}
     distance = distance or (lambda a, b: None)
     params = Q.key_parameters()
-    keys = {k: i for i, k in enumerate(study.iter_keys())}
+    keys = KeyTable.of_study(study).index   # key → job index
     for _ in range(MAX_PASSES):
         df, _rows, _ = _runs(writer, study, keys)
         todo = Q.nested_better(df, params)
@@ -145,7 +146,7 @@ def mend_nested(study, writer, solver=None, distance=None,
 def grade_study(study, writer, summary: SafeguardSummary | None = None) -> SafeguardSummary:
     """Grade every row of the study and write those whose ``quality`` changed."""
     summary = summary or SafeguardSummary()
-    df, rows, fresh = _runs(writer, study, {k: None for k in study.iter_keys()})
+    df, rows, fresh = _runs(writer, study, KeyTable.of_study(study))
     if df.empty:
         return summary
     axes = {} if study.design is not None else dict(study.grid)
