@@ -1,7 +1,7 @@
 """Store benchmarks: constant cost per job, bounded writer memory, plain-read time.
 
     .venv/bin/python benchmarks/bench_store.py writer --rows 10000 100000 1000000
-    .venv/bin/python benchmarks/bench_store.py run --jobs 10000 100000 [--workers 2] [--no-checks]
+    .venv/bin/python benchmarks/bench_store.py run --jobs 10000 100000 [--workers 2] [--no-checks] [--stop-after S]
 
 Prints one JSON object per size (one line each):
 
@@ -16,9 +16,11 @@ Prints one JSON object per size (one line each):
   workers: wall time, per-job cost, peak RSS of the main (writer) process, also as they
   were when the sweep ended and the checks after it
   (:mod:`tradespace.pipeline.safeguards`) started (``sweep_*``; ``--no-checks`` leaves
-  the checks out), and the load average at the end. The scheduler's cost per job (the
-  nearest-solved warm-start bookkeeping) is part of this number, so the writer-only
-  numbers are the store's own.
+  the checks out), and the load average at the end. ``--stop-after S`` interrupts each
+  sweep after S seconds (as Ctrl-C does; ``interrupted``, ``ok``): a size too large
+  for the time at hand still shows its memory, the per-job cost over the jobs done.
+  The scheduler's cost per job (the nearest-solved warm-start bookkeeping) is part of
+  this number, so the writer-only numbers are the store's own.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import argparse
 import json
 import os
 import resource
+import signal
 import subprocess
 import sys
 import tempfile
@@ -120,7 +123,17 @@ def _timed_checks(record: dict, skip: bool):
     return wrapped
 
 
-def run_bench(jobs: int, workers: int, skip_checks: bool = False) -> dict:
+def _stop_after(seconds: float | None) -> None:
+    """Interrupt the run like Ctrl-C after ``seconds`` (None: never)."""
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGALRM, interrupt)
+    signal.setitimer(signal.ITIMER_REAL, seconds or 0.0)
+
+
+def run_bench(jobs: int, workers: int, skip_checks: bool = False,
+              stop_after: float | None = None) -> dict:
     from tradespace.pipeline import run
     from tradespace.pipeline.run import run_study
     from tradespace.study import loads_study
@@ -137,10 +150,13 @@ def run_bench(jobs: int, workers: int, skip_checks: bool = False) -> dict:
         record: dict = {}
         run._checks = _timed_checks(record, skip_checks)
         t0 = time.perf_counter()
+        _stop_after(stop_after)
         s = run_study(study, Path(d), executor="local", n_workers=workers,
                       solver="tradespace.pipeline.standin:closed_form_solve")
+        _stop_after(None)
         wall = time.perf_counter() - t0
-        sweep = record["sweep_end"] - t0
+        sweep = record.get("sweep_end", t0 + wall) - t0
+        done = s.resolved
         main_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         t1 = time.perf_counter()
         n = len(pd.read_parquet(Path(d) / "bench" / "runs"))
@@ -153,12 +169,12 @@ def run_bench(jobs: int, workers: int, skip_checks: bool = False) -> dict:
         if status.returncode != 0:
             raise SystemExit(f"tradespace status failed: {status.stderr}")
         return {"bench": "run", "jobs": study.n_jobs, "ok": s.ok, "stored": n,
-                "workers": workers, "wall_s": round(wall, 1),
-                "ms_per_job": round(1e3 * wall / study.n_jobs, 3),
-                "sweep_ms_per_job": round(1e3 * sweep / study.n_jobs, 3),
+                "interrupted": s.interrupted, "workers": workers, "wall_s": round(wall, 1),
+                "ms_per_job": round(1e3 * wall / max(done, 1), 3),
+                "sweep_ms_per_job": round(1e3 * sweep / max(done, 1), 3),
                 "checks": not skip_checks,
                 "main_peak_rss_mb": round(main_rss, 1),
-                "sweep_peak_rss_mb": round(record["sweep_rss"], 1),
+                "sweep_peak_rss_mb": round(record.get("sweep_rss", main_rss), 1),
                 "load_avg": [round(x, 2) for x in os.getloadavg()],
                 "store_mb": round(_du(Path(d) / "bench") / 2**20, 1),
                 "pd_read_parquet_runs_s": round(read_s, 2),
@@ -174,17 +190,21 @@ def main(argv=None) -> None:
     ap.add_argument("--no-durable", action="store_true", help="skip fsyncs (writer)")
     ap.add_argument("--no-checks", action="store_true",
                     help="run: leave out the checks after the sweep (the sweep alone)")
+    ap.add_argument("--stop-after", type=float, metavar="S",
+                    help="run: interrupt each sweep after S seconds (like Ctrl-C); the "
+                         "per-job cost is then over the jobs done")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)   # child process
     a = ap.parse_args(argv)
     if a.one is not None:
         out = (writer_bench(a.one, not a.no_durable) if a.what == "writer"
-               else run_bench(a.one, a.workers, a.no_checks))
+               else run_bench(a.one, a.workers, a.no_checks, a.stop_after))
         print(json.dumps(out), flush=True)
         return
     for n in (a.rows if a.what == "writer" else a.jobs):
         cmd = [sys.executable, __file__, a.what, "--one", str(n), "--workers",
                str(a.workers)] + (["--no-durable"] if a.no_durable else []) \
-            + (["--no-checks"] if a.no_checks else [])
+            + (["--no-checks"] if a.no_checks else []) \
+            + (["--stop-after", str(a.stop_after)] if a.stop_after else [])
         subprocess.run(cmd, check=True)
 
 
