@@ -535,11 +535,12 @@ def dedupe_nodes(table: pa.Table) -> pa.Table:
     return table.filter(pa.array(~dup)) if dup.any() else table
 
 
-def keys_of(files: Sequence[Path]) -> pa.Array:
-    """The key column of some files, as one flat string array."""
+def keys_of(files: Sequence[Path], table: str | None = None) -> pa.Array:
+    """The key column of some files (of ``table``, for the errors), as one flat string
+    array."""
     chunks = []
     for p in files:
-        with read_errors(p):
+        with read_errors(p, table):
             chunks += [c.cast(pa.string())
                        for c in pq.read_table(p, columns=["key"]).column("key").chunks]
     return pa.concat_arrays(chunks) if chunks else pa.array([], type=pa.string())

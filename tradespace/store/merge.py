@@ -24,6 +24,7 @@ from .files import (
     atomic_file,
     check_file,
     file_info,
+    keys_of,
     migrate_file,
     read_errors,
 )
@@ -54,6 +55,10 @@ def dedupe_masks(files: Sequence[Path], *, exact: bool = False
     ``finished_at`` wins; ties: the later file/row), or with ``exact`` each (key,
     ``finished_at``) once (history: one row per failed attempt); None if there is no
     duplicate."""
+    # the usual case, no key twice, from the arrow key column alone (no Python string
+    # per row); a key twice is needed for a (key, finished_at) twice too
+    if not has_duplicates(keys_of(files, RUNS)):
+        return None
     parts = []
     for i, p in enumerate(files):
         with read_errors(p, RUNS):
