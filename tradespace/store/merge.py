@@ -30,6 +30,10 @@ from .files import (
 )
 from .schema import SCHEMA_VERSION, align
 
+#: Bytes (in memory) of the rows a merge buffers for one output row group at most: a
+#: runs row is kilobytes (its JSON columns), so 65536 of them would be hundreds of MB.
+MERGE_CHUNK_BYTES = 32 * 2**20
+
 
 def level_of(path: Path, rows: int | None = None) -> int:
     """Tier of a file: 0 for a batch part, N for a file merged at level N (a legacy
@@ -97,15 +101,16 @@ def node_masks(files: Sequence[Path]) -> dict[Path, np.ndarray] | None:
 def stream_merge(inputs: Sequence[Path], directory: Path, name: str, schema: pa.Schema, *,
                  kind: str, keep: pa.Array | None = None, drop_keys: pa.Array | None = None,
                  masks: dict[Path, np.ndarray] | None = None, durable: bool = True,
-                 chunk_rows: int = 65536) -> Path:
-    """Merge ``inputs`` into ``directory/name`` row group by row group (bounded memory),
-    migrated and aligned to ``schema``, optionally filtered (``masks``: input → keep-mask
-    over its rows); atomic like :func:`~tradespace.store.files.write_parquet_atomic`:
+                 chunk_rows: int = 65536, chunk_bytes: int = MERGE_CHUNK_BYTES) -> Path:
+    """Merge ``inputs`` into ``directory/name`` row group by row group (bounded memory:
+    an output row group holds ``chunk_rows`` rows, or fewer of ``chunk_bytes`` in
+    memory), migrated and aligned to ``schema``, optionally filtered (``masks``: input →
+    keep-mask over its rows); atomic like :func:`~tradespace.store.files.write_parquet_atomic`:
     on any error or Ctrl-C nothing is left behind and nothing is written later."""
     with atomic_file(directory, name, durable) as f, \
             pq.ParquetWriter(f, schema, compression=COMPRESSION) as writer:
         buf: list[pa.Table] = []
-        n = 0
+        n = size = 0
         for p in inputs:
             for t in _row_groups(p, kind, schema, None if masks is None else masks.get(p)):
                 if keep is not None:
@@ -114,9 +119,10 @@ def stream_merge(inputs: Sequence[Path], directory: Path, name: str, schema: pa.
                     t = t.filter(pc.invert(pc.is_in(t.column("key"), value_set=drop_keys)))
                 buf.append(t)
                 n += t.num_rows
-                if n >= chunk_rows:
+                size += t.nbytes
+                if n >= chunk_rows or size >= chunk_bytes:
                     writer.write_table(pa.concat_tables(buf), row_group_size=n)
-                    buf, n = [], 0
+                    buf, n, size = [], 0, 0
         if buf:
             writer.write_table(pa.concat_tables(buf), row_group_size=max(n, 1))
     return directory / name
