@@ -27,6 +27,10 @@ import math
 import time
 from collections.abc import Callable, Iterable, Mapping
 
+import numpy as np
+
+from ..study.keytable import KeySet
+
 #: Attempts of a job that fails, before any failed for good: warm, warm from the next
 #: nearest solved design, cold (the scheduler's rule).
 FAILED_ATTEMPTS = 3
@@ -55,12 +59,58 @@ def no_harder(failed: Mapping, other: Mapping) -> bool:
     return True
 
 
-def _median(vals: list[float]) -> float | None:
-    if not vals:
-        return None
-    vals = sorted(vals)
+def _median(vals: _Floats) -> float | None:
     n = len(vals)
-    return vals[n // 2] if n % 2 else 0.5 * (vals[n // 2 - 1] + vals[n // 2])
+    if not n:
+        return None
+    return vals.kth(n // 2) if n % 2 else 0.5 * (vals.kth(n // 2 - 1) + vals.kth(n // 2))
+
+
+class _Floats:
+    """A multiset of floats with the k-th smallest at hand, in numpy arrays: a sorted
+    array and a small unsorted buffer, merged into it when full (:data:`BUFFER`). An
+    append costs O(1) amortised over the merges, a k-th smallest O(BUFFER log BUFFER):
+    the estimate's cost does not grow with the jobs finished."""
+
+    BUFFER = 1024
+
+    def __init__(self):
+        self._sorted = np.zeros(0)
+        self._buf = np.zeros(self.BUFFER)
+        self._nb = 0
+        self._buf_sorted: np.ndarray | None = None
+
+    def append(self, x: float) -> None:
+        if self._nb == self.BUFFER:
+            self._merge()
+        self._buf[self._nb] = x
+        self._nb += 1
+        self._buf_sorted = None
+
+    def _merge(self) -> None:
+        u = np.sort(self._buf[:self._nb])
+        self._sorted = np.insert(self._sorted, np.searchsorted(self._sorted, u), u)
+        self._nb = 0
+
+    def __len__(self) -> int:
+        return len(self._sorted) + self._nb
+
+    def kth(self, k: int) -> float:
+        """The k-th smallest value (0: the smallest)."""
+        if self._buf_sorted is None:
+            self._buf_sorted = np.sort(self._buf[:self._nb])
+        s, u = self._sorted, self._buf_sorted
+        # j of the k + 1 smallest come from u, k + 1 - j from s: the j that orders them
+        lo, hi = max(0, k + 1 - len(s)), min(len(u), k + 1)
+        while lo < hi:
+            j = (lo + hi) // 2
+            if u[j] < s[k - j]:   # u[j] is among the k + 1 smallest: take more from u
+                lo = j + 1
+            else:
+                hi = j
+        j = lo
+        cands = ([float(u[j - 1])] if j else []) + ([float(s[k - j])] if k - j >= 0 else [])
+        return max(cands)
 
 
 class RemainingTime:
@@ -71,17 +121,19 @@ class RemainingTime:
     params : key → the job's parameters (only read when a job fails).
     n_workers : workers running jobs in parallel.
     clock : seconds (the elapsed time of running attempts; default ``time.time``).
+    keys : the study's keys (a :class:`~tradespace.study.keytable.KeyTable`): the
+        resolved jobs are then one byte per job, not a set of keys.
     """
 
     def __init__(self, n_jobs: int, neighbours: Mapping[str, Iterable[str]],
                  params: Callable[[str], Mapping], n_workers: int = 1,
-                 clock: Callable[[], float] | None = None):
+                 clock: Callable[[], float] | None = None, keys=None):
         self.n_jobs, self.neighbours, self.params = n_jobs, neighbours, params
         self.n_workers = max(1, int(n_workers))
         self.clock = clock or time.time
-        self.costs: dict[bool, list[float]] = {True: [], False: []}
-        self.failed_attempts: list[float] = []   # the cost of each failed attempt [s]
-        self.resolved: set[str] = set()
+        self.costs = {True: _Floats(), False: _Floats()}   # job costs by outcome [s]
+        self.failed_attempts = _Floats()   # the cost of each failed attempt [s]
+        self.resolved = KeySet(keys) if keys is not None else set()
         self.likely_failed: set[str] = set()
         self.spent: dict[str, float] = {}      # finished attempts of unresolved jobs [s]
         self.running: dict[str, float] = {}    # key → start of its running attempt

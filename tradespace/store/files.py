@@ -10,6 +10,7 @@ import json
 import os
 import re
 import secrets
+import sys
 import time
 from collections.abc import Sequence
 from functools import lru_cache
@@ -277,7 +278,8 @@ def _file_info_cached(path: str, size: int, mtime_ns: int, ino: int):
     sch = md.schema.to_arrow_schema()
     meta = sch.metadata or {}
     version = meta.get(_VERSION_KEY, b"1").decode()
-    return version, tuple(sch.names), md.num_rows
+    # the column names interned: the cached entries of a long run share one copy
+    return version, tuple(sys.intern(n) for n in sch.names), md.num_rows
 
 
 def _known_columns(kind: str) -> set[str]:
@@ -533,11 +535,12 @@ def dedupe_nodes(table: pa.Table) -> pa.Table:
     return table.filter(pa.array(~dup)) if dup.any() else table
 
 
-def keys_of(files: Sequence[Path]) -> pa.Array:
-    """The key column of some files, as one flat string array."""
+def keys_of(files: Sequence[Path], table: str | None = None) -> pa.Array:
+    """The key column of some files (of ``table``, for the errors), as one flat string
+    array."""
     chunks = []
     for p in files:
-        with read_errors(p):
+        with read_errors(p, table):
             chunks += [c.cast(pa.string())
                        for c in pq.read_table(p, columns=["key"]).column("key").chunks]
     return pa.concat_arrays(chunks) if chunks else pa.array([], type=pa.string())
