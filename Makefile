@@ -107,7 +107,7 @@ morphing: install
 	$(BIN)/tradespace run studies/sized_trade.toml --store $(STORE) --jobs $(JOBS)
 	$(REPORT) studies/sized_trade.toml --store $(STORE) --out $(REPORTS)/sized_trade
 
-# What morphing buys under dispersions: the three modes solved, then 200 dispersed,
+# What morphing buys under dispersions: the three modes solved, then 100 dispersed,
 # re-planned flights of each design (resumable), and the report's Robustness section.
 robustness: install
 	$(BIN)/tradespace run studies/robustness.toml --store $(STORE) --jobs $(JOBS) \
