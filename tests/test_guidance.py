@@ -20,8 +20,9 @@ from tradespace.model.vehicle import FixedCoefficients
 from tradespace.ocp import SkipEntrySolver, Target
 from tradespace.ocp import guidance as guidance_module
 from tradespace.ocp.guidance import (
+    MIN_HORIZON_S,
     OUTCOMES,
-    REPLAN_GIVE_UP,
+    REPLAN_BACKOFF_AFTER,
     REPLAN_MAX_ITER,
     SAMPLE_COLUMNS,
     Guidance,
@@ -154,15 +155,22 @@ def test_a_lift_deficit_is_flown_out_with_the_nearest_reachable_inclination(rigi
     assert s.replan_failures > 0 and s.dv_correction_mps > 0
 
 
-def test_replans_that_make_no_plan_stop_and_the_last_plan_is_flown_to_the_end(rigid,
-                                                                              monkeypatch):
-    # every solve fails: the guidance stops after REPLAN_GIVE_UP replans in a row and
-    # flies the nominal plan to the end, which on the nominal case is the open loop
+def test_replans_that_make_no_plan_back_off_and_the_last_plan_is_flown(rigid, monkeypatch):
+    # every solve fails: replans at t = 0, 20, 40 s, then 2, 4, 8, … periods apart
+    # while more than MIN_HORIZON_S of the nominal plan remains; the nominal plan is
+    # flown throughout, which on the nominal case is the open loop
     solver, problem, sol = rigid
     blind = fly(problem, sol, DispersedCase.nominal(), Guidance("open_loop"), solver=solver)
     monkeypatch.setattr(guidance_module._Replanner, "_attempt", lambda *a, **k: None)
     s = fly(problem, sol, DispersedCase.nominal(), Guidance("replan"), solver=solver)
-    assert s.replans == s.replan_failures == REPLAN_GIVE_UP
+    times, t, gap = [], 0.0, 20.0
+    while sol.tf - t > MIN_HORIZON_S:
+        times.append(t)
+        if len(times) >= REPLAN_BACKOFF_AFTER:
+            gap = 20.0 * 2 ** (len(times) - REPLAN_BACKOFF_AFTER + 1)
+        t += gap
+    assert len(times) > REPLAN_BACKOFF_AFTER + 1
+    assert s.replans == s.replan_failures == len(times)
     assert s.outcome == "guidance_failed"
     assert s.delta_i_deg == pytest.approx(blind.delta_i_deg, abs=1e-9)
     assert s.exit_time_s == pytest.approx(blind.exit_time_s, abs=1e-6)

@@ -20,8 +20,8 @@ interface or a failure event, under guidance:
   previous replan's multipliers; its controls are flown on the truth model until the
   next replan. A replan that cannot reach the target flies the plan nearest it (the
   largest reachable Δi, through :mod:`tradespace.ocp.reach`'s max-Δi NLP); one that
-  makes no plan keeps flying the previous plan; after :data:`REPLAN_GIVE_UP` of those in a
-  row the guidance stops replanning.
+  makes no plan keeps flying the previous plan; after :data:`REPLAN_BACKOFF_AFTER` of those
+  in a row the guidance replans less often (every 2, 4, 8, … periods).
   With ``estimate_density`` the replans use a density factor k estimated from the drag
   acceleration sensed so far against the model's (:func:`density_ratio`): as the
   aerodynamic accelerations scale with ρ/m, density × k is flown in the NLP as mass ÷ k,
@@ -119,10 +119,11 @@ REPLAN_MAX_ITER = 60
 REACH_SLACK_DEG = 0.01
 #: The last resort (and a heading target's): the bands target ± these [deg], in turn.
 RELAXED_TARGET_DEG = (0.1, 0.5, 2.0)
-#: After this many replans in a row that made no plan, the guidance stops replanning
-#: and flies its last plan to the end: the state only drifts further from one a plan
-#: exists for, and every failed replan costs REPLAN_MAX_ITER iterations per attempt.
-REPLAN_GIVE_UP = 3
+#: After this many replans in a row that made no plan, the guidance backs off: the next
+#: replan comes 2 periods later, then 4, 8, … while none makes a plan (each failed replan
+#: costs up to REPLAN_MAX_ITER iterations per attempt). Stopping the replans instead
+#: made 12 of 200 dispersed max-L/D flights guidance_failed, 8 with the back-off.
+REPLAN_BACKOFF_AFTER = 3
 #: The drag samples that enter the density estimate: model drag acceleration above this.
 ESTIMATE_MIN_DRAG_MPS2 = 0.5
 
@@ -704,13 +705,15 @@ class _Replanner:
     #: the last replan found the Δi target out of reach by more than REACH_MARGIN_DEG:
     #: later replans go straight to the nearest plan (the authority left only shrinks)
     out_of_reach: bool = False
-    #: replans in a row that made no plan (:data:`REPLAN_GIVE_UP`)
+    #: replans in a row that made no plan (:data:`REPLAN_BACKOFF_AFTER`)
     idle: int = 0
 
-    @property
-    def given_up(self) -> bool:
-        """Whether :data:`REPLAN_GIVE_UP` replans in a row made no plan."""
-        return self.idle >= REPLAN_GIVE_UP
+    def periods_to_next(self) -> int:
+        """Replan periods until the next replan: 1, or after :data:`REPLAN_BACKOFF_AFTER`
+        replans in a row without a plan 2, 4, 8, …"""
+        if self.idle < REPLAN_BACKOFF_AFTER:
+            return 1
+        return 2 ** (self.idle - REPLAN_BACKOFF_AFTER + 1)
 
     def plan(self, truth: _Truth, plan: _Plan) -> _Plan | None:
         """A new plan from the current truth state: on target, else (counted as a
@@ -806,19 +809,21 @@ class _Replanner:
 
 def _replan_flight(truth: _Truth, x0, plan: _Plan, replanner: _Replanner) -> None:
     """Fly with replans every ``replan_s`` while the plan's horizon left is longer than
-    :data:`MIN_HORIZON_S` (and the guidance has not given up, :data:`REPLAN_GIVE_UP`),
-    then the last plan to the end."""
-    x, going = x0, True
+    :data:`MIN_HORIZON_S` (less often after replans without a plan,
+    :data:`REPLAN_BACKOFF_AFTER`), then the last plan to the end."""
+    x, going, wait = x0, True, 0
     while going:
         left = plan.t0 + plan.tf - truth.t
-        if left > MIN_HORIZON_S and not replanner.given_up:
+        if left > MIN_HORIZON_S and wait <= 0:
             plan = replanner.plan(truth, plan) or plan
+            wait = replanner.periods_to_next()
+        wait -= 1
         t_next = truth.t + replanner.guidance.replan_s
         if plan.t0 + plan.tf - t_next <= MIN_HORIZON_S:
             t_next = truth.t_limit
         x, going = truth.fly_plan(x, plan, t_next)
 
 
-__all__ = ["CRASH_ALT_M", "CRASH_FPA_DEG", "EXIT_TOL_M", "GUIDANCE_KINDS", "LIMIT_TOL", "MIN_HORIZON_S", "OUTCOMES",
-           "SAMPLE_COLUMNS", "FlownSample", "Guidance", "delivered_dv", "exit_burn_target",
+__all__ = ["CRASH_ALT_M", "CRASH_FPA_DEG", "EXIT_TOL_M", "GUIDANCE_KINDS", "LIMIT_TOL",
+           "MIN_HORIZON_S", "OUTCOMES", "REPLAN_BACKOFF_AFTER", "SAMPLE_COLUMNS", "FlownSample", "Guidance", "delivered_dv", "exit_burn_target",
            "fly", "outcome_of", "plane_fix_dv", "target_cos_i", "truth_loads"]
