@@ -8,7 +8,9 @@ bounds, warm start, parameters and multipliers) is recorded and solved again
 ``--repeats`` times each way, the two taking turns:
 
 - warm: as the guidance solves it — the previous plan rolled out from the current
-  state, the previous replan's multipliers, IPOPT's warm-start set-up;
+  state, the previous replan's multipliers, IPOPT's warm-start set-up (every replan
+  after the first; the first, the capture of the dispersed state with the full iteration
+  budget, is timed apart);
 - cold: the same problem from the same primal point with IPOPT's cold set-up and no
   multipliers.
 
@@ -32,7 +34,7 @@ import time
 from tradespace.model.aero import MorphingAeroshell
 from tradespace.model.dispersions import Dispersions
 from tradespace.ocp import ControlBands, SkipEntrySolver, SolveOptions, Target
-from tradespace.ocp.guidance import Guidance, fly
+from tradespace.ocp.guidance import Guidance, fly, replan_solver
 from tradespace.ocp.problem import SkipProblem
 
 #: atmosphere and entry dispersions only: the max-L/D bands leave the guidance little
@@ -136,10 +138,15 @@ def main() -> None:
     solver, problem = _point(50)
     nominal = solver.solve_problem(problem)
     case = SPREAD.case(args.index)
-    rec = _Recorder(solver.ms)
+    # the first replan (the capture) solves on the solver's NLP, the others on the same
+    # NLP with IPOPT's iterations capped (replan_solver): the warm replans are those
+    capped = replan_solver(solver).ms
+    first, rec = _Recorder(solver.ms), _Recorder(capped)
     s50 = fly(problem, nominal, case, GUIDANCE, solver=solver)
+    first.restore()
     rec.restore()
-    warm, cold = _time_replans(solver.ms, rec.calls, args.repeats)
+    warm, cold = _time_replans(capped, rec.calls, args.repeats)
+    capture, _ = _time_replans(solver.ms, first.calls, args.repeats)
     print(f"case-1 point (Δi 10°, max_ld, N = 50): nominal ΔV {nominal.dv_total_mps:.2f} m/s; "
           f"case {args.index}: {s50.outcome}, miss {s50.delta_i_miss_deg:+.4f}°, ΔV "
           f"{s50.dv_total_mps:.2f} m/s, {s50.replans} replans ({s50.replan_failures} failed), "
@@ -148,6 +155,7 @@ def main() -> None:
     w = _summary("warm", warm)
     c = _summary("cold", cold)
     _summary("warm, converged only", [r for r in warm if r[2]])
+    _summary(f"capture ({len(first.calls)} solves)", capture)
     print(f"cold / warm wall time: {c / w:.2f}")
     solver25, _ = _point(25)
     t0 = time.perf_counter()
