@@ -283,7 +283,7 @@ class _Truth:
         exit_.terminal, exit_.direction = True, 1.0
 
         def crash(t, y):
-            return min(y[0] - self.crash_r, y[3] - self.speed_min, y[4] - CRASH_FPA_DEG * DEG)
+            return self.crash_margin(y)
         crash.terminal, crash.direction = True, -1.0
 
         def apex(t, y):
@@ -303,7 +303,7 @@ class _Truth:
             return np.asarray(rhs_fn(y, q)).ravel()
 
         tb = min(tb, self.t_limit)
-        if min(x[0] - self.crash_r, x[3] - self.speed_min, x[4] - CRASH_FPA_DEG * DEG) <= 0:
+        if self.crash_margin(x) <= 0:
             self.event = "crash"  # a segment starting on the guard (an event at its end)
             return x, False
         sol = solve_ivp(rhs, (ta, tb), x, method="DOP853", rtol=TRUTH_RTOL,
@@ -332,6 +332,12 @@ class _Truth:
             self.event = "time"
             return sol.y[:, -1], False
         return sol.y[:, -1], True
+
+    def crash_margin(self, y) -> float:
+        """How far state ``y`` is from a crash, negative past it: the smallest of the
+        radius above the crash floor, the speed above the guard and the flight-path angle
+        above :data:`CRASH_FPA_DEG`, each in its own unit."""
+        return min(y[0] - self.crash_r, y[3] - self.speed_min, y[4] - CRASH_FPA_DEG * DEG)
 
     def rhs_function(self):
         """The truth model's right-hand side as a CasADi function of (x, q), q = (C_D,
@@ -825,5 +831,6 @@ def _replan_flight(truth: _Truth, x0, plan: _Plan, replanner: _Replanner) -> Non
 
 
 __all__ = ["CRASH_ALT_M", "CRASH_FPA_DEG", "EXIT_TOL_M", "GUIDANCE_KINDS", "LIMIT_TOL",
-           "MIN_HORIZON_S", "OUTCOMES", "REPLAN_BACKOFF_AFTER", "SAMPLE_COLUMNS", "FlownSample", "Guidance", "delivered_dv", "exit_burn_target",
-           "fly", "outcome_of", "plane_fix_dv", "target_cos_i", "truth_loads"]
+           "MIN_HORIZON_S", "OUTCOMES", "REPLAN_BACKOFF_AFTER", "SAMPLE_COLUMNS", "FlownSample",
+           "Guidance", "delivered_dv", "exit_burn_target", "fly", "outcome_of", "plane_fix_dv",
+           "target_cos_i", "truth_loads"]
